@@ -1,4 +1,11 @@
 //! texsearch: visual-search experiments on texture-power-map emphasis.
 //!
 //! The library reproduces the visual-search experiment of Su (2005),
-//! *Perceptual Picture Emphasis Using Texture Power Maps*.
+//! *Perceptual Picture Emphasis Using Texture Power Maps*. Its modules follow
+//! the experiment's three jobs:
+//!
+//! - [`stimuli`]: stimulus sets and their manifest.
+//! - [`condition`]: the five search conditions every part names alike.
+
+pub mod condition;
+pub mod stimuli;

@@ -1,0 +1,7 @@
+//! Stimulus sets: layouts and their regions, the five conditions of each
+//! layout, and the manifest that describes a generated set.
+//!
+//! This module turns layouts into images with [`crate::texture`]; it does not
+//! present them or analyse responses.
+
+pub mod manifest;
