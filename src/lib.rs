@@ -4,8 +4,13 @@
 //! *Perceptual Picture Emphasis Using Texture Power Maps*. Its modules follow
 //! the experiment's three jobs:
 //!
+//! - [`texture`]: the image science (steerable pyramid, Gaussian blur,
+//!   power-map emphasis); pure functions over image buffers, no I/O.
+//! - [`imageio`]: reading photographs as grey levels and writing 8-bit PNGs.
 //! - [`stimuli`]: stimulus sets and their manifest.
 //! - [`condition`]: the five search conditions every part names alike.
 
 pub mod condition;
+pub mod imageio;
 pub mod stimuli;
+pub mod texture;

@@ -1,0 +1,116 @@
+//! `exp` and `ln` for the per-coefficient loops of the pipeline.
+//!
+//! The standard library's `f32::exp` and `f32::ln` call libm one value at a
+//! time; these are branch-free polynomial versions the compiler vectorises,
+//! accurate to a few units in the last place of `f32` over the ranges the
+//! pipeline uses (checked against `f64` in the tests below). The loops over
+//! whole planes are compiled for AVX2 too and picked at run time.
+
+use std::f32::consts::{LN_2, LOG2_E};
+
+use multiversion::multiversion;
+
+/// Adding and subtracting this rounds an `f32` of magnitude < 2²² to the
+/// nearest integer (ties to even).
+const ROUNDING_MAGIC: f32 = 12_582_912.0; // 1.5 · 2^23
+
+/// `e^x`, clamped to the normal range of `f32` (`x` in −87..88); relative
+/// error below 3·10⁻⁷. `exp(0.0)` is exactly 1.
+#[must_use]
+#[inline(always)]
+pub(crate) fn exp(x: f32) -> f32 {
+    // min/max rather than clamp, and integer work on the bits rather than
+    // a saturating `as i32`, so the loops around this vectorise.
+    #[allow(clippy::manual_clamp)] // clamp does not vectorise
+    let x = x.max(-87.0).min(88.0);
+    let shifted = x * LOG2_E + ROUNDING_MAGIC;
+    let n = shifted - ROUNDING_MAGIC;
+    // The low mantissa bits of `shifted` hold n as a two's-complement integer.
+    let n_int = shifted.to_bits().wrapping_sub(ROUNDING_MAGIC.to_bits()) as i32;
+    // ln 2 split in two so that r = x − n·ln 2 keeps its precision.
+    let r = (x - n * 0.693_145_75) - n * 1.428_606_8e-6;
+    // Taylor series of e^r to r⁶, |r| ≤ ln(2)/2: truncation error < 1.2·10⁻⁷.
+    let p = 1.0
+        + r * (1.0
+            + r * (0.5
+                + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0))))));
+    let scale = f32::from_bits((n_int.wrapping_add(127) as u32) << 23);
+    p * scale
+}
+
+/// `ln(x)` for positive normal `x`; absolute error below 2·10⁻⁷ · max(1, |ln x|).
+#[must_use]
+#[inline(always)]
+pub(crate) fn ln(x: f32) -> f32 {
+    let bits = x.to_bits();
+    // x = m · 2^e with m in [√½, √2).
+    let offset = bits.wrapping_sub(0x3F35_04F3); // bits of √½
+    let e = (offset as i32) >> 23;
+    let m = f32::from_bits(bits.wrapping_sub((e as u32) << 23));
+    // ln m = 2 atanh(s), s = (m − 1)/(m + 1), |s| ≤ 0.1716.
+    let s = (m - 1.0) / (m + 1.0);
+    let s2 = s * s;
+    let series =
+        2.0 * s * (1.0 + s2 * (1.0 / 3.0 + s2 * (0.2 + s2 * (1.0 / 7.0 + s2 * (1.0 / 9.0)))));
+    e as f32 * LN_2 + series
+}
+
+/// `out[i] = band[i] · e^(ks[i] · high[i])`: a band scaled by its power map.
+#[multiversion(targets("x86_64+avx2+fma"))]
+pub(crate) fn scale_band(out: &mut [f32], band: &[f32], high: &[f32], ks: &[f32]) {
+    for (((o, &p), &h), &k) in out.iter_mut().zip(band).zip(high).zip(ks) {
+        *o = p * exp(k * h);
+    }
+}
+
+/// `values[i] = ln(max(values[i], floor))`.
+#[multiversion(targets("x86_64+avx2+fma"))]
+pub(crate) fn ln_with_floor(values: &mut [f32], floor: f32) {
+    for v in values {
+        *v = ln(v.max(floor));
+    }
+}
+
+/// `values[i] = kh·values[i] / (kh + |values[i]|)` (the pipeline's soft clamp).
+#[multiversion(targets("x86_64+avx2+fma"))]
+pub(crate) fn soft_clamp_all(values: &mut [f32], kh: f32) {
+    for v in values {
+        *v = kh * *v / (kh + v.abs());
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn exp_matches_f64_to_a_few_ulp() {
+        assert_eq!(exp(0.0), 1.0);
+        let mut worst = 0.0f64;
+        for i in -80_000..=80_000 {
+            let x = i as f32 * 1e-3;
+            let reference = f64::from(x).exp();
+            let rel = ((f64::from(exp(x)) - reference) / reference).abs();
+            worst = worst.max(rel);
+        }
+        assert!(worst < 3e-7, "worst relative error {worst}");
+        assert!(exp(-1000.0) > 0.0 && exp(1000.0).is_finite());
+    }
+
+    #[test]
+    fn ln_matches_f64_to_a_few_ulp() {
+        let mut worst = 0.0f64;
+        let mut x = f32::MIN_POSITIVE;
+        while x < 1e30 {
+            for step in [1.0f32, 1.37, 2.9, 7.7] {
+                let v = x * step;
+                let reference = f64::from(v).ln();
+                let err = (f64::from(ln(v)) - reference).abs() / reference.abs().max(1.0);
+                worst = worst.max(err);
+            }
+            x *= 1.9;
+        }
+        assert!(worst < 2e-7, "worst error {worst}");
+        assert_eq!(ln(1.0), 0.0);
+    }
+}

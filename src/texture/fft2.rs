@@ -1,0 +1,177 @@
+//! Two-dimensional FFTs of real images, in the layout the pyramid works in.
+//!
+//! A spectrum holds the non-negative horizontal frequencies only (the rest
+//! follow by Hermitian symmetry) and is stored *transposed*:
+//! `spectrum[kx * height + ky]` for `kx` in `0..=width/2` and `ky` in
+//! `0..height`. Keeping the column FFTs contiguous saves a transpose per
+//! transform; every operation on spectra in this crate is element-wise, so
+//! the order does not matter elsewhere.
+
+use std::sync::Arc;
+
+use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
+use rustfft::num_complex::Complex32;
+use rustfft::{Fft, FftPlanner};
+
+/// Reusable buffers for [`Fft2`], so repeated transforms do not allocate.
+#[derive(Default)]
+pub(crate) struct FftWork {
+    rows: Vec<Complex32>,
+    row: Vec<f32>,
+    scratch: Vec<Complex32>,
+}
+
+/// The first `n` elements of `buffer`, growing it if needed.
+fn prefix<T: Copy + Default>(buffer: &mut Vec<T>, n: usize) -> &mut [T] {
+    if buffer.len() < n {
+        buffer.resize(n, T::default());
+    }
+    &mut buffer[..n]
+}
+
+/// Planned forward and inverse 2-D real FFTs for one image size.
+pub(crate) struct Fft2 {
+    width: usize,
+    height: usize,
+    half_width: usize,
+    row_forward: Arc<dyn RealToComplex<f32>>,
+    row_inverse: Arc<dyn ComplexToReal<f32>>,
+    column_forward: Arc<dyn Fft<f32>>,
+    column_inverse: Arc<dyn Fft<f32>>,
+}
+
+impl Fft2 {
+    pub(crate) fn new(
+        width: usize,
+        height: usize,
+        real: &mut RealFftPlanner<f32>,
+        complex: &mut FftPlanner<f32>,
+    ) -> Fft2 {
+        Fft2 {
+            width,
+            height,
+            half_width: width / 2 + 1,
+            row_forward: real.plan_fft_forward(width),
+            row_inverse: real.plan_fft_inverse(width),
+            column_forward: complex.plan_fft_forward(height),
+            column_inverse: complex.plan_fft_inverse(height),
+        }
+    }
+
+    /// Number of complex values in a spectrum of this size.
+    pub(crate) fn spectrum_len(&self) -> usize {
+        self.half_width * self.height
+    }
+
+    /// The unnormalised DFT of `image` (row-major, `width × height`).
+    pub(crate) fn forward(&self, image: &[f32], spectrum: &mut [Complex32], work: &mut FftWork) {
+        let (w, h, hw) = (self.width, self.height, self.half_width);
+        debug_assert_eq!(image.len(), w * h);
+        debug_assert_eq!(spectrum.len(), hw * h);
+        let rows = prefix(&mut work.rows, hw * h);
+        let row = prefix(&mut work.row, w);
+        let scratch = prefix(&mut work.scratch, self.row_forward.get_scratch_len());
+        for (pixels, out) in image.chunks_exact(w).zip(rows.chunks_exact_mut(hw)) {
+            row.copy_from_slice(pixels);
+            self.row_forward
+                .process_with_scratch(row, out, scratch)
+                .expect("row buffers are sized by the plan");
+        }
+        transpose::transpose(rows, spectrum, hw, h);
+        let scratch = prefix(
+            &mut work.scratch,
+            self.column_forward.get_inplace_scratch_len(),
+        );
+        self.column_forward.process_with_scratch(spectrum, scratch);
+    }
+
+    /// The inverse DFT of `spectrum`, divided by `width · height` (so that
+    /// `inverse(forward(x)) == x`), written to `image`. `spectrum` is used as
+    /// scratch space and left undefined.
+    pub(crate) fn inverse(
+        &self,
+        spectrum: &mut [Complex32],
+        image: &mut [f32],
+        work: &mut FftWork,
+    ) {
+        let (w, h, hw) = (self.width, self.height, self.half_width);
+        debug_assert_eq!(image.len(), w * h);
+        debug_assert_eq!(spectrum.len(), hw * h);
+        let scratch = prefix(
+            &mut work.scratch,
+            self.column_inverse.get_inplace_scratch_len(),
+        );
+        self.column_inverse.process_with_scratch(spectrum, scratch);
+        let rows = prefix(&mut work.rows, hw * h);
+        transpose::transpose(spectrum, rows, h, hw);
+        let scratch = prefix(&mut work.scratch, self.row_inverse.get_scratch_len());
+        let scale = 1.0 / (w * h) as f32;
+        for (freqs, out) in rows.chunks_exact_mut(hw).zip(image.chunks_exact_mut(w)) {
+            // The DC and Nyquist bins of a real signal are real; what is left
+            // of their imaginary parts here is rounding error.
+            freqs[0].im = 0.0;
+            if w % 2 == 0 {
+                freqs[hw - 1].im = 0.0;
+            }
+            self.row_inverse
+                .process_with_scratch(freqs, out, scratch)
+                .expect("row buffers are sized by the plan and the DC/Nyquist bins are real");
+            for v in out.iter_mut() {
+                *v *= scale;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn plan(w: usize, h: usize) -> Fft2 {
+        Fft2::new(w, h, &mut RealFftPlanner::new(), &mut FftPlanner::new())
+    }
+
+    #[test]
+    fn inverse_undoes_forward_for_odd_and_even_sizes() {
+        for (w, h) in [(8, 8), (7, 5), (10, 3), (33, 64)] {
+            let f = plan(w, h);
+            let image: Vec<f32> = (0..w * h).map(|i| ((i * 37) % 101) as f32).collect();
+            let mut spectrum = vec![Complex32::default(); f.spectrum_len()];
+            let mut work = FftWork::default();
+            f.forward(&image, &mut spectrum, &mut work);
+            let mut back = vec![0.0; w * h];
+            f.inverse(&mut spectrum, &mut back, &mut work);
+            for (a, b) in image.iter().zip(&back) {
+                assert!((a - b).abs() < 1e-3, "{w}×{h}: {a} vs {b}");
+            }
+        }
+    }
+
+    #[test]
+    fn forward_matches_the_dft_definition() {
+        let (w, h) = (6, 5);
+        let f = plan(w, h);
+        let image: Vec<f32> = (0..w * h).map(|i| (i as f32 * 0.7).sin()).collect();
+        let mut spectrum = vec![Complex32::default(); f.spectrum_len()];
+        f.forward(&image, &mut spectrum, &mut FftWork::default());
+        for kx in 0..=w / 2 {
+            for ky in 0..h {
+                let mut sum = rustfft::num_complex::Complex64::default();
+                for y in 0..h {
+                    for x in 0..w {
+                        let phase = -2.0
+                            * std::f64::consts::PI
+                            * ((kx * x) as f64 / w as f64 + (ky * y) as f64 / h as f64);
+                        sum += rustfft::num_complex::Complex64::from_polar(
+                            f64::from(image[y * w + x]),
+                            phase,
+                        );
+                    }
+                }
+                let got = spectrum[kx * h + ky];
+                assert!((f64::from(got.re) - sum.re).abs() < 1e-4);
+                assert!((f64::from(got.im) - sum.im).abs() < 1e-4);
+            }
+        }
+    }
+}

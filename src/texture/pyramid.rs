@@ -1,0 +1,527 @@
+//! The frequency-domain steerable pyramid (Simoncelli's `buildSFpyr`).
+//!
+//! An image is split into a residual highpass band, `levels` scales of
+//! [`ORIENTATIONS`] oriented bandpass bands, and a residual lowpass band.
+//! All filters are masks in the Fourier domain, computed analytically:
+//!
+//! - radial masks are raised cosines in log₂ frequency, one octave wide,
+//!   with `lo² + hi² = 1`;
+//! - the angular mask of band `b` is `c · cos(θ − πb/4)³`, with `c` chosen so
+//!   that the squares of the four masks sum to one.
+//!
+//! Each coarser level is subsampled by cropping its spectrum, so the
+//! transform is a tight frame: the energy of all coefficients equals the
+//! energy of the image, and [`SteerablePyramid::reconstruct`] returns the
+//! image to rounding error, for any image size. Band sizes, frequency grid
+//! and scaling follow `buildSFpyr` of matlabPyrTools (and pyrtools'
+//! `SteerablePyramidFreq`), odd sizes included: coefficients at level `k`
+//! are `4^k` times the filtered values, as there.
+//!
+//! Band `b` responds to spatial frequencies pointing at angle `πb/4` in image
+//! coordinates (x to the right, y down): band 0 to vertical structures
+//! (luminance changing along x), band 2 to horizontal ones.
+//!
+//! ```
+//! use texsearch::texture::{Plane, SteerablePyramid};
+//! let image = Plane::from_fn(64, 48, |x, y| ((x * 7 + y * 3) % 17) as f32);
+//! let pyramid = SteerablePyramid::build(&image, None)?;
+//! assert_eq!(pyramid.levels(), 3); // floor(log2(48)) − 2
+//! let back = pyramid.reconstruct();
+//! assert!((back.get(10, 10) - image.get(10, 10)).abs() < 1e-3);
+//! # Ok::<(), texsearch::texture::TextureError>(())
+//! ```
+
+use std::f64::consts::{FRAC_PI_2, PI};
+
+use realfft::RealFftPlanner;
+use rustfft::num_complex::Complex32;
+use rustfft::FftPlanner;
+
+use super::fft2::{Fft2, FftWork};
+use super::{Plane, TextureError};
+
+/// Number of orientations per level (filter order 3, as in the thesis).
+pub const ORIENTATIONS: usize = 4;
+
+/// Order of the angular filters: `cos(θ)^ORDER`.
+const ORDER: i32 = 3;
+
+/// The largest pyramid height an image of this size allows:
+/// `floor(log2(min(width, height))) − 2`, as in `buildSFpyr` (0 when the
+/// image is too small for any level).
+#[must_use]
+pub fn max_height(width: usize, height: usize) -> usize {
+    let min_side = width.min(height);
+    if min_side == 0 {
+        return 0;
+    }
+    (min_side.ilog2() as usize).saturating_sub(2)
+}
+
+/// Size of the next coarser level: `ceil((n − 0.5) / 2)`, as in `buildSFpyr`.
+fn coarser(n: usize) -> usize {
+    n.div_ceil(2)
+}
+
+/// FFT plans and Fourier masks for one image size and pyramid height.
+struct Geometry {
+    /// `sizes[k]` is the band size at level `k`; `sizes[levels]` the lowpass size.
+    sizes: Vec<(usize, usize)>,
+    ffts: Vec<Fft2>,
+    /// Residual masks at level 0.
+    lowpass0: Vec<f32>,
+    highpass0: Vec<f32>,
+    /// `bands[k * ORIENTATIONS + b]`: angular × radial highpass mask at level `k`.
+    bands: Vec<Vec<f32>>,
+    /// `lowpass[k]`: radial lowpass mask on the grid of level `k + 1`.
+    lowpass: Vec<Vec<f32>>,
+    /// `crops[k][i]`: index in the level-`k` spectrum of entry `i` of the
+    /// level-`k + 1` spectrum (the same frequency).
+    crops: Vec<Vec<usize>>,
+}
+
+/// The frequencies of a spectrum of size `(w, h)` in the layout of
+/// [`Fft2`], normalised as `buildSFpyr` does at the finest level (`w0`,
+/// `h0`): `(x, y)` in units where 1 is the Nyquist frequency of the image.
+fn frequencies(
+    (w, h): (usize, usize),
+    (w0, h0): (usize, usize),
+) -> impl Iterator<Item = (f64, f64)> {
+    let half_w0 = w0 as f64 / 2.0;
+    let half_h0 = h0 as f64 / 2.0;
+    (0..=w / 2).flat_map(move |kx| {
+        (0..h).map(move |ky| {
+            let nu_y = if ky < h - h / 2 {
+                ky as f64
+            } else {
+                ky as f64 - h as f64
+            };
+            (kx as f64 / half_w0, nu_y / half_h0)
+        })
+    })
+}
+
+/// A frequency in polar form.
+#[derive(Clone, Copy)]
+struct Polar {
+    log_radius: f64,
+    cos_theta: f64,
+    sin_theta: f64,
+}
+
+impl Polar {
+    /// At DC the radius is replaced by that of its horizontal neighbour and
+    /// θ = atan2(0, 0) = 0, as `buildSFpyr` does (so `log2(0)` never occurs).
+    fn new(x: f64, y: f64, w0: usize) -> Polar {
+        let r = (x * x + y * y).sqrt();
+        if r == 0.0 {
+            Polar {
+                log_radius: (2.0 / w0 as f64).log2(),
+                cos_theta: 1.0,
+                sin_theta: 0.0,
+            }
+        } else {
+            Polar {
+                log_radius: r.log2(),
+                cos_theta: x / r,
+                sin_theta: y / r,
+            }
+        }
+    }
+}
+
+/// Raised-cosine transition in log₂ radius from `start` to `start + 1`:
+/// `(lo, hi)` with `lo² + hi² = 1`, `hi = 0` below `start`, `hi = 1` above.
+fn radial(log_rad: f64, start: f64) -> (f64, f64) {
+    let u = log_rad - start;
+    if u <= 0.0 {
+        (1.0, 0.0)
+    } else if u >= 1.0 {
+        (0.0, 1.0)
+    } else {
+        ((FRAC_PI_2 * u).cos(), (FRAC_PI_2 * u).sin())
+    }
+}
+
+/// Normalisation of the angular masks so that their squares sum to one:
+/// `sqrt(2^(2n) (n!)² / (N (2n)!))` for order `n` and `N` orientations.
+fn angular_gain() -> f64 {
+    let n = ORDER as u32;
+    let fact = |k: u32| (1..=k).map(f64::from).product::<f64>();
+    (4f64.powi(ORDER) * fact(n).powi(2) / (ORIENTATIONS as f64 * fact(2 * n))).sqrt()
+}
+
+impl Geometry {
+    fn new(width: usize, height: usize, levels: usize) -> Geometry {
+        let mut sizes = vec![(width, height)];
+        for _ in 0..levels {
+            let &(w, h) = sizes.last().expect("sizes starts non-empty");
+            sizes.push((coarser(w), coarser(h)));
+        }
+        let mut real = RealFftPlanner::new();
+        let mut complex = FftPlanner::new();
+        let ffts = sizes
+            .iter()
+            .map(|&(w, h)| Fft2::new(w, h, &mut real, &mut complex))
+            .collect();
+
+        let full = (width, height);
+        // Per frequency of the finest grid: log₂ radius and direction
+        // (cos θ, sin θ). Coarser grids hold a subset of these frequencies.
+        let polar0: Vec<Polar> = frequencies(full, full)
+            .map(|(x, y)| Polar::new(x, y, width))
+            .collect();
+        let (lowpass0, highpass0) = polar0
+            .iter()
+            .map(|p| {
+                let (lo, hi) = radial(p.log_radius, -1.0);
+                (lo as f32, hi as f32)
+            })
+            .unzip();
+
+        let gain = angular_gain();
+        let directions: Vec<(f64, f64)> = (0..ORIENTATIONS)
+            .map(|b| {
+                let phase = PI * b as f64 / ORIENTATIONS as f64;
+                (phase.cos(), phase.sin())
+            })
+            .collect();
+        let mut bands = Vec::with_capacity(levels * ORIENTATIONS);
+        let mut lowpass = Vec::with_capacity(levels);
+        let mut crops: Vec<Vec<usize>> = Vec::with_capacity(levels);
+        let mut polar = polar0;
+        for k in 0..levels {
+            let start = -(k as f64) - 2.0;
+            let highpass: Vec<f64> = polar
+                .iter()
+                .map(|p| radial(p.log_radius, start).1)
+                .collect();
+            // cos(θ − φ) = cos θ cos φ + sin θ sin φ
+            for &(cos_phi, sin_phi) in &directions {
+                bands.push(
+                    polar
+                        .iter()
+                        .zip(&highpass)
+                        .map(|(p, &hi)| {
+                            let c = p.cos_theta * cos_phi + p.sin_theta * sin_phi;
+                            (gain * c.powi(ORDER) * hi) as f32
+                        })
+                        .collect(),
+                );
+            }
+            let crop = crop_indices(sizes[k], sizes[k + 1]);
+            polar = crop.iter().map(|&i| polar[i]).collect();
+            lowpass.push(
+                polar
+                    .iter()
+                    .map(|p| radial(p.log_radius, start).0 as f32)
+                    .collect(),
+            );
+            crops.push(crop);
+        }
+        Geometry {
+            sizes,
+            ffts,
+            lowpass0,
+            highpass0,
+            bands,
+            lowpass,
+            crops,
+        }
+    }
+
+    fn levels(&self) -> usize {
+        self.sizes.len() - 1
+    }
+}
+
+/// For each entry of a `child`-sized spectrum, the index of the same
+/// frequency in a `parent`-sized one.
+///
+/// At an even child width the Nyquist column holds the parent's `+w/2`
+/// frequency where `buildSFpyr` keeps `−w/2`; the lowpass mask is zero there
+/// at every level, so the two agree.
+fn crop_indices(parent: (usize, usize), child: (usize, usize)) -> Vec<usize> {
+    let (_, ph) = parent;
+    let (cw, ch) = child;
+    let mut indices = Vec::with_capacity((cw / 2 + 1) * ch);
+    for kx in 0..=cw / 2 {
+        for ky in 0..ch {
+            let parent_ky = if ky < ch - ch / 2 { ky } else { ph - (ch - ky) };
+            indices.push(kx * ph + parent_ky);
+        }
+    }
+    indices
+}
+
+/// Multiplies a spectrum by `i · mask` (`i^exponent`, exponent 1 or 3).
+fn multiply_by_imaginary_mask(spectrum: &mut [Complex32], mask: &[f32], sign: f32) {
+    for (s, &m) in spectrum.iter_mut().zip(mask) {
+        // sign · i · m · (re + i·im) = sign · m · (−im + i·re)
+        *s = Complex32::new(-sign * m * s.im, sign * m * s.re);
+    }
+}
+
+/// A steerable pyramid of one image: residual highpass, oriented bands by
+/// `(level, orientation)`, residual lowpass.
+pub struct SteerablePyramid {
+    geometry: Geometry,
+    highpass: Plane,
+    /// The highpass band's share of the reconstruction, `DFT(image) · hi0²`,
+    /// kept so that reconstructing does not transform the highpass again.
+    highpass_term: Vec<Complex32>,
+    bands: Vec<Plane>,
+    lowpass: Plane,
+}
+
+impl SteerablePyramid {
+    /// Decomposes `image` into a pyramid of `height` levels (default
+    /// [`max_height`]).
+    ///
+    /// # Errors
+    /// [`TextureError::TooSmall`] when the image allows fewer levels than
+    /// requested, or none at all; [`TextureError::InvalidParameter`] for a
+    /// height of 0.
+    pub fn build(image: &Plane, height: Option<usize>) -> Result<SteerablePyramid, TextureError> {
+        let (w, h) = image.size();
+        let max = max_height(w, h);
+        let levels = height.unwrap_or(max);
+        if height == Some(0) {
+            return Err(TextureError::InvalidParameter {
+                name: "height",
+                value: 0.0,
+                expected: "at least 1 level",
+            });
+        }
+        if levels == 0 || levels > max {
+            return Err(TextureError::TooSmall {
+                width: w,
+                height: h,
+                requested: levels.max(1),
+                max,
+            });
+        }
+        let geometry = Geometry::new(w, h, levels);
+
+        let fft0 = &geometry.ffts[0];
+        let mut work = FftWork::default();
+        let mut image_spectrum = vec![Complex32::default(); fft0.spectrum_len()];
+        fft0.forward(image.data(), &mut image_spectrum, &mut work);
+
+        let mut highpass = Plane::filled(w, h, 0.0);
+        let mut spectrum: Vec<Complex32> = image_spectrum
+            .iter()
+            .zip(&geometry.highpass0)
+            .map(|(&s, &m)| s * m)
+            .collect();
+        fft0.inverse(&mut spectrum, highpass.data_mut(), &mut work);
+        let highpass_term: Vec<Complex32> = image_spectrum
+            .iter()
+            .zip(&geometry.highpass0)
+            .map(|(&s, &m)| s * (m * m))
+            .collect();
+
+        let mut lowpass_spectrum: Vec<Complex32> = image_spectrum
+            .iter()
+            .zip(&geometry.lowpass0)
+            .map(|(&s, &m)| s * m)
+            .collect();
+        drop(image_spectrum);
+
+        let mut bands = Vec::with_capacity(levels * ORIENTATIONS);
+        for k in 0..levels {
+            let (bw, bh) = geometry.sizes[k];
+            for b in 0..ORIENTATIONS {
+                spectrum.clear();
+                spectrum.extend_from_slice(&lowpass_spectrum);
+                // (−i)^3 = i
+                multiply_by_imaginary_mask(
+                    &mut spectrum,
+                    &geometry.bands[k * ORIENTATIONS + b],
+                    1.0,
+                );
+                let mut band = Plane::filled(bw, bh, 0.0);
+                geometry.ffts[k].inverse(&mut spectrum, band.data_mut(), &mut work);
+                bands.push(band);
+            }
+            lowpass_spectrum = geometry.crops[k]
+                .iter()
+                .zip(&geometry.lowpass[k])
+                .map(|(&i, &m)| lowpass_spectrum[i] * m)
+                .collect();
+        }
+        let (lw, lh) = geometry.sizes[levels];
+        let mut lowpass = Plane::filled(lw, lh, 0.0);
+        geometry.ffts[levels].inverse(&mut lowpass_spectrum, lowpass.data_mut(), &mut work);
+
+        Ok(SteerablePyramid {
+            geometry,
+            highpass,
+            highpass_term,
+            bands,
+            lowpass,
+        })
+    }
+
+    /// Number of oriented levels.
+    #[must_use]
+    pub fn levels(&self) -> usize {
+        self.geometry.levels()
+    }
+
+    /// `(width, height)` of the bands at `level` (level 0 is the image size).
+    #[must_use]
+    pub fn band_size(&self, level: usize) -> (usize, usize) {
+        self.geometry.sizes[level]
+    }
+
+    /// The oriented band at `level` (0 = finest) and `orientation` (0..4).
+    ///
+    /// # Panics
+    /// If `level` or `orientation` is out of range.
+    #[must_use]
+    pub fn band(&self, level: usize, orientation: usize) -> &Plane {
+        assert!(level < self.levels() && orientation < ORIENTATIONS);
+        &self.bands[level * ORIENTATIONS + orientation]
+    }
+
+    /// The residual highpass band (image size).
+    #[must_use]
+    pub fn highpass(&self) -> &Plane {
+        &self.highpass
+    }
+
+    /// The residual lowpass band (size of level `levels`).
+    #[must_use]
+    pub fn lowpass(&self) -> &Plane {
+        &self.lowpass
+    }
+
+    /// The image the pyramid represents.
+    #[must_use]
+    pub fn reconstruct(&self) -> Plane {
+        self.reconstruct_with(|level, orientation, out| {
+            out.copy_from_slice(self.band(level, orientation).data());
+        })
+    }
+
+    /// Reconstructs an image from this pyramid's residuals and bands that
+    /// `fill(level, orientation, out)` writes into `out` (row-major, of
+    /// [`band_size`](Self::band_size)`(level)`).
+    pub(crate) fn reconstruct_with(&self, mut fill: impl FnMut(usize, usize, &mut [f32])) -> Plane {
+        let g = &self.geometry;
+        let levels = self.levels();
+        let mut work = FftWork::default();
+        let mut accumulated = vec![Complex32::default(); g.ffts[levels].spectrum_len()];
+        g.ffts[levels].forward(self.lowpass.data(), &mut accumulated, &mut work);
+
+        let mut band_values = Vec::new();
+        let mut band_spectrum = Vec::new();
+        for k in (0..levels).rev() {
+            let (bw, bh) = g.sizes[k];
+            let fft = &g.ffts[k];
+            let mut spectrum = vec![Complex32::default(); fft.spectrum_len()];
+            for ((&i, &m), &s) in g.crops[k].iter().zip(&g.lowpass[k]).zip(&accumulated) {
+                spectrum[i] = s * m;
+            }
+            band_values.resize(bw * bh, 0.0);
+            band_spectrum.resize(fft.spectrum_len(), Complex32::default());
+            for b in 0..ORIENTATIONS {
+                fill(k, b, &mut band_values);
+                fft.forward(&band_values, &mut band_spectrum, &mut work);
+                // i^3 = −i
+                multiply_by_imaginary_mask(
+                    &mut band_spectrum,
+                    &g.bands[k * ORIENTATIONS + b],
+                    -1.0,
+                );
+                for (s, &t) in spectrum.iter_mut().zip(&band_spectrum) {
+                    *s += t;
+                }
+            }
+            accumulated = spectrum;
+        }
+
+        let fft0 = &g.ffts[0];
+        for ((s, &lo), &h) in accumulated
+            .iter_mut()
+            .zip(&g.lowpass0)
+            .zip(&self.highpass_term)
+        {
+            *s = *s * lo + h;
+        }
+        let (w, h) = g.sizes[0];
+        let mut image = Plane::filled(w, h, 0.0);
+        fft0.inverse(&mut accumulated, image.data_mut(), &mut work);
+        image
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_height_follows_buildsfpyr() {
+        assert_eq!(max_height(1024, 768), 7);
+        assert_eq!(max_height(101, 130), 4);
+        assert_eq!(max_height(64, 64), 4);
+        assert_eq!(max_height(7, 100), 0);
+    }
+
+    #[test]
+    fn band_sizes_halve_rounding_up() {
+        let image = Plane::filled(101, 130, 1.0);
+        let p = SteerablePyramid::build(&image, None).unwrap();
+        let sizes: Vec<_> = (0..p.levels()).map(|k| p.band_size(k)).collect();
+        assert_eq!(sizes, vec![(101, 130), (51, 65), (26, 33), (13, 17)]);
+        assert_eq!(p.lowpass().size(), (7, 9));
+    }
+
+    #[test]
+    fn angular_masks_square_sum_to_one() {
+        let gain = angular_gain();
+        for i in 0..50 {
+            let theta = -PI + 2.0 * PI * i as f64 / 50.0;
+            let sum: f64 = (0..ORIENTATIONS)
+                .map(|b| (gain * (theta - PI * b as f64 / 4.0).cos().powi(ORDER)).powi(2))
+                .sum();
+            assert!((sum - 1.0).abs() < 1e-12, "θ = {theta}: {sum}");
+        }
+    }
+
+    #[test]
+    fn crop_keeps_frequencies() {
+        // 64 → 32: child row ky = 31 is ν = −1, parent row 63.
+        let idx = crop_indices((64, 64), (32, 32));
+        assert_eq!(idx[31], 63);
+        assert_eq!(idx[15], 15);
+        assert_eq!(idx[16], 64 - 16);
+        assert_eq!(idx[32], 64); // kx = 1, ky = 0
+    }
+
+    #[test]
+    fn too_small_images_are_refused_with_the_limit() {
+        let err = SteerablePyramid::build(&Plane::filled(7, 7, 0.0), None)
+            .err()
+            .unwrap();
+        assert!(
+            matches!(err, TextureError::TooSmall { max: 0, .. }),
+            "{err}"
+        );
+        let err = SteerablePyramid::build(&Plane::filled(64, 64, 0.0), Some(5))
+            .err()
+            .unwrap();
+        assert!(
+            matches!(
+                err,
+                TextureError::TooSmall {
+                    requested: 5,
+                    max: 4,
+                    ..
+                }
+            ),
+            "{err}"
+        );
+    }
+}
