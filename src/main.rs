@@ -1,6 +1,12 @@
 //! The `texsearch` command line: a thin layer over the library.
 
-use clap::{Parser, Subcommand};
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use clap::{Args, Parser, Subcommand};
+
+use texsearch::imageio;
+use texsearch::texture::{self, EmphasisParams, Plane, PowerMapAnalysis};
 
 /// Visual-search experiments on texture-power-map emphasis (Su 2005).
 #[derive(Parser)]
@@ -11,9 +17,153 @@ struct Cli {
 }
 
 #[derive(Subcommand)]
-enum Command {}
+enum Command {
+    /// Increase or decrease the texture variation of an image, or of a masked
+    /// region of it (Su 2005, chapters 3 and 4).
+    Emphasize(EmphasizeArgs),
+}
 
-fn main() -> anyhow::Result<()> {
+#[derive(Args)]
+struct EmphasizeArgs {
+    /// Input image (any format the image crate reads; colour is converted
+    /// to luma) and output PNG. With --example, only the output.
+    #[arg(value_name = "IN OUT", num_args = 1..=2, required = true)]
+    paths: Vec<PathBuf>,
+    /// Texture scale factor: +1/+2 increase texture variation ("sharpen"),
+    /// −1/−2 decrease it ("blur").
+    #[arg(long, allow_negative_numbers = true, value_parser = finite)]
+    ks: f32,
+    /// 8-bit grey PNG of the input's size: 255 applies ks fully, 0 not at
+    /// all. Without a mask ks applies to the whole image.
+    #[arg(long, value_name = "MASK")]
+    mask: Option<PathBuf>,
+    /// σ of the power-map low-pass, in subband pixels.
+    #[arg(long, default_value_t = texture::SIGMA_LOW_PX, value_parser = non_negative)]
+    sigma_low: f32,
+    /// σ of the log-power high-pass at the finest level, in pixels.
+    #[arg(long, default_value_t = texture::SIGMA_HIGH_PX, value_parser = non_negative)]
+    sigma_high: f32,
+    /// Clamp factor c of kh = c · max(phigh).
+    #[arg(long, default_value_t = texture::CLAMP, value_parser = positive)]
+    clamp: f32,
+    /// Pyramid height [default: floor(log2(min side)) − 2].
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+    height: Option<u32>,
+    /// Use the built-in example image (two textures) and its patch as the
+    /// mask instead of IN.
+    #[arg(long, conflicts_with = "mask")]
+    example: bool,
+}
+
+fn parse_number(s: &str) -> Result<f32, String> {
+    let v: f32 = s
+        .parse()
+        .map_err(|_| format!("expected a number, got {s:?}"))?;
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(format!("expected a finite number, got {s}"))
+    }
+}
+
+fn finite(s: &str) -> Result<f32, String> {
+    parse_number(s)
+}
+
+fn non_negative(s: &str) -> Result<f32, String> {
+    let v = parse_number(s)?;
+    if v >= 0.0 {
+        Ok(v)
+    } else {
+        Err(format!("expected a finite number ≥ 0, got {s}"))
+    }
+}
+
+fn positive(s: &str) -> Result<f32, String> {
+    let v = parse_number(s)?;
+    if v > 0.0 {
+        Ok(v)
+    } else {
+        Err(format!("expected a finite number > 0, got {s}"))
+    }
+}
+
+fn main() {
     let cli = Cli::parse();
-    match cli.command {}
+    let result = match cli.command {
+        Command::Emphasize(args) => emphasize(&args),
+    };
+    if let Err(err) = result {
+        eprintln!("texsearch: {err:#}");
+        std::process::exit(1);
+    }
+}
+
+/// Reads the mask at `path` as a ks weight map (0–1) of the given size.
+fn read_mask(path: &Path, size: (usize, usize)) -> Result<Plane> {
+    let mut mask = imageio::read_luma(path)?;
+    if mask.size() != size {
+        bail!(
+            "--mask {}: the mask is {}×{}, expected the input's size {}×{}",
+            path.display(),
+            mask.width(),
+            mask.height(),
+            size.0,
+            size.1
+        );
+    }
+    mask.data_mut().iter_mut().for_each(|v| *v /= 255.0);
+    Ok(mask)
+}
+
+fn emphasize(args: &EmphasizeArgs) -> Result<()> {
+    let (image, weights, input_name, output) = match (args.example, args.paths.as_slice()) {
+        (true, [output]) => {
+            let (image, mask) = texture::example::two_textures(1024, 768);
+            (
+                image,
+                Some(mask),
+                "the built-in example".to_string(),
+                output,
+            )
+        }
+        (true, _) => bail!("with --example give only OUT (the example is the input)"),
+        (false, [input, output]) => {
+            let image = imageio::read_luma(input)?;
+            let weights = args
+                .mask
+                .as_deref()
+                .map(|m| read_mask(m, image.size()))
+                .transpose()?;
+            (image, weights, input.display().to_string(), output)
+        }
+        (false, _) => bail!("expected IN and OUT (or --example OUT)"),
+    };
+    let params = EmphasisParams {
+        sigma_low_px: args.sigma_low,
+        sigma_high_px: args.sigma_high,
+        clamp: args.clamp,
+        height: args.height.map(|h| h as usize),
+        ..EmphasisParams::default()
+    };
+    let (w, h) = image.size();
+    let analysis = PowerMapAnalysis::new(&image, &params)
+        .with_context(|| format!("analysing {input_name} ({w}×{h})"))?;
+    let ks = match weights {
+        Some(mut weights) => {
+            weights.data_mut().iter_mut().for_each(|v| *v *= args.ks);
+            weights
+        }
+        None => Plane::filled(w, h, args.ks),
+    };
+    let out = texture::quantize_u8(&analysis.synthesize(&ks)?);
+    imageio::write_gray_png(output, w, h, &out.pixels)?;
+    let percent = 100.0 * out.clipped as f64 / (w * h) as f64;
+    println!(
+        "{}: {w}×{h}, ks {}, {} pixels clipped to 0–255 ({percent:.2}%)",
+        output.display(),
+        args.ks,
+        out.clipped
+    );
+    Ok(())
 }
