@@ -6,6 +6,9 @@
 //!
 //! - [`stimuli`]: stimulus sets and their manifest.
 //! - [`condition`]: the five search conditions every part names alike.
+//! - [`experiment`]: the experiment file, schedule, trial state machine,
+//!   session data files and BIDS export.
 
 pub mod condition;
+pub mod experiment;
 pub mod stimuli;

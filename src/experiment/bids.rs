@@ -1,0 +1,495 @@
+//! Export of session data as a BIDS dataset (behavioural data only).
+//!
+//! [`export_bids`] reads every session (sidecar + CSV) in a data folder and
+//! writes, under a new or empty folder:
+//!
+//! ```text
+//! dataset_description.json  README  participants.tsv  participants.json
+//! stimuli/<set>/<image>.png                      the images shown
+//! sub-<label>/[ses-<n>/]beh/sub-<label>[_ses-<n>]_task-<task>_beh.tsv
+//! sub-<label>/[ses-<n>/]beh/sub-<label>[_ses-<n>]_task-<task>_beh.json
+//! ```
+//!
+//! The `ses-<n>` level is used when any session number is not 1. `<task>`
+//! is the experiment name without `-`/`_` (BIDS labels are alphanumeric);
+//! subject ids already are. Missing values are `n/a`. The JSON sidecar
+//! describes every column and carries `TaskName`, `Instructions` and
+//! `StimulusPresentation`. Sessions are exported whatever their status
+//! (complete, aborted or cut off): the rows are real data. The session data
+//! itself is only read.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+use serde_json::{json, Map, Value};
+
+use super::definition::bids_label;
+use super::session::{SessionError, Sidecar, COLUMNS};
+use super::software_version;
+
+/// The BIDS version the dataset follows.
+pub const BIDS_VERSION: &str = "1.8.0";
+
+/// What an export wrote.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ExportSummary {
+    /// The dataset folder.
+    pub out: PathBuf,
+    /// Subjects written.
+    pub subjects: usize,
+    /// Sessions written.
+    pub sessions: usize,
+    /// Trial rows written.
+    pub trials: usize,
+}
+
+/// Why an export failed.
+#[derive(Debug, thiserror::Error)]
+pub enum BidsError {
+    /// A file operation failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The underlying error.
+        source: std::io::Error,
+    },
+    /// A session's files could not be read.
+    #[error(transparent)]
+    Session(#[from] SessionError),
+    /// A session CSV is not what texsearch writes.
+    #[error("{path}: line {line}: {message}")]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// 1-based line.
+        line: usize,
+        /// What was wrong.
+        message: String,
+    },
+    /// The output folder exists and is not empty.
+    #[error("{0} exists and is not empty; export into a new folder")]
+    OutputNotEmpty(PathBuf),
+    /// No sessions in the data folder.
+    #[error("{0} holds no session sidecars (sub-<id>_ses-<n>.json)")]
+    NoSessions(PathBuf),
+    /// An image a session showed is missing or differs from what was shown.
+    #[error("stimulus {path}: {message}")]
+    Stimulus {
+        /// The image.
+        path: PathBuf,
+        /// What was wrong.
+        message: String,
+    },
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> BidsError + '_ {
+    move |source| BidsError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// One session as read from the data folder.
+struct SessionData {
+    sidecar: Sidecar,
+    csv: PathBuf,
+    rows: Vec<BTreeMap<String, String>>,
+}
+
+/// Exports every session in `data_dir` as a BIDS dataset in `out` (created;
+/// must be absent or empty).
+pub fn export_bids(data_dir: &Path, out: &Path) -> Result<ExportSummary, BidsError> {
+    let sessions = read_sessions(data_dir)?;
+    if sessions.is_empty() {
+        return Err(BidsError::NoSessions(data_dir.to_path_buf()));
+    }
+    if out.exists() {
+        let mut entries = std::fs::read_dir(out).map_err(io(out))?;
+        if entries.next().is_some() {
+            return Err(BidsError::OutputNotEmpty(out.to_path_buf()));
+        }
+    }
+    std::fs::create_dir_all(out).map_err(io(out))?;
+
+    let with_sessions = sessions.iter().any(|s| s.sidecar.session != 1);
+    let stimulus_dirs = copy_stimuli(&sessions, out)?;
+    let mut subjects = BTreeSet::new();
+    let mut trials = 0;
+    for s in &sessions {
+        let sub = s.sidecar.subject.as_str();
+        subjects.insert(sub.to_string());
+        let task = bids_label(&s.sidecar.experiment.definition.name);
+        let mut dir = out.join(format!("sub-{sub}"));
+        let mut stem = format!("sub-{sub}");
+        if with_sessions {
+            dir.push(format!("ses-{}", s.sidecar.session));
+            stem.push_str(&format!("_ses-{}", s.sidecar.session));
+        }
+        dir.push("beh");
+        stem.push_str(&format!("_task-{task}_beh"));
+        std::fs::create_dir_all(&dir).map_err(io(&dir))?;
+        let stim_dir = &stimulus_dirs[&s.sidecar.stimulus_set.manifest_sha256];
+        let tsv = beh_tsv(s, stim_dir);
+        trials += s.rows.len();
+        write(&dir.join(format!("{stem}.tsv")), tsv.as_bytes())?;
+        write_json(&dir.join(format!("{stem}.json")), &beh_sidecar(&s.sidecar))?;
+    }
+
+    let names: BTreeSet<&str> = sessions
+        .iter()
+        .map(|s| s.sidecar.experiment.definition.name.as_str())
+        .collect();
+    let name = names.into_iter().collect::<Vec<_>>().join(", ");
+    write_json(
+        &out.join("dataset_description.json"),
+        &json!({
+            "Name": format!("texsearch visual search: {name}"),
+            "BIDSVersion": BIDS_VERSION,
+            "DatasetType": "raw",
+            "GeneratedBy": [{
+                "Name": "texsearch",
+                "Version": env!("CARGO_PKG_VERSION"),
+                "Description": "Exported with texsearch export bids from the session CSV files and sidecars",
+            }],
+        }),
+    )?;
+    write(
+        &out.join("README"),
+        format!(
+            "Visual-search experiment ({name}) run with {}, after Su (2005), \
+             Perceptual Picture Emphasis Using Texture Power Maps.\n\n\
+             Each subject searched a series of layouts, each shown in one of five \
+             conditions (Original, Blurry, Blurrier, Sharp, Sharper), and clicked the \
+             target. One row per trial in sub-*/beh/*_beh.tsv; the images shown are \
+             under stimuli/. Column meanings are in the JSON sidecars.\n",
+            software_version()
+        )
+        .as_bytes(),
+    )?;
+    let mut participants = String::from("participant_id\n");
+    for sub in &subjects {
+        participants.push_str(&format!("sub-{sub}\n"));
+    }
+    write(&out.join("participants.tsv"), participants.as_bytes())?;
+    write_json(
+        &out.join("participants.json"),
+        &json!({"participant_id": {"Description": "Subject id as entered when the session was run, prefixed with sub-"}}),
+    )?;
+    Ok(ExportSummary {
+        out: out.to_path_buf(),
+        subjects: subjects.len(),
+        sessions: sessions.len(),
+        trials,
+    })
+}
+
+/// Every session sidecar in `data_dir` (sorted by file name) with its CSV rows.
+fn read_sessions(data_dir: &Path) -> Result<Vec<SessionData>, BidsError> {
+    let mut sidecars: Vec<PathBuf> = std::fs::read_dir(data_dir)
+        .map_err(io(data_dir))?
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .filter(|p| {
+            let name = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
+            name.starts_with("sub-") && name.contains("_ses-") && name.ends_with(".json")
+        })
+        .collect();
+    sidecars.sort();
+    sidecars
+        .into_iter()
+        .map(|path| {
+            let sidecar = Sidecar::read(&path)?;
+            let csv = path.with_extension("csv");
+            let rows = read_rows(&csv)?;
+            Ok(SessionData { sidecar, csv, rows })
+        })
+        .collect()
+}
+
+/// The complete rows of a session CSV as column → value. A torn last line
+/// (a crash mid-write, not yet repaired by a resume) is left out.
+fn read_rows(path: &Path) -> Result<Vec<BTreeMap<String, String>>, BidsError> {
+    let bytes = std::fs::read(path).map_err(io(path))?;
+    let complete = bytes.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+    let mut reader = csv::ReaderBuilder::new().from_reader(&bytes[..complete]);
+    let parse = |line: usize, message: String| BidsError::Parse {
+        path: path.to_path_buf(),
+        line,
+        message,
+    };
+    let header: Vec<String> = reader
+        .headers()
+        .map_err(|e| parse(1, e.to_string()))?
+        .iter()
+        .map(str::to_string)
+        .collect();
+    if let Some(missing) = COLUMNS.iter().find(|c| !header.iter().any(|h| h == *c)) {
+        return Err(parse(1, format!("no column {missing:?}")));
+    }
+    reader
+        .records()
+        .enumerate()
+        .map(|(i, row)| {
+            let row = row.map_err(|e| parse(i + 2, e.to_string()))?;
+            Ok(header
+                .iter()
+                .cloned()
+                .zip(row.iter().map(str::to_string))
+                .collect())
+        })
+        .collect()
+}
+
+/// Copies every image the sessions showed into `out/stimuli/<set>/`,
+/// checking each against the SHA-256 the session recorded. Returns, per
+/// manifest SHA-256, the folder under `stimuli/`.
+fn copy_stimuli(
+    sessions: &[SessionData],
+    out: &Path,
+) -> Result<BTreeMap<String, String>, BidsError> {
+    let mut dirs: BTreeMap<String, String> = BTreeMap::new();
+    let mut copied = BTreeSet::new();
+    for s in sessions {
+        let set = &s.sidecar.stimulus_set;
+        if !dirs.contains_key(&set.manifest_sha256) {
+            let base = set
+                .dir
+                .file_name()
+                .map(|n| bids_safe_name(&n.to_string_lossy()))
+                .filter(|n| !n.is_empty())
+                .unwrap_or_else(|| "set".into());
+            let name = if dirs.values().any(|v| *v == base) {
+                format!("{base}-{}", &set.manifest_sha256[..8])
+            } else {
+                base
+            };
+            dirs.insert(set.manifest_sha256.clone(), name);
+        }
+        let name = &dirs[&set.manifest_sha256];
+        for entry in &s.sidecar.schedule {
+            let to = out.join("stimuli").join(name).join(&entry.image);
+            if !copied.insert(to.clone()) {
+                continue;
+            }
+            let from = set.dir.join(&entry.image);
+            let bytes = std::fs::read(&from).map_err(|e| BidsError::Stimulus {
+                path: from.clone(),
+                message: format!(
+                    "cannot read it ({e}); the export copies every image shown into the dataset"
+                ),
+            })?;
+            let found = super::sha256_hex(&bytes);
+            if found != entry.image_sha256 {
+                return Err(BidsError::Stimulus {
+                    path: from,
+                    message: format!(
+                        "SHA-256 is {found}, but the session {} recorded {}: the image changed since it was shown",
+                        s.csv.display(),
+                        entry.image_sha256
+                    ),
+                });
+            }
+            if let Some(parent) = to.parent() {
+                std::fs::create_dir_all(parent).map_err(io(parent))?;
+            }
+            write(&to, &bytes)?;
+        }
+    }
+    Ok(dirs)
+}
+
+/// Letters, digits, `-`, `_` and `.` only.
+fn bids_safe_name(name: &str) -> String {
+    name.chars()
+        .filter(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
+        .collect()
+}
+
+/// The beh.tsv columns: (BIDS column, session CSV column).
+const BEH_COLUMNS: [(&str, &str); 18] = [
+    ("trial", "trial"),
+    ("layout", "layout"),
+    ("trial_type", "condition"),
+    ("stim_file", "image"),
+    ("outcome", "outcome"),
+    ("hit", "hit"),
+    ("response_time", "rt_s"),
+    ("misclicks", "misclicks"),
+    ("click_x", "click_x"),
+    ("click_y", "click_y"),
+    ("calibration_response_time", "calibration_rt_s"),
+    ("calibration_misses", "calibration_misses"),
+    ("stimulus_onset", "onset_s"),
+    ("trial_end", "offset_s"),
+    ("frames", "frames"),
+    ("dropped_frames", "dropped_frames"),
+    ("max_frame_interval", "max_frame_interval_s"),
+    ("run", "run"),
+];
+
+fn beh_tsv(s: &SessionData, stim_dir: &str) -> String {
+    let mut tsv = BEH_COLUMNS.map(|(bids, _)| bids).join("\t");
+    tsv.push('\n');
+    for row in &s.rows {
+        let values: Vec<String> = BEH_COLUMNS
+            .iter()
+            .map(|(bids, ours)| {
+                let v = row.get(*ours).map_or("", String::as_str);
+                if v.is_empty() {
+                    "n/a".to_string()
+                } else if *bids == "stim_file" {
+                    format!("{stim_dir}/{v}")
+                } else {
+                    v.replace(['\t', '\n', '\r'], " ")
+                }
+            })
+            .collect();
+        tsv.push_str(&values.join("\t"));
+        tsv.push('\n');
+    }
+    tsv
+}
+
+fn beh_sidecar(sidecar: &Sidecar) -> Value {
+    let d = &sidecar.experiment.definition;
+    let seconds = |description: &str| json!({"Description": description, "Units": "s"});
+    let pixels = |description: &str| json!({"Description": description, "Units": "pixel"});
+    let count = |description: &str| json!({"Description": description});
+    let mut v = Map::new();
+    v.insert("TaskName".into(), json!(bids_label(&d.name)));
+    v.insert("Instructions".into(), json!(d.instructions.text));
+    v.insert(
+        "TaskDescription".into(),
+        json!(format!(
+            "Visual search (Su 2005): per trial a calibration dot at the screen centre, \
+             then a grey photograph in which the subject clicks the search target. \
+             Response policy {}, timeout {} s, hit margin {} px, condition assignment {}.",
+            d.trial.response.name(),
+            d.trial.timeout_s,
+            d.trial.hit_margin_px,
+            sidecar.assignment
+        )),
+    );
+    let mut presentation = Map::new();
+    presentation.insert("SoftwareName".into(), json!("texsearch"));
+    presentation.insert(
+        "SoftwareVersion".into(),
+        json!(sidecar.software.trim_start_matches("texsearch ")),
+    );
+    if let Some(run) = sidecar.runs.first() {
+        let g = &run.geometry;
+        presentation.insert("ScreenRefreshRate".into(), json!(g.refresh_hz));
+        presentation.insert(
+            "ScreenResolution".into(),
+            json!([
+                g.screen_width_px.round() as u64,
+                g.screen_height_px.round() as u64
+            ]),
+        );
+        if let Some(os) = run.display.get("operating_system").and_then(Value::as_str) {
+            presentation.insert("OperatingSystem".into(), json!(os));
+        }
+    }
+    v.insert("StimulusPresentation".into(), Value::Object(presentation));
+    v.insert(
+        "trial".into(),
+        count("1-based trial number within the session, in presentation order"),
+    );
+    v.insert(
+        "layout".into(),
+        count("Layout (scene) id from the stimulus-set manifest"),
+    );
+    v.insert(
+        "trial_type".into(),
+        json!({
+            "LongName": "Condition",
+            "Description": "Condition in which the layout was shown (Su 2005 section 5.1.1)",
+            "Levels": {
+                "Original": "The unmodified photograph",
+                "Blurry": "Target texture-blurred (ks = -1), distractors texture-sharpened (ks = +1)",
+                "Blurrier": "Target texture-blurred (ks = -2), distractors texture-sharpened (ks = +2)",
+                "Sharp": "Target texture-sharpened (ks = +1), the rest texture-blurred (ks = -1)",
+                "Sharper": "Target texture-sharpened (ks = +2), the rest texture-blurred (ks = -2)",
+            },
+        }),
+    );
+    v.insert(
+        "stim_file".into(),
+        count("The image shown, relative to the dataset's stimuli folder"),
+    );
+    v.insert(
+        "outcome".into(),
+        json!({
+            "Description": "How the trial ended",
+            "Levels": {
+                "hit": "The ending click was on the target",
+                "miss": "The ending click missed the target (first-click policy only)",
+                "timeout": "No ending click before the timeout",
+            },
+        }),
+    );
+    v.insert(
+        "hit".into(),
+        json!({"Description": "Whether the target was found", "Levels": {"1": "target clicked", "0": "missed or timed out"}}),
+    );
+    v.insert(
+        "response_time".into(),
+        seconds("Search time: time of the ending click minus stimulus onset; n/a on timeout"),
+    );
+    v.insert(
+        "misclicks".into(),
+        count("Clicks on the stimulus that missed the target before the ending click"),
+    );
+    v.insert(
+        "click_x".into(),
+        pixels("Ending click, x in stimulus pixels from the image's left edge"),
+    );
+    v.insert(
+        "click_y".into(),
+        pixels("Ending click, y in stimulus pixels from the image's top edge"),
+    );
+    v.insert(
+        "calibration_response_time".into(),
+        seconds("Onset of the calibration screen to the accepted click on the centre dot"),
+    );
+    v.insert(
+        "calibration_misses".into(),
+        count("Calibration clicks farther from the dot than the click tolerance"),
+    );
+    v.insert(
+        "stimulus_onset".into(),
+        seconds("Presentation time of the first frame showing the stimulus, on the run's monotonic clock"),
+    );
+    v.insert(
+        "trial_end".into(),
+        seconds("Time of the ending click or of the timeout, on the run's monotonic clock"),
+    );
+    v.insert(
+        "frames".into(),
+        count("Frames presented while the stimulus was up"),
+    );
+    v.insert(
+        "dropped_frames".into(),
+        count("Display refreshes missed while the stimulus was up (frame intervals above 1.5 refresh periods)"),
+    );
+    v.insert(
+        "max_frame_interval".into(),
+        seconds("Longest frame interval while the stimulus was up"),
+    );
+    v.insert(
+        "run".into(),
+        count("1 for the session's first start, 2 after its first resume, ...; onsets are on that run's clock"),
+    );
+    Value::Object(v)
+}
+
+fn write(path: &Path, bytes: &[u8]) -> Result<(), BidsError> {
+    std::fs::write(path, bytes).map_err(io(path))
+}
+
+fn write_json(path: &Path, value: &Value) -> Result<(), BidsError> {
+    let mut text = serde_json::to_vec_pretty(value).expect("JSON values serialise");
+    text.push(b'\n');
+    write(path, &text)
+}

@@ -1,0 +1,568 @@
+//! The experiment file: a TOML definition of one visual-search experiment.
+//!
+//! An experiment file names the stimulus set, how conditions are assigned to
+//! layouts, the seed, the display, calibration and trial settings, the
+//! instructions and where session data goes. Unknown keys are rejected with
+//! their line, so a misspelt setting never silently falls back to a default.
+//! Relative paths are relative to the folder that holds the experiment file.
+//!
+//! ```
+//! use texsearch::experiment::definition::Experiment;
+//! let experiment = Experiment::from_toml_str(
+//!     "name = \"demo\"\nstimulus_set = \"sets/demo\"\nseed = 7\n",
+//!     "experiments/demo.toml".as_ref(),
+//! )?;
+//! assert_eq!(experiment.data_dir(), std::path::Path::new("experiments/demo/data"));
+//! # Ok::<(), texsearch::experiment::definition::DefinitionError>(())
+//! ```
+//!
+//! This module only reads and checks the file; [`super::schedule`] turns it
+//! into trials and [`super::trial`] runs them.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::stimuli::manifest::{Manifest, ManifestError, MANIFEST_FILE};
+
+/// The experiment every command uses when none is named.
+pub const DEFAULT_EXPERIMENT: &str = "experiments/texture-search.toml";
+
+/// One experiment, as written in its TOML file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Definition {
+    /// Name of the experiment: letters, digits, `-` and `_`. It names the
+    /// default data folder and, without its `-`/`_`, the BIDS task label.
+    pub name: String,
+    /// Folder of the stimulus set (with its `manifest.json`).
+    pub stimulus_set: PathBuf,
+    /// How conditions are assigned to layouts.
+    #[serde(default)]
+    pub assignment: Assignment,
+    /// The seed every random choice of every session derives from.
+    pub seed: u64,
+    /// Layout ids to use, in this order before shuffling; all of the set's
+    /// layouts when absent.
+    #[serde(default)]
+    pub layouts: Option<Vec<String>>,
+    /// Session data folder; `<name>/data` beside the experiment file when absent.
+    #[serde(default)]
+    pub data: Option<PathBuf>,
+    /// How stimuli are drawn.
+    #[serde(default)]
+    pub display: DisplaySettings,
+    /// The calibration screen before every stimulus.
+    #[serde(default)]
+    pub calibration: CalibrationSettings,
+    /// Timeout, response policy and hit testing.
+    #[serde(default)]
+    pub trial: TrialSettings,
+    /// The instruction screen.
+    #[serde(default)]
+    pub instructions: Instructions,
+}
+
+/// How conditions are assigned to a subject's layouts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Assignment {
+    /// Rotate conditions over layouts with the subject number, so that every
+    /// subject sees each condition equally often and every 5 consecutive
+    /// subjects together see every layout in every condition once.
+    #[default]
+    LatinSquare,
+    /// As in Su (2005) §5.1.2: each layout's condition drawn uniformly at
+    /// random for each subject.
+    Random,
+}
+
+impl Assignment {
+    /// The name used in the experiment file and the session sidecar.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Assignment::LatinSquare => "latin-square",
+            Assignment::Random => "random",
+        }
+    }
+}
+
+/// How the stimulus is put on the screen.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DisplaySettings {
+    /// Grey level (0–255) of everything around the stimulus and of the
+    /// calibration and pause screens.
+    pub background_grey: u8,
+    /// Native 1:1 pixels, or scaled to fit a smaller screen.
+    pub scaling: Scaling,
+}
+
+impl Default for DisplaySettings {
+    fn default() -> Self {
+        DisplaySettings {
+            background_grey: 128,
+            scaling: Scaling::Native,
+        }
+    }
+}
+
+/// How a stimulus is mapped to screen pixels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Scaling {
+    /// One stimulus pixel per screen pixel, centred; a screen too small for
+    /// the stimulus is an error.
+    #[default]
+    Native,
+    /// Centred, scaled down (never up) to fit the screen, aspect kept.
+    Fit,
+}
+
+/// The calibration screen: a dot at the screen centre that must be clicked
+/// before each stimulus (Su 2005 §5.1.2), so every search starts there.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CalibrationSettings {
+    /// Radius of the dot in screen pixels.
+    pub dot_radius_px: f64,
+    /// A click at most this far from the screen centre (screen pixels) advances.
+    pub click_tolerance_px: f64,
+    /// Move the cursor to the centre when the calibration screen appears.
+    pub warp_cursor: bool,
+}
+
+impl Default for CalibrationSettings {
+    fn default() -> Self {
+        CalibrationSettings {
+            dot_radius_px: 8.0,
+            click_tolerance_px: 16.0,
+            warp_cursor: false,
+        }
+    }
+}
+
+/// What ends a trial and what counts as a hit.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrialSettings {
+    /// Seconds after stimulus onset at which an unanswered trial ends with `hit = 0`.
+    pub timeout_s: f64,
+    /// Which click ends a trial.
+    pub response: ResponsePolicy,
+    /// A click this far outside the target outline (stimulus pixels) still hits.
+    pub hit_margin_px: f64,
+}
+
+impl Default for TrialSettings {
+    fn default() -> Self {
+        TrialSettings {
+            timeout_s: 60.0,
+            response: ResponsePolicy::UntilHit,
+            hit_margin_px: 8.0,
+        }
+    }
+}
+
+/// Which click ends a trial.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ResponsePolicy {
+    /// As in the thesis: the trial ends when the target is clicked; clicks
+    /// elsewhere are counted as misclicks and logged.
+    #[default]
+    UntilHit,
+    /// Any click ends the trial; `hit` says whether it was on the target.
+    FirstClick,
+}
+
+impl ResponsePolicy {
+    /// The name used in the experiment file.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            ResponsePolicy::UntilHit => "until-hit",
+            ResponsePolicy::FirstClick => "first-click",
+        }
+    }
+}
+
+/// The instruction screen shown at the start of every session.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Instructions {
+    /// The text, paragraphs separated by blank lines.
+    pub text: String,
+}
+
+impl Default for Instructions {
+    fn default() -> Self {
+        Instructions {
+            text:
+                "Find the target object in each picture and click on it as quickly as you can.\n\n\
+                   Before each picture, click the dot in the centre of the screen.\n\n\
+                   Click or press space to start."
+                    .to_string(),
+        }
+    }
+}
+
+/// An experiment definition together with the file it was read from.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Experiment {
+    /// The experiment file's path as given.
+    pub path: PathBuf,
+    /// SHA-256 of the experiment file's bytes, lower-case hex.
+    pub sha256: String,
+    /// What the file says.
+    pub definition: Definition,
+}
+
+/// Why an experiment could not be read or its stimulus set not loaded.
+#[derive(Debug, thiserror::Error)]
+pub enum DefinitionError {
+    /// The experiment file could not be read.
+    #[error("reading {path}: {source}")]
+    Io {
+        /// The experiment file.
+        path: PathBuf,
+        /// The underlying error.
+        source: std::io::Error,
+    },
+    /// The file is not valid TOML or not a valid experiment.
+    #[error("{path}: line {line}, column {column}: {message}")]
+    Parse {
+        /// The experiment file.
+        path: PathBuf,
+        /// 1-based line.
+        line: usize,
+        /// 1-based column.
+        column: usize,
+        /// What was wrong and what was expected.
+        message: String,
+    },
+    /// The file parses but a value is not allowed.
+    #[error("{path}: {key}: {message}")]
+    Invalid {
+        /// The experiment file.
+        path: PathBuf,
+        /// The offending key, e.g. `trial.timeout_s`.
+        key: &'static str,
+        /// What was expected.
+        message: String,
+    },
+    /// The stimulus set folder has no manifest: it has not been generated yet.
+    #[error("stimulus set {} has no {MANIFEST_FILE}: generate it first (texsearch generate)", dir.display())]
+    StimulusSetMissing {
+        /// The stimulus set folder.
+        dir: PathBuf,
+    },
+    /// The stimulus set's manifest could not be read.
+    #[error(transparent)]
+    Manifest(#[from] ManifestError),
+    /// The experiment names a layout the stimulus set lacks, or the set lacks
+    /// an image of a layout in some condition.
+    #[error("{path}: {message}")]
+    StimulusSetMismatch {
+        /// The experiment file.
+        path: PathBuf,
+        /// What is missing.
+        message: String,
+    },
+}
+
+impl Experiment {
+    /// Reads and checks the experiment file at `path`.
+    pub fn read(path: &Path) -> Result<Experiment, DefinitionError> {
+        let bytes = std::fs::read(path).map_err(|source| DefinitionError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let text = String::from_utf8(bytes).map_err(|e| DefinitionError::Parse {
+            path: path.to_path_buf(),
+            line: 1,
+            column: 1,
+            message: format!("not UTF-8 text: {e}"),
+        })?;
+        Experiment::from_toml_str(&text, path)
+    }
+
+    /// Parses and checks experiment text as if read from `path` (which
+    /// anchors relative paths and names the file in errors).
+    pub fn from_toml_str(text: &str, path: &Path) -> Result<Experiment, DefinitionError> {
+        let definition: Definition = toml::from_str(text).map_err(|e| {
+            let (line, column) = e
+                .span()
+                .map_or((1, 1), |span| line_column(text, span.start));
+            DefinitionError::Parse {
+                path: path.to_path_buf(),
+                line,
+                column,
+                message: e.message().trim_end().to_string(),
+            }
+        })?;
+        let experiment = Experiment {
+            path: path.to_path_buf(),
+            sha256: super::sha256_hex(text.as_bytes()),
+            definition,
+        };
+        experiment.check()?;
+        Ok(experiment)
+    }
+
+    fn check(&self) -> Result<(), DefinitionError> {
+        let d = &self.definition;
+        let invalid = |key, message: String| DefinitionError::Invalid {
+            path: self.path.clone(),
+            key,
+            message,
+        };
+        if d.name.is_empty()
+            || !d
+                .name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+        {
+            return Err(invalid(
+                "name",
+                format!("{:?}: expected letters, digits, '-' or '_'", d.name),
+            ));
+        }
+        if !d.name.chars().any(|c| c.is_ascii_alphanumeric()) {
+            return Err(invalid(
+                "name",
+                "expected at least one letter or digit".into(),
+            ));
+        }
+        if let Some(layouts) = &d.layouts {
+            if layouts.is_empty() {
+                return Err(invalid("layouts", "expected at least one layout id".into()));
+            }
+            let mut seen = std::collections::BTreeSet::new();
+            if let Some(twice) = layouts.iter().find(|l| !seen.insert(l.as_str())) {
+                return Err(invalid(
+                    "layouts",
+                    format!("layout {twice:?} is listed twice; no subject may see a layout twice"),
+                ));
+            }
+        }
+        let positive = |v: f64| v.is_finite() && v > 0.0;
+        let non_negative = |v: f64| v.is_finite() && v >= 0.0;
+        if !positive(d.trial.timeout_s) {
+            return Err(invalid(
+                "trial.timeout_s",
+                format!(
+                    "{}: expected a positive number of seconds",
+                    d.trial.timeout_s
+                ),
+            ));
+        }
+        if !non_negative(d.trial.hit_margin_px) {
+            return Err(invalid(
+                "trial.hit_margin_px",
+                format!("{}: expected pixels ≥ 0", d.trial.hit_margin_px),
+            ));
+        }
+        if !positive(d.calibration.dot_radius_px) {
+            return Err(invalid(
+                "calibration.dot_radius_px",
+                format!("{}: expected pixels > 0", d.calibration.dot_radius_px),
+            ));
+        }
+        if !non_negative(d.calibration.click_tolerance_px) {
+            return Err(invalid(
+                "calibration.click_tolerance_px",
+                format!("{}: expected pixels ≥ 0", d.calibration.click_tolerance_px),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The folder holding the experiment file; relative paths start here.
+    #[must_use]
+    pub fn base_dir(&self) -> &Path {
+        self.path.parent().unwrap_or(Path::new(""))
+    }
+
+    /// The stimulus set folder.
+    #[must_use]
+    pub fn stimulus_dir(&self) -> PathBuf {
+        self.base_dir().join(&self.definition.stimulus_set)
+    }
+
+    /// The stimulus set's `manifest.json`.
+    #[must_use]
+    pub fn manifest_path(&self) -> PathBuf {
+        self.stimulus_dir().join(MANIFEST_FILE)
+    }
+
+    /// The session data folder: `data` if given, else `<name>/data` beside
+    /// the experiment file.
+    #[must_use]
+    pub fn data_dir(&self) -> PathBuf {
+        match &self.definition.data {
+            Some(dir) => self.base_dir().join(dir),
+            None => self.base_dir().join(&self.definition.name).join("data"),
+        }
+    }
+
+    /// The BIDS task label: the name without `-` and `_` (BIDS labels are
+    /// alphanumeric).
+    #[must_use]
+    pub fn task_label(&self) -> String {
+        bids_label(&self.definition.name)
+    }
+
+    /// Reads the stimulus set's manifest and checks that it has every image
+    /// the experiment needs. A set that has not been generated yet gives
+    /// [`DefinitionError::StimulusSetMissing`], which the caller can act on.
+    pub fn load_stimuli(&self) -> Result<StimulusSet, DefinitionError> {
+        let dir = self.stimulus_dir();
+        let manifest_path = dir.join(MANIFEST_FILE);
+        let bytes = match std::fs::read(&manifest_path) {
+            Ok(bytes) => bytes,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                return Err(DefinitionError::StimulusSetMissing { dir })
+            }
+            Err(source) => {
+                return Err(ManifestError::Io {
+                    path: manifest_path,
+                    source,
+                }
+                .into())
+            }
+        };
+        let manifest = Manifest::read(&manifest_path)?;
+        let layouts: Vec<String> = match &self.definition.layouts {
+            Some(layouts) => layouts.clone(),
+            None => manifest.layout_ids().map(str::to_string).collect(),
+        };
+        if layouts.is_empty() {
+            return Err(DefinitionError::StimulusSetMismatch {
+                path: self.path.clone(),
+                message: format!("stimulus set {} has no layouts", dir.display()),
+            });
+        }
+        for layout in &layouts {
+            for condition in crate::condition::Condition::ALL {
+                if manifest.image(layout, condition).is_none() {
+                    return Err(DefinitionError::StimulusSetMismatch {
+                        path: self.path.clone(),
+                        message: format!(
+                            "stimulus set {} has no image of layout {layout:?} in condition {condition}",
+                            dir.display()
+                        ),
+                    });
+                }
+            }
+        }
+        Ok(StimulusSet {
+            dir,
+            manifest_sha256: super::sha256_hex(&bytes),
+            manifest,
+            layouts,
+        })
+    }
+}
+
+/// A loaded stimulus set and the layouts an experiment uses from it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StimulusSet {
+    /// The set's folder.
+    pub dir: PathBuf,
+    /// SHA-256 of `manifest.json`'s bytes, lower-case hex.
+    pub manifest_sha256: String,
+    /// The manifest.
+    pub manifest: Manifest,
+    /// The layouts the experiment uses, in experiment (or manifest) order.
+    pub layouts: Vec<String>,
+}
+
+/// `text` without the characters a BIDS label may not hold.
+#[must_use]
+pub fn bids_label(text: &str) -> String {
+    text.chars().filter(char::is_ascii_alphanumeric).collect()
+}
+
+/// 1-based line and column of byte `offset` in `text`.
+fn line_column(text: &str, offset: usize) -> (usize, usize) {
+    let before = &text[..offset.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    (line, column)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(text: &str) -> Result<Experiment, DefinitionError> {
+        Experiment::from_toml_str(text, Path::new("experiments/x.toml"))
+    }
+
+    #[test]
+    fn defaults_fill_everything_but_name_set_and_seed() {
+        let e = parse("name = \"x\"\nstimulus_set = \"s\"\nseed = 3\n").unwrap();
+        assert_eq!(e.definition.assignment, Assignment::LatinSquare);
+        assert_eq!(e.definition.trial.response, ResponsePolicy::UntilHit);
+        assert_eq!(e.data_dir(), Path::new("experiments/x/data"));
+        assert_eq!(e.stimulus_dir(), Path::new("experiments/s"));
+        assert_eq!(e.sha256.len(), 64);
+    }
+
+    #[test]
+    fn unknown_keys_are_rejected_with_their_line() {
+        let text = "name = \"x\"\nstimulus_set = \"s\"\nseed = 3\n\n[trial]\ntimeout_s = 5\nhit_margn_px = 3\n";
+        match parse(text).unwrap_err() {
+            DefinitionError::Parse { line, message, .. } => {
+                assert_eq!(line, 7, "{message}");
+                assert!(message.contains("hit_margn_px"), "{message}");
+            }
+            other => panic!("expected a parse error, got {other}"),
+        }
+    }
+
+    #[test]
+    fn a_wrong_enum_value_names_the_line_and_the_choices() {
+        let text = "name = \"x\"\nstimulus_set = \"s\"\nseed = 3\nassignment = \"balanced\"\n";
+        let err = parse(text).unwrap_err();
+        let msg = err.to_string();
+        assert!(
+            msg.contains("line 4") && msg.contains("latin-square"),
+            "{msg}"
+        );
+    }
+
+    #[test]
+    fn bad_values_are_rejected_with_their_key() {
+        let text = "name = \"x\"\nstimulus_set = \"s\"\nseed = 3\n[trial]\ntimeout_s = 0\n";
+        let msg = parse(text).unwrap_err().to_string();
+        assert!(msg.contains("trial.timeout_s"), "{msg}");
+        let text = "name = \"a b\"\nstimulus_set = \"s\"\nseed = 3\n";
+        assert!(parse(text).unwrap_err().to_string().contains("name"));
+        let text = "name = \"x\"\nstimulus_set = \"s\"\nseed = 3\nlayouts = [\"a\", \"a\"]\n";
+        assert!(parse(text).unwrap_err().to_string().contains("twice"));
+    }
+
+    #[test]
+    fn a_missing_stimulus_set_is_reported_as_such() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("x.toml");
+        std::fs::write(
+            &path,
+            "name = \"x\"\nstimulus_set = \"nowhere\"\nseed = 3\n",
+        )
+        .unwrap();
+        let e = Experiment::read(&path).unwrap();
+        assert!(matches!(
+            e.load_stimuli(),
+            Err(DefinitionError::StimulusSetMissing { .. })
+        ));
+    }
+
+    #[test]
+    fn task_labels_are_alphanumeric() {
+        assert_eq!(bids_label("texture-search_2"), "texturesearch2");
+    }
+}
