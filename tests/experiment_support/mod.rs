@@ -1,0 +1,243 @@
+//! Fixtures shared by the experiment tests: a tiny stimulus set on disk, an
+//! experiment file pointing at it, and a scripted subject that drives a
+//! session by answering the screens it is shown.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+
+use texsearch::condition::Condition;
+use texsearch::experiment::definition::{Experiment, StimulusSet};
+use texsearch::experiment::trial::{Action, Event, Geometry, Rect, Screen};
+use texsearch::experiment::Session;
+use texsearch::stimuli::manifest::{
+    ImageEntry, LayoutEntry, Manifest, Region, Transform, MANIFEST_FILE,
+};
+
+/// Stimulus width of the fixture set.
+pub const WIDTH_PX: u32 = 64;
+/// Stimulus height of the fixture set.
+pub const HEIGHT_PX: u32 = 48;
+
+/// The target of layout `i`: a 10×10 square whose place depends on `i`.
+pub fn target(i: usize) -> Region {
+    let x0 = 5.0 + (i % 4) as f64 * 12.0;
+    let y0 = 5.0 + (i % 3) as f64 * 10.0;
+    Region::from_polygon(vec![
+        [x0, y0],
+        [x0 + 10.0, y0],
+        [x0 + 10.0, y0 + 10.0],
+        [x0, y0 + 10.0],
+    ])
+}
+
+/// Writes a stimulus set of `layouts` layouts (ids `L01`, `L02`, ...) with
+/// tiny grey PNGs and a manifest into `dir`.
+pub fn write_stimulus_set(dir: &Path, layouts: usize) -> Manifest {
+    std::fs::create_dir_all(dir).unwrap();
+    let mut manifest = Manifest {
+        generator: "texsearch tests".into(),
+        width_px: WIDTH_PX,
+        height_px: HEIGHT_PX,
+        seed: 1,
+        layouts: vec![],
+        images: vec![],
+    };
+    for i in 0..layouts {
+        let id = format!("L{:02}", i + 1);
+        manifest.layouts.push(LayoutEntry {
+            id: id.clone(),
+            source: format!("builtin:test{i}"),
+            seed: i as u64,
+            target: target(i),
+            distractors: vec![],
+            transform: Transform {
+                scale: 1.0,
+                offset_x_px: 0.0,
+                offset_y_px: 0.0,
+            },
+            parameters: Default::default(),
+            texture_contrast: Default::default(),
+        });
+        for (k, condition) in Condition::ALL.into_iter().enumerate() {
+            let file = format!("{id}_{condition}.png");
+            let grey = (i * 5 + k) as u8;
+            let img = image::GrayImage::from_pixel(WIDTH_PX, HEIGHT_PX, image::Luma([grey]));
+            img.save(dir.join(&file)).unwrap();
+            let bytes = std::fs::read(dir.join(&file)).unwrap();
+            manifest.images.push(ImageEntry {
+                layout: id.clone(),
+                condition,
+                file,
+                sha256: sha256(&bytes),
+                target: target(i),
+            });
+        }
+    }
+    std::fs::write(
+        dir.join(MANIFEST_FILE),
+        serde_json::to_string_pretty(&manifest).unwrap(),
+    )
+    .unwrap();
+    manifest
+}
+
+/// SHA-256 hex, computed independently of the library.
+pub fn sha256(bytes: &[u8]) -> String {
+    use sha2::Digest;
+    sha2::Sha256::digest(bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+/// A temporary lab: a stimulus set and an experiment file beside it.
+pub struct Lab {
+    pub dir: tempfile::TempDir,
+    pub experiment_path: PathBuf,
+}
+
+impl Lab {
+    /// A lab with `layouts` layouts and the given extra TOML (appended).
+    pub fn new(layouts: usize, extra_toml: &str) -> Lab {
+        let dir = tempfile::tempdir().unwrap();
+        write_stimulus_set(&dir.path().join("set"), layouts);
+        let experiment_path = dir.path().join("exp.toml");
+        std::fs::write(
+            &experiment_path,
+            format!("name = \"texture-search\"\nstimulus_set = \"set\"\nseed = 99\n{extra_toml}"),
+        )
+        .unwrap();
+        Lab {
+            dir,
+            experiment_path,
+        }
+    }
+
+    pub fn experiment(&self) -> Experiment {
+        Experiment::read(&self.experiment_path).unwrap()
+    }
+
+    pub fn stimuli(&self) -> StimulusSet {
+        self.experiment().load_stimuli().unwrap()
+    }
+
+    pub fn data_dir(&self) -> PathBuf {
+        self.experiment().data_dir()
+    }
+}
+
+/// A 200×100 screen with the 64×48 stimulus drawn 1:1 at (68, 26), 60 Hz.
+pub fn geometry() -> Geometry {
+    Geometry {
+        screen_width_px: 200.0,
+        screen_height_px: 100.0,
+        stimulus_rect: Rect {
+            x_px: 68.0,
+            y_px: 26.0,
+            width_px: f64::from(WIDTH_PX),
+            height_px: f64::from(HEIGHT_PX),
+        },
+        stimulus_width_px: f64::from(WIDTH_PX),
+        stimulus_height_px: f64::from(HEIGHT_PX),
+        refresh_hz: 60.0,
+    }
+}
+
+/// Screen position of the centre of a stimulus-pixel region.
+pub fn screen_centre_of(region: &Region) -> (f64, f64) {
+    let g = geometry();
+    let b = &region.bbox;
+    (
+        g.stimulus_rect.x_px + (b.x0 + b.x1) / 2.0,
+        g.stimulus_rect.y_px + (b.y0 + b.y1) / 2.0,
+    )
+}
+
+/// A scripted subject: answers each screen after fixed delays, on a clock
+/// that it advances itself.
+pub struct Subject {
+    pub t_ns: u64,
+    /// Search time before clicking the target, nanoseconds.
+    pub search_ns: u64,
+}
+
+impl Subject {
+    pub fn new() -> Subject {
+        Subject {
+            t_ns: 1_000_000_000,
+            search_ns: 700_000_000,
+        }
+    }
+
+    /// Answers `actions` until the session asks for nothing more that this
+    /// subject answers, or `stop` says so for a screen (then returns it).
+    /// Returns every action the session handed back.
+    pub fn run(
+        &mut self,
+        session: &mut Session,
+        mut actions: Vec<Action>,
+        mut stop: impl FnMut(&Screen) -> bool,
+    ) -> Vec<Action> {
+        let mut all = Vec::new();
+        loop {
+            let Some(screen) = actions.iter().find_map(|a| match a {
+                Action::Show(s) => Some(s.clone()),
+                _ => None,
+            }) else {
+                all.extend(actions);
+                return all;
+            };
+            all.extend(actions);
+            if stop(&screen) {
+                return all;
+            }
+            actions = self.answer(session, &screen);
+        }
+    }
+
+    fn answer(&mut self, session: &mut Session, screen: &Screen) -> Vec<Action> {
+        let mut out = session
+            .handle(Event::FramePresented { t_ns: self.t_ns })
+            .unwrap();
+        let (x_px, y_px, delay_ns) = match screen {
+            Screen::Instructions => (10.0, 10.0, 2_000_000_000),
+            Screen::Calibration { .. } => (100.0, 50.0, 300_000_000),
+            Screen::Stimulus { .. } => {
+                let trial = session.machine().current_trial().unwrap();
+                let (x, y) = screen_centre_of(&trial.target);
+                (x, y, self.search_ns)
+            }
+            Screen::Pause | Screen::End => return out,
+        };
+        // Frames at 60 Hz while the subject looks.
+        let period_ns = 16_666_667;
+        let mut t = self.t_ns;
+        while t + period_ns < self.t_ns + delay_ns {
+            t += period_ns;
+            out.extend(session.handle(Event::FramePresented { t_ns: t }).unwrap());
+        }
+        self.t_ns += delay_ns;
+        out.extend(
+            session
+                .handle(Event::MouseClicked {
+                    x_px,
+                    y_px,
+                    t_ns: self.t_ns,
+                })
+                .unwrap(),
+        );
+        self.t_ns += 50_000_000;
+        out
+    }
+}
+
+/// The rows of a session CSV as (header, rows).
+pub fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
+    let mut reader = csv::Reader::from_path(path).unwrap();
+    let header = reader.headers().unwrap().iter().map(String::from).collect();
+    let rows = reader
+        .records()
+        .map(|r| r.unwrap().iter().map(String::from).collect())
+        .collect();
+    (header, rows)
+}
