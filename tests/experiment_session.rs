@@ -1,0 +1,417 @@
+//! Session files: written trial by trial, never overwritten, resumed after a
+//! crash with each trial exactly once, torn lines repaired without loss.
+
+mod experiment_support;
+
+use std::io::{BufRead, BufReader, Write};
+use std::path::Path;
+use std::process::{Command, Stdio};
+
+use experiment_support::{read_csv, Lab, Subject};
+use texsearch::experiment::session::{
+    RunSetup, Session, SessionError, SessionPaths, Sidecar, COLUMNS,
+};
+use texsearch::experiment::trial::{Action, Event, Screen, SessionStatus};
+use texsearch::experiment::SubjectId;
+
+fn subject(id: &str) -> SubjectId {
+    id.parse().unwrap()
+}
+
+fn setup(lab: &Lab) -> RunSetup {
+    RunSetup::new(lab.data_dir(), experiment_support::geometry())
+}
+
+fn start(lab: &Lab, id: &str) -> Session {
+    Session::start(
+        &lab.experiment(),
+        &lab.stimuli(),
+        &subject(id),
+        1,
+        setup(lab),
+    )
+    .unwrap()
+}
+
+fn resume(lab: &Lab, id: &str) -> Result<Session, SessionError> {
+    Session::resume(
+        &lab.experiment(),
+        &lab.stimuli(),
+        &subject(id),
+        1,
+        setup(lab),
+    )
+}
+
+fn events(path: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+/// Runs the session until the stimulus of `trial` is asked for; returns then.
+fn run_until_stimulus(session: &mut Session, subject: &mut Subject, trial: usize) {
+    let first = session.begin().unwrap();
+    subject.run(
+        session,
+        first,
+        |s| matches!(s, Screen::Stimulus { trial: t, .. } if *t == trial),
+    );
+}
+
+fn run_to_end(session: &mut Session, subject: &mut Subject) -> Vec<Action> {
+    let first = session.begin().unwrap();
+    subject.run(session, first, |_| false)
+}
+
+fn trial_column(rows: &[Vec<String>]) -> Vec<usize> {
+    rows.iter().map(|r| r[3].parse().unwrap()).collect()
+}
+
+#[test]
+fn a_complete_session_writes_one_row_per_trial_a_sidecar_and_an_event_log() {
+    let lab = Lab::new(5, "");
+    let mut session = start(&lab, "07");
+    let paths = session.paths().clone();
+    let actions = run_to_end(&mut session, &mut Subject::new());
+    assert!(actions.contains(&Action::Finish(SessionStatus::Complete)));
+
+    let (header, rows) = read_csv(&paths.csv);
+    assert_eq!(header, COLUMNS);
+    assert_eq!(trial_column(&rows), vec![1, 2, 3, 4, 5]);
+    let sidecar = Sidecar::read(&paths.sidecar).unwrap();
+    assert_eq!(sidecar.status, SessionStatus::Complete);
+    assert!(sidecar.ended.is_some());
+    assert_eq!(sidecar.schedule.len(), 5);
+    assert_eq!(sidecar.seed, 99);
+    assert_eq!(sidecar.assignment, "latin-square");
+    assert_eq!(
+        sidecar.experiment.sha256,
+        experiment_support::sha256(&std::fs::read(&lab.experiment_path).unwrap())
+    );
+    let manifest = std::fs::read(lab.dir.path().join("set/manifest.json")).unwrap();
+    assert_eq!(
+        sidecar.stimulus_set.manifest_sha256,
+        experiment_support::sha256(&manifest)
+    );
+    for (row, entry) in rows.iter().zip(&sidecar.schedule) {
+        assert_eq!(row[0], "07");
+        assert_eq!(
+            (row[4].as_str(), row[5].as_str()),
+            (entry.layout.as_str(), entry.condition.name())
+        );
+        assert_eq!(row[6], entry.image);
+        assert_eq!((row[7].as_str(), row[8].as_str()), ("hit", "1"));
+        let rt_s: f64 = row[9].parse().unwrap();
+        assert!((rt_s - 0.7).abs() < 1e-9, "{rt_s}");
+        let calibration_rt_s: f64 = row[13].parse().unwrap();
+        assert!((calibration_rt_s - 0.3).abs() < 1e-9);
+    }
+    let log = events(&paths.events);
+    assert!(log.iter().all(|e| e["run"] == 1));
+    let onsets = log.iter().filter(|e| e["event"] == "screen_onset").count();
+    // Instructions, calibration and stimulus per trial, the end screen.
+    assert_eq!(onsets, 1 + 2 * 5 + 1);
+    let hits = log
+        .iter()
+        .filter(|e| e["event"] == "click" && e["kind"] == "hit")
+        .count();
+    assert_eq!(hits, 5);
+    assert_eq!(log.first().unwrap()["event"], "run_start");
+    assert!(log
+        .iter()
+        .any(|e| e["event"] == "run_end" && e["status"] == "complete"));
+}
+
+#[test]
+fn an_existing_session_is_never_overwritten() {
+    let lab = Lab::new(3, "");
+    let mut session = start(&lab, "01");
+    let paths = session.paths().clone();
+    run_until_stimulus(&mut session, &mut Subject::new(), 2);
+    drop(session);
+    let before: Vec<Vec<u8>> = [&paths.csv, &paths.sidecar, &paths.events]
+        .iter()
+        .map(|p| std::fs::read(p).unwrap())
+        .collect();
+    let again = Session::start(
+        &lab.experiment(),
+        &lab.stimuli(),
+        &subject("01"),
+        1,
+        setup(&lab),
+    );
+    assert!(
+        matches!(again, Err(SessionError::Exists { .. })),
+        "{again:?}"
+    );
+    let after: Vec<Vec<u8>> = [&paths.csv, &paths.sidecar, &paths.events]
+        .iter()
+        .map(|p| std::fs::read(p).unwrap())
+        .collect();
+    assert_eq!(before, after);
+    // Any one of the three files is enough to refuse.
+    let lone = SessionPaths::new(&lab.data_dir(), &subject("02"), 1);
+    std::fs::write(&lone.events, b"{}\n").unwrap();
+    let err = Session::start(
+        &lab.experiment(),
+        &lab.stimuli(),
+        &subject("02"),
+        1,
+        setup(&lab),
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("--resume"), "{err}");
+    assert_eq!(std::fs::read(&lone.events).unwrap(), b"{}\n");
+    assert!(!lone.csv.exists());
+}
+
+/// Not a test on its own: the child process that `a_session_killed_mid_trial_
+/// and_resumed_records_each_trial_exactly_once` starts and kills.
+#[test]
+fn child_session_killed_by_the_parent_test() {
+    let Ok(experiment) = std::env::var("TEXSEARCH_TEST_CHILD_EXPERIMENT") else {
+        return;
+    };
+    let experiment = texsearch::experiment::Experiment::read(experiment.as_ref()).unwrap();
+    let stimuli = experiment.load_stimuli().unwrap();
+    let setup = RunSetup::new(experiment.data_dir(), experiment_support::geometry());
+    let mut session = Session::start(&experiment, &stimuli, &subject("03"), 1, setup).unwrap();
+    let mut subject = Subject::new();
+    run_until_stimulus(&mut session, &mut subject, 3);
+    // Trial 3's stimulus is up; the subject misclicks, then the power goes.
+    session
+        .handle(Event::FramePresented { t_ns: subject.t_ns })
+        .unwrap();
+    session
+        .handle(Event::MouseClicked {
+            x_px: 1.0,
+            y_px: 1.0,
+            t_ns: subject.t_ns + 100_000_000,
+        })
+        .unwrap();
+    println!("MID_TRIAL");
+    std::io::stdout().flush().unwrap();
+    std::thread::sleep(std::time::Duration::from_secs(60));
+    panic!("the parent test should have killed this process");
+}
+
+#[test]
+fn a_session_killed_mid_trial_and_resumed_records_each_trial_exactly_once() {
+    let lab = Lab::new(5, "");
+    let mut child = Command::new(std::env::current_exe().unwrap())
+        .args([
+            "--exact",
+            "child_session_killed_by_the_parent_test",
+            "--nocapture",
+            "--test-threads=1",
+        ])
+        .env("TEXSEARCH_TEST_CHILD_EXPERIMENT", &lab.experiment_path)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let stdout = BufReader::new(child.stdout.take().unwrap());
+    let reached = stdout
+        .lines()
+        .map_while(Result::ok)
+        .any(|line| line.contains("MID_TRIAL"));
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(reached, "the child never reached trial 3");
+
+    let paths = SessionPaths::new(&lab.data_dir(), &subject("03"), 1);
+    let (_, rows) = read_csv(&paths.csv);
+    assert_eq!(
+        trial_column(&rows),
+        vec![1, 2],
+        "trials 1 and 2 were on disk before the kill"
+    );
+    let sidecar = Sidecar::read(&paths.sidecar).unwrap();
+    assert_eq!(sidecar.status, SessionStatus::Running);
+
+    let mut session = resume(&lab, "03").unwrap();
+    assert_eq!(session.run(), 2);
+    assert_eq!(session.machine().current_trial().unwrap().trial, 3);
+    let actions = run_to_end(&mut session, &mut Subject::new());
+    assert!(actions.contains(&Action::Finish(SessionStatus::Complete)));
+
+    let (_, rows) = read_csv(&paths.csv);
+    assert_eq!(trial_column(&rows), vec![1, 2, 3, 4, 5]);
+    let runs: Vec<&str> = rows.iter().map(|r| r[2].as_str()).collect();
+    assert_eq!(runs, ["1", "1", "2", "2", "2"]);
+    // The same schedule: each row's layout and condition are the sidecar's.
+    let sidecar = Sidecar::read(&paths.sidecar).unwrap();
+    for (row, entry) in rows.iter().zip(&sidecar.schedule) {
+        assert_eq!(
+            (row[4].as_str(), row[5].as_str()),
+            (entry.layout.as_str(), entry.condition.name())
+        );
+    }
+    assert_eq!(sidecar.status, SessionStatus::Complete);
+    assert_eq!(sidecar.runs.len(), 2);
+    assert_eq!(
+        sidecar.runs[0].status,
+        SessionStatus::Running,
+        "run 1 never ended cleanly"
+    );
+    assert_eq!(sidecar.runs[1].first_trial, 3);
+    // The killed run's misclick on trial 3 is still in the event log.
+    let log = events(&paths.events);
+    assert!(log
+        .iter()
+        .any(|e| e["run"] == 1 && e["kind"] == "misclick" && e["trial"] == 3));
+    assert!(log
+        .iter()
+        .any(|e| e["run"] == 2 && e["event"] == "run_start"));
+}
+
+#[test]
+fn a_torn_last_line_is_moved_aside_and_the_trial_run_again() {
+    let lab = Lab::new(4, "");
+    let mut session = start(&lab, "05");
+    let paths = session.paths().clone();
+    run_until_stimulus(&mut session, &mut Subject::new(), 3);
+    drop(session);
+    let torn_row = b"05,1,1,3,L0";
+    let torn_event = br#"{"event":"cli"#;
+    std::fs::OpenOptions::new()
+        .append(true)
+        .open(&paths.csv)
+        .unwrap()
+        .write_all(torn_row)
+        .unwrap();
+    std::fs::OpenOptions::new()
+        .append(true)
+        .open(&paths.events)
+        .unwrap()
+        .write_all(torn_event)
+        .unwrap();
+
+    let mut session = resume(&lab, "05").unwrap();
+    let csv_side = format!("{}.torn-1", paths.csv.display());
+    let events_side = format!("{}.torn-1", paths.events.display());
+    assert_eq!(std::fs::read(&csv_side).unwrap(), torn_row);
+    assert_eq!(std::fs::read(&events_side).unwrap(), torn_event);
+    assert!(session
+        .sidecar()
+        .repaired
+        .iter()
+        .any(|p| p.to_string_lossy() == csv_side));
+    assert!(std::fs::read(&paths.csv).unwrap().ends_with(b"\n"));
+    run_to_end(&mut session, &mut Subject::new());
+    let (_, rows) = read_csv(&paths.csv);
+    assert_eq!(trial_column(&rows), vec![1, 2, 3, 4]);
+    // Every event line parses again.
+    assert!(events(&paths.events).len() > 10);
+}
+
+#[test]
+fn a_second_tear_gets_its_own_side_file() {
+    let lab = Lab::new(3, "");
+    let mut session = start(&lab, "06");
+    let paths = session.paths().clone();
+    run_until_stimulus(&mut session, &mut Subject::new(), 2);
+    drop(session);
+    for (k, torn) in [b"first".as_slice(), b"second".as_slice()]
+        .iter()
+        .enumerate()
+    {
+        std::fs::OpenOptions::new()
+            .append(true)
+            .open(&paths.csv)
+            .unwrap()
+            .write_all(torn)
+            .unwrap();
+        drop(resume(&lab, "06").unwrap());
+        let side = format!("{}.torn-{}", paths.csv.display(), k + 1);
+        assert_eq!(std::fs::read(side).unwrap(), *torn);
+    }
+}
+
+#[test]
+fn resume_refuses_a_changed_experiment_or_stimulus_set() {
+    let lab = Lab::new(3, "");
+    let mut session = start(&lab, "08");
+    run_until_stimulus(&mut session, &mut Subject::new(), 2);
+    drop(session);
+    let original = std::fs::read(&lab.experiment_path).unwrap();
+    let mut changed = original.clone();
+    changed.extend_from_slice(b"# an innocent-looking comment\n");
+    std::fs::write(&lab.experiment_path, &changed).unwrap();
+    let err = resume(&lab, "08").unwrap_err();
+    assert!(matches!(err, SessionError::Changed { .. }), "{err}");
+    assert!(err.to_string().contains("experiment file"), "{err}");
+    std::fs::write(&lab.experiment_path, &original).unwrap();
+
+    let manifest_path = lab.dir.path().join("set/manifest.json");
+    let manifest = std::fs::read(&manifest_path).unwrap();
+    std::fs::write(&manifest_path, [manifest.as_slice(), b"\n"].concat()).unwrap();
+    let err = resume(&lab, "08").unwrap_err();
+    assert!(err.to_string().contains("stimulus manifest"), "{err}");
+    std::fs::write(&manifest_path, &manifest).unwrap();
+    assert!(resume(&lab, "08").is_ok());
+}
+
+#[test]
+fn resume_refuses_a_complete_or_absent_session() {
+    let lab = Lab::new(2, "");
+    let mut session = start(&lab, "09");
+    run_to_end(&mut session, &mut Subject::new());
+    assert!(matches!(
+        resume(&lab, "09"),
+        Err(SessionError::AlreadyComplete { .. })
+    ));
+    assert!(matches!(
+        resume(&lab, "10"),
+        Err(SessionError::NothingToResume { .. })
+    ));
+}
+
+#[test]
+fn quitting_marks_the_session_aborted_and_it_can_be_resumed() {
+    let lab = Lab::new(3, "");
+    let mut session = start(&lab, "11");
+    let paths = session.paths().clone();
+    let mut s = Subject::new();
+    run_until_stimulus(&mut session, &mut s, 2);
+    session
+        .handle(Event::KeyPressed {
+            key: texsearch::experiment::trial::Key::Escape,
+            t_ns: s.t_ns,
+        })
+        .unwrap();
+    let a = session
+        .handle(Event::KeyPressed {
+            key: texsearch::experiment::trial::Key::Quit,
+            t_ns: s.t_ns + 1,
+        })
+        .unwrap();
+    assert!(a.contains(&Action::Finish(SessionStatus::Aborted)));
+    let sidecar = Sidecar::read(&paths.sidecar).unwrap();
+    assert_eq!(sidecar.status, SessionStatus::Aborted);
+    assert_eq!(trial_column(&read_csv(&paths.csv).1), vec![1]);
+    let mut session = resume(&lab, "11").unwrap();
+    run_to_end(&mut session, &mut Subject::new());
+    assert_eq!(trial_column(&read_csv(&paths.csv).1), vec![1, 2, 3]);
+    assert_eq!(
+        Sidecar::read(&paths.sidecar).unwrap().status,
+        SessionStatus::Complete
+    );
+}
+
+#[test]
+fn pilot_sessions_are_marked_and_go_where_they_are_sent() {
+    let lab = Lab::new(2, "");
+    let pilot_dir = lab.dir.path().join("pilot");
+    let mut setup = setup(&lab);
+    setup.data_dir = pilot_dir.clone();
+    setup.pilot = true;
+    let session =
+        Session::start(&lab.experiment(), &lab.stimuli(), &subject("1"), 1, setup).unwrap();
+    assert!(session.paths().csv.starts_with(&pilot_dir));
+    assert!(Sidecar::read(&session.paths().sidecar).unwrap().pilot);
+    assert!(!lab.data_dir().exists());
+}
