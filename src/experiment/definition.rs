@@ -562,6 +562,26 @@ mod tests {
     }
 
     #[test]
+    fn the_shipped_experiment_is_the_thesis_experiment() {
+        let e = Experiment::from_toml_str(
+            include_str!("../../experiments/texture-search.toml"),
+            Path::new("experiments/texture-search.toml"),
+        )
+        .unwrap();
+        let d = &e.definition;
+        assert_eq!(d.name, "texture-search");
+        assert_eq!(d.assignment, Assignment::LatinSquare);
+        assert_eq!(d.trial.response, ResponsePolicy::UntilHit);
+        assert_eq!(d.display.scaling, Scaling::Native);
+        assert_eq!(e.data_dir(), Path::new("experiments/texture-search/data"));
+        assert_eq!(
+            e.stimulus_dir(),
+            Path::new("experiments/../stimuli/sets/default")
+        );
+        assert!(d.instructions.text.contains("click"));
+    }
+
+    #[test]
     fn task_labels_are_alphanumeric() {
         assert_eq!(bids_label("texture-search_2"), "texturesearch2");
     }

@@ -1,0 +1,276 @@
+//! `texsearch export bids`: the dataset's layout and contents, and the
+//! official BIDS validator's verdict on it.
+
+mod experiment_support;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use experiment_support::{Lab, Subject};
+use texsearch::experiment::bids::{export_bids, BidsError};
+use texsearch::experiment::session::{RunSetup, Session};
+use texsearch::experiment::trial::{Event, Key, Screen};
+
+/// Runs `subjects` through session `session` of the lab's experiment; the
+/// last one quits after its first trial.
+fn collect(lab: &Lab, subjects: &[&str], session: u32, quit_last: bool) {
+    for (i, id) in subjects.iter().enumerate() {
+        let setup = RunSetup::new(lab.data_dir(), experiment_support::geometry());
+        let mut s = Session::start(
+            &lab.experiment(),
+            &lab.stimuli(),
+            &id.parse().unwrap(),
+            session,
+            setup,
+        )
+        .unwrap();
+        let mut subject = Subject::new();
+        subject.search_ns = 400_000_000 + 100_000_000 * i as u64;
+        let first = s.begin().unwrap();
+        if quit_last && i + 1 == subjects.len() {
+            subject.run(&mut s, first, |screen| {
+                matches!(screen, Screen::Stimulus { trial: 2, .. })
+            });
+            s.handle(Event::KeyPressed {
+                key: Key::Escape,
+                t_ns: subject.t_ns,
+            })
+            .unwrap();
+            s.handle(Event::KeyPressed {
+                key: Key::Quit,
+                t_ns: subject.t_ns + 1,
+            })
+            .unwrap();
+        } else {
+            subject.run(&mut s, first, |_| false);
+        }
+    }
+}
+
+fn read_tsv(path: &Path) -> Vec<Vec<String>> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .map(|l| l.split('\t').map(String::from).collect())
+        .collect()
+}
+
+fn validator() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tools/bids-validator/node_modules/.bin/bids-validator")
+}
+
+/// Runs the official validator; returns (errors, warnings) as (code, reason).
+fn validate(dir: &Path) -> (Vec<String>, Vec<String>) {
+    let bin = validator();
+    assert!(
+        bin.exists(),
+        "the BIDS validator is not installed at {}: run scripts/setup.d/bids-validator.sh (the README's test command runs every scripts/setup.d/*.sh before cargo test)",
+        bin.display()
+    );
+    let output = Command::new(&bin).arg(dir).arg("--json").output().unwrap();
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    let report: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap_or_else(|e| {
+        panic!(
+            "validator output is not JSON ({e}): {stdout}\n{}",
+            String::from_utf8_lossy(&output.stderr)
+        )
+    });
+    let list = |kind: &str| -> Vec<String> {
+        report["issues"][kind]
+            .as_array()
+            .unwrap_or_else(|| panic!("no issues.{kind} in {report}"))
+            .iter()
+            .map(|i| {
+                let files: Vec<String> = i["files"]
+                    .as_array()
+                    .map(|fs| {
+                        fs.iter()
+                            .map(|f| {
+                                format!(
+                                    "{} {}",
+                                    f["file"]["relativePath"].as_str().unwrap_or(""),
+                                    f["evidence"].as_str().unwrap_or("")
+                                )
+                            })
+                            .collect()
+                    })
+                    .unwrap_or_default();
+                format!("{} {}: {}", i["key"], i["reason"], files.join("; "))
+            })
+            .collect()
+    };
+    (list("errors"), list("warnings"))
+}
+
+#[test]
+fn the_export_has_the_bids_layout_and_every_trial() {
+    let lab = Lab::new(5, "");
+    collect(&lab, &["01", "02", "03"], 1, true);
+    let out = lab.dir.path().join("bids");
+    let summary = export_bids(&lab.data_dir(), &out).unwrap();
+    assert_eq!(
+        (summary.subjects, summary.sessions, summary.trials),
+        (3, 3, 5 + 5 + 1)
+    );
+
+    let description: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("dataset_description.json")).unwrap())
+            .unwrap();
+    assert!(description["BIDSVersion"].is_string() && description["Name"].is_string());
+    let participants = read_tsv(&out.join("participants.tsv"));
+    assert_eq!(
+        participants,
+        [["participant_id"], ["sub-01"], ["sub-02"], ["sub-03"]]
+    );
+
+    let beh = out.join("sub-02/beh/sub-02_task-texturesearch_beh.tsv");
+    let rows = read_tsv(&beh);
+    let header = &rows[0];
+    for column in [
+        "response_time",
+        "trial_type",
+        "stim_file",
+        "hit",
+        "layout",
+        "trial",
+    ] {
+        assert!(
+            header.iter().any(|h| h == column),
+            "{column} missing from {header:?}"
+        );
+    }
+    assert_eq!(rows.len(), 1 + 5);
+    let col = |name: &str| header.iter().position(|h| h == name).unwrap();
+    for row in &rows[1..] {
+        let rt: f64 = row[col("response_time")].parse().unwrap();
+        assert!((rt - 0.5).abs() < 1e-9, "subject 02 searched 0.5 s: {rt}");
+        assert!(["Original", "Blurry", "Blurrier", "Sharp", "Sharper"]
+            .contains(&row[col("trial_type")].as_str()));
+        // stim_file is relative to the dataset's stimuli folder and exists there.
+        let stim = out.join("stimuli").join(&row[col("stim_file")]);
+        assert!(stim.exists(), "{}", stim.display());
+    }
+    let sidecar: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(beh.with_extension("json")).unwrap()).unwrap();
+    for column in header {
+        assert!(
+            sidecar[column]["Description"].is_string(),
+            "{column} undescribed"
+        );
+    }
+    assert_eq!(sidecar["TaskName"], "texturesearch");
+    assert_eq!(sidecar["StimulusPresentation"]["ScreenRefreshRate"], 60.0);
+    // The aborted subject's one trial is exported too.
+    assert_eq!(
+        read_tsv(&out.join("sub-03/beh/sub-03_task-texturesearch_beh.tsv")).len(),
+        2
+    );
+}
+
+#[test]
+fn the_export_refuses_a_non_empty_folder_and_a_changed_image() {
+    let lab = Lab::new(5, "");
+    collect(&lab, &["01"], 1, false);
+    let out = lab.dir.path().join("bids");
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(out.join("keep.txt"), b"mine").unwrap();
+    assert!(matches!(
+        export_bids(&lab.data_dir(), &out),
+        Err(BidsError::OutputNotEmpty(_))
+    ));
+    assert_eq!(std::fs::read(out.join("keep.txt")).unwrap(), b"mine");
+    let image = lab.dir.path().join("set/L01_Original.png");
+    std::fs::write(&image, b"not the image that was shown").unwrap();
+    let err = export_bids(&lab.data_dir(), &lab.dir.path().join("bids2")).unwrap_err();
+    assert!(matches!(err, BidsError::Stimulus { .. }), "{err}");
+}
+
+#[test]
+fn the_export_passes_the_official_bids_validator_with_no_errors() {
+    let lab = Lab::new(5, "");
+    collect(&lab, &["01", "02"], 1, true);
+    let out = lab.dir.path().join("bids");
+    export_bids(&lab.data_dir(), &out).unwrap();
+    let (errors, warnings) = validate(&out);
+    assert!(
+        errors.is_empty(),
+        "validator errors:\n{}",
+        errors.join("\n")
+    );
+    eprintln!("validator warnings:\n{}", warnings.join("\n"));
+}
+
+#[test]
+fn a_multi_session_export_passes_the_validator_with_no_errors() {
+    let lab = Lab::new(5, "");
+    collect(&lab, &["01", "02"], 1, false);
+    collect(&lab, &["01"], 2, false);
+    let out = lab.dir.path().join("bids");
+    export_bids(&lab.data_dir(), &out).unwrap();
+    assert!(out
+        .join("sub-01/ses-2/beh/sub-01_ses-2_task-texturesearch_beh.tsv")
+        .exists());
+    assert!(out
+        .join("sub-02/ses-1/beh/sub-02_ses-1_task-texturesearch_beh.tsv")
+        .exists());
+    let (errors, _) = validate(&out);
+    assert!(
+        errors.is_empty(),
+        "validator errors:\n{}",
+        errors.join("\n")
+    );
+}
+
+#[test]
+fn the_validator_harness_reports_errors_in_a_broken_dataset() {
+    // A negative control: if this fails, the zero-error checks above prove nothing.
+    let lab = Lab::new(5, "");
+    collect(&lab, &["01"], 1, false);
+    let out = lab.dir.path().join("bids");
+    export_bids(&lab.data_dir(), &out).unwrap();
+    let beh = out.join("sub-01/beh/sub-01_task-texturesearch_beh.tsv");
+    let mut text = std::fs::read_to_string(&beh).unwrap();
+    text.push_str("1\t2\n");
+    std::fs::write(&beh, text).unwrap();
+    std::fs::write(out.join("sub-01/beh/notes.txt"), b"not BIDS").unwrap();
+    let (errors, _) = validate(&out);
+    assert!(
+        errors.iter().any(|e| e.contains("TSV_EQUAL_ROWS")),
+        "{errors:?}"
+    );
+    assert!(
+        errors.iter().any(|e| e.contains("NOT_INCLUDED")),
+        "{errors:?}"
+    );
+}
+
+#[test]
+fn the_export_command_writes_the_dataset_and_fails_clearly_on_an_empty_folder() {
+    let lab = Lab::new(5, "");
+    collect(&lab, &["04"], 1, false);
+    let out = lab.dir.path().join("bids");
+    let run = |data: &Path, out: &Path| {
+        Command::new(env!("CARGO_BIN_EXE_texsearch"))
+            .args(["export", "bids"])
+            .arg(data)
+            .arg(out)
+            .output()
+            .unwrap()
+    };
+    let ok = run(&lab.data_dir(), &out);
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    assert!(String::from_utf8_lossy(&ok.stdout).contains("1 subjects, 1 sessions, 5 trials"));
+    assert!(out
+        .join("sub-04/beh/sub-04_task-texturesearch_beh.json")
+        .exists());
+    let empty = lab.dir.path().join("empty");
+    std::fs::create_dir(&empty).unwrap();
+    let failed = run(&empty, &lab.dir.path().join("bids2"));
+    assert!(!failed.status.success());
+    assert!(String::from_utf8_lossy(&failed.stderr).contains("no session sidecars"));
+}
