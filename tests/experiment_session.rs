@@ -12,7 +12,7 @@ use texsearch::experiment::session::{
     RunSetup, Session, SessionError, SessionPaths, Sidecar, COLUMNS,
 };
 use texsearch::experiment::trial::{Action, Event, Screen, SessionStatus};
-use texsearch::experiment::SubjectId;
+use texsearch::experiment::{Assignment, SubjectId};
 
 fn subject(id: &str) -> SubjectId {
     id.parse().unwrap()
@@ -86,7 +86,7 @@ fn a_complete_session_writes_one_row_per_trial_a_sidecar_and_an_event_log() {
     assert!(sidecar.ended.is_some());
     assert_eq!(sidecar.schedule.len(), 5);
     assert_eq!(sidecar.seed, 99);
-    assert_eq!(sidecar.assignment, "latin-square");
+    assert_eq!(sidecar.assignment, Assignment::LatinSquare);
     assert_eq!(
         sidecar.experiment.sha256,
         experiment_support::sha256(&std::fs::read(&lab.experiment_path).unwrap())
@@ -414,4 +414,29 @@ fn pilot_sessions_are_marked_and_go_where_they_are_sent() {
     assert!(session.paths().csv.starts_with(&pilot_dir));
     assert!(Sidecar::read(&session.paths().sidecar).unwrap().pilot);
     assert!(!lab.data_dir().exists());
+}
+
+#[test]
+fn a_crash_before_the_first_row_leaves_a_session_that_resumes_from_trial_1() {
+    let lab = Lab::new(2, "");
+    let session = start(&lab, "12");
+    let paths = session.paths().clone();
+    drop(session);
+    // As if the program died between creating the sidecar and the CSV.
+    std::fs::remove_file(&paths.csv).unwrap();
+    std::fs::remove_file(&paths.events).unwrap();
+    let again = Session::start(
+        &lab.experiment(),
+        &lab.stimuli(),
+        &subject("12"),
+        1,
+        setup(&lab),
+    );
+    assert!(matches!(again, Err(SessionError::Exists { .. })));
+    let mut session = resume(&lab, "12").unwrap();
+    assert_eq!(session.machine().current_trial().unwrap().trial, 1);
+    run_to_end(&mut session, &mut Subject::new());
+    let (header, rows) = read_csv(&paths.csv);
+    assert_eq!(header, COLUMNS);
+    assert_eq!(trial_column(&rows), vec![1, 2]);
 }

@@ -250,6 +250,27 @@ fn a_click_on_the_target_after_the_deadline_is_a_timeout_not_a_hit() {
 }
 
 #[test]
+fn a_frame_after_the_deadline_is_not_taken_for_the_calibration_onset() {
+    let mut m = machine(ResponsePolicy::UntilHit, 2);
+    to_first_stimulus(&mut m);
+    // The presenter only learns of the timeout from this frame, which was
+    // drawn with the stimulus still up.
+    let a = frame(&mut m, 6_010);
+    assert_eq!(records(&a).len(), 1);
+    assert_eq!(shows(&a), vec![Screen::Calibration { trial: 2 }]);
+    assert!(!a
+        .iter()
+        .any(|a| matches!(a, Action::Log(LogEntry::ScreenOnset { .. }))));
+    assert_eq!(
+        click_kinds(&click(&mut m, 100.0, 50.0, 6_012)),
+        vec![ClickKind::Early]
+    );
+    frame(&mut m, 6_027);
+    let a = click(&mut m, 100.0, 50.0, 6_327);
+    assert_eq!(click_kinds(&a), vec![ClickKind::CalibrationHit]);
+}
+
+#[test]
 fn escape_pauses_and_resume_restarts_the_interrupted_trial_at_calibration() {
     let mut m = machine(ResponsePolicy::UntilHit, 2);
     to_first_stimulus(&mut m);

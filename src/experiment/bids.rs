@@ -368,7 +368,7 @@ fn beh_sidecar(sidecar: &Sidecar) -> Value {
             d.trial.response.name(),
             d.trial.timeout_s,
             d.trial.hit_margin_px,
-            sidecar.assignment
+            sidecar.assignment.name()
         )),
     );
     let mut presentation = Map::new();

@@ -31,7 +31,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::definition::{Definition, Experiment, StimulusSet};
+use super::definition::{Assignment, Definition, Experiment, StimulusSet};
 use super::schedule::{RngRecord, Schedule, ScheduleError, SubjectId};
 use super::trial::{
     Action, Event, Geometry, PlannedTrial, SessionStatus, TrialMachine, TrialRecord,
@@ -169,8 +169,8 @@ pub struct Sidecar {
     pub stimulus_set: StimulusSetRecord,
     /// The experiment seed.
     pub seed: u64,
-    /// `latin-square` or `random`.
-    pub assignment: String,
+    /// How conditions were assigned to layouts.
+    pub assignment: Assignment,
     /// The random stream the schedule was drawn from.
     pub rng: RngRecord,
     /// Every trial, in order.
@@ -344,10 +344,9 @@ impl AppendFile {
     }
 }
 
-/// Writes a session's three files. Used by [`Session`]; public so a caller
-/// that drives a [`TrialMachine`] itself can record with the same guarantees.
+/// Writes a session's three files for [`Session`].
 #[derive(Debug)]
-pub struct SessionWriter {
+struct SessionWriter {
     paths: SessionPaths,
     csv: AppendFile,
     events: AppendFile,
@@ -358,26 +357,26 @@ pub struct SessionWriter {
 impl SessionWriter {
     /// The files written.
     #[must_use]
-    pub fn paths(&self) -> &SessionPaths {
+    fn paths(&self) -> &SessionPaths {
         &self.paths
     }
 
     /// The sidecar as last written.
     #[must_use]
-    pub fn sidecar(&self) -> &Sidecar {
+    fn sidecar(&self) -> &Sidecar {
         &self.sidecar
     }
 
     /// The run number (1 for the start, 2 for the first resume, ...).
     #[must_use]
-    pub fn run(&self) -> u32 {
+    fn run(&self) -> u32 {
         self.run
     }
 
     /// Appends one line to the event log (flushed, not fsync'ed: the next
     /// recorded trial fsyncs it). `entry` must serialise to a JSON object;
     /// `run` is added to it.
-    pub fn log(&mut self, entry: &impl Serialize) -> Result<(), SessionError> {
+    fn log(&mut self, entry: &impl Serialize) -> Result<(), SessionError> {
         let mut value = serde_json::to_value(entry).expect("log entries serialise");
         if let serde_json::Value::Object(map) = &mut value {
             map.insert("run".into(), self.run.into());
@@ -388,7 +387,7 @@ impl SessionWriter {
     }
 
     /// Appends one trial's row to the CSV and fsyncs it and the event log.
-    pub fn record(&mut self, record: &TrialRecord) -> Result<(), SessionError> {
+    fn record(&mut self, record: &TrialRecord) -> Result<(), SessionError> {
         let row = csv_row(
             &self.sidecar.subject,
             self.sidecar.session,
@@ -401,7 +400,7 @@ impl SessionWriter {
     }
 
     /// Marks the session `status` in the sidecar and fsyncs everything.
-    pub fn finish(&mut self, status: SessionStatus) -> Result<(), SessionError> {
+    fn finish(&mut self, status: SessionStatus) -> Result<(), SessionError> {
         let now = utc_now();
         self.log(&serde_json::json!({"event": "run_end", "status": status, "wall_time": now}))?;
         self.events.sync()?;
@@ -456,15 +455,37 @@ fn csv_line<S: AsRef<[u8]>>(fields: &[S]) -> Vec<u8> {
 /// Writes `value` as pretty JSON to `path` via a temporary file, fsync and
 /// rename, so `path` always holds a complete sidecar.
 fn write_atomically(path: &Path, value: &impl Serialize) -> Result<(), SessionError> {
+    let tmp = write_temporary(path, value)?;
+    std::fs::rename(&tmp, path).map_err(|e| io_error(path, e))?;
+    sync_dir(path)
+}
+
+/// Like [`write_atomically`], but fails with `AlreadyExists` instead of
+/// replacing an existing `path` (a hard link is created exclusively).
+fn create_atomically(path: &Path, value: &impl Serialize) -> Result<(), SessionError> {
+    let tmp = write_temporary(path, value)?;
+    let linked = std::fs::hard_link(&tmp, path);
+    let removed = std::fs::remove_file(&tmp);
+    linked.map_err(|e| io_error(path, e))?;
+    removed.map_err(|e| io_error(&tmp, e))?;
+    sync_dir(path)
+}
+
+/// `value` as pretty JSON in a new fsync'ed file beside `path`; returns its path.
+fn write_temporary(path: &Path, value: &impl Serialize) -> Result<PathBuf, SessionError> {
     let mut text = serde_json::to_vec_pretty(value).expect("sidecars serialise");
     text.push(b'\n');
-    let tmp = path.with_extension("json.tmp");
+    let tmp = PathBuf::from(format!("{}.{}.tmp", path.display(), std::process::id()));
     let mut file = File::create(&tmp).map_err(|e| io_error(&tmp, e))?;
     file.write_all(&text)
         .and_then(|()| file.sync_all())
         .map_err(|e| io_error(&tmp, e))?;
-    std::fs::rename(&tmp, path).map_err(|e| io_error(path, e))?;
-    sync_dir(path)
+    Ok(tmp)
+}
+
+/// Whether `e` says a file that had to be new already exists.
+fn already_exists(e: &SessionError) -> bool {
+    matches!(e, SessionError::Io { source, .. } if source.kind() == std::io::ErrorKind::AlreadyExists)
 }
 
 fn sync_dir(path: &Path) -> Result<(), SessionError> {
@@ -615,7 +636,7 @@ impl Session {
                 height_px: stimuli.manifest.height_px,
             },
             seed: schedule.seed,
-            assignment: schedule.assignment.name().to_string(),
+            assignment: schedule.assignment,
             rng: schedule.rng,
             schedule: entries,
             started: started.clone(),
@@ -632,23 +653,28 @@ impl Session {
             }],
             repaired: Vec::new(),
         };
-        // The CSV is created first and exclusively: of two starts racing, one fails here.
-        let mut csv = AppendFile::create_new(&paths.csv).map_err(|e| match e {
-            SessionError::Io { source, .. }
-                if source.kind() == std::io::ErrorKind::AlreadyExists =>
-            {
-                SessionError::Exists {
-                    path: paths.csv.clone(),
-                    subject: subject.clone(),
-                    session,
-                }
+        // The sidecar first, exclusively: of two starts racing, one fails
+        // here, and a crash before the CSV exists leaves a session that
+        // `resume` can continue.
+        let exists = |path: &PathBuf| SessionError::Exists {
+            path: path.clone(),
+            subject: subject.clone(),
+            session,
+        };
+        create_atomically(&paths.sidecar, &sidecar).map_err(|e| {
+            if already_exists(&e) {
+                exists(&paths.sidecar)
+            } else {
+                e
             }
-            other => other,
         })?;
-        csv.append(&csv_line(&COLUMNS))?;
-        csv.sync()?;
-        let events = AppendFile::create_new(&paths.events)?;
-        write_atomically(&paths.sidecar, &sidecar)?;
+        let (csv, events) = create_data_files(&paths).map_err(|e| {
+            if already_exists(&e) {
+                exists(&paths.csv)
+            } else {
+                e
+            }
+        })?;
         let machine = TrialMachine::new(
             experiment.definition.calibration.clone(),
             experiment.definition.trial.clone(),
@@ -680,10 +706,10 @@ impl Session {
         setup: RunSetup,
     ) -> Result<Session, SessionError> {
         let paths = SessionPaths::new(&setup.data_dir, subject, session);
-        for path in [&paths.sidecar, &paths.csv] {
-            if !path.exists() {
-                return Err(SessionError::NothingToResume { path: path.clone() });
-            }
+        if !paths.sidecar.exists() {
+            return Err(SessionError::NothingToResume {
+                path: paths.sidecar.clone(),
+            });
         }
         let mut sidecar = Sidecar::read(&paths.sidecar)?;
         if sidecar.status == SessionStatus::Complete {
@@ -716,8 +742,12 @@ impl Session {
                 message: "the schedule recorded here differs from the one this program derives from the same seed; resume with the texsearch version that started the session".into(),
             });
         }
+        // A crash right after the sidecar was created leaves no CSV or log.
+        if !paths.csv.exists() {
+            AppendFile::create_new(&paths.csv)?.sync()?;
+        }
         if !paths.events.exists() {
-            File::create(&paths.events).map_err(|e| io_error(&paths.events, e))?;
+            AppendFile::create_new(&paths.events)?.sync()?;
         }
         for path in [&paths.csv, &paths.events] {
             if let Some(side) = repair_torn_line(path)? {
@@ -730,7 +760,7 @@ impl Session {
             .len()
             == 0
         {
-            // The crash tore the header itself.
+            // No header yet: the CSV was never written or the crash tore the header.
             csv.append(&csv_line(&COLUMNS))?;
             csv.sync()?;
         }
@@ -835,6 +865,16 @@ impl Session {
     pub fn run(&self) -> u32 {
         self.writer.run()
     }
+}
+
+/// Creates the CSV (with its header) and the event log, both new.
+fn create_data_files(paths: &SessionPaths) -> Result<(AppendFile, AppendFile), SessionError> {
+    let mut csv = AppendFile::create_new(&paths.csv)?;
+    csv.append(&csv_line(&COLUMNS))?;
+    csv.sync()?;
+    let events = AppendFile::create_new(&paths.events)?;
+    sync_dir(&paths.csv)?;
+    Ok((csv, events))
 }
 
 /// The schedule, the trials as the machine runs them, and the sidecar's list.

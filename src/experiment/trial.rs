@@ -172,7 +172,9 @@ pub enum Key {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "event", rename_all = "snake_case")]
 pub enum Event {
-    /// A frame showing the screen last asked for reached the display at `t_ns`.
+    /// A frame reached the display at `t_ns`. Report every frame drawn
+    /// after the latest [`Action::Show`] was carried out (never one drawn
+    /// before it): the first such frame is that screen's onset.
     FramePresented {
         /// Presentation time.
         t_ns: u64,
@@ -545,12 +547,14 @@ impl TrialMachine {
     /// Feeds one event in and returns what to do, in order.
     pub fn handle(&mut self, event: Event) -> Vec<Action> {
         let mut out = Vec::new();
-        if let Some(deadline) = self.deadline_ns() {
-            if event.t_ns() >= deadline {
-                self.time_out(deadline, &mut out);
-            }
+        let deadline = self.deadline_ns().filter(|&d| event.t_ns() >= d);
+        if let Some(deadline) = deadline {
+            self.time_out(deadline, &mut out);
         }
         match event {
+            // A frame that reached the screen after the deadline still showed
+            // the stimulus; it must not count as the next screen's onset.
+            Event::FramePresented { .. } if deadline.is_some() => {}
             Event::FramePresented { t_ns } => self.frame(t_ns, &mut out),
             Event::MouseClicked { x_px, y_px, t_ns } => self.click(x_px, y_px, t_ns, &mut out),
             Event::KeyPressed { key, t_ns } => self.key(key, t_ns, &mut out),
