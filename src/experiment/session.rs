@@ -38,6 +38,7 @@ use super::trial::{
 };
 use super::{software_version, utc_now};
 use crate::condition::Condition;
+use crate::stimuli::manifest::MANIFEST_FILE;
 
 /// The CSV columns, in order.
 pub const COLUMNS: [&str; 20] = [
@@ -267,6 +268,12 @@ pub enum SessionError {
         expected: String,
         /// SHA-256 now.
         found: String,
+    },
+    /// The schedule derived now differs from the one the session recorded.
+    #[error("{path}: the recorded schedule differs from the one this texsearch derives from the same seed, subject and session; resume with the version that started the session")]
+    ScheduleChanged {
+        /// The sidecar.
+        path: PathBuf,
     },
     /// A data file is not what this program writes.
     #[error("{path}: line {line}: {message}")]
@@ -675,23 +682,20 @@ impl Session {
                 e
             }
         })?;
-        let machine = TrialMachine::new(
-            experiment.definition.calibration.clone(),
-            experiment.definition.trial.clone(),
+        let writer = SessionWriter {
+            paths,
+            csv,
+            events,
+            sidecar,
+            run: 1,
+        };
+        Ok(Session::assemble(
+            experiment,
             setup.geometry,
             planned,
             0,
-        );
-        Ok(Session {
-            machine,
-            writer: SessionWriter {
-                paths,
-                csv,
-                events,
-                sidecar,
-                run: 1,
-            },
-        })
+            writer,
+        ))
     }
 
     /// Resumes session `session` of `subject` at its first unfinished
@@ -728,7 +732,7 @@ impl Session {
             return Err(SessionError::Changed {
                 what: format!(
                     "stimulus manifest {}",
-                    stimuli.dir.join("manifest.json").display()
+                    stimuli.dir.join(MANIFEST_FILE).display()
                 ),
                 expected: sidecar.stimulus_set.manifest_sha256,
                 found: stimuli.manifest_sha256.clone(),
@@ -736,10 +740,8 @@ impl Session {
         }
         let (_, planned, entries) = plan(experiment, stimuli, subject, session)?;
         if entries != sidecar.schedule {
-            return Err(SessionError::Parse {
+            return Err(SessionError::ScheduleChanged {
                 path: paths.sidecar.clone(),
-                line: 1,
-                message: "the schedule recorded here differs from the one this program derives from the same seed; resume with the texsearch version that started the session".into(),
             });
         }
         // A crash right after the sidecar was created leaves no CSV or log.
@@ -779,23 +781,38 @@ impl Session {
         });
         write_atomically(&paths.sidecar, &sidecar)?;
         let events = AppendFile::open_existing(&paths.events)?;
-        let machine = TrialMachine::new(
-            experiment.definition.calibration.clone(),
-            experiment.definition.trial.clone(),
+        let writer = SessionWriter {
+            paths,
+            csv,
+            events,
+            sidecar,
+            run,
+        };
+        Ok(Session::assemble(
+            experiment,
             setup.geometry,
             planned,
             done,
+            writer,
+        ))
+    }
+
+    fn assemble(
+        experiment: &Experiment,
+        geometry: Geometry,
+        planned: Vec<PlannedTrial>,
+        first: usize,
+        writer: SessionWriter,
+    ) -> Session {
+        let d = &experiment.definition;
+        let machine = TrialMachine::new(
+            d.calibration.clone(),
+            d.trial.clone(),
+            geometry,
+            planned,
+            first,
         );
-        Ok(Session {
-            machine,
-            writer: SessionWriter {
-                paths,
-                csv,
-                events,
-                sidecar,
-                run,
-            },
-        })
+        Session { machine, writer }
     }
 
     /// Logs the run's start and returns the first actions (the instructions).
