@@ -27,8 +27,10 @@ use super::definition::bids_label;
 use super::session::{SessionError, Sidecar, COLUMNS};
 use super::software_version;
 
-/// The BIDS version the dataset follows.
-pub const BIDS_VERSION: &str = "1.8.0";
+/// The BIDS version the dataset follows: the release whose schema
+/// bids-validator 1.15 checks against (it defines `StimulusPresentation`
+/// and the behavioural-data rules used here).
+pub const BIDS_VERSION: &str = "1.10.0";
 
 /// What an export wrote.
 #[derive(Debug, Clone, PartialEq, Eq)]

@@ -6,8 +6,10 @@
 //! pixel `(x, y)` at `t_ns`, a key, a timer tick — into
 //! [`TrialMachine::handle`] and carries out the [`Action`]s it returns: show a
 //! screen, warp the cursor, record a finished trial, log, finish. All times
-//! are nanoseconds on one monotonic clock chosen by the caller; the machine
-//! never reads a clock.
+//! are nanoseconds on one monotonic clock chosen by the caller (the
+//! presenter: time since the run started, read as each event arrives); the
+//! machine never reads a clock, so tests and simulated observers run it as
+//! fast as they like.
 //!
 //! Timing rules:
 //! - A screen's onset is the presentation time of the first frame reported
