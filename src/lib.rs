@@ -9,8 +9,11 @@
 //! - [`imageio`]: reading photographs as grey levels and writing 8-bit PNGs.
 //! - [`stimuli`]: stimulus sets and their manifest.
 //! - [`condition`]: the five search conditions every part names alike.
+//! - [`experiment`]: the experiment file, schedule, trial state machine,
+//!   session data files and BIDS export.
 
 pub mod condition;
 pub mod imageio;
+pub mod experiment;
 pub mod stimuli;
 pub mod texture;

@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand};
 
+use texsearch::experiment::bids::export_bids;
 use texsearch::imageio;
 use texsearch::texture::{self, EmphasisParams, Plane, PowerMapAnalysis};
 
@@ -21,6 +22,20 @@ enum Command {
     /// Increase or decrease the texture variation of an image, or of a masked
     /// region of it (Su 2005, chapters 3 and 4).
     Emphasize(EmphasizeArgs),
+    /// Export session data in another format.
+    #[command(subcommand)]
+    Export(Export),
+}
+
+#[derive(Subcommand)]
+enum Export {
+    /// Write a BIDS dataset (behavioural data) from a session data folder.
+    Bids {
+        /// The session data folder, e.g. experiments/texture-search/data.
+        data: PathBuf,
+        /// The dataset folder to create (must be absent or empty).
+        out: PathBuf,
+    },
 }
 
 #[derive(Args)]
@@ -92,11 +107,26 @@ fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Emphasize(args) => emphasize(&args),
+        Command::Export(Export::Bids { data, out }) => export(&data, &out),
     };
     if let Err(err) = result {
         eprintln!("texsearch: {err:#}");
         std::process::exit(1);
     }
+}
+
+fn export(data: &Path, out: &Path) -> Result<()> {
+    let summary = export_bids(data, out).with_context(|| {
+        format!("exporting {} as BIDS into {}", data.display(), out.display())
+    })?;
+    println!(
+        "wrote {}: {} subjects, {} sessions, {} trials",
+        summary.out.display(),
+        summary.subjects,
+        summary.sessions,
+        summary.trials
+    );
+    Ok(())
 }
 
 /// Reads the mask at `path` as a ks weight map (0–1) of the given size.
