@@ -6,6 +6,8 @@
 //!
 //! - [`stimuli`]: stimulus sets and their manifest.
 //! - [`condition`]: the five search conditions every part names alike.
+//! - [`analysis`]: per-condition search-time tables and the three-way ANOVA.
 
+pub mod analysis;
 pub mod condition;
 pub mod stimuli;

@@ -1,0 +1,399 @@
+//! Analysis of visual-search trial data: the per-condition table of search
+//! times and a three-way ANOVA (subject × layout × condition), as in Su
+//! (2005) chapter 5.
+//!
+//! The pipeline is [`data`] (read and validate CSV trial files) →
+//! [`analyze`] (select trials, then [`table`], [`anova`], [`emmeans`]) →
+//! [`report`] (Markdown, JSON, CSV and the [`plot`]). Everything is computed
+//! and validated before anything is written, so bad input never leaves
+//! partial output behind. This module reads only data files: it knows
+//! nothing of stimuli, windows or the experiment runner.
+//!
+//! ```no_run
+//! use texsearch::analysis::{analyze, data::Trials, Options};
+//! let trials = Trials::read(&["experiments/texture-search/data".into()])?;
+//! let result = analyze(&trials, &Options::default())?;
+//! let condition = result.anova.terms.iter().find(|t| t.term.name() == "condition").unwrap();
+//! println!("F({}, {}) = {:.2}", condition.df, result.anova.residual.df, condition.f);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+
+pub mod anova;
+pub mod data;
+pub mod emmeans;
+pub mod model;
+pub mod plot;
+pub mod report;
+pub mod table;
+
+use std::path::{Path, PathBuf};
+
+use crate::condition::Condition;
+use anova::{AnovaTable, ModelError, SsType};
+use data::{ReadError, Trials};
+use emmeans::{Comparison, MarginalMean};
+use model::Dataset;
+use table::ConditionRow;
+
+/// The default experiment, whose published means are shown beside ours.
+pub const DEFAULT_EXPERIMENT: &str = "texture-search";
+
+/// What enters the analysis and how it is modelled.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Options {
+    /// Sums of squares: 1, 2 or 3.
+    #[serde(serialize_with = "ser_ss_type")]
+    pub ss_type: SsType,
+    /// Analyse misses too (by default only hits enter).
+    pub include_misses: bool,
+    /// Drop trials with a search time above this, s.
+    pub max_rt_s: Option<f64>,
+    /// Analyse ln(rt_s) instead of rt_s (the table stays in seconds).
+    pub log_rt: bool,
+    /// Add the condition × layout interaction to the ANOVA.
+    pub interaction: bool,
+    /// Show Su (2005)'s published means beside the table.
+    pub published: bool,
+}
+
+fn ser_ss_type<S: serde::Serializer>(t: &SsType, s: S) -> Result<S::Ok, S::Error> {
+    s.serialize_u8(t.number())
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options {
+            ss_type: SsType::III,
+            include_misses: false,
+            max_rt_s: None,
+            log_rt: false,
+            interaction: false,
+            published: false,
+        }
+    }
+}
+
+/// Trials left out, by reason.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+pub struct Excluded {
+    /// Misses (not clicked on the target), or misses without a search time
+    /// when misses are included.
+    pub misses: usize,
+    /// Trials longer than `--max-rt`.
+    pub max_rt: usize,
+}
+
+/// Why an analysis failed.
+#[derive(Debug, thiserror::Error)]
+pub enum AnalysisError {
+    /// The trial data could not be read.
+    #[error(transparent)]
+    Read(#[from] ReadError),
+    /// The model cannot be fitted.
+    #[error("{files}: {source}")]
+    Model {
+        /// The data files, for the message.
+        files: String,
+        /// What went wrong.
+        source: ModelError,
+    },
+    /// Every trial was excluded.
+    #[error("{files}: no trials left to analyse: {n_trials} read, {} misses and {} over --max-rt excluded", excluded.misses, excluded.max_rt)]
+    NoTrials {
+        /// The data files.
+        files: String,
+        /// Trials read.
+        n_trials: usize,
+        /// Exclusions.
+        excluded: Excluded,
+    },
+    /// A factor has a single level among the analysed trials, so it has no
+    /// effect to test.
+    #[error("{files}: only one {factor} ({level}) among the {n} analysed trials; the ANOVA needs at least two")]
+    SingleLevel {
+        /// The data files.
+        files: String,
+        /// `subject`, `layout` or `condition`.
+        factor: &'static str,
+        /// The one level.
+        level: String,
+        /// Analysed trials.
+        n: usize,
+    },
+    /// `--log-rt` met a search time of zero.
+    #[error("{location}: column rt_s: 0 has no logarithm (--log-rt needs positive search times)")]
+    LogOfZero {
+        /// File and line.
+        location: String,
+    },
+    /// An output file could not be written.
+    #[error("{}: {source}", path.display())]
+    Write {
+        /// The file or folder.
+        path: PathBuf,
+        /// The underlying error.
+        source: std::io::Error,
+    },
+    /// The plot could not be drawn.
+    #[error("drawing the plot: {0}")]
+    Plot(String),
+}
+
+/// The result of an analysis: what `report.json` holds.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Analysis {
+    /// The data files read.
+    pub files: Vec<PathBuf>,
+    /// The settings used.
+    pub options: Options,
+    /// The response analysed by the ANOVA: `rt_s` or `ln_rt_s`.
+    pub response: &'static str,
+    /// Trials read.
+    pub n_trials: usize,
+    /// Trials analysed.
+    pub n_analysed: usize,
+    /// Trials excluded, by reason.
+    pub excluded: Excluded,
+    /// Subjects among the analysed trials.
+    pub n_subjects: usize,
+    /// Layouts among the analysed trials.
+    pub n_layouts: usize,
+    /// The per-condition table, sorted by mean.
+    pub conditions: Vec<ConditionRow>,
+    /// The ANOVA table.
+    pub anova: AnovaTable,
+    /// Estimated marginal means of condition (additive model).
+    pub emmeans: Vec<MarginalMean>,
+    /// Pairwise comparisons of the marginal means, Holm-corrected.
+    pub pairwise: Vec<Comparison>,
+}
+
+/// "a.csv", "a.csv, b.csv" or "a.csv and 11 more files", for messages.
+fn describe_files(files: &[PathBuf]) -> String {
+    match files {
+        [] => "no files".to_string(),
+        [a] => a.display().to_string(),
+        [a, b] => format!("{}, {}", a.display(), b.display()),
+        [a, rest @ ..] => format!("{} and {} more files", a.display(), rest.len()),
+    }
+}
+
+/// Renumbers the levels that occur among the kept trials densely, keeping
+/// their first-appearance order.
+fn dense_levels(codes: impl Iterator<Item = u32>, n_codes: usize) -> (Vec<u32>, Vec<u32>) {
+    let mut map = vec![u32::MAX; n_codes];
+    let mut levels = Vec::new();
+    let dense = codes
+        .map(|c| {
+            if map[c as usize] == u32::MAX {
+                map[c as usize] = levels.len() as u32;
+                levels.push(c);
+            }
+            map[c as usize]
+        })
+        .collect();
+    (dense, levels)
+}
+
+/// Selects the trials, fits the model and computes every table.
+///
+/// # Errors
+/// [`AnalysisError`] when no trials are left, a factor has a single level,
+/// `--log-rt` meets a zero, or the design cannot be fitted.
+pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisError> {
+    let files = || describe_files(&trials.files);
+    let mut excluded = Excluded::default();
+    let mut kept = Vec::with_capacity(trials.len());
+    for i in 0..trials.len() {
+        let rt = trials.rt_s[i];
+        if (!trials.hit[i] && !options.include_misses) || rt.is_nan() {
+            excluded.misses += 1;
+        } else if options.max_rt_s.is_some_and(|max| rt > max) {
+            excluded.max_rt += 1;
+        } else {
+            kept.push(i);
+        }
+    }
+    if kept.is_empty() {
+        return Err(AnalysisError::NoTrials {
+            files: files(),
+            n_trials: trials.len(),
+            excluded,
+        });
+    }
+
+    let (subject, subject_levels) = dense_levels(
+        kept.iter().map(|&i| trials.subject[i]),
+        trials.subject_ids.len(),
+    );
+    let (layout, layout_levels) = dense_levels(
+        kept.iter().map(|&i| trials.layout[i]),
+        trials.layout_ids.len(),
+    );
+    let present: Vec<Condition> = Condition::ALL
+        .into_iter()
+        .filter(|c| kept.iter().any(|&i| trials.condition[i] == *c))
+        .collect();
+    let condition: Vec<u32> = kept
+        .iter()
+        .map(|&i| {
+            present
+                .iter()
+                .position(|c| *c == trials.condition[i])
+                .expect("present") as u32
+        })
+        .collect();
+    let single = |factor, level: String| AnalysisError::SingleLevel {
+        files: files(),
+        factor,
+        level,
+        n: kept.len(),
+    };
+    if subject_levels.len() < 2 {
+        return Err(single(
+            "subject",
+            trials.subject_ids[subject_levels[0] as usize].clone(),
+        ));
+    }
+    if layout_levels.len() < 2 {
+        return Err(single(
+            "layout",
+            trials.layout_ids[layout_levels[0] as usize].clone(),
+        ));
+    }
+    if present.len() < 2 {
+        return Err(single("condition", present[0].name().to_string()));
+    }
+
+    let mut y = Vec::with_capacity(kept.len());
+    for &i in &kept {
+        let rt = trials.rt_s[i];
+        if options.log_rt {
+            if rt <= 0.0 {
+                return Err(AnalysisError::LogOfZero {
+                    location: trials.location(i).to_string(),
+                });
+            }
+            y.push(rt.ln());
+        } else {
+            y.push(rt);
+        }
+    }
+    let ds = Dataset {
+        subject,
+        layout,
+        condition,
+        y,
+        n_subjects: subject_levels.len(),
+        n_layouts: layout_levels.len(),
+        n_conditions: present.len(),
+    };
+
+    let conditions = table::condition_table(
+        kept.iter().map(|&i| (trials.condition[i], trials.rt_s[i])),
+        options.published,
+    );
+    let layout_ids: Vec<String> = layout_levels
+        .iter()
+        .map(|&l| trials.layout_ids[l as usize].clone())
+        .collect();
+    let names: Vec<&str> = present.iter().map(|c| c.name()).collect();
+    let model_error = |source| AnalysisError::Model {
+        files: files(),
+        source,
+    };
+    let anova = anova::anova(
+        &ds,
+        options.ss_type,
+        options.interaction,
+        &layout_ids,
+        &names,
+    )
+    .map_err(model_error)?;
+    let emm = emmeans::emmeans(&ds, &present).map_err(model_error)?;
+
+    Ok(Analysis {
+        files: trials.files.clone(),
+        options: options.clone(),
+        response: if options.log_rt { "ln_rt_s" } else { "rt_s" },
+        n_trials: trials.len(),
+        n_analysed: kept.len(),
+        excluded,
+        n_subjects: ds.n_subjects,
+        n_layouts: ds.n_layouts,
+        conditions,
+        anova,
+        emmeans: emm.means,
+        pairwise: emm.pairs,
+    })
+}
+
+/// The experiment a data path belongs to: `<name>` in
+/// `experiments/<name>/data[/...]`.
+#[must_use]
+pub fn experiment_of(path: &Path) -> Option<String> {
+    let parts: Vec<&std::ffi::OsStr> = path.iter().collect();
+    parts.windows(3).rev().find_map(|w| {
+        (w[0] == "experiments" && w[2] == "data").then(|| w[1].to_string_lossy().into_owned())
+    })
+}
+
+/// The default data folder of an experiment: `experiments/<name>/data`.
+#[must_use]
+pub fn default_data_dir(experiment: &str) -> PathBuf {
+    Path::new("experiments").join(experiment).join("data")
+}
+
+/// The default output folder for data at `paths`: `analysis/<experiment>/`,
+/// the experiment taken from the first path (or its file or folder name
+/// when it is not inside `experiments/<name>/data`).
+#[must_use]
+pub fn default_out_dir(paths: &[PathBuf]) -> PathBuf {
+    let name = paths
+        .first()
+        .and_then(|p| {
+            experiment_of(p).or_else(|| p.file_stem().map(|s| s.to_string_lossy().into_owned()))
+        })
+        .unwrap_or_else(|| DEFAULT_EXPERIMENT.to_string());
+    Path::new("analysis").join(name)
+}
+
+/// Reads the trials at `paths`, analyses them, and writes every output
+/// file into `out_dir` (all or none).
+///
+/// # Errors
+/// Any [`AnalysisError`]; nothing is written unless everything succeeded.
+pub fn run(
+    paths: &[PathBuf],
+    options: &Options,
+    out_dir: &Path,
+) -> Result<Analysis, AnalysisError> {
+    let trials = Trials::read(paths)?;
+    let analysis = analyze(&trials, options)?;
+    report::write_all(&analysis, out_dir)?;
+    Ok(analysis)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn experiment_is_found_in_session_paths() {
+        let p = Path::new("experiments/texture-search/data/sub-01_ses-1.csv");
+        assert_eq!(experiment_of(p).as_deref(), Some("texture-search"));
+        assert_eq!(
+            experiment_of(Path::new("/x/experiments/pilot/data")).as_deref(),
+            Some("pilot")
+        );
+        assert_eq!(experiment_of(Path::new("elsewhere/trials.csv")), None);
+        assert_eq!(
+            default_out_dir(&[p.to_path_buf()]),
+            Path::new("analysis/texture-search")
+        );
+        assert_eq!(
+            default_out_dir(&["elsewhere/trials.csv".into()]),
+            Path::new("analysis/trials")
+        );
+    }
+}

@@ -1,0 +1,219 @@
+//! The figure: mean search time per condition with 95% CI error bars, and
+//! Su (2005)'s published means where shown, as PNG and SVG.
+//!
+//! Conditions run along the x axis from the most sharpened target to the
+//! most blurred (Sharper, Sharp, Original, Blurry, Blurrier), the order of
+//! the emphasis manipulation, so a monotone effect reads as a slope. Text is
+//! rendered with the bundled DejaVu Sans (`assets/fonts/`, Bitstream Vera
+//! licence), so the figure looks the same on every machine and needs no
+//! system font libraries.
+
+use std::sync::Once;
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
+use plotters::style::FontStyle;
+
+use super::table::ConditionRow;
+use super::AnalysisError;
+use crate::condition::Condition;
+
+/// The font every text in the figure uses.
+static FONT_BYTES: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+const FONT: &str = "sans-serif";
+
+/// The x-axis order: emphasis from sharpened target to blurred target.
+const AXIS_ORDER: [Condition; 5] = [
+    Condition::Sharper,
+    Condition::Sharp,
+    Condition::Original,
+    Condition::Blurry,
+    Condition::Blurrier,
+];
+
+/// PNG size in pixels: 6.4 × 4.8 inches at 200 dpi.
+pub const PNG_SIZE_PX: (u32, u32) = (1280, 960);
+/// SVG size in (CSS) pixels.
+pub const SVG_SIZE_PX: (u32, u32) = (640, 480);
+
+fn register_font() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        plotters::style::register_font(FONT, FontStyle::Normal, FONT_BYTES)
+            .unwrap_or_else(|_| panic!("the bundled DejaVu Sans is a valid font"));
+    });
+}
+
+fn plot_error<E: std::fmt::Debug>(e: E) -> AnalysisError {
+    AnalysisError::Plot(format!("{e:?}"))
+}
+
+/// Draws the figure onto `root`; `scale` multiplies every size so the PNG
+/// and the SVG share one layout.
+fn draw<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    rows: &[ConditionRow],
+    scale: f64,
+) -> Result<(), AnalysisError> {
+    let px = |v: f64| (v * scale).round() as u32;
+    let rows: Vec<&ConditionRow> = AXIS_ORDER
+        .iter()
+        .filter_map(|c| rows.iter().find(|r| r.condition == *c))
+        .collect();
+    let k = rows.len() as i32;
+    let lo = |r: &ConditionRow| r.ci95_s.map_or(r.mean_s, |c| c[0]);
+    let hi = |r: &ConditionRow| r.ci95_s.map_or(r.mean_s, |c| c[1]);
+    let mut y_min = rows
+        .iter()
+        .map(|r| lo(r).min(r.published_mean_s.unwrap_or(f64::MAX)))
+        .fold(f64::MAX, f64::min);
+    let mut y_max = rows
+        .iter()
+        .map(|r| hi(r).max(r.published_mean_s.unwrap_or(f64::MIN)))
+        .fold(f64::MIN, f64::max);
+    let pad = ((y_max - y_min) * 0.15).max(0.05);
+    y_min = ((y_min - pad) * 10.0).floor() / 10.0;
+    y_max = ((y_max + pad) * 10.0).ceil() / 10.0;
+    let y_min = y_min.max(0.0);
+
+    root.fill(&WHITE).map_err(plot_error)?;
+    let mut chart = ChartBuilder::on(root)
+        .margin(px(16.0))
+        .margin_right(px(24.0))
+        .x_label_area_size(px(56.0))
+        .y_label_area_size(px(72.0))
+        .build_cartesian_2d(-0.5..(f64::from(k) - 0.5), y_min..y_max)
+        .map_err(plot_error)?;
+    // The x axis is categorical: no numeric labels; the condition names and
+    // their ticks are drawn below at the integer positions.
+    chart
+        .configure_mesh()
+        .disable_x_mesh()
+        .x_labels(0)
+        .light_line_style(TRANSPARENT)
+        .bold_line_style(RGBColor(225, 225, 225).stroke_width(px(1.0)))
+        .axis_style(BLACK.stroke_width(px(1.0).max(1)))
+        .y_labels(8)
+        .y_label_formatter(&|v| format!("{v:.1}"))
+        .label_style((FONT, px(17.0)).into_font().color(&BLACK))
+        .axis_desc_style((FONT, px(19.0)).into_font().color(&BLACK))
+        .x_desc("Condition")
+        .y_desc("Search time (s)")
+        .draw()
+        .map_err(plot_error)?;
+    let label_style = TextStyle::from((FONT, px(17.0)).into_font())
+        .color(&BLACK)
+        .pos(Pos::new(HPos::Center, VPos::Top));
+    for (i, r) in rows.iter().enumerate() {
+        let (x, y) = chart.backend_coord(&(i as f64, y_min));
+        let tick = px(6.0) as i32;
+        root.draw(&PathElement::new(
+            vec![(x, y), (x, y + tick)],
+            BLACK.stroke_width(px(1.0).max(1)),
+        ))
+        .map_err(plot_error)?;
+        root.draw(&Text::new(
+            r.condition.name(),
+            (x, y + tick + px(4.0) as i32),
+            label_style.clone(),
+        ))
+        .map_err(plot_error)?;
+    }
+
+    // With the published means beside them, ours sit slightly left so
+    // neither marker hides the other.
+    let has_published = rows.iter().any(|r| r.published_mean_s.is_some());
+    let offset = if has_published { 0.09 } else { 0.0 };
+    let ink = BLACK.stroke_width(px(2.0).max(1));
+    let cap = 0.07;
+    for (i, r) in rows.iter().enumerate() {
+        let x = i as f64 - offset;
+        if r.ci95_s.is_some() {
+            let (l, h) = (lo(r), hi(r));
+            chart
+                .draw_series([
+                    PathElement::new(vec![(x, l), (x, h)], ink),
+                    PathElement::new(vec![(x - cap, l), (x + cap, l)], ink),
+                    PathElement::new(vec![(x - cap, h), (x + cap, h)], ink),
+                ])
+                .map_err(plot_error)?;
+        }
+    }
+    chart
+        .draw_series(
+            rows.iter()
+                .enumerate()
+                .map(|(i, r)| Circle::new((i as f64 - offset, r.mean_s), px(5.5), BLACK.filled())),
+        )
+        .map_err(plot_error)?
+        .label("This study: mean ± 95% CI")
+        .legend(move |(x, y)| Circle::new((x, y), px(5.5), BLACK.filled()));
+
+    let published: Vec<(f64, f64)> = rows
+        .iter()
+        .enumerate()
+        .filter_map(|(i, r)| r.published_mean_s.map(|m| (i as f64 + offset, m)))
+        .collect();
+    if !published.is_empty() {
+        let grey = RGBColor(120, 120, 120).filled();
+        chart
+            .draw_series(
+                published
+                    .iter()
+                    .map(|&(x, m)| TriangleMarker::new((x, m), px(7.0), grey)),
+            )
+            .map_err(plot_error)?
+            .label("Su (2005), Table 5.1")
+            .legend(move |(x, y)| TriangleMarker::new((x, y), px(7.0), grey));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.9))
+        .border_style(RGBColor(200, 200, 200))
+        .label_font((FONT, px(16.0)).into_font().color(&BLACK))
+        .margin(px(8.0))
+        .draw()
+        .map_err(plot_error)?;
+    root.present().map_err(plot_error)?;
+    Ok(())
+}
+
+/// Renders the figure as PNG bytes.
+///
+/// # Errors
+/// [`AnalysisError::Plot`] if drawing or encoding fails.
+pub fn png(rows: &[ConditionRow]) -> Result<Vec<u8>, AnalysisError> {
+    register_font();
+    let (w, h) = PNG_SIZE_PX;
+    let mut rgb = vec![0u8; (w * h * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut rgb, (w, h)).into_drawing_area();
+        draw(&root, rows, f64::from(w) / f64::from(SVG_SIZE_PX.0))?;
+    }
+    let mut out = Vec::new();
+    image::ImageEncoder::write_image(
+        image::codecs::png::PngEncoder::new(&mut out),
+        &rgb,
+        w,
+        h,
+        image::ExtendedColorType::Rgb8,
+    )
+    .map_err(plot_error)?;
+    Ok(out)
+}
+
+/// Renders the figure as an SVG document.
+///
+/// # Errors
+/// [`AnalysisError::Plot`] if drawing fails.
+pub fn svg(rows: &[ConditionRow]) -> Result<String, AnalysisError> {
+    register_font();
+    let mut out = String::new();
+    {
+        let root = SVGBackend::with_string(&mut out, SVG_SIZE_PX).into_drawing_area();
+        draw(&root, rows, 1.0)?;
+    }
+    Ok(out)
+}

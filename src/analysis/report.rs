@@ -1,0 +1,507 @@
+//! Writing an [`Analysis`]: `report.md` (tables and APA-style sentences to
+//! paste into a paper), `report.json`, `conditions.csv`, `anova.csv`,
+//! `pairwise.csv`, and the figure as `conditions.png` and `conditions.svg`;
+//! plus the plain-text tables printed to the terminal.
+//!
+//! All files are rendered in memory first, then written under temporary
+//! names and renamed, so a failure leaves no half-written report and an
+//! earlier report is only replaced by a complete one.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use super::anova::TermRow;
+use super::model::Term;
+use super::{plot, Analysis, AnalysisError};
+
+/// The files [`write_all`] writes, in order.
+pub const OUTPUT_FILES: [&str; 7] = [
+    "report.md",
+    "report.json",
+    "conditions.csv",
+    "anova.csv",
+    "pairwise.csv",
+    "conditions.png",
+    "conditions.svg",
+];
+
+/// Significance level of the sentences' "significant".
+const ALPHA: f64 = 0.05;
+
+/// A p value in APA style: `p = .035`, `p < .001`.
+#[must_use]
+pub fn apa_p(p: f64) -> String {
+    if p < 0.001 {
+        "p < .001".to_string()
+    } else if p >= 1.0 {
+        // A Holm-adjusted p capped at 1.
+        "p = 1".to_string()
+    } else {
+        let s = format!("{p:.3}");
+        if s == "1.000" {
+            "p > .999".to_string()
+        } else {
+            format!("p = {}", s.trim_start_matches('0'))
+        }
+    }
+}
+
+/// A proportion without the leading zero (APA, for values that cannot
+/// exceed 1): `.062`.
+fn no_leading_zero(v: f64, decimals: usize) -> String {
+    let s = format!("{v:.decimals$}");
+    if let Some(rest) = s.strip_prefix("0.") {
+        format!(".{rest}")
+    } else if let Some(rest) = s.strip_prefix("-0.") {
+        format!("-.{rest}")
+    } else {
+        s
+    }
+}
+
+/// A p value for a table cell: `.035`, `< .001`.
+fn p_cell(p: f64) -> String {
+    apa_p(p)
+        .trim_start_matches("p ")
+        .trim_start_matches("= ")
+        .to_string()
+}
+
+/// "F(4, 371) = 2.63, p = .035".
+#[must_use]
+pub fn apa_f(row: &TermRow, residual_df: usize) -> String {
+    format!(
+        "F({}, {}) = {:.2}, {}",
+        row.df,
+        residual_df,
+        row.f,
+        apa_p(row.p)
+    )
+}
+
+fn term_phrase(term: Term) -> &'static str {
+    match term {
+        Term::Subject => "The main effect of subject",
+        Term::Layout => "The main effect of layout",
+        Term::Condition => "The main effect of condition",
+        Term::ConditionLayout => "The condition × layout interaction",
+    }
+}
+
+fn unit(a: &Analysis) -> &'static str {
+    if a.options.log_rt {
+        "ln s"
+    } else {
+        "s"
+    }
+}
+
+fn ss_type_roman(n: u8) -> &'static str {
+    match n {
+        1 => "I",
+        2 => "II",
+        _ => "III",
+    }
+}
+
+fn opt(v: Option<f64>, decimals: usize) -> String {
+    v.map_or_else(|| "–".to_string(), |v| format!("{v:.decimals$}"))
+}
+
+/// The Markdown report.
+#[must_use]
+pub fn markdown(a: &Analysis) -> String {
+    let mut s = String::new();
+    let u = unit(a);
+    let _ = writeln!(s, "# Search-time analysis\n");
+    let mut excluded = format!(
+        "{} miss{}",
+        a.excluded.misses,
+        if a.excluded.misses == 1 { "" } else { "es" }
+    );
+    if a.options.include_misses {
+        excluded += " without a search time";
+    }
+    if let Some(max) = a.options.max_rt_s {
+        let _ = write!(excluded, ", {} longer than {max} s", a.excluded.max_rt);
+    }
+    let _ = writeln!(
+        s,
+        "{} trials read from {} file{}; {} analysed ({} subjects, {} layouts). Excluded: {excluded}.\n",
+        a.n_trials,
+        a.files.len(),
+        if a.files.len() == 1 { "" } else { "s" },
+        a.n_analysed,
+        a.n_subjects,
+        a.n_layouts,
+    );
+
+    let _ = writeln!(s, "## Search time by condition\n");
+    let published = a.conditions.iter().any(|r| r.published_mean_s.is_some());
+    let _ = writeln!(
+        s,
+        "| Condition | n | Mean (s) | SD (s) | SE (s) | 95% CI (s) |{}",
+        if published { " Su (2005) (s) |" } else { "" }
+    );
+    let _ = writeln!(
+        s,
+        "|---|---:|---:|---:|---:|---:|{}",
+        if published { "---:|" } else { "" }
+    );
+    for r in &a.conditions {
+        let ci = r
+            .ci95_s
+            .map_or("–".to_string(), |c| format!("[{:.3}, {:.3}]", c[0], c[1]));
+        let _ = write!(
+            s,
+            "| {} | {} | {:.3} | {} | {} | {} |",
+            r.condition,
+            r.n,
+            r.mean_s,
+            opt(r.sd_s, 3),
+            opt(r.se_s, 3),
+            ci
+        );
+        if published {
+            let _ = write!(s, " {} |", opt(r.published_mean_s, 2));
+        }
+        s.push('\n');
+    }
+
+    let t = &a.anova;
+    let _ = writeln!(
+        s,
+        "\n## ANOVA (type {} sums of squares{})\n",
+        ss_type_roman(t.ss_type),
+        match t.ss_type {
+            1 => ", sequential: subject, layout, condition",
+            3 => ", sum-to-zero contrasts",
+            _ => "",
+        }
+    );
+    let _ = writeln!(
+        s,
+        "Response: {}.\n",
+        if a.options.log_rt {
+            "ln(search time in s)"
+        } else {
+            "search time in s"
+        }
+    );
+    let _ = writeln!(s, "| Source | SS | df | MS | F | p | partial η² |");
+    let _ = writeln!(s, "|---|---:|---:|---:|---:|---:|---:|");
+    for r in &t.terms {
+        let _ = writeln!(
+            s,
+            "| {} | {:.3} | {} | {:.4} | {:.2} | {} | {} |",
+            r.term,
+            r.ss,
+            r.df,
+            r.ms,
+            r.f,
+            p_cell(r.p),
+            no_leading_zero(r.partial_eta_sq, 3)
+        );
+    }
+    let _ = writeln!(
+        s,
+        "| Residual | {:.3} | {} | {:.4} | | | |",
+        t.residual.ss, t.residual.df, t.residual.ms
+    );
+    let _ = writeln!(
+        s,
+        "| Total | {:.3} | {} | | | | |\n",
+        t.total.ss, t.total.df
+    );
+    for r in &t.terms {
+        let _ = writeln!(
+            s,
+            "{} was {}significant, {}, partial η² = {}.",
+            term_phrase(r.term),
+            if r.p < ALPHA { "" } else { "not " },
+            apa_f(r, t.residual.df),
+            no_leading_zero(r.partial_eta_sq, 3)
+        );
+    }
+
+    let _ = writeln!(
+        s,
+        "\n## Pairwise comparisons\n\nEstimated marginal means of condition from the additive model (subject + layout + condition), averaged over subjects and layouts; t tests on {} residual df, Holm-corrected over {} pairs.\n",
+        a.pairwise.first().map_or(0, |c| c.df),
+        a.pairwise.len()
+    );
+    let _ = writeln!(s, "| Condition | EMM ({u}) | SE ({u}) | 95% CI ({u}) |");
+    let _ = writeln!(s, "|---|---:|---:|---:|");
+    for m in &a.emmeans {
+        let _ = writeln!(
+            s,
+            "| {} | {:.3} | {:.3} | [{:.3}, {:.3}] |",
+            m.condition, m.emm, m.se, m.ci95[0], m.ci95[1]
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\n| Contrast | Difference ({u}) | SE ({u}) | t | p | p (Holm) |"
+    );
+    let _ = writeln!(s, "|---|---:|---:|---:|---:|---:|");
+    for c in &a.pairwise {
+        let _ = writeln!(
+            s,
+            "| {} − {} | {:.3} | {:.3} | {:.2} | {} | {} |",
+            c.a,
+            c.b,
+            c.estimate,
+            c.se,
+            c.t,
+            p_cell(c.p),
+            p_cell(c.p_holm)
+        );
+    }
+    s.push('\n');
+    let significant: Vec<_> = a.pairwise.iter().filter(|c| c.p_holm < ALPHA).collect();
+    if significant.is_empty() {
+        let _ = writeln!(
+            s,
+            "No pairwise difference was significant after Holm correction."
+        );
+    }
+    for c in significant {
+        let (fast, slow, d) = if c.estimate < 0.0 {
+            (c.a, c.b, -c.estimate)
+        } else {
+            (c.b, c.a, c.estimate)
+        };
+        let _ = writeln!(
+            s,
+            "Search was faster in {fast} than in {slow} by {d:.3} {u}, t({}) = {:.2}, {} (Holm-corrected).",
+            c.df,
+            c.t.abs(),
+            apa_p(c.p_holm)
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\n![Mean search time by condition with 95% confidence intervals](conditions.png)"
+    );
+    s
+}
+
+/// `conditions.csv`: the per-condition table, full precision.
+#[must_use]
+pub fn conditions_csv(a: &Analysis) -> String {
+    let mut s =
+        String::from("condition,n,mean_s,sd_s,se_s,ci95_low_s,ci95_high_s,published_mean_s\n");
+    let cell = |v: Option<f64>| v.map_or(String::new(), |v| v.to_string());
+    for r in &a.conditions {
+        let _ = writeln!(
+            s,
+            "{},{},{},{},{},{},{},{}",
+            r.condition,
+            r.n,
+            r.mean_s,
+            cell(r.sd_s),
+            cell(r.se_s),
+            cell(r.ci95_s.map(|c| c[0])),
+            cell(r.ci95_s.map(|c| c[1])),
+            cell(r.published_mean_s)
+        );
+    }
+    s
+}
+
+/// `anova.csv`: the ANOVA table, full precision, with residual and total.
+#[must_use]
+pub fn anova_csv(a: &Analysis) -> String {
+    let t = &a.anova;
+    let mut s = String::from("term,ss,df,ms,f,p,partial_eta_sq\n");
+    for r in &t.terms {
+        let _ = writeln!(
+            s,
+            "{},{},{},{},{},{},{}",
+            r.term, r.ss, r.df, r.ms, r.f, r.p, r.partial_eta_sq
+        );
+    }
+    let _ = writeln!(
+        s,
+        "Residual,{},{},{},,,",
+        t.residual.ss, t.residual.df, t.residual.ms
+    );
+    let _ = writeln!(s, "Total,{},{},,,,", t.total.ss, t.total.df);
+    s
+}
+
+/// `pairwise.csv`: the comparisons of marginal means.
+#[must_use]
+pub fn pairwise_csv(a: &Analysis) -> String {
+    let mut s = String::from("a,b,estimate,se,t,df,p,p_holm\n");
+    for c in &a.pairwise {
+        let _ = writeln!(
+            s,
+            "{},{},{},{},{},{},{},{}",
+            c.a, c.b, c.estimate, c.se, c.t, c.df, c.p, c.p_holm
+        );
+    }
+    s
+}
+
+/// `report.json`.
+///
+/// # Panics
+/// Never: an [`Analysis`] always serialises.
+#[must_use]
+pub fn json(a: &Analysis) -> String {
+    serde_json::to_string_pretty(a).expect("an Analysis serialises") + "\n"
+}
+
+/// The tables as aligned plain text, for the terminal.
+#[must_use]
+pub fn terminal(a: &Analysis) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{} trials, {} analysed ({} subjects, {} layouts); excluded {} misses, {} over --max-rt\n",
+        a.n_trials, a.n_analysed, a.n_subjects, a.n_layouts, a.excluded.misses, a.excluded.max_rt
+    );
+    let published = a.conditions.iter().any(|r| r.published_mean_s.is_some());
+    let _ = writeln!(
+        s,
+        "{:<10} {:>8} {:>9} {:>8} {:>8} {:>19}{}",
+        "condition",
+        "n",
+        "mean (s)",
+        "SD",
+        "SE",
+        "95% CI",
+        if published { "  Su (2005)" } else { "" }
+    );
+    for r in &a.conditions {
+        let ci = r
+            .ci95_s
+            .map_or("–".to_string(), |c| format!("[{:.3}, {:.3}]", c[0], c[1]));
+        let _ = write!(
+            s,
+            "{:<10} {:>8} {:>9.3} {:>8} {:>8} {:>19}",
+            r.condition.name(),
+            r.n,
+            r.mean_s,
+            opt(r.sd_s, 3),
+            opt(r.se_s, 3),
+            ci
+        );
+        if let Some(p) = r.published_mean_s {
+            let _ = write!(s, "  {p:>9.2}");
+        }
+        s.push('\n');
+    }
+    let t = &a.anova;
+    let _ = writeln!(
+        s,
+        "\nANOVA, type {} sums of squares",
+        ss_type_roman(t.ss_type)
+    );
+    let _ = writeln!(
+        s,
+        "{:<17} {:>14} {:>8} {:>12} {:>9} {:>9} {:>7}",
+        "source", "SS", "df", "MS", "F", "p", "ηp²"
+    );
+    for r in &t.terms {
+        let _ = writeln!(
+            s,
+            "{:<17} {:>14.4} {:>8} {:>12.5} {:>9.3} {:>9} {:>7.3}",
+            r.term.name(),
+            r.ss,
+            r.df,
+            r.ms,
+            r.f,
+            p_cell(r.p),
+            r.partial_eta_sq
+        );
+    }
+    let _ = writeln!(
+        s,
+        "{:<17} {:>14.4} {:>8} {:>12.5}",
+        "Residual", t.residual.ss, t.residual.df, t.residual.ms
+    );
+    let _ = writeln!(s, "{:<17} {:>14.4} {:>8}", "Total", t.total.ss, t.total.df);
+    let _ = writeln!(s, "\nPairwise (marginal means, Holm)");
+    for c in &a.pairwise {
+        let _ = writeln!(
+            s,
+            "{:>9} - {:<9} {:>8.3} {} t({}) = {:>6.2}  p(Holm) {}",
+            c.a.name(),
+            c.b.name(),
+            c.estimate,
+            unit(a),
+            c.df,
+            c.t,
+            p_cell(c.p_holm)
+        );
+    }
+    s
+}
+
+/// Writes every file of [`OUTPUT_FILES`] into `out_dir` (created if
+/// needed). Each is written under a temporary name first and all are
+/// renamed at the end, so on failure no new file is left behind.
+///
+/// # Errors
+/// [`AnalysisError::Write`] naming the file, or [`AnalysisError::Plot`].
+pub fn write_all(a: &Analysis, out_dir: &Path) -> Result<Vec<PathBuf>, AnalysisError> {
+    let contents: [Vec<u8>; 7] = [
+        markdown(a).into_bytes(),
+        json(a).into_bytes(),
+        conditions_csv(a).into_bytes(),
+        anova_csv(a).into_bytes(),
+        pairwise_csv(a).into_bytes(),
+        plot::png(&a.conditions)?,
+        plot::svg(&a.conditions)?.into_bytes(),
+    ];
+    std::fs::create_dir_all(out_dir).map_err(|source| AnalysisError::Write {
+        path: out_dir.to_path_buf(),
+        source,
+    })?;
+    let tmp_name = |name: &str| out_dir.join(format!(".{name}.tmp-{}", std::process::id()));
+    let mut written = Vec::new();
+    let result = (|| {
+        for (name, bytes) in OUTPUT_FILES.iter().zip(&contents) {
+            let tmp = tmp_name(name);
+            std::fs::write(&tmp, bytes).map_err(|source| AnalysisError::Write {
+                path: tmp.clone(),
+                source,
+            })?;
+            written.push(tmp);
+        }
+        let mut finals = Vec::new();
+        for name in OUTPUT_FILES {
+            let (tmp, path) = (tmp_name(name), out_dir.join(name));
+            std::fs::rename(&tmp, &path).map_err(|source| AnalysisError::Write {
+                path: path.clone(),
+                source,
+            })?;
+            finals.push(path);
+        }
+        Ok(finals)
+    })();
+    if result.is_err() {
+        for tmp in written {
+            let _ = std::fs::remove_file(tmp);
+        }
+    }
+    result
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn p_values_are_apa_style() {
+        assert_eq!(apa_p(0.0349), "p = .035");
+        assert_eq!(apa_p(0.0004), "p < .001");
+        assert_eq!(apa_p(0.9999), "p > .999");
+        assert_eq!(apa_p(1.0), "p = 1");
+        assert_eq!(p_cell(0.5), ".500");
+        assert_eq!(p_cell(1e-9), "< .001");
+        assert_eq!(no_leading_zero(0.0612, 3), ".061");
+    }
+}

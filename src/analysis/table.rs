@@ -1,0 +1,118 @@
+//! The per-condition table of search times (the thesis's Table 5.1): n,
+//! mean, SD, SE and 95% CI of the analysed trials, sorted by mean, with the
+//! published means of Su (2005) beside them for the default experiment.
+
+use super::emmeans::t_975;
+use crate::condition::Condition;
+
+/// Mean search times of Su (2005), Table 5.1 (§5.2), in seconds.
+pub const PUBLISHED_MEANS_S: [(Condition, f64); 5] = [
+    (Condition::Sharper, 2.12),
+    (Condition::Sharp, 2.28),
+    (Condition::Original, 2.34),
+    (Condition::Blurry, 2.36),
+    (Condition::Blurrier, 2.76),
+];
+
+/// The published mean search time of `condition`, in seconds.
+#[must_use]
+pub fn published_mean_s(condition: Condition) -> f64 {
+    PUBLISHED_MEANS_S
+        .iter()
+        .find(|(c, _)| *c == condition)
+        .map(|(_, m)| *m)
+        .expect("every condition has a published mean")
+}
+
+/// One row of the per-condition table.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct ConditionRow {
+    /// The condition.
+    pub condition: Condition,
+    /// Number of analysed trials.
+    pub n: usize,
+    /// Mean search time, s.
+    pub mean_s: f64,
+    /// Sample standard deviation (n − 1), s; absent for a single trial.
+    pub sd_s: Option<f64>,
+    /// Standard error of the mean, s.
+    pub se_s: Option<f64>,
+    /// 95% confidence interval of the mean (t distribution, n − 1 df), s.
+    pub ci95_s: Option<[f64; 2]>,
+    /// Su (2005)'s mean for this condition, s, where shown.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub published_mean_s: Option<f64>,
+}
+
+/// Summarises `rt_s` by condition (pairs of condition and search time),
+/// sorted by mean search time, fastest first.
+#[must_use]
+pub fn condition_table(
+    trials: impl Iterator<Item = (Condition, f64)> + Clone,
+    with_published: bool,
+) -> Vec<ConditionRow> {
+    let mut rows = Vec::new();
+    for condition in Condition::ALL {
+        let values = trials
+            .clone()
+            .filter(|(c, _)| *c == condition)
+            .map(|(_, v)| v);
+        let (n, sum) = values
+            .clone()
+            .fold((0usize, 0.0), |(n, s), v| (n + 1, s + v));
+        if n == 0 {
+            continue;
+        }
+        let mean_s = sum / n as f64;
+        // Two passes: the one-pass formula loses digits when the SD is small
+        // against the mean.
+        let sd_s = (n > 1)
+            .then(|| (values.map(|v| (v - mean_s).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt());
+        let se_s = sd_s.map(|sd| sd / (n as f64).sqrt());
+        let ci95_s = se_s.map(|se| {
+            let q = t_975((n - 1) as f64);
+            [mean_s - q * se, mean_s + q * se]
+        });
+        rows.push(ConditionRow {
+            condition,
+            n,
+            mean_s,
+            sd_s,
+            se_s,
+            ci95_s,
+            published_mean_s: with_published.then(|| published_mean_s(condition)),
+        });
+    }
+    rows.sort_by(|a, b| a.mean_s.total_cmp(&b.mean_s));
+    rows
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rows_are_sorted_by_mean_with_sample_sd() {
+        let data = [
+            (Condition::Blurrier, 3.0),
+            (Condition::Blurrier, 5.0),
+            (Condition::Sharper, 1.0),
+            (Condition::Sharper, 2.0),
+            (Condition::Sharper, 3.0),
+            (Condition::Original, 2.5),
+        ];
+        let rows = condition_table(data.iter().copied(), true);
+        let order: Vec<Condition> = rows.iter().map(|r| r.condition).collect();
+        assert_eq!(
+            order,
+            [Condition::Sharper, Condition::Original, Condition::Blurrier]
+        );
+        assert_eq!(rows[0].n, 3);
+        assert_eq!(rows[0].sd_s, Some(1.0));
+        assert_eq!(rows[1].sd_s, None);
+        assert_eq!(rows[2].published_mean_s, Some(2.76));
+        // qt(0.975, 1) = 12.706204736174698; SE = sqrt(2)/sqrt(2) = 1.
+        let ci = rows[2].ci95_s.unwrap();
+        assert!((ci[1] - (4.0 + 12.706_204_736_174_698)).abs() < 1e-8);
+    }
+}

@@ -1,0 +1,186 @@
+//! The analysis against an independent implementation: R's `lm`, `anova`
+//! and `car::Anova` on the datasets in `tests/fixtures/anova/`. The expected
+//! numbers were written by `tests/fixtures/anova/reference.R`; the sums of
+//! squares, F and p values (and the marginal means, pairwise tests and
+//! per-condition table) must agree to 1e-8 relative.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use texsearch::analysis::{analyze, anova::SsType, data::Trials, Analysis, Options};
+
+const TOLERANCE: f64 = 1e-8;
+
+fn fixture(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures/anova")
+        .join(name)
+}
+
+/// Rows of an expected-values CSV as maps from column to (trimmed) value.
+fn expected(name: &str) -> Vec<HashMap<String, String>> {
+    let mut reader = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .from_path(fixture(name))
+        .unwrap();
+    let header = reader.headers().unwrap().clone();
+    reader
+        .records()
+        .map(|r| {
+            let r = r.unwrap();
+            header
+                .iter()
+                .map(String::from)
+                .zip(r.iter().map(String::from))
+                .collect()
+        })
+        .collect()
+}
+
+fn num(row: &HashMap<String, String>, key: &str) -> f64 {
+    row[key]
+        .parse()
+        .unwrap_or_else(|_| panic!("{key} = {:?}", row[key]))
+}
+
+fn assert_close(what: &str, got: f64, want: f64) {
+    let scale = got.abs().max(want.abs());
+    assert!(
+        (got - want).abs() <= TOLERANCE * scale,
+        "{what}: got {got:e}, R says {want:e} (relative difference {:e})",
+        (got - want).abs() / scale
+    );
+}
+
+fn run(dataset: &str, ss_type: SsType, interaction: bool) -> Analysis {
+    let trials = Trials::read(&[fixture(&format!("{dataset}.csv"))]).unwrap();
+    let options = Options {
+        ss_type,
+        interaction,
+        ..Options::default()
+    };
+    analyze(&trials, &options).unwrap()
+}
+
+#[test]
+fn anova_tables_agree_with_r_car_anova() {
+    let rows = expected("expected_anova.csv");
+    let mut checked = 0;
+    for row in &rows {
+        let dataset = &row["dataset"];
+        let interaction = row["model"] == "interaction";
+        let ss_type = SsType::from_number(row["ss_type"].parse().unwrap()).unwrap();
+        let a = run(dataset, ss_type, interaction);
+        let what = format!(
+            "{dataset} {} type {}: {}",
+            row["model"], row["ss_type"], row["term"]
+        );
+        if row["term"] == "Residual" {
+            assert_close(&what, a.anova.residual.ss, num(row, "ss"));
+            assert_eq!(a.anova.residual.df as f64, num(row, "df"), "{what}");
+        } else {
+            // R names the interaction by the factors' order in the formula.
+            let term = if row["term"] == "layout:condition" {
+                "condition:layout"
+            } else {
+                &row["term"]
+            };
+            let got = a
+                .anova
+                .terms
+                .iter()
+                .find(|t| t.term.name() == term)
+                .unwrap_or_else(|| panic!("{what}: no such term"));
+            assert_close(&format!("{what} SS"), got.ss, num(row, "ss"));
+            assert_eq!(got.df as f64, num(row, "df"), "{what} df");
+            assert_close(&format!("{what} F"), got.f, num(row, "f"));
+            assert_close(&format!("{what} p"), got.p, num(row, "p"));
+        }
+        checked += 1;
+    }
+    // 3 datasets × main effects + 1 with the interaction, 3 types each.
+    assert_eq!(checked, 51);
+}
+
+#[test]
+fn types_differ_where_the_data_are_unbalanced() {
+    // Guards the fixtures themselves: were the three types equal, the test
+    // above could not tell them apart.
+    let one = run("unbalanced", SsType::I, false);
+    let two = run("unbalanced", SsType::II, false);
+    let s1 = one.anova.terms[0].ss;
+    let s2 = two.anova.terms[0].ss;
+    assert!((s1 - s2).abs() > 1e-3 * s1, "{s1} vs {s2}");
+    let three = run("replicated", SsType::III, true);
+    let two = run("replicated", SsType::II, true);
+    assert!((three.anova.terms[1].ss - two.anova.terms[1].ss).abs() > 1e-3);
+}
+
+#[test]
+fn marginal_means_and_pairwise_tests_agree_with_r() {
+    for dataset in ["balanced", "unbalanced", "replicated"] {
+        let a = run(dataset, SsType::III, false);
+        for row in expected("expected_emmeans.csv")
+            .iter()
+            .filter(|r| r["dataset"] == dataset)
+        {
+            let m = a
+                .emmeans
+                .iter()
+                .find(|m| m.condition.name() == row["condition"])
+                .unwrap();
+            let what = format!("{dataset} EMM {}", row["condition"]);
+            assert_close(&what, m.emm, num(row, "emm"));
+            assert_close(&format!("{what} SE"), m.se, num(row, "se"));
+            assert_eq!(m.df as f64, num(row, "df"));
+        }
+        let pairs: Vec<_> = expected("expected_pairwise.csv")
+            .into_iter()
+            .filter(|r| r["dataset"] == dataset)
+            .collect();
+        assert_eq!(pairs.len(), a.pairwise.len());
+        for row in &pairs {
+            let c = a
+                .pairwise
+                .iter()
+                .find(|c| c.a.name() == row["a"] && c.b.name() == row["b"])
+                .unwrap_or_else(|| panic!("{dataset}: no pair {} - {}", row["a"], row["b"]));
+            let what = format!("{dataset} {} - {}", row["a"], row["b"]);
+            assert_close(
+                &format!("{what} estimate"),
+                c.estimate,
+                num(row, "estimate"),
+            );
+            assert_close(&format!("{what} SE"), c.se, num(row, "se"));
+            assert_close(&format!("{what} t"), c.t, num(row, "t"));
+            assert_close(&format!("{what} p"), c.p, num(row, "p"));
+            assert_close(&format!("{what} p Holm"), c.p_holm, num(row, "p_holm"));
+        }
+    }
+}
+
+#[test]
+fn condition_table_agrees_with_r() {
+    for dataset in ["balanced", "unbalanced", "replicated"] {
+        let a = run(dataset, SsType::III, false);
+        for row in expected("expected_conditions.csv")
+            .iter()
+            .filter(|r| r["dataset"] == dataset)
+        {
+            let r = a
+                .conditions
+                .iter()
+                .find(|r| r.condition.name() == row["condition"])
+                .unwrap();
+            let what = format!("{dataset} {}", row["condition"]);
+            assert_eq!(r.n as f64, num(row, "n"), "{what} n");
+            assert_close(&format!("{what} mean"), r.mean_s, num(row, "mean_s"));
+            assert_close(&format!("{what} SD"), r.sd_s.unwrap(), num(row, "sd_s"));
+            let ci = r.ci95_s.unwrap();
+            assert_close(&format!("{what} CI low"), ci[0], num(row, "ci95_low_s"));
+            assert_close(&format!("{what} CI high"), ci[1], num(row, "ci95_high_s"));
+        }
+        let means: Vec<f64> = a.conditions.iter().map(|r| r.mean_s).collect();
+        assert!(means.windows(2).all(|w| w[0] <= w[1]), "sorted by mean");
+    }
+}
