@@ -69,15 +69,24 @@ fn analyze(args: AnalyzeArgs) -> anyhow::Result<()> {
         published: analysis::experiment_of(&data[0]).as_deref()
             == Some(analysis::DEFAULT_EXPERIMENT),
     };
-    let result = analysis::run(&data, &options, &out).context("analyze")?;
+    // The library's errors already name file and line; no extra context.
+    let result = analysis::run(&data, &options, &out)?;
     print!("{}", analysis::report::terminal(&result));
     println!("\nwrote {}", out.display());
     Ok(())
 }
 
-fn main() -> anyhow::Result<()> {
+fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
-    match cli.command {
+    let result = match cli.command {
         Command::Analyze(args) => analyze(args),
+    };
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            // One line: the whole cause chain, colon-separated.
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
     }
 }

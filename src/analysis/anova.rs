@@ -89,8 +89,14 @@ pub enum ModelError {
 }
 
 fn earlier_names(terms: &[Term]) -> String {
-    let names: Vec<&str> = terms.iter().map(|t| t.name()).collect();
-    names.join(" and ")
+    match terms {
+        [] => String::new(),
+        [one] => one.name().to_string(),
+        [init @ .., last] => {
+            let init: Vec<&str> = init.iter().map(|t| t.name()).collect();
+            format!("{} and {}", init.join(", "), last.name())
+        }
+    }
 }
 
 /// One row of the ANOVA table.

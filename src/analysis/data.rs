@@ -33,12 +33,13 @@ pub const REQUIRED_COLUMNS: [&str; 5] = ["subject", "layout", "condition", "rt_s
 #[derive(Debug, thiserror::Error)]
 pub enum ReadError {
     /// The file or folder could not be opened or listed.
-    #[error("{}: {source}", path.display())]
+    #[error("{}: {error}", path.display())]
     Io {
         /// The file or folder.
         path: PathBuf,
-        /// The underlying error.
-        source: std::io::Error,
+        /// The underlying error (part of the message, not a separate cause,
+        /// so the one-line error does not repeat it).
+        error: std::io::Error,
     },
     /// A folder given as data holds no `.csv` file.
     #[error("{}: no .csv files in this folder", path.display())]
@@ -229,9 +230,9 @@ impl Trials {
                 _ => e.to_string(),
             },
         };
-        let file = std::fs::File::open(path).map_err(|source| ReadError::Io {
+        let file = std::fs::File::open(path).map_err(|error| ReadError::Io {
             path: path.to_path_buf(),
-            source,
+            error,
         })?;
         let mut reader = csv::ReaderBuilder::new()
             .buffer_capacity(1 << 16)
@@ -378,9 +379,9 @@ impl fmt::Display for Location<'_> {
 fn csv_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>, ReadError> {
     let mut files = Vec::new();
     for path in paths {
-        let io = |source| ReadError::Io {
+        let io = |error| ReadError::Io {
             path: path.clone(),
-            source,
+            error,
         };
         if std::fs::metadata(path).map_err(io)?.is_dir() {
             let mut found: Vec<PathBuf> = std::fs::read_dir(path)

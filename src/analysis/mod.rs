@@ -90,12 +90,12 @@ pub enum AnalysisError {
     #[error(transparent)]
     Read(#[from] ReadError),
     /// The model cannot be fitted.
-    #[error("{files}: {source}")]
+    #[error("{files}: {error}")]
     Model {
         /// The data files, for the message.
         files: String,
         /// What went wrong.
-        source: ModelError,
+        error: ModelError,
     },
     /// Every trial was excluded.
     #[error("{files}: no trials left to analyse: {n_trials} read, {} misses and {} over --max-rt excluded", excluded.misses, excluded.max_rt)]
@@ -127,12 +127,12 @@ pub enum AnalysisError {
         location: String,
     },
     /// An output file could not be written.
-    #[error("{}: {source}", path.display())]
+    #[error("{}: {error}", path.display())]
     Write {
         /// The file or folder.
         path: PathBuf,
         /// The underlying error.
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// The plot could not be drawn.
     #[error("drawing the plot: {0}")]
@@ -298,9 +298,9 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
         .map(|&l| trials.layout_ids[l as usize].clone())
         .collect();
     let names: Vec<&str> = present.iter().map(|c| c.name()).collect();
-    let model_error = |source| AnalysisError::Model {
+    let model_error = |error| AnalysisError::Model {
         files: files(),
-        source,
+        error,
     };
     let anova = anova::anova(
         &ds,

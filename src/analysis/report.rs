@@ -456,27 +456,27 @@ pub fn write_all(a: &Analysis, out_dir: &Path) -> Result<Vec<PathBuf>, AnalysisE
         plot::png(&a.conditions)?,
         plot::svg(&a.conditions)?.into_bytes(),
     ];
-    std::fs::create_dir_all(out_dir).map_err(|source| AnalysisError::Write {
+    std::fs::create_dir_all(out_dir).map_err(|error| AnalysisError::Write {
         path: out_dir.to_path_buf(),
-        source,
+        error,
     })?;
     let tmp_name = |name: &str| out_dir.join(format!(".{name}.tmp-{}", std::process::id()));
     let mut written = Vec::new();
     let result = (|| {
         for (name, bytes) in OUTPUT_FILES.iter().zip(&contents) {
             let tmp = tmp_name(name);
-            std::fs::write(&tmp, bytes).map_err(|source| AnalysisError::Write {
+            std::fs::write(&tmp, bytes).map_err(|error| AnalysisError::Write {
                 path: tmp.clone(),
-                source,
+                error,
             })?;
             written.push(tmp);
         }
         let mut finals = Vec::new();
         for name in OUTPUT_FILES {
             let (tmp, path) = (tmp_name(name), out_dir.join(name));
-            std::fs::rename(&tmp, &path).map_err(|source| AnalysisError::Write {
+            std::fs::rename(&tmp, &path).map_err(|error| AnalysisError::Write {
                 path: path.clone(),
-                source,
+                error,
             })?;
             finals.push(path);
         }

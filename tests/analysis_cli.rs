@@ -1,0 +1,316 @@
+//! `texsearch analyze` as a whole command: the files it writes, its
+//! defaults, and the one-line errors on bad input, after which nothing has
+//! been written.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+const HEADER: &str = "subject,trial,layout,condition,rt_s,hit\n";
+
+fn texsearch(dir: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_texsearch"))
+        .current_dir(dir)
+        .args(args)
+        .output()
+        .expect("runs texsearch")
+}
+
+fn fixture(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures/anova")
+        .join(name)
+}
+
+/// A valid 6-subject × 5-layout dataset (Latin-square conditions) as CSV
+/// rows, to be spoiled by the error tests.
+fn good_rows() -> Vec<String> {
+    let conds = ["Original", "Blurry", "Blurrier", "Sharp", "Sharper"];
+    let mut rows = Vec::new();
+    for s in 0..6 {
+        for l in 0..5 {
+            let rt = 2.0
+                + 0.1 * f64::from(s)
+                + 0.05 * f64::from(l)
+                + f64::from((s * 7 + l * 3) % 4) * 0.2;
+            rows.push(format!(
+                "S{s},{l},L{l},{},{rt:.3},1",
+                conds[((s + l) % 5) as usize]
+            ));
+        }
+    }
+    rows
+}
+
+fn write_csv(dir: &Path, name: &str, rows: &[String]) -> PathBuf {
+    let path = dir.join(name);
+    std::fs::write(&path, format!("{HEADER}{}\n", rows.join("\n"))).unwrap();
+    path
+}
+
+#[test]
+fn writes_every_output_file_with_the_documented_json_shape() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let data = fixture("replicated.csv");
+    let run = texsearch(
+        dir.path(),
+        &[
+            "analyze",
+            data.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--interaction",
+            "--ss-type",
+            "2",
+        ],
+    );
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let stdout = String::from_utf8(run.stdout).unwrap();
+    assert!(stdout.contains("condition:layout"), "{stdout}");
+    for name in texsearch::analysis::report::OUTPUT_FILES {
+        let meta = std::fs::metadata(out.join(name)).unwrap_or_else(|_| panic!("{name} written"));
+        assert!(meta.len() > 100, "{name} has content");
+    }
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(json["n_trials"], 115);
+    assert_eq!(json["n_analysed"], 115);
+    assert_eq!(json["excluded"]["misses"], 0);
+    assert_eq!(json["anova"]["ss_type"], 2);
+    let terms: Vec<&str> = json["anova"]["terms"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t["term"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        terms,
+        ["subject", "layout", "condition", "condition:layout"]
+    );
+    for key in ["ss", "df", "ms", "f", "p", "partial_eta_sq"] {
+        assert!(json["anova"]["terms"][2][key].is_number(), "{key}");
+    }
+    assert!(json["anova"]["residual"]["ms"].is_number());
+    let first = &json["conditions"][0];
+    assert!(first["mean_s"].as_f64().unwrap() <= json["conditions"][1]["mean_s"].as_f64().unwrap());
+    assert_eq!(first["ci95_s"].as_array().unwrap().len(), 2);
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        md.contains(
+            "The condition × layout interaction was not significant, F(20, 66) = 1.06, p = .410"
+        ),
+        "{md}"
+    );
+    let png = std::fs::read(out.join("conditions.png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    let svg = std::fs::read_to_string(out.join("conditions.svg")).unwrap();
+    assert!(svg.contains("<svg") && svg.contains("Blurrier"));
+}
+
+#[test]
+fn defaults_read_the_default_experiment_and_show_published_means() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("experiments/texture-search/data");
+    std::fs::create_dir_all(&data).unwrap();
+    std::fs::copy(fixture("unbalanced.csv"), data.join("sub-01_ses-1.csv")).unwrap();
+    let run = texsearch(dir.path(), &["analyze"]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let out = dir.path().join("analysis/texture-search");
+    let table = std::fs::read_to_string(out.join("conditions.csv")).unwrap();
+    let sharper = table.lines().find(|l| l.starts_with("Sharper,")).unwrap();
+    assert!(sharper.ends_with(",2.12"), "{sharper}");
+    let json = std::fs::read_to_string(out.join("report.json")).unwrap();
+    assert!(
+        json.contains("\"misses\": 5"),
+        "the five misses are excluded and counted"
+    );
+    assert!(json.contains("\"published_mean_s\": 2.76"));
+}
+
+#[test]
+fn max_rt_and_log_rt_change_what_is_analysed() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = fixture("unbalanced.csv");
+    let out = dir.path().join("o");
+    let run = texsearch(
+        dir.path(),
+        &[
+            "analyze",
+            data.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--max-rt",
+            "4",
+            "--log-rt",
+        ],
+    );
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
+    let max_rt = json["excluded"]["max_rt"].as_u64().unwrap();
+    assert!(max_rt > 0);
+    assert_eq!(json["n_analysed"].as_u64().unwrap() + max_rt + 5, 106);
+    assert_eq!(json["response"], "ln_rt_s");
+    // The table stays in seconds: every analysed mean is within the cut.
+    for c in json["conditions"].as_array().unwrap() {
+        assert!(c["mean_s"].as_f64().unwrap() < 4.0 && c["mean_s"].as_f64().unwrap() > 1.0);
+    }
+}
+
+/// Runs `analyze` on `rows`, expects failure with a one-line message that
+/// contains `want`, and checks nothing was written.
+fn assert_rejected(rows: &[String], extra: &[&str], want: &str) {
+    let dir = tempfile::tempdir().unwrap();
+    let data = write_csv(dir.path(), "trials.csv", rows);
+    let out = dir.path().join("out");
+    let mut args = vec![
+        "analyze",
+        data.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    args.extend(extra);
+    let run = texsearch(dir.path(), &args);
+    let stderr = String::from_utf8(run.stderr).unwrap();
+    assert!(!run.status.success(), "accepted; wanted {want:?}");
+    assert!(stderr.contains(want), "{stderr:?} should contain {want:?}");
+    assert_eq!(stderr.trim_end().lines().count(), 1, "one line: {stderr:?}");
+    assert!(!out.exists(), "nothing written on error ({want})");
+}
+
+#[test]
+fn bad_values_are_rejected_naming_file_and_line() {
+    let spoil = |line: usize, row: &str| {
+        let mut rows = good_rows();
+        rows[line - 2] = row.to_string();
+        rows
+    };
+    assert_rejected(
+        &spoil(5, "S0,3,L3,Sharp,fast,1"),
+        &[],
+        "trials.csv:5: column rt_s: expected a non-negative number of seconds, found \"fast\"",
+    );
+    assert_rejected(
+        &spoil(6, "S0,4,L4,Sharp,-1.2,1"),
+        &[],
+        "trials.csv:6: column rt_s",
+    );
+    assert_rejected(
+        &spoil(7, "S1,0,L0,Sharp,1.2,2"),
+        &[],
+        "trials.csv:7: column hit: expected 1 or 0, found \"2\"",
+    );
+    assert_rejected(&spoil(8, "S1,1,L1,Sharpest,1.2,1"), &[], "trials.csv:8: column condition: expected one of Original, Blurry, Blurrier, Sharp, Sharper, found \"Sharpest\"");
+    assert_rejected(
+        &spoil(9, "S1,1,L1,Blurrier,1.2,1"),
+        &[],
+        "trials.csv:9: duplicate trial: subject S1, layout L1, condition Blurrier already at",
+    );
+}
+
+#[test]
+fn missing_columns_are_rejected() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("trials.csv");
+    std::fs::write(&data, "subject,layout,condition,rt\nS1,L1,Sharp,1.0\n").unwrap();
+    let out = dir.path().join("out");
+    let run = texsearch(
+        dir.path(),
+        &[
+            "analyze",
+            data.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    );
+    let stderr = String::from_utf8(run.stderr).unwrap();
+    assert!(
+        stderr.contains("trials.csv:1: missing columns rt_s, hit"),
+        "{stderr}"
+    );
+    assert!(!out.exists());
+}
+
+#[test]
+fn designs_that_cannot_be_analysed_are_rejected() {
+    let one_subject: Vec<String> = good_rows()
+        .into_iter()
+        .filter(|r| r.starts_with("S0,"))
+        .collect();
+    assert_rejected(
+        &one_subject,
+        &[],
+        "only one subject (S0) among the 5 analysed trials",
+    );
+    assert_rejected(
+        &good_rows(),
+        &["--max-rt", "0.5"],
+        "no trials left to analyse: 30 read, 0 misses and 30 over --max-rt excluded",
+    );
+    let all_missed: Vec<String> = good_rows()
+        .iter()
+        .map(|r| format!("{}0", &r[..r.len() - 1]))
+        .collect();
+    assert_rejected(
+        &all_missed,
+        &[],
+        "no trials left to analyse: 30 read, 30 misses",
+    );
+    // Condition follows layout: its effect cannot be told from layout's.
+    let conds = ["Original", "Blurry", "Blurrier", "Sharp", "Sharper"];
+    let confounded: Vec<String> = (0..4)
+        .flat_map(|s| {
+            (0..5).map(move |l| {
+                format!(
+                    "S{s},{l},L{l},{},{:.2},1",
+                    conds[l],
+                    2.0 + 0.1 * ((s * l % 3) as f64)
+                )
+            })
+        })
+        .collect();
+    assert_rejected(&confounded, &[], "the design is rank-deficient: 4 of the 4 degrees of freedom of condition are aliased with subject and layout");
+    assert_rejected(
+        &good_rows(),
+        &["--interaction"],
+        "degrees of freedom of condition:layout are aliased",
+    );
+}
+
+#[test]
+fn a_failed_run_leaves_an_earlier_report_untouched() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(out.join("report.md"), "earlier").unwrap();
+    let mut rows = good_rows();
+    rows.push("S9,0,L0,Sharp,abc,1".into());
+    let data = write_csv(dir.path(), "t.csv", &rows);
+    let run = texsearch(
+        dir.path(),
+        &[
+            "analyze",
+            data.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    );
+    assert!(!run.status.success());
+    assert_eq!(
+        std::fs::read_to_string(out.join("report.md")).unwrap(),
+        "earlier"
+    );
+    assert_eq!(std::fs::read_dir(&out).unwrap().count(), 1);
+}
