@@ -162,11 +162,30 @@ fn max_rt_and_log_rt_change_what_is_analysed() {
     let max_rt = json["excluded"]["max_rt"].as_u64().unwrap();
     assert!(max_rt > 0);
     assert_eq!(json["n_analysed"].as_u64().unwrap() + max_rt + 5, 106);
-    assert_eq!(json["response"], "ln_rt_s");
     // The table stays in seconds: every analysed mean is within the cut.
     for c in json["conditions"].as_array().unwrap() {
         assert!(c["mean_s"].as_f64().unwrap() < 4.0 && c["mean_s"].as_f64().unwrap() > 1.0);
     }
+    assert_eq!(json["response"], "ln_rt_s");
+    let run = texsearch(
+        dir.path(),
+        &[
+            "analyze",
+            data.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--include-misses",
+        ],
+    );
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(json["n_analysed"], 106);
+    assert_eq!(json["excluded"]["misses"], 0);
 }
 
 /// Runs `analyze` on `rows`, expects failure with a one-line message that
@@ -286,6 +305,16 @@ fn designs_that_cannot_be_analysed_are_rejected() {
         &good_rows(),
         &["--interaction"],
         "degrees of freedom of condition:layout are aliased",
+    );
+    // S1 is the only subject who saw L0 in Blurry.
+    let empty_cell: Vec<String> = good_rows()
+        .into_iter()
+        .filter(|r| !r.starts_with("S1,0,"))
+        .collect();
+    assert_rejected(
+        &empty_cell,
+        &["--interaction"],
+        "condition:layout cannot be estimated: 1 condition × layout cell without trials, e.g. layout L0 in Blurry",
     );
 }
 

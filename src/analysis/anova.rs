@@ -67,7 +67,7 @@ pub enum ModelError {
         earlier: Vec<Term>,
     },
     /// The interaction needs every condition × layout cell observed.
-    #[error("condition:layout cannot be estimated: {empty} condition × layout cells have no trials, e.g. layout {layout} in {condition}")]
+    #[error("condition:layout cannot be estimated: {empty} condition × layout cell{} without trials, e.g. layout {layout} in {condition}", if *empty == 1 { "" } else { "s" })]
     EmptyCells {
         /// Number of empty cells.
         empty: usize,
