@@ -233,12 +233,15 @@ struct Partition {
 }
 
 /// Computes the ANOVA table of `ds` (with level names for messages).
+/// `within` is `ds` projected with subjects absorbed, with cells when
+/// `interaction` (shared with [`super::emmeans`], as it is the costly part).
 ///
 /// # Errors
 /// [`ModelError`] for empty interaction cells, aliased terms, or no
 /// residual degrees of freedom.
 pub fn anova(
     ds: &Dataset,
+    within: &Projected,
     ss_type: SsType,
     interaction: bool,
     layout_ids: &[String],
@@ -247,7 +250,6 @@ pub fn anova(
     if interaction {
         check_cells(ds, layout_ids, condition_names)?;
     }
-    let within = Projected::new(ds, Absorb::Subject, interaction);
     let explicit = explicit_terms(interaction);
     let full = within.fit(&explicit);
     check_aliasing(&full)?;

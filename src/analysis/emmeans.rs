@@ -99,13 +99,23 @@ pub fn holm(p: &[f64]) -> Vec<f64> {
 }
 
 /// Marginal means of condition from the additive model of `ds`, whose
-/// condition levels are `conditions`.
+/// condition levels are `conditions`; `within` is `ds` projected with
+/// subjects absorbed ([`Absorb::Subject`]).
 ///
 /// # Errors
 /// [`ModelError`] if the additive model is rank-deficient or leaves no
 /// residual degrees of freedom.
-pub fn emmeans(ds: &Dataset, conditions: &[Condition]) -> Result<Emmeans, ModelError> {
-    let fit = Projected::new(ds, Absorb::Subject, false).fit(&[Term::Layout, Term::Condition]);
+pub fn emmeans(
+    ds: &Dataset,
+    within: &Projected,
+    conditions: &[Condition],
+) -> Result<Emmeans, ModelError> {
+    assert_eq!(
+        within.absorbed(),
+        Absorb::Subject,
+        "subjects must be absorbed"
+    );
+    let fit = within.fit(&[Term::Layout, Term::Condition]);
     for term in [Term::Layout, Term::Condition] {
         let aliased = fit.n_aliased(term);
         if aliased > 0 {

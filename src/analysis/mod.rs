@@ -302,15 +302,17 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
         files: files(),
         error,
     };
+    let within = model::Projected::new(&ds, model::Absorb::Subject, options.interaction);
     let anova = anova::anova(
         &ds,
+        &within,
         options.ss_type,
         options.interaction,
         &layout_ids,
         &names,
     )
     .map_err(model_error)?;
-    let emm = emmeans::emmeans(&ds, &present).map_err(model_error)?;
+    let emm = emmeans::emmeans(&ds, &within, &present).map_err(model_error)?;
 
     Ok(Analysis {
         files: trials.files.clone(),

@@ -261,6 +261,12 @@ impl Projected {
         }
     }
 
+    /// The absorbed factor.
+    #[must_use]
+    pub fn absorbed(&self) -> Absorb {
+        self.absorb
+    }
+
     fn gram_at(&self, a: usize, b: usize) -> f64 {
         if a >= b {
             self.gram[a * self.m + b]
@@ -377,12 +383,7 @@ impl Cholesky {
                 let (ri, rj) = (i * p, j * p);
                 // Row-oriented (Cholesky–Banachiewicz): the dot product of
                 // two contiguous rows of L, the inner loop that matters.
-                let dot: f64 = a[ri..ri + j]
-                    .iter()
-                    .zip(&a[rj..rj + j])
-                    .map(|(x, y)| x * y)
-                    .sum();
-                let s = a[ri + j] - dot;
+                let s = a[ri + j] - dot(&a[ri..ri + j], &a[rj..rj + j]);
                 if i == j {
                     let norm = a[ri + i];
                     if aliased_pivot(s, norm) {
@@ -414,9 +415,8 @@ impl Cholesky {
             if self.aliased[i] {
                 continue;
             }
-            let r = &self.l[i * p..i * p + i];
-            let dot: f64 = r.iter().zip(&z).map(|(x, y)| x * y).sum();
-            z[i] = (b[i] - dot) / self.l[i * p + i];
+            let d = dot(&self.l[i * p..i * p + i], &z[..i]);
+            z[i] = (b[i] - d) / self.l[i * p + i];
         }
         z
     }
@@ -445,6 +445,22 @@ impl Cholesky {
     pub fn solve(&self, b: &[f64]) -> Vec<f64> {
         self.backward(&self.forward(b))
     }
+}
+
+/// A dot product with eight independent partial sums: a single running sum
+/// is bound by the latency of each addition, and the factorisation of the
+/// ~2,500 columns of a model with the interaction spends its time here.
+fn dot(x: &[f64], y: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 8];
+    let (xc, yc) = (x.chunks_exact(8), y.chunks_exact(8));
+    let (xr, yr) = (xc.remainder(), yc.remainder());
+    for (a, b) in xc.zip(yc) {
+        for k in 0..8 {
+            acc[k] += a[k] * b[k];
+        }
+    }
+    let tail: f64 = xr.iter().zip(yr).map(|(a, b)| a * b).sum();
+    acc.iter().sum::<f64>() + tail
 }
 
 fn aliased_pivot(pivot: f64, norm: f64) -> bool {

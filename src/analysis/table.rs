@@ -51,31 +51,39 @@ pub fn condition_table(
     trials: impl Iterator<Item = (Condition, f64)> + Clone,
     with_published: bool,
 ) -> Vec<ConditionRow> {
+    let index = |c: Condition| {
+        Condition::ALL
+            .iter()
+            .position(|x| *x == c)
+            .expect("one of ALL")
+    };
+    let (mut n, mut sum) = ([0usize; 5], [0.0f64; 5]);
+    for (c, v) in trials.clone() {
+        n[index(c)] += 1;
+        sum[index(c)] += v;
+    }
+    let mean: Vec<f64> = sum.iter().zip(&n).map(|(s, &k)| s / k as f64).collect();
+    // Two passes: the one-pass formula loses digits when the SD is small
+    // against the mean.
+    let mut squares = [0.0f64; 5];
+    for (c, v) in trials {
+        squares[index(c)] += (v - mean[index(c)]).powi(2);
+    }
     let mut rows = Vec::new();
-    for condition in Condition::ALL {
-        let values = trials
-            .clone()
-            .filter(|(c, _)| *c == condition)
-            .map(|(_, v)| v);
-        let (n, sum) = values
-            .clone()
-            .fold((0usize, 0.0), |(n, s), v| (n + 1, s + v));
-        if n == 0 {
+    for (k, condition) in Condition::ALL.into_iter().enumerate() {
+        if n[k] == 0 {
             continue;
         }
-        let mean_s = sum / n as f64;
-        // Two passes: the one-pass formula loses digits when the SD is small
-        // against the mean.
-        let sd_s = (n > 1)
-            .then(|| (values.map(|v| (v - mean_s).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt());
-        let se_s = sd_s.map(|sd| sd / (n as f64).sqrt());
+        let mean_s = mean[k];
+        let sd_s = (n[k] > 1).then(|| (squares[k] / (n[k] - 1) as f64).sqrt());
+        let se_s = sd_s.map(|sd| sd / (n[k] as f64).sqrt());
         let ci95_s = se_s.map(|se| {
-            let q = t_975((n - 1) as f64);
+            let q = t_975((n[k] - 1) as f64);
             [mean_s - q * se, mean_s + q * se]
         });
         rows.push(ConditionRow {
             condition,
-            n,
+            n: n[k],
             mean_s,
             sd_s,
             se_s,
