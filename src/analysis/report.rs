@@ -271,9 +271,15 @@ pub fn markdown(a: &Analysis) -> String {
         } else {
             (c.b, c.a, c.estimate)
         };
+        // On the log scale a difference is a ratio of geometric means.
+        let by = if a.options.log_rt {
+            format!("by a factor of {:.3}", d.exp())
+        } else {
+            format!("by {d:.3} s")
+        };
         let _ = writeln!(
             s,
-            "Search was faster in {fast} than in {slow} by {d:.3} {u}, t({}) = {:.2}, {} (Holm-corrected).",
+            "Search was faster in {fast} than in {slow} {by}, t({}) = {:.2}, {} (Holm-corrected).",
             c.df,
             c.t.abs(),
             apa_p(c.p_holm)
