@@ -5,7 +5,8 @@
 use super::emmeans::t_975;
 use crate::condition::Condition;
 
-/// Mean search times of Su (2005), Table 5.1 (§5.2), in seconds.
+/// Mean search times (time to fixation) of Su (2005), Table 5.1 (§5.1.1),
+/// in seconds.
 pub const PUBLISHED_MEANS_S: [(Condition, f64); 5] = [
     (Condition::Sharper, 2.12),
     (Condition::Sharp, 2.28),
