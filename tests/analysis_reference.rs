@@ -184,3 +184,51 @@ fn condition_table_agrees_with_r() {
         assert!(means.windows(2).all(|w| w[0] <= w[1]), "sorted by mean");
     }
 }
+
+#[test]
+fn sequential_sums_of_squares_add_up_to_the_total() {
+    for (dataset, interaction) in [("unbalanced", false), ("replicated", true)] {
+        let a = run(dataset, SsType::I, interaction);
+        let sum: f64 = a.anova.terms.iter().map(|t| t.ss).sum::<f64>() + a.anova.residual.ss;
+        assert_close(&format!("{dataset} total"), sum, a.anova.total.ss);
+        let df: usize = a.anova.terms.iter().map(|t| t.df).sum::<usize>() + a.anova.residual.df;
+        assert_eq!(df, a.anova.total.df);
+    }
+}
+
+#[test]
+fn results_do_not_depend_on_row_order_or_level_order() {
+    // Reversing the rows reverses the order in which subjects and layouts
+    // are first seen, so every sum-to-zero contrast is built on a different
+    // reference level; the sums of squares must not change.
+    let text = std::fs::read_to_string(fixture("replicated.csv")).unwrap();
+    let mut lines: Vec<&str> = text.lines().collect();
+    lines[1..].reverse();
+    let dir = tempfile::tempdir().unwrap();
+    let reversed = dir.path().join("reversed.csv");
+    std::fs::write(&reversed, lines.join("\n") + "\n").unwrap();
+    for ss_type in [SsType::I, SsType::II, SsType::III] {
+        let options = Options {
+            ss_type,
+            interaction: true,
+            ..Options::default()
+        };
+        let a = analyze(
+            &Trials::read(&[fixture("replicated.csv")]).unwrap(),
+            &options,
+        )
+        .unwrap();
+        let b = analyze(
+            &Trials::read(std::slice::from_ref(&reversed)).unwrap(),
+            &options,
+        )
+        .unwrap();
+        for (x, y) in a.anova.terms.iter().zip(&b.anova.terms) {
+            assert_eq!(x.term, y.term);
+            assert_close(&format!("{} type {}", x.term, ss_type.number()), x.ss, y.ss);
+        }
+        for (x, y) in a.emmeans.iter().zip(&b.emmeans) {
+            assert_close(&format!("EMM {}", x.condition), x.emm, y.emm);
+        }
+    }
+}

@@ -437,6 +437,19 @@ mod tests {
     }
 
     #[test]
+    fn excel_style_files_with_bom_crlf_and_quotes_are_read() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = write(
+            dir.path(),
+            "excel.csv",
+            "\u{feff}subject,layout,condition,rt_s,hit\r\n\"S 1\",L1,Sharp, 2.5 ,1\r\n",
+        );
+        let t = Trials::read(&[p]).unwrap();
+        assert_eq!(t.subject_ids, ["S 1"]);
+        assert_eq!(t.rt_s, [2.5]);
+    }
+
+    #[test]
     fn folders_are_expanded_to_their_csv_files_in_name_order() {
         let dir = tempfile::tempdir().unwrap();
         let h = "subject,layout,condition,rt_s,hit\n";
