@@ -28,10 +28,10 @@ struct AnalyzeArgs {
     /// layout, condition, rt_s, hit) [default: experiments/texture-search/data]
     data: Vec<PathBuf>,
     /// Output folder [default: analysis/<experiment>/]
-    #[arg(long)]
+    #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
     /// Sums of squares: 1 (sequential), 2, or 3 (sum-to-zero contrasts)
-    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u8).range(1..=3))]
+    #[arg(long, value_name = "1|2|3", default_value_t = 3, value_parser = clap::value_parser!(u8).range(1..=3))]
     ss_type: u8,
     /// Analyse misses too (by default only hits)
     #[arg(long)]
