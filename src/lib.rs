@@ -11,9 +11,11 @@
 //! - [`condition`]: the five search conditions every part names alike.
 //! - [`experiment`]: the experiment file, schedule, trial state machine,
 //!   session data files and BIDS export.
+//! - [`analysis`]: per-condition search-time tables and the three-way ANOVA.
 
+pub mod analysis;
 pub mod condition;
-pub mod imageio;
 pub mod experiment;
+pub mod imageio;
 pub mod stimuli;
 pub mod texture;

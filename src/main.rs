@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand};
 
+use texsearch::analysis::{self, anova::SsType};
 use texsearch::experiment::bids::export_bids;
 use texsearch::imageio;
 use texsearch::texture::{self, EmphasisParams, Plane, PowerMapAnalysis};
@@ -22,9 +23,38 @@ enum Command {
     /// Increase or decrease the texture variation of an image, or of a masked
     /// region of it (Su 2005, chapters 3 and 4).
     Emphasize(EmphasizeArgs),
+    /// Per-condition search-time table and three-way ANOVA (subject, layout,
+    /// condition) of trial data; writes report.md, report.json, CSV tables
+    /// and a plot.
+    Analyze(AnalyzeArgs),
     /// Export session data in another format.
     #[command(subcommand)]
     Export(Export),
+}
+
+#[derive(Args)]
+struct AnalyzeArgs {
+    /// Trial CSV files or folders of them (any CSV with the columns subject,
+    /// layout, condition, rt_s, hit) [default: experiments/texture-search/data]
+    data: Vec<PathBuf>,
+    /// Output folder [default: analysis/<experiment>/]
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Sums of squares: 1 (sequential), 2, or 3 (sum-to-zero contrasts)
+    #[arg(long, value_name = "1|2|3", default_value_t = 3, value_parser = clap::value_parser!(u8).range(1..=3))]
+    ss_type: u8,
+    /// Analyse misses too (by default only hits)
+    #[arg(long)]
+    include_misses: bool,
+    /// Drop trials whose search time exceeds S seconds
+    #[arg(long, value_name = "S", value_parser = positive_f64)]
+    max_rt: Option<f64>,
+    /// Analyse ln(rt_s) (the per-condition table stays in seconds)
+    #[arg(long)]
+    log_rt: bool,
+    /// Add the condition × layout interaction (needs replicated cells)
+    #[arg(long)]
+    interaction: bool,
 }
 
 #[derive(Subcommand)]
@@ -103,10 +133,18 @@ fn positive(s: &str) -> Result<f32, String> {
     }
 }
 
+fn positive_f64(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err(format!("expected a positive number of seconds, got {s:?}")),
+    }
+}
+
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Emphasize(args) => emphasize(&args),
+        Command::Analyze(args) => analyze(args),
         Command::Export(Export::Bids { data, out }) => export(&data, &out),
     };
     if let Err(err) = result {
@@ -115,9 +153,36 @@ fn main() {
     }
 }
 
+fn analyze(args: AnalyzeArgs) -> Result<()> {
+    let data = if args.data.is_empty() {
+        vec![analysis::default_data_dir(analysis::DEFAULT_EXPERIMENT)]
+    } else {
+        args.data
+    };
+    let out = args.out.unwrap_or_else(|| analysis::default_out_dir(&data));
+    let options = analysis::Options {
+        ss_type: SsType::from_number(args.ss_type).context("--ss-type must be 1, 2 or 3")?,
+        include_misses: args.include_misses,
+        max_rt_s: args.max_rt,
+        log_rt: args.log_rt,
+        interaction: args.interaction,
+        published: analysis::experiment_of(&data[0]).as_deref()
+            == Some(analysis::DEFAULT_EXPERIMENT),
+    };
+    // The library's errors already name file and line; no extra context.
+    let result = analysis::run(&data, &options, &out)?;
+    print!("{}", analysis::report::terminal(&result));
+    println!("\nwrote {}", out.display());
+    Ok(())
+}
+
 fn export(data: &Path, out: &Path) -> Result<()> {
     let summary = export_bids(data, out).with_context(|| {
-        format!("exporting {} as BIDS into {}", data.display(), out.display())
+        format!(
+            "exporting {} as BIDS into {}",
+            data.display(),
+            out.display()
+        )
     })?;
     println!(
         "wrote {}: {} subjects, {} sessions, {} trials",
