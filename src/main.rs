@@ -83,13 +83,13 @@ struct EmphasizeArgs {
     #[arg(long, value_name = "MASK")]
     mask: Option<PathBuf>,
     /// σ of the power-map low-pass, in subband pixels.
-    #[arg(long, default_value_t = texture::SIGMA_LOW_PX, value_parser = non_negative)]
+    #[arg(long, default_value_t = texture::SIGMA_LOW_PX, allow_negative_numbers = true, value_parser = non_negative)]
     sigma_low: f32,
     /// σ of the log-power high-pass at the finest level, in pixels.
-    #[arg(long, default_value_t = texture::SIGMA_HIGH_PX, value_parser = non_negative)]
+    #[arg(long, default_value_t = texture::SIGMA_HIGH_PX, allow_negative_numbers = true, value_parser = non_negative)]
     sigma_high: f32,
     /// Clamp factor c of kh = c · max(phigh).
-    #[arg(long, default_value_t = texture::CLAMP, value_parser = positive)]
+    #[arg(long, default_value_t = texture::CLAMP, allow_negative_numbers = true, value_parser = positive)]
     clamp: f32,
     /// Pyramid height [default: floor(log2(min side)) − 2].
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
