@@ -17,6 +17,7 @@ use rustfft::{Fft, FftPlanner};
 #[derive(Default)]
 pub(crate) struct FftWork {
     rows: Vec<Complex32>,
+    /// A copy of the input, which the row FFTs overwrite.
     row: Vec<f32>,
     scratch: Vec<Complex32>,
 }
@@ -65,16 +66,29 @@ impl Fft2 {
 
     /// The unnormalised DFT of `image` (row-major, `width × height`).
     pub(crate) fn forward(&self, image: &[f32], spectrum: &mut [Complex32], work: &mut FftWork) {
+        let mut copy = std::mem::take(&mut work.row);
+        copy.clear();
+        copy.extend_from_slice(image);
+        self.forward_consuming(&mut copy, spectrum, work);
+        work.row = copy;
+    }
+
+    /// As [`forward`](Self::forward), using `image` as scratch space (it is
+    /// left undefined), which saves a copy.
+    pub(crate) fn forward_consuming(
+        &self,
+        image: &mut [f32],
+        spectrum: &mut [Complex32],
+        work: &mut FftWork,
+    ) {
         let (w, h, hw) = (self.width, self.height, self.half_width);
         debug_assert_eq!(image.len(), w * h);
         debug_assert_eq!(spectrum.len(), hw * h);
         let rows = prefix(&mut work.rows, hw * h);
-        let row = prefix(&mut work.row, w);
         let scratch = prefix(&mut work.scratch, self.row_forward.get_scratch_len());
-        for (pixels, out) in image.chunks_exact(w).zip(rows.chunks_exact_mut(hw)) {
-            row.copy_from_slice(pixels);
+        for (pixels, out) in image.chunks_exact_mut(w).zip(rows.chunks_exact_mut(hw)) {
             self.row_forward
-                .process_with_scratch(row, out, scratch)
+                .process_with_scratch(pixels, out, scratch)
                 .expect("row buffers are sized by the plan");
         }
         transpose::transpose(rows, spectrum, hw, h);

@@ -254,11 +254,11 @@ fn crop_indices(parent: (usize, usize), child: (usize, usize)) -> Vec<usize> {
     indices
 }
 
-/// Multiplies a spectrum by `i · mask` (`i^exponent`, exponent 1 or 3).
-fn multiply_by_imaginary_mask(spectrum: &mut [Complex32], mask: &[f32], sign: f32) {
+/// Multiplies a spectrum by `i · mask`.
+fn multiply_by_i_mask(spectrum: &mut [Complex32], mask: &[f32]) {
     for (s, &m) in spectrum.iter_mut().zip(mask) {
-        // sign · i · m · (re + i·im) = sign · m · (−im + i·re)
-        *s = Complex32::new(-sign * m * s.im, sign * m * s.re);
+        // i · m · (re + i·im) = m · (−im + i·re)
+        *s = Complex32::new(-m * s.im, m * s.re);
     }
 }
 
@@ -335,11 +335,7 @@ impl SteerablePyramid {
                 spectrum.clear();
                 spectrum.extend_from_slice(&lowpass_spectrum);
                 // (−i)^3 = i
-                multiply_by_imaginary_mask(
-                    &mut spectrum,
-                    &geometry.bands[k * ORIENTATIONS + b],
-                    1.0,
-                );
+                multiply_by_i_mask(&mut spectrum, &geometry.bands[k * ORIENTATIONS + b]);
                 let mut band = Plane::filled(bw, bh, 0.0);
                 geometry.ffts[k].inverse(&mut spectrum, band.data_mut(), &mut work);
                 bands.push(band);
@@ -428,15 +424,14 @@ impl SteerablePyramid {
             band_spectrum.resize(fft.spectrum_len(), Complex32::default());
             for b in 0..ORIENTATIONS {
                 fill(k, b, &mut band_values);
-                fft.forward(&band_values, &mut band_spectrum, &mut work);
-                // i^3 = −i
-                multiply_by_imaginary_mask(
-                    &mut band_spectrum,
-                    &g.bands[k * ORIENTATIONS + b],
-                    -1.0,
-                );
-                for (s, &t) in spectrum.iter_mut().zip(&band_spectrum) {
-                    *s += t;
+                fft.forward_consuming(&mut band_values, &mut band_spectrum, &mut work);
+                // spectrum += i^3 · mask · band = −i · mask · band
+                for ((s, &t), &m) in spectrum
+                    .iter_mut()
+                    .zip(&band_spectrum)
+                    .zip(&g.bands[k * ORIENTATIONS + b])
+                {
+                    *s += Complex32::new(m * t.im, -m * t.re);
                 }
             }
             accumulated = spectrum;
