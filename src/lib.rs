@@ -8,7 +8,9 @@
 //! - [`condition`]: the five search conditions every part names alike.
 //! - [`experiment`]: the experiment file, schedule, trial state machine,
 //!   session data files and BIDS export.
+//! - [`present`]: `texsearch run`, the fullscreen presenter (winit + wgpu).
 
 pub mod condition;
 pub mod experiment;
+pub mod present;
 pub mod stimuli;

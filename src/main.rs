@@ -6,6 +6,10 @@ use anyhow::Context;
 use clap::{Parser, Subcommand};
 
 use texsearch::experiment::bids::export_bids;
+use texsearch::experiment::definition::DEFAULT_EXPERIMENT;
+use texsearch::experiment::trial::SessionStatus;
+use texsearch::experiment::SubjectId;
+use texsearch::present::{self, RunOptions};
 
 /// Visual-search experiments on texture-power-map emphasis (Su 2005).
 #[derive(Parser)]
@@ -17,6 +21,30 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Run a subject's session in a fullscreen window.
+    Run {
+        /// The experiment file.
+        #[arg(default_value = DEFAULT_EXPERIMENT)]
+        experiment: PathBuf,
+        /// Subject id (letters and digits, e.g. 01).
+        #[arg(long)]
+        subject: SubjectId,
+        /// Session number.
+        #[arg(long, default_value_t = 1)]
+        session: u32,
+        /// Continue an unfinished session at its first unfinished trial.
+        #[arg(long)]
+        resume: bool,
+        /// Use a window instead of borderless fullscreen (for trying things out).
+        #[arg(long)]
+        windowed: bool,
+        /// The monitor, by index (0, 1, ...); the primary monitor by default.
+        #[arg(long)]
+        monitor: Option<usize>,
+        /// Write every presented frame's time to this file (timing checks).
+        #[arg(long, value_name = "FILE")]
+        frame_log: Option<PathBuf>,
+    },
     /// Export session data in another format.
     #[command(subcommand)]
     Export(Export),
@@ -36,6 +64,43 @@ enum Export {
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.command {
+        Command::Run {
+            experiment,
+            subject,
+            session,
+            resume,
+            windowed,
+            monitor,
+            frame_log,
+        } => {
+            let options = RunOptions {
+                experiment,
+                subject,
+                session,
+                resume,
+                windowed,
+                monitor,
+                frame_log,
+            };
+            let outcome = present::run(&options).with_context(|| {
+                format!(
+                    "running subject {} session {} of {}",
+                    options.subject,
+                    options.session,
+                    options.experiment.display()
+                )
+            })?;
+            let csv = outcome.paths.csv.display();
+            match outcome.status {
+                Some(SessionStatus::Complete) => println!("session complete: {csv}"),
+                Some(SessionStatus::Aborted) => println!("session aborted (quit): {csv}"),
+                Some(SessionStatus::Running) | None => println!(
+                    "window closed mid-session after {} trials: {csv}; continue with --resume",
+                    outcome.trials_recorded
+                ),
+            }
+            Ok(())
+        }
         Command::Export(Export::Bids { data, out }) => {
             let summary = export_bids(&data, &out).with_context(|| {
                 format!(

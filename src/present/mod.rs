@@ -1,0 +1,115 @@
+//! The presenter: runs a subject's session in a fullscreen window with winit
+//! and wgpu, driving the trial state machine of [`crate::experiment`] with
+//! real input.
+//!
+//! - [`images`]: the stimulus set read, checked against the manifest's
+//!   SHA-256 and decoded before any window opens.
+//! - [`text`]: instruction, pause and end texts laid out and rasterised with
+//!   the bundled DejaVu Sans (`assets/fonts/`).
+//! - [`screens`]: what each [`Screen`](crate::experiment::trial::Screen)
+//!   looks like: greys, where the text goes, the dot.
+//! - [`gpu`]: adapter, device and surface setup in one place, and the choice
+//!   of a non-sRGB surface format so grey values reach the screen unchanged.
+//! - [`renderer`]: the GPU side: every stimulus uploaded once, one pipeline
+//!   (`quad.wgsl`), drawing a screen into any target, offscreen read-back.
+//! - [`clock`]: the one monotonic clock all timestamps come from, and frame
+//!   pacing.
+//! - [`window`]: the application: window, event translation, the render
+//!   thread, and the session it drives ([`run`]).
+//!
+//! The window thread only translates events (timestamped on arrival) and
+//! carries out the state machine's actions; a render thread acquires,
+//! draws, presents and timestamps frames, so a click is never held up
+//! behind a blocking present.
+//!
+//! ```no_run
+//! use texsearch::present::{run, RunOptions};
+//! let options = RunOptions {
+//!     experiment: "experiments/texture-search.toml".into(),
+//!     subject: "01".parse()?,
+//!     session: 1,
+//!     resume: false,
+//!     windowed: false,
+//!     monitor: None,
+//!     frame_log: None,
+//! };
+//! let outcome = run(&options)?;
+//! println!("{:?}: {}", outcome.status, outcome.paths.csv.display());
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+
+pub mod clock;
+pub mod gpu;
+pub mod images;
+pub mod renderer;
+pub mod screens;
+pub mod text;
+pub mod window;
+
+pub use window::{run, RunOptions, RunOutcome};
+
+use std::path::PathBuf;
+
+use crate::experiment::definition::DefinitionError;
+use crate::experiment::session::SessionError;
+use crate::experiment::trial::ScreenTooSmall;
+
+/// Why a session could not be presented.
+#[derive(Debug, thiserror::Error)]
+pub enum PresentError {
+    /// The experiment file or its stimulus set could not be read.
+    #[error(transparent)]
+    Definition(#[from] DefinitionError),
+    /// A stimulus image could not be read.
+    #[error("reading stimulus {path}: {source}")]
+    ImageIo {
+        /// The image file.
+        path: PathBuf,
+        /// The underlying error.
+        source: std::io::Error,
+    },
+    /// A stimulus image is not the one the manifest lists.
+    #[error("stimulus {path} does not match the manifest: SHA-256 is {found}, the manifest says {expected}; regenerate the set or restore the file")]
+    ImageChanged {
+        /// The image file.
+        path: PathBuf,
+        /// SHA-256 in the manifest.
+        expected: String,
+        /// SHA-256 of the file.
+        found: String,
+    },
+    /// A stimulus image is not an 8-bit grey PNG of the manifest's size.
+    #[error("stimulus {path}: {message}")]
+    ImageFormat {
+        /// The image file.
+        path: PathBuf,
+        /// What was wrong.
+        message: String,
+    },
+    /// There is no display to open a window on.
+    #[error("no display: {0} (is DISPLAY set and the X server running?)")]
+    NoDisplay(String),
+    /// `--monitor` names a monitor that does not exist.
+    #[error("there is no monitor {index}; the monitors are: {available}")]
+    NoSuchMonitor {
+        /// The index asked for.
+        index: usize,
+        /// The monitors found, numbered.
+        available: String,
+    },
+    /// The window could not be created or made fullscreen.
+    #[error("window: {0}")]
+    Window(String),
+    /// No GPU adapter (or software renderer) can draw to the window.
+    #[error("no usable GPU adapter: {0} (for a software renderer install mesa-vulkan-drivers)")]
+    NoAdapter(String),
+    /// The GPU device was lost or failed mid-session.
+    #[error("GPU: {0}")]
+    Gpu(String),
+    /// The screen is too small for the stimuli at native size.
+    #[error(transparent)]
+    ScreenTooSmall(#[from] ScreenTooSmall),
+    /// The session files could not be created or written.
+    #[error(transparent)]
+    Session(#[from] SessionError),
+}

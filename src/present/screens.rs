@@ -1,0 +1,126 @@
+//! What each screen looks like, independent of the GPU: the greys, the
+//! texts of the pause and end screens, where text blocks and the
+//! calibration dot go. [`super::renderer`] draws what this module describes.
+//!
+//! - Instructions, pause, end: a block of text (ink on the background grey),
+//!   centred on the screen.
+//! - Calibration: a disc of `calibration.dot_radius_px` centred on the
+//!   screen centre the trial machine hit-tests against.
+//! - Stimulus: the image in the rectangle [`Rect::for_stimulus`] gives,
+//!   on the background grey.
+
+use crate::experiment::definition::{CalibrationSettings, DisplaySettings};
+use crate::experiment::trial::Rect;
+
+/// The pause screen's text (the experimenter reads it).
+pub const PAUSE_TEXT: &str = "Paused.\n\n\
+    Space: continue (the interrupted trial starts again at its dot).\n\n\
+    Q: quit (texsearch run --resume continues the session later).";
+
+/// The end screen's text.
+pub const END_TEXT: &str = "The session is over. Thank you!\n\nPress any key to close.";
+
+/// The text screens.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum TextScreen {
+    /// The experiment's instructions.
+    Instructions,
+    /// The pause screen.
+    Pause,
+    /// The end screen.
+    End,
+}
+
+/// The greys and sizes every screen is drawn with.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Look {
+    /// Background grey, 0–255.
+    pub background_grey: u8,
+    /// Text and dot grey: black on a light background, white on a dark one.
+    pub ink_grey: u8,
+    /// Calibration dot radius, screen pixels.
+    pub dot_radius_px: f64,
+}
+
+impl Look {
+    /// The look an experiment's display and calibration settings ask for.
+    #[must_use]
+    pub fn new(display: &DisplaySettings, calibration: &CalibrationSettings) -> Look {
+        Look {
+            background_grey: display.background_grey,
+            ink_grey: if display.background_grey >= 128 {
+                0
+            } else {
+                255
+            },
+            dot_radius_px: calibration.dot_radius_px,
+        }
+    }
+}
+
+/// Text em size for a screen `screen_height_px` tall: a thirtieth of the
+/// height (36 px on 1080 lines), at least 16 px.
+#[must_use]
+pub fn text_size_px(screen_height_px: u32) -> f32 {
+    (screen_height_px as f32 / 30.0).max(16.0)
+}
+
+/// Widest line: 80% of the screen, at most 30 ems (readable line lengths).
+#[must_use]
+pub fn text_max_width_px(screen_width_px: u32, size_px: f32) -> f32 {
+    (screen_width_px as f32 * 0.8).min(30.0 * size_px)
+}
+
+/// Where a `width_px × height_px` text block goes: centred, on whole pixels.
+#[must_use]
+pub fn text_rect(
+    screen_width_px: u32,
+    screen_height_px: u32,
+    width_px: u32,
+    height_px: u32,
+) -> Rect {
+    Rect {
+        x_px: (f64::from(screen_width_px.saturating_sub(width_px)) / 2.0).floor(),
+        y_px: (f64::from(screen_height_px.saturating_sub(height_px)) / 2.0).floor(),
+        width_px: f64::from(width_px),
+        height_px: f64::from(height_px),
+    }
+}
+
+/// The square the calibration disc is drawn in: centred on `(x_px, y_px)`,
+/// one pixel larger than the disc on every side for its antialiased edge.
+#[must_use]
+pub fn dot_rect(x_px: f64, y_px: f64, radius_px: f64) -> Rect {
+    let half = radius_px + 1.0;
+    Rect {
+        x_px: x_px - half,
+        y_px: y_px - half,
+        width_px: 2.0 * half,
+        height_px: 2.0 * half,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ink_contrasts_with_the_background() {
+        let mut display = DisplaySettings::default();
+        let calibration = CalibrationSettings::default();
+        assert_eq!(Look::new(&display, &calibration).ink_grey, 0);
+        display.background_grey = 40;
+        assert_eq!(Look::new(&display, &calibration).ink_grey, 255);
+    }
+
+    #[test]
+    fn text_is_centred_on_whole_pixels() {
+        let r = text_rect(801, 600, 100, 51);
+        assert_eq!((r.x_px, r.y_px), (350.0, 274.0));
+        let d = dot_rect(400.0, 300.0, 8.0);
+        assert_eq!(
+            (d.x_px + d.width_px / 2.0, d.y_px + d.height_px / 2.0),
+            (400.0, 300.0)
+        );
+    }
+}

@@ -1,0 +1,859 @@
+//! The application: opens the window, starts the session once the window
+//! has its final size, translates window events into trial-machine events
+//! and carries out the machine's actions. Drawing happens on a render
+//! thread ([`render_loop`]), so that input is timestamped the moment it
+//! arrives even while a present blocks.
+//!
+//! Order of checks, so that bad input is reported before a subject sits
+//! down and before any session file exists: experiment file, stimulus set
+//! (manifest, every image's SHA-256, format and size), existing session
+//! files, display, monitor, window, GPU adapter, fullscreen size against the
+//! stimulus size; only then is the session started or resumed.
+//!
+//! Timestamps, all on one [`Clock`] started with the run:
+//! - input: read when winit hands the event to the window thread;
+//! - frames: read on the render thread when `present` returns for a frame
+//!   whose drawing the GPU has finished. With Fifo presentation and one
+//!   frame in flight, that frame reaches the screen at the next vertical
+//!   blank: the recorded onset is at most one refresh period early (plus
+//!   the scan-out time to the pixel's line), never late.
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::PathBuf;
+use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use winit::application::ApplicationHandler;
+use winit::dpi::{PhysicalPosition, PhysicalSize};
+use winit::event::{ElementState, MouseButton, WindowEvent};
+use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop, EventLoopProxy};
+use winit::keyboard::{KeyCode, PhysicalKey};
+use winit::monitor::MonitorHandle;
+use winit::window::{Fullscreen, Window, WindowId};
+
+use super::clock::{Clock, FramePacer};
+use super::gpu::{self, Gpu};
+use super::images::{load_images, StimulusImage};
+use super::renderer::Renderer;
+use super::screens::Look;
+use super::PresentError;
+use crate::experiment::definition::{Experiment, StimulusSet};
+use crate::experiment::schedule::SubjectId;
+use crate::experiment::session::{RunSetup, SessionError, SessionPaths};
+use crate::experiment::trial::{Action, Event, Geometry, Key, Rect, Screen, SessionStatus};
+use crate::experiment::Session;
+
+/// What `texsearch run` was asked to do.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunOptions {
+    /// The experiment file.
+    pub experiment: PathBuf,
+    /// The subject.
+    pub subject: SubjectId,
+    /// The session number.
+    pub session: u32,
+    /// Continue an unfinished session instead of starting one.
+    pub resume: bool,
+    /// A window instead of borderless fullscreen.
+    pub windowed: bool,
+    /// The monitor, by index in the order the system lists them; the
+    /// primary monitor when absent.
+    pub monitor: Option<usize>,
+    /// Where to write every presented frame's time (a timing diagnostic).
+    pub frame_log: Option<PathBuf>,
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunOutcome {
+    /// `Complete` or `Aborted`; `None` when the window was closed mid-session
+    /// (the session stays `running` and can be resumed).
+    pub status: Option<SessionStatus>,
+    /// The session's files.
+    pub paths: SessionPaths,
+    /// Trials recorded in this run.
+    pub trials_recorded: usize,
+}
+
+/// How long the window's size must stay unchanged before the session starts.
+const SETTLE: Duration = Duration::from_millis(250);
+/// How long to wait for the window manager to make the window fullscreen.
+const SETTLE_TIMEOUT: Duration = Duration::from_secs(5);
+/// The refresh rate assumed when the monitor reports none.
+const ASSUMED_REFRESH_HZ: f64 = 60.0;
+
+/// Runs one subject's session in a window. See the module documentation.
+pub fn run(options: &RunOptions) -> Result<RunOutcome, PresentError> {
+    let experiment = Experiment::read(&options.experiment)?;
+    let stimuli = experiment.load_stimuli()?;
+    let images = load_images(&stimuli)?;
+    let paths = SessionPaths::new(&experiment.data_dir(), &options.subject, options.session);
+    check_session_files(&paths, options)?;
+    let frame_log = match &options.frame_log {
+        Some(path) => Some(BufWriter::new(File::create(path).map_err(|source| {
+            PresentError::Session(SessionError::Io {
+                path: path.clone(),
+                source,
+            })
+        })?)),
+        None => None,
+    };
+    let event_loop = EventLoop::<UserEvent>::with_user_event()
+        .build()
+        .map_err(|e| PresentError::NoDisplay(e.to_string()))?;
+    let mut app = App {
+        options: options.clone(),
+        proxy: event_loop.create_proxy(),
+        experiment,
+        stimuli,
+        images,
+        paths,
+        frame_log,
+        opening: None,
+        running: None,
+        error: None,
+        trials_recorded: 0,
+    };
+    let result = event_loop.run_app(&mut app);
+    let outcome = app.stop();
+    result.map_err(|e| PresentError::Window(e.to_string()))?;
+    outcome
+}
+
+/// Refuses early (before a window opens) what `Session::start`/`resume`
+/// would refuse anyway for the session files' existence.
+fn check_session_files(paths: &SessionPaths, options: &RunOptions) -> Result<(), PresentError> {
+    if options.resume {
+        if !paths.sidecar.exists() {
+            return Err(SessionError::NothingToResume {
+                path: paths.sidecar.clone(),
+            }
+            .into());
+        }
+    } else if let Some(path) = [&paths.sidecar, &paths.csv, &paths.events]
+        .into_iter()
+        .find(|p| p.exists())
+    {
+        return Err(SessionError::Exists {
+            path: path.clone(),
+            subject: options.subject.clone(),
+            session: options.session,
+        }
+        .into());
+    }
+    Ok(())
+}
+
+/// What the render thread tells the window thread.
+#[derive(Debug)]
+enum UserEvent {
+    /// A frame drawn for `generation` was presented at `t_ns`.
+    Presented { generation: u64, t_ns: u64 },
+    /// Drawing failed or the device was lost.
+    RenderFailed(String),
+}
+
+/// What the window thread tells the render thread.
+#[derive(Debug)]
+enum Command {
+    /// Draw `screen` from the next frame on; tag its frames `generation`.
+    Show { generation: u64, screen: Screen },
+    /// The window's size changed.
+    Resize {
+        width_px: u32,
+        height_px: u32,
+        stimulus_rect: Rect,
+        dot_centre: (f64, f64),
+    },
+}
+
+/// The window and GPU before the session starts (waiting for the size).
+struct Opening {
+    window: Arc<Window>,
+    monitor: MonitorHandle,
+    gpu: Gpu,
+    surface: wgpu::Surface<'static>,
+    opened: Instant,
+    size: PhysicalSize<u32>,
+    stable_since: Instant,
+}
+
+/// A session under way.
+struct Running {
+    window: Arc<Window>,
+    session: Session,
+    clock: Clock,
+    stimulus_size: (u32, u32),
+    /// Bumped for every `Show`; frames of older generations are not reported.
+    generation: u64,
+    screen_name: &'static str,
+    commands: Option<Sender<Command>>,
+    thread: Option<JoinHandle<()>>,
+    cursor: Option<(f64, f64)>,
+    finished: Option<SessionStatus>,
+    /// Leave the event loop at the next chance (quit from the pause).
+    exit_now: bool,
+}
+
+struct App {
+    options: RunOptions,
+    proxy: EventLoopProxy<UserEvent>,
+    experiment: Experiment,
+    stimuli: StimulusSet,
+    images: Vec<StimulusImage>,
+    paths: SessionPaths,
+    frame_log: Option<BufWriter<File>>,
+    opening: Option<Opening>,
+    running: Option<Running>,
+    error: Option<PresentError>,
+    trials_recorded: usize,
+}
+
+impl App {
+    fn fail(&mut self, event_loop: &ActiveEventLoop, error: PresentError) {
+        if self.error.is_none() {
+            self.error = Some(error);
+        }
+        event_loop.exit();
+    }
+
+    /// Opens the window on the chosen monitor and sets up the GPU for it.
+    fn open(&mut self, event_loop: &ActiveEventLoop) -> Result<Opening, PresentError> {
+        let monitors: Vec<MonitorHandle> = event_loop.available_monitors().collect();
+        let describe = |monitors: &[MonitorHandle]| {
+            monitors
+                .iter()
+                .enumerate()
+                .map(|(i, m)| {
+                    let s = m.size();
+                    format!(
+                        "{i}: {} {}×{}",
+                        m.name().unwrap_or_else(|| "unnamed".into()),
+                        s.width,
+                        s.height
+                    )
+                })
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        let monitor = match self.options.monitor {
+            Some(index) => {
+                monitors
+                    .get(index)
+                    .cloned()
+                    .ok_or_else(|| PresentError::NoSuchMonitor {
+                        index,
+                        available: if monitors.is_empty() {
+                            "none".into()
+                        } else {
+                            describe(&monitors)
+                        },
+                    })?
+            }
+            None => event_loop
+                .primary_monitor()
+                .or_else(|| monitors.first().cloned())
+                .ok_or_else(|| PresentError::NoDisplay("the display reports no monitor".into()))?,
+        };
+        let m = &self.stimuli.manifest;
+        if !self.options.windowed {
+            // Refused now, before a window flashes up, if the stimulus
+            // cannot be shown at native size on this monitor.
+            let screen = monitor.size();
+            Rect::for_stimulus(
+                &self.experiment.definition.display,
+                screen.width,
+                screen.height,
+                m.width_px,
+                m.height_px,
+            )?;
+        }
+        let mut attributes = Window::default_attributes()
+            .with_title("texsearch")
+            .with_resizable(self.options.windowed);
+        if self.options.windowed {
+            let screen = monitor.size();
+            let width = (m.width_px + 128).max(800).min(screen.width);
+            let height = (m.height_px + 128).max(600).min(screen.height);
+            attributes = attributes.with_inner_size(PhysicalSize::new(width, height));
+        } else {
+            attributes = attributes
+                .with_inner_size(monitor.size())
+                .with_position(monitor.position())
+                .with_fullscreen(Some(Fullscreen::Borderless(Some(monitor.clone()))));
+        }
+        let window = Arc::new(
+            event_loop
+                .create_window(attributes)
+                .map_err(|e| PresentError::Window(e.to_string()))?,
+        );
+        let instance =
+            wgpu::Instance::new(wgpu::InstanceDescriptor::new_with_display_handle_from_env(
+                Box::new(event_loop.owned_display_handle()),
+            ));
+        let surface = instance
+            .create_surface(window.clone())
+            .map_err(|e| PresentError::NoAdapter(format!("creating the window surface: {e}")))?;
+        let gpu = Gpu::request(&instance, Some(&surface))?;
+        let now = Instant::now();
+        Ok(Opening {
+            size: window.inner_size(),
+            window,
+            monitor,
+            gpu,
+            surface,
+            opened: now,
+            stable_since: now,
+        })
+    }
+
+    /// Starts the session once the window's size has settled (and is the
+    /// monitor's, in fullscreen). Returns whether it started.
+    fn settle(&mut self, event_loop: &ActiveEventLoop) -> Result<bool, PresentError> {
+        let Some(opening) = &mut self.opening else {
+            return Ok(false);
+        };
+        let now = Instant::now();
+        let size = opening.window.inner_size();
+        if size != opening.size {
+            opening.size = size;
+            opening.stable_since = now;
+        }
+        let wanted = opening.monitor.size();
+        let right_size = self.options.windowed || size == wanted;
+        if right_size && now - opening.stable_since >= SETTLE {
+            let opening = self.opening.take().expect("checked above");
+            self.start(opening)?;
+            return Ok(true);
+        }
+        if now - opening.opened > SETTLE_TIMEOUT {
+            return Err(PresentError::Window(format!(
+                "the window is {}×{} px, not fullscreen on the monitor's {}×{} px; is a window manager running? (or use --windowed)",
+                size.width, size.height, wanted.width, wanted.height
+            )));
+        }
+        event_loop.set_control_flow(ControlFlow::WaitUntil(now + Duration::from_millis(20)));
+        Ok(false)
+    }
+
+    /// Uploads everything, starts (or resumes) the session and the render thread.
+    fn start(&mut self, opening: Opening) -> Result<(), PresentError> {
+        let Opening {
+            window,
+            monitor,
+            gpu,
+            surface,
+            ..
+        } = opening;
+        let size = window.inner_size();
+        let d = &self.experiment.definition;
+        let m = &self.stimuli.manifest;
+        let millihertz = monitor.refresh_rate_millihertz().filter(|&mhz| mhz > 0);
+        let refresh_hz = millihertz.map_or(ASSUMED_REFRESH_HZ, |mhz| f64::from(mhz) / 1000.0);
+        let geometry = geometry_for(
+            &self.experiment,
+            (m.width_px, m.height_px),
+            size,
+            refresh_hz,
+        )?;
+        let (config, view_format) = gpu::surface_config(&gpu, &surface, size.width, size.height)?;
+        surface.configure(&gpu.device, &config);
+        let renderer = Renderer::new(
+            &gpu,
+            view_format,
+            Look::new(&d.display, &d.calibration),
+            &d.instructions.text,
+            &self.images,
+            size.width,
+            size.height,
+            geometry.stimulus_rect,
+            geometry.centre(),
+        );
+        let pacer = FramePacer::new(refresh_hz);
+        let position = monitor.position();
+        let display = serde_json::json!({
+            "presenter": "winit + wgpu",
+            "window": if self.options.windowed { "windowed" } else { "borderless fullscreen" },
+            "monitor": {
+                "index": self.options.monitor,
+                "name": monitor.name(),
+                "width_px": monitor.size().width,
+                "height_px": monitor.size().height,
+                "x_px": position.x,
+                "y_px": position.y,
+                "refresh_millihertz": millihertz,
+                "scale_factor": monitor.scale_factor(),
+            },
+            "refresh_hz": refresh_hz,
+            "refresh_hz_source": if millihertz.is_some() { "monitor" } else { "assumed: the monitor reports none" },
+            "window_scale_factor": window.scale_factor(),
+            "adapter": gpu.describe(),
+            "surface_format": format!("{:?}", config.format),
+            "view_format": format!("{view_format:?}"),
+            "present_mode": format!("{:?}", config.present_mode),
+            "max_frame_latency": config.desired_maximum_frame_latency,
+            "pacing_step_s": pacer.step().as_secs_f64(),
+            "onset": "time present() returned for the first frame showing the screen, after the GPU finished drawing it",
+        });
+        let setup = RunSetup {
+            data_dir: self.experiment.data_dir(),
+            pilot: false,
+            geometry,
+            display,
+        };
+        let mut session = if self.options.resume {
+            Session::resume(
+                &self.experiment,
+                &self.stimuli,
+                &self.options.subject,
+                self.options.session,
+                setup,
+            )?
+        } else {
+            Session::start(
+                &self.experiment,
+                &self.stimuli,
+                &self.options.subject,
+                self.options.session,
+                setup,
+            )?
+        };
+        let proxy = self.proxy.clone();
+        gpu.device.set_device_lost_callback(move |reason, message| {
+            let _ = proxy.send_event(UserEvent::RenderFailed(format!(
+                "device lost ({reason:?}): {message}"
+            )));
+        });
+        let clock = Clock::start();
+        let (commands, receiver) = mpsc::channel();
+        let proxy = self.proxy.clone();
+        let thread = std::thread::Builder::new()
+            .name("texsearch render".into())
+            .spawn(move || {
+                let target = RenderTarget {
+                    surface,
+                    config,
+                    view_format,
+                    gpu,
+                    renderer,
+                };
+                if let Err(message) = render_loop(target, clock, pacer, &receiver, &proxy) {
+                    let _ = proxy.send_event(UserEvent::RenderFailed(message));
+                }
+            })
+            .map_err(|e| PresentError::Gpu(format!("starting the render thread: {e}")))?;
+        let actions = session.begin()?;
+        self.running = Some(Running {
+            window,
+            session,
+            clock,
+            stimulus_size: (m.width_px, m.height_px),
+            generation: 0,
+            screen_name: "",
+            commands: Some(commands),
+            thread: Some(thread),
+            cursor: None,
+            finished: None,
+            exit_now: false,
+        });
+        self.carry_out(actions);
+        Ok(())
+    }
+
+    /// Feeds one event to the session and carries out what it asks.
+    fn handle(&mut self, event_loop: &ActiveEventLoop, event: Event) {
+        let Some(running) = &mut self.running else {
+            return;
+        };
+        if running.finished.is_some() {
+            return;
+        }
+        match running.session.handle(event) {
+            Ok(actions) => self.carry_out(actions),
+            Err(e) => self.fail(event_loop, e.into()),
+        }
+    }
+
+    fn carry_out(&mut self, actions: Vec<Action>) {
+        let Some(running) = &mut self.running else {
+            return;
+        };
+        for action in actions {
+            match action {
+                Action::Show(screen) => {
+                    running.generation += 1;
+                    running.screen_name = screen_name(&screen);
+                    if let Some(commands) = &running.commands {
+                        // A closed channel means the render thread ended; its
+                        // RenderFailed event says why.
+                        let _ = commands.send(Command::Show {
+                            generation: running.generation,
+                            screen,
+                        });
+                    }
+                }
+                Action::WarpCursor { x_px, y_px } => {
+                    // Not every platform can warp; the subject moves the cursor then.
+                    let _ = running
+                        .window
+                        .set_cursor_position(PhysicalPosition::new(x_px, y_px));
+                }
+                Action::Record(record) => {
+                    self.trials_recorded += 1;
+                    eprintln!(
+                        "trial {}: {} {} {}{}",
+                        record.trial,
+                        record.layout,
+                        record.condition,
+                        record.outcome.name(),
+                        record
+                            .rt_s
+                            .map_or(String::new(), |rt| format!(" {rt:.3} s"))
+                    );
+                }
+                Action::Finish(status) => {
+                    running.finished = Some(status);
+                    // The experimenter quit: no end screen to dismiss.
+                    if status == SessionStatus::Aborted {
+                        running.exit_now = true;
+                    }
+                }
+                Action::Log(_) => {}
+            }
+        }
+    }
+
+    fn resized(&mut self, event_loop: &ActiveEventLoop, size: PhysicalSize<u32>) {
+        let Some(running) = &mut self.running else {
+            return;
+        };
+        let refresh_hz = running.session.machine().geometry().refresh_hz;
+        match geometry_for(&self.experiment, running.stimulus_size, size, refresh_hz) {
+            Ok(geometry) => {
+                running.session.set_geometry(geometry);
+                if let Some(commands) = &running.commands {
+                    let _ = commands.send(Command::Resize {
+                        width_px: size.width,
+                        height_px: size.height,
+                        stimulus_rect: geometry.stimulus_rect,
+                        dot_centre: geometry.centre(),
+                    });
+                }
+            }
+            Err(e) => self.fail(event_loop, e),
+        }
+    }
+
+    /// Ends the render thread and reports how the run ended.
+    fn stop(&mut self) -> Result<RunOutcome, PresentError> {
+        let mut status = None;
+        if let Some(running) = &mut self.running {
+            running.commands = None;
+            if let Some(thread) = running.thread.take() {
+                let _ = thread.join();
+            }
+            status = running.finished;
+        }
+        if let Some(log) = &mut self.frame_log {
+            let _ = log.flush();
+        }
+        if let Some(error) = self.error.take() {
+            return Err(error);
+        }
+        Ok(RunOutcome {
+            status,
+            paths: self.paths.clone(),
+            trials_recorded: self.trials_recorded,
+        })
+    }
+
+    /// Sends a `Tick` when a timeout is due and sleeps until the next one.
+    fn schedule_timeout(&mut self, event_loop: &ActiveEventLoop) {
+        let Some(running) = &self.running else {
+            return;
+        };
+        if running.finished.is_some() {
+            event_loop.set_control_flow(ControlFlow::Wait);
+            return;
+        }
+        let clock = running.clock;
+        let Some(deadline) = running.session.machine().deadline_ns() else {
+            event_loop.set_control_flow(ControlFlow::Wait);
+            return;
+        };
+        let now = clock.now_ns();
+        if now >= deadline {
+            self.handle(event_loop, Event::Tick { t_ns: now });
+            self.schedule_timeout(event_loop);
+        } else {
+            event_loop.set_control_flow(ControlFlow::WaitUntil(clock.instant(deadline)));
+        }
+    }
+}
+
+impl ApplicationHandler<UserEvent> for App {
+    fn resumed(&mut self, event_loop: &ActiveEventLoop) {
+        if self.opening.is_some() || self.running.is_some() {
+            return;
+        }
+        match self.open(event_loop) {
+            Ok(opening) => {
+                self.opening = Some(opening);
+                event_loop.set_control_flow(ControlFlow::WaitUntil(
+                    Instant::now() + Duration::from_millis(20),
+                ));
+            }
+            Err(e) => self.fail(event_loop, e),
+        }
+    }
+
+    fn window_event(&mut self, event_loop: &ActiveEventLoop, _id: WindowId, event: WindowEvent) {
+        // The timestamp first, as the event arrives.
+        let t_ns = self.running.as_ref().map_or(0, |r| r.clock.now_ns());
+        let finished = self.running.as_ref().is_some_and(|r| r.finished.is_some());
+        match event {
+            WindowEvent::CloseRequested => event_loop.exit(),
+            WindowEvent::Resized(size) => self.resized(event_loop, size),
+            WindowEvent::CursorMoved { position, .. } => {
+                if let Some(running) = &mut self.running {
+                    running.cursor = Some((position.x, position.y));
+                    self.handle(
+                        event_loop,
+                        Event::MouseMoved {
+                            x_px: position.x,
+                            y_px: position.y,
+                            t_ns,
+                        },
+                    );
+                }
+            }
+            WindowEvent::MouseInput {
+                state: ElementState::Pressed,
+                button: MouseButton::Left,
+                ..
+            } => {
+                if finished {
+                    event_loop.exit();
+                } else if let Some((x_px, y_px)) = self.running.as_ref().and_then(|r| r.cursor) {
+                    self.handle(event_loop, Event::MouseClicked { x_px, y_px, t_ns });
+                }
+            }
+            WindowEvent::KeyboardInput { event, .. }
+                if event.state == ElementState::Pressed && !event.repeat =>
+            {
+                if finished {
+                    event_loop.exit();
+                } else if let PhysicalKey::Code(code) = event.physical_key {
+                    self.handle(
+                        event_loop,
+                        Event::KeyPressed {
+                            key: key_of(code),
+                            t_ns,
+                        },
+                    );
+                }
+            }
+            _ => {}
+        }
+    }
+
+    fn user_event(&mut self, event_loop: &ActiveEventLoop, event: UserEvent) {
+        match event {
+            UserEvent::Presented { generation, t_ns } => {
+                let Some(running) = &self.running else {
+                    return;
+                };
+                let current = generation == running.generation;
+                if let Some(log) = &mut self.frame_log {
+                    let screen = if current {
+                        running.screen_name
+                    } else {
+                        "stale"
+                    };
+                    let _ = writeln!(log, "{t_ns} {generation} {screen}");
+                }
+                if current {
+                    self.handle(event_loop, Event::FramePresented { t_ns });
+                }
+            }
+            UserEvent::RenderFailed(message) => self.fail(event_loop, PresentError::Gpu(message)),
+        }
+    }
+
+    fn about_to_wait(&mut self, event_loop: &ActiveEventLoop) {
+        if self.running.as_ref().is_some_and(|r| r.exit_now) {
+            event_loop.exit();
+            return;
+        }
+        if self.opening.is_some() {
+            if let Err(e) = self.settle(event_loop) {
+                self.fail(event_loop, e);
+                return;
+            }
+        }
+        self.schedule_timeout(event_loop);
+    }
+}
+
+/// The trial machine's geometry for a window of `size`.
+fn geometry_for(
+    experiment: &Experiment,
+    (stimulus_width_px, stimulus_height_px): (u32, u32),
+    size: PhysicalSize<u32>,
+    refresh_hz: f64,
+) -> Result<Geometry, PresentError> {
+    let rect = Rect::for_stimulus(
+        &experiment.definition.display,
+        size.width,
+        size.height,
+        stimulus_width_px,
+        stimulus_height_px,
+    )?;
+    Ok(Geometry {
+        screen_width_px: f64::from(size.width),
+        screen_height_px: f64::from(size.height),
+        stimulus_rect: rect,
+        stimulus_width_px: f64::from(stimulus_width_px),
+        stimulus_height_px: f64::from(stimulus_height_px),
+        refresh_hz,
+    })
+}
+
+/// What a key means to the experiment: Escape pauses, Space or Enter
+/// continues, Q quits from the pause.
+#[must_use]
+pub fn key_of(code: KeyCode) -> Key {
+    match code {
+        KeyCode::Escape => Key::Escape,
+        KeyCode::Space | KeyCode::Enter | KeyCode::NumpadEnter => Key::Continue,
+        KeyCode::KeyQ => Key::Quit,
+        _ => Key::Other,
+    }
+}
+
+fn screen_name(screen: &Screen) -> &'static str {
+    match screen {
+        Screen::Instructions => "instructions",
+        Screen::Calibration { .. } => "calibration",
+        Screen::Stimulus { .. } => "stimulus",
+        Screen::Pause => "pause",
+        Screen::End => "end",
+    }
+}
+
+/// What the render thread owns.
+struct RenderTarget {
+    surface: wgpu::Surface<'static>,
+    config: wgpu::SurfaceConfiguration,
+    view_format: wgpu::TextureFormat,
+    gpu: Gpu,
+    renderer: Renderer,
+}
+
+/// The render thread: waits for the pacer (or a new screen, which is drawn
+/// at once), acquires the next surface texture, draws the current screen,
+/// waits for the GPU, presents and reports the presentation time. Returns
+/// when the window thread hangs up.
+fn render_loop(
+    mut target: RenderTarget,
+    clock: Clock,
+    mut pacer: FramePacer,
+    commands: &Receiver<Command>,
+    proxy: &EventLoopProxy<UserEvent>,
+) -> Result<(), String> {
+    let mut current: Option<(u64, Screen)> = None;
+    loop {
+        let wake = pacer.next_wake(Instant::now());
+        loop {
+            let timeout = wake.saturating_duration_since(Instant::now());
+            match commands.recv_timeout(timeout) {
+                Ok(Command::Show { generation, screen }) => {
+                    current = Some((generation, screen));
+                    // A new screen is drawn now, not at the next wake-up;
+                    // pacing restarts from it.
+                    pacer.restart();
+                    break;
+                }
+                Ok(Command::Resize {
+                    width_px,
+                    height_px,
+                    stimulus_rect,
+                    dot_centre,
+                }) => {
+                    target.config.width = width_px.max(1);
+                    target.config.height = height_px.max(1);
+                    target.surface.configure(&target.gpu.device, &target.config);
+                    target
+                        .renderer
+                        .layout(width_px, height_px, stimulus_rect, dot_centre);
+                }
+                Err(RecvTimeoutError::Timeout) => break,
+                Err(RecvTimeoutError::Disconnected) => return Ok(()),
+            }
+        }
+        let Some((generation, screen)) = &current else {
+            continue;
+        };
+        let frame = match target.surface.get_current_texture() {
+            wgpu::CurrentSurfaceTexture::Success(frame)
+            | wgpu::CurrentSurfaceTexture::Suboptimal(frame) => frame,
+            wgpu::CurrentSurfaceTexture::Timeout | wgpu::CurrentSurfaceTexture::Occluded => {
+                continue
+            }
+            wgpu::CurrentSurfaceTexture::Outdated | wgpu::CurrentSurfaceTexture::Lost => {
+                target.surface.configure(&target.gpu.device, &target.config);
+                continue;
+            }
+            wgpu::CurrentSurfaceTexture::Validation => {
+                return Err("the surface texture could not be acquired (validation error)".into())
+            }
+        };
+        let view = frame.texture.create_view(&wgpu::TextureViewDescriptor {
+            format: Some(target.view_format),
+            ..Default::default()
+        });
+        let mut encoder = target
+            .gpu
+            .device
+            .create_command_encoder(&Default::default());
+        target
+            .renderer
+            .draw(&mut encoder, &view, screen)
+            .map_err(|e| e.to_string())?;
+        let submission = target.gpu.queue.submit([encoder.finish()]);
+        target
+            .gpu
+            .device
+            .poll(wgpu::PollType::Wait {
+                submission_index: Some(submission),
+                timeout: None,
+            })
+            .map_err(|e| format!("waiting for the GPU: {e}"))?;
+        target.gpu.queue.present(frame);
+        let t_ns = clock.now_ns();
+        let presented = UserEvent::Presented {
+            generation: *generation,
+            t_ns,
+        };
+        if proxy.send_event(presented).is_err() {
+            return Ok(());
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keys_map_to_the_experiments_words() {
+        assert_eq!(key_of(KeyCode::Escape), Key::Escape);
+        assert_eq!(key_of(KeyCode::Space), Key::Continue);
+        assert_eq!(key_of(KeyCode::Enter), Key::Continue);
+        assert_eq!(key_of(KeyCode::KeyQ), Key::Quit);
+        assert_eq!(key_of(KeyCode::KeyA), Key::Other);
+    }
+}
