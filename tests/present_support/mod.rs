@@ -1,0 +1,348 @@
+//! Fixtures for the presenter tests: a stimulus set of textured grey PNGs
+//! with known targets, an experiment file, and a virtual X display (Xvfb +
+//! openbox) with xdotool to drive `texsearch run` like a subject would.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use texsearch::condition::Condition;
+use texsearch::stimuli::manifest::{
+    ImageEntry, LayoutEntry, Manifest, Region, Transform, MANIFEST_FILE,
+};
+
+/// Stimulus size of the fixture set.
+pub const WIDTH_PX: u32 = 320;
+/// Stimulus height of the fixture set.
+pub const HEIGHT_PX: u32 = 240;
+
+/// The target of layout `i`: a 40×40 square, placed per layout, with its
+/// centre on a whole pixel.
+pub fn target(i: usize) -> Region {
+    let x0 = 30.0 + (i % 3) as f64 * 90.0;
+    let y0 = 20.0 + (i % 2) as f64 * 120.0;
+    Region::from_polygon(vec![
+        [x0, y0],
+        [x0 + 40.0, y0],
+        [x0 + 40.0, y0 + 40.0],
+        [x0, y0 + 40.0],
+    ])
+}
+
+/// The centre of a region's bounding box, stimulus pixels.
+pub fn centre(region: &Region) -> (f64, f64) {
+    let b = &region.bbox;
+    ((b.x0 + b.x1) / 2.0, (b.y0 + b.y1) / 2.0)
+}
+
+/// A textured image: every grey level appears, neighbours differ, and each
+/// layout and condition has its own pattern.
+pub fn pattern(width_px: u32, height_px: u32, seed: u32) -> image::GrayImage {
+    image::GrayImage::from_fn(width_px, height_px, |x, y| {
+        let v = (x.wrapping_mul(37) ^ y.wrapping_mul(101)).wrapping_add(seed.wrapping_mul(53));
+        image::Luma([(v % 256) as u8])
+    })
+}
+
+/// Writes a stimulus set of `layouts` layouts (`L01`, ...) into `dir`.
+pub fn write_stimulus_set(dir: &Path, layouts: usize) -> Manifest {
+    std::fs::create_dir_all(dir).unwrap();
+    let mut manifest = Manifest {
+        generator: "texsearch present tests".into(),
+        width_px: WIDTH_PX,
+        height_px: HEIGHT_PX,
+        seed: 1,
+        layouts: vec![],
+        images: vec![],
+    };
+    for i in 0..layouts {
+        let id = format!("L{:02}", i + 1);
+        manifest.layouts.push(LayoutEntry {
+            id: id.clone(),
+            source: format!("builtin:test{i}"),
+            seed: i as u64,
+            target: target(i),
+            distractors: vec![],
+            transform: Transform {
+                scale: 1.0,
+                offset_x_px: 0.0,
+                offset_y_px: 0.0,
+            },
+            parameters: Default::default(),
+            texture_contrast: Default::default(),
+        });
+        for (k, condition) in Condition::ALL.into_iter().enumerate() {
+            let file = format!("{id}_{condition}.png");
+            pattern(WIDTH_PX, HEIGHT_PX, (i * 5 + k) as u32)
+                .save(dir.join(&file))
+                .unwrap();
+            let bytes = std::fs::read(dir.join(&file)).unwrap();
+            manifest.images.push(ImageEntry {
+                layout: id.clone(),
+                condition,
+                file,
+                sha256: sha256(&bytes),
+                target: target(i),
+            });
+        }
+    }
+    std::fs::write(
+        dir.join(MANIFEST_FILE),
+        serde_json::to_string_pretty(&manifest).unwrap(),
+    )
+    .unwrap();
+    manifest
+}
+
+/// SHA-256 hex, computed independently of the library.
+pub fn sha256(bytes: &[u8]) -> String {
+    use sha2::Digest;
+    sha2::Sha256::digest(bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+/// A temporary lab: a stimulus set and an experiment file beside it.
+pub struct Lab {
+    pub dir: tempfile::TempDir,
+    pub experiment_path: PathBuf,
+    pub manifest: Manifest,
+}
+
+impl Lab {
+    /// A lab with `layouts` layouts and extra TOML appended to the experiment.
+    pub fn new(layouts: usize, extra_toml: &str) -> Lab {
+        let dir = tempfile::tempdir().unwrap();
+        let manifest = write_stimulus_set(&dir.path().join("set"), layouts);
+        let experiment_path = dir.path().join("exp.toml");
+        std::fs::write(
+            &experiment_path,
+            format!("name = \"texture-search\"\nstimulus_set = \"set\"\nseed = 99\n{extra_toml}"),
+        )
+        .unwrap();
+        Lab {
+            dir,
+            experiment_path,
+            manifest,
+        }
+    }
+
+    /// The data folder (the experiment's default).
+    pub fn data_dir(&self) -> PathBuf {
+        self.dir.path().join("texture-search").join("data")
+    }
+
+    /// A session's file `sub-<subject>_ses-<session><suffix>`.
+    pub fn file(&self, subject: &str, session: u32, suffix: &str) -> PathBuf {
+        self.data_dir()
+            .join(format!("sub-{subject}_ses-{session}{suffix}"))
+    }
+}
+
+/// The `texsearch` binary under test.
+pub fn texsearch() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_texsearch"))
+}
+
+/// A virtual X display with a window manager, torn down on drop.
+pub struct Display {
+    pub name: String,
+    pub width_px: u32,
+    pub height_px: u32,
+    xvfb: Child,
+    wm: Child,
+    /// `xdotool -`: one xdotool reading commands from its stdin, so an
+    /// injected event costs a pipe write, not a process start (which
+    /// takes 40–130 ms on a loaded machine).
+    driver: Child,
+    pub runtime_dir: tempfile::TempDir,
+}
+
+impl Display {
+    /// Starts Xvfb (`width × height`, 24-bit) on a free display number and
+    /// openbox on it; waits until both answer.
+    pub fn start(width_px: u32, height_px: u32) -> Display {
+        let base = 100 + std::process::id() % 400;
+        let (number, xvfb) = (0..200)
+            .map(|k| (base + k * 7) % 900 + 100)
+            .find_map(|n| {
+                if Path::new(&format!("/tmp/.X{n}-lock")).exists() {
+                    return None;
+                }
+                let child = Command::new("Xvfb")
+                    .arg(format!(":{n}"))
+                    .args(["-screen", "0", &format!("{width_px}x{height_px}x24")])
+                    .args(["-nolisten", "tcp", "-noreset"])
+                    .stdout(Stdio::null())
+                    .stderr(Stdio::null())
+                    .spawn()
+                    .expect("Xvfb runs (scripts/setup.d/present.sh installs it)");
+                Some((n, child))
+            })
+            .expect("a free X display number");
+        let name = format!(":{number}");
+        wait_for(Duration::from_secs(10), "Xvfb to answer", || {
+            Command::new("xdpyinfo")
+                .args(["-display", &name])
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .status()
+                .is_ok_and(|s| s.success())
+        });
+        let runtime_dir = tempfile::tempdir().unwrap();
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(runtime_dir.path(), std::fs::Permissions::from_mode(0o700))
+            .unwrap();
+        let wm = Command::new("openbox")
+            .env("DISPLAY", &name)
+            .env("XDG_RUNTIME_DIR", runtime_dir.path())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("openbox runs");
+        wait_for(
+            Duration::from_secs(10),
+            "openbox to manage the screen",
+            || {
+                Command::new("xprop")
+                    .args(["-display", &name, "-root", "_NET_SUPPORTING_WM_CHECK"])
+                    .output()
+                    .is_ok_and(|o| String::from_utf8_lossy(&o.stdout).contains("window id"))
+            },
+        );
+        let driver = Command::new("xdotool")
+            .arg("-")
+            .env("DISPLAY", &name)
+            .stdin(Stdio::piped())
+            .spawn()
+            .expect("xdotool runs");
+        Display {
+            name,
+            width_px,
+            height_px,
+            xvfb,
+            wm,
+            driver,
+            runtime_dir,
+        }
+    }
+
+    /// `texsearch` with this display in its environment.
+    pub fn texsearch(&self) -> Command {
+        let mut c = texsearch();
+        c.env("DISPLAY", &self.name)
+            .env("XDG_RUNTIME_DIR", self.runtime_dir.path())
+            .env_remove("WAYLAND_DISPLAY");
+        c
+    }
+
+    /// Sends one xdotool command line (e.g. `key Escape`); it runs at once.
+    pub fn xdotool(&mut self, command: &str) {
+        use std::io::Write;
+        let stdin = self.driver.stdin.as_mut().expect("xdotool's stdin");
+        stdin
+            .write_all(format!("{command}\n").as_bytes())
+            .and_then(|()| stdin.flush())
+            .expect("xdotool is running");
+    }
+
+    /// Moves the pointer to screen pixel `(x, y)` and clicks the left button.
+    pub fn click(&mut self, x: f64, y: f64) {
+        self.xdotool(&format!("mousemove {} {} click 1", x.round(), y.round()));
+    }
+
+    /// Presses and releases a key (xdotool key name, e.g. `Escape`, `space`, `q`).
+    pub fn key(&mut self, key: &str) {
+        self.xdotool(&format!("key {key}"));
+    }
+
+    /// A screenshot of the whole screen.
+    pub fn screenshot(&self, path: &Path) -> image::RgbImage {
+        let status = Command::new("import")
+            .args(["-display", &self.name, "-window", "root"])
+            .arg(path)
+            .status()
+            .expect("imagemagick import runs");
+        assert!(status.success());
+        image::open(path).unwrap().to_rgb8()
+    }
+}
+
+impl Drop for Display {
+    fn drop(&mut self) {
+        drop(self.driver.stdin.take());
+        let _ = self.driver.kill();
+        let _ = self.driver.wait();
+        let _ = self.wm.kill();
+        let _ = self.wm.wait();
+        let _ = self.xvfb.kill();
+        let _ = self.xvfb.wait();
+    }
+}
+
+/// Polls `ready` every 5 ms until it holds; panics after `timeout`.
+pub fn wait_for(timeout: Duration, what: &str, mut ready: impl FnMut() -> bool) {
+    let start = Instant::now();
+    while !ready() {
+        assert!(start.elapsed() < timeout, "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// The event log's lines as JSON values (a torn last line is skipped).
+pub fn events(path: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(path)
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect()
+}
+
+/// Waits until the event log has an event matching `wanted` beyond the
+/// first `seen` events; returns it and the new count. Panics (with the log)
+/// after 20 s, or at once if `child` exited.
+pub fn wait_event(
+    path: &Path,
+    child: &mut Child,
+    seen: usize,
+    wanted: impl Fn(&serde_json::Value) -> bool,
+) -> (serde_json::Value, usize) {
+    let start = Instant::now();
+    loop {
+        let all = events(path);
+        if let Some((i, e)) = all.iter().enumerate().skip(seen).find(|(_, e)| wanted(e)) {
+            return (e.clone(), i + 1);
+        }
+        if let Ok(Some(status)) = child.try_wait() {
+            panic!("texsearch exited ({status}) while waiting; log: {all:#?}");
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(20),
+            "timed out waiting for an event; log: {all:#?}"
+        );
+        std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
+/// Whether `e` is the onset of screen `screen` (and trial `trial`, if given).
+pub fn onset(e: &serde_json::Value, screen: &str, trial: Option<u64>) -> bool {
+    e["event"] == "screen_onset" && e["screen"] == screen && trial.is_none_or(|t| e["trial"] == t)
+}
+
+/// The rows of a CSV as maps from column to value.
+pub fn csv_rows(path: &Path) -> Vec<std::collections::HashMap<String, String>> {
+    let mut reader = csv::Reader::from_path(path).unwrap();
+    let header: Vec<String> = reader.headers().unwrap().iter().map(String::from).collect();
+    reader
+        .records()
+        .map(|r| {
+            header
+                .iter()
+                .cloned()
+                .zip(r.unwrap().iter().map(String::from))
+                .collect()
+        })
+        .collect()
+}
