@@ -41,6 +41,9 @@ enum Command {
         /// The monitor, by index (0, 1, ...); the primary monitor by default.
         #[arg(long)]
         monitor: Option<usize>,
+        /// The display's refresh rate in Hz, when the monitor does not report it.
+        #[arg(long, value_name = "HZ", value_parser = positive_hz)]
+        refresh_hz: Option<f64>,
         /// Write every presented frame's time to this file (timing checks).
         #[arg(long, value_name = "FILE")]
         frame_log: Option<PathBuf>,
@@ -61,6 +64,14 @@ enum Export {
     },
 }
 
+/// A refresh rate: a finite number of Hz above zero.
+fn positive_hz(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(hz) if hz.is_finite() && hz > 0.0 => Ok(hz),
+        _ => Err(format!("{text:?} is not a refresh rate in Hz above 0")),
+    }
+}
+
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.command {
@@ -71,6 +82,7 @@ fn main() -> anyhow::Result<()> {
             resume,
             windowed,
             monitor,
+            refresh_hz,
             frame_log,
         } => {
             let options = RunOptions {
@@ -80,6 +92,7 @@ fn main() -> anyhow::Result<()> {
                 resume,
                 windowed,
                 monitor,
+                refresh_hz,
                 frame_log,
             };
             let outcome = present::run(&options).with_context(|| {

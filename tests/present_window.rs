@@ -339,3 +339,111 @@ fn a_screen_smaller_than_the_stimulus_is_refused_before_any_session_file() {
     );
     assert!(!lab.data_dir().exists());
 }
+
+/// Median of `values` (sorted in place).
+fn median(values: &mut [f64]) -> f64 {
+    values.sort_by(f64::total_cmp);
+    values[values.len() / 2]
+}
+
+/// Timing figures for docs/present.md: onset latency (accepted calibration
+/// click to the stimulus's first presented frame), frame intervals while
+/// stimuli are up, and injected click to its line in the event log. Run
+/// with `--nocapture` to see them; the bounds asserted are the issue's
+/// targets, on medians, so a busy machine does not fail the suite.
+#[test]
+fn timing_onset_frame_intervals_and_click_latency() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let mut display = Display::start(SCREEN_W, SCREEN_H);
+    let lab = Lab::new(10, "");
+    let frames = lab.dir.path().join("frames.txt");
+    let frames_arg = frames.to_str().unwrap().to_string();
+    let mut child = start(&display, &lab, "04", &["--frame-log", &frames_arg]);
+    let log = lab.file("04", 1, "_events.jsonl");
+    let (_, mut seen) = wait_event(&log, &mut child, 0, |e| onset(e, "instructions", None));
+    display.key("space");
+    let mut click_to_log_s = Vec::new();
+    for trial in 1..=10u64 {
+        (_, seen) = wait_event(&log, &mut child, seen, |e| {
+            onset(e, "calibration", Some(trial))
+        });
+        display.click(CENTRE.0, CENTRE.1);
+        (_, seen) = wait_event(&log, &mut child, seen, |e| {
+            onset(e, "stimulus", Some(trial))
+        });
+        std::thread::sleep(Duration::from_millis(300));
+        let (tx, ty) = target_on_screen(&lab, "04", trial as usize);
+        let sent = Instant::now();
+        display.click(tx, ty);
+        (_, seen) = wait_event(&log, &mut child, seen, |e| e["kind"] == "hit");
+        click_to_log_s.push(sent.elapsed().as_secs_f64());
+    }
+    wait_event(&log, &mut child, seen, |e| e["event"] == "run_end");
+    display.key("space");
+    assert!(finish(child).status.success());
+
+    let side = sidecar(&lab, "04");
+    let refresh_hz = side["runs"][0]["geometry"]["refresh_hz"].as_f64().unwrap();
+    let refresh_source = side["runs"][0]["display"]["refresh_hz_source"].clone();
+    let period_s = 1.0 / refresh_hz;
+    let all = events(&log);
+    let mut onset_latency_s = Vec::new();
+    let mut accepted = None;
+    for e in &all {
+        if e["kind"] == "calibration_hit" {
+            accepted = e["t_ns"].as_u64();
+        }
+        if onset(e, "stimulus", None) {
+            let click = accepted.take().unwrap();
+            onset_latency_s.push((e["t_ns"].as_u64().unwrap() - click) as f64 * 1e-9);
+        }
+    }
+    let text = std::fs::read_to_string(&frames).unwrap();
+    let mut intervals_s = Vec::new();
+    let mut last: Option<(u64, u64)> = None;
+    for line in text.lines() {
+        let mut f = line.split(' ');
+        let t: u64 = f.next().unwrap().parse().unwrap();
+        let generation: u64 = f.next().unwrap().parse().unwrap();
+        if f.next() == Some("stimulus") {
+            if let Some((t0, _)) = last.filter(|&(_, g)| g == generation) {
+                intervals_s.push((t - t0) as f64 * 1e-9);
+            }
+            last = Some((t, generation));
+        }
+    }
+    let n = intervals_s.len() as f64;
+    let mean = intervals_s.iter().sum::<f64>() / n;
+    let sd = (intervals_s.iter().map(|i| (i - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+    let long = intervals_s.iter().filter(|&&i| i > 1.5 * period_s).count();
+    let max_interval = intervals_s.iter().copied().fold(0.0, f64::max);
+    let max_onset = onset_latency_s.iter().copied().fold(0.0, f64::max);
+    let max_click = click_to_log_s.iter().copied().fold(0.0, f64::max);
+    let onset_median = median(&mut onset_latency_s);
+    let interval_median = median(&mut intervals_s);
+    let click_median = median(&mut click_to_log_s);
+    println!(
+        "refresh {refresh_hz} Hz ({refresh_source}); onset latency median {:.2} ms, max {:.2} ms (n = 10); \
+         stimulus frame intervals n = {} mean {:.2} ms, median {:.2} ms, SD {:.3} ms, max {:.2} ms, {} over 1.5 periods; \
+         injected click to event log median {:.2} ms, max {:.2} ms",
+        onset_median * 1e3,
+        max_onset * 1e3,
+        intervals_s.len(),
+        mean * 1e3,
+        interval_median * 1e3,
+        sd * 1e3,
+        max_interval * 1e3,
+        long,
+        click_median * 1e3,
+        max_click * 1e3,
+    );
+    assert!(
+        onset_median <= period_s + 0.001,
+        "onset latency median {onset_median} s"
+    );
+    assert!(
+        (interval_median / period_s - texsearch::present::clock::PACING_FRACTION).abs() < 0.1,
+        "median frame interval {interval_median} s at {refresh_hz} Hz"
+    );
+    assert!(click_median < 0.050, "click to log median {click_median} s");
+}

@@ -31,6 +31,7 @@
 //!     resume: false,
 //!     windowed: false,
 //!     monitor: None,
+//!     refresh_hz: None,
 //!     frame_log: None,
 //! };
 //! let outcome = run(&options)?;

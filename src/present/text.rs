@@ -139,9 +139,6 @@ mod tests {
             inked >= 4,
             "two I stems, each a few pixels wide: {column_ink:?}"
         );
-        assert!(
-            column_ink.contains(&0),
-            "a gap between the words"
-        );
+        assert!(column_ink.contains(&0), "a gap between the words");
     }
 }

@@ -62,6 +62,9 @@ pub struct RunOptions {
     /// The monitor, by index in the order the system lists them; the
     /// primary monitor when absent.
     pub monitor: Option<usize>,
+    /// The display's refresh rate, when the monitor does not report it (or
+    /// reports it wrongly).
+    pub refresh_hz: Option<f64>,
     /// Where to write every presented frame's time (a timing diagnostic).
     pub frame_log: Option<PathBuf>,
 }
@@ -352,7 +355,11 @@ impl App {
         let d = &self.experiment.definition;
         let m = &self.stimuli.manifest;
         let millihertz = monitor.refresh_rate_millihertz().filter(|&mhz| mhz > 0);
-        let refresh_hz = millihertz.map_or(ASSUMED_REFRESH_HZ, |mhz| f64::from(mhz) / 1000.0);
+        let (refresh_hz, refresh_source) = match (self.options.refresh_hz, millihertz) {
+            (Some(hz), _) => (hz, "given with --refresh-hz"),
+            (None, Some(mhz)) => (f64::from(mhz) / 1000.0, "monitor"),
+            (None, None) => (ASSUMED_REFRESH_HZ, "assumed: the monitor reports none"),
+        };
         let geometry = geometry_for(
             &self.experiment,
             (m.width_px, m.height_px),
@@ -388,7 +395,7 @@ impl App {
                 "scale_factor": monitor.scale_factor(),
             },
             "refresh_hz": refresh_hz,
-            "refresh_hz_source": if millihertz.is_some() { "monitor" } else { "assumed: the monitor reports none" },
+            "refresh_hz_source": refresh_source,
             "window_scale_factor": window.scale_factor(),
             "adapter": gpu.describe(),
             "surface_format": format!("{:?}", config.format),
