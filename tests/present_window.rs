@@ -447,3 +447,47 @@ fn timing_onset_frame_intervals_and_click_latency() {
     );
     assert!(click_median < 0.050, "click to log median {click_median} s");
 }
+
+#[test]
+fn the_cursor_is_warped_to_the_dot_and_an_unanswered_trial_times_out() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let mut display = Display::start(SCREEN_W, SCREEN_H);
+    let lab = Lab::new(
+        3,
+        "[calibration]\nwarp_cursor = true\n[trial]\ntimeout_s = 0.5\n",
+    );
+    let log = lab.file("05", 1, "_events.jsonl");
+    let mut child = start(&display, &lab, "05", &[]);
+    let (_, mut seen) = wait_event(&log, &mut child, 0, |e| onset(e, "instructions", None));
+    display.click(50.0, 50.0);
+    (_, seen) = wait_event(&log, &mut child, seen, |e| onset(e, "calibration", Some(1)));
+    wait_for(Duration::from_secs(5), "the cursor at the dot", || {
+        let out = std::process::Command::new("xdotool")
+            .arg("getmouselocation")
+            .env("DISPLAY", &display.name)
+            .output()
+            .unwrap();
+        String::from_utf8_lossy(&out.stdout).starts_with("x:400 y:300 ")
+    });
+    display.click(CENTRE.0, CENTRE.1);
+    let (onset_event, s) = wait_event(&log, &mut child, seen, |e| onset(e, "stimulus", Some(1)));
+    let (timeout, _) = wait_event(&log, &mut child, s, |e| e["event"] == "timeout");
+    let waited_ns = timeout["t_ns"].as_u64().unwrap() - onset_event["t_ns"].as_u64().unwrap();
+    assert_eq!(
+        waited_ns, 500_000_000,
+        "the timeout is exactly timeout_s after onset"
+    );
+    wait_event(&log, &mut child, s, |e| onset(e, "calibration", Some(2)));
+    display.key("Escape");
+    wait_event(&log, &mut child, s, |e| onset(e, "pause", None));
+    display.key("q");
+    assert!(finish(child).status.success());
+    let rows = csv_rows(&lab.file("05", 1, ".csv"));
+    assert_eq!(rows.len(), 1);
+    assert_eq!(rows[0]["outcome"], "timeout");
+    assert_eq!(rows[0]["hit"], "0");
+    assert_eq!(rows[0]["rt_s"], "");
+    let span_s =
+        rows[0]["offset_s"].parse::<f64>().unwrap() - rows[0]["onset_s"].parse::<f64>().unwrap();
+    assert!((span_s - 0.5).abs() < 1e-6, "offset − onset = {span_s} s");
+}

@@ -440,6 +440,7 @@ impl App {
         let thread = std::thread::Builder::new()
             .name("texsearch render".into())
             .spawn(move || {
+                let _guard = PanicGuard(proxy.clone());
                 let target = RenderTarget {
                     surface,
                     config,
@@ -748,6 +749,21 @@ fn screen_name(screen: &Screen) -> &'static str {
         Screen::Stimulus { .. } => "stimulus",
         Screen::Pause => "pause",
         Screen::End => "end",
+    }
+}
+
+/// Tells the window thread if the render thread dies of a panic (wgpu
+/// panics on validation errors), so the session ends with an error instead
+/// of waiting for frames that never come.
+struct PanicGuard(EventLoopProxy<UserEvent>);
+
+impl Drop for PanicGuard {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            let _ = self
+                .0
+                .send_event(UserEvent::RenderFailed("the render thread panicked".into()));
+        }
     }
 }
 
