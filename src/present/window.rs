@@ -18,11 +18,12 @@
 //!   blank: the recorded onset is at most one refresh period early (plus
 //!   the scan-out time to the pixel's line), never late.
 
+use std::collections::VecDeque;
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::PathBuf;
 use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -153,11 +154,18 @@ fn check_session_files(paths: &SessionPaths, options: &RunOptions) -> Result<(),
 /// What the render thread tells the window thread.
 #[derive(Debug)]
 enum UserEvent {
-    /// A frame drawn for `generation` was presented at `t_ns`.
-    Presented { generation: u64, t_ns: u64 },
+    /// Frames were added to the [`PresentedFrames`] queue.
+    Presented,
     /// Drawing failed or the device was lost.
     RenderFailed(String),
 }
+
+/// Frames presented and not yet fed to the trial machine, in presentation
+/// order, as `(generation, t_ns)`. A queue rather than one event per frame
+/// so that, before feeding a click or key, the window thread can feed every
+/// frame presented before it: a click is then never taken for one before
+/// a stimulus onset that had in fact already happened.
+type PresentedFrames = Arc<Mutex<VecDeque<(u64, u64)>>>;
 
 /// What the window thread tells the render thread.
 #[derive(Debug)]
@@ -194,6 +202,7 @@ struct Running {
     generation: u64,
     screen_name: &'static str,
     commands: Option<Sender<Command>>,
+    presented: PresentedFrames,
     thread: Option<JoinHandle<()>>,
     cursor: Option<(f64, f64)>,
     finished: Option<SessionStatus>,
@@ -436,6 +445,8 @@ impl App {
         });
         let clock = Clock::start();
         let (commands, receiver) = mpsc::channel();
+        let presented = PresentedFrames::default();
+        let queue = presented.clone();
         let proxy = self.proxy.clone();
         let thread = std::thread::Builder::new()
             .name("texsearch render".into())
@@ -448,7 +459,7 @@ impl App {
                     gpu,
                     renderer,
                 };
-                if let Err(message) = render_loop(target, clock, pacer, &receiver, &proxy) {
+                if let Err(message) = render_loop(target, clock, pacer, &receiver, &queue, &proxy) {
                     let _ = proxy.send_event(UserEvent::RenderFailed(message));
                 }
             })
@@ -462,6 +473,7 @@ impl App {
             generation: 0,
             screen_name: "",
             commands: Some(commands),
+            presented,
             thread: Some(thread),
             cursor: None,
             finished: None,
@@ -578,6 +590,39 @@ impl App {
         })
     }
 
+    /// Feeds the trial machine every queued frame presented at or before
+    /// `up_to_ns`, in order; frames drawn for an older screen are logged
+    /// (with `--frame-log`) but not fed.
+    fn feed_frames(&mut self, event_loop: &ActiveEventLoop, up_to_ns: u64) {
+        loop {
+            let Some(running) = &self.running else {
+                return;
+            };
+            let next = {
+                let mut queue = running.presented.lock().unwrap_or_else(|e| e.into_inner());
+                match queue.front() {
+                    Some(&(_, t_ns)) if t_ns <= up_to_ns => queue.pop_front(),
+                    _ => None,
+                }
+            };
+            let Some((generation, t_ns)) = next else {
+                return;
+            };
+            let current = generation == running.generation;
+            if let Some(log) = &mut self.frame_log {
+                let screen = if current {
+                    running.screen_name
+                } else {
+                    "stale"
+                };
+                let _ = writeln!(log, "{t_ns} {generation} {screen}");
+            }
+            if current {
+                self.handle(event_loop, Event::FramePresented { t_ns });
+            }
+        }
+    }
+
     /// Sends a `Tick` when a timeout is due and sleeps until the next one.
     fn schedule_timeout(&mut self, event_loop: &ActiveEventLoop) {
         let Some(running) = &self.running else {
@@ -594,6 +639,7 @@ impl App {
         };
         let now = clock.now_ns();
         if now >= deadline {
+            self.feed_frames(event_loop, now);
             self.handle(event_loop, Event::Tick { t_ns: now });
             self.schedule_timeout(event_loop);
         } else {
@@ -646,6 +692,7 @@ impl ApplicationHandler<UserEvent> for App {
                 if finished {
                     event_loop.exit();
                 } else if let Some((x_px, y_px)) = self.running.as_ref().and_then(|r| r.cursor) {
+                    self.feed_frames(event_loop, t_ns);
                     self.handle(event_loop, Event::MouseClicked { x_px, y_px, t_ns });
                 }
             }
@@ -655,6 +702,7 @@ impl ApplicationHandler<UserEvent> for App {
                 if finished {
                     event_loop.exit();
                 } else if let PhysicalKey::Code(code) = event.physical_key {
+                    self.feed_frames(event_loop, t_ns);
                     self.handle(
                         event_loop,
                         Event::KeyPressed {
@@ -670,23 +718,7 @@ impl ApplicationHandler<UserEvent> for App {
 
     fn user_event(&mut self, event_loop: &ActiveEventLoop, event: UserEvent) {
         match event {
-            UserEvent::Presented { generation, t_ns } => {
-                let Some(running) = &self.running else {
-                    return;
-                };
-                let current = generation == running.generation;
-                if let Some(log) = &mut self.frame_log {
-                    let screen = if current {
-                        running.screen_name
-                    } else {
-                        "stale"
-                    };
-                    let _ = writeln!(log, "{t_ns} {generation} {screen}");
-                }
-                if current {
-                    self.handle(event_loop, Event::FramePresented { t_ns });
-                }
-            }
+            UserEvent::Presented => self.feed_frames(event_loop, u64::MAX),
             UserEvent::RenderFailed(message) => self.fail(event_loop, PresentError::Gpu(message)),
         }
     }
@@ -785,6 +817,7 @@ fn render_loop(
     clock: Clock,
     mut pacer: FramePacer,
     commands: &Receiver<Command>,
+    presented: &PresentedFrames,
     proxy: &EventLoopProxy<UserEvent>,
 ) -> Result<(), String> {
     let mut current: Option<(u64, Screen)> = None;
@@ -857,11 +890,11 @@ fn render_loop(
             .map_err(|e| format!("waiting for the GPU: {e}"))?;
         target.gpu.queue.present(frame);
         let t_ns = clock.now_ns();
-        let presented = UserEvent::Presented {
-            generation: *generation,
-            t_ns,
-        };
-        if proxy.send_event(presented).is_err() {
+        presented
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .push_back((*generation, t_ns));
+        if proxy.send_event(UserEvent::Presented).is_err() {
             return Ok(());
         }
     }
