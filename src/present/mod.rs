@@ -14,6 +14,8 @@
 //!   (`quad.wgsl`), drawing a screen into any target, offscreen read-back.
 //! - [`clock`]: the one monotonic clock all timestamps come from, and frame
 //!   pacing.
+//! - `frames`: the render thread: pacing, drawing, presenting and
+//!   timestamping frames.
 //! - [`window`]: the application: window, event translation, the render
 //!   thread, and the session it drives ([`run`]).
 //!
@@ -40,6 +42,7 @@
 //! ```
 
 pub mod clock;
+mod frames;
 pub mod gpu;
 pub mod images;
 pub mod renderer;

@@ -1,14 +1,14 @@
 //! The application: opens the window, starts the session once the window
 //! has its final size, translates window events into trial-machine events
-//! and carries out the machine's actions. Drawing happens on a render
-//! thread ([`render_loop`]), so that input is timestamped the moment it
+//! and carries out the machine's actions. Drawing happens on the render
+//! thread (`super::frames`), so that input is timestamped the moment it
 //! arrives even while a present blocks.
 //!
 //! Order of checks, so that bad input is reported before a subject sits
 //! down and before any session file exists: experiment file, stimulus set
 //! (manifest, every image's SHA-256, format and size), existing session
-//! files, display, monitor, window, GPU adapter, fullscreen size against the
-//! stimulus size; only then is the session started or resumed.
+//! files, display, monitor, stimulus size against the monitor, window, GPU
+//! adapter, fullscreen granted; only then is the session started or resumed.
 //!
 //! Timestamps, all on one [`Clock`] started with the run:
 //! - input: read when winit hands the event to the window thread;
@@ -18,12 +18,11 @@
 //!   blank: the recorded onset is at most one refresh period early (plus
 //!   the scan-out time to the pixel's line), never late.
 
-use std::collections::VecDeque;
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::PathBuf;
-use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender};
-use std::sync::{Arc, Mutex};
+use std::sync::mpsc::Sender;
+use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -36,6 +35,7 @@ use winit::monitor::MonitorHandle;
 use winit::window::{Fullscreen, Window, WindowId};
 
 use super::clock::{Clock, FramePacer};
+use super::frames::{self, Command, PresentedFrames, RenderTarget, UserEvent};
 use super::gpu::{self, Gpu};
 use super::images::{load_images, StimulusImage};
 use super::renderer::Renderer;
@@ -149,36 +149,6 @@ fn check_session_files(paths: &SessionPaths, options: &RunOptions) -> Result<(),
         .into());
     }
     Ok(())
-}
-
-/// What the render thread tells the window thread.
-#[derive(Debug)]
-enum UserEvent {
-    /// Frames were added to the [`PresentedFrames`] queue.
-    Presented,
-    /// Drawing failed or the device was lost.
-    RenderFailed(String),
-}
-
-/// Frames presented and not yet fed to the trial machine, in presentation
-/// order, as `(generation, t_ns)`. A queue rather than one event per frame
-/// so that, before feeding a click or key, the window thread can feed every
-/// frame presented before it: a click is then never taken for one before
-/// a stimulus onset that had in fact already happened.
-type PresentedFrames = Arc<Mutex<VecDeque<(u64, u64)>>>;
-
-/// What the window thread tells the render thread.
-#[derive(Debug)]
-enum Command {
-    /// Draw `screen` from the next frame on; tag its frames `generation`.
-    Show { generation: u64, screen: Screen },
-    /// The window's size changed.
-    Resize {
-        width_px: u32,
-        height_px: u32,
-        stimulus_rect: Rect,
-        dot_centre: (f64, f64),
-    },
 }
 
 /// The window and GPU before the session starts (waiting for the size).
@@ -444,25 +414,14 @@ impl App {
             )));
         });
         let clock = Clock::start();
-        let (commands, receiver) = mpsc::channel();
-        let presented = PresentedFrames::default();
-        let queue = presented.clone();
-        let proxy = self.proxy.clone();
-        let thread = std::thread::Builder::new()
-            .name("texsearch render".into())
-            .spawn(move || {
-                let _guard = PanicGuard(proxy.clone());
-                let target = RenderTarget {
-                    surface,
-                    config,
-                    view_format,
-                    gpu,
-                    renderer,
-                };
-                if let Err(message) = render_loop(target, clock, pacer, &receiver, &queue, &proxy) {
-                    let _ = proxy.send_event(UserEvent::RenderFailed(message));
-                }
-            })
+        let target = RenderTarget {
+            surface,
+            config,
+            view_format,
+            gpu,
+            renderer,
+        };
+        let (commands, presented, thread) = frames::spawn(target, clock, pacer, self.proxy.clone())
             .map_err(|e| PresentError::Gpu(format!("starting the render thread: {e}")))?;
         let actions = session.begin()?;
         self.running = Some(Running {
@@ -781,122 +740,6 @@ fn screen_name(screen: &Screen) -> &'static str {
         Screen::Stimulus { .. } => "stimulus",
         Screen::Pause => "pause",
         Screen::End => "end",
-    }
-}
-
-/// Tells the window thread if the render thread dies of a panic (wgpu
-/// panics on validation errors), so the session ends with an error instead
-/// of waiting for frames that never come.
-struct PanicGuard(EventLoopProxy<UserEvent>);
-
-impl Drop for PanicGuard {
-    fn drop(&mut self) {
-        if std::thread::panicking() {
-            let _ = self
-                .0
-                .send_event(UserEvent::RenderFailed("the render thread panicked".into()));
-        }
-    }
-}
-
-/// What the render thread owns.
-struct RenderTarget {
-    surface: wgpu::Surface<'static>,
-    config: wgpu::SurfaceConfiguration,
-    view_format: wgpu::TextureFormat,
-    gpu: Gpu,
-    renderer: Renderer,
-}
-
-/// The render thread: waits for the pacer (or a new screen, which is drawn
-/// at once), acquires the next surface texture, draws the current screen,
-/// waits for the GPU, presents and reports the presentation time. Returns
-/// when the window thread hangs up.
-fn render_loop(
-    mut target: RenderTarget,
-    clock: Clock,
-    mut pacer: FramePacer,
-    commands: &Receiver<Command>,
-    presented: &PresentedFrames,
-    proxy: &EventLoopProxy<UserEvent>,
-) -> Result<(), String> {
-    let mut current: Option<(u64, Screen)> = None;
-    loop {
-        let wake = pacer.next_wake(Instant::now());
-        loop {
-            let timeout = wake.saturating_duration_since(Instant::now());
-            match commands.recv_timeout(timeout) {
-                Ok(Command::Show { generation, screen }) => {
-                    current = Some((generation, screen));
-                    // A new screen is drawn now, not at the next wake-up;
-                    // pacing restarts from it.
-                    pacer.restart();
-                    break;
-                }
-                Ok(Command::Resize {
-                    width_px,
-                    height_px,
-                    stimulus_rect,
-                    dot_centre,
-                }) => {
-                    target.config.width = width_px.max(1);
-                    target.config.height = height_px.max(1);
-                    target.surface.configure(&target.gpu.device, &target.config);
-                    target
-                        .renderer
-                        .layout(width_px, height_px, stimulus_rect, dot_centre);
-                }
-                Err(RecvTimeoutError::Timeout) => break,
-                Err(RecvTimeoutError::Disconnected) => return Ok(()),
-            }
-        }
-        let Some((generation, screen)) = &current else {
-            continue;
-        };
-        let frame = match target.surface.get_current_texture() {
-            wgpu::CurrentSurfaceTexture::Success(frame)
-            | wgpu::CurrentSurfaceTexture::Suboptimal(frame) => frame,
-            wgpu::CurrentSurfaceTexture::Timeout | wgpu::CurrentSurfaceTexture::Occluded => {
-                continue
-            }
-            wgpu::CurrentSurfaceTexture::Outdated | wgpu::CurrentSurfaceTexture::Lost => {
-                target.surface.configure(&target.gpu.device, &target.config);
-                continue;
-            }
-            wgpu::CurrentSurfaceTexture::Validation => {
-                return Err("the surface texture could not be acquired (validation error)".into())
-            }
-        };
-        let view = frame.texture.create_view(&wgpu::TextureViewDescriptor {
-            format: Some(target.view_format),
-            ..Default::default()
-        });
-        let mut encoder = target
-            .gpu
-            .device
-            .create_command_encoder(&Default::default());
-        target
-            .renderer
-            .draw(&mut encoder, &view, screen)
-            .map_err(|e| e.to_string())?;
-        let submission = target.gpu.queue.submit([encoder.finish()]);
-        target
-            .gpu
-            .device
-            .poll(wgpu::PollType::Wait {
-                submission_index: Some(submission),
-                timeout: None,
-            })
-            .map_err(|e| format!("waiting for the GPU: {e}"))?;
-        target.gpu.queue.present(frame);
-        let t_ns = clock.now_ns();
-        presented
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .push_back((*generation, t_ns));
-        if proxy.send_event(UserEvent::Presented).is_err() {
-            return Ok(());
-        }
     }
 }
 
