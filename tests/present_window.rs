@@ -491,3 +491,23 @@ fn the_cursor_is_warped_to_the_dot_and_an_unanswered_trial_times_out() {
         rows[0]["offset_s"].parse::<f64>().unwrap() - rows[0]["onset_s"].parse::<f64>().unwrap();
     assert!((span_s - 0.5).abs() < 1e-6, "offset − onset = {span_s} s");
 }
+
+#[test]
+fn no_usable_gpu_adapter_is_refused_before_any_session_file() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let display = Display::start(SCREEN_W, SCREEN_H);
+    let lab = Lab::new(3, "");
+    // DirectX 12 is not built in on Linux: asking only for it leaves no adapter.
+    let output = display
+        .texsearch()
+        .arg("run")
+        .arg(&lab.experiment_path)
+        .args(["--subject", "01"])
+        .env("WGPU_BACKEND", "dx12")
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success());
+    assert!(stderr.contains("no usable GPU adapter"), "{stderr}");
+    assert!(!lab.data_dir().exists());
+}
