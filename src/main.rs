@@ -105,6 +105,9 @@ fn main() -> anyhow::Result<()> {
             })?;
             let csv = outcome.paths.csv.display();
             match outcome.status {
+                _ if !outcome.started => {
+                    println!("window closed before the session started; no session files written")
+                }
                 Some(SessionStatus::Complete) => println!("session complete: {csv}"),
                 Some(SessionStatus::Aborted) => println!("session aborted (quit): {csv}"),
                 Some(SessionStatus::Running) | None => println!(

@@ -78,6 +78,9 @@ pub struct RunOutcome {
     pub status: Option<SessionStatus>,
     /// The session's files.
     pub paths: SessionPaths,
+    /// Whether the session was started (or resumed): false when the window
+    /// was closed before, and no session file was touched.
+    pub started: bool,
     /// Trials recorded in this run.
     pub trials_recorded: usize,
 }
@@ -545,6 +548,7 @@ impl App {
         Ok(RunOutcome {
             status,
             paths: self.paths.clone(),
+            started: self.running.is_some(),
             trials_recorded: self.trials_recorded,
         })
     }
