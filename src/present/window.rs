@@ -14,9 +14,10 @@
 //! - input: read when winit hands the event to the window thread;
 //! - frames: read on the render thread when `present` returns for a frame
 //!   whose drawing the GPU has finished. With Fifo presentation and one
-//!   frame in flight, that frame reaches the screen at the next vertical
-//!   blank: the recorded onset is at most one refresh period early (plus
-//!   the scan-out time to the pixel's line), never late.
+//!   frame in flight, that frame reaches a real display at the next
+//!   vertical blank: the recorded onset is early by at most one refresh
+//!   period (plus the scan-out time to the pixel's line), as long as the
+//!   driver honours the one-frame limit (see docs/present.md).
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
