@@ -12,10 +12,12 @@
 //! - [`experiment`]: the experiment file, schedule, trial state machine,
 //!   session data files and BIDS export.
 //! - [`analysis`]: per-condition search-time tables and the three-way ANOVA.
+//! - [`present`]: `texsearch run`, the fullscreen presenter (winit + wgpu).
 
 pub mod analysis;
 pub mod condition;
 pub mod experiment;
 pub mod imageio;
+pub mod present;
 pub mod stimuli;
 pub mod texture;

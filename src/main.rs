@@ -7,7 +7,11 @@ use clap::{Args, Parser, Subcommand};
 
 use texsearch::analysis::{self, anova::SsType};
 use texsearch::experiment::bids::export_bids;
+use texsearch::experiment::definition::DEFAULT_EXPERIMENT;
+use texsearch::experiment::trial::SessionStatus;
+use texsearch::experiment::SubjectId;
 use texsearch::imageio;
+use texsearch::present::{self, RunOptions};
 use texsearch::texture::{self, EmphasisParams, Plane, PowerMapAnalysis};
 
 /// Visual-search experiments on texture-power-map emphasis (Su 2005).
@@ -27,9 +31,39 @@ enum Command {
     /// condition) of trial data; writes report.md, report.json, CSV tables
     /// and a plot.
     Analyze(AnalyzeArgs),
+    /// Run a subject's session in a fullscreen window.
+    Run(RunArgs),
     /// Export session data in another format.
     #[command(subcommand)]
     Export(Export),
+}
+
+#[derive(Args)]
+struct RunArgs {
+    /// The experiment file.
+    #[arg(default_value = DEFAULT_EXPERIMENT)]
+    experiment: PathBuf,
+    /// Subject id (letters and digits, e.g. 01).
+    #[arg(long)]
+    subject: SubjectId,
+    /// Session number.
+    #[arg(long, default_value_t = 1)]
+    session: u32,
+    /// Continue an unfinished session at its first unfinished trial.
+    #[arg(long)]
+    resume: bool,
+    /// Use a window instead of borderless fullscreen (for trying things out).
+    #[arg(long)]
+    windowed: bool,
+    /// The monitor, by index (0, 1, ...); the primary monitor by default.
+    #[arg(long)]
+    monitor: Option<usize>,
+    /// The display's refresh rate in Hz, when the monitor does not report it.
+    #[arg(long, value_name = "HZ", value_parser = positive_hz)]
+    refresh_hz: Option<f64>,
+    /// Write every presented frame's time to this file (timing checks).
+    #[arg(long, value_name = "FILE")]
+    frame_log: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -133,6 +167,13 @@ fn positive(s: &str) -> Result<f32, String> {
     }
 }
 
+fn positive_hz(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(hz) if hz.is_finite() && hz > 0.0 => Ok(hz),
+        _ => Err(format!("{text:?} is not a refresh rate in Hz above 0")),
+    }
+}
+
 fn positive_f64(s: &str) -> Result<f64, String> {
     match s.parse::<f64>() {
         Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
@@ -145,12 +186,47 @@ fn main() {
     let result = match cli.command {
         Command::Emphasize(args) => emphasize(&args),
         Command::Analyze(args) => analyze(args),
+        Command::Run(args) => run(args),
         Command::Export(Export::Bids { data, out }) => export(&data, &out),
     };
     if let Err(err) = result {
         eprintln!("texsearch: {err:#}");
         std::process::exit(1);
     }
+}
+
+fn run(args: RunArgs) -> Result<()> {
+    let options = RunOptions {
+        experiment: args.experiment,
+        subject: args.subject,
+        session: args.session,
+        resume: args.resume,
+        windowed: args.windowed,
+        monitor: args.monitor,
+        refresh_hz: args.refresh_hz,
+        frame_log: args.frame_log,
+    };
+    let outcome = present::run(&options).with_context(|| {
+        format!(
+            "running subject {} session {} of {}",
+            options.subject,
+            options.session,
+            options.experiment.display()
+        )
+    })?;
+    let csv = outcome.paths.csv.display();
+    match outcome.status {
+        _ if !outcome.started => {
+            println!("window closed before the session started; no session files written")
+        }
+        Some(SessionStatus::Complete) => println!("session complete: {csv}"),
+        Some(SessionStatus::Aborted) => println!("session aborted (quit): {csv}"),
+        Some(SessionStatus::Running) | None => println!(
+            "window closed mid-session after {} trials: {csv}; continue with --resume",
+            outcome.trials_recorded
+        ),
+    }
+    Ok(())
 }
 
 fn analyze(args: AnalyzeArgs) -> Result<()> {
