@@ -5,3 +5,5 @@
 //! present them or analyse responses.
 
 pub mod manifest;
+pub mod region;
+pub mod scene;
