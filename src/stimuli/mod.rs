@@ -4,6 +4,7 @@
 //! This module turns layouts into images with [`crate::texture`]; it does not
 //! present them or analyse responses.
 
+pub mod layouts;
 pub mod manifest;
 pub mod region;
 pub mod scene;

@@ -1,0 +1,967 @@
+//! Layouts files: the user's photographs and their marked regions.
+//!
+//! A layouts file is TOML. Each `[[layout]]` names a photograph and its
+//! **target** and **distractor** regions, given inline (polygon, ellipse,
+//! rectangle or mask PNG, in the photograph's pixels) or as a LabelMe JSON
+//! annotation with shapes labelled `target` and `distractor`. Paths are
+//! relative to the layouts file.
+//!
+//! ```toml
+//! seed = 7                 # optional; written into the manifest
+//! width_px = 1024          # stimulus size, default 1024×768 (thesis §5.1.1)
+//! height_px = 768
+//! feather_px = 8           # soft edge of the ks maps, default 8
+//!
+//! [pipeline]               # optional; thesis §5.1.1 values by default
+//! sigma_low_px = 5.0
+//! sigma_high_px = 60.0
+//! clamp = 0.5
+//!
+//! [[layout]]
+//! id = "kitchen"
+//! photo = "photos/kitchen.jpg"
+//! target = { polygon = [[410, 300], [470, 296], [476, 350], [405, 356]] }
+//! distractors = [
+//!   { ellipse = { cx = 120, cy = 200, rx = 40, ry = 30, angle_deg = 15 } },
+//!   { rect = { x = 600, y = 90, width = 80, height = 60 } },
+//!   { mask = "masks/kitchen-mug.png" },
+//! ]
+//!
+//! [[layout]]
+//! id = "desk"
+//! labelme = "photos/desk.json"   # photo from its imagePath unless given
+//! ```
+//!
+//! [`LayoutsFile::load`] parses and checks the file's syntax; [`prepare`]
+//! reads every photograph and mask, fits them to the stimulus size and
+//! checks every region, so that nothing is written for a set with a bad
+//! layout. Parsing knows nothing of the texture pipeline.
+
+use std::collections::BTreeMap;
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use super::manifest::{Region, Transform};
+use super::region::{self, SoftMask};
+
+/// Stimulus width of the thesis's display (§5.1.1).
+pub const DEFAULT_WIDTH_PX: u32 = 1024;
+/// Stimulus height of the thesis's display (§5.1.1).
+pub const DEFAULT_HEIGHT_PX: u32 = 768;
+/// Default feather radius of the region masks: wider than one σ_low of the
+/// pipeline (5 px), so the ks map has no edge the power maps would see.
+pub const DEFAULT_FEATHER_PX: f64 = 8.0;
+/// Grey level of the canvas around a photograph of another aspect ratio.
+pub const CANVAS_GREY: f32 = 128.0;
+
+/// Why a layouts file or one of its layouts cannot be used.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LayoutError {
+    /// The file at fault: the layouts file, a photograph, a mask or a
+    /// LabelMe annotation.
+    pub file: PathBuf,
+    /// 1-based line in `file`, where known.
+    pub line: Option<usize>,
+    /// The layout concerned, where there is one.
+    pub layout: Option<String>,
+    /// What is wrong.
+    pub message: String,
+}
+
+impl fmt::Display for LayoutError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}", self.file.display())?;
+        if let Some(line) = self.line {
+            write!(f, ":{line}")?;
+        }
+        write!(f, ": ")?;
+        if let Some(layout) = &self.layout {
+            write!(f, "layout {layout:?}: ")?;
+        }
+        f.write_str(&self.message)
+    }
+}
+
+impl std::error::Error for LayoutError {}
+
+/// A region as the user gives it, in source (photograph) pixels.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(rename_all = "lowercase", deny_unknown_fields)]
+pub enum RegionSpec {
+    /// A simple polygon, vertices `[x, y]`.
+    Polygon(Vec<[f64; 2]>),
+    /// An ellipse: centre, radii and the turn of its x axis (clockwise on
+    /// screen, degrees).
+    Ellipse {
+        /// Centre x.
+        cx: f64,
+        /// Centre y.
+        cy: f64,
+        /// Radius along its own x axis.
+        rx: f64,
+        /// Radius along its own y axis.
+        ry: f64,
+        /// Turn of its x axis, degrees.
+        #[serde(default)]
+        angle_deg: f64,
+    },
+    /// An axis-aligned rectangle: top-left corner and size.
+    Rect {
+        /// Left edge.
+        x: f64,
+        /// Top edge.
+        y: f64,
+        /// Width.
+        width: f64,
+        /// Height.
+        height: f64,
+    },
+    /// An 8-bit grey PNG of the photograph's size; 255 = inside.
+    Mask(PathBuf),
+}
+
+/// The texture-pipeline settings of a layouts file (thesis §5.1.1 values
+/// where not given).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PipelineSettings {
+    /// σ of the power map's low-pass, subband pixels.
+    pub sigma_low_px: Option<f32>,
+    /// σ of the power map's high-pass at the finest level, pixels.
+    pub sigma_high_px: Option<f32>,
+    /// Soft-clamp factor c of kh = c · max(phigh).
+    pub clamp: Option<f32>,
+    /// Pyramid height (levels of oriented bands).
+    pub height: Option<usize>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawFile {
+    seed: Option<u64>,
+    width_px: Option<u32>,
+    height_px: Option<u32>,
+    feather_px: Option<f64>,
+    #[serde(default)]
+    pipeline: PipelineSettings,
+    #[serde(default, rename = "layout")]
+    layouts: Vec<RawLayout>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawLayout {
+    id: toml::Spanned<String>,
+    photo: Option<PathBuf>,
+    labelme: Option<PathBuf>,
+    target: Option<RegionSpec>,
+    #[serde(default)]
+    distractors: Vec<RegionSpec>,
+}
+
+/// A parsed layouts file with paths resolved against its folder.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LayoutsFile {
+    /// The file it was read from.
+    pub path: PathBuf,
+    /// Seed of the set (0 when not given; user layouts draw nothing at
+    /// random, but the manifest records it).
+    pub seed: u64,
+    /// Stimulus width in pixels.
+    pub width_px: u32,
+    /// Stimulus height in pixels.
+    pub height_px: u32,
+    /// Feather radius of the region masks in stimulus pixels.
+    pub feather_px: f64,
+    /// Texture-pipeline settings.
+    pub pipeline: PipelineSettings,
+    /// The layouts in file order.
+    pub layouts: Vec<LayoutSpec>,
+}
+
+/// One layout as given: where its photograph and regions come from.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LayoutSpec {
+    /// Unique id, used in file names.
+    pub id: String,
+    /// 1-based line of its `id` in the layouts file.
+    pub line: usize,
+    /// The photograph.
+    pub photo: PathBuf,
+    /// The LabelMe annotation the regions come from, if any.
+    pub labelme: Option<PathBuf>,
+    /// The target region.
+    pub target: RegionSpec,
+    /// The distractor regions.
+    pub distractors: Vec<RegionSpec>,
+}
+
+fn line_of(text: &str, offset: usize) -> usize {
+    text[..offset.min(text.len())].matches('\n').count() + 1
+}
+
+impl LayoutsFile {
+    /// Reads and checks a layouts file (syntax, keys, ids, which regions
+    /// are given); photographs and masks are read by [`prepare`].
+    pub fn load(path: &Path) -> Result<LayoutsFile, LayoutError> {
+        let error = |line, layout: Option<&str>, message: String| LayoutError {
+            file: path.to_path_buf(),
+            line,
+            layout: layout.map(str::to_string),
+            message,
+        };
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| error(None, None, format!("cannot read the layouts file: {e}")))?;
+        let raw: RawFile = toml::from_str(&text).map_err(|e| {
+            let line = e.span().map(|s| line_of(&text, s.start));
+            error(line, None, e.message().to_string())
+        })?;
+        let base = path.parent().unwrap_or(Path::new(""));
+        if raw.layouts.is_empty() {
+            return Err(error(None, None, "no [[layout]] entries".into()));
+        }
+        let width_px = raw.width_px.unwrap_or(DEFAULT_WIDTH_PX);
+        let height_px = raw.height_px.unwrap_or(DEFAULT_HEIGHT_PX);
+        if width_px < 64 || height_px < 64 || width_px > 16384 || height_px > 16384 {
+            return Err(error(
+                None,
+                None,
+                format!("stimulus size {width_px}×{height_px}: expected 64 to 16384 pixels a side"),
+            ));
+        }
+        let feather_px = raw.feather_px.unwrap_or(DEFAULT_FEATHER_PX);
+        if !(0.0..=100.0).contains(&feather_px) {
+            return Err(error(
+                None,
+                None,
+                format!("feather_px = {feather_px}: expected 0 to 100"),
+            ));
+        }
+        let mut seen: BTreeMap<String, usize> = BTreeMap::new();
+        let mut layouts = Vec::with_capacity(raw.layouts.len());
+        for raw_layout in raw.layouts {
+            let line = line_of(&text, raw_layout.id.span().start);
+            let id = raw_layout.id.into_inner();
+            let at = |message: String| error(Some(line), Some(&id), message);
+            check_id(&id).map_err(at)?;
+            if let Some(first) = seen.insert(id.clone(), line) {
+                return Err(at(format!("duplicate id (first used on line {first})")));
+            }
+            let spec = match (raw_layout.labelme, raw_layout.target) {
+                (Some(_), Some(_)) => {
+                    return Err(at(
+                        "give the regions either inline or as labelme, not both".into()
+                    ))
+                }
+                (Some(_), None) if !raw_layout.distractors.is_empty() => {
+                    return Err(at(
+                        "give the regions either inline or as labelme, not both".into()
+                    ))
+                }
+                (None, None) => return Err(at("no target region (and no labelme file)".into())),
+                (None, Some(target)) => {
+                    let photo = raw_layout.photo.ok_or_else(|| at("no photo".into()))?;
+                    LayoutSpec {
+                        id: id.clone(),
+                        line,
+                        photo: base.join(photo),
+                        labelme: None,
+                        target: resolve(target, base),
+                        distractors: raw_layout
+                            .distractors
+                            .into_iter()
+                            .map(|d| resolve(d, base))
+                            .collect(),
+                    }
+                }
+                (Some(labelme), None) => {
+                    let labelme = base.join(labelme);
+                    let parsed = read_labelme(&labelme, &id)?;
+                    let photo = match (raw_layout.photo, parsed.image_path) {
+                        (Some(p), _) => base.join(p),
+                        (None, Some(p)) => labelme.parent().unwrap_or(Path::new("")).join(p),
+                        (None, None) => {
+                            return Err(at(format!(
+                                "no photo, and {} has no imagePath",
+                                labelme.display()
+                            )))
+                        }
+                    };
+                    LayoutSpec {
+                        id: id.clone(),
+                        line,
+                        photo,
+                        labelme: Some(labelme),
+                        target: parsed.target,
+                        distractors: parsed.distractors,
+                    }
+                }
+            };
+            layouts.push(spec);
+        }
+        Ok(LayoutsFile {
+            path: path.to_path_buf(),
+            seed: raw.seed.unwrap_or(0),
+            width_px,
+            height_px,
+            feather_px,
+            pipeline: raw.pipeline,
+            layouts,
+        })
+    }
+}
+
+fn resolve(spec: RegionSpec, base: &Path) -> RegionSpec {
+    match spec {
+        RegionSpec::Mask(p) => RegionSpec::Mask(base.join(p)),
+        other => other,
+    }
+}
+
+/// Ids become file names: letters, digits, `-` and `_` only.
+fn check_id(id: &str) -> Result<(), String> {
+    if id.is_empty() || id.len() > 64 {
+        return Err(format!("id {id:?}: expected 1 to 64 characters"));
+    }
+    if !id
+        .chars()
+        .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+    {
+        return Err(format!(
+            "id {id:?}: use only letters, digits, '-' and '_' (it becomes a file name)"
+        ));
+    }
+    Ok(())
+}
+
+#[derive(Debug, Deserialize)]
+struct LabelMeFile {
+    shapes: Vec<LabelMeShape>,
+    #[serde(rename = "imagePath")]
+    image_path: Option<PathBuf>,
+}
+
+#[derive(Debug, Deserialize)]
+struct LabelMeShape {
+    label: String,
+    points: Vec<[f64; 2]>,
+    shape_type: Option<String>,
+}
+
+struct LabelMeRegions {
+    target: RegionSpec,
+    distractors: Vec<RegionSpec>,
+    image_path: Option<PathBuf>,
+}
+
+/// Reads a LabelMe annotation: one shape labelled `target`, any number
+/// labelled `distractor` (polygons, rectangles or circles).
+fn read_labelme(path: &Path, layout: &str) -> Result<LabelMeRegions, LayoutError> {
+    let error = |line, message: String| LayoutError {
+        file: path.to_path_buf(),
+        line,
+        layout: Some(layout.to_string()),
+        message,
+    };
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| error(None, format!("cannot read the LabelMe file: {e}")))?;
+    let parsed: LabelMeFile = serde_json::from_str(&text)
+        .map_err(|e| error(Some(e.line()), format!("not a LabelMe annotation: {e}")))?;
+    let mut target = None;
+    let mut distractors = Vec::new();
+    for (i, shape) in parsed.shapes.into_iter().enumerate() {
+        let kind = shape.shape_type.as_deref().unwrap_or("polygon");
+        let region = match (kind, shape.points.as_slice()) {
+            ("polygon", points) => RegionSpec::Polygon(points.to_vec()),
+            ("rectangle", [a, b]) => RegionSpec::Rect {
+                x: a[0].min(b[0]),
+                y: a[1].min(b[1]),
+                width: (a[0] - b[0]).abs(),
+                height: (a[1] - b[1]).abs(),
+            },
+            ("circle", [c, p]) => {
+                let r = (p[0] - c[0]).hypot(p[1] - c[1]);
+                RegionSpec::Ellipse {
+                    cx: c[0],
+                    cy: c[1],
+                    rx: r,
+                    ry: r,
+                    angle_deg: 0.0,
+                }
+            }
+            (kind @ ("rectangle" | "circle"), points) => {
+                return Err(error(
+                    None,
+                    format!(
+                        "shape {} ({kind}) has {} points, expected 2",
+                        i + 1,
+                        points.len()
+                    ),
+                ))
+            }
+            (kind, _) => {
+                return Err(error(
+                    None,
+                    format!(
+                        "shape {} is a {kind}; expected a polygon, rectangle or circle",
+                        i + 1
+                    ),
+                ))
+            }
+        };
+        match shape.label.trim().to_ascii_lowercase().as_str() {
+            "target" if target.is_some() => {
+                return Err(error(None, format!("shape {}: a second target", i + 1)))
+            }
+            "target" => target = Some(region),
+            "distractor" => distractors.push(region),
+            other => {
+                return Err(error(
+                    None,
+                    format!(
+                        "shape {} is labelled {other:?}; expected \"target\" or \"distractor\"",
+                        i + 1
+                    ),
+                ))
+            }
+        }
+    }
+    let target = target.ok_or_else(|| error(None, "no shape labelled \"target\"".into()))?;
+    Ok(LabelMeRegions {
+        target,
+        distractors,
+        image_path: parsed.image_path,
+    })
+}
+
+/// A grey image, row-major, grey levels 0..255.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GreyImage {
+    /// Width in pixels.
+    pub width: usize,
+    /// Height in pixels.
+    pub height: usize,
+    /// Row-major grey levels.
+    pub data: Vec<f32>,
+}
+
+/// A region in stimulus pixels: its outline (what the manifest records and
+/// clicks are tested against) and its mask before feathering.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StimulusRegion {
+    /// Outline and bounding box.
+    pub region: Region,
+    /// Coverage in stimulus pixels, 0..1.
+    pub mask: SoftMask,
+}
+
+/// A layout ready for the pipeline: the stimulus-sized image and its
+/// regions in stimulus pixels.
+#[derive(Debug, Clone)]
+pub struct PreparedLayout {
+    /// Unique id.
+    pub id: String,
+    /// Where it came from (a photograph's path or `builtin:<name>`).
+    pub source: String,
+    /// The layout's seed.
+    pub seed: u64,
+    /// The image at the stimulus size.
+    pub image: GreyImage,
+    /// How source pixels map to stimulus pixels.
+    pub transform: Transform,
+    /// The search target.
+    pub target: StimulusRegion,
+    /// The distractors.
+    pub distractors: Vec<StimulusRegion>,
+}
+
+/// The transform that fits a `src_w × src_h` image into `dst_w × dst_h`,
+/// keeping its aspect ratio, centred; and the scaled size.
+#[must_use]
+pub fn fit_transform(
+    src_w: usize,
+    src_h: usize,
+    dst_w: usize,
+    dst_h: usize,
+) -> (Transform, usize, usize) {
+    let scale = (dst_w as f64 / src_w as f64).min(dst_h as f64 / src_h as f64);
+    let w = ((src_w as f64 * scale).round() as usize).clamp(1, dst_w);
+    let h = ((src_h as f64 * scale).round() as usize).clamp(1, dst_h);
+    let transform = Transform {
+        scale,
+        offset_x_px: ((dst_w - w) / 2) as f64,
+        offset_y_px: ((dst_h - h) / 2) as f64,
+    };
+    (transform, w, h)
+}
+
+/// Resamples `image` (Lanczos3) to `w × h` and pastes it into a canvas of
+/// `dst_w × dst_h` filled with `fill`, at the transform's offset.
+fn fit_image(
+    image: &GreyImage,
+    transform: &Transform,
+    (w, h): (usize, usize),
+    (dst_w, dst_h): (usize, usize),
+    fill: f32,
+    filter: image::imageops::FilterType,
+) -> GreyImage {
+    let scaled: Vec<f32> = if (w, h) == (image.width, image.height) {
+        image.data.clone()
+    } else {
+        let buffer: image::ImageBuffer<image::Luma<f32>, Vec<f32>> = image::ImageBuffer::from_raw(
+            image.width as u32,
+            image.height as u32,
+            image.data.clone(),
+        )
+        .expect("buffer size matches");
+        image::imageops::resize(&buffer, w as u32, h as u32, filter).into_raw()
+    };
+    let mut data = vec![fill; dst_w * dst_h];
+    let (ox, oy) = (
+        transform.offset_x_px as usize,
+        transform.offset_y_px as usize,
+    );
+    for y in 0..h {
+        let row = &scaled[y * w..(y + 1) * w];
+        data[(oy + y) * dst_w + ox..(oy + y) * dst_w + ox + w].copy_from_slice(row);
+    }
+    for v in &mut data {
+        *v = v.clamp(0.0, 255.0);
+    }
+    GreyImage {
+        width: dst_w,
+        height: dst_h,
+        data,
+    }
+}
+
+fn read_grey(path: &Path) -> Result<GreyImage, String> {
+    let img = image::ImageReader::open(path)
+        .map_err(|e| format!("cannot open: {e}"))?
+        .with_guessed_format()
+        .map_err(|e| format!("cannot read: {e}"))?
+        .decode()
+        .map_err(|e| format!("cannot decode the image: {e}"))?;
+    let luma = img.to_luma32f();
+    Ok(GreyImage {
+        width: luma.width() as usize,
+        height: luma.height() as usize,
+        data: luma.into_raw().into_iter().map(|v| v * 255.0).collect(),
+    })
+}
+
+/// Reads every photograph and mask of `file`, fits them to the stimulus
+/// size and checks every region: non-empty, the target inside the
+/// photograph and clear of every distractor, masks of the photograph's
+/// size. The first problem found is returned; nothing is written.
+pub fn prepare(file: &LayoutsFile) -> Result<Vec<PreparedLayout>, LayoutError> {
+    file.layouts
+        .iter()
+        .map(|spec| prepare_one(file, spec))
+        .collect()
+}
+
+fn prepare_one(file: &LayoutsFile, spec: &LayoutSpec) -> Result<PreparedLayout, LayoutError> {
+    let err = |path: &Path, message: String| LayoutError {
+        file: path.to_path_buf(),
+        line: if path == file.path {
+            Some(spec.line)
+        } else {
+            None
+        },
+        layout: Some(spec.id.clone()),
+        message,
+    };
+    // Region problems are the layouts file's (or the LabelMe file's).
+    let regions_file = spec.labelme.clone().unwrap_or_else(|| file.path.clone());
+    let photo = read_grey(&spec.photo).map_err(|m| err(&spec.photo, format!("photo: {m}")))?;
+    let (dst_w, dst_h) = (file.width_px as usize, file.height_px as usize);
+    let (transform, w, h) = fit_transform(photo.width, photo.height, dst_w, dst_h);
+    let image = fit_image(
+        &photo,
+        &transform,
+        (w, h),
+        (dst_w, dst_h),
+        CANVAS_GREY,
+        image::imageops::FilterType::Lanczos3,
+    );
+    let to_stimulus = |polygon: &[[f64; 2]]| -> Vec<[f64; 2]> {
+        polygon
+            .iter()
+            .map(|&[x, y]| {
+                [
+                    x * transform.scale + transform.offset_x_px,
+                    y * transform.scale + transform.offset_y_px,
+                ]
+            })
+            .collect()
+    };
+    let build = |spec_region: &RegionSpec, what: &str| -> Result<StimulusRegion, LayoutError> {
+        let source_polygon = match spec_region {
+            RegionSpec::Mask(path) => {
+                let mask = read_grey(path).map_err(|m| err(path, format!("{what} mask: {m}")))?;
+                if (mask.width, mask.height) != (photo.width, photo.height) {
+                    return Err(err(
+                        path,
+                        format!(
+                            "{what} mask is {}×{}, but the photo {} is {}×{}",
+                            mask.width,
+                            mask.height,
+                            spec.photo.display(),
+                            photo.width,
+                            photo.height
+                        ),
+                    ));
+                }
+                let unit = GreyImage {
+                    data: mask.data.iter().map(|v| v / 255.0).collect(),
+                    ..mask
+                };
+                let fitted = fit_image(
+                    &unit,
+                    &transform,
+                    (w, h),
+                    (dst_w, dst_h),
+                    0.0,
+                    image::imageops::FilterType::Triangle,
+                );
+                let soft = SoftMask::from_frame(
+                    dst_w,
+                    dst_h,
+                    fitted.data.iter().map(|v| v.min(1.0)).collect(),
+                )
+                .trimmed();
+                let outline = region::trace_outline(&soft)
+                    .ok_or_else(|| err(path, format!("{what} mask is empty (no pixel ≥ 128)")))?;
+                return Ok(StimulusRegion {
+                    region: Region::from_polygon(outline),
+                    mask: soft,
+                });
+            }
+            RegionSpec::Polygon(points) => points.clone(),
+            RegionSpec::Ellipse {
+                cx,
+                cy,
+                rx,
+                ry,
+                angle_deg,
+            } => {
+                if !(*rx > 0.0 && *ry > 0.0) {
+                    return Err(err(
+                        &regions_file,
+                        format!("{what} ellipse has radii {rx} and {ry}; expected both > 0"),
+                    ));
+                }
+                region::ellipse_polygon(*cx, *cy, *rx, *ry, *angle_deg)
+            }
+            RegionSpec::Rect {
+                x,
+                y,
+                width,
+                height,
+            } => {
+                if !(*width > 0.0 && *height > 0.0) {
+                    return Err(err(
+                        &regions_file,
+                        format!("{what} rectangle is {width}×{height}; expected a positive size"),
+                    ));
+                }
+                region::rectangle_polygon(*x, *y, *width, *height)
+            }
+        };
+        if source_polygon.iter().flatten().any(|v| !v.is_finite()) {
+            return Err(err(
+                &regions_file,
+                format!("{what} has a coordinate that is not a finite number"),
+            ));
+        }
+        if source_polygon.len() < 3 || region::signed_area(&source_polygon).abs() < 1.0 {
+            return Err(err(
+                &regions_file,
+                format!("{what} is empty (a polygon needs at least 3 vertices and some area)"),
+            ));
+        }
+        let polygon = to_stimulus(&source_polygon);
+        let mask = region::rasterize_polygon(&polygon, dst_w, dst_h);
+        if mask.area_px() < 1.0 {
+            return Err(err(&regions_file, format!("{what} lies outside the photo")));
+        }
+        Ok(StimulusRegion {
+            region: Region::from_polygon(polygon),
+            mask,
+        })
+    };
+    let target = build(&spec.target, "target")?;
+    // The target must lie inside the photograph (half a pixel of slack for
+    // outlines drawn along the border).
+    let b = target.region.bbox;
+    let (x0, y0) = (transform.offset_x_px - 0.5, transform.offset_y_px - 0.5);
+    let (x1, y1) = (x0 + w as f64 + 1.0, y0 + h as f64 + 1.0);
+    if b.x0 < x0 || b.y0 < y0 || b.x1 > x1 || b.y1 > y1 {
+        let file_at_fault = match &spec.target {
+            RegionSpec::Mask(p) => p.clone(),
+            _ => regions_file.clone(),
+        };
+        return Err(err(
+            &file_at_fault,
+            format!(
+                "target reaches outside the {}×{} photo",
+                photo.width, photo.height
+            ),
+        ));
+    }
+    let mut distractors = Vec::with_capacity(spec.distractors.len());
+    for (i, d) in spec.distractors.iter().enumerate() {
+        let what = format!("distractor {}", i + 1);
+        let region = build(d, &what)?;
+        let overlap = region.mask.overlap_px(&target.mask);
+        if overlap > 0 {
+            let file_at_fault = match d {
+                RegionSpec::Mask(p) => p.clone(),
+                _ => regions_file.clone(),
+            };
+            return Err(err(
+                &file_at_fault,
+                format!("{what} overlaps the target ({overlap} pixels)"),
+            ));
+        }
+        distractors.push(region);
+    }
+    Ok(PreparedLayout {
+        id: spec.id.clone(),
+        source: spec.photo.display().to_string(),
+        seed: file.seed,
+        image,
+        transform,
+        target,
+        distractors,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+        let p = dir.join(name);
+        std::fs::write(&p, text).unwrap();
+        p
+    }
+
+    fn photo(dir: &Path, name: &str, w: u32, h: u32) {
+        image::GrayImage::from_fn(w, h, |x, y| image::Luma([((x * 7 + y * 3) % 256) as u8]))
+            .save(dir.join(name))
+            .unwrap();
+    }
+
+    #[test]
+    fn a_photo_of_another_shape_is_fitted_and_centred() {
+        let (t, w, h) = fit_transform(2000, 1000, 1024, 768);
+        assert_eq!((w, h), (1024, 512));
+        assert!((t.scale - 0.512).abs() < 1e-12);
+        assert_eq!((t.offset_x_px, t.offset_y_px), (0.0, 128.0));
+        let (t, w, h) = fit_transform(300, 600, 1024, 768);
+        assert_eq!((w, h), (384, 768));
+        assert_eq!((t.offset_x_px, t.offset_y_px), (320.0, 0.0));
+    }
+
+    #[test]
+    fn regions_follow_the_photo_into_stimulus_pixels() {
+        let dir = tempfile::tempdir().unwrap();
+        photo(dir.path(), "p.png", 200, 100);
+        let path = write(
+            dir.path(),
+            "l.toml",
+            r#"
+width_px = 400
+height_px = 300
+[[layout]]
+id = "a"
+photo = "p.png"
+target = { rect = { x = 10, y = 10, width = 20, height = 20 } }
+distractors = [{ ellipse = { cx = 150, cy = 50, rx = 20, ry = 10 } }]
+"#,
+        );
+        let file = LayoutsFile::load(&path).unwrap();
+        let prepared = prepare(&file).unwrap();
+        let l = &prepared[0];
+        assert_eq!((l.image.width, l.image.height), (400, 300));
+        assert_eq!(l.transform.scale, 2.0);
+        assert_eq!(l.transform.offset_y_px, 50.0);
+        let b = l.target.region.bbox;
+        assert_eq!((b.x0, b.y0, b.x1, b.y1), (20.0, 70.0, 60.0, 110.0));
+        // The canvas around the photo is grey.
+        assert_eq!(l.image.data[0], CANVAS_GREY);
+        assert!((l.target.mask.area_px() - 1600.0).abs() < 1.0);
+    }
+
+    #[test]
+    fn unknown_keys_are_reported_with_their_line() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = write(
+            dir.path(),
+            "l.toml",
+            "[[layout]]\nid = \"a\"\nphoto = \"p.png\"\ntraget = { rect = { x = 1, y = 1, width = 2, height = 2 } }\n",
+        );
+        let e = LayoutsFile::load(&path).unwrap_err();
+        assert_eq!(e.line, Some(4), "{e}");
+        assert!(
+            e.to_string().contains("traget") && e.to_string().contains("l.toml"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn duplicate_ids_name_both_lines() {
+        let dir = tempfile::tempdir().unwrap();
+        let region = "target = { rect = { x = 1, y = 1, width = 2, height = 2 } }";
+        let text = format!(
+            "[[layout]]\nid = \"a\"\nphoto = \"p.png\"\n{region}\n[[layout]]\nid = \"a\"\nphoto = \"p.png\"\n{region}\n"
+        );
+        let e = LayoutsFile::load(&write(dir.path(), "l.toml", &text)).unwrap_err();
+        assert_eq!(e.line, Some(6));
+        assert!(e.message.contains("line 2"), "{e}");
+    }
+
+    fn prepare_err(toml_text: &str, setup: impl Fn(&Path)) -> LayoutError {
+        let dir = tempfile::tempdir().unwrap();
+        photo(dir.path(), "p.png", 100, 80);
+        setup(dir.path());
+        let path = write(dir.path(), "l.toml", toml_text);
+        let file = LayoutsFile::load(&path).unwrap();
+        prepare(&file).unwrap_err()
+    }
+
+    #[test]
+    fn bad_regions_are_named_with_layout_and_file() {
+        let head = "[[layout]]\nid = \"kitchen\"\nphoto = \"p.png\"\n";
+        let e = prepare_err(
+            &format!("{head}target = {{ polygon = [[1, 1], [5, 5]] }}\n"),
+            |_| {},
+        );
+        assert!(
+            e.message.contains("empty") && e.layout.as_deref() == Some("kitchen"),
+            "{e}"
+        );
+        let e = prepare_err(
+            &format!("{head}target = {{ rect = {{ x = 90, y = 10, width = 20, height = 20 }} }}\n"),
+            |_| {},
+        );
+        assert!(e.message.contains("outside"), "{e}");
+        let e = prepare_err(
+            &format!(
+                "{head}target = {{ rect = {{ x = 10, y = 10, width = 20, height = 20 }} }}\n\
+                 distractors = [{{ rect = {{ x = 60, y = 10, width = 9, height = 9 }} }}, \
+                 {{ ellipse = {{ cx = 30, cy = 30, rx = 5, ry = 5 }} }}]\n"
+            ),
+            |_| {},
+        );
+        assert!(
+            e.message.contains("distractor 2 overlaps the target"),
+            "{e}"
+        );
+        let e = prepare_err(
+            "[[layout]]\nid = \"k\"\nphoto = \"missing.jpg\"\ntarget = { rect = { x = 1, y = 1, width = 9, height = 9 } }\n",
+            |_| {},
+        );
+        assert!(
+            e.file.ends_with("missing.jpg") && e.layout.as_deref() == Some("k"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn masks_must_match_the_photo_and_hold_something() {
+        let head = "[[layout]]\nid = \"m\"\nphoto = \"p.png\"\n";
+        let e = prepare_err(&format!("{head}target = {{ mask = \"t.png\" }}\n"), |d| {
+            image::GrayImage::new(50, 40).save(d.join("t.png")).unwrap();
+        });
+        assert!(
+            e.file.ends_with("t.png") && e.message.contains("50×40"),
+            "{e}"
+        );
+        let e = prepare_err(&format!("{head}target = {{ mask = \"t.png\" }}\n"), |d| {
+            image::GrayImage::new(100, 80)
+                .save(d.join("t.png"))
+                .unwrap();
+        });
+        assert!(e.message.contains("empty"), "{e}");
+    }
+
+    #[test]
+    fn a_mask_region_gets_a_traced_outline() {
+        let dir = tempfile::tempdir().unwrap();
+        photo(dir.path(), "p.png", 512, 384);
+        image::GrayImage::from_fn(512, 384, |x, y| {
+            image::Luma([if (100..160).contains(&x) && (50..90).contains(&y) {
+                255
+            } else {
+                0
+            }])
+        })
+        .save(dir.path().join("t.png"))
+        .unwrap();
+        let path = write(
+            dir.path(),
+            "l.toml",
+            "[[layout]]\nid = \"m\"\nphoto = \"p.png\"\ntarget = { mask = \"t.png\" }\n",
+        );
+        let l = &prepare(&LayoutsFile::load(&path).unwrap()).unwrap()[0];
+        let b = l.target.region.bbox;
+        // Scaled by 2 into 1024×768.
+        assert!(
+            (b.x0 - 200.0).abs() <= 1.0 && (b.x1 - 320.0).abs() <= 1.0,
+            "{b:?}"
+        );
+        assert!(
+            (b.y0 - 100.0).abs() <= 1.0 && (b.y1 - 180.0).abs() <= 1.0,
+            "{b:?}"
+        );
+        assert!(l.target.region.contains(260.0, 140.0, 0.0));
+    }
+
+    #[test]
+    fn labelme_shapes_become_target_and_distractors() {
+        let dir = tempfile::tempdir().unwrap();
+        photo(dir.path(), "desk.png", 1024, 768);
+        write(
+            dir.path(),
+            "desk.json",
+            r#"{"version": "5.2.1", "flags": {}, "imagePath": "desk.png", "imageHeight": 768, "imageWidth": 1024,
+                "shapes": [
+                  {"label": "target", "points": [[100, 100], [200, 100], [150, 180]], "shape_type": "polygon", "flags": {}},
+                  {"label": "distractor", "points": [[400, 400], [460, 450]], "shape_type": "rectangle"},
+                  {"label": "distractor", "points": [[700, 300], [730, 300]], "shape_type": "circle"}
+                ]}"#,
+        );
+        let path = write(
+            dir.path(),
+            "l.toml",
+            "[[layout]]\nid = \"desk\"\nlabelme = \"desk.json\"\n",
+        );
+        let l = &prepare(&LayoutsFile::load(&path).unwrap()).unwrap()[0];
+        assert_eq!(l.transform.scale, 1.0);
+        assert!(l.target.region.contains(150.0, 130.0, 0.0));
+        assert_eq!(l.distractors.len(), 2);
+        assert!(l.distractors[1].region.contains(700.0, 325.0, 0.0));
+        assert!(!l.distractors[1].region.contains(700.0, 335.0, 0.0));
+
+        write(
+            dir.path(),
+            "bad.json",
+            r#"{"imagePath": "desk.png", "shapes": [{"label": "cup", "points": [[1, 1], [9, 1], [5, 9]]}]}"#,
+        );
+        let path = write(
+            dir.path(),
+            "l2.toml",
+            "[[layout]]\nid = \"d2\"\nlabelme = \"bad.json\"\n",
+        );
+        let e = LayoutsFile::load(&path).unwrap_err();
+        assert!(
+            e.file.ends_with("bad.json") && e.message.contains("\"cup\""),
+            "{e}"
+        );
+    }
+}
