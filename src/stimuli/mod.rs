@@ -8,3 +8,5 @@ pub mod layouts;
 pub mod manifest;
 pub mod region;
 pub mod scene;
+pub mod sheet;
+pub mod staging;

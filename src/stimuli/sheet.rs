@@ -1,0 +1,215 @@
+//! Contact sheets: a layout's five conditions side by side at half size,
+//! each under its name, with the target outlined in white and the
+//! distractors in dashes, so a person can check a set at a glance.
+//!
+//! The panels run from the most de-emphasised target to the most
+//! emphasised: Blurrier, Blurry, Original, Sharp, Sharper.
+
+use crate::condition::Condition;
+
+use super::manifest::Region;
+
+/// The conditions in the order a contact sheet shows them.
+pub const SHEET_ORDER: [Condition; 5] = [
+    Condition::Blurrier,
+    Condition::Blurry,
+    Condition::Original,
+    Condition::Sharp,
+    Condition::Sharper,
+];
+
+/// Gap between panels, and the height of the label strip, in sheet pixels.
+const GAP_PX: usize = 8;
+const LABEL_PX: usize = 24;
+/// Background of the sheet.
+const PAPER: u8 = 32;
+
+/// A grey image: `(width, height, row-major pixels)`.
+pub type Sheet = (usize, usize, Vec<u8>);
+
+/// Draws the contact sheet of one layout. `images` gives each condition's
+/// 8-bit pixels, all `width × height`; regions are in those pixels.
+///
+/// # Panics
+/// If a condition of [`SHEET_ORDER`] is missing from `images` or an image
+/// has the wrong size.
+#[must_use]
+pub fn contact_sheet(
+    images: &[(Condition, &[u8])],
+    width: usize,
+    height: usize,
+    target: &Region,
+    distractors: &[Region],
+) -> Sheet {
+    let (pw, ph) = (width / 2, height / 2);
+    let sheet_w = GAP_PX + SHEET_ORDER.len() * (pw + GAP_PX);
+    let sheet_h = LABEL_PX + ph + GAP_PX;
+    let mut out = vec![PAPER; sheet_w * sheet_h];
+    for (k, condition) in SHEET_ORDER.iter().enumerate() {
+        let pixels = images
+            .iter()
+            .find(|(c, _)| c == condition)
+            .map(|(_, p)| *p)
+            .expect("every condition has an image");
+        assert_eq!(pixels.len(), width * height, "image size");
+        let (ox, oy) = (GAP_PX + k * (pw + GAP_PX), LABEL_PX);
+        for y in 0..ph {
+            for x in 0..pw {
+                let at =
+                    |dx: usize, dy: usize| u32::from(pixels[(2 * y + dy) * width + 2 * x + dx]);
+                let mean = (at(0, 0) + at(1, 0) + at(0, 1) + at(1, 1) + 2) / 4;
+                out[(oy + y) * sheet_w + ox + x] = mean as u8;
+            }
+        }
+        let mut canvas = Panel {
+            data: &mut out,
+            stride: sheet_w,
+            x0: ox,
+            y0: oy,
+            w: pw,
+            h: ph,
+        };
+        for d in distractors {
+            canvas.outline(&d.polygon, 0.5, true);
+        }
+        canvas.outline(&target.polygon, 0.5, false);
+        draw_text(&mut out, sheet_w, ox + 2, 5, condition.name());
+    }
+    (sheet_w, sheet_h, out)
+}
+
+struct Panel<'a> {
+    data: &'a mut [u8],
+    stride: usize,
+    x0: usize,
+    y0: usize,
+    w: usize,
+    h: usize,
+}
+
+impl Panel<'_> {
+    fn set(&mut self, x: i64, y: i64, v: u8) {
+        if x >= 0 && y >= 0 && (x as usize) < self.w && (y as usize) < self.h {
+            self.data[(self.y0 + y as usize) * self.stride + self.x0 + x as usize] = v;
+        }
+    }
+
+    /// Draws a closed polygon scaled by `scale`: a white line on a black
+    /// halo, or black-and-white dashes.
+    fn outline(&mut self, polygon: &[[f64; 2]], scale: f64, dashed: bool) {
+        let n = polygon.len();
+        let mut step = 0usize;
+        for pass in 0..2 {
+            for i in 0..n {
+                let [ax, ay] = polygon[i];
+                let [bx, by] = polygon[(i + 1) % n];
+                let len = ((bx - ax).hypot(by - ay) * scale).ceil().max(1.0) as usize;
+                for t in 0..=len {
+                    let f = t as f64 / len as f64;
+                    let x = ((ax + (bx - ax) * f) * scale).floor() as i64;
+                    let y = ((ay + (by - ay) * f) * scale).floor() as i64;
+                    if dashed {
+                        if pass == 1 {
+                            step += 1;
+                            let v = if (step / 4) % 2 == 0 { 255 } else { 0 };
+                            self.set(x, y, v);
+                        }
+                    } else if pass == 0 {
+                        for (dx, dy) in [
+                            (-1, 0),
+                            (1, 0),
+                            (0, -1),
+                            (0, 1),
+                            (-1, -1),
+                            (1, 1),
+                            (-1, 1),
+                            (1, -1),
+                        ] {
+                            self.set(x + dx, y + dy, 0);
+                        }
+                    } else {
+                        self.set(x, y, 255);
+                        self.set(x + 1, y, 255);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// 5×7 glyphs of the letters in the condition names, one row per byte
+/// (bit 4 is the left column).
+fn glyph(c: char) -> [u8; 7] {
+    match c {
+        'O' => [0x0E, 0x11, 0x11, 0x11, 0x11, 0x11, 0x0E],
+        'B' => [0x1E, 0x11, 0x11, 0x1E, 0x11, 0x11, 0x1E],
+        'S' => [0x0F, 0x10, 0x10, 0x0E, 0x01, 0x01, 0x1E],
+        'r' => [0x00, 0x00, 0x16, 0x19, 0x10, 0x10, 0x10],
+        'i' => [0x04, 0x00, 0x0C, 0x04, 0x04, 0x04, 0x0E],
+        'g' => [0x00, 0x0F, 0x11, 0x11, 0x0F, 0x01, 0x0E],
+        'n' => [0x00, 0x00, 0x16, 0x19, 0x11, 0x11, 0x11],
+        'a' => [0x00, 0x00, 0x0E, 0x01, 0x0F, 0x11, 0x0F],
+        'l' => [0x0C, 0x04, 0x04, 0x04, 0x04, 0x04, 0x0E],
+        'u' => [0x00, 0x00, 0x11, 0x11, 0x11, 0x13, 0x0D],
+        'y' => [0x00, 0x11, 0x11, 0x11, 0x0F, 0x01, 0x0E],
+        'e' => [0x00, 0x00, 0x0E, 0x11, 0x1F, 0x10, 0x0E],
+        'h' => [0x10, 0x10, 0x16, 0x19, 0x11, 0x11, 0x11],
+        'p' => [0x00, 0x1E, 0x11, 0x11, 0x1E, 0x10, 0x10],
+        _ => [0x1F, 0x11, 0x11, 0x11, 0x11, 0x11, 0x1F],
+    }
+}
+
+/// Writes `text` in white at twice the glyph size, top-left at `(x, y)`.
+fn draw_text(out: &mut [u8], stride: usize, x: usize, y: usize, text: &str) {
+    for (k, c) in text.chars().enumerate() {
+        let rows = glyph(c);
+        for (r, bits) in rows.iter().enumerate() {
+            for col in 0..5 {
+                if bits & (0x10 >> col) != 0 {
+                    for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                        let px = x + k * 12 + 2 * col + dx;
+                        let py = y + 2 * r + dy;
+                        if px < stride {
+                            out[py * stride + px] = 230;
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_sheet_shows_every_condition_with_the_target_outlined() {
+        let (w, h) = (64, 48);
+        let planes: Vec<(Condition, Vec<u8>)> = Condition::ALL
+            .iter()
+            .enumerate()
+            .map(|(k, &c)| (c, vec![40 + 30 * k as u8; w * h]))
+            .collect();
+        let images: Vec<(Condition, &[u8])> =
+            planes.iter().map(|(c, p)| (*c, p.as_slice())).collect();
+        let target =
+            Region::from_polygon(vec![[20.0, 20.0], [40.0, 20.0], [40.0, 36.0], [20.0, 36.0]]);
+        let (sw, sh, px) = contact_sheet(&images, w, h, &target, &[]);
+        assert_eq!(
+            (sw, sh),
+            (GAP_PX + 5 * (32 + GAP_PX), LABEL_PX + 24 + GAP_PX)
+        );
+        // Each panel shows its condition's grey, in sheet order.
+        for (k, c) in SHEET_ORDER.iter().enumerate() {
+            let grey = 40 + 30 * Condition::ALL.iter().position(|x| x == c).unwrap() as u8;
+            let (x, y) = (GAP_PX + k * (32 + GAP_PX) + 2, LABEL_PX + 2);
+            assert_eq!(px[y * sw + x], grey, "{c}");
+            // The target's top edge (y = 10 at half size) is white.
+            let (tx, ty) = (GAP_PX + k * (32 + GAP_PX) + 15, LABEL_PX + 10);
+            assert_eq!(px[ty * sw + tx], 255, "{c}");
+        }
+        // Labels are drawn in the strip above the panels.
+        assert!(px[..LABEL_PX * sw].contains(&230));
+    }
+}
