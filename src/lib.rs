@@ -13,7 +13,7 @@
 //!   session data files and BIDS export.
 
 pub mod condition;
-pub mod imageio;
 pub mod experiment;
+pub mod imageio;
 pub mod stimuli;
 pub mod texture;

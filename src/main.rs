@@ -1,12 +1,17 @@
 //! The `texsearch` command line: a thin layer over the library.
 
+use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand};
 
+use texsearch::condition::Condition;
 use texsearch::experiment::bids::export_bids;
 use texsearch::imageio;
+use texsearch::stimuli::generate::{self, GenerateOptions, LayoutSource, Progress};
+use texsearch::stimuli::scene::DEFAULT_SEED;
+use texsearch::stimuli::sheet::SHEET_ORDER;
 use texsearch::texture::{self, EmphasisParams, Plane, PowerMapAnalysis};
 
 /// Visual-search experiments on texture-power-map emphasis (Su 2005).
@@ -22,6 +27,9 @@ enum Command {
     /// Increase or decrease the texture variation of an image, or of a masked
     /// region of it (Su 2005, chapters 3 and 4).
     Emphasize(EmphasizeArgs),
+    /// Generate a stimulus set: every layout in the five conditions, a
+    /// manifest.json and a contact sheet per layout.
+    Generate(GenerateArgs),
     /// Export session data in another format.
     #[command(subcommand)]
     Export(Export),
@@ -36,6 +44,25 @@ enum Export {
         /// The dataset folder to create (must be absent or empty).
         out: PathBuf,
     },
+}
+
+#[derive(Args)]
+struct GenerateArgs {
+    /// Layouts file (TOML); without it, the 20 built-in scenes.
+    layouts: Option<PathBuf>,
+    /// Folder of the set [default: stimuli/sets/default, or
+    /// stimuli/sets/<name of the layouts file>].
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Layouts generated at once [default: one per CPU].
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..))]
+    jobs: Option<u16>,
+    /// Replace an existing set.
+    #[arg(long)]
+    force: bool,
+    /// Seed of the built-in scenes.
+    #[arg(long, default_value_t = DEFAULT_SEED, conflicts_with = "layouts")]
+    seed: u64,
 }
 
 #[derive(Args)]
@@ -107,6 +134,7 @@ fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Emphasize(args) => emphasize(&args),
+        Command::Generate(args) => run_generate(args),
         Command::Export(Export::Bids { data, out }) => export(&data, &out),
     };
     if let Err(err) = result {
@@ -117,7 +145,11 @@ fn main() {
 
 fn export(data: &Path, out: &Path) -> Result<()> {
     let summary = export_bids(data, out).with_context(|| {
-        format!("exporting {} as BIDS into {}", data.display(), out.display())
+        format!(
+            "exporting {} as BIDS into {}",
+            data.display(),
+            out.display()
+        )
     })?;
     println!(
         "wrote {}: {} subjects, {} sessions, {} trials",
@@ -126,6 +158,83 @@ fn export(data: &Path, out: &Path) -> Result<()> {
         summary.sessions,
         summary.trials
     );
+    Ok(())
+}
+
+fn run_generate(args: GenerateArgs) -> Result<()> {
+    let GenerateArgs {
+        layouts,
+        out,
+        jobs,
+        force,
+        seed,
+    } = args;
+    let out = out.unwrap_or_else(|| match &layouts {
+        None => PathBuf::from(generate::DEFAULT_SET_DIR),
+        Some(path) => {
+            let stem = path
+                .file_stem()
+                .map_or("layouts".into(), |s| s.to_string_lossy());
+            PathBuf::from("stimuli/sets").join(stem.as_ref())
+        }
+    });
+    let source = match layouts {
+        None => LayoutSource::Builtin { seed },
+        Some(path) => LayoutSource::File(path),
+    };
+    let options = GenerateOptions {
+        out: out.clone(),
+        jobs: jobs.map_or(0, usize::from),
+        force,
+    };
+    let started = std::time::Instant::now();
+    let bar = std::io::stderr().is_terminal().then(|| {
+        let bar = indicatif::ProgressBar::new(0);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{bar:40} {pos}/{len} layouts {msg} [{elapsed}]",
+            )
+            .expect("a valid template"),
+        );
+        bar
+    });
+    let report = |p: Progress<'_>| match (&bar, p) {
+        (Some(bar), Progress::Started { layouts }) => bar.set_length(layouts as u64),
+        (Some(bar), Progress::LayoutDone { id, done, .. }) => {
+            bar.set_position(done as u64);
+            bar.set_message(id.to_string());
+        }
+        (None, Progress::Started { layouts }) => eprintln!("generating {layouts} layouts"),
+        (None, Progress::LayoutDone { id, done, total }) => {
+            eprintln!("layout {done}/{total} {id} done");
+        }
+    };
+    let manifest = generate::generate(&source, &options, &report)
+        .with_context(|| format!("generating the stimulus set {}", out.display()))?;
+    if let Some(bar) = &bar {
+        bar.finish_and_clear();
+    }
+    println!(
+        "wrote {} images of {} layouts to {} in {:.1} s",
+        manifest.images.len(),
+        manifest.layouts.len(),
+        out.display(),
+        started.elapsed().as_secs_f64()
+    );
+    println!("target texture contrast (nepers, target minus ring):");
+    print!("{:<12}", "layout");
+    for c in SHEET_ORDER {
+        print!("{:>10}", c.name());
+    }
+    println!();
+    for layout in &manifest.layouts {
+        print!("{:<12}", layout.id);
+        for c in SHEET_ORDER {
+            let v = layout.texture_contrast.get(Condition::name(c)).copied();
+            print!("{:>10}", v.map_or("-".to_string(), |v| format!("{v:.3}")));
+        }
+        println!();
+    }
     Ok(())
 }
 

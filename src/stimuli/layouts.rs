@@ -43,6 +43,9 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
+use crate::imageio::{self, ImageIoError};
+use crate::texture::Plane;
+
 use super::manifest::{Region, Transform};
 use super::region::{self, SoftMask};
 
@@ -436,17 +439,6 @@ fn read_labelme(path: &Path, layout: &str) -> Result<LabelMeRegions, LayoutError
     })
 }
 
-/// A grey image, row-major, grey levels 0..255.
-#[derive(Debug, Clone, PartialEq)]
-pub struct GreyImage {
-    /// Width in pixels.
-    pub width: usize,
-    /// Height in pixels.
-    pub height: usize,
-    /// Row-major grey levels.
-    pub data: Vec<f32>,
-}
-
 /// A region in stimulus pixels: its outline (what the manifest records and
 /// clicks are tested against) and its mask before feathering.
 #[derive(Debug, Clone, PartialEq)]
@@ -467,8 +459,8 @@ pub struct PreparedLayout {
     pub source: String,
     /// The layout's seed.
     pub seed: u64,
-    /// The image at the stimulus size.
-    pub image: GreyImage,
+    /// The image at the stimulus size, grey levels 0..255.
+    pub image: Plane,
     /// How source pixels map to stimulus pixels.
     pub transform: Transform,
     /// The search target.
@@ -500,20 +492,20 @@ pub fn fit_transform(
 /// Resamples `image` (Lanczos3) to `w × h` and pastes it into a canvas of
 /// `dst_w × dst_h` filled with `fill`, at the transform's offset.
 fn fit_image(
-    image: &GreyImage,
+    image: &Plane,
     transform: &Transform,
     (w, h): (usize, usize),
     (dst_w, dst_h): (usize, usize),
     fill: f32,
     filter: image::imageops::FilterType,
-) -> GreyImage {
-    let scaled: Vec<f32> = if (w, h) == (image.width, image.height) {
-        image.data.clone()
+) -> Plane {
+    let scaled: Vec<f32> = if (w, h) == image.size() {
+        image.data().to_vec()
     } else {
         let buffer: image::ImageBuffer<image::Luma<f32>, Vec<f32>> = image::ImageBuffer::from_raw(
-            image.width as u32,
-            image.height as u32,
-            image.data.clone(),
+            image.width() as u32,
+            image.height() as u32,
+            image.data().to_vec(),
         )
         .expect("buffer size matches");
         image::imageops::resize(&buffer, w as u32, h as u32, filter).into_raw()
@@ -530,25 +522,14 @@ fn fit_image(
     for v in &mut data {
         *v = v.clamp(0.0, 255.0);
     }
-    GreyImage {
-        width: dst_w,
-        height: dst_h,
-        data,
-    }
+    Plane::new(dst_w, dst_h, data)
 }
 
-fn read_grey(path: &Path) -> Result<GreyImage, String> {
-    let img = image::ImageReader::open(path)
-        .map_err(|e| format!("cannot open: {e}"))?
-        .with_guessed_format()
-        .map_err(|e| format!("cannot read: {e}"))?
-        .decode()
-        .map_err(|e| format!("cannot decode the image: {e}"))?;
-    let luma = img.to_luma32f();
-    Ok(GreyImage {
-        width: luma.width() as usize,
-        height: luma.height() as usize,
-        data: luma.into_raw().into_iter().map(|v| v * 255.0).collect(),
+/// Reads an image as grey levels; the error says why, not which file.
+fn read_grey(path: &Path) -> Result<Plane, String> {
+    imageio::read_luma(path).map_err(|e| match e {
+        ImageIoError::Read { message, .. } => message,
+        other => other.to_string(),
     })
 }
 
@@ -578,7 +559,7 @@ fn prepare_one(file: &LayoutsFile, spec: &LayoutSpec) -> Result<PreparedLayout, 
     let regions_file = spec.labelme.clone().unwrap_or_else(|| file.path.clone());
     let photo = read_grey(&spec.photo).map_err(|m| err(&spec.photo, format!("photo: {m}")))?;
     let (dst_w, dst_h) = (file.width_px as usize, file.height_px as usize);
-    let (transform, w, h) = fit_transform(photo.width, photo.height, dst_w, dst_h);
+    let (transform, w, h) = fit_transform(photo.width(), photo.height(), dst_w, dst_h);
     let image = fit_image(
         &photo,
         &transform,
@@ -602,23 +583,24 @@ fn prepare_one(file: &LayoutsFile, spec: &LayoutSpec) -> Result<PreparedLayout, 
         let source_polygon = match spec_region {
             RegionSpec::Mask(path) => {
                 let mask = read_grey(path).map_err(|m| err(path, format!("{what} mask: {m}")))?;
-                if (mask.width, mask.height) != (photo.width, photo.height) {
+                if mask.size() != photo.size() {
                     return Err(err(
                         path,
                         format!(
                             "{what} mask is {}×{}, but the photo {} is {}×{}",
-                            mask.width,
-                            mask.height,
+                            mask.width(),
+                            mask.height(),
                             spec.photo.display(),
-                            photo.width,
-                            photo.height
+                            photo.width(),
+                            photo.height()
                         ),
                     ));
                 }
-                let unit = GreyImage {
-                    data: mask.data.iter().map(|v| v / 255.0).collect(),
-                    ..mask
-                };
+                let unit = Plane::new(
+                    mask.width(),
+                    mask.height(),
+                    mask.data().iter().map(|v| v / 255.0).collect(),
+                );
                 let fitted = fit_image(
                     &unit,
                     &transform,
@@ -630,7 +612,7 @@ fn prepare_one(file: &LayoutsFile, spec: &LayoutSpec) -> Result<PreparedLayout, 
                 let soft = SoftMask::from_frame(
                     dst_w,
                     dst_h,
-                    fitted.data.iter().map(|v| v.min(1.0)).collect(),
+                    fitted.data().iter().map(|v| v.min(1.0)).collect(),
                 )
                 .trimmed();
                 let outline = region::trace_outline(&soft)
@@ -708,7 +690,8 @@ fn prepare_one(file: &LayoutsFile, spec: &LayoutSpec) -> Result<PreparedLayout, 
             &file_at_fault,
             format!(
                 "target reaches outside the {}×{} photo",
-                photo.width, photo.height
+                photo.width(),
+                photo.height()
             ),
         ));
     }
@@ -787,13 +770,13 @@ distractors = [{ ellipse = { cx = 150, cy = 50, rx = 20, ry = 10 } }]
         let file = LayoutsFile::load(&path).unwrap();
         let prepared = prepare(&file).unwrap();
         let l = &prepared[0];
-        assert_eq!((l.image.width, l.image.height), (400, 300));
+        assert_eq!(l.image.size(), (400, 300));
         assert_eq!(l.transform.scale, 2.0);
         assert_eq!(l.transform.offset_y_px, 50.0);
         let b = l.target.region.bbox;
         assert_eq!((b.x0, b.y0, b.x1, b.y1), (20.0, 70.0, 60.0, 110.0));
         // The canvas around the photo is grey.
-        assert_eq!(l.image.data[0], CANVAS_GREY);
+        assert_eq!(l.image.data()[0], CANVAS_GREY);
         assert!((l.target.mask.area_px() - 1600.0).abs() < 1.0);
     }
 

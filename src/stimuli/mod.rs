@@ -4,6 +4,9 @@
 //! This module turns layouts into images with [`crate::texture`]; it does not
 //! present them or analyse responses.
 
+pub mod builtin;
+pub mod contrast;
+pub mod generate;
 pub mod layouts;
 pub mod manifest;
 pub mod region;

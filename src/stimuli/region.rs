@@ -12,6 +12,8 @@
 //! [`rectangle_polygon`]), so every region has an outline to hit-test
 //! against.
 
+use crate::texture::{gaussian_blur, Plane};
+
 /// Vertices used for an ellipse's outline: the polygon departs from the true
 /// ellipse by less than 0.2 px for radii up to 80 px.
 pub const ELLIPSE_VERTICES: usize = 48;
@@ -162,14 +164,8 @@ pub fn rasterize_polygon(
     let (x0, x1) = (clamp_x((bx0 - 1.0).floor()), clamp_x((bx1 + 1.0).ceil()));
     let (y0, y1) = (clamp_y((by0 - 1.0).floor()), clamp_y((by1 + 1.0).ceil()));
     let (width, height) = (x1.saturating_sub(x0), y1.saturating_sub(y0));
-    let mut data = vec![0.0_f32; width * height];
-    for j in 0..height {
-        for i in 0..width {
-            let (px, py) = ((x0 + i) as f64 + 0.5, (y0 + j) as f64 + 0.5);
-            let d = signed_distance(polygon, px, py);
-            data[j * width + i] = (0.5 - d).clamp(0.0, 1.0) as f32;
-        }
-    }
+    let field = distance_field(polygon, x0 as isize, y0 as isize, width, height, 1.0);
+    let data = field.iter().map(|&d| (0.5 - d).clamp(0.0, 1.0)).collect();
     SoftMask {
         frame_width,
         frame_height,
@@ -179,6 +175,95 @@ pub fn rasterize_polygon(
         height,
         data,
     }
+}
+
+/// The signed distance (negative inside) from every pixel centre of the
+/// window `x0, y0, width × height` to the outline of `polygon`, exact
+/// within `reach_px` of the outline and clamped to `±reach_px` beyond it.
+///
+/// It visits, per 16×16 tile, only the edges that can be nearest, and
+/// takes inside/outside from each row's crossings, so a window costs about
+/// its area rather than its area times the number of edges.
+#[must_use]
+pub fn distance_field(
+    polygon: &[[f64; 2]],
+    x0: isize,
+    y0: isize,
+    width: usize,
+    height: usize,
+    reach_px: f64,
+) -> Vec<f32> {
+    const TILE: usize = 16;
+    let n = polygon.len();
+    let edges: Vec<([f64; 2], [f64; 2])> =
+        (0..n).map(|i| (polygon[i], polygon[(i + 1) % n])).collect();
+    let mut out = vec![0.0_f32; width * height];
+    // Inside/outside per pixel from each row's edge crossings (even-odd).
+    let mut crossings: Vec<f64> = Vec::with_capacity(n);
+    for j in 0..height {
+        let py = (y0 + j as isize) as f64 + 0.5;
+        crossings.clear();
+        for &(a, b) in &edges {
+            if (a[1] > py) != (b[1] > py) {
+                crossings.push(a[0] + (py - a[1]) * (b[0] - a[0]) / (b[1] - a[1]));
+            }
+        }
+        crossings.sort_by(f64::total_cmp);
+        let mut k = 0;
+        for i in 0..width {
+            let px = (x0 + i as isize) as f64 + 0.5;
+            while k < crossings.len() && crossings[k] <= px {
+                k += 1;
+            }
+            out[j * width + i] = if k % 2 == 1 { -1.0 } else { 1.0 };
+        }
+    }
+    let half_diag = (TILE as f64) * std::f64::consts::FRAC_1_SQRT_2;
+    let mut candidates: Vec<([f64; 2], [f64; 2])> = Vec::with_capacity(n);
+    for ty in (0..height).step_by(TILE) {
+        for tx in (0..width).step_by(TILE) {
+            let cx = (x0 + tx as isize) as f64 + TILE as f64 / 2.0;
+            let cy = (y0 + ty as isize) as f64 + TILE as f64 / 2.0;
+            let dists: Vec<f64> = edges
+                .iter()
+                .map(|&(a, b)| segment_distance([cx, cy], a, b))
+                .collect();
+            let nearest = dists.iter().copied().fold(f64::INFINITY, f64::min);
+            let (tw, th) = (TILE.min(width - tx), TILE.min(height - ty));
+            if nearest - half_diag > reach_px {
+                for j in ty..ty + th {
+                    for v in &mut out[j * width + tx..j * width + tx + tw] {
+                        *v *= reach_px as f32;
+                    }
+                }
+                continue;
+            }
+            // An edge farther than the nearest by more than the tile's
+            // diagonal cannot be the nearest to any pixel of the tile.
+            candidates.clear();
+            candidates.extend(
+                edges
+                    .iter()
+                    .zip(&dists)
+                    .filter(|(_, &d)| d - 2.0 * half_diag <= nearest)
+                    .map(|(e, _)| *e),
+            );
+            for j in ty..ty + th {
+                let py = (y0 + j as isize) as f64 + 0.5;
+                for i in tx..tx + tw {
+                    let px = (x0 + i as isize) as f64 + 0.5;
+                    let d = candidates
+                        .iter()
+                        .map(|&(a, b)| segment_distance2([px, py], a, b))
+                        .fold(f64::INFINITY, f64::min)
+                        .sqrt()
+                        .min(reach_px);
+                    out[j * width + i] *= d as f32;
+                }
+            }
+        }
+    }
+    out
 }
 
 /// Feathers a mask: blurs it with a Gaussian of σ = `radius_px` / 2, so a
@@ -199,9 +284,14 @@ pub fn feather(mask: &SoftMask, radius_px: f32) -> SoftMask {
     if grown.data.is_empty() {
         return grown;
     }
-    let blurred = blur_reflect(&grown.data, grown.width, grown.height, radius_px / 2.0);
+    let plane = Plane::new(grown.width, grown.height, grown.data);
+    let blurred = gaussian_blur(&plane, radius_px / 2.0);
     SoftMask {
-        data: blurred.iter().map(|v| v.clamp(0.0, 1.0)).collect(),
+        data: blurred
+            .into_data()
+            .into_iter()
+            .map(|v| v.clamp(0.0, 1.0))
+            .collect(),
         ..grown
     }
 }
@@ -295,41 +385,6 @@ pub fn trace_outline(mask: &SoftMask) -> Option<Vec<[f64; 2]>> {
     best.map(|(_, p)| simplify_closed(&p, 0.75))
 }
 
-/// Separable Gaussian blur with half-sample reflecting borders.
-fn blur_reflect(data: &[f32], w: usize, h: usize, sigma: f32) -> Vec<f32> {
-    let radius = (4.0 * sigma).ceil() as isize;
-    let kernel: Vec<f32> = (-radius..=radius)
-        .map(|k| (-(k * k) as f32 / (2.0 * sigma * sigma)).exp())
-        .collect();
-    let total: f32 = kernel.iter().sum();
-    let reflect = |i: isize, n: usize| {
-        let n = n as isize;
-        let m = i.rem_euclid(2 * n);
-        (if m < n { m } else { 2 * n - 1 - m }) as usize
-    };
-    let mut tmp = vec![0.0; w * h];
-    for y in 0..h {
-        for x in 0..w {
-            let mut acc = 0.0;
-            for (k, &g) in kernel.iter().enumerate() {
-                acc += g * data[y * w + reflect(x as isize + k as isize - radius, w)];
-            }
-            tmp[y * w + x] = acc / total;
-        }
-    }
-    let mut out = vec![0.0; w * h];
-    for y in 0..h {
-        for x in 0..w {
-            let mut acc = 0.0;
-            for (k, &g) in kernel.iter().enumerate() {
-                acc += g * tmp[reflect(y as isize + k as isize - radius, h) * w + x];
-            }
-            out[y * w + x] = acc / total;
-        }
-    }
-    out
-}
-
 /// Shoelace area, positive for clockwise loops on screen (y down).
 #[must_use]
 pub fn signed_area(polygon: &[[f64; 2]]) -> f64 {
@@ -390,6 +445,12 @@ fn dist2(a: [f64; 2], b: [f64; 2]) -> f64 {
 }
 
 fn segment_distance(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
+    segment_distance2(p, a, b).sqrt()
+}
+
+/// Squared distance from `p` to the segment `a–b` (no `hypot`: it is slow
+/// and the extra precision buys nothing at pixel scale).
+fn segment_distance2(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
     let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
     let len2 = dx * dx + dy * dy;
     let t = if len2 > 0.0 {
@@ -397,7 +458,8 @@ fn segment_distance(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
     } else {
         0.0
     };
-    (p[0] - (a[0] + t * dx)).hypot(p[1] - (a[1] + t * dy))
+    let (ex, ey) = (p[0] - (a[0] + t * dx), p[1] - (a[1] + t * dy));
+    ex * ex + ey * ey
 }
 
 /// Signed distance from `(x, y)` to a simple polygon's outline: negative
@@ -556,6 +618,29 @@ mod tests {
         data[10] = 1.0;
         let outline = trace_outline(&SoftMask::from_frame(4, 4, data)).unwrap();
         assert_eq!(signed_area(&outline), 1.0);
+    }
+
+    #[test]
+    fn the_distance_field_agrees_with_the_direct_distance() {
+        let poly = vec![
+            [10.0, 12.0],
+            [70.0, 5.0],
+            [60.0, 50.0],
+            [35.0, 30.0],
+            [8.0, 55.0],
+        ];
+        let (x0, y0, w, h) = (-5_isize, -3_isize, 90, 70);
+        let field = distance_field(&poly, x0, y0, w, h, 20.0);
+        for j in 0..h {
+            for i in 0..w {
+                let (px, py) = (
+                    (x0 + i as isize) as f64 + 0.5,
+                    (y0 + j as isize) as f64 + 0.5,
+                );
+                let d = signed_distance(&poly, px, py).clamp(-20.0, 20.0);
+                assert!((f64::from(field[j * w + i]) - d).abs() < 1e-4, "{i} {j}");
+            }
+        }
     }
 
     #[test]

@@ -168,6 +168,12 @@ pub fn target_positions(set_seed: u64, count: usize) -> Vec<(f64, f64)> {
     chosen
 }
 
+/// Length of `(x, y)`; `f32::hypot` guards against overflow we never
+/// meet and costs several times more in the per-pixel loops.
+fn len(x: f32, y: f32) -> f32 {
+    (x * x + y * y).sqrt()
+}
+
 // ---------------------------------------------------------------------------
 // Noise
 
@@ -402,7 +408,7 @@ impl Texture {
                 let row = (v / row_h).round();
                 let offset = if (row as i32) % 2 != 0 { shift } else { 0.0 };
                 let col = (u / spacing_px - offset).round() + offset;
-                let d = (u - col * spacing_px).hypot(v - row * row_h);
+                let d = len(u - col * spacing_px, v - row * row_h);
                 let dot = (radius_px + 0.6 - d).clamp(0.0, 1.2) / 1.2;
                 2.0 * dot - 1.0
             }
@@ -413,7 +419,7 @@ impl Texture {
                 (1.6 * ring - 0.6 + 0.3 * fibre).clamp(-1.0, 1.0)
             }
             Texture::Rings { period_px } => {
-                let r = u.hypot(v) + 1.5 * n.at(nu / 20.0, nv / 20.0);
+                let r = len(u, v) + 1.5 * n.at(nu / 20.0, nv / 20.0);
                 let s = (TAU * r / period_px).sin();
                 0.8 * s + 0.2 * n.at(nu / 3.0, nv / 3.0)
             }
@@ -472,8 +478,8 @@ impl Shape {
     fn sdf(&self, u: f32, v: f32) -> f32 {
         match self {
             Shape::Ellipse { rx, ry } => {
-                let k0 = (u / rx).hypot(v / ry);
-                let k1 = (u / (rx * rx)).hypot(v / (ry * ry));
+                let k0 = len(u / rx, v / ry);
+                let k1 = len(u / (rx * rx), v / (ry * ry));
                 if k1 < 1e-6 {
                     -rx.min(*ry)
                 } else {
@@ -483,7 +489,7 @@ impl Shape {
             Shape::RoundedRect { hw, hh, r } => {
                 let qx = u.abs() - hw + r;
                 let qy = v.abs() - hh + r;
-                qx.max(0.0).hypot(qy.max(0.0)) + qx.max(qy).min(0.0) - r
+                len(qx.max(0.0), qy.max(0.0)) + qx.max(qy).min(0.0) - r
             }
             Shape::Polygon { vertices } => {
                 let n = vertices.len();
@@ -1053,8 +1059,8 @@ fn draw_object(canvas: &mut Canvas, obj: &Object, noise: &Noise, index: u32) {
         let edge_normal = || {
             let gx = obj.shape.sdf(u + 1.0, v) - obj.shape.sdf(u - 1.0, v);
             let gy = obj.shape.sdf(u, v + 1.0) - obj.shape.sdf(u, v - 1.0);
-            let len = gx.hypot(gy).max(1e-6);
-            (gx / len, gy / len)
+            let norm = len(gx, gy).max(1e-6);
+            (gx / norm, gy / norm)
         };
         let light = match obj.relief {
             Relief::Flat => {
@@ -1253,43 +1259,6 @@ pub fn render_scene(seed: u64, target_at: (f64, f64)) -> Scene {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    #[ignore]
-    fn preview() {
-        let dir = std::env::var("PREVIEW_DIR").unwrap();
-        let at = target_positions(DEFAULT_SEED, DEFAULT_LAYOUT_COUNT);
-        let n: usize = std::env::var("PREVIEW_N")
-            .map(|s| s.parse().unwrap())
-            .unwrap_or(4);
-        let mut montage = vec![0u8; 1024 * 768];
-        for (i, &target_at) in at.iter().enumerate().take(n) {
-            let t = std::time::Instant::now();
-            let s = render_scene(layout_seed(DEFAULT_SEED, i), target_at);
-            eprintln!("render {:?}", t.elapsed());
-            let px: Vec<u8> = s.pixels.iter().map(|v| v.round() as u8).collect();
-            image::GrayImage::from_raw(1024, 768, px.clone())
-                .unwrap()
-                .save(format!("{dir}/{}.png", layout_id(i)))
-                .unwrap();
-            let (ox, oy) = ((i % 2) * 512, ((i / 2) % 2) * 384);
-            for y in 0..384 {
-                for x in 0..512 {
-                    let sum: u32 = [(0, 0), (1, 0), (0, 1), (1, 1)]
-                        .iter()
-                        .map(|(dx, dy)| u32::from(px[(2 * y + dy) * 1024 + 2 * x + dx]))
-                        .sum();
-                    montage[(oy + y) * 1024 + ox + x] = (sum / 4) as u8;
-                }
-            }
-            if i % 4 == 3 {
-                image::GrayImage::from_raw(1024, 768, montage.clone())
-                    .unwrap()
-                    .save(format!("{dir}/m{}.png", i / 4))
-                    .unwrap();
-            }
-        }
-    }
 
     #[test]
     fn a_seed_always_gives_the_same_scene() {

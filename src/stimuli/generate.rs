@@ -1,0 +1,439 @@
+//! Generating a stimulus set: every layout in the five conditions, with
+//! its manifest and contact sheets.
+//!
+//! Per layout, one [`PowerMapAnalysis`] of the image serves the four
+//! modified conditions: each condition is a ks map (DESIGN.md's table,
+//! [`Condition::region_scales`]) built from the feathered target and
+//! distractor masks, synthesised and quantised to 8 bits. The target's
+//! texture contrast ([`super::contrast`]) is measured on every condition's
+//! final 8-bit image. Layouts run in parallel on a pool of `jobs` threads,
+//! each holding one layout's analysis at a time, which bounds the memory.
+//!
+//! Everything is checked before anything is written, and the set is
+//! written into a staging folder renamed into place at the end
+//! ([`super::staging`]).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use rayon::prelude::*;
+use sha2::{Digest, Sha256};
+
+use crate::condition::{Condition, RegionScales};
+use crate::imageio::write_gray_png;
+use crate::texture::{
+    max_height, quantize_u8, EmphasisParams, Plane, PowerMapAnalysis, TextureError,
+};
+
+use super::builtin::builtin_layout;
+use super::contrast::{ContrastProbe, CONTRAST_LEVELS, RING_INNER_PX, RING_OUTER_PX};
+use super::layouts::{self, LayoutError, LayoutsFile, PreparedLayout, DEFAULT_FEATHER_PX};
+use super::manifest::{ImageEntry, LayoutEntry, Manifest, MANIFEST_FILE};
+use super::region::{feather, SoftMask};
+use super::scene::{self, DEFAULT_LAYOUT_COUNT, DEFAULT_SEED};
+use super::sheet::contact_sheet;
+use super::staging::{check_destination, StagedSet, StagingError};
+
+/// Where the default set goes when no `--out` is given.
+pub const DEFAULT_SET_DIR: &str = "stimuli/sets/default";
+
+/// Where a set's layouts come from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum LayoutSource {
+    /// The 20 built-in scenes, drawn from `seed`.
+    Builtin {
+        /// The set's seed.
+        seed: u64,
+    },
+    /// A layouts file (TOML).
+    File(PathBuf),
+}
+
+impl Default for LayoutSource {
+    fn default() -> Self {
+        LayoutSource::Builtin { seed: DEFAULT_SEED }
+    }
+}
+
+/// How to write a set.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GenerateOptions {
+    /// The set's folder.
+    pub out: PathBuf,
+    /// Layouts processed at once; 0 = one per CPU.
+    pub jobs: usize,
+    /// Replace an existing set.
+    pub force: bool,
+}
+
+/// What the caller is told as generation goes on.
+#[derive(Debug, Clone, Copy)]
+pub enum Progress<'a> {
+    /// Every layout checked; generation starts.
+    Started {
+        /// Number of layouts.
+        layouts: usize,
+    },
+    /// One layout's images are written.
+    LayoutDone {
+        /// Its id.
+        id: &'a str,
+        /// Layouts done so far, this one included.
+        done: usize,
+        /// Layouts in all.
+        total: usize,
+    },
+}
+
+/// Why a set could not be generated.
+#[derive(Debug, thiserror::Error)]
+pub enum GenerateError {
+    /// A layout is bad (file, line and layout named).
+    #[error(transparent)]
+    Layout(#[from] LayoutError),
+    /// The destination cannot be written or replaced.
+    #[error(transparent)]
+    Staging(#[from] StagingError),
+    /// The texture pipeline refused a layout.
+    #[error("layout {layout:?}: {source}")]
+    Texture {
+        /// The layout.
+        layout: String,
+        /// What the pipeline said.
+        source: TextureError,
+    },
+    /// A file of the set could not be written.
+    #[error("writing {path}: {message}")]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// What went wrong.
+        message: String,
+    },
+    /// The thread pool could not be built.
+    #[error("cannot start {jobs} worker threads: {message}")]
+    Threads {
+        /// Threads asked for.
+        jobs: usize,
+        /// What went wrong.
+        message: String,
+    },
+}
+
+/// The pipeline and region settings of a set.
+#[derive(Debug, Clone)]
+struct Settings {
+    params: EmphasisParams,
+    feather_px: f64,
+}
+
+/// File name of a layout's image in a condition.
+#[must_use]
+pub fn image_file_name(layout: &str, condition: Condition) -> String {
+    format!("{layout}_{condition}.png")
+}
+
+/// File name of a layout's contact sheet.
+#[must_use]
+pub fn contact_sheet_file_name(layout: &str) -> String {
+    format!("{layout}_contact.png")
+}
+
+/// Generates the set of `source` into `options.out` and returns its
+/// manifest (also written there as `manifest.json`).
+pub fn generate(
+    source: &LayoutSource,
+    options: &GenerateOptions,
+    progress: &(dyn Fn(Progress<'_>) + Sync),
+) -> Result<Manifest, GenerateError> {
+    check_destination(&options.out, options.force)?;
+    let (tasks, settings, seed, (width, height)) = match source {
+        LayoutSource::Builtin { seed } => {
+            let tasks: Vec<Task> = (0..DEFAULT_LAYOUT_COUNT).map(Task::Builtin).collect();
+            let settings = Settings {
+                params: EmphasisParams::default(),
+                feather_px: DEFAULT_FEATHER_PX,
+            };
+            let size = (scene::SCENE_WIDTH_PX, scene::SCENE_HEIGHT_PX);
+            (tasks, settings, *seed, size)
+        }
+        LayoutSource::File(path) => {
+            let file = LayoutsFile::load(path)?;
+            let prepared = layouts::prepare(&file)?;
+            let mut params = EmphasisParams::default();
+            let p = file.pipeline;
+            params.sigma_low_px = p.sigma_low_px.unwrap_or(params.sigma_low_px);
+            params.sigma_high_px = p.sigma_high_px.unwrap_or(params.sigma_high_px);
+            params.clamp = p.clamp.unwrap_or(params.clamp);
+            params.height = p.height.or(params.height);
+            let settings = Settings {
+                params,
+                feather_px: file.feather_px,
+            };
+            let tasks = prepared
+                .into_iter()
+                .map(|l| Task::Prepared(Box::new(l)))
+                .collect();
+            let size = (file.width_px as usize, file.height_px as usize);
+            (tasks, settings, file.seed, size)
+        }
+    };
+    let stage = StagedSet::begin(&options.out, options.force)?;
+    let jobs = if options.jobs == 0 {
+        std::thread::available_parallelism().map_or(1, usize::from)
+    } else {
+        options.jobs
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs)
+        .build()
+        .map_err(|e| GenerateError::Threads {
+            jobs,
+            message: e.to_string(),
+        })?;
+    progress(Progress::Started {
+        layouts: tasks.len(),
+    });
+    let done = AtomicUsize::new(0);
+    let total = tasks.len();
+    let dir = stage.path().to_path_buf();
+    let results: Vec<(LayoutEntry, Vec<ImageEntry>)> = pool.install(|| {
+        tasks
+            .into_par_iter()
+            .with_max_len(1)
+            .map(|task| {
+                let (layout, analysis) = match task {
+                    Task::Builtin(index) => {
+                        let (built, analysis) =
+                            builtin_layout(index, seed, &settings.params, settings.feather_px)
+                                .map_err(|source| GenerateError::Texture {
+                                    layout: scene::layout_id(index),
+                                    source,
+                                })?;
+                        (built.layout, Some(analysis))
+                    }
+                    Task::Prepared(layout) => (*layout, None),
+                };
+                let result = generate_layout(&layout, analysis, &settings, &dir)?;
+                let n = done.fetch_add(1, Ordering::SeqCst) + 1;
+                progress(Progress::LayoutDone {
+                    id: &layout.id,
+                    done: n,
+                    total,
+                });
+                Ok(result)
+            })
+            .collect::<Result<Vec<_>, GenerateError>>()
+    })?;
+    let mut manifest = Manifest {
+        generator: generator_version(),
+        width_px: width as u32,
+        height_px: height as u32,
+        seed,
+        layouts: Vec::with_capacity(results.len()),
+        images: Vec::with_capacity(results.len() * Condition::ALL.len()),
+    };
+    for (layout, images) in results {
+        manifest.layouts.push(layout);
+        manifest.images.extend(images);
+    }
+    let manifest_path = stage.path().join(MANIFEST_FILE);
+    let json = serde_json::to_string_pretty(&manifest).map_err(|e| GenerateError::Write {
+        path: manifest_path.clone(),
+        message: e.to_string(),
+    })?;
+    std::fs::write(&manifest_path, json + "\n").map_err(|e| GenerateError::Write {
+        path: manifest_path.clone(),
+        message: e.to_string(),
+    })?;
+    stage.commit()?;
+    Ok(manifest)
+}
+
+/// `texsearch <version>`, as written into every manifest.
+#[must_use]
+pub fn generator_version() -> String {
+    format!("texsearch {}", env!("CARGO_PKG_VERSION"))
+}
+
+enum Task {
+    Builtin(usize),
+    Prepared(Box<PreparedLayout>),
+}
+
+/// The per-pixel ks map of `scales`: `rest` everywhere, blended towards
+/// `distractors` under the distractor masks (their maximum where they
+/// overlap) and then towards `target` under the target's mask.
+#[must_use]
+pub fn ks_map(
+    width: usize,
+    height: usize,
+    target: &SoftMask,
+    distractors: &[SoftMask],
+    scales: RegionScales,
+) -> Plane {
+    let mut distractor = vec![0.0_f32; width * height];
+    for mask in distractors {
+        mask.for_each(|x, y, v| {
+            let d = &mut distractor[y * width + x];
+            *d = d.max(v);
+        });
+    }
+    let mut ks: Vec<f32> = distractor
+        .iter()
+        .map(|&m| scales.rest + (scales.distractors - scales.rest) * m)
+        .collect();
+    target.for_each(|x, y, m| {
+        let k = &mut ks[y * width + x];
+        *k += (scales.target - *k) * m;
+    });
+    Plane::new(width, height, ks)
+}
+
+fn sha256_hex(bytes: &[u8]) -> String {
+    Sha256::digest(bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+/// Writes one layout's five images and contact sheet into `dir`, with
+/// `analysis` of its image if it was already made.
+fn generate_layout(
+    layout: &PreparedLayout,
+    analysis: Option<PowerMapAnalysis>,
+    settings: &Settings,
+    dir: &Path,
+) -> Result<(LayoutEntry, Vec<ImageEntry>), GenerateError> {
+    let (w, h) = layout.image.size();
+    let texture_err = |source| GenerateError::Texture {
+        layout: layout.id.clone(),
+        source,
+    };
+    let image = &layout.image;
+    let analysis = match analysis {
+        Some(a) => a,
+        None => PowerMapAnalysis::new(image, &settings.params).map_err(texture_err)?,
+    };
+    let feather_px = settings.feather_px as f32;
+    let target_mask = feather(&layout.target.mask, feather_px);
+    let distractor_masks: Vec<SoftMask> = layout
+        .distractors
+        .iter()
+        .map(|d| feather(&d.mask, feather_px))
+        .collect();
+    let probe = ContrastProbe::new(&layout.target.region.polygon);
+    let mut images = Vec::with_capacity(Condition::ALL.len());
+    let mut pixels: Vec<(Condition, Vec<u8>)> = Vec::with_capacity(Condition::ALL.len());
+    let mut contrast = BTreeMap::new();
+    for condition in Condition::ALL {
+        let output = if condition == Condition::Original {
+            image.clone()
+        } else {
+            let ks = ks_map(
+                w,
+                h,
+                &target_mask,
+                &distractor_masks,
+                condition.region_scales(),
+            );
+            analysis.synthesize(&ks).map_err(texture_err)?
+        };
+        let quantized = quantize_u8(&output);
+        let file = image_file_name(&layout.id, condition);
+        let path = dir.join(&file);
+        write_gray_png(&path, w, h, &quantized.pixels).map_err(|e| GenerateError::Write {
+            path: path.clone(),
+            message: e.to_string(),
+        })?;
+        let bytes = std::fs::read(&path).map_err(|e| GenerateError::Write {
+            path: path.clone(),
+            message: e.to_string(),
+        })?;
+        let shown = Plane::new(
+            w,
+            h,
+            quantized.pixels.iter().map(|&v| f32::from(v)).collect(),
+        );
+        let c = probe
+            .measure(
+                &shown,
+                settings.params.sigma_low_px,
+                settings.params.power_floor_rel,
+            )
+            .map_err(texture_err)?;
+        contrast.insert(condition.name().to_string(), c);
+        images.push(ImageEntry {
+            layout: layout.id.clone(),
+            condition,
+            file,
+            sha256: sha256_hex(&bytes),
+            target: layout.target.region.clone(),
+        });
+        pixels.push((condition, quantized.pixels));
+    }
+    let views: Vec<(Condition, &[u8])> = pixels.iter().map(|(c, p)| (*c, p.as_slice())).collect();
+    let distractor_regions: Vec<_> = layout
+        .distractors
+        .iter()
+        .map(|d| d.region.clone())
+        .collect();
+    let (sw, sh, sheet) = contact_sheet(&views, w, h, &layout.target.region, &distractor_regions);
+    let sheet_path = dir.join(contact_sheet_file_name(&layout.id));
+    write_gray_png(&sheet_path, sw, sh, &sheet).map_err(|e| GenerateError::Write {
+        path: sheet_path.clone(),
+        message: e.to_string(),
+    })?;
+    let p = &settings.params;
+    let mut parameters = BTreeMap::new();
+    parameters.insert("sigma_low_px".to_string(), f64::from(p.sigma_low_px));
+    parameters.insert("sigma_high_px".to_string(), f64::from(p.sigma_high_px));
+    parameters.insert("clamp".to_string(), f64::from(p.clamp));
+    parameters.insert("power_floor_rel".to_string(), f64::from(p.power_floor_rel));
+    parameters.insert(
+        "pyramid_height".to_string(),
+        analysis_height(p, w, h) as f64,
+    );
+    parameters.insert("feather_px".to_string(), settings.feather_px);
+    parameters.insert("contrast_levels".to_string(), CONTRAST_LEVELS as f64);
+    parameters.insert("ring_inner_px".to_string(), RING_INNER_PX);
+    parameters.insert("ring_outer_px".to_string(), RING_OUTER_PX);
+    let entry = LayoutEntry {
+        id: layout.id.clone(),
+        source: layout.source.clone(),
+        seed: layout.seed,
+        target: layout.target.region.clone(),
+        distractors: distractor_regions,
+        transform: layout.transform,
+        parameters,
+        texture_contrast: contrast,
+    };
+    Ok((entry, images))
+}
+
+/// The pyramid height the analysis uses: the set's, or the largest the
+/// image allows.
+fn analysis_height(params: &EmphasisParams, w: usize, h: usize) -> usize {
+    params.height.unwrap_or_else(|| max_height(w, h))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::stimuli::region::{rasterize_polygon, rectangle_polygon};
+
+    #[test]
+    fn ks_maps_follow_the_condition_table() {
+        let (w, h) = (64, 32);
+        let target = rasterize_polygon(&rectangle_polygon(4.0, 4.0, 10.0, 10.0), w, h);
+        let d = rasterize_polygon(&rectangle_polygon(40.0, 4.0, 10.0, 10.0), w, h);
+        for c in Condition::ALL {
+            let s = c.region_scales();
+            let ks = ks_map(w, h, &target, std::slice::from_ref(&d), s);
+            assert_eq!(ks.get(8, 8), s.target, "{c}");
+            assert_eq!(ks.get(44, 8), s.distractors, "{c}");
+            assert_eq!(ks.get(30, 25), s.rest, "{c}");
+        }
+    }
+}
