@@ -601,10 +601,9 @@ impl Object {
             .outline()
             .into_iter()
             .map(|(u, v)| {
-                [
-                    f64::from(self.cx + u * c - v * s),
-                    f64::from(self.cy + u * s + v * c),
-                ]
+                // Multiples of 1/256 px: exact in binary, short in JSON.
+                let snap = |t: f32| (f64::from(t) * 256.0).round() / 256.0;
+                [snap(self.cx + u * c - v * s), snap(self.cy + u * s + v * c)]
             })
             .collect()
     }
