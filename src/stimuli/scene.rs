@@ -282,9 +282,10 @@ enum Texture {
 
 impl Texture {
     fn random(draw: &mut Draw, size: f32) -> Texture {
-        // Weights: natural surfaces (noise, wood, weave, speckle) are
-        // common, regular stripes and checks rarer.
-        const PICK: [u8; 16] = [0, 1, 1, 2, 2, 3, 4, 5, 6, 7, 8, 8, 9, 10, 11, 12];
+        // Weights: natural surfaces (noise, wood, speckle) are common,
+        // regular stripes and checks rarer. No basket weave: a woven
+        // rounded rectangle is the target, and it must have no twin.
+        const PICK: [u8; 16] = [0, 1, 1, 2, 2, 3, 12, 5, 6, 7, 8, 8, 9, 10, 11, 12];
         match PICK[draw.below(PICK.len())] {
             0 => Texture::Smooth {
                 scale_px: draw.range(30.0, 80.0),
@@ -648,7 +649,7 @@ impl TargetDesign {
                 thread_px: 3.4,
             },
             base: 142.0,
-            amplitude: 34.0,
+            amplitude: 29.0,
             relief: Relief::Flat,
             elevation: 0.8,
             noise_offset: (0.0, 0.0),
@@ -843,12 +844,9 @@ fn random_object(draw: &mut Draw, cx: f32, cy: f32) -> Object {
             draw.range(1.2, 2.0),
         ),
         9 => (
+            // Round baskets only: the target is a woven rounded rectangle.
             "basket",
-            if draw.chance(0.5) {
-                ellipse(draw, 0.6, 0.95)
-            } else {
-                rect(draw, 0.6, 0.9, 0.5)
-            },
+            ellipse(draw, 0.6, 0.95),
             Texture::Weave {
                 cell_px: draw.range(8.0, 16.0),
                 thread_px: draw.range(3.0, 5.0),
