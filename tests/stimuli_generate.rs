@@ -235,3 +235,23 @@ fn an_existing_set_is_replaced_only_with_force() {
     generate(&source, &options(out.clone(), true), &|_| {}).unwrap();
     assert!(out.join("a_Sharper.png").is_file());
 }
+
+#[test]
+fn a_pipeline_height_the_stimulus_cannot_hold_is_refused_up_front() {
+    let (dir, path) = user_layouts("");
+    let text = std::fs::read_to_string(&path).unwrap();
+    std::fs::write(
+        &path,
+        text.replacen("seed = 3", "seed = 3\n[pipeline]\nheight = 9", 1),
+    )
+    .unwrap();
+    let out = dir.path().join("set");
+    let err = generate(
+        &LayoutSource::File(path),
+        &options(out.clone(), false),
+        &|_| {},
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("height = 9"), "{err}");
+    assert!(!out.exists());
+}

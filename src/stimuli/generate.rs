@@ -167,6 +167,26 @@ pub fn generate(
             params.sigma_high_px = p.sigma_high_px.unwrap_or(params.sigma_high_px);
             params.clamp = p.clamp.unwrap_or(params.clamp);
             params.height = p.height.or(params.height);
+            let size = (file.width_px as usize, file.height_px as usize);
+            let pipeline_error = |message: String| LayoutError {
+                file: path.clone(),
+                line: None,
+                layout: None,
+                message: format!("[pipeline]: {message}"),
+            };
+            params
+                .validate()
+                .map_err(|e| pipeline_error(e.to_string()))?;
+            if let Some(levels) = params.height {
+                let max = max_height(size.0, size.1);
+                if levels > max {
+                    return Err(pipeline_error(format!(
+                        "height = {levels}, but a {}×{} stimulus allows at most {max}",
+                        size.0, size.1
+                    ))
+                    .into());
+                }
+            }
             let settings = Settings {
                 params,
                 feather_px: file.feather_px,
