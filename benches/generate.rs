@@ -15,9 +15,12 @@ fn scenes(c: &mut Criterion) {
         b.iter(|| render_scene(layout_seed(DEFAULT_SEED, 0), at))
     });
     let params = EmphasisParams::default();
-    c.bench_function("built-in layout: scene, analysis, distractor choice", |b| {
+    let mut group = c.benchmark_group("built-in layout");
+    group.sample_size(10);
+    group.bench_function("scene, analysis, distractor choice", |b| {
         b.iter(|| builtin_layout(0, DEFAULT_SEED, &params, 8.0).unwrap())
     });
+    group.finish();
 }
 
 fn whole_set(c: &mut Criterion) {
