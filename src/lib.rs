@@ -11,7 +11,9 @@
 //! - [`condition`]: the five search conditions every part names alike.
 //! - [`experiment`]: the experiment file, schedule, trial state machine,
 //!   session data files and BIDS export.
+//! - [`analysis`]: per-condition search-time tables and the three-way ANOVA.
 
+pub mod analysis;
 pub mod condition;
 pub mod experiment;
 pub mod imageio;

@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand};
 
+use texsearch::analysis::{self, anova::SsType};
 use texsearch::condition::Condition;
 use texsearch::experiment::bids::export_bids;
 use texsearch::imageio;
@@ -30,9 +31,38 @@ enum Command {
     /// Generate a stimulus set: every layout in the five conditions, a
     /// manifest.json and a contact sheet per layout.
     Generate(GenerateArgs),
+    /// Per-condition search-time table and three-way ANOVA (subject, layout,
+    /// condition) of trial data; writes report.md, report.json, CSV tables
+    /// and a plot.
+    Analyze(AnalyzeArgs),
     /// Export session data in another format.
     #[command(subcommand)]
     Export(Export),
+}
+
+#[derive(Args)]
+struct AnalyzeArgs {
+    /// Trial CSV files or folders of them (any CSV with the columns subject,
+    /// layout, condition, rt_s, hit) [default: experiments/texture-search/data]
+    data: Vec<PathBuf>,
+    /// Output folder [default: analysis/<experiment>/]
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Sums of squares: 1 (sequential), 2, or 3 (sum-to-zero contrasts)
+    #[arg(long, value_name = "1|2|3", default_value_t = 3, value_parser = clap::value_parser!(u8).range(1..=3))]
+    ss_type: u8,
+    /// Analyse misses too (by default only hits)
+    #[arg(long)]
+    include_misses: bool,
+    /// Drop trials whose search time exceeds S seconds
+    #[arg(long, value_name = "S", value_parser = positive_f64)]
+    max_rt: Option<f64>,
+    /// Analyse ln(rt_s) (the per-condition table stays in seconds)
+    #[arg(long)]
+    log_rt: bool,
+    /// Add the condition × layout interaction (needs replicated cells)
+    #[arg(long)]
+    interaction: bool,
 }
 
 #[derive(Subcommand)]
@@ -80,13 +110,13 @@ struct EmphasizeArgs {
     #[arg(long, value_name = "MASK")]
     mask: Option<PathBuf>,
     /// σ of the power-map low-pass, in subband pixels.
-    #[arg(long, default_value_t = texture::SIGMA_LOW_PX, value_parser = non_negative)]
+    #[arg(long, default_value_t = texture::SIGMA_LOW_PX, allow_negative_numbers = true, value_parser = non_negative)]
     sigma_low: f32,
     /// σ of the log-power high-pass at the finest level, in pixels.
-    #[arg(long, default_value_t = texture::SIGMA_HIGH_PX, value_parser = non_negative)]
+    #[arg(long, default_value_t = texture::SIGMA_HIGH_PX, allow_negative_numbers = true, value_parser = non_negative)]
     sigma_high: f32,
     /// Clamp factor c of kh = c · max(phigh).
-    #[arg(long, default_value_t = texture::CLAMP, value_parser = positive)]
+    #[arg(long, default_value_t = texture::CLAMP, allow_negative_numbers = true, value_parser = positive)]
     clamp: f32,
     /// Pyramid height [default: floor(log2(min side)) − 2].
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
@@ -130,17 +160,48 @@ fn positive(s: &str) -> Result<f32, String> {
     }
 }
 
+fn positive_f64(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err(format!("expected a positive number of seconds, got {s:?}")),
+    }
+}
+
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Emphasize(args) => emphasize(&args),
         Command::Generate(args) => run_generate(args),
+        Command::Analyze(args) => analyze(args),
         Command::Export(Export::Bids { data, out }) => export(&data, &out),
     };
     if let Err(err) = result {
         eprintln!("texsearch: {err:#}");
         std::process::exit(1);
     }
+}
+
+fn analyze(args: AnalyzeArgs) -> Result<()> {
+    let data = if args.data.is_empty() {
+        vec![analysis::default_data_dir(analysis::DEFAULT_EXPERIMENT)]
+    } else {
+        args.data
+    };
+    let out = args.out.unwrap_or_else(|| analysis::default_out_dir(&data));
+    let options = analysis::Options {
+        ss_type: SsType::from_number(args.ss_type).context("--ss-type must be 1, 2 or 3")?,
+        include_misses: args.include_misses,
+        max_rt_s: args.max_rt,
+        log_rt: args.log_rt,
+        interaction: args.interaction,
+        published: analysis::experiment_of(&data[0]).as_deref()
+            == Some(analysis::DEFAULT_EXPERIMENT),
+    };
+    // The library's errors already name file and line; no extra context.
+    let result = analysis::run(&data, &options, &out)?;
+    print!("{}", analysis::report::terminal(&result));
+    println!("\nwrote {}", out.display());
+    Ok(())
 }
 
 fn export(data: &Path, out: &Path) -> Result<()> {
