@@ -4,4 +4,12 @@
 //! This module turns layouts into images with [`crate::texture`]; it does not
 //! present them or analyse responses.
 
+pub mod builtin;
+pub mod contrast;
+pub mod generate;
+pub mod layouts;
 pub mod manifest;
+pub mod region;
+pub mod scene;
+pub mod sheet;
+pub mod staging;
