@@ -12,10 +12,12 @@
 //! - [`experiment`]: the experiment file, schedule, trial state machine,
 //!   session data files and BIDS export.
 //! - [`analysis`]: per-condition search-time tables and the three-way ANOVA.
+//! - [`sim`]: simulated observers, pilot runs and power analysis.
 
 pub mod analysis;
 pub mod condition;
 pub mod experiment;
 pub mod imageio;
+pub mod sim;
 pub mod stimuli;
 pub mod texture;

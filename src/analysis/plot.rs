@@ -21,7 +21,7 @@ use crate::condition::Condition;
 
 /// The font every text in the figure uses.
 static FONT_BYTES: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
-const FONT: &str = "sans-serif";
+pub(crate) const FONT: &str = "sans-serif";
 
 /// The x-axis order: emphasis from sharpened target to blurred target.
 const AXIS_ORDER: [Condition; 5] = [
@@ -37,7 +37,7 @@ pub const PNG_SIZE_PX: (u32, u32) = (1280, 960);
 /// SVG size in (CSS) pixels.
 pub const SVG_SIZE_PX: (u32, u32) = (640, 480);
 
-fn register_font() {
+pub(crate) fn register_font() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
         plotters::style::register_font(FONT, FontStyle::Normal, FONT_BYTES)
@@ -45,7 +45,7 @@ fn register_font() {
     });
 }
 
-fn plot_error<E: std::fmt::Debug>(e: E) -> AnalysisError {
+pub(crate) fn plot_error<E: std::fmt::Debug>(e: E) -> AnalysisError {
     AnalysisError::Plot(format!("{e:?}"))
 }
 

@@ -1,0 +1,474 @@
+//! Simulated observers: what a subject's search times, misclicks and
+//! calibration clicks look like, as a generative model with named
+//! parameters.
+//!
+//! A search time is log-normal around a condition mean, with a subject
+//! effect, a layout effect and trial noise, all multiplicative:
+//!
+//! ```text
+//! rt_s = max(min_rt_s, mean_s(layout, condition) · exp(u_subject + v_layout + e_trial − (σu² + σv² + σe²)/2))
+//! u ~ N(0, subject_sd_log²), v ~ N(0, layout_sd_log²), e ~ N(0, trial_sd_log²)
+//! ```
+//!
+//! The correction term makes `mean_s` the expected search time over subjects,
+//! layouts and trials, and the log-normal makes the times right-skewed as real
+//! search times are. Two models give `mean_s`:
+//!
+//! - [`ObserverKind::Thesis`]: the condition means of Su (2005) Table 5.1
+//!   ([`THESIS_MEANS_S`]), whatever the images look like.
+//! - [`ObserverKind::Saliency`]: `base_s · exp(−slope_per_log_power ·
+//!   texture_contrast)`, with the target's texture contrast of that layout in
+//!   that condition read from the stimulus manifest, so the generated images
+//!   themselves drive the result.
+//!
+//! What lives here: the parameters ([`ObserverParams`]), the per-experiment
+//! draws ([`Observer`]: layout effects, texture contrasts) and the
+//! per-subject draws ([`SimSubject`], one [`TrialDraw`] per trial). Turning a
+//! draw into clicks on a screen is [`super::drive`]'s job.
+
+use std::collections::HashMap;
+use std::fmt;
+use std::str::FromStr;
+
+use serde::Serialize;
+
+use super::random::Stream;
+use super::SimError;
+use crate::condition::Condition;
+use crate::stimuli::manifest::Manifest;
+
+/// Su (2005) Table 5.1: mean search time per condition, seconds, in the
+/// order of [`Condition::ALL`] (Original, Blurry, Blurrier, Sharp, Sharper).
+pub const THESIS_MEANS_S: [f64; 5] = [2.34, 2.36, 2.76, 2.28, 2.12];
+
+/// Stream domain of the layout effects.
+pub(crate) const LAYOUT_DOMAIN: &str = "texsearch/sim/layouts/v1";
+/// Stream domain of a subject's search times and calibration.
+pub(crate) const SUBJECT_DOMAIN: &str = "texsearch/sim/subject/v1";
+/// Stream domain of a subject's click positions (pilot sessions only), kept
+/// apart so in-memory and on-disk simulations draw the same times.
+pub(crate) const CLICK_DOMAIN: &str = "texsearch/sim/clicks/v1";
+
+/// Which model gives the mean search time of a layout in a condition.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ObserverKind {
+    /// Condition means from Su (2005) Table 5.1.
+    Thesis,
+    /// Search time falls with the target's texture contrast in the manifest.
+    Saliency,
+}
+
+impl ObserverKind {
+    /// The name used on the command line and in outputs.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            ObserverKind::Thesis => "thesis",
+            ObserverKind::Saliency => "saliency",
+        }
+    }
+}
+
+impl fmt::Display for ObserverKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for ObserverKind {
+    type Err = SimError;
+    fn from_str(s: &str) -> Result<Self, SimError> {
+        match s {
+            "thesis" => Ok(ObserverKind::Thesis),
+            "saliency" => Ok(ObserverKind::Saliency),
+            _ => Err(SimError::UnknownObserver(s.to_string())),
+        }
+    }
+}
+
+/// Every parameter of a simulated observer. Times in seconds, `_sd_log` are
+/// standard deviations of natural logarithms, `_p` probabilities.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ObserverParams {
+    /// Which model gives the mean search times.
+    pub kind: ObserverKind,
+    /// Thesis model: mean search time per condition, in [`Condition::ALL`] order.
+    pub thesis_means_s: [f64; 5],
+    /// Saliency model: mean search time of a target with zero texture contrast.
+    pub saliency_base_s: f64,
+    /// Saliency model: how fast search time falls with texture contrast
+    /// (per unit of mean log power).
+    pub saliency_slope_per_log_power: f64,
+    /// SD of the subject effect (log search time): some people are faster.
+    pub subject_sd_log: f64,
+    /// SD of the layout effect (log search time): some scenes are harder.
+    pub layout_sd_log: f64,
+    /// SD of the trial noise (log search time).
+    pub trial_sd_log: f64,
+    /// Shortest possible search time (a click needs a saccade and a hand movement).
+    pub min_rt_s: f64,
+    /// Probability of a misclick before the target click; each misclick is
+    /// followed by another with the same probability.
+    pub misclick_p: f64,
+    /// Time spent on the instruction screen.
+    pub instructions_s: f64,
+    /// Mean time from calibration-dot onset to its click.
+    pub calibration_mean_s: f64,
+    /// SD of the calibration time (log).
+    pub calibration_sd_log: f64,
+    /// Probability of first clicking beside the calibration dot.
+    pub calibration_miss_p: f64,
+}
+
+impl ObserverParams {
+    /// The defaults of `kind`.
+    #[must_use]
+    pub fn new(kind: ObserverKind) -> ObserverParams {
+        ObserverParams {
+            kind,
+            thesis_means_s: THESIS_MEANS_S,
+            saliency_base_s: 2.34,
+            saliency_slope_per_log_power: 0.25,
+            subject_sd_log: 0.20,
+            layout_sd_log: 0.25,
+            trial_sd_log: 0.55,
+            min_rt_s: 0.25,
+            misclick_p: 0.10,
+            instructions_s: 6.0,
+            calibration_mean_s: 0.7,
+            calibration_sd_log: 0.3,
+            calibration_miss_p: 0.03,
+        }
+    }
+
+    /// The names [`ObserverParams::set`] accepts.
+    pub const NAMES: [&'static str; 16] = [
+        "mean_Original_s",
+        "mean_Blurry_s",
+        "mean_Blurrier_s",
+        "mean_Sharp_s",
+        "mean_Sharper_s",
+        "saliency_base_s",
+        "saliency_slope_per_log_power",
+        "subject_sd_log",
+        "layout_sd_log",
+        "trial_sd_log",
+        "min_rt_s",
+        "misclick_p",
+        "instructions_s",
+        "calibration_mean_s",
+        "calibration_sd_log",
+        "calibration_miss_p",
+    ];
+
+    /// Sets parameter `name` (one of [`ObserverParams::NAMES`]) to `value`.
+    ///
+    /// # Errors
+    /// [`SimError::Parameter`] for an unknown name or a value out of range
+    /// (negative, not finite, a probability ≥ 1, a mean time ≤ 0).
+    pub fn set(&mut self, name: &str, value: f64) -> Result<(), SimError> {
+        let bad = |why: &str| SimError::Parameter {
+            name: name.to_string(),
+            message: format!("{value} {why}"),
+        };
+        if !value.is_finite() || value < 0.0 {
+            return Err(bad("is not a finite number ≥ 0"));
+        }
+        let positive = |v: f64| {
+            if v > 0.0 {
+                Ok(v)
+            } else {
+                Err(bad("must be > 0"))
+            }
+        };
+        let probability = |v: f64| {
+            if v < 1.0 {
+                Ok(v)
+            } else {
+                Err(bad("must be < 1"))
+            }
+        };
+        if let Some(c) = name
+            .strip_prefix("mean_")
+            .and_then(|r| r.strip_suffix("_s"))
+        {
+            let c: Condition = c.parse().map_err(|_| SimError::Parameter {
+                name: name.to_string(),
+                message: format!(
+                    "unknown condition; known parameters: {}",
+                    Self::NAMES.join(", ")
+                ),
+            })?;
+            let i = Condition::ALL.iter().position(|k| *k == c).expect("in ALL");
+            self.thesis_means_s[i] = positive(value)?;
+            return Ok(());
+        }
+        let slot = match name {
+            "saliency_base_s" => {
+                self.saliency_base_s = positive(value)?;
+                return Ok(());
+            }
+            "calibration_mean_s" => {
+                self.calibration_mean_s = positive(value)?;
+                return Ok(());
+            }
+            "misclick_p" => {
+                self.misclick_p = probability(value)?;
+                return Ok(());
+            }
+            "calibration_miss_p" => {
+                self.calibration_miss_p = probability(value)?;
+                return Ok(());
+            }
+            "saliency_slope_per_log_power" => &mut self.saliency_slope_per_log_power,
+            "subject_sd_log" => &mut self.subject_sd_log,
+            "layout_sd_log" => &mut self.layout_sd_log,
+            "trial_sd_log" => &mut self.trial_sd_log,
+            "min_rt_s" => &mut self.min_rt_s,
+            "instructions_s" => &mut self.instructions_s,
+            "calibration_sd_log" => &mut self.calibration_sd_log,
+            _ => {
+                return Err(SimError::Parameter {
+                    name: name.to_string(),
+                    message: format!("unknown parameter; known: {}", Self::NAMES.join(", ")),
+                })
+            }
+        };
+        *slot = value;
+        Ok(())
+    }
+
+    /// Applies `name=value` settings in order.
+    ///
+    /// # Errors
+    /// [`SimError::Parameter`] for a setting without `=`, a value that is not
+    /// a number, or what [`ObserverParams::set`] refuses.
+    pub fn apply(&mut self, settings: &[String]) -> Result<(), SimError> {
+        for s in settings {
+            let (name, value) = s.split_once('=').ok_or_else(|| SimError::Parameter {
+                name: s.clone(),
+                message: "expected NAME=VALUE".into(),
+            })?;
+            let v: f64 = value.trim().parse().map_err(|_| SimError::Parameter {
+                name: name.to_string(),
+                message: format!("expected a number, found {value:?}"),
+            })?;
+            self.set(name.trim(), v)?;
+        }
+        Ok(())
+    }
+}
+
+/// A simulated experiment's fixed draws: the parameters, each layout's
+/// effect and (saliency model) each image's texture contrast.
+#[derive(Debug, Clone)]
+pub struct Observer {
+    params: ObserverParams,
+    seed: u64,
+    run: u64,
+    layout_effect: HashMap<String, f64>,
+    mean_s: HashMap<(String, Condition), f64>,
+}
+
+/// One trial's draws: everything but where the clicks land.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrialDraw {
+    /// Stimulus onset to the target click.
+    pub search_time_s: f64,
+    /// Times of misclicks after onset, ascending, all before the target click.
+    pub misclick_times_s: Vec<f64>,
+    /// Whether the first calibration click lands beside the dot.
+    pub calibration_miss: bool,
+    /// Calibration onset to the accepted calibration click.
+    pub calibration_s: f64,
+}
+
+/// One simulated subject: its effect and its random stream.
+#[derive(Debug, Clone)]
+pub struct SimSubject {
+    /// The subject id.
+    pub id: String,
+    /// The subject effect on log search time.
+    pub effect_log: f64,
+    stream: Stream,
+}
+
+impl Observer {
+    /// Draws the layout effects of run `run` of a simulated experiment with
+    /// `seed` over `layouts` (in experiment order) and fixes each image's
+    /// mean search time. The saliency model reads every layout's
+    /// `texture_contrast` from `manifest`.
+    ///
+    /// # Errors
+    /// [`SimError::MissingContrast`] when the saliency model meets a layout
+    /// or condition without a texture contrast in the manifest.
+    pub fn new(
+        params: ObserverParams,
+        layouts: &[String],
+        manifest: &Manifest,
+        seed: u64,
+        run: u64,
+    ) -> Result<Observer, SimError> {
+        let mut stream = Stream::new(LAYOUT_DOMAIN, seed, run, "");
+        let layout_effect: HashMap<String, f64> = layouts
+            .iter()
+            .map(|l| (l.clone(), params.layout_sd_log * stream.normal()))
+            .collect();
+        let mut mean_s = HashMap::new();
+        for layout in layouts {
+            for (i, c) in Condition::ALL.into_iter().enumerate() {
+                let m = match params.kind {
+                    ObserverKind::Thesis => params.thesis_means_s[i],
+                    ObserverKind::Saliency => {
+                        let contrast = manifest
+                            .layouts
+                            .iter()
+                            .find(|e| &e.id == layout)
+                            .and_then(|e| e.texture_contrast.get(c.name()))
+                            .copied()
+                            .filter(|v| v.is_finite())
+                            .ok_or_else(|| SimError::MissingContrast {
+                                layout: layout.clone(),
+                                condition: c,
+                            })?;
+                        params.saliency_base_s
+                            * (-params.saliency_slope_per_log_power * contrast).exp()
+                    }
+                };
+                mean_s.insert((layout.clone(), c), m);
+            }
+        }
+        Ok(Observer {
+            params,
+            seed,
+            run,
+            layout_effect,
+            mean_s,
+        })
+    }
+
+    /// The parameters.
+    #[must_use]
+    pub fn params(&self) -> &ObserverParams {
+        &self.params
+    }
+
+    /// The model's mean search time of `layout` in `condition` over subjects,
+    /// layouts' effects and trials (before the `min_rt_s` floor).
+    #[must_use]
+    pub fn mean_s(&self, layout: &str, condition: Condition) -> Option<f64> {
+        self.mean_s.get(&(layout.to_string(), condition)).copied()
+    }
+
+    /// The simulated subject `id`, with its own stream.
+    #[must_use]
+    pub fn subject(&self, id: &str) -> SimSubject {
+        let mut stream = Stream::new(SUBJECT_DOMAIN, self.seed, self.run, id);
+        let effect_log = self.params.subject_sd_log * stream.normal();
+        SimSubject {
+            id: id.to_string(),
+            effect_log,
+            stream,
+        }
+    }
+
+    /// The stream of `id`'s click positions.
+    #[must_use]
+    pub fn click_stream(&self, id: &str) -> Stream {
+        Stream::new(CLICK_DOMAIN, self.seed, self.run, id)
+    }
+
+    /// Draws `subject`'s next trial: `layout` in `condition`.
+    ///
+    /// # Panics
+    /// When `layout` was not among the observer's layouts.
+    pub fn trial(&self, subject: &mut SimSubject, layout: &str, condition: Condition) -> TrialDraw {
+        let p = &self.params;
+        let mean = self
+            .mean_s(layout, condition)
+            .unwrap_or_else(|| panic!("layout {layout:?} is not among the observer's layouts"));
+        let v = self.layout_effect[layout];
+        let correction =
+            (p.subject_sd_log.powi(2) + p.layout_sd_log.powi(2) + p.trial_sd_log.powi(2)) / 2.0;
+        let s = &mut subject.stream;
+        let e = p.trial_sd_log * s.normal();
+        let search_time_s =
+            (mean * (subject.effect_log + v + e - correction).exp()).max(p.min_rt_s);
+        let mut misclick_times_s = Vec::new();
+        while s.chance(p.misclick_p) {
+            misclick_times_s.push(s.uniform() * search_time_s);
+        }
+        misclick_times_s.sort_by(f64::total_cmp);
+        let calibration_miss = s.chance(p.calibration_miss_p);
+        let cal_sd = p.calibration_sd_log;
+        let calibration_s =
+            p.calibration_mean_s * (cal_sd * s.normal() - cal_sd * cal_sd / 2.0).exp();
+        TrialDraw {
+            search_time_s,
+            misclick_times_s,
+            calibration_miss,
+            calibration_s,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn manifest() -> Manifest {
+        Manifest {
+            generator: "test".into(),
+            width_px: 10,
+            height_px: 10,
+            seed: 0,
+            layouts: vec![],
+            images: vec![],
+        }
+    }
+
+    #[test]
+    fn parameters_are_set_by_name_and_bad_ones_refused() {
+        let mut p = ObserverParams::new(ObserverKind::Thesis);
+        p.apply(&["mean_Blurrier_s=3.5".into(), "trial_sd_log = 0.3".into()])
+            .unwrap();
+        assert_eq!(p.thesis_means_s[2], 3.5);
+        assert_eq!(p.trial_sd_log, 0.3);
+        for bad in [
+            "speed=1",
+            "misclick_p=1",
+            "mean_Fuzzy_s=2",
+            "min_rt_s=-1",
+            "trial_sd_log",
+        ] {
+            assert!(p.apply(&[bad.into()]).is_err(), "{bad}");
+        }
+        for name in ObserverParams::NAMES {
+            p.set(name, 0.5).unwrap();
+        }
+    }
+
+    #[test]
+    fn the_saliency_model_needs_every_texture_contrast() {
+        let p = ObserverParams::new(ObserverKind::Saliency);
+        let err = Observer::new(p, &["L01".into()], &manifest(), 1, 0).unwrap_err();
+        assert!(matches!(err, SimError::MissingContrast { .. }), "{err}");
+    }
+
+    #[test]
+    fn search_times_are_right_skewed_and_above_the_floor() {
+        let p = ObserverParams::new(ObserverKind::Thesis);
+        let obs = Observer::new(p, &["L01".into()], &manifest(), 3, 0).unwrap();
+        let mut s = obs.subject("01");
+        let rts: Vec<f64> = (0..20_000)
+            .map(|_| obs.trial(&mut s, "L01", Condition::Original).search_time_s)
+            .collect();
+        let n = rts.len() as f64;
+        let mean = rts.iter().sum::<f64>() / n;
+        let sd = (rts.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt();
+        let skew = rts.iter().map(|x| ((x - mean) / sd).powi(3)).sum::<f64>() / n;
+        assert!(skew > 1.0, "skewness {skew}");
+        assert!(rts.iter().all(|&r| r >= 0.25));
+    }
+}

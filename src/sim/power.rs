@@ -1,0 +1,377 @@
+//! `texsearch power`: Monte-Carlo power of the condition effect.
+//!
+//! For each number of subjects N, `runs` experiments are simulated in memory
+//! ([`super::memory`]) with the chosen observer, each analysed exactly as
+//! `texsearch analyze` would ([`crate::analysis::analyze`]); the power is
+//! the fraction of experiments whose condition effect has p < α, with its
+//! Monte-Carlo standard error √(p̂(1 − p̂)/runs). Experiment `r` of size N
+//! is simulation run `N · 2³² + r` of the seed: every experiment has its own
+//! layout effects and subjects, and the result does not depend on the
+//! order in which the parallel workers finish.
+
+use std::path::{Path, PathBuf};
+
+use plotters::prelude::*;
+use rayon::prelude::*;
+use serde::Serialize;
+
+use super::memory::{schedules, simulate};
+use super::observer::{Observer, ObserverParams};
+use super::{random, subject_ids, SimError};
+use crate::analysis::model::Term;
+use crate::analysis::plot::{plot_error, register_font, FONT};
+use crate::analysis::{self, AnalysisError};
+use crate::experiment::definition::{Experiment, StimulusSet};
+use crate::experiment::software_version;
+
+/// The usual significance level.
+pub const ALPHA: f64 = 0.05;
+
+/// What to simulate.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PowerOptions {
+    /// The observer model and its parameters.
+    pub params: ObserverParams,
+    /// The numbers of subjects to try.
+    pub sizes: Vec<usize>,
+    /// Simulated experiments per size.
+    pub runs: usize,
+    /// The simulation seed.
+    pub seed: u64,
+    /// Significance level of the condition effect.
+    pub alpha: f64,
+    /// How each simulated experiment is analysed.
+    pub analysis: analysis::Options,
+}
+
+/// The power at one number of subjects.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PowerRow {
+    /// Number of subjects.
+    pub subjects: usize,
+    /// Simulated experiments.
+    pub runs: usize,
+    /// Experiments with p < α for condition.
+    pub significant: usize,
+    /// `significant / runs`.
+    pub power: f64,
+    /// Monte-Carlo standard error of `power`.
+    pub mc_se: f64,
+    /// Median p value of the condition effect.
+    pub median_p: f64,
+}
+
+/// A finished power analysis: what `power.json` holds.
+#[derive(Debug, Clone, Serialize)]
+pub struct PowerResult {
+    /// Program and version.
+    pub software: String,
+    /// The experiment file.
+    pub experiment: PathBuf,
+    /// How the random streams derive from the seed.
+    pub derivation: &'static str,
+    /// The settings.
+    pub options: PowerOptions,
+    /// One row per size, in the order asked.
+    pub rows: Vec<PowerRow>,
+}
+
+/// Simulates and analyses `options.runs` experiments for every size in
+/// `options.sizes`, in parallel; `progress` is called once per finished
+/// experiment (from any thread).
+///
+/// # Errors
+/// [`SimError::Invalid`] for no sizes, a size below 2 or no runs; the first
+/// failing simulation or analysis otherwise.
+pub fn power(
+    experiment: &Experiment,
+    stimuli: &StimulusSet,
+    options: &PowerOptions,
+    progress: &(dyn Fn() + Sync),
+) -> Result<PowerResult, SimError> {
+    if options.sizes.is_empty() || options.runs == 0 {
+        return Err(SimError::Invalid(
+            "give at least one number of subjects and one run".into(),
+        ));
+    }
+    if let Some(n) = options.sizes.iter().find(|&&n| n < 2) {
+        return Err(SimError::Invalid(format!(
+            "--subjects {n}: the ANOVA needs at least 2 subjects"
+        )));
+    }
+    if !(options.alpha > 0.0 && options.alpha < 1.0) {
+        return Err(SimError::Invalid(format!(
+            "--alpha {}: expected a level between 0 and 1",
+            options.alpha
+        )));
+    }
+    // Parameters are checked once, before the workers start.
+    Observer::new(
+        options.params.clone(),
+        &stimuli.layouts,
+        &stimuli.manifest,
+        options.seed,
+        0,
+    )?;
+    let max = *options.sizes.iter().max().expect("non-empty");
+    let all = schedules(experiment, &stimuli.layouts, &subject_ids(max))?;
+    let settings = &experiment.definition.trial;
+    let tasks: Vec<(usize, usize)> = (0..options.sizes.len())
+        .flat_map(|k| (0..options.runs).map(move |r| (k, r)))
+        .collect();
+    let p_values = tasks
+        .par_iter()
+        .map(|&(k, r)| -> Result<f64, SimError> {
+            let n = options.sizes[k];
+            let run = ((n as u64) << 32) | r as u64;
+            let observer = Observer::new(
+                options.params.clone(),
+                &stimuli.layouts,
+                &stimuli.manifest,
+                options.seed,
+                run,
+            )?;
+            let trials = simulate(&observer, settings, &all[..n]);
+            let result = analysis::analyze(&trials, &options.analysis)?;
+            let p = result
+                .anova
+                .term(Term::Condition)
+                .map(|t| t.p)
+                .ok_or_else(|| SimError::Invalid("the analysis has no condition term".into()))?;
+            progress();
+            Ok(p)
+        })
+        .collect::<Result<Vec<f64>, SimError>>()?;
+    let rows = options
+        .sizes
+        .iter()
+        .enumerate()
+        .map(|(k, &subjects)| {
+            let mut ps: Vec<f64> = p_values[k * options.runs..(k + 1) * options.runs].to_vec();
+            let significant = ps.iter().filter(|&&p| p < options.alpha).count();
+            let runs = options.runs;
+            let power = significant as f64 / runs as f64;
+            ps.sort_by(f64::total_cmp);
+            let median_p = if runs % 2 == 1 {
+                ps[runs / 2]
+            } else {
+                (ps[runs / 2 - 1] + ps[runs / 2]) / 2.0
+            };
+            PowerRow {
+                subjects,
+                runs,
+                significant,
+                power,
+                mc_se: (power * (1.0 - power) / runs as f64).sqrt(),
+                median_p,
+            }
+        })
+        .collect();
+    Ok(PowerResult {
+        software: software_version(),
+        experiment: experiment.path.clone(),
+        derivation: random::DERIVATION,
+        options: options.clone(),
+        rows,
+    })
+}
+
+/// The table as the terminal shows it.
+#[must_use]
+pub fn terminal(result: &PowerResult) -> String {
+    let o = &result.options;
+    let mut s = format!(
+        "Power of the condition effect (p < {}), {} observer, {} simulated experiments per size, seed {}\n\n",
+        o.alpha, o.params.kind, o.runs, o.seed
+    );
+    s += &format!(
+        "{:>8}  {:>7}  {:>8}  {:>11}  {:>8}\n",
+        "subjects", "power", "MC SE", "significant", "median p"
+    );
+    for r in &result.rows {
+        s += &format!(
+            "{:>8}  {:>7.3}  {:>8.3}  {:>11}  {:>8.4}\n",
+            r.subjects,
+            r.power,
+            r.mc_se,
+            format!("{}/{}", r.significant, r.runs),
+            r.median_p
+        );
+    }
+    s
+}
+
+/// The table as CSV.
+#[must_use]
+pub fn csv(result: &PowerResult) -> String {
+    let mut s = String::from("subjects,runs,significant,power,mc_se,median_p\n");
+    for r in &result.rows {
+        s += &format!(
+            "{},{},{},{},{},{}\n",
+            r.subjects, r.runs, r.significant, r.power, r.mc_se, r.median_p
+        );
+    }
+    s
+}
+
+/// PNG size in pixels.
+pub const PNG_SIZE_PX: (u32, u32) = (1280, 960);
+/// SVG size in (CSS) pixels.
+pub const SVG_SIZE_PX: (u32, u32) = (640, 480);
+
+fn draw<DB: DrawingBackend>(
+    root: &DrawingArea<DB, plotters::coord::Shift>,
+    result: &PowerResult,
+    scale: f64,
+) -> Result<(), AnalysisError> {
+    let px = |v: f64| (v * scale).round() as u32;
+    let rows = &result.rows;
+    let lo = rows.iter().map(|r| r.subjects).min().unwrap_or(0) as f64;
+    let hi = rows.iter().map(|r| r.subjects).max().unwrap_or(1) as f64;
+    let pad = ((hi - lo) * 0.08).max(1.0);
+    root.fill(&WHITE).map_err(plot_error)?;
+    let mut chart = ChartBuilder::on(root)
+        .margin(px(16.0))
+        .margin_right(px(24.0))
+        .x_label_area_size(px(56.0))
+        .y_label_area_size(px(72.0))
+        .build_cartesian_2d((lo - pad)..(hi + pad), 0.0..1.0)
+        .map_err(plot_error)?;
+    chart
+        .configure_mesh()
+        .light_line_style(TRANSPARENT)
+        .bold_line_style(RGBColor(225, 225, 225).stroke_width(px(1.0)))
+        .axis_style(BLACK.stroke_width(px(1.0).max(1)))
+        .y_labels(6)
+        .y_label_formatter(&|v| format!("{v:.1}"))
+        .x_label_formatter(&|v| format!("{v:.0}"))
+        .label_style((FONT, px(17.0)).into_font().color(&BLACK))
+        .axis_desc_style((FONT, px(19.0)).into_font().color(&BLACK))
+        .x_desc("Subjects")
+        .y_desc(format!("Power (p < {})", result.options.alpha))
+        .draw()
+        .map_err(plot_error)?;
+    let grey = RGBColor(150, 150, 150).stroke_width(px(1.0).max(1));
+    chart
+        .draw_series(std::iter::once(PathElement::new(
+            vec![(lo - pad, 0.8), (hi + pad, 0.8)],
+            grey,
+        )))
+        .map_err(plot_error)?
+        .label("0.8")
+        .legend(move |(x, y)| PathElement::new(vec![(x - 10, y), (x + 10, y)], grey));
+    let ink = BLACK.stroke_width(px(2.0).max(1));
+    let cap = pad * 0.25;
+    for r in rows {
+        let x = r.subjects as f64;
+        let (l, h) = (
+            (r.power - 1.96 * r.mc_se).max(0.0),
+            (r.power + 1.96 * r.mc_se).min(1.0),
+        );
+        chart
+            .draw_series([
+                PathElement::new(vec![(x, l), (x, h)], ink),
+                PathElement::new(vec![(x - cap, l), (x + cap, l)], ink),
+                PathElement::new(vec![(x - cap, h), (x + cap, h)], ink),
+            ])
+            .map_err(plot_error)?;
+    }
+    let mut points: Vec<(f64, f64)> = rows.iter().map(|r| (r.subjects as f64, r.power)).collect();
+    points.sort_by(|a, b| a.0.total_cmp(&b.0));
+    chart
+        .draw_series(LineSeries::new(points.clone(), ink))
+        .map_err(plot_error)?;
+    chart
+        .draw_series(
+            points
+                .iter()
+                .map(|&p| Circle::new(p, px(5.5), BLACK.filled())),
+        )
+        .map_err(plot_error)?
+        .label(format!(
+            "{} observer, {} runs: power ± 95% MC interval",
+            result.options.params.kind, result.options.runs
+        ))
+        .legend(move |(x, y)| Circle::new((x, y), px(5.5), BLACK.filled()));
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::LowerRight)
+        .background_style(WHITE.mix(0.9))
+        .border_style(RGBColor(200, 200, 200))
+        .label_font((FONT, px(16.0)).into_font().color(&BLACK))
+        .margin(px(8.0))
+        .draw()
+        .map_err(plot_error)?;
+    root.present().map_err(plot_error)?;
+    Ok(())
+}
+
+/// The power curve as PNG bytes.
+///
+/// # Errors
+/// [`AnalysisError::Plot`] if drawing or encoding fails.
+pub fn png(result: &PowerResult) -> Result<Vec<u8>, AnalysisError> {
+    register_font();
+    let (w, h) = PNG_SIZE_PX;
+    let mut rgb = vec![0u8; (w * h * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut rgb, (w, h)).into_drawing_area();
+        draw(&root, result, f64::from(w) / f64::from(SVG_SIZE_PX.0))?;
+    }
+    let mut out = Vec::new();
+    image::ImageEncoder::write_image(
+        image::codecs::png::PngEncoder::new(&mut out),
+        &rgb,
+        w,
+        h,
+        image::ExtendedColorType::Rgb8,
+    )
+    .map_err(plot_error)?;
+    Ok(out)
+}
+
+/// The power curve as an SVG document.
+///
+/// # Errors
+/// [`AnalysisError::Plot`] if drawing fails.
+pub fn svg(result: &PowerResult) -> Result<String, AnalysisError> {
+    register_font();
+    let mut out = String::new();
+    {
+        let root = SVGBackend::with_string(&mut out, SVG_SIZE_PX).into_drawing_area();
+        draw(&root, result, 1.0)?;
+    }
+    Ok(out)
+}
+
+/// Writes `power.csv`, `power.json`, `power.png` and `power.svg` into
+/// `out_dir`, each under a temporary name renamed at the end. Returns the
+/// files.
+///
+/// # Errors
+/// [`SimError::Io`] or a plot error.
+pub fn write_all(result: &PowerResult, out_dir: &Path) -> Result<Vec<PathBuf>, SimError> {
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| SimError::Io { path, source }
+    };
+    let files: Vec<(&str, Vec<u8>)> = vec![
+        ("power.csv", csv(result).into_bytes()),
+        (
+            "power.json",
+            (serde_json::to_string_pretty(result).expect("serialisable") + "\n").into_bytes(),
+        ),
+        ("power.png", png(result)?),
+        ("power.svg", svg(result)?.into_bytes()),
+    ];
+    std::fs::create_dir_all(out_dir).map_err(io(out_dir))?;
+    let mut written = Vec::new();
+    for (name, bytes) in files {
+        let path = out_dir.join(name);
+        let tmp = out_dir.join(format!("{name}.tmp"));
+        std::fs::write(&tmp, bytes).map_err(io(&tmp))?;
+        std::fs::rename(&tmp, &path).map_err(io(&path))?;
+        written.push(path);
+    }
+    Ok(written)
+}
