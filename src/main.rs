@@ -7,7 +7,12 @@ use clap::{Args, Parser, Subcommand};
 
 use texsearch::analysis::{self, anova::SsType};
 use texsearch::experiment::bids::export_bids;
+use texsearch::experiment::definition::{
+    DefinitionError, Experiment, StimulusSet, DEFAULT_EXPERIMENT,
+};
 use texsearch::imageio;
+use texsearch::sim::observer::{ObserverKind, ObserverParams};
+use texsearch::sim::{pilot, power};
 use texsearch::texture::{self, EmphasisParams, Plane, PowerMapAnalysis};
 
 /// Visual-search experiments on texture-power-map emphasis (Su 2005).
@@ -30,6 +35,65 @@ enum Command {
     /// Export session data in another format.
     #[command(subcommand)]
     Export(Export),
+    /// Run simulated subjects through the experiment (pilot data folder),
+    /// then analyse them: the per-condition table and the ANOVA.
+    Pilot(PilotArgs),
+    /// Monte-Carlo power of the condition effect per number of subjects,
+    /// under a simulated observer; writes power.csv/json/png/svg.
+    Power(PowerArgs),
+}
+
+#[derive(Args)]
+struct ObserverArgs {
+    /// The experiment file
+    #[arg(value_name = "EXPERIMENT", default_value = DEFAULT_EXPERIMENT)]
+    experiment: PathBuf,
+    /// Simulation seed [default: the experiment's seed]
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Observer model: thesis (Su 2005 Table 5.1 means) or saliency (search
+    /// time falls with the target's texture contrast in the manifest)
+    #[arg(long, default_value = "thesis", value_parser = parse_observer)]
+    observer: ObserverKind,
+    /// Set an observer parameter, e.g. --param trial_sd_log=0.4 (repeatable;
+    /// see docs/pilot.md)
+    #[arg(long = "param", value_name = "NAME=VALUE")]
+    params: Vec<String>,
+    /// Analyse ln(rt_s) in the ANOVA
+    #[arg(long)]
+    log_rt: bool,
+}
+
+#[derive(Args)]
+struct PilotArgs {
+    #[command(flatten)]
+    observer: ObserverArgs,
+    /// Number of simulated subjects
+    #[arg(long, default_value_t = pilot::THESIS_SUBJECTS)]
+    subjects: usize,
+}
+
+#[derive(Args)]
+struct PowerArgs {
+    #[command(flatten)]
+    observer: ObserverArgs,
+    /// Numbers of subjects to try, comma-separated
+    #[arg(long, value_delimiter = ',', default_value = "10,21,40")]
+    subjects: Vec<usize>,
+    /// Simulated experiments per number of subjects
+    #[arg(long, default_value_t = 1000)]
+    runs: usize,
+    /// Significance level
+    #[arg(long, default_value_t = power::ALPHA)]
+    alpha: f64,
+    /// Output folder [default: analysis/<experiment>-power/]
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+}
+
+fn parse_observer(s: &str) -> Result<ObserverKind, String> {
+    s.parse()
+        .map_err(|e: texsearch::sim::SimError| e.to_string())
 }
 
 #[derive(Args)]
@@ -146,6 +210,8 @@ fn main() {
         Command::Emphasize(args) => emphasize(&args),
         Command::Analyze(args) => analyze(args),
         Command::Export(Export::Bids { data, out }) => export(&data, &out),
+        Command::Pilot(args) => run_pilot(&args),
+        Command::Power(args) => run_power(&args),
     };
     if let Err(err) = result {
         eprintln!("texsearch: {err:#}");
@@ -173,6 +239,93 @@ fn analyze(args: AnalyzeArgs) -> Result<()> {
     let result = analysis::run(&data, &options, &out)?;
     print!("{}", analysis::report::terminal(&result));
     println!("\nwrote {}", out.display());
+    Ok(())
+}
+
+/// The experiment's stimulus set, generated first when it is missing.
+fn ensure_stimuli(experiment: &Experiment) -> Result<StimulusSet> {
+    match experiment.load_stimuli() {
+        // The generator is wired in here once `texsearch generate` exists;
+        // until then the error says to generate the set.
+        Err(e @ DefinitionError::StimulusSetMissing { .. }) => Err(e.into()),
+        other => Ok(other?),
+    }
+}
+
+fn read_observer(args: &ObserverArgs) -> Result<(Experiment, StimulusSet, ObserverParams)> {
+    let experiment = Experiment::read(&args.experiment)?;
+    let stimuli = ensure_stimuli(&experiment)?;
+    let mut params = ObserverParams::new(args.observer);
+    params.apply(&args.params)?;
+    Ok((experiment, stimuli, params))
+}
+
+fn analysis_options(experiment: &Experiment, log_rt: bool) -> analysis::Options {
+    analysis::Options {
+        log_rt,
+        published: experiment.definition.name == analysis::DEFAULT_EXPERIMENT,
+        ..analysis::Options::default()
+    }
+}
+
+fn run_pilot(args: &PilotArgs) -> Result<()> {
+    let (experiment, stimuli, params) = read_observer(&args.observer)?;
+    let options = pilot::PilotOptions {
+        params,
+        subjects: args.subjects,
+        seed: args.observer.seed,
+        analysis: analysis_options(&experiment, args.observer.log_rt),
+    };
+    let started = std::time::Instant::now();
+    let result = pilot::run_pilot(&experiment, &stimuli, &options)?;
+    print!("{}", analysis::report::terminal(&result.analysis));
+    println!(
+        "\n{} simulated subjects ({} observer, seed {}) in {:.1} s\nsessions: {}\nreport:   {}",
+        args.subjects,
+        args.observer.observer,
+        result.seed,
+        started.elapsed().as_secs_f64(),
+        result.data_dir.display(),
+        result.analysis_dir.display()
+    );
+    Ok(())
+}
+
+fn run_power(args: &PowerArgs) -> Result<()> {
+    use std::io::IsTerminal;
+    let (experiment, stimuli, params) = read_observer(&args.observer)?;
+    let options = power::PowerOptions {
+        params,
+        sizes: args.subjects.clone(),
+        runs: args.runs,
+        seed: args.observer.seed.unwrap_or(experiment.definition.seed),
+        alpha: args.alpha,
+        analysis: analysis_options(&experiment, args.observer.log_rt),
+    };
+    let total = (options.sizes.len() * options.runs) as u64;
+    let bar = if std::io::stderr().is_terminal() {
+        indicatif::ProgressBar::new(total).with_style(
+            indicatif::ProgressStyle::with_template(
+                "{bar:40} {pos}/{len} experiments, {elapsed} elapsed, ETA {eta}",
+            )
+            .expect("a valid template"),
+        )
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    let started = std::time::Instant::now();
+    let result = power::power(&experiment, &stimuli, &options, &|| bar.inc(1))?;
+    bar.finish_and_clear();
+    let elapsed_s = started.elapsed().as_secs_f64();
+    let out = args.out.clone().unwrap_or_else(|| {
+        Path::new("analysis").join(format!("{}-power", experiment.definition.name))
+    });
+    power::write_all(&result, &out)?;
+    print!("{}", power::terminal(&result));
+    println!(
+        "\n{total} simulated experiments in {elapsed_s:.1} s\nwrote {}",
+        out.display()
+    );
     Ok(())
 }
 

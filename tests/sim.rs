@@ -1,0 +1,392 @@
+//! Simulated observers end to end: pilot sessions through the real session
+//! code and the analysis, the observer models against their definitions,
+//! and the power analysis.
+
+#[path = "experiment_support/mod.rs"]
+mod support;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use support::{read_csv, Lab};
+use texsearch::analysis::model::Term;
+use texsearch::condition::Condition;
+use texsearch::experiment::session::Sidecar;
+use texsearch::sim::memory::{schedules, simulate};
+use texsearch::sim::observer::{Observer, ObserverKind, ObserverParams, THESIS_MEANS_S};
+use texsearch::sim::pilot::{run_pilot, PilotOptions, PILOT_FILE};
+use texsearch::sim::power::{power, PowerOptions};
+use texsearch::sim::{subject_ids, SimError};
+use texsearch::stimuli::manifest::{Manifest, MANIFEST_FILE};
+
+/// Texture contrast of a target in `condition` for the saliency tests:
+/// Sharper stands out most, Blurrier least; layout `i` shifts all by 0.1·i.
+fn contrast(i: usize, condition: Condition) -> f64 {
+    let c = match condition {
+        Condition::Sharper => 2.0,
+        Condition::Sharp => 1.0,
+        Condition::Original => 0.0,
+        Condition::Blurry => -1.0,
+        Condition::Blurrier => -2.0,
+    };
+    c + 0.1 * i as f64
+}
+
+/// A lab whose stimulus set has `layouts` layouts with texture contrasts.
+fn lab(layouts: usize) -> Lab {
+    let lab = Lab::new(layouts, "");
+    let path = lab.dir.path().join("set").join(MANIFEST_FILE);
+    let mut manifest = Manifest::read(&path).unwrap();
+    for (i, layout) in manifest.layouts.iter_mut().enumerate() {
+        layout.texture_contrast = Condition::ALL
+            .into_iter()
+            .map(|c| (c.name().to_string(), contrast(i, c)))
+            .collect();
+    }
+    std::fs::write(&path, serde_json::to_string_pretty(&manifest).unwrap()).unwrap();
+    lab
+}
+
+fn pilot_options(kind: ObserverKind, subjects: usize, seed: u64) -> PilotOptions {
+    PilotOptions {
+        subjects,
+        seed: Some(seed),
+        ..PilotOptions::new(ObserverParams::new(kind))
+    }
+}
+
+fn csv_files(dir: &Path) -> Vec<PathBuf> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "csv"))
+        .collect();
+    files.sort();
+    files
+}
+
+#[test]
+fn a_pilot_writes_real_sessions_marked_pilot_and_analyses_them() {
+    let lab = lab(10);
+    let (experiment, stimuli) = (lab.experiment(), lab.stimuli());
+    let options = pilot_options(ObserverKind::Thesis, 10, 5);
+    let pilot = run_pilot(&experiment, &stimuli, &options).unwrap();
+    assert!(pilot
+        .dir
+        .starts_with(lab.dir.path().join("texture-search").join("pilot")));
+    assert!(pilot.dir.join(PILOT_FILE).is_file());
+
+    let files = csv_files(&pilot.data_dir);
+    assert_eq!(files.len(), 10);
+    let (mut misclicks, mut calibration_misses) = (0, 0);
+    for (k, file) in files.iter().enumerate() {
+        let sidecar = Sidecar::read(&file.with_extension("json")).unwrap();
+        assert!(sidecar.pilot);
+        assert_eq!(sidecar.subject.as_str(), format!("{:02}", k + 1));
+        assert_eq!(
+            serde_json::to_value(sidecar.status).unwrap(),
+            serde_json::json!("complete")
+        );
+        assert_eq!(sidecar.runs[0].display["simulation_seed"], 5);
+        let (header, rows) = read_csv(file);
+        let col = |name: &str| header.iter().position(|h| h == name).unwrap();
+        assert_eq!(rows.len(), 10);
+        for row in &rows {
+            misclicks += row[col("misclicks")].parse::<u32>().unwrap();
+            calibration_misses += row[col("calibration_misses")].parse::<u32>().unwrap();
+            // Every click the machine scored a hit lies in the target.
+            let layout = &row[col("layout")];
+            let i: usize = layout[1..].parse::<usize>().unwrap() - 1;
+            let (x, y): (f64, f64) = (
+                row[col("click_x")].parse().unwrap(),
+                row[col("click_y")].parse().unwrap(),
+            );
+            assert_eq!(&row[col("outcome")], "hit");
+            assert!(
+                support::target(i).contains(x, y, 0.0),
+                "{x},{y} outside {layout}"
+            );
+            assert!(row[col("frames")].parse::<u32>().unwrap() > 1);
+        }
+    }
+    // 100 trials at misclick_p 0.10 and calibration_miss_p 0.03.
+    assert!(
+        misclicks > 0 && calibration_misses > 0,
+        "{misclicks} {calibration_misses}"
+    );
+
+    let a = &pilot.analysis;
+    assert_eq!((a.n_trials, a.n_subjects, a.n_layouts), (100, 10, 10));
+    assert!(a.anova.term(Term::Condition).is_some());
+    for name in [
+        "report.md",
+        "report.json",
+        "conditions.csv",
+        "anova.csv",
+        "conditions.png",
+    ] {
+        assert!(pilot.analysis_dir.join(name).is_file(), "{name}");
+    }
+}
+
+#[test]
+fn pilot_sessions_record_exactly_the_in_memory_simulation() {
+    let lab = lab(10);
+    let (experiment, stimuli) = (lab.experiment(), lab.stimuli());
+    let options = pilot_options(ObserverKind::Saliency, 6, 11);
+    let pilot = run_pilot(&experiment, &stimuli, &options).unwrap();
+    let observer = Observer::new(
+        options.params.clone(),
+        &stimuli.layouts,
+        &stimuli.manifest,
+        11,
+        0,
+    )
+    .unwrap();
+    let sched = schedules(&experiment, &stimuli.layouts, &subject_ids(6)).unwrap();
+    let trials = simulate(&observer, &experiment.definition.trial, &sched);
+    let mut recorded = Vec::new();
+    for file in csv_files(&pilot.data_dir) {
+        let (header, rows) = read_csv(&file);
+        let rt = header.iter().position(|h| h == "rt_s").unwrap();
+        recorded.extend(rows.iter().map(|r| r[rt].parse::<f64>().unwrap()));
+    }
+    assert_eq!(recorded.len(), trials.rt_s.len());
+    for (a, b) in recorded.iter().zip(&trials.rt_s) {
+        // The CSV rounds nothing away beyond the nanosecond clock.
+        assert!((a - b).abs() < 1e-8, "{a} vs {b}");
+    }
+}
+
+#[test]
+fn a_pilot_repeats_from_its_seed_and_replaces_only_its_own_folder() {
+    let lab = lab(5);
+    let (experiment, stimuli) = (lab.experiment(), lab.stimuli());
+    let options = pilot_options(ObserverKind::Thesis, 5, 3);
+    let first = run_pilot(&experiment, &stimuli, &options).unwrap();
+    let bytes: Vec<Vec<u8>> = csv_files(&first.data_dir)
+        .iter()
+        .map(|f| std::fs::read(f).unwrap())
+        .collect();
+    let again = run_pilot(&experiment, &stimuli, &options).unwrap();
+    let bytes_again: Vec<Vec<u8>> = csv_files(&again.data_dir)
+        .iter()
+        .map(|f| std::fs::read(f).unwrap())
+        .collect();
+    assert_eq!(bytes, bytes_again);
+    let other = run_pilot(
+        &experiment,
+        &stimuli,
+        &pilot_options(ObserverKind::Thesis, 5, 4),
+    )
+    .unwrap();
+    let bytes_other: Vec<Vec<u8>> = csv_files(&other.data_dir)
+        .iter()
+        .map(|f| std::fs::read(f).unwrap())
+        .collect();
+    assert_ne!(bytes, bytes_other);
+
+    // A folder in the pilot's place that it did not write is left alone.
+    std::fs::remove_file(first.dir.join(PILOT_FILE)).unwrap();
+    let err = run_pilot(&experiment, &stimuli, &options).unwrap_err();
+    assert!(matches!(err, SimError::NotPilotFolder(_)), "{err}");
+    assert!(first.data_dir.exists());
+}
+
+/// Mean and standard error over `reps` simulated experiments of the
+/// per-condition mean search time (hits).
+fn condition_means(
+    params: &ObserverParams,
+    lab: &Lab,
+    subjects: usize,
+    reps: u64,
+) -> Vec<(f64, f64)> {
+    let (experiment, stimuli) = (lab.experiment(), lab.stimuli());
+    let sched = schedules(&experiment, &stimuli.layouts, &subject_ids(subjects)).unwrap();
+    let mut per_rep = vec![Vec::new(); 5];
+    for rep in 0..reps {
+        let observer =
+            Observer::new(params.clone(), &stimuli.layouts, &stimuli.manifest, 17, rep).unwrap();
+        let t = simulate(&observer, &experiment.definition.trial, &sched);
+        for (k, c) in Condition::ALL.into_iter().enumerate() {
+            let rts: Vec<f64> = (0..t.len())
+                .filter(|&i| t.condition[i] == c && t.hit[i])
+                .map(|i| t.rt_s[i])
+                .collect();
+            per_rep[k].push(rts.iter().sum::<f64>() / rts.len() as f64);
+        }
+    }
+    per_rep
+        .iter()
+        .map(|ms| {
+            let n = ms.len() as f64;
+            let mean = ms.iter().sum::<f64>() / n;
+            let var = ms.iter().map(|m| (m - mean).powi(2)).sum::<f64>() / (n - 1.0);
+            (mean, (var / n).sqrt())
+        })
+        .collect()
+}
+
+#[test]
+fn the_thesis_observer_recovers_table_5_1_within_monte_carlo_error() {
+    let lab = lab(20);
+    let params = ObserverParams::new(ObserverKind::Thesis);
+    let means = condition_means(&params, &lab, 21, 300);
+    for (k, &(mean, se)) in means.iter().enumerate() {
+        let want = THESIS_MEANS_S[k];
+        assert!(se < 0.03, "{se}");
+        assert!(
+            (mean - want).abs() < 4.0 * se,
+            "{}: {mean:.3} ± {se:.3}, Table 5.1 {want}",
+            Condition::ALL[k]
+        );
+    }
+    // And the order of Table 5.1: Sharper < Sharp < Original, Blurrier slowest.
+    assert!(means[4].0 < means[3].0 && means[3].0 < means[0].0 && means[0].0 < means[2].0);
+}
+
+#[test]
+fn the_saliency_observer_searches_faster_for_targets_of_higher_contrast() {
+    let lab = lab(20);
+    let params = ObserverParams::new(ObserverKind::Saliency);
+    let means = condition_means(&params, &lab, 20, 200);
+    // Expected mean of condition c: base · exp(−slope · contrast) averaged
+    // over the layouts (every layout shows every condition equally often).
+    for (k, c) in Condition::ALL.into_iter().enumerate() {
+        let want = (0..20)
+            .map(|i| {
+                params.saliency_base_s
+                    * (-params.saliency_slope_per_log_power * contrast(i, c)).exp()
+            })
+            .sum::<f64>()
+            / 20.0;
+        let (mean, se) = means[k];
+        assert!(
+            (mean - want).abs() < 4.0 * se,
+            "{c}: {mean:.3} ± {se:.3}, model {want:.3}"
+        );
+    }
+    let order = [
+        Condition::Sharper,
+        Condition::Sharp,
+        Condition::Original,
+        Condition::Blurry,
+        Condition::Blurrier,
+    ];
+    let m = |c: Condition| means[Condition::ALL.iter().position(|k| *k == c).unwrap()].0;
+    assert!(order.windows(2).all(|w| m(w[0]) < m(w[1])));
+}
+
+#[test]
+fn power_rises_with_the_number_of_subjects_and_repeats_from_the_seed() {
+    let lab = lab(10);
+    let (experiment, stimuli) = (lab.experiment(), lab.stimuli());
+    let options = PowerOptions {
+        params: ObserverParams::new(ObserverKind::Thesis),
+        sizes: vec![3, 10, 30],
+        runs: 200,
+        seed: 8,
+        alpha: 0.05,
+        analysis: Default::default(),
+    };
+    let count = std::sync::atomic::AtomicUsize::new(0);
+    let tick = || {
+        count.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    };
+    let result = power(&experiment, &stimuli, &options, &tick).unwrap();
+    assert_eq!(count.into_inner(), 600);
+    let r = &result.rows;
+    for w in r.windows(2) {
+        let margin = 2.0 * (w[0].mc_se.powi(2) + w[1].mc_se.powi(2)).sqrt();
+        assert!(w[1].power > w[0].power + margin, "{r:?}");
+    }
+    for row in r {
+        let se = (row.power * (1.0 - row.power) / 200.0).sqrt();
+        assert!((row.mc_se - se).abs() < 1e-12);
+    }
+    let again = power(&experiment, &stimuli, &options, &|| ()).unwrap();
+    assert_eq!(result.rows, again.rows);
+    // With no condition effect the test holds its level.
+    let mut null = options.clone();
+    null.params.thesis_means_s = [2.3; 5];
+    null.sizes = vec![10];
+    null.runs = 400;
+    let level = power(&experiment, &stimuli, &null, &|| ()).unwrap().rows[0].power;
+    // 0.05 ± 4 SE (SE = 0.011).
+    assert!((level - 0.05).abs() < 0.044, "{level}");
+}
+
+#[test]
+fn the_pilot_and_power_commands_print_and_write_their_reports() {
+    let lab = lab(10);
+    let bin = env!("CARGO_BIN_EXE_texsearch");
+    let out = Command::new(bin)
+        .args([
+            "pilot",
+            lab.experiment_path.to_str().unwrap(),
+            "--subjects",
+            "5",
+            "--seed",
+            "2",
+        ])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout.contains("Sharper") && stdout.contains("condition") && stdout.contains("Residual"),
+        "{stdout}"
+    );
+
+    let power_dir = lab.dir.path().join("power");
+    let out = Command::new(bin)
+        .args([
+            "power",
+            lab.experiment_path.to_str().unwrap(),
+            "--subjects",
+            "5,10",
+            "--runs",
+            "20",
+        ])
+        .args([
+            "--observer",
+            "saliency",
+            "--param",
+            "saliency_slope_per_log_power=0.1",
+            "--out",
+        ])
+        .arg(&power_dir)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(stdout.contains("saliency observer"), "{stdout}");
+    for name in ["power.csv", "power.json", "power.png", "power.svg"] {
+        assert!(power_dir.join(name).is_file(), "{name}");
+    }
+    let csv = std::fs::read_to_string(power_dir.join("power.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 3, "{csv}");
+
+    let out = Command::new(bin)
+        .args([
+            "pilot",
+            lab.experiment_path.to_str().unwrap(),
+            "--param",
+            "speed=3",
+        ])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && stderr.starts_with("texsearch: ") && stderr.contains("speed"),
+        "{stderr}"
+    );
+}
