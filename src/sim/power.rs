@@ -258,7 +258,7 @@ fn draw<DB: DrawingBackend>(
             grey,
         )))
         .map_err(plot_error)?
-        .label("0.8")
+        .label("power 0.8")
         .legend(move |(x, y)| PathElement::new(vec![(x - 10, y), (x + 10, y)], grey));
     let ink = BLACK.stroke_width(px(2.0).max(1));
     let cap = pad * 0.25;
