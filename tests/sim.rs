@@ -34,7 +34,12 @@ fn contrast(i: usize, condition: Condition) -> f64 {
 
 /// A lab whose stimulus set has `layouts` layouts with texture contrasts.
 fn lab(layouts: usize) -> Lab {
-    let lab = Lab::new(layouts, "");
+    lab_with(layouts, "")
+}
+
+/// [`lab`] with extra experiment TOML.
+fn lab_with(layouts: usize, extra_toml: &str) -> Lab {
+    let lab = Lab::new(layouts, extra_toml);
     let path = lab.dir.path().join("set").join(MANIFEST_FILE);
     let mut manifest = Manifest::read(&path).unwrap();
     for (i, layout) in manifest.layouts.iter_mut().enumerate() {
@@ -156,6 +161,56 @@ fn pilot_sessions_record_exactly_the_in_memory_simulation() {
         // The CSV rounds nothing away beyond the nanosecond clock.
         assert!((a - b).abs() < 1e-8, "{a} vs {b}");
     }
+}
+
+#[test]
+fn timeouts_and_first_click_misses_end_trials_as_the_machine_and_the_memory_model_agree() {
+    let lab = lab_with(10, "[trial]\ntimeout_s = 2.0\nresponse = \"first-click\"\n");
+    let (experiment, stimuli) = (lab.experiment(), lab.stimuli());
+    let mut options = pilot_options(ObserverKind::Thesis, 10, 21);
+    options.params.set("misclick_p", 0.3).unwrap();
+    let pilot = run_pilot(&experiment, &stimuli, &options).unwrap();
+    let observer = Observer::new(
+        options.params.clone(),
+        &stimuli.layouts,
+        &stimuli.manifest,
+        21,
+        0,
+    )
+    .unwrap();
+    let sched = schedules(&experiment, &stimuli.layouts, &subject_ids(10)).unwrap();
+    let trials = simulate(&observer, &experiment.definition.trial, &sched);
+    let mut outcomes = std::collections::BTreeMap::<String, usize>::new();
+    let mut i = 0;
+    for file in csv_files(&pilot.data_dir) {
+        let (header, rows) = read_csv(&file);
+        let col = |name: &str| header.iter().position(|h| h == name).unwrap();
+        for row in rows {
+            let outcome = row[col("outcome")].clone();
+            assert_eq!(
+                row[col("hit")] == "1",
+                trials.hit[i],
+                "trial {i}: {outcome}"
+            );
+            match outcome.as_str() {
+                "timeout" => assert!(row[col("rt_s")].is_empty() && trials.rt_s[i].is_nan()),
+                _ => {
+                    let rt: f64 = row[col("rt_s")].parse().unwrap();
+                    assert!(
+                        (rt - trials.rt_s[i]).abs() < 1e-8,
+                        "{rt} vs {}",
+                        trials.rt_s[i]
+                    );
+                    assert!(rt < 2.0);
+                }
+            }
+            *outcomes.entry(outcome).or_default() += 1;
+            i += 1;
+        }
+    }
+    assert_eq!(i, 100);
+    // With a 2 s timeout and 30% misclicks all three outcomes occur.
+    assert_eq!(outcomes.len(), 3, "{outcomes:?}");
 }
 
 #[test]

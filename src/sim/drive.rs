@@ -29,8 +29,8 @@ pub const SCREEN_PX: (u32, u32) = (1024, 768);
 /// the experiment's `display.scaling` says.
 ///
 /// # Errors
-/// None in practice (the screen is never smaller than the stimulus); the
-/// type keeps [`Rect::for_stimulus`]'s contract.
+/// [`SimError::Display`] if [`Rect::for_stimulus`] refuses the screen (it
+/// cannot, as the simulated screen is never smaller than the stimulus).
 pub fn geometry(experiment: &Experiment, stimuli: &StimulusSet) -> Result<Geometry, SimError> {
     let m = &stimuli.manifest;
     let (sw, sh) = (SCREEN_PX.0.max(m.width_px), SCREEN_PX.1.max(m.height_px));
@@ -53,7 +53,7 @@ pub fn geometry(experiment: &Experiment, stimuli: &StimulusSet) -> Result<Geomet
 }
 
 /// A point drawn uniformly inside `region` (rejection sampling in its
-/// bounding box; the first vertex's neighbourhood mean if the polygon is
+/// bounding box; the mean of its vertices if 1000 draws all miss a polygon
 /// too thin to hit).
 fn point_inside(region: &Region, s: &mut Stream) -> (f64, f64) {
     let b = &region.bbox;
