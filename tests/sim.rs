@@ -359,8 +359,17 @@ fn power_rises_with_the_number_of_subjects_and_repeats_from_the_seed() {
         let se = (row.power * (1.0 - row.power) / 200.0).sqrt();
         assert!((row.mc_se - se).abs() < 1e-12);
     }
-    let again = power(&experiment, &stimuli, &options, &|| ()).unwrap();
+    // The same numbers on one thread: nothing depends on scheduling.
+    let one_thread = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let again = one_thread.install(|| power(&experiment, &stimuli, &options, &|| ()).unwrap());
     assert_eq!(result.rows, again.rows);
+    let mut reseeded = options.clone();
+    reseeded.seed = 9;
+    let other = power(&experiment, &stimuli, &reseeded, &|| ()).unwrap();
+    assert_ne!(result.rows, other.rows);
     // With no condition effect the test holds its level.
     let mut null = options.clone();
     null.params.thesis_means_s = [2.3; 5];
