@@ -13,11 +13,13 @@
 //!   session data files and BIDS export.
 //! - [`analysis`]: per-condition search-time tables and the three-way ANOVA.
 //! - [`present`]: `texsearch run`, the fullscreen presenter (winit + wgpu).
+//! - [`sim`]: simulated observers, pilot runs and power analysis.
 
 pub mod analysis;
 pub mod condition;
 pub mod experiment;
 pub mod imageio;
 pub mod present;
+pub mod sim;
 pub mod stimuli;
 pub mod texture;
