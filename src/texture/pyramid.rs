@@ -31,12 +31,14 @@
 //! # Ok::<(), texsearch::texture::TextureError>(())
 //! ```
 
-use std::f64::consts::{FRAC_PI_2, PI};
+use std::f32::consts::FRAC_PI_2;
+use std::f64::consts::PI;
 
 use realfft::RealFftPlanner;
 use rustfft::num_complex::Complex32;
 use rustfft::FftPlanner;
 
+use super::fastmath;
 use super::fft2::{Fft2, FftWork};
 use super::{Plane, TextureError};
 
@@ -101,12 +103,12 @@ fn frequencies(
     })
 }
 
-/// A frequency in polar form.
+/// A frequency in polar form. `f32` is ample for masks stored as `f32`.
 #[derive(Clone, Copy)]
 struct Polar {
-    log_radius: f64,
-    cos_theta: f64,
-    sin_theta: f64,
+    log_radius: f32,
+    cos_theta: f32,
+    sin_theta: f32,
 }
 
 impl Polar {
@@ -116,23 +118,35 @@ impl Polar {
         let r = (x * x + y * y).sqrt();
         if r == 0.0 {
             Polar {
-                log_radius: (2.0 / w0 as f64).log2(),
+                log_radius: (2.0 / w0 as f64).log2() as f32,
                 cos_theta: 1.0,
                 sin_theta: 0.0,
             }
         } else {
             Polar {
-                log_radius: r.log2(),
-                cos_theta: x / r,
-                sin_theta: y / r,
+                log_radius: log2(r as f32),
+                cos_theta: (x / r) as f32,
+                sin_theta: (y / r) as f32,
             }
         }
     }
 }
 
+/// `log₂ x`, exact at powers of two (where the radial masks change from
+/// transition to constant, so the cropped spectrum's edges stay masked out).
+fn log2(x: f32) -> f32 {
+    let l = fastmath::ln(x) * std::f32::consts::LOG2_E;
+    let nearest = l.round();
+    if (l - nearest).abs() < 1e-5 {
+        nearest
+    } else {
+        l
+    }
+}
+
 /// Raised-cosine transition in log₂ radius from `start` to `start + 1`:
 /// `(lo, hi)` with `lo² + hi² = 1`, `hi = 0` below `start`, `hi = 1` above.
-fn radial(log_rad: f64, start: f64) -> (f64, f64) {
+fn radial(log_rad: f32, start: f32) -> (f32, f32) {
     let u = log_rad - start;
     if u <= 0.0 {
         (1.0, 0.0)
@@ -171,19 +185,13 @@ impl Geometry {
         let polar0: Vec<Polar> = frequencies(full, full)
             .map(|(x, y)| Polar::new(x, y, width))
             .collect();
-        let (lowpass0, highpass0) = polar0
-            .iter()
-            .map(|p| {
-                let (lo, hi) = radial(p.log_radius, -1.0);
-                (lo as f32, hi as f32)
-            })
-            .unzip();
+        let (lowpass0, highpass0) = polar0.iter().map(|p| radial(p.log_radius, -1.0)).unzip();
 
-        let gain = angular_gain();
-        let directions: Vec<(f64, f64)> = (0..ORIENTATIONS)
+        let gain = angular_gain() as f32;
+        let directions: Vec<(f32, f32)> = (0..ORIENTATIONS)
             .map(|b| {
                 let phase = PI * b as f64 / ORIENTATIONS as f64;
-                (phase.cos(), phase.sin())
+                (phase.cos() as f32, phase.sin() as f32)
             })
             .collect();
         let mut bands = Vec::with_capacity(levels * ORIENTATIONS);
@@ -191,8 +199,8 @@ impl Geometry {
         let mut crops: Vec<Vec<usize>> = Vec::with_capacity(levels);
         let mut polar = polar0;
         for k in 0..levels {
-            let start = -(k as f64) - 2.0;
-            let highpass: Vec<f64> = polar
+            let start = -(k as f32) - 2.0;
+            let highpass: Vec<f32> = polar
                 .iter()
                 .map(|p| radial(p.log_radius, start).1)
                 .collect();
@@ -204,7 +212,7 @@ impl Geometry {
                         .zip(&highpass)
                         .map(|(p, &hi)| {
                             let c = p.cos_theta * cos_phi + p.sin_theta * sin_phi;
-                            (gain * c.powi(ORDER) * hi) as f32
+                            gain * c.powi(ORDER) * hi
                         })
                         .collect(),
                 );
@@ -214,7 +222,7 @@ impl Geometry {
             lowpass.push(
                 polar
                     .iter()
-                    .map(|p| radial(p.log_radius, start).0 as f32)
+                    .map(|p| radial(p.log_radius, start).0)
                     .collect(),
             );
             crops.push(crop);
