@@ -185,12 +185,23 @@ fn draw<DB: DrawingBackend>(
 /// # Errors
 /// [`AnalysisError::Plot`] if drawing or encoding fails.
 pub fn png(rows: &[ConditionRow]) -> Result<Vec<u8>, AnalysisError> {
+    let (w, _) = PNG_SIZE_PX;
+    render_png(PNG_SIZE_PX, |root| {
+        draw(root, rows, f64::from(w) / f64::from(SVG_SIZE_PX.0))
+    })
+}
+
+/// Draws a figure of `(width, height)` pixels with `draw` on an RGB bitmap
+/// (with the bundled font registered) and encodes it as PNG.
+pub(crate) fn render_png(
+    (w, h): (u32, u32),
+    draw: impl FnOnce(&DrawingArea<BitMapBackend<'_>, Shift>) -> Result<(), AnalysisError>,
+) -> Result<Vec<u8>, AnalysisError> {
     register_font();
-    let (w, h) = PNG_SIZE_PX;
     let mut rgb = vec![0u8; (w * h * 3) as usize];
     {
         let root = BitMapBackend::with_buffer(&mut rgb, (w, h)).into_drawing_area();
-        draw(&root, rows, f64::from(w) / f64::from(SVG_SIZE_PX.0))?;
+        draw(&root)?;
     }
     let mut out = Vec::new();
     image::ImageEncoder::write_image(

@@ -19,7 +19,7 @@ use super::memory::{schedules, simulate};
 use super::observer::{Observer, ObserverParams};
 use super::{random, subject_ids, SimError};
 use crate::analysis::model::Term;
-use crate::analysis::plot::{plot_error, register_font, FONT};
+use crate::analysis::plot::{plot_error, register_font, render_png, FONT};
 use crate::analysis::{self, AnalysisError};
 use crate::experiment::definition::{Experiment, StimulusSet};
 use crate::experiment::software_version;
@@ -311,23 +311,10 @@ fn draw<DB: DrawingBackend>(
 /// # Errors
 /// [`AnalysisError::Plot`] if drawing or encoding fails.
 pub fn png(result: &PowerResult) -> Result<Vec<u8>, AnalysisError> {
-    register_font();
-    let (w, h) = PNG_SIZE_PX;
-    let mut rgb = vec![0u8; (w * h * 3) as usize];
-    {
-        let root = BitMapBackend::with_buffer(&mut rgb, (w, h)).into_drawing_area();
-        draw(&root, result, f64::from(w) / f64::from(SVG_SIZE_PX.0))?;
-    }
-    let mut out = Vec::new();
-    image::ImageEncoder::write_image(
-        image::codecs::png::PngEncoder::new(&mut out),
-        &rgb,
-        w,
-        h,
-        image::ExtendedColorType::Rgb8,
-    )
-    .map_err(plot_error)?;
-    Ok(out)
+    let (w, _) = PNG_SIZE_PX;
+    render_png(PNG_SIZE_PX, |root| {
+        draw(root, result, f64::from(w) / f64::from(SVG_SIZE_PX.0))
+    })
 }
 
 /// The power curve as an SVG document.
