@@ -185,23 +185,29 @@ fn draw<DB: DrawingBackend>(
 /// # Errors
 /// [`AnalysisError::Plot`] if drawing or encoding fails.
 pub fn png(rows: &[ConditionRow]) -> Result<Vec<u8>, AnalysisError> {
-    let (w, _) = PNG_SIZE_PX;
-    render_png(PNG_SIZE_PX, |root| {
-        draw(root, rows, f64::from(w) / f64::from(SVG_SIZE_PX.0))
-    })
+    render_png(|root, scale| draw(root, rows, scale))
 }
 
-/// Draws a figure of `(width, height)` pixels with `draw` on an RGB bitmap
-/// (with the bundled font registered) and encodes it as PNG.
+/// Renders the figure as an SVG document.
+///
+/// # Errors
+/// [`AnalysisError::Plot`] if drawing fails.
+pub fn svg(rows: &[ConditionRow]) -> Result<String, AnalysisError> {
+    render_svg(|root, scale| draw(root, rows, scale))
+}
+
+/// Draws a figure of [`PNG_SIZE_PX`] with `draw(root, scale)` on an RGB
+/// bitmap (bundled font registered) and encodes it as PNG. `scale` is the
+/// PNG's size relative to [`SVG_SIZE_PX`], for line widths and text.
 pub(crate) fn render_png(
-    (w, h): (u32, u32),
-    draw: impl FnOnce(&DrawingArea<BitMapBackend<'_>, Shift>) -> Result<(), AnalysisError>,
+    draw: impl FnOnce(&DrawingArea<BitMapBackend<'_>, Shift>, f64) -> Result<(), AnalysisError>,
 ) -> Result<Vec<u8>, AnalysisError> {
     register_font();
+    let (w, h) = PNG_SIZE_PX;
     let mut rgb = vec![0u8; (w * h * 3) as usize];
     {
         let root = BitMapBackend::with_buffer(&mut rgb, (w, h)).into_drawing_area();
-        draw(&root)?;
+        draw(&root, f64::from(w) / f64::from(SVG_SIZE_PX.0))?;
     }
     let mut out = Vec::new();
     image::ImageEncoder::write_image(
@@ -215,16 +221,15 @@ pub(crate) fn render_png(
     Ok(out)
 }
 
-/// Renders the figure as an SVG document.
-///
-/// # Errors
-/// [`AnalysisError::Plot`] if drawing fails.
-pub fn svg(rows: &[ConditionRow]) -> Result<String, AnalysisError> {
+/// Draws a figure of [`SVG_SIZE_PX`] with `draw(root, 1.0)` as an SVG document.
+pub(crate) fn render_svg(
+    draw: impl FnOnce(&DrawingArea<SVGBackend<'_>, Shift>, f64) -> Result<(), AnalysisError>,
+) -> Result<String, AnalysisError> {
     register_font();
     let mut out = String::new();
     {
         let root = SVGBackend::with_string(&mut out, SVG_SIZE_PX).into_drawing_area();
-        draw(&root, rows, 1.0)?;
+        draw(&root, 1.0)?;
     }
     Ok(out)
 }

@@ -19,7 +19,7 @@ use super::memory::{schedules, simulate};
 use super::observer::{Observer, ObserverParams};
 use super::{random, subject_ids, SimError};
 use crate::analysis::model::Term;
-use crate::analysis::plot::{plot_error, register_font, render_png, FONT};
+use crate::analysis::plot::{plot_error, render_png, render_svg, FONT};
 use crate::analysis::{self, AnalysisError};
 use crate::experiment::definition::{Experiment, StimulusSet};
 use crate::experiment::software_version;
@@ -214,11 +214,6 @@ pub fn csv(result: &PowerResult) -> String {
     s
 }
 
-/// PNG size in pixels.
-pub const PNG_SIZE_PX: (u32, u32) = (1280, 960);
-/// SVG size in (CSS) pixels.
-pub const SVG_SIZE_PX: (u32, u32) = (640, 480);
-
 fn draw<DB: DrawingBackend>(
     root: &DrawingArea<DB, plotters::coord::Shift>,
     result: &PowerResult,
@@ -311,10 +306,7 @@ fn draw<DB: DrawingBackend>(
 /// # Errors
 /// [`AnalysisError::Plot`] if drawing or encoding fails.
 pub fn png(result: &PowerResult) -> Result<Vec<u8>, AnalysisError> {
-    let (w, _) = PNG_SIZE_PX;
-    render_png(PNG_SIZE_PX, |root| {
-        draw(root, result, f64::from(w) / f64::from(SVG_SIZE_PX.0))
-    })
+    render_png(|root, scale| draw(root, result, scale))
 }
 
 /// The power curve as an SVG document.
@@ -322,13 +314,7 @@ pub fn png(result: &PowerResult) -> Result<Vec<u8>, AnalysisError> {
 /// # Errors
 /// [`AnalysisError::Plot`] if drawing fails.
 pub fn svg(result: &PowerResult) -> Result<String, AnalysisError> {
-    register_font();
-    let mut out = String::new();
-    {
-        let root = SVGBackend::with_string(&mut out, SVG_SIZE_PX).into_drawing_area();
-        draw(&root, result, 1.0)?;
-    }
-    Ok(out)
+    render_svg(|root, scale| draw(root, result, scale))
 }
 
 /// Writes `power.csv`, `power.json`, `power.png` and `power.svg` into
