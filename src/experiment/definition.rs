@@ -433,7 +433,8 @@ impl Experiment {
                 .into())
             }
         };
-        let manifest = Manifest::read(&manifest_path)?;
+        // Parse the bytes that are hashed, so the two cannot disagree.
+        let manifest = Manifest::parse(&manifest_path, &bytes)?;
         let layouts: Vec<String> = match &self.definition.layouts {
             Some(layouts) => layouts.clone(),
             None => manifest.layout_ids().map(str::to_string).collect(),

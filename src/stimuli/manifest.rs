@@ -153,16 +153,23 @@ pub enum ManifestError {
 impl Manifest {
     /// Reads and checks `manifest.json` at `path`.
     pub fn read(path: &Path) -> Result<Manifest, ManifestError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ManifestError::Io {
+        let bytes = std::fs::read(path).map_err(|source| ManifestError::Io {
             path: path.to_path_buf(),
             source,
         })?;
-        let manifest: Manifest = serde_json::from_str(&text).map_err(|e| ManifestError::Parse {
-            path: path.to_path_buf(),
-            line: e.line(),
-            column: e.column(),
-            message: e.to_string(),
-        })?;
+        Manifest::parse(path, &bytes)
+    }
+
+    /// Parses and checks the bytes of a manifest read from `path` (named in
+    /// errors), for callers that also need the bytes themselves, e.g. to hash.
+    pub fn parse(path: &Path, bytes: &[u8]) -> Result<Manifest, ManifestError> {
+        let manifest: Manifest =
+            serde_json::from_slice(bytes).map_err(|e| ManifestError::Parse {
+                path: path.to_path_buf(),
+                line: e.line(),
+                column: e.column(),
+                message: e.to_string(),
+            })?;
         manifest.check().map_err(|message| ManifestError::Invalid {
             path: path.to_path_buf(),
             message,
