@@ -46,6 +46,31 @@ impl Condition {
         Condition::Sharper,
     ];
 
+    /// The conditions ordered by the target's texture emphasis, from most
+    /// hidden to most emphasised: Blurrier < Blurry < Original < Sharp <
+    /// Sharper. The thesis's hypothesis is that search time falls along this
+    /// order; contact sheets, plots and the linear-trend contrast use it.
+    pub const EMPHASIS_ORDER: [Condition; 5] = [
+        Condition::Blurrier,
+        Condition::Blurry,
+        Condition::Original,
+        Condition::Sharp,
+        Condition::Sharper,
+    ];
+
+    /// The mean search time (time to fixation) Su (2005) reports for this
+    /// condition in Table 5.1 (§5.1.1), in seconds.
+    #[must_use]
+    pub fn su2005_mean_search_time_s(self) -> f64 {
+        match self {
+            Condition::Original => 2.34,
+            Condition::Blurry => 2.36,
+            Condition::Blurrier => 2.76,
+            Condition::Sharp => 2.28,
+            Condition::Sharper => 2.12,
+        }
+    }
+
     /// The name used in every file and report.
     #[must_use]
     pub fn name(self) -> &'static str {

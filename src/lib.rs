@@ -8,6 +8,8 @@
 //!   power-map emphasis); pure functions over image buffers, no I/O.
 //! - [`imageio`]: reading photographs as grey levels and writing 8-bit PNGs.
 //! - [`stimuli`]: stimulus sets and their manifest.
+//! - [`provenance`]: versions, content hashes and timestamps every output records.
+//! - [`atomic`]: writing files and folders all or nothing.
 //! - [`condition`]: the five search conditions every part names alike.
 //! - [`experiment`]: the experiment file, schedule, trial state machine,
 //!   session data files and BIDS export.
@@ -16,10 +18,12 @@
 //! - [`sim`]: simulated observers, pilot runs and power analysis.
 
 pub mod analysis;
+pub mod atomic;
 pub mod condition;
 pub mod experiment;
 pub mod imageio;
 pub mod present;
+pub mod provenance;
 pub mod sim;
 pub mod stimuli;
 pub mod texture;

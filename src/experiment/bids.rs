@@ -25,7 +25,7 @@ use serde_json::{json, Map, Value};
 
 use super::definition::bids_label;
 use super::session::{SessionError, Sidecar, COLUMNS};
-use super::software_version;
+use crate::provenance::software_version;
 
 /// The BIDS version the dataset follows: the release whose schema
 /// bids-validator 1.15 checks against (it defines `StimulusPresentation`
@@ -281,7 +281,7 @@ fn copy_stimuli(
                     "cannot read it ({e}); the export copies every image shown into the dataset"
                 ),
             })?;
-            let found = super::sha256_hex(&bytes);
+            let found = crate::provenance::sha256_hex(&bytes);
             if found != entry.image_sha256 {
                 return Err(BidsError::Stimulus {
                     path: from,

@@ -304,7 +304,7 @@ impl Experiment {
         })?;
         let experiment = Experiment {
             path: path.to_path_buf(),
-            sha256: super::sha256_hex(text.as_bytes()),
+            sha256: crate::provenance::sha256_hex(text.as_bytes()),
             definition,
         };
         experiment.check()?;
@@ -460,7 +460,7 @@ impl Experiment {
         }
         Ok(StimulusSet {
             dir,
-            manifest_sha256: super::sha256_hex(&bytes),
+            manifest_sha256: crate::provenance::sha256_hex(&bytes),
             manifest,
             layouts,
         })

@@ -220,7 +220,7 @@ impl Schedule {
             rng: RngRecord {
                 algorithm: "ChaCha20 (rand_chacha 0.10, 32-byte seed, stream 0)".into(),
                 derivation: "seed = SHA-256(\"texsearch/schedule/v1\" || experiment seed as u64 LE || subject id UTF-8 || 0x00 || session as u32 LE); conditions (random: one uniform draw in 0..5 per layout in experiment order, by rejection sampling on next_u64) then Fisher-Yates shuffle of the layout order, i from L-1 down to 1, j uniform in 0..=i; latin-square positions: Fisher-Yates of 0..L with seed SHA-256(\"texsearch/latin-square/v1\" || experiment seed as u64 LE), condition index (position + subject number mod 5) mod 5".into(),
-                subject_seed_hex: super::hex(&subject_seed),
+                subject_seed_hex: crate::provenance::hex(&subject_seed),
             },
             trials,
         })

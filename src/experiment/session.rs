@@ -36,7 +36,7 @@ use super::schedule::{RngRecord, Schedule, ScheduleError, SubjectId};
 use super::trial::{
     Action, Event, Geometry, PlannedTrial, SessionStatus, TrialMachine, TrialRecord,
 };
-use super::{software_version, utc_now};
+use crate::provenance::{software_version, utc_now};
 use crate::condition::Condition;
 use crate::stimuli::manifest::MANIFEST_FILE;
 

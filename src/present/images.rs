@@ -7,7 +7,7 @@ use std::path::Path;
 
 use super::PresentError;
 use crate::experiment::definition::StimulusSet;
-use crate::experiment::sha256_hex;
+use crate::provenance::sha256_hex;
 
 /// One decoded stimulus: 8-bit grey pixels, row-major, no padding.
 #[derive(Debug, Clone, PartialEq, Eq)]

@@ -23,7 +23,8 @@ use crate::analysis::{self, Analysis};
 use crate::experiment::definition::{Experiment, StimulusSet};
 use crate::experiment::session::RunSetup;
 use crate::experiment::trial::SessionStatus;
-use crate::experiment::{software_version, Session, SubjectId};
+use crate::experiment::{Session, SubjectId};
+use crate::provenance::software_version;
 
 /// The number of subjects of Su (2005) §5.1.2, the default.
 pub const THESIS_SUBJECTS: usize = 21;

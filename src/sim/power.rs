@@ -22,7 +22,7 @@ use crate::analysis::model::Term;
 use crate::analysis::plot::{plot_error, render_png, render_svg, FONT};
 use crate::analysis::{self, AnalysisError};
 use crate::experiment::definition::{Experiment, StimulusSet};
-use crate::experiment::software_version;
+use crate::provenance::software_version;
 
 /// The usual significance level.
 pub const ALPHA: f64 = 0.05;

@@ -18,7 +18,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use rayon::prelude::*;
-use sha2::{Digest, Sha256};
+use crate::provenance::{sha256_hex, software_version};
 
 use crate::condition::{Condition, RegionScales};
 use crate::imageio::write_gray_png;
@@ -247,7 +247,7 @@ pub fn generate(
             .collect::<Result<Vec<_>, GenerateError>>()
     })?;
     let mut manifest = Manifest {
-        generator: generator_version(),
+        generator: software_version(),
         width_px: width as u32,
         height_px: height as u32,
         seed,
@@ -269,12 +269,6 @@ pub fn generate(
     })?;
     stage.commit()?;
     Ok(manifest)
-}
-
-/// `texsearch <version>`, as written into every manifest.
-#[must_use]
-pub fn generator_version() -> String {
-    format!("texsearch {}", env!("CARGO_PKG_VERSION"))
 }
 
 enum Task {
@@ -311,12 +305,6 @@ pub fn ks_map(
     Plane::new(width, height, ks)
 }
 
-fn sha256_hex(bytes: &[u8]) -> String {
-    Sha256::digest(bytes)
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect()
-}
 
 /// Writes one layout's five images and contact sheet into `dir`, with
 /// `analysis` of its image if it was already made.
