@@ -9,6 +9,7 @@
 //! - [`imageio`]: reading photographs as grey levels and writing 8-bit PNGs.
 //! - [`stimuli`]: stimulus sets and their manifest.
 //! - [`provenance`]: versions, content hashes and timestamps every output records.
+//! - [`assets`]: the bundled font.
 //! - [`atomic`]: writing files and folders all or nothing.
 //! - [`condition`]: the five search conditions every part names alike.
 //! - [`experiment`]: the experiment file, schedule, trial state machine,
@@ -18,6 +19,7 @@
 //! - [`sim`]: simulated observers, pilot runs and power analysis.
 
 pub mod analysis;
+pub mod assets;
 pub mod atomic;
 pub mod condition;
 pub mod experiment;

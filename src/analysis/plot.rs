@@ -20,7 +20,7 @@ use super::AnalysisError;
 use crate::condition::Condition;
 
 /// The font every text in the figure uses.
-static FONT_BYTES: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+static FONT_BYTES: &[u8] = crate::assets::DEJAVU_SANS_TTF;
 pub(crate) const FONT: &str = "sans-serif";
 
 /// The x-axis order: emphasis from sharpened target to blurred target.

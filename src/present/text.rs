@@ -14,7 +14,7 @@ use fontdue::layout::{CoordinateSystem, Layout, LayoutSettings, TextStyle, WrapS
 use fontdue::{Font, FontSettings};
 
 /// The bundled font.
-const FONT_TTF: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+static FONT_TTF: &[u8] = crate::assets::DEJAVU_SANS_TTF;
 
 /// A block of set text: glyph coverage (0 = background, 255 = ink), one byte
 /// a pixel, row-major.
