@@ -2,8 +2,9 @@
 //!
 //! Every file and report names conditions exactly as [`Condition::name`]
 //! spells them. The texture scale factors `ks` per region are the table in
-//! `DESIGN.md`: positive values increase texture variation ("sharpen" in
-//! texture space), negative values decrease it ("blur").
+//! `docs/design.md` ("Contracts"): positive values increase texture
+//! variation ("sharpen" in texture space), negative values decrease it
+//! ("blur").
 
 use std::fmt;
 use std::str::FromStr;
@@ -83,7 +84,7 @@ impl Condition {
         }
     }
 
-    /// The `ks` per region for this condition (DESIGN.md, thesis §5.1.1).
+    /// The `ks` per region for this condition (`docs/design.md`, thesis §5.1.1).
     #[must_use]
     pub fn region_scales(self) -> RegionScales {
         let (target, distractors, rest) = match self {
