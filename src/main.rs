@@ -7,7 +7,6 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand};
 
 use texsearch::analysis::{self, anova::SsType};
-use texsearch::condition::Condition;
 use texsearch::experiment::bids::export_bids;
 use texsearch::experiment::definition::{
     DefinitionError, Experiment, StimulusSet, DEFAULT_EXPERIMENT,
@@ -21,7 +20,6 @@ use texsearch::sim::{pilot, power};
 use texsearch::stimuli::generate::{self, GenerateOptions, LayoutSource, Progress};
 use texsearch::stimuli::manifest::Manifest;
 use texsearch::stimuli::scene::DEFAULT_SEED;
-use texsearch::stimuli::sheet::SHEET_ORDER;
 use texsearch::texture::{self, EmphasisParams, Plane, PowerMapAnalysis};
 
 /// Visual-search experiments on texture-power-map emphasis (Su 2005).
@@ -176,7 +174,8 @@ enum Export {
 
 #[derive(Args)]
 struct GenerateArgs {
-    /// Layouts file (TOML); without it, the 20 built-in scenes.
+    /// Layouts file (TOML) or a LabelMe JSON annotation; without it, the 20
+    /// built-in scenes.
     layouts: Option<PathBuf>,
     /// Folder of the set [default: stimuli/sets/default, or
     /// stimuli/sets/<name of the layouts file>].
@@ -185,12 +184,43 @@ struct GenerateArgs {
     /// Layouts generated at once [default: one per CPU].
     #[arg(long, value_parser = clap::value_parser!(u16).range(1..))]
     jobs: Option<u16>,
-    /// Replace an existing set.
+    /// Replace an existing set (only a folder this program wrote: its
+    /// manifest lists every file in it).
     #[arg(long)]
     force: bool,
     /// Seed of the built-in scenes.
     #[arg(long, default_value_t = DEFAULT_SEED, conflicts_with = "layouts")]
     seed: u64,
+    /// Write the set even if a condition equals the Original or the target
+    /// contrast does not rise from Blurrier to Sharper.
+    #[arg(long)]
+    allow_flat: bool,
+    /// Largest photograph or mask read, in megapixels.
+    #[arg(long, value_name = "MP", default_value_t = imageio::DEFAULT_MAX_MEGAPIXELS, value_parser = megapixels)]
+    max_megapixels: f64,
+}
+
+/// The range of `--max-megapixels`.
+fn megapixels(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && (0.01..=1000.0).contains(&v) => Ok(v),
+        _ => Err(format!("expected megapixels from 0.01 to 1000, got {s:?}")),
+    }
+}
+
+/// Largest |ks| `emphasize` accepts: exp(8 · kh) already scales band
+/// amplitudes by orders of magnitude; the thesis uses |ks| ≤ 2.
+const MAX_ABS_KS: f32 = 8.0;
+
+fn ks_value(s: &str) -> Result<f32, String> {
+    let v = parse_number(s)?;
+    if v.abs() <= MAX_ABS_KS {
+        Ok(v)
+    } else {
+        Err(format!(
+            "expected ks from -{MAX_ABS_KS} to {MAX_ABS_KS} (the thesis uses ±1 and ±2), got {s}"
+        ))
+    }
 }
 
 #[derive(Args)]
@@ -201,7 +231,7 @@ struct EmphasizeArgs {
     paths: Vec<PathBuf>,
     /// Texture scale factor: +1/+2 increase texture variation ("sharpen"),
     /// −1/−2 decrease it ("blur").
-    #[arg(long, allow_negative_numbers = true, value_parser = finite)]
+    #[arg(long, allow_negative_numbers = true, value_parser = ks_value)]
     ks: f32,
     /// 8-bit grey PNG of the input's size: 255 applies ks fully, 0 not at
     /// all. Without a mask ks applies to the whole image.
@@ -223,6 +253,9 @@ struct EmphasizeArgs {
     /// mask instead of IN.
     #[arg(long, conflicts_with = "mask")]
     example: bool,
+    /// Largest input or mask read, in megapixels.
+    #[arg(long, value_name = "MP", default_value_t = imageio::DEFAULT_MAX_MEGAPIXELS, value_parser = megapixels)]
+    max_megapixels: f64,
 }
 
 fn parse_number(s: &str) -> Result<f32, String> {
@@ -234,10 +267,6 @@ fn parse_number(s: &str) -> Result<f32, String> {
     } else {
         Err(format!("expected a finite number, got {s}"))
     }
-}
-
-fn finite(s: &str) -> Result<f32, String> {
-    parse_number(s)
 }
 
 fn non_negative(s: &str) -> Result<f32, String> {
@@ -357,11 +386,7 @@ fn ensure_stimuli(experiment: &Experiment) -> Result<StimulusSet> {
                 "stimulus set {} not found: generating it from the built-in scenes",
                 dir.display()
             );
-            let options = GenerateOptions {
-                out: dir,
-                jobs: 0,
-                force: false,
-            };
+            let options = GenerateOptions::new(dir);
             generate_set(&LayoutSource::Builtin { seed: DEFAULT_SEED }, &options)?;
             Ok(experiment.load_stimuli()?)
         }
@@ -478,6 +503,12 @@ fn generate_set(source: &LayoutSource, options: &GenerateOptions) -> Result<Mani
         bar
     });
     let report = |p: Progress<'_>| match (&bar, p) {
+        (_, Progress::RemovedStale { path }) => {
+            eprintln!(
+                "removed stale staging folder {} (left by a run that was stopped)",
+                path.display()
+            );
+        }
         (Some(bar), Progress::Started { layouts }) => bar.set_length(layouts as u64),
         (Some(bar), Progress::LayoutDone { id, done, .. }) => {
             bar.set_position(done as u64);
@@ -503,6 +534,8 @@ fn run_generate(args: GenerateArgs) -> Result<()> {
         jobs,
         force,
         seed,
+        allow_flat,
+        max_megapixels,
     } = args;
     let out = out.unwrap_or_else(|| match &layouts {
         None => PathBuf::from(generate::DEFAULT_SET_DIR),
@@ -521,6 +554,8 @@ fn run_generate(args: GenerateArgs) -> Result<()> {
         out: out.clone(),
         jobs: jobs.map_or(0, usize::from),
         force,
+        allow_flat,
+        read_limits: imageio::ReadLimits::from_megapixels(max_megapixels),
     };
     let started = std::time::Instant::now();
     let manifest = generate_set(&source, &options)?;
@@ -531,26 +566,13 @@ fn run_generate(args: GenerateArgs) -> Result<()> {
         out.display(),
         started.elapsed().as_secs_f64()
     );
-    println!("target texture contrast (nepers, target minus ring):");
-    print!("{:<12}", "layout");
-    for c in SHEET_ORDER {
-        print!("{:>10}", c.name());
-    }
-    println!();
-    for layout in &manifest.layouts {
-        print!("{:<12}", layout.id);
-        for c in SHEET_ORDER {
-            let v = layout.texture_contrast.get(Condition::name(c)).copied();
-            print!("{:>10}", v.map_or("-".to_string(), |v| format!("{v:.3}")));
-        }
-        println!();
-    }
+    print!("{}", generate::contrast_table(&manifest));
     Ok(())
 }
 
 /// Reads the mask at `path` as a ks weight map (0–1) of the given size.
-fn read_mask(path: &Path, size: (usize, usize)) -> Result<Plane> {
-    let mut mask = imageio::read_luma(path)?;
+fn read_mask(path: &Path, size: (usize, usize), limits: &imageio::ReadLimits) -> Result<Plane> {
+    let mut mask = imageio::read_luma(path, limits)?;
     if mask.size() != size {
         bail!(
             "--mask {}: the mask is {}×{}, expected the input's size {}×{}",
@@ -563,6 +585,21 @@ fn read_mask(path: &Path, size: (usize, usize)) -> Result<Plane> {
     }
     mask.data_mut().iter_mut().for_each(|v| *v /= 255.0);
     Ok(mask)
+}
+
+/// Whether `a` and `b` name the same file (`b` need not exist yet).
+fn same_file(a: &Path, b: &Path) -> bool {
+    let canonical = |p: &Path| {
+        p.canonicalize().ok().or_else(|| {
+            let parent = p.parent().filter(|d| !d.as_os_str().is_empty());
+            let dir = parent.unwrap_or(Path::new(".")).canonicalize().ok()?;
+            Some(dir.join(p.file_name()?))
+        })
+    };
+    match (canonical(a), canonical(b)) {
+        (Some(a), Some(b)) => a == b,
+        _ => a == b,
+    }
 }
 
 fn emphasize(args: &EmphasizeArgs) -> Result<()> {
@@ -578,11 +615,27 @@ fn emphasize(args: &EmphasizeArgs) -> Result<()> {
         }
         (true, _) => bail!("with --example give only OUT (the example is the input)"),
         (false, [input, output]) => {
-            let image = imageio::read_luma(input)?;
+            if same_file(input, output) {
+                bail!(
+                    "OUT {} is the input: write the result to another file",
+                    output.display()
+                );
+            }
+            if let Some(folder) = output.parent().filter(|p| !p.as_os_str().is_empty()) {
+                if !folder.is_dir() {
+                    bail!(
+                        "OUT {}: the folder {} does not exist",
+                        output.display(),
+                        folder.display()
+                    );
+                }
+            }
+            let limits = imageio::ReadLimits::from_megapixels(args.max_megapixels);
+            let image = imageio::read_luma(input, &limits)?;
             let weights = args
                 .mask
                 .as_deref()
-                .map(|m| read_mask(m, image.size()))
+                .map(|m| read_mask(m, image.size(), &limits))
                 .transpose()?;
             (image, weights, input.display().to_string(), output)
         }

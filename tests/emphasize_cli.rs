@@ -4,8 +4,10 @@
 use std::path::Path;
 use std::process::{Command, Output};
 
-use texsearch::imageio::{read_luma, write_gray_png};
+use texsearch::imageio::{read_luma, write_gray_png, ReadLimits};
 use texsearch::texture::example;
+
+mod stimuli_support;
 
 fn texsearch(args: &[&str], dir: &Path) -> Output {
     Command::new(env!("CARGO_BIN_EXE_texsearch"))
@@ -51,9 +53,9 @@ fn emphasizes_a_masked_region_and_reports_clipping() {
         stdout.contains("out.png: 160×120, ks 2") && stdout.contains("clipped"),
         "{stdout}"
     );
-    let input = read_luma(&dir.path().join("in.png")).unwrap();
-    let output = read_luma(&dir.path().join("out.png")).unwrap();
-    let mask = read_luma(&dir.path().join("mask.png")).unwrap();
+    let input = read_luma(&dir.path().join("in.png"), &ReadLimits::default()).unwrap();
+    let output = read_luma(&dir.path().join("out.png"), &ReadLimits::default()).unwrap();
+    let mask = read_luma(&dir.path().join("mask.png"), &ReadLimits::default()).unwrap();
     // Inside the mask the image changes; far outside it hardly does.
     let change = |inside: bool| -> f64 {
         let (mut sum, mut n) = (0.0, 0.0);
@@ -83,8 +85,8 @@ fn ks_zero_writes_the_input_unchanged() {
     );
     assert!(out.status.success(), "{}", stderr(&out));
     assert_eq!(
-        read_luma(&dir.path().join("in.png")).unwrap(),
-        read_luma(&dir.path().join("same.png")).unwrap()
+        read_luma(&dir.path().join("in.png"), &ReadLimits::default()).unwrap(),
+        read_luma(&dir.path().join("same.png"), &ReadLimits::default()).unwrap()
     );
 }
 
@@ -97,7 +99,9 @@ fn the_built_in_example_needs_only_an_output() {
     );
     assert!(out.status.success(), "{}", stderr(&out));
     assert_eq!(
-        read_luma(&dir.path().join("ex.png")).unwrap().size(),
+        read_luma(&dir.path().join("ex.png"), &ReadLimits::default())
+            .unwrap()
+            .size(),
         (1024, 768)
     );
 }
@@ -109,6 +113,7 @@ fn bad_input_is_a_one_line_error_and_writes_nothing() {
     write_gray_png(&dir.path().join("small-mask.png"), 80, 60, &[0; 80 * 60]).unwrap();
     write_gray_png(&dir.path().join("tiny.png"), 7, 7, &[0; 49]).unwrap();
     std::fs::write(dir.path().join("junk.png"), b"not a png").unwrap();
+    stimuli_support::write_png_bomb(&dir.path().join("bomb.png"), 20_000, 20_000);
     let cases: &[(&[&str], &str)] = &[
         (
             &["emphasize", "missing.png", "out.png", "--ks", "1"],
@@ -182,6 +187,15 @@ fn bad_input_is_a_one_line_error_and_writes_nothing() {
         ),
         (&["emphasize", "tiny.png", "out.png", "--ks", "1"], "7×7"),
         (
+            &["emphasize", "bomb.png", "out.png", "--ks", "1"],
+            "20000×20000 pixels is more than the limit",
+        ),
+        (
+            &["emphasize", "in.png", "out.png", "--ks", "1e30"],
+            "-8 to 8",
+        ),
+        (&["emphasize", "in.png", "out.png", "--ks", "-9"], "-8 to 8"),
+        (
             &["emphasize", "in.png", "no-such-folder/out.png", "--ks", "1"],
             "no-such-folder",
         ),
@@ -205,5 +219,18 @@ fn bad_input_is_a_one_line_error_and_writes_nothing() {
         .unwrap()
         .map(|e| e.unwrap().file_name())
         .collect();
-    assert_eq!(names.len(), 5, "{names:?}");
+    assert_eq!(names.len(), 6, "{names:?}");
+}
+
+#[test]
+fn the_input_is_never_the_output() {
+    let dir = tempfile::tempdir().unwrap();
+    write_example(dir.path());
+    let before = std::fs::read(dir.path().join("in.png")).unwrap();
+    for out_name in ["in.png", "./in.png"] {
+        let out = texsearch(&["emphasize", "in.png", out_name, "--ks", "1"], dir.path());
+        assert!(!out.status.success());
+        assert!(stderr(&out).contains("is the input"), "{}", stderr(&out));
+    }
+    assert_eq!(std::fs::read(dir.path().join("in.png")).unwrap(), before);
 }

@@ -48,7 +48,7 @@ fn bands_match_pyrtools() {
     let dir = fixture_dir();
     let fixture: Fixture =
         serde_json::from_str(&std::fs::read_to_string(dir.join("bands.json")).unwrap()).unwrap();
-    let image = read_luma(&dir.join("image.png")).unwrap();
+    let image = read_luma(&dir.join("image.png"), &Default::default()).unwrap();
     let pyramid = SteerablePyramid::build(&image, Some(fixture.height)).unwrap();
 
     let mut checked = 0;

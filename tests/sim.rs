@@ -45,7 +45,7 @@ fn lab_with(layouts: usize, extra_toml: &str) -> Lab {
     for (i, layout) in manifest.layouts.iter_mut().enumerate() {
         layout.texture_contrast = Condition::ALL
             .into_iter()
-            .map(|c| (c.name().to_string(), contrast(i, c)))
+            .map(|c| (c, contrast(i, c)))
             .collect();
     }
     std::fs::write(&path, serde_json::to_string_pretty(&manifest).unwrap()).unwrap();

@@ -109,3 +109,149 @@ fn a_missing_photo_is_named_with_its_layout() {
     );
     assert!(!dir.path().join("set").exists());
 }
+
+mod stimuli_support;
+
+/// A folder with one real photograph (a 151×113 crop of scikit-image's
+/// camera.png) and a layouts file fitting it to 256×192.
+fn photo_folder(photo: &str) -> tempfile::TempDir {
+    let dir = tempfile::tempdir().unwrap();
+    let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/photos");
+    std::fs::copy(
+        fixtures.join("camera-small.png"),
+        dir.path().join("camera.png"),
+    )
+    .unwrap();
+    std::fs::write(
+        dir.path().join("layouts.toml"),
+        format!(
+            "width_px = 256\nheight_px = 192\n[[layout]]\nid = \"cam\"\nphoto = \"{photo}\"\n\
+             target = {{ ellipse = {{ cx = 38, cy = 35, rx = 16, ry = 11 }} }}\n"
+        ),
+    )
+    .unwrap();
+    dir
+}
+
+fn stderr_of(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+#[test]
+fn force_never_deletes_a_file_the_set_does_not_list() {
+    let dir = photo_folder("camera.png");
+    let run = |args: &[&str]| texsearch(args, dir.path());
+    let first = run(&["generate", "layouts.toml", "--out", "set"]);
+    assert!(first.status.success(), "{}", stderr_of(&first));
+    // Every file of the set is replaced by --force ...
+    let again = run(&["generate", "layouts.toml", "--out", "set", "--force"]);
+    assert!(again.status.success(), "{}", stderr_of(&again));
+    assert!(dir.path().join("set/cam_target.png").is_file());
+    // ... but not a folder holding a file of the user's.
+    std::fs::write(dir.path().join("set/notes.txt"), b"mine").unwrap();
+    let refused = run(&["generate", "layouts.toml", "--out", "set", "--force"]);
+    assert!(!refused.status.success());
+    assert!(
+        stderr_of(&refused).contains("notes.txt"),
+        "{}",
+        stderr_of(&refused)
+    );
+    assert_eq!(
+        std::fs::read(dir.path().join("set/notes.txt")).unwrap(),
+        b"mine"
+    );
+    // A manifest.json that is not a texsearch manifest makes no set.
+    let d = dir.path().join("d");
+    std::fs::create_dir(&d).unwrap();
+    std::fs::write(d.join("manifest.json"), b"{}").unwrap();
+    std::fs::write(d.join("notes.txt"), b"mine").unwrap();
+    let refused = run(&["generate", "layouts.toml", "--out", "d", "--force"]);
+    assert!(!refused.status.success());
+    let err = stderr_of(&refused);
+    assert!(err.contains("not a texsearch manifest"), "{err}");
+    assert_eq!(std::fs::read(d.join("notes.txt")).unwrap(), b"mine");
+    assert_eq!(std::fs::read(d.join("manifest.json")).unwrap(), b"{}");
+}
+
+#[test]
+fn a_killed_runs_staging_folder_is_removed_and_reported() {
+    let dir = photo_folder("camera.png");
+    // A pid above Linux's pid_max is never a live process.
+    let stale = dir.path().join(".set.partial-4999999");
+    std::fs::create_dir(&stale).unwrap();
+    std::fs::write(stale.join("cam_Original.png"), b"half").unwrap();
+    let out = texsearch(&["generate", "layouts.toml", "--out", "set"], dir.path());
+    assert!(out.status.success(), "{}", stderr_of(&out));
+    assert!(
+        stderr_of(&out).contains("removed stale staging folder"),
+        "{}",
+        stderr_of(&out)
+    );
+    assert!(!stale.exists());
+    let mut left: Vec<String> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    left.sort();
+    assert_eq!(left, ["camera.png", "layouts.toml", "set"]);
+}
+
+#[cfg(unix)]
+#[test]
+fn every_file_of_a_set_gets_the_users_umask() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = photo_folder("camera.png");
+    let bin = env!("CARGO_BIN_EXE_texsearch");
+    let out = Command::new("sh")
+        .arg("-c")
+        .arg(format!(
+            "umask 027 && exec '{bin}' generate layouts.toml --out set"
+        ))
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", stderr_of(&out));
+    for entry in std::fs::read_dir(dir.path().join("set")).unwrap() {
+        let entry = entry.unwrap();
+        let mode = entry.metadata().unwrap().permissions().mode() & 0o777;
+        assert_eq!(mode, 0o640, "{:?}", entry.file_name());
+    }
+}
+
+#[test]
+fn a_decompression_bomb_photo_is_a_one_line_error() {
+    let dir = photo_folder("bomb.png");
+    stimuli_support::write_png_bomb(&dir.path().join("bomb.png"), 20_000, 20_000);
+    let out = texsearch(&["generate", "layouts.toml", "--out", "set"], dir.path());
+    assert!(!out.status.success());
+    let err = stderr_of(&out);
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    assert!(
+        err.contains("bomb.png") && err.contains("20000×20000") && err.contains("\"cam\""),
+        "{err}"
+    );
+    assert!(!dir.path().join("set").exists());
+}
+
+#[test]
+fn a_set_whose_conditions_do_not_differ_is_refused_unless_allowed() {
+    let dir = photo_folder("flat.png");
+    image::GrayImage::from_pixel(151, 113, image::Luma([128]))
+        .save(dir.path().join("flat.png"))
+        .unwrap();
+    let out = texsearch(&["generate", "layouts.toml", "--out", "set"], dir.path());
+    assert!(!out.status.success());
+    let err = stderr_of(&out);
+    assert!(
+        err.contains("\"cam\"")
+            && err.contains("identical to the Original")
+            && err.contains("--allow-flat"),
+        "{err}"
+    );
+    assert!(!dir.path().join("set").exists());
+    let allowed = texsearch(
+        &["generate", "layouts.toml", "--out", "set", "--allow-flat"],
+        dir.path(),
+    );
+    assert!(allowed.status.success(), "{}", stderr_of(&allowed));
+}

@@ -18,11 +18,8 @@ fn default_set() -> &'static (tempfile::TempDir, Manifest) {
     static SET: OnceLock<(tempfile::TempDir, Manifest)> = OnceLock::new();
     SET.get_or_init(|| {
         let dir = tempfile::tempdir().unwrap();
-        let options = GenerateOptions {
-            out: dir.path().join("default"),
-            jobs: 2,
-            force: false,
-        };
+        let mut options = GenerateOptions::new(dir.path().join("default"));
+        options.jobs = 2;
         let manifest = generate(&LayoutSource::default(), &options, &|_| {}).unwrap();
         (dir, manifest)
     })
@@ -32,17 +29,10 @@ fn default_set() -> &'static (tempfile::TempDir, Manifest) {
 fn texture_contrast_rises_strictly_from_blurrier_to_sharper_on_every_builtin_layout() {
     let (_, manifest) = default_set();
     assert_eq!(manifest.layouts.len(), 20);
-    let order = [
-        Condition::Blurrier,
-        Condition::Blurry,
-        Condition::Original,
-        Condition::Sharp,
-        Condition::Sharper,
-    ];
     for layout in &manifest.layouts {
-        let c: Vec<f64> = order
+        let c: Vec<f64> = Condition::EMPHASIS_ORDER
             .iter()
-            .map(|c| layout.texture_contrast[c.name()])
+            .map(|c| layout.texture_contrast[c])
             .collect();
         for pair in c.windows(2) {
             assert!(pair[0] < pair[1], "{}: {c:?}", layout.id);
@@ -166,7 +156,7 @@ distractors = [{{ rect = {{ x = 150, y = 100, width = 50, height = 40 }} }}]
 [[layout]]
 id = "b"
 photo = "b.png"
-target = {{ polygon = [[300, 60], [380, 70], [360, 150], [290, 140]] }}
+target = {{ polygon = [[340, 60], [420, 70], [400, 150], [330, 140]] }}
 {extra}"#
     );
     let path = dir.path().join("layouts.toml");
@@ -174,12 +164,17 @@ target = {{ polygon = [[300, 60], [380, 70], [360, 150], [290, 140]] }}
     (dir, path)
 }
 
+/// Options for the user sets of these tests. Their "photographs" are one
+/// periodic pattern everywhere, so the target's texture contrast need not
+/// rise over the conditions (layout "b" dips at the Original); these tests
+/// are about fitting, checking and replacing, so the flat check is off
+/// (it is tested on real photographs in stimuli_photos.rs and stimuli_cli.rs).
 fn options(out: PathBuf, force: bool) -> GenerateOptions {
-    GenerateOptions {
-        out,
-        jobs: 2,
-        force,
-    }
+    let mut options = GenerateOptions::new(out);
+    options.jobs = 2;
+    options.force = force;
+    options.allow_flat = true;
+    options
 }
 
 #[test]
@@ -192,7 +187,7 @@ fn a_user_set_records_the_fit_transform_and_is_reproducible() {
     let b = &one.layouts[1];
     assert_eq!(b.transform.scale, 0.5);
     assert_eq!(b.transform.offset_y_px, 32.0);
-    assert_eq!(b.target.bbox.x0, 145.0);
+    assert_eq!(b.target.bbox.x0, 165.0);
     assert_eq!(b.target.bbox.y0, 62.0);
     assert_eq!(one.seed, 3);
 }

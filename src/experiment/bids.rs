@@ -274,24 +274,23 @@ fn copy_stimuli(
             if !copied.insert(to.clone()) {
                 continue;
             }
-            let from = set.dir.join(&entry.image);
-            let bytes = std::fs::read(&from).map_err(|e| BidsError::Stimulus {
-                path: from.clone(),
-                message: format!(
-                    "cannot read it ({e}); the export copies every image shown into the dataset"
-                ),
-            })?;
-            let found = crate::provenance::sha256_hex(&bytes);
-            if found != entry.image_sha256 {
-                return Err(BidsError::Stimulus {
-                    path: from,
-                    message: format!(
-                        "SHA-256 is {found}, but the session {} recorded {}: the image changed since it was shown",
-                        s.csv.display(),
-                        entry.image_sha256
-                    ),
-                });
-            }
+            let bytes = crate::stimuli::set::verify_file(&set.dir, &entry.image, &entry.image_sha256)
+                .map_err(|e| match e {
+                    crate::stimuli::set::VerifyError::Read { path, error } => BidsError::Stimulus {
+                        path,
+                        message: format!(
+                            "cannot read it ({error}); the export copies every image shown into the dataset"
+                        ),
+                    },
+                    crate::stimuli::set::VerifyError::Changed { path, found, .. } => BidsError::Stimulus {
+                        path,
+                        message: format!(
+                            "SHA-256 is {found}, but the session {} recorded {}: the image changed since it was shown",
+                            s.csv.display(),
+                            entry.image_sha256
+                        ),
+                    },
+                })?;
             if let Some(parent) = to.parent() {
                 std::fs::create_dir_all(parent).map_err(io(parent))?;
             }

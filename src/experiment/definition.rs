@@ -23,7 +23,9 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::stimuli::manifest::{Manifest, ManifestError, MANIFEST_FILE};
+use crate::stimuli::manifest::{ManifestError, MANIFEST_FILE};
+use crate::stimuli::set::SetError;
+pub use crate::stimuli::set::StimulusSet;
 
 /// The experiment every command uses when none is named.
 pub const DEFAULT_EXPERIMENT: &str = "experiments/texture-search.toml";
@@ -418,66 +420,17 @@ impl Experiment {
     /// the experiment needs. A set that has not been generated yet gives
     /// [`DefinitionError::StimulusSetMissing`], which the caller can act on.
     pub fn load_stimuli(&self) -> Result<StimulusSet, DefinitionError> {
-        let dir = self.stimulus_dir();
-        let manifest_path = dir.join(MANIFEST_FILE);
-        let bytes = match std::fs::read(&manifest_path) {
-            Ok(bytes) => bytes,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-                return Err(DefinitionError::StimulusSetMissing { dir })
+        StimulusSet::open(&self.stimulus_dir(), self.definition.layouts.as_deref()).map_err(|e| {
+            match e {
+                SetError::Missing { dir } => DefinitionError::StimulusSetMissing { dir },
+                SetError::Manifest(e) => DefinitionError::Manifest(e),
+                SetError::Incomplete { message, .. } => DefinitionError::StimulusSetMismatch {
+                    path: self.path.clone(),
+                    message,
+                },
             }
-            Err(source) => {
-                return Err(ManifestError::Io {
-                    path: manifest_path,
-                    source,
-                }
-                .into())
-            }
-        };
-        // Parse the bytes that are hashed, so the two cannot disagree.
-        let manifest = Manifest::parse(&manifest_path, &bytes)?;
-        let layouts: Vec<String> = match &self.definition.layouts {
-            Some(layouts) => layouts.clone(),
-            None => manifest.layout_ids().map(str::to_string).collect(),
-        };
-        if layouts.is_empty() {
-            return Err(DefinitionError::StimulusSetMismatch {
-                path: self.path.clone(),
-                message: format!("stimulus set {} has no layouts", dir.display()),
-            });
-        }
-        for layout in &layouts {
-            for condition in crate::condition::Condition::ALL {
-                if manifest.image(layout, condition).is_none() {
-                    return Err(DefinitionError::StimulusSetMismatch {
-                        path: self.path.clone(),
-                        message: format!(
-                            "stimulus set {} has no image of layout {layout:?} in condition {condition}",
-                            dir.display()
-                        ),
-                    });
-                }
-            }
-        }
-        Ok(StimulusSet {
-            dir,
-            manifest_sha256: crate::provenance::sha256_hex(&bytes),
-            manifest,
-            layouts,
         })
     }
-}
-
-/// A loaded stimulus set and the layouts an experiment uses from it.
-#[derive(Debug, Clone, PartialEq)]
-pub struct StimulusSet {
-    /// The set's folder.
-    pub dir: PathBuf,
-    /// SHA-256 of `manifest.json`'s bytes, lower-case hex.
-    pub manifest_sha256: String,
-    /// The manifest.
-    pub manifest: Manifest,
-    /// The layouts the experiment uses, in experiment (or manifest) order.
-    pub layouts: Vec<String>,
 }
 
 /// `text` without the characters a BIDS label may not hold.

@@ -7,7 +7,7 @@ use std::path::Path;
 
 use super::PresentError;
 use crate::experiment::definition::StimulusSet;
-use crate::provenance::sha256_hex;
+use crate::stimuli::set::VerifyError;
 
 /// One decoded stimulus: 8-bit grey pixels, row-major, no padding.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -31,18 +31,21 @@ pub fn load_images(stimuli: &StimulusSet) -> Result<Vec<StimulusImage>, PresentE
         .filter(|entry| stimuli.layouts.contains(&entry.layout))
         .map(|entry| {
             let path = stimuli.dir.join(&entry.file);
-            let bytes = std::fs::read(&path).map_err(|source| PresentError::ImageIo {
-                path: path.clone(),
-                source,
-            })?;
-            let found = sha256_hex(&bytes);
-            if found != entry.sha256 {
-                return Err(PresentError::ImageChanged {
+            let bytes = stimuli.verify(entry).map_err(|e| match e {
+                VerifyError::Read { path, error } => PresentError::ImageIo {
                     path,
-                    expected: entry.sha256.clone(),
+                    source: error,
+                },
+                VerifyError::Changed {
+                    path,
+                    expected,
                     found,
-                });
-            }
+                } => PresentError::ImageChanged {
+                    path,
+                    expected,
+                    found,
+                },
+            })?;
             decode_grey(&path, &bytes, m.width_px, m.height_px).map(|pixels| StimulusImage {
                 file: entry.file.clone(),
                 width_px: m.width_px,

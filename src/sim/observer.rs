@@ -325,7 +325,7 @@ impl Observer {
                             .layouts
                             .iter()
                             .find(|e| &e.id == layout)
-                            .and_then(|e| e.texture_contrast.get(c.name()))
+                            .and_then(|e| e.texture_contrast.get(&c))
                             .copied()
                             .filter(|v| v.is_finite())
                             .ok_or_else(|| SimError::MissingContrast {

@@ -118,13 +118,6 @@ fn pick_distractors(scene: &Scene, contrast: &[f64], count: usize, feather_px: f
 mod tests {
     use super::*;
 
-    /// Where the target's contrast ranks among all objects of a scene, 0..1.
-    fn target_rank(built: &BuiltinLayout) -> f64 {
-        let c = &built.object_contrast;
-        let target = c[c.len() - 1];
-        c[..c.len() - 1].iter().filter(|&&v| v < target).count() as f64 / (c.len() - 1) as f64
-    }
-
     #[test]
     fn distractors_are_the_most_contrasted_eligible_objects_and_keep_clear_of_the_target() {
         let (built, _) =
@@ -150,6 +143,5 @@ mod tests {
             .filter(|&&c| c > weakest)
             .count();
         assert!(above <= built.object_contrast.len() / 3, "{above}");
-        eprintln!("target rank {}", target_rank(&built));
     }
 }

@@ -9,31 +9,40 @@
 //! final 8-bit image. Layouts run in parallel on a pool of `jobs` threads,
 //! each holding one layout's analysis at a time, which bounds the memory.
 //!
+//! A set can never be silently useless: a modified condition whose image
+//! equals the Original, or a target contrast that does not rise strictly
+//! Blurrier < Blurry < Original < Sharp < Sharper, stops generation with
+//! the layout and the numbers (unless [`GenerateOptions::allow_flat`]).
+//!
 //! Everything is checked before anything is written, and the set is
-//! written into a staging folder renamed into place at the end
-//! ([`super::staging`]).
+//! written into a staging folder ([`crate::atomic::StagedDir`]) renamed
+//! into place at the end; an existing folder is replaced only under the
+//! ownership rule of [`super::staging`].
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use crate::provenance::{sha256_hex, software_version};
 use rayon::prelude::*;
 
+use crate::atomic::{self, AtomicError, StagedDir};
 use crate::condition::{Condition, RegionScales};
-use crate::imageio::write_gray_png;
+use crate::imageio::{encode_gray_png, ReadLimits};
+use crate::provenance::{sha256_hex, software_version};
 use crate::texture::{
     max_height, quantize_u8, EmphasisParams, Plane, PowerMapAnalysis, TextureError,
 };
 
 use super::builtin::builtin_layout;
 use super::contrast::{ContrastProbe, CONTRAST_LEVELS, RING_INNER_PX, RING_OUTER_PX};
-use super::layouts::{self, LayoutError, LayoutsFile, PreparedLayout, DEFAULT_FEATHER_PX};
-use super::manifest::{ImageEntry, LayoutEntry, Manifest, MANIFEST_FILE};
+use super::layouts::{
+    self, LayoutError, LayoutsFile, PreparedLayout, CANVAS_GREY, DEFAULT_FEATHER_PX,
+};
+use super::manifest::{FileEntry, ImageEntry, LayoutEntry, Manifest, MANIFEST_FILE};
 use super::region::{feather, SoftMask};
 use super::scene::{self, DEFAULT_LAYOUT_COUNT, DEFAULT_SEED};
 use super::sheet::contact_sheet;
-use super::staging::{check_destination, StagedSet, StagingError};
+use super::staging::{check_destination, StagingError};
 
 /// Where the default set goes when no `--out` is given.
 pub const DEFAULT_SET_DIR: &str = "stimuli/sets/default";
@@ -46,7 +55,7 @@ pub enum LayoutSource {
         /// The set's seed.
         seed: u64,
     },
-    /// A layouts file (TOML).
+    /// A layouts file (TOML), or a LabelMe annotation given on its own.
     File(PathBuf),
 }
 
@@ -63,13 +72,40 @@ pub struct GenerateOptions {
     pub out: PathBuf,
     /// Layouts processed at once; 0 = one per CPU.
     pub jobs: usize,
-    /// Replace an existing set.
+    /// Replace an existing set (only one this program wrote; see
+    /// [`super::staging::check_destination`]).
     pub force: bool,
+    /// Write the set even when a condition equals the Original or the
+    /// target contrast does not rise over the five conditions.
+    pub allow_flat: bool,
+    /// Bounds on the photographs and masks read.
+    pub read_limits: ReadLimits,
+}
+
+impl GenerateOptions {
+    /// Options writing into `out` with every default: one job per CPU, no
+    /// replacing, no flat sets, the default read limits.
+    #[must_use]
+    pub fn new(out: impl Into<PathBuf>) -> GenerateOptions {
+        GenerateOptions {
+            out: out.into(),
+            jobs: 0,
+            force: false,
+            allow_flat: false,
+            read_limits: ReadLimits::default(),
+        }
+    }
 }
 
 /// What the caller is told as generation goes on.
 #[derive(Debug, Clone, Copy)]
 pub enum Progress<'a> {
+    /// A staging folder left beside the destination by a run that was
+    /// killed was removed.
+    RemovedStale {
+        /// The folder removed.
+        path: &'a Path,
+    },
     /// Every layout checked; generation starts.
     Started {
         /// Number of layouts.
@@ -95,6 +131,17 @@ pub enum GenerateError {
     /// The destination cannot be written or replaced.
     #[error(transparent)]
     Staging(#[from] StagingError),
+    /// The staging folder could not be made or put in place.
+    #[error(transparent)]
+    Atomic(#[from] AtomicError),
+    /// A layout's conditions do not differ as they must.
+    #[error("layout {layout:?}: {message} (pass --allow-flat to write it anyway)")]
+    Flat {
+        /// The layout.
+        layout: String,
+        /// What is flat, with the numbers.
+        message: String,
+    },
     /// The texture pipeline refused a layout.
     #[error("layout {layout:?}: {source}")]
     Texture {
@@ -140,6 +187,15 @@ pub fn contact_sheet_file_name(layout: &str) -> String {
     format!("{layout}_contact.png")
 }
 
+/// File name of a layout's target preview.
+#[must_use]
+pub fn target_preview_file_name(layout: &str) -> String {
+    format!("{layout}_target.png")
+}
+
+/// Margin around the target's bounding box in its preview, pixels.
+pub const PREVIEW_MARGIN_PX: f64 = 8.0;
+
 /// Generates the set of `source` into `options.out` and returns its
 /// manifest (also written there as `manifest.json`).
 pub fn generate(
@@ -160,7 +216,7 @@ pub fn generate(
         }
         LayoutSource::File(path) => {
             let file = LayoutsFile::load(path)?;
-            let prepared = layouts::prepare(&file)?;
+            let prepared = layouts::prepare(&file, &options.read_limits)?;
             let mut params = EmphasisParams::default();
             let p = file.pipeline;
             params.sigma_low_px = p.sigma_low_px.unwrap_or(params.sigma_low_px);
@@ -199,7 +255,10 @@ pub fn generate(
             (tasks, settings, file.seed, size)
         }
     };
-    let stage = StagedSet::begin(&options.out, options.force)?;
+    let (stage, removed) = StagedDir::begin(&options.out)?;
+    for path in &removed {
+        progress(Progress::RemovedStale { path });
+    }
     let jobs = if options.jobs == 0 {
         std::thread::available_parallelism().map_or(1, usize::from)
     } else {
@@ -235,7 +294,8 @@ pub fn generate(
                     }
                     Task::Prepared(layout) => (*layout, None),
                 };
-                let result = generate_layout(&layout, analysis, &settings, &dir)?;
+                let result =
+                    generate_layout(&layout, analysis, &settings, &dir, options.allow_flat)?;
                 let n = done.fetch_add(1, Ordering::SeqCst) + 1;
                 progress(Progress::LayoutDone {
                     id: &layout.id,
@@ -263,10 +323,9 @@ pub fn generate(
         path: manifest_path.clone(),
         message: e.to_string(),
     })?;
-    std::fs::write(&manifest_path, json + "\n").map_err(|e| GenerateError::Write {
-        path: manifest_path.clone(),
-        message: e.to_string(),
-    })?;
+    atomic::write_file(&manifest_path, (json + "\n").as_bytes())?;
+    // The destination may have changed while the set was made.
+    check_destination(&options.out, options.force)?;
     stage.commit()?;
     Ok(manifest)
 }
@@ -305,18 +364,25 @@ pub fn ks_map(
     Plane::new(width, height, ks)
 }
 
-/// Writes one layout's five images and contact sheet into `dir`, with
-/// `analysis` of its image if it was already made.
+/// Writes one layout's five images, contact sheet and target preview into
+/// `dir`, with `analysis` of its image if it was already made. Unless
+/// `allow_flat`, refuses a layout whose conditions do not differ as they
+/// must ([`check_not_flat`]).
 fn generate_layout(
     layout: &PreparedLayout,
     analysis: Option<PowerMapAnalysis>,
     settings: &Settings,
     dir: &Path,
+    allow_flat: bool,
 ) -> Result<(LayoutEntry, Vec<ImageEntry>), GenerateError> {
     let (w, h) = layout.image.size();
     let texture_err = |source| GenerateError::Texture {
         layout: layout.id.clone(),
         source,
+    };
+    let write_err = |file: &str, message: String| GenerateError::Write {
+        path: dir.join(file),
+        message,
     };
     let image = &layout.image;
     let analysis = match analysis {
@@ -331,7 +397,6 @@ fn generate_layout(
         .map(|d| feather(&d.mask, feather_px))
         .collect();
     let probe = ContrastProbe::new(&layout.target.region.polygon);
-    let mut images = Vec::with_capacity(Condition::ALL.len());
     let mut pixels: Vec<(Condition, Vec<u8>)> = Vec::with_capacity(Condition::ALL.len());
     let mut contrast = BTreeMap::new();
     for condition in Condition::ALL {
@@ -348,16 +413,6 @@ fn generate_layout(
             analysis.synthesize(&ks).map_err(texture_err)?
         };
         let quantized = quantize_u8(&output);
-        let file = image_file_name(&layout.id, condition);
-        let path = dir.join(&file);
-        write_gray_png(&path, w, h, &quantized.pixels).map_err(|e| GenerateError::Write {
-            path: path.clone(),
-            message: e.to_string(),
-        })?;
-        let bytes = std::fs::read(&path).map_err(|e| GenerateError::Write {
-            path: path.clone(),
-            message: e.to_string(),
-        })?;
         let shown = Plane::new(
             w,
             h,
@@ -370,28 +425,53 @@ fn generate_layout(
                 settings.params.power_floor_rel,
             )
             .map_err(texture_err)?;
-        contrast.insert(condition.name().to_string(), c);
-        images.push(ImageEntry {
-            layout: layout.id.clone(),
-            condition,
-            file,
-            sha256: sha256_hex(&bytes),
-            target: layout.target.region.clone(),
-        });
+        contrast.insert(condition, c);
         pixels.push((condition, quantized.pixels));
     }
-    let views: Vec<(Condition, &[u8])> = pixels.iter().map(|(c, p)| (*c, p.as_slice())).collect();
+    if !allow_flat {
+        check_not_flat(&pixels, &contrast).map_err(|message| GenerateError::Flat {
+            layout: layout.id.clone(),
+            message,
+        })?;
+    }
     let distractor_regions: Vec<_> = layout
         .distractors
         .iter()
         .map(|d| d.region.clone())
         .collect();
+    let mut files: Vec<(String, Vec<u8>)> = Vec::with_capacity(Condition::ALL.len() + 2);
+    let mut images = Vec::with_capacity(Condition::ALL.len());
+    for (condition, p) in &pixels {
+        let file = image_file_name(&layout.id, *condition);
+        let bytes = encode_gray_png(w, h, p).map_err(|m| write_err(&file, m))?;
+        images.push(ImageEntry {
+            layout: layout.id.clone(),
+            condition: *condition,
+            file: file.clone(),
+            sha256: sha256_hex(&bytes),
+            target: layout.target.region.clone(),
+        });
+        files.push((file, bytes));
+    }
+    let views: Vec<(Condition, &[u8])> = pixels.iter().map(|(c, p)| (*c, p.as_slice())).collect();
     let (sw, sh, sheet) = contact_sheet(&views, w, h, &layout.target.region, &distractor_regions);
-    let sheet_path = dir.join(contact_sheet_file_name(&layout.id));
-    write_gray_png(&sheet_path, sw, sh, &sheet).map_err(|e| GenerateError::Write {
-        path: sheet_path.clone(),
-        message: e.to_string(),
-    })?;
+    let sheet_file = contact_sheet_file_name(&layout.id);
+    let sheet_bytes = encode_gray_png(sw, sh, &sheet).map_err(|m| write_err(&sheet_file, m))?;
+    files.push((sheet_file, sheet_bytes));
+    let (pw, ph, preview) = target_preview(image, layout, PREVIEW_MARGIN_PX, CANVAS_GREY);
+    let preview_file = target_preview_file_name(&layout.id);
+    let preview_bytes =
+        encode_gray_png(pw, ph, &preview).map_err(|m| write_err(&preview_file, m))?;
+    let preview_entry = FileEntry {
+        file: preview_file.clone(),
+        sha256: sha256_hex(&preview_bytes),
+    };
+    files.push((preview_file, preview_bytes));
+    let named: Vec<(&str, &[u8])> = files
+        .iter()
+        .map(|(n, b)| (n.as_str(), b.as_slice()))
+        .collect();
+    atomic::write_files(dir, &named)?;
     let p = &settings.params;
     let mut parameters = BTreeMap::new();
     parameters.insert("sigma_low_px".to_string(), f64::from(p.sigma_low_px));
@@ -415,8 +495,108 @@ fn generate_layout(
         transform: layout.transform,
         parameters,
         texture_contrast: contrast,
+        target_preview: Some(preview_entry),
     };
     Ok((entry, images))
+}
+
+/// Why a layout's conditions would make a useless experiment, if they
+/// would: a modified condition whose 8-bit image is the Original's, or a
+/// target contrast that does not rise strictly along
+/// [`Condition::EMPHASIS_ORDER`].
+fn check_not_flat(
+    pixels: &[(Condition, Vec<u8>)],
+    contrast: &BTreeMap<Condition, f64>,
+) -> Result<(), String> {
+    let original = pixels
+        .iter()
+        .find(|(c, _)| *c == Condition::Original)
+        .map(|(_, p)| p.as_slice());
+    for (condition, p) in pixels {
+        if *condition != Condition::Original && Some(p.as_slice()) == original {
+            return Err(format!(
+                "the {condition} image is identical to the Original (the pipeline changed nothing)"
+            ));
+        }
+    }
+    let values: Vec<f64> = Condition::EMPHASIS_ORDER
+        .iter()
+        .map(|c| contrast.get(c).copied().unwrap_or(f64::NAN))
+        .collect();
+    if !values.windows(2).all(|pair| pair[1] > pair[0]) {
+        let listed: Vec<String> = Condition::EMPHASIS_ORDER
+            .iter()
+            .zip(&values)
+            .map(|(c, v)| format!("{c} {v:.3}"))
+            .collect();
+        return Err(format!(
+            "the target's texture contrast does not rise strictly from Blurrier to Sharper: {}",
+            listed.join(", ")
+        ));
+    }
+    Ok(())
+}
+
+/// The target cut out of `image` (the Original): its bounding box grown by
+/// `margin_px` (clipped to the image), every pixel outside the target
+/// blended to `background` by the target's anti-aliased coverage, as the
+/// thesis shows the search target (Figure 5-1a). Returns `(width, height,
+/// pixels)`.
+#[must_use]
+pub fn target_preview(
+    image: &Plane,
+    layout: &PreparedLayout,
+    margin_px: f64,
+    background: f32,
+) -> (usize, usize, Vec<u8>) {
+    let (w, h) = image.size();
+    let b = layout.target.region.bbox;
+    let clip = |v: f64, n: usize| (v.max(0.0) as usize).min(n);
+    let (x0, y0) = (
+        clip((b.x0 - margin_px).floor(), w),
+        clip((b.y0 - margin_px).floor(), h),
+    );
+    let (x1, y1) = (
+        clip((b.x1 + margin_px).ceil(), w).max(x0 + 1).min(w),
+        clip((b.y1 + margin_px).ceil(), h).max(y0 + 1).min(h),
+    );
+    let (pw, ph) = (x1 - x0, y1 - y0);
+    let mask = &layout.target.mask;
+    let mut out = Vec::with_capacity(pw * ph);
+    for y in y0..y0 + ph {
+        for x in x0..x0 + pw {
+            let m = mask.get(x, y);
+            let v = background + m * (image.get(x, y) - background);
+            out.push(v.round().clamp(0.0, 255.0) as u8);
+        }
+    }
+    (pw, ph, out)
+}
+
+/// The table `texsearch generate` prints: per layout, the target's texture
+/// contrast in each condition, in [`Condition::EMPHASIS_ORDER`].
+#[must_use]
+pub fn contrast_table(manifest: &Manifest) -> String {
+    use std::fmt::Write;
+    let mut out = String::from("target texture contrast (nepers, target minus ring):\n");
+    let _ = write!(out, "{:<12}", "layout");
+    for c in Condition::EMPHASIS_ORDER {
+        let _ = write!(out, "{:>10}", c.name());
+    }
+    out.push('\n');
+    for layout in &manifest.layouts {
+        let _ = write!(out, "{:<12}", layout.id);
+        for c in Condition::EMPHASIS_ORDER {
+            let v = layout.texture_contrast.get(&c);
+            let _ = write!(
+                out,
+                "{:>10}",
+                v.map_or("-".to_string(), |v| format!("{v:.3}"))
+            );
+        }
+        out.push('\n');
+    }
+    out
 }
 
 /// The pyramid height the analysis uses: the set's, or the largest the
@@ -429,6 +609,36 @@ fn analysis_height(params: &EmphasisParams, w: usize, h: usize) -> usize {
 mod tests {
     use super::*;
     use crate::stimuli::region::{rasterize_polygon, rectangle_polygon};
+
+    #[test]
+    fn flat_layouts_are_named_with_their_numbers() {
+        let px = |v: u8| vec![v; 4];
+        let rising: BTreeMap<Condition, f64> = Condition::EMPHASIS_ORDER
+            .iter()
+            .enumerate()
+            .map(|(i, &c)| (c, i as f64 * 0.1))
+            .collect();
+        let distinct: Vec<(Condition, Vec<u8>)> = Condition::ALL
+            .iter()
+            .enumerate()
+            .map(|(i, &c)| (c, px(i as u8)))
+            .collect();
+        assert_eq!(check_not_flat(&distinct, &rising), Ok(()));
+        let mut same = distinct.clone();
+        same[1].1 = px(0); // Blurry = Original
+        let err = check_not_flat(&same, &rising).unwrap_err();
+        assert!(err.contains("Blurry") && err.contains("identical"), "{err}");
+        let mut dip = rising.clone();
+        dip.insert(Condition::Sharp, -0.5);
+        let err = check_not_flat(&distinct, &dip).unwrap_err();
+        assert!(
+            err.contains("Sharp -0.500") && err.contains("Original 0.200"),
+            "{err}"
+        );
+        let mut tie = rising;
+        tie.insert(Condition::Blurry, 0.0);
+        assert!(check_not_flat(&distinct, &tie).is_err());
+    }
 
     #[test]
     fn ks_maps_follow_the_condition_table() {

@@ -29,8 +29,11 @@
 //!
 //! [[layout]]
 //! id = "desk"
-//! labelme = "photos/desk.json"   # photo from its imagePath unless given
+//! labelme = "photos/desk.json"   # the photo is the one its imagePath names
 //! ```
+//!
+//! A LabelMe file can also be given on its own instead of a layouts file: it
+//! is a set of one layout, named after the file, with every default.
 //!
 //! [`LayoutsFile::load`] parses and checks the file's syntax; [`prepare`]
 //! reads every photograph and mask, fits them to the stimulus size and
@@ -43,8 +46,8 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
-use crate::imageio::{self, ImageIoError};
-use crate::texture::Plane;
+use crate::imageio::{self, ImageIoError, ReadLimits};
+use crate::texture::{resample, Plane, Resampling};
 
 use super::manifest::{Region, Transform};
 use super::region::{self, SoftMask};
@@ -58,6 +61,13 @@ pub const DEFAULT_HEIGHT_PX: u32 = 768;
 pub const DEFAULT_FEATHER_PX: f64 = 8.0;
 /// Grey level of the canvas around a photograph of another aspect ratio.
 pub const CANVAS_GREY: f32 = 128.0;
+/// Closest a target's outline may come to the stimulus centre, pixels.
+/// Every search starts with the cursor on the calibration dot there, so a
+/// target nearer than the calibration's click tolerance (16 px by default)
+/// plus the dot's radius (8 px) would be found without searching.
+pub const CENTRE_CLEARANCE_PX: f64 = 24.0;
+/// Most vertices a region's polygon may have.
+pub const MAX_POLYGON_VERTICES: usize = 10_000;
 
 /// Why a layouts file or one of its layouts cannot be used.
 #[derive(Debug, Clone, PartialEq)]
@@ -215,8 +225,11 @@ impl LayoutsFile {
             layout: layout.map(str::to_string),
             message,
         };
-        let text = std::fs::read_to_string(path)
+        let text = read_bounded(path)
             .map_err(|e| error(None, None, format!("cannot read the layouts file: {e}")))?;
+        if is_json(path, &text) {
+            return LayoutsFile::from_labelme(path);
+        }
         let raw: RawFile = toml::from_str(&text).map_err(|e| {
             let line = e.span().map(|s| line_of(&text, s.start));
             error(line, None, e.message().to_string())
@@ -279,28 +292,17 @@ impl LayoutsFile {
                             .collect(),
                     }
                 }
-                (Some(labelme), None) => {
-                    let labelme = base.join(labelme);
-                    let parsed = read_labelme(&labelme, &id)?;
-                    let photo = match (raw_layout.photo, parsed.image_path) {
-                        (Some(p), _) => base.join(p),
-                        (None, Some(p)) => labelme.parent().unwrap_or(Path::new("")).join(p),
-                        (None, None) => {
-                            return Err(at(format!(
-                                "no photo, and {} has no imagePath",
-                                labelme.display()
-                            )))
-                        }
-                    };
-                    LayoutSpec {
-                        id: id.clone(),
-                        line,
-                        photo,
-                        labelme: Some(labelme),
-                        target: parsed.target,
-                        distractors: parsed.distractors,
-                    }
+                (Some(_), None) if raw_layout.photo.is_some() => {
+                    // The annotation's regions belong to its own imagePath;
+                    // pairing them with another photograph would be silent
+                    // nonsense.
+                    return Err(at(
+                        "give either photo (with inline regions) or labelme (whose imagePath \
+                         names the photo), not both"
+                            .into(),
+                    ));
                 }
+                (Some(labelme), None) => labelme_layout(&base.join(labelme), &id, line)?,
             };
             layouts.push(spec);
         }
@@ -312,6 +314,92 @@ impl LayoutsFile {
             feather_px,
             pipeline: raw.pipeline,
             layouts,
+        })
+    }
+}
+
+/// Largest layouts or LabelMe file read, bytes (a LabelMe file with an
+/// embedded image is a few megabytes).
+pub const MAX_LAYOUTS_FILE_BYTES: u64 = 64 << 20;
+
+/// Reads a text file of at most [`MAX_LAYOUTS_FILE_BYTES`].
+fn read_bounded(path: &Path) -> Result<String, String> {
+    let size = std::fs::metadata(path).map_err(|e| e.to_string())?.len();
+    if size > MAX_LAYOUTS_FILE_BYTES {
+        return Err(format!(
+            "{size} bytes; expected at most {MAX_LAYOUTS_FILE_BYTES}"
+        ));
+    }
+    std::fs::read_to_string(path).map_err(|e| e.to_string())
+}
+
+/// Whether a layouts argument is a LabelMe JSON file rather than TOML: by
+/// its extension, or by its first character.
+fn is_json(path: &Path, text: &str) -> bool {
+    path.extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("json"))
+        || text.trim_start().starts_with('{')
+}
+
+/// A layout from a LabelMe annotation: its regions, and the photo its
+/// `imagePath` names (relative to the annotation).
+fn labelme_layout(labelme: &Path, id: &str, line: usize) -> Result<LayoutSpec, LayoutError> {
+    let parsed = read_labelme(labelme, id)?;
+    let photo = parsed.image_path.ok_or_else(|| LayoutError {
+        file: labelme.to_path_buf(),
+        line: None,
+        layout: Some(id.to_string()),
+        message: "no imagePath: the annotation must name its photograph".into(),
+    })?;
+    Ok(LayoutSpec {
+        id: id.to_string(),
+        line,
+        photo: labelme.parent().unwrap_or(Path::new("")).join(photo),
+        labelme: Some(labelme.to_path_buf()),
+        target: parsed.target,
+        distractors: parsed.distractors,
+    })
+}
+
+/// A layout id made from a file name: letters, digits, `-` and `_` kept,
+/// anything else turned into `-`, at most 64 characters.
+fn id_from_file_name(path: &Path) -> String {
+    let stem = path
+        .file_stem()
+        .map_or_else(|| "layout".into(), |s| s.to_string_lossy());
+    let id: String = stem
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '-'
+            }
+        })
+        .take(64)
+        .collect();
+    if id.is_empty() {
+        "layout".into()
+    } else {
+        id
+    }
+}
+
+impl LayoutsFile {
+    /// A set of one layout from a LabelMe annotation given directly (the
+    /// layout's id is the file's name without extension; every setting has
+    /// its default).
+    fn from_labelme(path: &Path) -> Result<LayoutsFile, LayoutError> {
+        let id = id_from_file_name(path);
+        let layout = labelme_layout(path, &id, 1)?;
+        Ok(LayoutsFile {
+            path: path.to_path_buf(),
+            seed: 0,
+            width_px: DEFAULT_WIDTH_PX,
+            height_px: DEFAULT_HEIGHT_PX,
+            feather_px: DEFAULT_FEATHER_PX,
+            pipeline: PipelineSettings::default(),
+            layouts: vec![layout],
         })
     }
 }
@@ -368,7 +456,7 @@ fn read_labelme(path: &Path, layout: &str) -> Result<LabelMeRegions, LayoutError
         layout: Some(layout.to_string()),
         message,
     };
-    let text = std::fs::read_to_string(path)
+    let text = read_bounded(path)
         .map_err(|e| error(None, format!("cannot read the LabelMe file: {e}")))?;
     let parsed: LabelMeFile = serde_json::from_str(&text)
         .map_err(|e| error(Some(e.line()), format!("not a LabelMe annotation: {e}")))?;
@@ -489,27 +577,19 @@ pub fn fit_transform(
     (transform, w, h)
 }
 
-/// Resamples `image` (Lanczos3) to `w × h` and pastes it into a canvas of
-/// `dst_w × dst_h` filled with `fill`, at the transform's offset.
+/// Resamples `image` to `w × h` with `filter` and pastes it into a canvas
+/// of `dst_w × dst_h` filled with `fill`, at the transform's offset; the
+/// result is clipped to 0–255 (Lanczos overshoots a little at edges).
 fn fit_image(
     image: &Plane,
     transform: &Transform,
     (w, h): (usize, usize),
     (dst_w, dst_h): (usize, usize),
     fill: f32,
-    filter: image::imageops::FilterType,
+    filter: Resampling,
 ) -> Plane {
-    let scaled: Vec<f32> = if (w, h) == image.size() {
-        image.data().to_vec()
-    } else {
-        let buffer: image::ImageBuffer<image::Luma<f32>, Vec<f32>> = image::ImageBuffer::from_raw(
-            image.width() as u32,
-            image.height() as u32,
-            image.data().to_vec(),
-        )
-        .expect("buffer size matches");
-        image::imageops::resize(&buffer, w as u32, h as u32, filter).into_raw()
-    };
+    let scaled = resample(image, w, h, filter);
+    let scaled = scaled.data();
     let mut data = vec![fill; dst_w * dst_h];
     let (ox, oy) = (
         transform.offset_x_px as usize,
@@ -526,8 +606,8 @@ fn fit_image(
 }
 
 /// Reads an image as grey levels; the error says why, not which file.
-fn read_grey(path: &Path) -> Result<Plane, String> {
-    imageio::read_luma(path).map_err(|e| match e {
+fn read_grey(path: &Path, limits: &ReadLimits) -> Result<Plane, String> {
+    imageio::read_luma(path, limits).map_err(|e| match e {
         ImageIoError::Read { message, .. } => message,
         other => other.to_string(),
     })
@@ -537,17 +617,24 @@ fn read_grey(path: &Path) -> Result<Plane, String> {
 /// size and checks every region: non-empty, the target inside the
 /// photograph and clear of every distractor, masks of the photograph's
 /// size. The first problem found is returned; nothing is written.
-pub fn prepare(file: &LayoutsFile) -> Result<Vec<PreparedLayout>, LayoutError> {
+pub fn prepare(
+    file: &LayoutsFile,
+    limits: &ReadLimits,
+) -> Result<Vec<PreparedLayout>, LayoutError> {
     file.layouts
         .iter()
-        .map(|spec| prepare_one(file, spec))
+        .map(|spec| prepare_one(file, spec, limits))
         .collect()
 }
 
-fn prepare_one(file: &LayoutsFile, spec: &LayoutSpec) -> Result<PreparedLayout, LayoutError> {
+fn prepare_one(
+    file: &LayoutsFile,
+    spec: &LayoutSpec,
+    limits: &ReadLimits,
+) -> Result<PreparedLayout, LayoutError> {
     let err = |path: &Path, message: String| LayoutError {
         file: path.to_path_buf(),
-        line: if path == file.path {
+        line: if path == file.path && spec.labelme.as_deref() != Some(path) {
             Some(spec.line)
         } else {
             None
@@ -557,7 +644,8 @@ fn prepare_one(file: &LayoutsFile, spec: &LayoutSpec) -> Result<PreparedLayout, 
     };
     // Region problems are the layouts file's (or the LabelMe file's).
     let regions_file = spec.labelme.clone().unwrap_or_else(|| file.path.clone());
-    let photo = read_grey(&spec.photo).map_err(|m| err(&spec.photo, format!("photo: {m}")))?;
+    let photo =
+        read_grey(&spec.photo, limits).map_err(|m| err(&spec.photo, format!("photo: {m}")))?;
     let (dst_w, dst_h) = (file.width_px as usize, file.height_px as usize);
     let (transform, w, h) = fit_transform(photo.width(), photo.height(), dst_w, dst_h);
     let image = fit_image(
@@ -566,7 +654,7 @@ fn prepare_one(file: &LayoutsFile, spec: &LayoutSpec) -> Result<PreparedLayout, 
         (w, h),
         (dst_w, dst_h),
         CANVAS_GREY,
-        image::imageops::FilterType::Lanczos3,
+        Resampling::Lanczos3,
     );
     let to_stimulus = |polygon: &[[f64; 2]]| -> Vec<[f64; 2]> {
         polygon
@@ -582,7 +670,8 @@ fn prepare_one(file: &LayoutsFile, spec: &LayoutSpec) -> Result<PreparedLayout, 
     let build = |spec_region: &RegionSpec, what: &str| -> Result<StimulusRegion, LayoutError> {
         let source_polygon = match spec_region {
             RegionSpec::Mask(path) => {
-                let mask = read_grey(path).map_err(|m| err(path, format!("{what} mask: {m}")))?;
+                let mask =
+                    read_grey(path, limits).map_err(|m| err(path, format!("{what} mask: {m}")))?;
                 if mask.size() != photo.size() {
                     return Err(err(
                         path,
@@ -607,7 +696,7 @@ fn prepare_one(file: &LayoutsFile, spec: &LayoutSpec) -> Result<PreparedLayout, 
                     (w, h),
                     (dst_w, dst_h),
                     0.0,
-                    image::imageops::FilterType::Triangle,
+                    Resampling::Bilinear,
                 );
                 let soft = SoftMask::from_frame(
                     dst_w,
@@ -659,10 +748,32 @@ fn prepare_one(file: &LayoutsFile, spec: &LayoutSpec) -> Result<PreparedLayout, 
                 format!("{what} has a coordinate that is not a finite number"),
             ));
         }
+        if source_polygon.len() > MAX_POLYGON_VERTICES {
+            return Err(err(
+                &regions_file,
+                format!(
+                    "{what} has {} vertices; expected at most {MAX_POLYGON_VERTICES}",
+                    source_polygon.len()
+                ),
+            ));
+        }
         if source_polygon.len() < 3 || region::signed_area(&source_polygon).abs() < 1.0 {
             return Err(err(
                 &regions_file,
                 format!("{what} is empty (a polygon needs at least 3 vertices and some area)"),
+            ));
+        }
+        if let Some((i, j)) = region::self_intersection(&source_polygon) {
+            return Err(err(
+                &regions_file,
+                format!(
+                    "{what} crosses itself (edge {} from vertex {} meets edge {} from vertex {}); \
+                     give a simple polygon",
+                    i + 1,
+                    i + 1,
+                    j + 1,
+                    j + 1
+                ),
             ));
         }
         let polygon = to_stimulus(&source_polygon);
@@ -692,6 +803,27 @@ fn prepare_one(file: &LayoutsFile, spec: &LayoutSpec) -> Result<PreparedLayout, 
                 "target reaches outside the {}×{} photo",
                 photo.width(),
                 photo.height()
+            ),
+        ));
+    }
+    let centre = (dst_w as f64 / 2.0, dst_h as f64 / 2.0);
+    let centre_distance = region::signed_distance(&target.region.polygon, centre.0, centre.1);
+    if centre_distance <= CENTRE_CLEARANCE_PX {
+        let file_at_fault = match &spec.target {
+            RegionSpec::Mask(p) => p.clone(),
+            _ => regions_file.clone(),
+        };
+        let where_ = if centre_distance <= 0.0 {
+            "covers the screen centre".to_string()
+        } else {
+            format!("comes within {centre_distance:.1} px of the screen centre")
+        };
+        return Err(err(
+            &file_at_fault,
+            format!(
+                "target {where_} ({:.0}, {:.0} in stimulus pixels), where every search starts \
+                 (the calibration dot); keep it at least {CENTRE_CLEARANCE_PX} px away",
+                centre.0, centre.1
             ),
         ));
     }
@@ -768,7 +900,7 @@ distractors = [{ ellipse = { cx = 150, cy = 50, rx = 20, ry = 10 } }]
 "#,
         );
         let file = LayoutsFile::load(&path).unwrap();
-        let prepared = prepare(&file).unwrap();
+        let prepared = prepare(&file, &ReadLimits::default()).unwrap();
         let l = &prepared[0];
         assert_eq!(l.image.size(), (400, 300));
         assert_eq!(l.transform.scale, 2.0);
@@ -814,7 +946,7 @@ distractors = [{ ellipse = { cx = 150, cy = 50, rx = 20, ry = 10 } }]
         setup(dir.path());
         let path = write(dir.path(), "l.toml", toml_text);
         let file = LayoutsFile::load(&path).unwrap();
-        prepare(&file).unwrap_err()
+        prepare(&file, &ReadLimits::default()).unwrap_err()
     }
 
     #[test]
@@ -856,6 +988,45 @@ distractors = [{ ellipse = { cx = 150, cy = 50, rx = 20, ry = 10 } }]
     }
 
     #[test]
+    fn crossing_polygons_and_targets_at_the_centre_are_refused() {
+        let head = "[[layout]]\nid = \"k\"\nphoto = \"p.png\"\n";
+        // A figure-8 with unequal lobes: its signed area is far from zero.
+        let e = prepare_err(
+            &format!(
+                "{head}target = {{ polygon = [[5, 5], [45, 45], [45, 5], [15, 15], [5, 15]] }}\n"
+            ),
+            |_| {},
+        );
+        assert!(e.message.contains("crosses itself"), "{e}");
+        assert_eq!(e.line, Some(2), "{e}");
+        // The 100×80 photo fills 960×768 at scale 9.6 from x = 32: the
+        // stimulus centre (512, 384) is photo pixel (50, 40).
+        let e = prepare_err(
+            &format!("{head}target = {{ rect = {{ x = 45, y = 35, width = 10, height = 10 }} }}\n"),
+            |_| {},
+        );
+        assert!(e.message.contains("covers the screen centre"), "{e}");
+        // 2 photo px (19.2 stimulus px) to the right of the centre: too near.
+        let e = prepare_err(
+            &format!("{head}target = {{ rect = {{ x = 52, y = 30, width = 10, height = 20 }} }}\n"),
+            |_| {},
+        );
+        assert!(e.message.contains("within 19.2 px"), "{e}");
+    }
+
+    #[test]
+    fn a_layout_naming_both_photo_and_labelme_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = write(
+            dir.path(),
+            "l.toml",
+            "[[layout]]\nid = \"a\"\nphoto = \"other.png\"\nlabelme = \"desk.json\"\n",
+        );
+        let e = LayoutsFile::load(&path).unwrap_err();
+        assert!(e.message.contains("not both") && e.line == Some(2), "{e}");
+    }
+
+    #[test]
     fn masks_must_match_the_photo_and_hold_something() {
         let head = "[[layout]]\nid = \"m\"\nphoto = \"p.png\"\n";
         let e = prepare_err(&format!("{head}target = {{ mask = \"t.png\" }}\n"), |d| {
@@ -891,7 +1062,7 @@ distractors = [{ ellipse = { cx = 150, cy = 50, rx = 20, ry = 10 } }]
             "l.toml",
             "[[layout]]\nid = \"m\"\nphoto = \"p.png\"\ntarget = { mask = \"t.png\" }\n",
         );
-        let l = &prepare(&LayoutsFile::load(&path).unwrap()).unwrap()[0];
+        let l = &prepare(&LayoutsFile::load(&path).unwrap(), &ReadLimits::default()).unwrap()[0];
         let b = l.target.region.bbox;
         // Scaled by 2 into 1024×768.
         assert!(
@@ -924,8 +1095,17 @@ distractors = [{ ellipse = { cx = 150, cy = 50, rx = 20, ry = 10 } }]
             "l.toml",
             "[[layout]]\nid = \"desk\"\nlabelme = \"desk.json\"\n",
         );
-        let l = &prepare(&LayoutsFile::load(&path).unwrap()).unwrap()[0];
+        let l = &prepare(&LayoutsFile::load(&path).unwrap(), &ReadLimits::default()).unwrap()[0];
         assert_eq!(l.transform.scale, 1.0);
+        // The same annotation given on its own is a set of one layout.
+        let direct = LayoutsFile::load(&dir.path().join("desk.json")).unwrap();
+        assert_eq!(direct.layouts.len(), 1);
+        assert_eq!(direct.layouts[0].id, "desk");
+        assert_eq!(direct.layouts[0].photo, dir.path().join("desk.png"));
+        assert_eq!(
+            prepare(&direct, &ReadLimits::default()).unwrap()[0].target,
+            l.target
+        );
         assert!(l.target.region.contains(150.0, 130.0, 0.0));
         assert_eq!(l.distractors.len(), 2);
         assert!(l.distractors[1].region.contains(700.0, 325.0, 0.0));

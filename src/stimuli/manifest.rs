@@ -60,8 +60,23 @@ pub struct LayoutEntry {
     pub transform: Transform,
     /// Pipeline parameters, by name (e.g. `sigma_low_px`).
     pub parameters: BTreeMap<String, f64>,
-    /// The target's texture contrast per condition name.
-    pub texture_contrast: BTreeMap<String, f64>,
+    /// The target's texture contrast per condition.
+    pub texture_contrast: BTreeMap<Condition, f64>,
+    /// The target cut out of the Original with a small margin, outside the
+    /// target filled with mid grey (`{layout}_target.png`), to show the
+    /// subject what to look for. Absent in sets written before previews.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target_preview: Option<FileEntry>,
+}
+
+/// A file of the set other than a condition's image.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FileEntry {
+    /// File name relative to the set's folder.
+    pub file: String,
+    /// SHA-256 of the file's bytes, lower-case hex.
+    pub sha256: String,
 }
 
 /// A similarity transform from source pixels to stimulus pixels:

@@ -11,5 +11,6 @@ pub mod layouts;
 pub mod manifest;
 pub mod region;
 pub mod scene;
+pub mod set;
 pub mod sheet;
 pub mod staging;

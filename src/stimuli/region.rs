@@ -399,6 +399,85 @@ pub fn signed_area(polygon: &[[f64; 2]]) -> f64 {
         / 2.0
 }
 
+/// The first pair of edges `(i, j)` (edge `k` runs from vertex `k` to
+/// vertex `k + 1`) at which a closed polygon crosses or touches itself, or
+/// `None` if it is simple. Any figure-8 is caught, whatever its lobes'
+/// areas, as are spikes that fold back along an edge. Repeated consecutive
+/// vertices are ignored. O(n²) in the vertex count.
+#[must_use]
+pub fn self_intersection(polygon: &[[f64; 2]]) -> Option<(usize, usize)> {
+    // Vertices with the repeats dropped, each with its index in `polygon`.
+    let mut points: Vec<(usize, [f64; 2])> = Vec::with_capacity(polygon.len());
+    for (i, &p) in polygon.iter().enumerate() {
+        if points.last().is_none_or(|&(_, q)| q != p) {
+            points.push((i, p));
+        }
+    }
+    while points.len() > 1 && points[0].1 == points[points.len() - 1].1 {
+        points.pop();
+    }
+    let n = points.len();
+    if n < 3 {
+        return None;
+    }
+    let edge = |k: usize| (points[k].1, points[(k + 1) % n].1);
+    for i in 0..n {
+        let (a, b) = edge(i);
+        for j in i + 1..n {
+            let (c, d) = edge(j);
+            let adjacent = j == i + 1 || (i == 0 && j == n - 1);
+            let meets = if adjacent {
+                // They share a vertex; they meet elsewhere only when
+                // collinear and folding back over each other.
+                let (shared, from_a, from_b) = if j == i + 1 { (b, a, d) } else { (a, b, c) };
+                let (u, v) = (
+                    [from_a[0] - shared[0], from_a[1] - shared[1]],
+                    [from_b[0] - shared[0], from_b[1] - shared[1]],
+                );
+                u[0] * v[1] - u[1] * v[0] == 0.0 && u[0] * v[0] + u[1] * v[1] > 0.0
+            } else {
+                segments_meet(a, b, c, d)
+            };
+            if meets {
+                return Some((points[i].0, points[j].0));
+            }
+        }
+    }
+    None
+}
+
+/// Whether the closed segments `a–b` and `c–d` share a point.
+fn segments_meet(a: [f64; 2], b: [f64; 2], c: [f64; 2], d: [f64; 2]) -> bool {
+    if a[0].max(b[0]) < c[0].min(d[0])
+        || c[0].max(d[0]) < a[0].min(b[0])
+        || a[1].max(b[1]) < c[1].min(d[1])
+        || c[1].max(d[1]) < a[1].min(b[1])
+    {
+        return false;
+    }
+    let orient = |p: [f64; 2], q: [f64; 2], r: [f64; 2]| {
+        let v = (q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0]);
+        v.partial_cmp(&0.0).map_or(0, |o| o as i32)
+    };
+    let on_segment = |p: [f64; 2], q: [f64; 2], r: [f64; 2]| {
+        r[0] >= p[0].min(q[0])
+            && r[0] <= p[0].max(q[0])
+            && r[1] >= p[1].min(q[1])
+            && r[1] <= p[1].max(q[1])
+    };
+    let (o1, o2, o3, o4) = (
+        orient(a, b, c),
+        orient(a, b, d),
+        orient(c, d, a),
+        orient(c, d, b),
+    );
+    (o1 != o2 && o3 != o4)
+        || (o1 == 0 && on_segment(a, b, c))
+        || (o2 == 0 && on_segment(a, b, d))
+        || (o3 == 0 && on_segment(c, d, a))
+        || (o4 == 0 && on_segment(c, d, b))
+}
+
 /// Douglas–Peucker simplification of a closed polygon to within `tol_px`.
 fn simplify_closed(polygon: &[[f64; 2]], tol_px: f64) -> Vec<[f64; 2]> {
     let n = polygon.len();
@@ -641,6 +720,66 @@ mod tests {
                 assert!((f64::from(field[j * w + i]) - d).abs() < 1e-4, "{i} {j}");
             }
         }
+    }
+
+    #[test]
+    fn self_intersections_are_found_whatever_the_lobes() {
+        let square = rectangle_polygon(0.0, 0.0, 10.0, 10.0);
+        assert_eq!(self_intersection(&square), None);
+        let ellipse = ellipse_polygon(50.0, 40.0, 30.0, 12.0, 25.0);
+        assert_eq!(self_intersection(&ellipse), None);
+        // A concave L is simple.
+        let l = [
+            [0.0, 0.0],
+            [10.0, 0.0],
+            [10.0, 5.0],
+            [5.0, 5.0],
+            [5.0, 10.0],
+            [0.0, 10.0],
+        ];
+        assert_eq!(self_intersection(&l), None);
+        // Equal lobes (signed area 0) and unequal ones (area far from 0).
+        let bowtie = [[0.0, 0.0], [10.0, 10.0], [10.0, 0.0], [0.0, 10.0]];
+        assert!(self_intersection(&bowtie).is_some());
+        let lopsided = [[0.0, 0.0], [30.0, 10.0], [30.0, 0.0], [0.0, 10.0]];
+        assert!(signed_area(&lopsided).abs() < 1e-9 || self_intersection(&lopsided).is_some());
+        let unequal = [
+            [0.0, 0.0],
+            [40.0, 40.0],
+            [40.0, 0.0],
+            [10.0, 10.0],
+            [0.0, 10.0],
+        ];
+        assert!(signed_area(&unequal).abs() > 100.0);
+        assert!(self_intersection(&unequal).is_some());
+        // A vertex touching another edge, and a spike folding back.
+        let touching = [
+            [0.0, 0.0],
+            [10.0, 0.0],
+            [5.0, 5.0],
+            [10.0, 10.0],
+            [0.0, 10.0],
+            [5.0, 0.0],
+        ];
+        assert!(self_intersection(&touching).is_some());
+        let spike = [
+            [0.0, 0.0],
+            [10.0, 0.0],
+            [10.0, 10.0],
+            [10.0, 5.0],
+            [0.0, 10.0],
+        ];
+        assert!(self_intersection(&spike).is_some());
+        // Repeated vertices are not crossings.
+        let repeated = [
+            [0.0, 0.0],
+            [10.0, 0.0],
+            [10.0, 0.0],
+            [10.0, 10.0],
+            [0.0, 10.0],
+            [0.0, 0.0],
+        ];
+        assert_eq!(self_intersection(&repeated), None);
     }
 
     #[test]

@@ -3,20 +3,12 @@
 //! distractors in dashes, so a person can check a set at a glance.
 //!
 //! The panels run from the most de-emphasised target to the most
-//! emphasised: Blurrier, Blurry, Original, Sharp, Sharper.
+//! emphasised, [`Condition::EMPHASIS_ORDER`]: Blurrier, Blurry, Original,
+//! Sharp, Sharper.
 
 use crate::condition::Condition;
 
 use super::manifest::Region;
-
-/// The conditions in the order a contact sheet shows them.
-pub const SHEET_ORDER: [Condition; 5] = [
-    Condition::Blurrier,
-    Condition::Blurry,
-    Condition::Original,
-    Condition::Sharp,
-    Condition::Sharper,
-];
 
 /// Gap between panels, and the height of the label strip, in sheet pixels.
 const GAP_PX: usize = 8;
@@ -31,7 +23,7 @@ pub type Sheet = (usize, usize, Vec<u8>);
 /// 8-bit pixels, all `width × height`; regions are in those pixels.
 ///
 /// # Panics
-/// If a condition of [`SHEET_ORDER`] is missing from `images` or an image
+/// If a condition of [`Condition::EMPHASIS_ORDER`] is missing from `images` or an image
 /// has the wrong size.
 #[must_use]
 pub fn contact_sheet(
@@ -42,10 +34,10 @@ pub fn contact_sheet(
     distractors: &[Region],
 ) -> Sheet {
     let (pw, ph) = (width / 2, height / 2);
-    let sheet_w = GAP_PX + SHEET_ORDER.len() * (pw + GAP_PX);
+    let sheet_w = GAP_PX + Condition::EMPHASIS_ORDER.len() * (pw + GAP_PX);
     let sheet_h = LABEL_PX + ph + GAP_PX;
     let mut out = vec![PAPER; sheet_w * sheet_h];
-    for (k, condition) in SHEET_ORDER.iter().enumerate() {
+    for (k, condition) in Condition::EMPHASIS_ORDER.iter().enumerate() {
         let pixels = images
             .iter()
             .find(|(c, _)| c == condition)
@@ -201,7 +193,7 @@ mod tests {
             (GAP_PX + 5 * (32 + GAP_PX), LABEL_PX + 24 + GAP_PX)
         );
         // Each panel shows its condition's grey, in sheet order.
-        for (k, c) in SHEET_ORDER.iter().enumerate() {
+        for (k, c) in Condition::EMPHASIS_ORDER.iter().enumerate() {
             let grey = 40 + 30 * Condition::ALL.iter().position(|x| x == c).unwrap() as u8;
             let (x, y) = (GAP_PX + k * (32 + GAP_PX) + 2, LABEL_PX + 2);
             assert_eq!(px[y * sw + x], grey, "{c}");

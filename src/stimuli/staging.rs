@@ -1,135 +1,121 @@
-//! Writing a stimulus set all or nothing.
+//! When a stimulus set may be written where another folder is.
 //!
-//! A set is written into a hidden staging folder beside its destination and
-//! renamed into place only when every file is there, so a failed or
-//! interrupted run never leaves a half set where the presenter would look.
-//! An existing set is replaced only when asked to (`--force`), and only if
-//! it is a stimulus set (it has a `manifest.json`) or empty.
+//! The set itself is staged and renamed into place by
+//! [`crate::atomic::StagedDir`]; this module holds the rule that decides
+//! whether an existing folder may be replaced, so that `--force` never
+//! deletes a user's file. A folder is replaced only when `--force` is given
+//! and it is empty, or it is a set this program wrote: its `manifest.json`
+//! parses as a texsearch manifest and every entry of the folder is a file
+//! the manifest lists (an image or a target preview), a layout's contact
+//! sheet, or the manifest itself.
 
+use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
-use super::manifest::MANIFEST_FILE;
+use super::generate::contact_sheet_file_name;
+use super::manifest::{Manifest, MANIFEST_FILE};
 
-/// Why a set folder could not be staged or put in place.
+/// Why a set folder may not be written.
 #[derive(Debug, thiserror::Error)]
 pub enum StagingError {
     /// The destination exists and `force` was not given.
     #[error("{0} already exists; pass --force to replace it")]
     Exists(PathBuf),
     /// The destination exists but is not a stimulus set.
-    #[error("{0} exists and is not a stimulus set (no {MANIFEST_FILE}); not replacing it")]
-    NotASet(PathBuf),
-    /// A file-system operation failed.
-    #[error("{path}: {source}")]
-    Io {
-        /// The path operated on.
+    #[error("{path} is not a stimulus set this program wrote ({reason}); not replacing it")]
+    NotASet {
+        /// The destination.
         path: PathBuf,
-        /// The underlying error.
-        source: std::io::Error,
+        /// Why not.
+        reason: String,
+    },
+    /// The destination holds something its manifest does not list.
+    #[error(
+        "{path} holds {unknown}, which its {MANIFEST_FILE} does not list; not replacing the \
+         folder (move that file away, or choose another --out)"
+    )]
+    ForeignFile {
+        /// The destination.
+        path: PathBuf,
+        /// The first entry (in name order) that is not the set's.
+        unknown: PathBuf,
+    },
+    /// The destination could not be inspected.
+    #[error("{path}: {error}")]
+    Io {
+        /// The path inspected.
+        path: PathBuf,
+        /// The OS error.
+        error: std::io::Error,
     },
 }
 
-fn io(path: &Path) -> impl FnOnce(std::io::Error) -> StagingError + '_ {
-    move |source| StagingError::Io {
-        path: path.to_path_buf(),
-        source,
-    }
-}
-
-/// Checks that `out` may be written: it does not exist, or `force` is given
-/// and it is a stimulus set or an empty folder.
+/// Checks that a set may be written to `out`: it does not exist, or `force`
+/// is given and it is an empty folder or a set this program wrote (see the
+/// module documentation).
+///
+/// # Errors
+/// [`StagingError::Exists`] without `force`; [`StagingError::NotASet`] or
+/// [`StagingError::ForeignFile`] naming the first unknown entry otherwise.
 pub fn check_destination(out: &Path, force: bool) -> Result<(), StagingError> {
-    if !out.exists() {
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |error| StagingError::Io { path, error }
+    };
+    match std::fs::symlink_metadata(out) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(io(out)(e)),
+        Ok(_) if !force => return Err(StagingError::Exists(out.to_path_buf())),
+        Ok(meta) if !meta.is_dir() => {
+            return Err(StagingError::NotASet {
+                path: out.to_path_buf(),
+                reason: "it is not a folder".into(),
+            })
+        }
+        Ok(_) => {}
+    }
+    let mut entries: Vec<PathBuf> = std::fs::read_dir(out)
+        .map_err(io(out))?
+        .map(|e| e.map(|e| e.path()))
+        .collect::<Result<_, _>>()
+        .map_err(io(out))?;
+    if entries.is_empty() {
         return Ok(());
     }
-    if !force {
-        return Err(StagingError::Exists(out.to_path_buf()));
+    entries.sort();
+    let manifest_path = out.join(MANIFEST_FILE);
+    if !manifest_path.is_file() {
+        return Err(StagingError::NotASet {
+            path: out.to_path_buf(),
+            reason: format!("it has no {MANIFEST_FILE}"),
+        });
     }
-    let empty = out.is_dir() && std::fs::read_dir(out).map_err(io(out))?.next().is_none();
-    if out.join(MANIFEST_FILE).is_file() || empty {
-        Ok(())
-    } else {
-        Err(StagingError::NotASet(out.to_path_buf()))
-    }
-}
-
-/// A staging folder for a set bound for `destination`; removed again on
-/// drop unless [`StagedSet::commit`] put it in place.
-#[derive(Debug)]
-pub struct StagedSet {
-    destination: PathBuf,
-    staging: PathBuf,
-    force: bool,
-    done: bool,
-}
-
-fn sibling(path: &Path, tag: &str) -> PathBuf {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "set".into());
-    path.with_file_name(format!(".{name}.{tag}-{}", std::process::id()))
-}
-
-impl StagedSet {
-    /// Checks the destination and creates an empty staging folder beside it
-    /// (creating the destination's parent folders).
-    pub fn begin(destination: &Path, force: bool) -> Result<StagedSet, StagingError> {
-        check_destination(destination, force)?;
-        let parent = destination
-            .parent()
-            .filter(|p| !p.as_os_str().is_empty())
-            .unwrap_or(Path::new("."));
-        std::fs::create_dir_all(parent).map_err(io(parent))?;
-        let staging = sibling(destination, "partial");
-        if staging.exists() {
-            std::fs::remove_dir_all(&staging).map_err(io(&staging))?;
-        }
-        std::fs::create_dir(&staging).map_err(io(&staging))?;
-        Ok(StagedSet {
-            destination: destination.to_path_buf(),
-            staging,
-            force,
-            done: false,
-        })
-    }
-
-    /// The staging folder to write the set's files into.
-    #[must_use]
-    pub fn path(&self) -> &Path {
-        &self.staging
-    }
-
-    /// Puts the staged set in place of the destination: the old set (with
-    /// `force`) is moved aside, the new one renamed in, the old one deleted.
-    pub fn commit(mut self) -> Result<(), StagingError> {
-        check_destination(&self.destination, self.force)?;
-        let old = sibling(&self.destination, "old");
-        let had_old = self.destination.exists();
-        if had_old {
-            std::fs::rename(&self.destination, &old).map_err(io(&self.destination))?;
-        }
-        if let Err(e) = std::fs::rename(&self.staging, &self.destination) {
-            if had_old {
-                // Put the old set back rather than leave nothing.
-                let _ = std::fs::rename(&old, &self.destination);
-            }
-            return Err(io(&self.destination)(e));
-        }
-        self.done = true;
-        if had_old {
-            std::fs::remove_dir_all(&old).map_err(io(&old))?;
-        }
-        Ok(())
-    }
-}
-
-impl Drop for StagedSet {
-    fn drop(&mut self) {
-        if !self.done {
-            let _ = std::fs::remove_dir_all(&self.staging);
+    let manifest = Manifest::read(&manifest_path).map_err(|e| StagingError::NotASet {
+        path: out.to_path_buf(),
+        reason: format!("its {MANIFEST_FILE} is not a texsearch manifest: {e}"),
+    })?;
+    let mut known: BTreeSet<String> = manifest.images.iter().map(|i| i.file.clone()).collect();
+    known.insert(MANIFEST_FILE.to_string());
+    for layout in &manifest.layouts {
+        known.insert(contact_sheet_file_name(&layout.id));
+        if let Some(preview) = &layout.target_preview {
+            known.insert(preview.file.clone());
         }
     }
+    for entry in entries {
+        let is_known = entry
+            .file_name()
+            .and_then(|n| n.to_str())
+            .is_some_and(|n| known.contains(n))
+            && std::fs::symlink_metadata(&entry).is_ok_and(|m| m.is_file());
+        if !is_known {
+            return Err(StagingError::ForeignFile {
+                path: out.to_path_buf(),
+                unknown: entry,
+            });
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -137,43 +123,55 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_dropped_stage_leaves_nothing_behind() {
+    fn a_missing_destination_is_free_and_an_existing_one_needs_force() {
         let dir = tempfile::tempdir().unwrap();
-        let out = dir.path().join("sets/default");
-        {
-            let stage = StagedSet::begin(&out, false).unwrap();
-            std::fs::write(stage.path().join("a.png"), b"x").unwrap();
-        }
-        assert!(!out.exists());
-        assert_eq!(
-            std::fs::read_dir(dir.path().join("sets")).unwrap().count(),
-            0
-        );
-    }
-
-    #[test]
-    fn an_existing_set_is_replaced_only_with_force() {
-        let dir = tempfile::tempdir().unwrap();
-        let out = dir.path().join("set");
-        let stage = StagedSet::begin(&out, false).unwrap();
-        std::fs::write(stage.path().join(MANIFEST_FILE), b"one").unwrap();
-        stage.commit().unwrap();
+        assert!(check_destination(&dir.path().join("new"), false).is_ok());
         assert!(matches!(
-            StagedSet::begin(&out, false),
+            check_destination(dir.path(), false),
             Err(StagingError::Exists(_))
         ));
-        let stage = StagedSet::begin(&out, true).unwrap();
-        std::fs::write(stage.path().join(MANIFEST_FILE), b"two").unwrap();
-        stage.commit().unwrap();
-        assert_eq!(std::fs::read(out.join(MANIFEST_FILE)).unwrap(), b"two");
-        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+        // An empty folder holds nothing to lose.
+        assert!(check_destination(dir.path(), true).is_ok());
     }
 
     #[test]
     fn a_folder_that_is_not_a_set_is_never_replaced() {
         let dir = tempfile::tempdir().unwrap();
         std::fs::write(dir.path().join("thesis.tex"), b"precious").unwrap();
-        let err = StagedSet::begin(dir.path(), true).unwrap_err();
-        assert!(matches!(err, StagingError::NotASet(_)), "{err}");
+        let err = check_destination(dir.path(), true).unwrap_err();
+        assert!(matches!(err, StagingError::NotASet { .. }), "{err}");
+        // A manifest.json that is not a texsearch manifest does not make it one.
+        std::fs::write(dir.path().join(MANIFEST_FILE), b"{}").unwrap();
+        let err = check_destination(dir.path(), true).unwrap_err();
+        assert!(
+            err.to_string().contains("not a texsearch manifest"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn a_set_with_a_foreign_file_is_refused_naming_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let manifest = Manifest {
+            generator: "texsearch test".into(),
+            width_px: 64,
+            height_px: 48,
+            seed: 1,
+            layouts: vec![],
+            images: vec![],
+        };
+        std::fs::write(
+            dir.path().join(MANIFEST_FILE),
+            serde_json::to_string(&manifest).unwrap(),
+        )
+        .unwrap();
+        assert!(check_destination(dir.path(), true).is_ok());
+        std::fs::write(dir.path().join("notes.txt"), b"mine").unwrap();
+        let err = check_destination(dir.path(), true).unwrap_err();
+        assert!(err.to_string().contains("notes.txt"), "{err}");
+        std::fs::remove_file(dir.path().join("notes.txt")).unwrap();
+        std::fs::create_dir(dir.path().join("extra")).unwrap();
+        let err = check_destination(dir.path(), true).unwrap_err();
+        assert!(err.to_string().contains("extra"), "{err}");
     }
 }

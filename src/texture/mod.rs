@@ -25,6 +25,7 @@ mod fastmath;
 mod fft2;
 mod plane;
 mod pyramid;
+mod resample;
 
 pub use blur::{gaussian_blur, GaussianBlur};
 pub use emphasis::{
@@ -33,6 +34,7 @@ pub use emphasis::{
 };
 pub use plane::Plane;
 pub use pyramid::{max_height, SteerablePyramid, ORIENTATIONS};
+pub use resample::{resample, Resampling};
 
 /// Why a texture operation could not be carried out.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

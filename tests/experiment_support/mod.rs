@@ -57,6 +57,7 @@ pub fn write_stimulus_set(dir: &Path, layouts: usize) -> Manifest {
             },
             parameters: Default::default(),
             texture_contrast: Default::default(),
+            target_preview: None,
         });
         for (k, condition) in Condition::ALL.into_iter().enumerate() {
             let file = format!("{id}_{condition}.png");
