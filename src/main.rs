@@ -136,6 +136,10 @@ struct RunArgs {
     /// Write every presented frame's time to this file (timing checks).
     #[arg(long, value_name = "FILE")]
     frame_log: Option<PathBuf>,
+    /// A participant field, e.g. --info age=23 --info sex=F; fields not
+    /// given are asked for at the terminal.
+    #[arg(long, value_name = "NAME=VALUE")]
+    info: Vec<String>,
 }
 
 #[derive(Args)]
@@ -171,6 +175,9 @@ enum Export {
         data: PathBuf,
         /// The dataset folder to create (must be absent or empty).
         out: PathBuf,
+        /// Export practice trials too (left out by default).
+        #[arg(long)]
+        include_practice: bool,
     },
 }
 
@@ -279,7 +286,11 @@ fn main() {
         Command::Generate(args) => run_generate(args),
         Command::Analyze(args) => analyze(args),
         Command::Run(args) => run(args),
-        Command::Export(Export::Bids { data, out }) => export(&data, &out),
+        Command::Export(Export::Bids {
+            data,
+            out,
+            include_practice,
+        }) => export(&data, &out, include_practice),
         Command::Pilot(args) => run_pilot(&args),
         Command::Power(args) => run_power(&args),
     };
@@ -290,9 +301,18 @@ fn main() {
 }
 
 fn run(args: RunArgs) -> Result<()> {
-    ensure_stimuli(&Experiment::read(&args.experiment)?)?;
+    let experiment = Experiment::read(&args.experiment)?;
+    let stimuli = ensure_stimuli(&experiment)?;
+    let participant = if args.resume {
+        // Stored when the session started; a resume asks nothing.
+        if !args.info.is_empty() {
+            bail!("--info is given when a session starts; the resumed session keeps its participant information");
+        }
+        Default::default()
+    } else {
+        participant_info(&experiment, &args.info)?
+    };
     let options = RunOptions {
-        experiment: args.experiment,
         subject: args.subject,
         session: args.session,
         resume: args.resume,
@@ -300,15 +320,32 @@ fn run(args: RunArgs) -> Result<()> {
         monitor: args.monitor,
         refresh_hz: args.refresh_hz,
         frame_log: args.frame_log,
+        participant,
     };
-    let outcome = present::run(&options).with_context(|| {
-        format!(
-            "running subject {} session {} of {}",
-            options.subject,
-            options.session,
-            options.experiment.display()
-        )
-    })?;
+    let mut progress = |p: present::RunProgress| match p {
+        present::RunProgress::Trial {
+            trial,
+            practice,
+            layout,
+            condition,
+            outcome,
+            rt_s,
+        } => eprintln!(
+            "trial {trial}{}: {layout} {condition} {}{}",
+            if practice { " (practice)" } else { "" },
+            outcome.name(),
+            rt_s.map_or(String::new(), |rt| format!(" {rt:.3} s"))
+        ),
+    };
+    let outcome = present::run_with_progress(&experiment, &stimuli, &options, &mut progress)
+        .with_context(|| {
+            format!(
+                "running subject {} session {} of {}",
+                options.subject,
+                options.session,
+                args.experiment.display()
+            )
+        })?;
     let csv = outcome.paths.csv.display();
     match outcome.status {
         _ if !outcome.started => {
@@ -316,12 +353,66 @@ fn run(args: RunArgs) -> Result<()> {
         }
         Some(SessionStatus::Complete) => println!("session complete: {csv}"),
         Some(SessionStatus::Aborted) => println!("session aborted (quit): {csv}"),
-        Some(SessionStatus::Running) | None => println!(
+        Some(SessionStatus::Declined) => println!(
+            "consent declined: no trial was shown or recorded ({})",
+            outcome.paths.sidecar.display()
+        ),
+        Some(SessionStatus::Running | SessionStatus::Interrupted) | None => println!(
             "window closed mid-session after {} trials: {csv}; continue with --resume",
             outcome.trials_recorded
         ),
     }
+    if let Some(timing) = outcome.timing.filter(|_| outcome.started) {
+        println!("timing of this run:");
+        for line in timing.lines() {
+            println!("  {line}");
+        }
+    }
     Ok(())
+}
+
+/// The participant fields: those given with `--info`, the rest asked at
+/// the terminal (required ones until valid), validated.
+fn participant_info(
+    experiment: &Experiment,
+    pairs: &[String],
+) -> Result<texsearch::experiment::participant::ParticipantInfo> {
+    use std::io::BufRead;
+    use texsearch::experiment::participant::{check_complete, parse_pairs, parse_value, prompt};
+    let fields = &experiment.definition.participant.fields;
+    let mut info = parse_pairs(fields, pairs)?;
+    let missing: Vec<_> = fields
+        .iter()
+        .filter(|f| !info.contains_key(&f.name))
+        .collect();
+    if !missing.is_empty() && !std::io::stdin().is_terminal() {
+        // Nobody to ask: only optional fields may be missing.
+        check_complete(fields, &info)?;
+        return Ok(info);
+    }
+    let stdin = std::io::stdin();
+    let mut lines = stdin.lock().lines();
+    for field in missing {
+        loop {
+            eprint!("{}", prompt(field));
+            let line = match lines.next() {
+                Some(line) => line.context("reading the participant information")?,
+                None => bail!("participant field {}: no answer (end of input)", field.name),
+            };
+            if line.trim().is_empty() && !field.required {
+                break;
+            }
+            match parse_value(field, &line) {
+                Ok(value) => {
+                    info.insert(field.name.clone(), value);
+                    break;
+                }
+                Err(message) => eprintln!("  {message}"),
+            }
+        }
+    }
+    check_complete(fields, &info)?;
+    Ok(info)
 }
 
 fn analyze(args: AnalyzeArgs) -> Result<()> {
@@ -392,6 +483,7 @@ fn run_pilot(args: &PilotArgs) -> Result<()> {
         subjects: args.subjects,
         seed: args.observer.seed,
         analysis: analysis_options(&experiment, args.observer.log_rt),
+        report_dir: None,
     };
     let started = std::time::Instant::now();
     let result = pilot::run_pilot(&experiment, &stimuli, &options)?;
@@ -445,8 +537,9 @@ fn run_power(args: &PowerArgs) -> Result<()> {
     Ok(())
 }
 
-fn export(data: &Path, out: &Path) -> Result<()> {
-    let summary = export_bids(data, out).with_context(|| {
+fn export(data: &Path, out: &Path, include_practice: bool) -> Result<()> {
+    let options = texsearch::experiment::bids::ExportOptions { include_practice };
+    let summary = export_bids(data, out, &options).with_context(|| {
         format!(
             "exporting {} as BIDS into {}",
             data.display(),

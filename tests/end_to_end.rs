@@ -1,15 +1,19 @@
-//! The whole chain as a lab would run it first: an experiment whose stimulus
-//! set does not exist yet → `texsearch pilot` generates the set from the
-//! built-in scenes and runs simulated subjects → `texsearch analyze` on the
-//! pilot's session files.
+//! The whole chain as a lab would run it first, on the shipped experiment
+//! (consent, participant fields, target previews, practice, breaks) whose
+//! stimulus set does not exist yet: `texsearch pilot` generates the set from
+//! the built-in scenes and runs simulated subjects through the whole session
+//! flow with no questions asked → `texsearch analyze` on the pilot's
+//! session files.
 
 use std::path::Path;
-use std::process::Command;
+use std::process::{Command, Stdio};
 
 fn texsearch(args: &[&str], dir: &Path) -> String {
     let out = Command::new(env!("CARGO_BIN_EXE_texsearch"))
         .args(args)
         .current_dir(dir)
+        // No terminal and no input: nothing may be asked.
+        .stdin(Stdio::null())
         .output()
         .expect("texsearch runs");
     assert!(
@@ -20,31 +24,92 @@ fn texsearch(args: &[&str], dir: &Path) -> String {
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
-#[test]
-fn generate_pilot_and_analyze_chain_together() {
-    let dir = tempfile::tempdir().unwrap();
-    std::fs::write(
-        dir.path().join("e2e.toml"),
-        "name = \"e2e\"\nstimulus_set = \"sets/e2e\"\nseed = 11\n",
-    )
-    .unwrap();
+fn events(path: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
 
-    let pilot = texsearch(&["pilot", "e2e.toml", "--subjects", "5"], dir.path());
+#[test]
+fn generate_pilot_and_analyze_chain_together_on_the_shipped_experiment() {
+    let dir = tempfile::tempdir().unwrap();
+    let experiments = dir.path().join("experiments");
+    std::fs::create_dir_all(&experiments).unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments");
+    for file in ["texture-search.toml", "texture-search-consent.md"] {
+        std::fs::copy(root.join(file), experiments.join(file)).unwrap();
+    }
+
+    let pilot = texsearch(
+        &[
+            "pilot",
+            "experiments/texture-search.toml",
+            "--subjects",
+            "5",
+        ],
+        dir.path(),
+    );
     assert!(pilot.contains("ANOVA"), "{pilot}");
-    let manifest = dir.path().join("sets/e2e/manifest.json");
+    let manifest = dir.path().join("stimuli/sets/default/manifest.json");
     let manifest = texsearch::stimuli::manifest::Manifest::read(&manifest).unwrap();
     assert_eq!(manifest.layouts.len(), 20);
     assert_eq!(manifest.images.len(), 100);
 
-    let data = dir.path().join("e2e/pilot/thesis-seed-11/data");
-    let sessions = std::fs::read_dir(&data).unwrap().filter(|e| {
-        e.as_ref()
-            .unwrap()
-            .path()
-            .extension()
-            .is_some_and(|x| x == "csv")
-    });
-    assert_eq!(sessions.count(), 5);
+    let data = experiments.join("texture-search/pilot/thesis-seed-20050520/data");
+    let mut csvs: Vec<_> = std::fs::read_dir(&data)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "csv"))
+        .collect();
+    csvs.sort();
+    assert_eq!(csvs.len(), 5);
+    for csv in &csvs {
+        let sidecar: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(csv.with_extension("json")).unwrap())
+                .unwrap();
+        // The simulated participant agreed and gave valid fields.
+        assert_eq!(sidecar["consent"]["agreed"], true);
+        assert_eq!(sidecar["participant"]["age"], 59);
+        assert_eq!(sidecar["participant"]["sex"], "F");
+        assert_eq!(sidecar["participant"]["handedness"], "right");
+        assert_eq!(sidecar["practice_trials"], 2);
+        let mut reader = csv::Reader::from_path(csv).unwrap();
+        let header = reader.headers().unwrap().clone();
+        let col = |name: &str| header.iter().position(|h| h == name).unwrap();
+        let rows: Vec<csv::StringRecord> = reader.records().map(Result::unwrap).collect();
+        let practice: Vec<&str> = rows.iter().map(|r| &r[col("practice")]).collect();
+        assert_eq!(practice[..2], ["1", "1"]);
+        assert!(practice[2..].iter().all(|p| *p == "0"));
+        assert_eq!(rows.len(), 20);
+        // The simulated cursor moved towards the target on every trial.
+        for r in &rows {
+            let efficiency: f64 = r[col("path_efficiency")].parse().unwrap();
+            assert!(efficiency > 0.9 && efficiency <= 1.0 + 1e-9, "{efficiency}");
+            assert!(!r[col("movement_onset_s")].is_empty());
+        }
+        let stem = csv.file_stem().unwrap().to_string_lossy().into_owned();
+        let log = events(&data.join(format!("{stem}_events.jsonl")));
+        let onsets = |screen: &str| {
+            log.iter()
+                .filter(|e| e["event"] == "screen_onset" && e["screen"] == screen)
+                .count()
+        };
+        assert_eq!(onsets("consent"), 1);
+        assert_eq!(onsets("preview"), 20, "every trial's target is previewed");
+        assert_eq!(onsets("feedback"), 2);
+        // Breaks after main trials 6 and 12 of 18 (not after the last).
+        assert_eq!(onsets("break"), 2);
+        assert_eq!(log.iter().filter(|e| e["event"] == "break_end").count(), 2);
+        assert_eq!(onsets("end"), 1);
+        assert!(data.join(format!("{stem}_cursor.tsv.gz")).is_file());
+    }
+    // The pilot's report goes where `analyze` puts reports.
+    let pilot_report = dir
+        .path()
+        .join("analysis/texture-search/pilot-thesis-seed-20050520/report.json");
+    assert!(pilot_report.is_file(), "{pilot}");
 
     let out = dir.path().join("report");
     texsearch(
@@ -58,7 +123,8 @@ fn generate_pilot_and_analyze_chain_together() {
     );
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
-    assert_eq!(report["n_trials"], 100);
+    // Practice trials are not data: 5 subjects × 18 main layouts.
+    assert_eq!(report["n_trials"], 90);
     let terms: Vec<&str> = report["anova"]["terms"]
         .as_array()
         .unwrap()
@@ -66,8 +132,8 @@ fn generate_pilot_and_analyze_chain_together() {
         .map(|t| t["term"].as_str().unwrap())
         .collect();
     assert_eq!(terms, ["subject", "layout", "condition"]);
-    // Every condition is shown 20 times: 5 subjects × 20 layouts, latin square.
+    // Latin square over 18 layouts: 5 subjects see each condition 18 times.
     for c in report["conditions"].as_array().unwrap() {
-        assert_eq!(c["n"], 20, "{c}");
+        assert_eq!(c["n"], 18, "{c}");
     }
 }

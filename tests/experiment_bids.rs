@@ -108,7 +108,7 @@ fn the_export_has_the_bids_layout_and_every_trial() {
     let lab = Lab::new(5, "");
     collect(&lab, &["01", "02", "03"], 1, true);
     let out = lab.dir.path().join("bids");
-    let summary = export_bids(&lab.data_dir(), &out).unwrap();
+    let summary = export_bids(&lab.data_dir(), &out, &Default::default()).unwrap();
     assert_eq!(
         (summary.subjects, summary.sessions, summary.trials),
         (3, 3, 5 + 5 + 1)
@@ -176,13 +176,18 @@ fn the_export_refuses_a_non_empty_folder_and_a_changed_image() {
     std::fs::create_dir_all(&out).unwrap();
     std::fs::write(out.join("keep.txt"), b"mine").unwrap();
     assert!(matches!(
-        export_bids(&lab.data_dir(), &out),
+        export_bids(&lab.data_dir(), &out, &Default::default()),
         Err(BidsError::OutputNotEmpty(_))
     ));
     assert_eq!(std::fs::read(out.join("keep.txt")).unwrap(), b"mine");
     let image = lab.dir.path().join("set/L01_Original.png");
     std::fs::write(&image, b"not the image that was shown").unwrap();
-    let err = export_bids(&lab.data_dir(), &lab.dir.path().join("bids2")).unwrap_err();
+    let err = export_bids(
+        &lab.data_dir(),
+        &lab.dir.path().join("bids2"),
+        &Default::default(),
+    )
+    .unwrap_err();
     assert!(matches!(err, BidsError::Stimulus { .. }), "{err}");
 }
 
@@ -191,7 +196,7 @@ fn the_export_passes_the_official_bids_validator_with_no_errors() {
     let lab = Lab::new(5, "");
     collect(&lab, &["01", "02"], 1, true);
     let out = lab.dir.path().join("bids");
-    export_bids(&lab.data_dir(), &out).unwrap();
+    export_bids(&lab.data_dir(), &out, &Default::default()).unwrap();
     let (errors, warnings) = validate(&out);
     assert!(
         errors.is_empty(),
@@ -207,7 +212,7 @@ fn a_multi_session_export_passes_the_validator_with_no_errors() {
     collect(&lab, &["01", "02"], 1, false);
     collect(&lab, &["01"], 2, false);
     let out = lab.dir.path().join("bids");
-    export_bids(&lab.data_dir(), &out).unwrap();
+    export_bids(&lab.data_dir(), &out, &Default::default()).unwrap();
     assert!(out
         .join("sub-01/ses-2/beh/sub-01_ses-2_task-texturesearch_beh.tsv")
         .exists());
@@ -228,7 +233,7 @@ fn the_validator_harness_reports_errors_in_a_broken_dataset() {
     let lab = Lab::new(5, "");
     collect(&lab, &["01"], 1, false);
     let out = lab.dir.path().join("bids");
-    export_bids(&lab.data_dir(), &out).unwrap();
+    export_bids(&lab.data_dir(), &out, &Default::default()).unwrap();
     let beh = out.join("sub-01/beh/sub-01_task-texturesearch_beh.tsv");
     let mut text = std::fs::read_to_string(&beh).unwrap();
     text.push_str("1\t2\n");

@@ -112,8 +112,9 @@ fn a_complete_session_writes_one_row_per_trial_a_sidecar_and_an_event_log() {
     let log = events(&paths.events);
     assert!(log.iter().all(|e| e["run"] == 1));
     let onsets = log.iter().filter(|e| e["event"] == "screen_onset").count();
-    // Instructions, calibration and stimulus per trial, the end screen.
-    assert_eq!(onsets, 1 + 2 * 5 + 1);
+    // Instructions, the target preview (shown once by default),
+    // calibration and stimulus per trial, the end screen.
+    assert_eq!(onsets, 1 + 1 + 2 * 5 + 1);
     let hits = log
         .iter()
         .filter(|e| e["event"] == "click" && e["kind"] == "hit")
@@ -169,12 +170,13 @@ fn an_existing_session_is_never_overwritten() {
 }
 
 /// Not a test on its own: the child process that `a_session_killed_mid_trial_
-/// and_resumed_records_each_trial_exactly_once` starts and kills.
+/// and_resumed_records_each_trial_exactly_once` starts (with `--ignored
+/// --exact`) and kills.
 #[test]
+#[ignore = "the child process of a_session_killed_mid_trial_and_resumed_records_each_trial_exactly_once"]
 fn child_session_killed_by_the_parent_test() {
-    let Ok(experiment) = std::env::var("TEXSEARCH_TEST_CHILD_EXPERIMENT") else {
-        return;
-    };
+    let experiment = std::env::var("TEXSEARCH_TEST_CHILD_EXPERIMENT")
+        .expect("started by the parent test, which sets TEXSEARCH_TEST_CHILD_EXPERIMENT");
     let experiment = texsearch::experiment::Experiment::read(experiment.as_ref()).unwrap();
     let stimuli = experiment.load_stimuli().unwrap();
     let setup = RunSetup::new(experiment.data_dir(), experiment_support::geometry());
@@ -203,6 +205,7 @@ fn a_session_killed_mid_trial_and_resumed_records_each_trial_exactly_once() {
     let lab = Lab::new(5, "");
     let mut child = Command::new(std::env::current_exe().unwrap())
         .args([
+            "--ignored",
             "--exact",
             "child_session_killed_by_the_parent_test",
             "--nocapture",
@@ -218,9 +221,17 @@ fn a_session_killed_mid_trial_and_resumed_records_each_trial_exactly_once() {
         .lines()
         .map_while(Result::ok)
         .any(|line| line.contains("MID_TRIAL"));
+    assert!(reached, "the child never reached trial 3");
+    // While the child runs the session, a resume is refused, naming it.
+    let err = resume(&lab, "03").unwrap_err();
+    assert!(
+        matches!(err, SessionError::Locked { .. })
+            && err.to_string().contains(&format!("pid={}", child.id())),
+        "{err}"
+    );
+    // SIGKILL: the child cannot clean up; its lock is left to the OS.
     child.kill().unwrap();
     child.wait().unwrap();
-    assert!(reached, "the child never reached trial 3");
 
     let paths = SessionPaths::new(&lab.data_dir(), &subject("03"), 1);
     let (_, rows) = read_csv(&paths.csv);
@@ -232,7 +243,13 @@ fn a_session_killed_mid_trial_and_resumed_records_each_trial_exactly_once() {
     let sidecar = Sidecar::read(&paths.sidecar).unwrap();
     assert_eq!(sidecar.status, SessionStatus::Running);
 
+    let child_pid = child.id();
     let mut session = resume(&lab, "03").unwrap();
+    assert_eq!(
+        session.sidecar().runs[1].took_over_lock_of_pid,
+        Some(child_pid),
+        "the killed child's stale lock is taken over and recorded"
+    );
     assert_eq!(session.run(), 2);
     assert_eq!(session.machine().current_trial().unwrap().trial, 3);
     let actions = run_to_end(&mut session, &mut Subject::new());
@@ -254,8 +271,8 @@ fn a_session_killed_mid_trial_and_resumed_records_each_trial_exactly_once() {
     assert_eq!(sidecar.runs.len(), 2);
     assert_eq!(
         sidecar.runs[0].status,
-        SessionStatus::Running,
-        "run 1 never ended cleanly"
+        SessionStatus::Interrupted,
+        "run 1 never ended cleanly: marked interrupted when run 2 resumed"
     );
     assert_eq!(sidecar.runs[1].first_trial, 3);
     // The killed run's misclick on trial 3 is still in the event log.
@@ -360,6 +377,7 @@ fn resume_refuses_a_complete_or_absent_session() {
     let lab = Lab::new(2, "");
     let mut session = start(&lab, "09");
     run_to_end(&mut session, &mut Subject::new());
+    drop(session);
     assert!(matches!(
         resume(&lab, "09"),
         Err(SessionError::AlreadyComplete { .. })
@@ -393,6 +411,7 @@ fn quitting_marks_the_session_aborted_and_it_can_be_resumed() {
     let sidecar = Sidecar::read(&paths.sidecar).unwrap();
     assert_eq!(sidecar.status, SessionStatus::Aborted);
     assert_eq!(trial_column(&read_csv(&paths.csv).1), vec![1]);
+    drop(session);
     let mut session = resume(&lab, "11").unwrap();
     run_to_end(&mut session, &mut Subject::new());
     assert_eq!(trial_column(&read_csv(&paths.csv).1), vec![1, 2, 3]);

@@ -15,6 +15,7 @@ fn trials(n: usize) -> Vec<PlannedTrial> {
     (0..n)
         .map(|i| PlannedTrial {
             trial: i + 1,
+            practice: false,
             layout: format!("L{:02}", i + 1),
             condition: Condition::ALL[i % 5],
             image: format!("L{:02}_{}.png", i + 1, Condition::ALL[i % 5]),
@@ -54,7 +55,7 @@ fn records(actions: &[Action]) -> Vec<TrialRecord> {
     actions
         .iter()
         .filter_map(|a| match a {
-            Action::Record(r) => Some(r.clone()),
+            Action::Record(r) => Some((**r).clone()),
             _ => None,
         })
         .collect()

@@ -24,6 +24,9 @@ const SCREEN_H: u32 = 600;
 const RECT_X: f64 = 240.0;
 const RECT_Y: f64 = 180.0;
 const CENTRE: (f64, f64) = (400.0, 300.0);
+/// These tests are about the trials; the target preview has its own tests
+/// (tests/present_flow.rs).
+const NO_PREVIEW: &str = "[preview]\nshow = \"none\"\n";
 
 fn start(display: &Display, lab: &Lab, subject: &str, extra: &[&str]) -> Child {
     display
@@ -69,7 +72,7 @@ fn target_on_screen(lab: &Lab, subject: &str, trial: usize) -> (f64, f64) {
 fn a_session_runs_end_to_end_with_injected_clicks() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let mut display = Display::start(SCREEN_W, SCREEN_H);
-    let lab = Lab::new(3, "[trial]\ntimeout_s = 30\n");
+    let lab = Lab::new(3, "[preview]\nshow = \"none\"\n[trial]\ntimeout_s = 30\n");
     let frames = lab.dir.path().join("frames.txt");
     let frames_arg = frames.to_str().unwrap().to_string();
     let mut child = start(&display, &lab, "01", &["--frame-log", &frames_arg]);
@@ -203,7 +206,7 @@ fn a_session_runs_end_to_end_with_injected_clicks() {
 fn escape_pauses_quit_aborts_and_resume_finishes_the_session() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let mut display = Display::start(SCREEN_W, SCREEN_H);
-    let lab = Lab::new(3, "");
+    let lab = Lab::new(3, NO_PREVIEW);
     let log = lab.file("02", 1, "_events.jsonl");
     let mut child = start(&display, &lab, "02", &[]);
     let (_, mut seen) = wait_event(&log, &mut child, 0, |e| onset(e, "instructions", None));
@@ -277,7 +280,7 @@ fn escape_pauses_quit_aborts_and_resume_finishes_the_session() {
 fn closing_the_window_mid_trial_keeps_the_session_resumable() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let mut display = Display::start(SCREEN_W, SCREEN_H);
-    let lab = Lab::new(3, "");
+    let lab = Lab::new(3, NO_PREVIEW);
     let log = lab.file("03", 1, "_events.jsonl");
     let mut child = start(&display, &lab, "03", &[]);
     let (_, mut seen) = wait_event(&log, &mut child, 0, |e| onset(e, "instructions", None));
@@ -302,7 +305,7 @@ fn closing_the_window_mid_trial_keeps_the_session_resumable() {
 fn a_monitor_that_does_not_exist_is_refused_before_any_session_file() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let display = Display::start(SCREEN_W, SCREEN_H);
-    let lab = Lab::new(3, "");
+    let lab = Lab::new(3, NO_PREVIEW);
     let output = display
         .texsearch()
         .arg("run")
@@ -323,7 +326,7 @@ fn a_monitor_that_does_not_exist_is_refused_before_any_session_file() {
 fn a_screen_smaller_than_the_stimulus_is_refused_before_any_session_file() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let display = Display::start(300, 200);
-    let lab = Lab::new(3, "");
+    let lab = Lab::new(3, NO_PREVIEW);
     let output = display
         .texsearch()
         .arg("run")
@@ -355,7 +358,7 @@ fn median(values: &mut [f64]) -> f64 {
 fn timing_onset_frame_intervals_and_click_latency() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let mut display = Display::start(SCREEN_W, SCREEN_H);
-    let lab = Lab::new(10, "");
+    let lab = Lab::new(10, NO_PREVIEW);
     let frames = lab.dir.path().join("frames.txt");
     let frames_arg = frames.to_str().unwrap().to_string();
     let mut child = start(&display, &lab, "04", &["--frame-log", &frames_arg]);
@@ -454,7 +457,7 @@ fn the_cursor_is_warped_to_the_dot_and_an_unanswered_trial_times_out() {
     let mut display = Display::start(SCREEN_W, SCREEN_H);
     let lab = Lab::new(
         3,
-        "[calibration]\nwarp_cursor = true\n[trial]\ntimeout_s = 0.5\n",
+        "[preview]\nshow = \"none\"\n[calibration]\nwarp_cursor = true\n[trial]\ntimeout_s = 0.5\n",
     );
     let log = lab.file("05", 1, "_events.jsonl");
     let mut child = start(&display, &lab, "05", &[]);
@@ -496,7 +499,7 @@ fn the_cursor_is_warped_to_the_dot_and_an_unanswered_trial_times_out() {
 fn no_usable_gpu_adapter_is_refused_before_any_session_file() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let display = Display::start(SCREEN_W, SCREEN_H);
-    let lab = Lab::new(3, "");
+    let lab = Lab::new(3, NO_PREVIEW);
     // DirectX 12 is not built in on Linux: asking only for it leaves no adapter.
     let output = display
         .texsearch()

@@ -52,10 +52,18 @@ fn lab_with(layouts: usize, extra_toml: &str) -> Lab {
     lab
 }
 
-fn pilot_options(kind: ObserverKind, subjects: usize, seed: u64) -> PilotOptions {
+/// Pilot options with the report inside the lab (not under the working
+/// folder's `analysis/`).
+fn pilot_options(lab: &Lab, kind: ObserverKind, subjects: usize, seed: u64) -> PilotOptions {
     PilotOptions {
         subjects,
         seed: Some(seed),
+        report_dir: Some(
+            lab.dir
+                .path()
+                .join("analysis")
+                .join(format!("pilot-{kind}-seed-{seed}")),
+        ),
         ..PilotOptions::new(ObserverParams::new(kind))
     }
 }
@@ -74,7 +82,7 @@ fn csv_files(dir: &Path) -> Vec<PathBuf> {
 fn a_pilot_writes_real_sessions_marked_pilot_and_analyses_them() {
     let lab = lab(10);
     let (experiment, stimuli) = (lab.experiment(), lab.stimuli());
-    let options = pilot_options(ObserverKind::Thesis, 10, 5);
+    let options = pilot_options(&lab, ObserverKind::Thesis, 10, 5);
     let pilot = run_pilot(&experiment, &stimuli, &options).unwrap();
     assert!(pilot
         .dir
@@ -132,13 +140,15 @@ fn a_pilot_writes_real_sessions_marked_pilot_and_analyses_them() {
     ] {
         assert!(pilot.analysis_dir.join(name).is_file(), "{name}");
     }
+    // The report is not inside the run folder (that holds only sessions).
+    assert!(!pilot.analysis_dir.starts_with(&pilot.dir));
 }
 
 #[test]
 fn pilot_sessions_record_exactly_the_in_memory_simulation() {
     let lab = lab(10);
     let (experiment, stimuli) = (lab.experiment(), lab.stimuli());
-    let options = pilot_options(ObserverKind::Saliency, 6, 11);
+    let options = pilot_options(&lab, ObserverKind::Saliency, 6, 11);
     let pilot = run_pilot(&experiment, &stimuli, &options).unwrap();
     let observer = Observer::new(
         options.params.clone(),
@@ -167,7 +177,7 @@ fn pilot_sessions_record_exactly_the_in_memory_simulation() {
 fn timeouts_and_first_click_misses_end_trials_as_the_machine_and_the_memory_model_agree() {
     let lab = lab_with(10, "[trial]\ntimeout_s = 2.0\nresponse = \"first-click\"\n");
     let (experiment, stimuli) = (lab.experiment(), lab.stimuli());
-    let mut options = pilot_options(ObserverKind::Thesis, 10, 21);
+    let mut options = pilot_options(&lab, ObserverKind::Thesis, 10, 21);
     options.params.set("misclick_p", 0.3).unwrap();
     let pilot = run_pilot(&experiment, &stimuli, &options).unwrap();
     let observer = Observer::new(
@@ -217,7 +227,7 @@ fn timeouts_and_first_click_misses_end_trials_as_the_machine_and_the_memory_mode
 fn a_pilot_repeats_from_its_seed_and_replaces_only_its_own_folder() {
     let lab = lab(5);
     let (experiment, stimuli) = (lab.experiment(), lab.stimuli());
-    let options = pilot_options(ObserverKind::Thesis, 5, 3);
+    let options = pilot_options(&lab, ObserverKind::Thesis, 5, 3);
     let first = run_pilot(&experiment, &stimuli, &options).unwrap();
     let bytes: Vec<Vec<u8>> = csv_files(&first.data_dir)
         .iter()
@@ -232,7 +242,7 @@ fn a_pilot_repeats_from_its_seed_and_replaces_only_its_own_folder() {
     let other = run_pilot(
         &experiment,
         &stimuli,
-        &pilot_options(ObserverKind::Thesis, 5, 4),
+        &pilot_options(&lab, ObserverKind::Thesis, 5, 4),
     )
     .unwrap();
     let bytes_other: Vec<Vec<u8>> = csv_files(&other.data_dir)
@@ -241,11 +251,29 @@ fn a_pilot_repeats_from_its_seed_and_replaces_only_its_own_folder() {
         .collect();
     assert_ne!(bytes, bytes_other);
 
-    // A folder in the pilot's place that it did not write is left alone.
+    // A file the pilot did not write keeps the folder from being replaced,
+    // and the error names it.
+    let notes = first.data_dir.join("notes.txt");
+    std::fs::write(&notes, "the experimenter's notes\n").unwrap();
+    let err = run_pilot(&experiment, &stimuli, &options).unwrap_err();
+    assert!(matches!(err, SimError::UnknownFile { .. }), "{err}");
+    assert!(err.to_string().contains("notes.txt"), "{err}");
+    assert!(notes.is_file());
+    std::fs::remove_file(&notes).unwrap();
+    // So does a pilot.json that does not parse, or none at all.
+    std::fs::write(first.dir.join(PILOT_FILE), "{ not json").unwrap();
+    let err = run_pilot(&experiment, &stimuli, &options).unwrap_err();
+    assert!(matches!(err, SimError::NotPilotFolder(_)), "{err}");
     std::fs::remove_file(first.dir.join(PILOT_FILE)).unwrap();
     let err = run_pilot(&experiment, &stimuli, &options).unwrap_err();
     assert!(matches!(err, SimError::NotPilotFolder(_)), "{err}");
     assert!(first.data_dir.exists());
+    // Nothing staged is left beside it.
+    let siblings: Vec<String> = std::fs::read_dir(first.dir.parent().unwrap())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(siblings.iter().all(|n| !n.starts_with('.')), "{siblings:?}");
 }
 
 /// Mean and standard error over `reps` simulated experiments of the

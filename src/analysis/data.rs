@@ -261,6 +261,8 @@ impl Trials {
         }
         let [c_subject, c_layout, c_condition, c_rt, c_hit] =
             [0, 1, 2, 3, 4].map(|k| cols[k].expect("checked above"));
+        // Session files mark practice trials; they are not data.
+        let c_practice = find("practice");
 
         let file_index = self.files.len() as u32;
         self.files.push(path.to_path_buf());
@@ -275,6 +277,9 @@ impl Trials {
                 expected,
             };
             let field = |k: usize| record.get(k).unwrap_or(b"").trim_ascii();
+            if c_practice.is_some_and(|k| field(k) == b"1") {
+                continue;
+            }
 
             let subject = field(c_subject);
             if subject.is_empty() {

@@ -8,7 +8,19 @@
 //! stimuli/<set>/<image>.png                      the images shown
 //! sub-<label>/[ses-<n>/]beh/sub-<label>[_ses-<n>]_task-<task>_beh.tsv
 //! sub-<label>/[ses-<n>/]beh/sub-<label>[_ses-<n>]_task-<task>_beh.json
+//! sub-<label>/[ses-<n>/]beh/sub-<label>[_ses-<n>]_task-<task>_acq-cursor_beh.tsv
+//! sub-<label>/[ses-<n>/]beh/sub-<label>[_ses-<n>]_task-<task>_acq-cursor_beh.json
 //! ```
+//!
+//! Practice trials are left out unless [`ExportOptions::include_practice`]
+//! (then a `practice` column says which rows they are). The cursor paths
+//! are a second behavioural file of the same task (`acq-cursor`), one row
+//! per cursor sample, of the exported trials. `participants.tsv` has a
+//! column per participant field the experiments ask for, described in
+//! `participants.json`; `[dataset]` gives the dataset's name, authors and
+//! licence. The dataset is built in a staging folder beside `out` and put
+//! in place whole ([`crate::atomic::StagedDir`]): a failed export (a full
+//! disk) leaves nothing, and can simply be run again.
 //!
 //! The `ses-<n>` level is used when any session number is not 1. `<task>`
 //! is the experiment name without `-`/`_` (BIDS labels are alphanumeric);
@@ -23,9 +35,17 @@ use std::path::{Path, PathBuf};
 
 use serde_json::{json, Map, Value};
 
-use super::definition::bids_label;
-use super::session::{SessionError, Sidecar, COLUMNS};
+use super::definition::{bids_label, FieldKind, ParticipantField};
+use super::session::{SessionError, SessionPaths, Sidecar, COLUMNS};
+use crate::atomic::{AtomicError, StagedDir};
 use crate::provenance::software_version;
+
+/// What to export.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ExportOptions {
+    /// Export practice trials too.
+    pub include_practice: bool,
+}
 
 /// The BIDS version the dataset follows: the release whose schema
 /// bids-validator 1.15 checks against (it defines `StimulusPresentation`
@@ -59,6 +79,9 @@ pub enum BidsError {
     /// A session's files could not be read.
     #[error(transparent)]
     Session(#[from] SessionError),
+    /// The dataset could not be staged or put in place.
+    #[error(transparent)]
+    Atomic(#[from] AtomicError),
     /// A session CSV is not what texsearch writes.
     #[error("{path}: line {line}: {message}")]
     Parse {
@@ -97,12 +120,18 @@ struct SessionData {
     sidecar: Sidecar,
     csv: PathBuf,
     rows: Vec<BTreeMap<String, String>>,
+    /// The cursor file's rows (trial, screen, t_s, x_px, y_px).
+    cursor: Vec<Vec<String>>,
 }
 
 /// Exports every session in `data_dir` as a BIDS dataset in `out` (created;
 /// must be absent or empty).
-pub fn export_bids(data_dir: &Path, out: &Path) -> Result<ExportSummary, BidsError> {
-    let sessions = read_sessions(data_dir)?;
+pub fn export_bids(
+    data_dir: &Path,
+    out: &Path,
+    options: &ExportOptions,
+) -> Result<ExportSummary, BidsError> {
+    let mut sessions = read_sessions(data_dir)?;
     if sessions.is_empty() {
         return Err(BidsError::NoSessions(data_dir.to_path_buf()));
     }
@@ -112,13 +141,38 @@ pub fn export_bids(data_dir: &Path, out: &Path) -> Result<ExportSummary, BidsErr
             return Err(BidsError::OutputNotEmpty(out.to_path_buf()));
         }
     }
-    std::fs::create_dir_all(out).map_err(io(out))?;
+    if !options.include_practice {
+        for s in &mut sessions {
+            s.rows
+                .retain(|r| r.get("practice").is_none_or(|p| p != "1"));
+            let kept: BTreeSet<&str> = s
+                .rows
+                .iter()
+                .filter_map(|r| r.get("trial").map(String::as_str))
+                .collect();
+            s.cursor.retain(|c| kept.contains(c[0].as_str()));
+        }
+    }
+    let (stage, _stale) = StagedDir::begin(out)?;
+    let summary = write_dataset(&sessions, stage.path(), options)?;
+    stage.commit()?;
+    Ok(ExportSummary {
+        out: out.to_path_buf(),
+        ..summary
+    })
+}
 
+/// Writes the dataset of `sessions` into the (staging) folder `out`.
+fn write_dataset(
+    sessions: &[SessionData],
+    out: &Path,
+    options: &ExportOptions,
+) -> Result<ExportSummary, BidsError> {
     let with_sessions = sessions.iter().any(|s| s.sidecar.session != 1);
-    let stimulus_dirs = copy_stimuli(&sessions, out)?;
+    let stimulus_dirs = copy_stimuli(sessions, out)?;
     let mut subjects = BTreeSet::new();
     let mut trials = 0;
-    for s in &sessions {
+    for s in sessions {
         let sub = s.sidecar.subject.as_str();
         subjects.insert(sub.to_string());
         let task = bids_label(&s.sidecar.experiment.definition.name);
@@ -132,10 +186,23 @@ pub fn export_bids(data_dir: &Path, out: &Path) -> Result<ExportSummary, BidsErr
         stem.push_str(&format!("_task-{task}_beh"));
         std::fs::create_dir_all(&dir).map_err(io(&dir))?;
         let stim_dir = &stimulus_dirs[&s.sidecar.stimulus_set.manifest_sha256];
-        let tsv = beh_tsv(s, stim_dir);
+        let tsv = beh_tsv(s, stim_dir, options.include_practice);
         trials += s.rows.len();
         write(&dir.join(format!("{stem}.tsv")), tsv.as_bytes())?;
-        write_json(&dir.join(format!("{stem}.json")), &beh_sidecar(&s.sidecar))?;
+        let mut beh = beh_sidecar(&s.sidecar);
+        if options.include_practice {
+            beh["practice"] = json!({"Description": "Whether the trial was a practice trial", "Levels": {"1": "practice", "0": "main trial"}});
+        }
+        write_json(&dir.join(format!("{stem}.json")), &beh)?;
+        let cursor_stem = stem.replace("_beh", "_acq-cursor_beh");
+        write(
+            &dir.join(format!("{cursor_stem}.tsv")),
+            cursor_tsv(&s.cursor).as_bytes(),
+        )?;
+        write_json(
+            &dir.join(format!("{cursor_stem}.json")),
+            &cursor_sidecar(&s.sidecar),
+        )?;
     }
 
     let names: BTreeSet<&str> = sessions
@@ -143,19 +210,24 @@ pub fn export_bids(data_dir: &Path, out: &Path) -> Result<ExportSummary, BidsErr
         .map(|s| s.sidecar.experiment.definition.name.as_str())
         .collect();
     let name = names.into_iter().collect::<Vec<_>>().join(", ");
-    write_json(
-        &out.join("dataset_description.json"),
-        &json!({
-            "Name": format!("texsearch visual search: {name}"),
-            "BIDSVersion": BIDS_VERSION,
-            "DatasetType": "raw",
-            "GeneratedBy": [{
-                "Name": "texsearch",
-                "Version": env!("CARGO_PKG_VERSION"),
-                "Description": "Exported with texsearch export bids from the session CSV files and sidecars",
-            }],
-        }),
-    )?;
+    let dataset = &sessions[0].sidecar.experiment.definition.dataset;
+    let mut description = json!({
+        "Name": dataset.name.clone().unwrap_or_else(|| format!("texsearch visual search: {name}")),
+        "BIDSVersion": BIDS_VERSION,
+        "DatasetType": "raw",
+        "GeneratedBy": [{
+            "Name": "texsearch",
+            "Version": env!("CARGO_PKG_VERSION"),
+            "Description": "Exported with texsearch export bids from the session CSV files and sidecars",
+        }],
+    });
+    if !dataset.authors.is_empty() {
+        description["Authors"] = json!(dataset.authors);
+    }
+    if let Some(licence) = &dataset.licence {
+        description["License"] = json!(licence);
+    }
+    write_json(&out.join("dataset_description.json"), &description)?;
     write(
         &out.join("README"),
         format!(
@@ -169,15 +241,9 @@ pub fn export_bids(data_dir: &Path, out: &Path) -> Result<ExportSummary, BidsErr
         )
         .as_bytes(),
     )?;
-    let mut participants = String::from("participant_id\n");
-    for sub in &subjects {
-        participants.push_str(&format!("sub-{sub}\n"));
-    }
-    write(&out.join("participants.tsv"), participants.as_bytes())?;
-    write_json(
-        &out.join("participants.json"),
-        &json!({"participant_id": {"Description": "Subject id as entered when the session was run, prefixed with sub-"}}),
-    )?;
+    let (tsv, described) = participants(sessions);
+    write(&out.join("participants.tsv"), tsv.as_bytes())?;
+    write_json(&out.join("participants.json"), &described)?;
     Ok(ExportSummary {
         out: out.to_path_buf(),
         subjects: subjects.len(),
@@ -204,7 +270,18 @@ fn read_sessions(data_dir: &Path) -> Result<Vec<SessionData>, BidsError> {
             let sidecar = Sidecar::read(&path)?;
             let csv = path.with_extension("csv");
             let rows = read_rows(&csv)?;
-            Ok(SessionData { sidecar, csv, rows })
+            let paths = SessionPaths::new(
+                path.parent().unwrap_or(Path::new("")),
+                &sidecar.subject,
+                sidecar.session,
+            );
+            let cursor = read_cursor(&paths.cursor)?;
+            Ok(SessionData {
+                sidecar,
+                csv,
+                rows,
+                cursor,
+            })
         })
         .collect()
 }
@@ -330,11 +407,30 @@ const BEH_COLUMNS: [(&str, &str); 18] = [
     ("run", "run"),
 ];
 
-fn beh_tsv(s: &SessionData, stim_dir: &str) -> String {
-    let mut tsv = BEH_COLUMNS.map(|(bids, _)| bids).join("\t");
+/// Columns the export adds after [`BEH_COLUMNS`]: (BIDS column, session CSV column).
+const BEH_EXTRA_COLUMNS: [(&str, &str); 4] = [
+    ("movement_onset", "movement_onset_s"),
+    ("path_length", "path_length_px"),
+    ("path_efficiency", "path_efficiency"),
+    ("flags", "flags"),
+];
+
+fn beh_tsv(s: &SessionData, stim_dir: &str, include_practice: bool) -> String {
+    let practice = [("practice", "practice")];
+    let columns: Vec<(&str, &str)> = BEH_COLUMNS
+        .iter()
+        .chain(&BEH_EXTRA_COLUMNS)
+        .chain(practice.iter().filter(|_| include_practice))
+        .copied()
+        .collect();
+    let mut tsv = columns
+        .iter()
+        .map(|(bids, _)| *bids)
+        .collect::<Vec<_>>()
+        .join("\t");
     tsv.push('\n');
     for row in &s.rows {
-        let values: Vec<String> = BEH_COLUMNS
+        let values: Vec<String> = columns
             .iter()
             .map(|(bids, ours)| {
                 let v = row.get(*ours).map_or("", String::as_str);
@@ -483,7 +579,143 @@ fn beh_sidecar(sidecar: &Sidecar) -> Value {
         "run".into(),
         count("1 for the session's first start, 2 after its first resume, ...; onsets are on that run's clock"),
     );
+    v.insert(
+        "movement_onset".into(),
+        seconds(
+            "First cursor movement of more than 2 stimulus pixels after stimulus onset, from onset",
+        ),
+    );
+    v.insert(
+        "path_length".into(),
+        pixels("Length of the cursor path from stimulus onset to the ending click (or the timeout), stimulus pixels"),
+    );
+    v.insert(
+        "path_efficiency".into(),
+        count("Straight-line distance from the cursor's position at stimulus onset to the end of its path, over the path length (1 = straight)"),
+    );
+    v.insert(
+        "flags".into(),
+        count("Words flagging the trial, separated by ';' (e.g. client-mismatch for an online trial whose replay disagreed with the browser); n/a when none"),
+    );
     Value::Object(v)
+}
+
+/// The cursor file of a session, decompressed, as rows (without the
+/// header). A torn last gzip member (a crash, not yet repaired by a resume)
+/// is left out; a missing file (sessions of older versions) has no rows.
+fn read_cursor(path: &Path) -> Result<Vec<Vec<String>>, BidsError> {
+    use std::io::Read;
+    let bytes = match std::fs::read(path) {
+        Ok(b) => b,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(e) => return Err(io(path)(e)),
+    };
+    let mut rows = Vec::new();
+    let mut rest: &[u8] = &bytes;
+    while !rest.is_empty() {
+        let mut decoder = flate2::bufread::GzDecoder::new(rest);
+        let mut text = String::new();
+        if decoder.read_to_string(&mut text).is_err() {
+            break;
+        }
+        rest = decoder.into_inner();
+        for line in text.lines().filter(|l| !l.starts_with("trial\t")) {
+            let fields: Vec<String> = line.split('\t').map(str::to_string).collect();
+            if fields.len() != 5 {
+                return Err(BidsError::Parse {
+                    path: path.to_path_buf(),
+                    line: rows.len() + 2,
+                    message: format!(
+                        "{} fields, expected 5 (trial, screen, t_s, x_px, y_px)",
+                        fields.len()
+                    ),
+                });
+            }
+            rows.push(fields);
+        }
+    }
+    Ok(rows)
+}
+
+fn cursor_tsv(rows: &[Vec<String>]) -> String {
+    let mut tsv = String::from("trial\tscreen\tt\tx\ty\n");
+    for r in rows {
+        tsv.push_str(&r.join("\t"));
+        tsv.push('\n');
+    }
+    tsv
+}
+
+fn cursor_sidecar(sidecar: &Sidecar) -> Value {
+    json!({
+        "TaskName": bids_label(&sidecar.experiment.definition.name),
+        "Description": "Every cursor position the presenter received while a calibration or stimulus screen was up",
+        "trial": {"Description": "The trial (as in the _beh.tsv of the same session)"},
+        "screen": {"Description": "The screen the cursor was on", "Levels": {"calibration": "the calibration dot", "stimulus": "the stimulus"}},
+        "t": {"Description": "Time since that screen's onset", "Units": "s"},
+        "x": {"Description": "Cursor x in stimulus pixels from the image's left edge (may lie outside the image)", "Units": "pixel"},
+        "y": {"Description": "Cursor y in stimulus pixels from the image's top edge", "Units": "pixel"},
+    })
+}
+
+/// `participants.tsv` and `participants.json`: a column per participant
+/// field of the sessions' experiments (in the order first seen), values
+/// from each subject's first session, `n/a` where none was given.
+fn participants(sessions: &[SessionData]) -> (String, Value) {
+    let mut fields: Vec<&ParticipantField> = Vec::new();
+    for s in sessions {
+        for f in &s.sidecar.experiment.definition.participant.fields {
+            if !fields.iter().any(|g| g.name == f.name) {
+                fields.push(f);
+            }
+        }
+    }
+    let mut values: BTreeMap<&str, &super::participant::ParticipantInfo> = BTreeMap::new();
+    for s in sessions {
+        values
+            .entry(s.sidecar.subject.as_str())
+            .or_insert(&s.sidecar.participant);
+    }
+    let mut tsv = std::iter::once("participant_id")
+        .chain(fields.iter().map(|f| f.name.as_str()))
+        .collect::<Vec<_>>()
+        .join("\t");
+    tsv.push('\n');
+    for (sub, info) in &values {
+        let mut row = vec![format!("sub-{sub}")];
+        for f in &fields {
+            row.push(info.get(&f.name).map_or("n/a".to_string(), |v| {
+                v.to_string().replace(['\t', '\n', '\r'], " ")
+            }));
+        }
+        tsv.push_str(&row.join("\t"));
+        tsv.push('\n');
+    }
+    let mut described = Map::new();
+    described.insert(
+        "participant_id".into(),
+        json!({"Description": "Subject id as entered when the session was run, prefixed with sub-"}),
+    );
+    for f in fields {
+        let mut d = Map::new();
+        d.insert(
+            "Description".into(),
+            json!(f
+                .description
+                .clone()
+                .unwrap_or_else(|| f.name.replace('_', " "))),
+        );
+        if let Some(units) = &f.units {
+            d.insert("Units".into(), json!(units));
+        }
+        if f.kind == FieldKind::Choice {
+            let levels: Map<String, Value> =
+                f.levels.iter().map(|l| (l.clone(), json!(l))).collect();
+            d.insert("Levels".into(), Value::Object(levels));
+        }
+        described.insert(f.name.clone(), Value::Object(d));
+    }
+    (tsv, Value::Object(described))
 }
 
 fn write(path: &Path, bytes: &[u8]) -> Result<(), BidsError> {

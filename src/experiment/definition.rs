@@ -61,6 +61,162 @@ pub struct Definition {
     /// The instruction screen.
     #[serde(default)]
     pub instructions: Instructions,
+    /// The consent page shown first, if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub consent: Option<ConsentSettings>,
+    /// The target preview.
+    #[serde(default)]
+    pub preview: PreviewSettings,
+    /// Practice trials before the main trials.
+    #[serde(default)]
+    pub practice: PracticeSettings,
+    /// Breaks between main trials.
+    #[serde(default)]
+    pub breaks: BreakSettings,
+    /// What is asked about the participant before the window opens.
+    #[serde(default)]
+    pub participant: ParticipantSettings,
+    /// What the BIDS export writes into `dataset_description.json`.
+    #[serde(default)]
+    pub dataset: DatasetSettings,
+}
+
+/// `[consent]`: a consent page the participant agrees to (A) or declines
+/// (D) before anything else is shown.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ConsentSettings {
+    /// The consent text (plain text or Markdown; paragraphs separated by
+    /// blank lines), relative to the experiment file.
+    pub text_file: PathBuf,
+}
+
+/// When the target preview is shown.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PreviewShow {
+    /// Once, after the instructions (one image for the whole session).
+    #[default]
+    Once,
+    /// Before every trial's calibration dot, the trial's own target.
+    EveryTrial,
+    /// Never.
+    None,
+}
+
+/// `[preview]`: the screen that shows the subject what to look for.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PreviewSettings {
+    /// `once`, `every-trial` or `none`.
+    pub show: PreviewShow,
+    /// With `once`: the layout whose target is shown; the first trial's
+    /// layout (practice included) when absent.
+    pub layout: Option<String>,
+    /// The line of text under the target.
+    pub text: Option<String>,
+}
+
+/// The preview screen's text when the experiment gives none.
+pub const DEFAULT_PREVIEW_TEXT: &str =
+    "This is the target. Find it in the picture and click on it.\n\nClick or press space to go on.";
+
+/// `[practice]`: trials before the main trials, recorded with `practice = 1`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PracticeSettings {
+    /// Practice layouts, in this order. They may not be main-trial layouts.
+    pub layouts: Vec<String>,
+    /// Or: this many layouts drawn (with the experiment seed) from the set's
+    /// layouts that the main trials do not use.
+    pub count: usize,
+    /// The practice trials' conditions, used in turn.
+    pub conditions: Vec<crate::condition::Condition>,
+    /// After each practice trial, say how it went ("Found in 2.1 s").
+    pub feedback: bool,
+}
+
+impl Default for PracticeSettings {
+    fn default() -> Self {
+        PracticeSettings {
+            layouts: Vec::new(),
+            count: 0,
+            conditions: vec![crate::condition::Condition::Original],
+            feedback: true,
+        }
+    }
+}
+
+/// `[breaks]`: a break screen after every `every_trials` main trials.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BreakSettings {
+    /// Main trials between breaks; 0: no breaks.
+    pub every_trials: usize,
+    /// The break lasts at least this long before it can be ended.
+    pub min_s: f64,
+}
+
+/// The kind of a participant field.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FieldKind {
+    /// A whole number, within `min`..=`max` when given.
+    Integer,
+    /// A number, within `min`..=`max` when given.
+    Number,
+    /// One of `levels`.
+    Choice,
+    /// Free text (one line, at most 200 characters).
+    Text,
+}
+
+/// One participant field, e.g. age.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ParticipantField {
+    /// Column name in participants.tsv: lower-case letters, digits, `_`.
+    pub name: String,
+    /// What kind of value.
+    pub kind: FieldKind,
+    /// Smallest value (integer, number).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min: Option<f64>,
+    /// Largest value (integer, number).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max: Option<f64>,
+    /// The allowed values (choice).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub levels: Vec<String>,
+    /// Whether a value must be given.
+    #[serde(default)]
+    pub required: bool,
+    /// What it is, for the prompt and participants.json.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub description: Option<String>,
+    /// Its unit, for participants.json (e.g. `year`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub units: Option<String>,
+}
+
+/// `[participant]`: the fields asked before the window opens.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ParticipantSettings {
+    /// The fields, in the order asked.
+    pub fields: Vec<ParticipantField>,
+}
+
+/// `[dataset]`: the BIDS dataset description.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DatasetSettings {
+    /// Dataset name; `texsearch visual search: <name>` when absent.
+    pub name: Option<String>,
+    /// Authors, as they should be cited.
+    pub authors: Vec<String>,
+    /// The licence of the data, e.g. `CC0`.
+    pub licence: Option<String>,
 }
 
 /// How conditions are assigned to a subject's layouts.
@@ -217,6 +373,8 @@ pub struct Experiment {
     pub sha256: String,
     /// What the file says.
     pub definition: Definition,
+    /// The consent text, read from `[consent] text_file`.
+    pub consent_text: Option<String>,
 }
 
 /// Why an experiment could not be read or its stimulus set not loaded.
@@ -302,12 +460,31 @@ impl Experiment {
                 message: e.message().trim_end().to_string(),
             }
         })?;
-        let experiment = Experiment {
+        let mut experiment = Experiment {
             path: path.to_path_buf(),
             sha256: crate::provenance::sha256_hex(text.as_bytes()),
             definition,
+            consent_text: None,
         };
         experiment.check()?;
+        if let Some(consent) = &experiment.definition.consent {
+            let file = experiment.base_dir().join(&consent.text_file);
+            let text = read_bounded_text(&file, MAX_CONSENT_BYTES).map_err(|message| {
+                DefinitionError::Invalid {
+                    path: experiment.path.clone(),
+                    key: "consent.text_file",
+                    message: format!("{}: {message}", file.display()),
+                }
+            })?;
+            if text.trim().is_empty() {
+                return Err(DefinitionError::Invalid {
+                    path: experiment.path.clone(),
+                    key: "consent.text_file",
+                    message: format!("{} is empty", file.display()),
+                });
+            }
+            experiment.consent_text = Some(text);
+        }
         Ok(experiment)
     }
 
@@ -376,6 +553,71 @@ impl Experiment {
                 format!("{}: expected pixels ≥ 0", d.calibration.click_tolerance_px),
             ));
         }
+        self.check_practice_and_breaks()?;
+        super::participant::check_fields(&d.participant.fields)
+            .map_err(|(key, message)| invalid(key, message))
+    }
+
+    fn check_practice_and_breaks(&self) -> Result<(), DefinitionError> {
+        let d = &self.definition;
+        let invalid = |key, message: String| DefinitionError::Invalid {
+            path: self.path.clone(),
+            key,
+            message,
+        };
+        let p = &d.practice;
+        if !p.layouts.is_empty() && p.count != 0 {
+            return Err(invalid(
+                "practice.count",
+                "give practice.layouts or practice.count, not both".into(),
+            ));
+        }
+        if p.count > MAX_PRACTICE_TRIALS || p.layouts.len() > MAX_PRACTICE_TRIALS {
+            return Err(invalid(
+                "practice.layouts",
+                format!("at most {MAX_PRACTICE_TRIALS} practice trials"),
+            ));
+        }
+        let mut seen = std::collections::BTreeSet::new();
+        if let Some(twice) = p.layouts.iter().find(|l| !seen.insert(l.as_str())) {
+            return Err(invalid(
+                "practice.layouts",
+                format!("layout {twice:?} is listed twice"),
+            ));
+        }
+        if let Some(main) = &d.layouts {
+            if let Some(both) = p.layouts.iter().find(|l| main.contains(l)) {
+                return Err(invalid(
+                    "practice.layouts",
+                    format!("layout {both:?} is also a main-trial layout; no subject may see a layout twice"),
+                ));
+            }
+        }
+        if p.conditions.is_empty() {
+            return Err(invalid(
+                "practice.conditions",
+                "expected at least one condition".into(),
+            ));
+        }
+        let b = &d.breaks;
+        if !(b.min_s.is_finite() && (0.0..=3600.0).contains(&b.min_s)) {
+            return Err(invalid(
+                "breaks.min_s",
+                format!("{}: expected seconds from 0 to 3600", b.min_s),
+            ));
+        }
+        if d.preview.show != PreviewShow::Once && d.preview.layout.is_some() {
+            return Err(invalid(
+                "preview.layout",
+                "only with preview.show = \"once\"".into(),
+            ));
+        }
+        if let Some(a) = d.dataset.authors.iter().find(|a| a.trim().is_empty()) {
+            return Err(invalid(
+                "dataset.authors",
+                format!("{a:?}: expected a name"),
+            ));
+        }
         Ok(())
     }
 
@@ -407,13 +649,6 @@ impl Experiment {
         }
     }
 
-    /// The BIDS task label: the name without `-` and `_` (BIDS labels are
-    /// alphanumeric).
-    #[must_use]
-    pub fn task_label(&self) -> String {
-        bids_label(&self.definition.name)
-    }
-
     /// Reads the stimulus set's manifest and checks that it has every image
     /// the experiment needs. A set that has not been generated yet gives
     /// [`DefinitionError::StimulusSetMissing`], which the caller can act on.
@@ -435,10 +670,7 @@ impl Experiment {
         };
         // Parse the bytes that are hashed, so the two cannot disagree.
         let manifest = Manifest::parse(&manifest_path, &bytes)?;
-        let layouts: Vec<String> = match &self.definition.layouts {
-            Some(layouts) => layouts.clone(),
-            None => manifest.layout_ids().map(str::to_string).collect(),
-        };
+        let layouts = self.split_layouts(&manifest)?.0;
         if layouts.is_empty() {
             return Err(DefinitionError::StimulusSetMismatch {
                 path: self.path.clone(),
@@ -464,6 +696,83 @@ impl Experiment {
             manifest,
             layouts,
         })
+    }
+}
+
+/// At most this many practice trials.
+pub const MAX_PRACTICE_TRIALS: usize = 50;
+/// The consent text may be at most this long.
+pub const MAX_CONSENT_BYTES: u64 = 256 * 1024;
+
+/// Reads a UTF-8 text file of at most `max_bytes`.
+fn read_bounded_text(path: &Path, max_bytes: u64) -> Result<String, String> {
+    let len = std::fs::metadata(path).map_err(|e| e.to_string())?.len();
+    if len > max_bytes {
+        return Err(format!("{len} bytes; at most {max_bytes} are allowed"));
+    }
+    let bytes = std::fs::read(path).map_err(|e| e.to_string())?;
+    String::from_utf8(bytes).map_err(|e| format!("not UTF-8 text: {e}"))
+}
+
+impl Experiment {
+    /// The main-trial layouts and the practice layouts of this experiment
+    /// in the set `manifest` describes. Main: `layouts` if given, else every
+    /// layout of the set not used for practice. Practice: `practice.layouts`,
+    /// or `practice.count` layouts drawn with the experiment seed from the
+    /// layouts the main trials do not use (from the whole set when
+    /// `layouts` is absent; the main trials then use the rest).
+    ///
+    /// # Errors
+    /// A practice layout the set lacks, or too few unused layouts.
+    pub fn split_layouts(
+        &self,
+        manifest: &Manifest,
+    ) -> Result<(Vec<String>, Vec<String>), DefinitionError> {
+        let d = &self.definition;
+        let all: Vec<String> = manifest.layout_ids().map(str::to_string).collect();
+        let mismatch = |message: String| DefinitionError::StimulusSetMismatch {
+            path: self.path.clone(),
+            message,
+        };
+        let free: Vec<String> = match &d.layouts {
+            Some(main) => all.iter().filter(|l| !main.contains(l)).cloned().collect(),
+            None => all.clone(),
+        };
+        let practice = if d.practice.layouts.is_empty() {
+            if free.len() < d.practice.count {
+                return Err(mismatch(format!(
+                    "practice.count = {} but the stimulus set has only {} layouts the main trials do not use; no subject may see a layout twice (list fewer main layouts, or generate more)",
+                    d.practice.count,
+                    free.len()
+                )));
+            }
+            // A seeded draw: the free layouts ordered by a hash of seed and id.
+            let mut keyed: Vec<(String, String)> = free
+                .iter()
+                .map(|l| {
+                    let key = format!("texsearch/practice/v1|{}|{l}", d.seed);
+                    (crate::provenance::sha256_hex(key.as_bytes()), l.clone())
+                })
+                .collect();
+            keyed.sort();
+            keyed
+                .into_iter()
+                .take(d.practice.count)
+                .map(|(_, l)| l)
+                .collect()
+        } else {
+            if let Some(missing) = d.practice.layouts.iter().find(|l| !all.contains(l)) {
+                return Err(mismatch(format!(
+                    "practice.layouts: the stimulus set has no layout {missing:?}"
+                )));
+            }
+            d.practice.layouts.clone()
+        };
+        let main = match &d.layouts {
+            Some(main) => main.clone(),
+            None => all.into_iter().filter(|l| !practice.contains(l)).collect(),
+        };
+        Ok((main, practice))
     }
 }
 

@@ -5,10 +5,14 @@
 //! - [`definition`]: the experiment file (TOML) and its stimulus set.
 //! - [`schedule`]: which layout in which condition, in which order, for a
 //!   subject's session; a pure function of seed, subject and session.
-//! - [`trial`]: the state machine the presenter and the simulated observers
-//!   drive: events in, actions out.
-//! - [`session`]: a session's CSV, JSON sidecar and event log; appended and
-//!   fsync'ed trial by trial; refusing to overwrite; resuming.
+//! - [`trial`]: the state machine the presenter, the simulated observers
+//!   and the online server drive: events in, actions out.
+//! - [`flow`]: the session around the trials (consent, preview, practice,
+//!   feedback, breaks) and the cursor-path measures.
+//! - [`participant`]: the participant fields and their validation.
+//! - [`session`]: a session's CSV, JSON sidecar, event log and cursor
+//!   file; appended and fsync'ed trial by trial; refusing to overwrite;
+//!   one process per session (a file lock); resuming.
 //! - [`bids`]: `texsearch export bids`.
 //!
 //! A presenter's whole loop, in outline:
@@ -47,6 +51,8 @@
 
 pub mod bids;
 pub mod definition;
+pub mod flow;
+pub mod participant;
 pub mod schedule;
 pub mod session;
 pub mod trial;
@@ -55,4 +61,3 @@ pub use definition::{Assignment, Experiment, ResponsePolicy};
 pub use schedule::{Schedule, SubjectId};
 pub use session::{RunSetup, Session};
 pub use trial::{Action, Event, TrialMachine};
-

@@ -1,5 +1,7 @@
-//! The trial state machine: instructions, then per trial a calibration dot
-//! and a stimulus, with pause, resume and quit. No window lives here.
+//! The session's state machine: consent, instructions, target preview,
+//! then per trial a calibration dot and a stimulus (practice trials first,
+//! with feedback; breaks between main trials), with pause, resume and quit.
+//! No window lives here; [`super::flow`] describes the order of screens.
 //!
 //! The presenter (or a simulated observer, or a test) feeds [`Event`]s —
 //! a frame was presented at `t_ns`, the mouse moved or was clicked at screen
@@ -41,6 +43,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::definition::{CalibrationSettings, DisplaySettings, Scaling, TrialSettings};
+use super::flow::{CursorSample, CursorScreen, FlowPlan};
 use crate::condition::Condition;
 use crate::stimuli::manifest::Region;
 
@@ -124,6 +127,43 @@ pub struct Geometry {
 }
 
 impl Geometry {
+    /// The geometry of a `screen_width_px × screen_height_px` screen
+    /// showing `stimulus_width_px × stimulus_height_px` stimuli as
+    /// `display.scaling` says ([`Rect::for_stimulus`]): the one place the
+    /// presenter and the simulated display build it.
+    pub fn for_screen(
+        display: &DisplaySettings,
+        (screen_width_px, screen_height_px): (u32, u32),
+        (stimulus_width_px, stimulus_height_px): (u32, u32),
+        refresh_hz: f64,
+    ) -> Result<Geometry, ScreenTooSmall> {
+        let rect = Rect::for_stimulus(
+            display,
+            screen_width_px,
+            screen_height_px,
+            stimulus_width_px,
+            stimulus_height_px,
+        )?;
+        Ok(Geometry {
+            screen_width_px: f64::from(screen_width_px),
+            screen_height_px: f64::from(screen_height_px),
+            stimulus_rect: rect,
+            stimulus_width_px: f64::from(stimulus_width_px),
+            stimulus_height_px: f64::from(stimulus_height_px),
+            refresh_hz,
+        })
+    }
+
+    /// Stimulus pixel `(x, y)` in screen pixels.
+    #[must_use]
+    pub fn to_screen(&self, x_px: f64, y_px: f64) -> (f64, f64) {
+        let r = &self.stimulus_rect;
+        (
+            r.x_px + x_px * r.width_px / self.stimulus_width_px,
+            r.y_px + y_px * r.height_px / self.stimulus_height_px,
+        )
+    }
+
     /// Screen pixel `(x, y)` in stimulus pixels (may fall outside the image).
     #[must_use]
     pub fn to_stimulus(&self, x_px: f64, y_px: f64) -> (f64, f64) {
@@ -144,8 +184,10 @@ impl Geometry {
 /// One trial as the machine runs it: the schedule's entry and its image.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlannedTrial {
-    /// 1-based trial number.
+    /// 1-based trial number in the session, practice trials first.
     pub trial: usize,
+    /// Whether it is a practice trial.
+    pub practice: bool,
     /// Layout id.
     pub layout: String,
     /// Condition shown.
@@ -162,10 +204,19 @@ pub struct PlannedTrial {
 pub enum Key {
     /// Pause (Escape).
     Escape,
-    /// Leave the instructions, or resume from the pause (Space, Enter).
+    /// Leave the instructions, preview, feedback or break, or resume from
+    /// the pause (Space, Enter).
     Continue,
     /// From the pause, end the session as aborted (Q).
     Quit,
+    /// On the consent page: agree (A).
+    Agree,
+    /// On the consent page: decline (D).
+    Decline,
+    /// Scroll a long text back (Up, Page Up).
+    ScrollUp,
+    /// Scroll a long text on (Down, Page Down).
+    ScrollDown,
     /// Any other key (logged only).
     Other,
 }
@@ -231,8 +282,21 @@ impl Event {
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(tag = "screen", rename_all = "snake_case")]
 pub enum Screen {
+    /// The consent text from paragraph `paragraph` (0-based) on, with the
+    /// agree/decline line.
+    Consent {
+        /// The first paragraph shown (scrolling moves it).
+        paragraph: usize,
+    },
     /// The instruction text.
     Instructions,
+    /// The target of `layout`, with a line of text.
+    Preview {
+        /// The layout whose target is shown.
+        layout: String,
+        /// The trial it precedes (`every-trial`), or `None` (`once`).
+        trial: Option<usize>,
+    },
     /// The calibration dot at the screen centre before trial `trial`.
     Calibration {
         /// 1-based trial number.
@@ -245,13 +309,43 @@ pub enum Screen {
         /// Image file, relative to the stimulus set folder.
         image: String,
     },
+    /// How practice trial `trial` went.
+    Feedback {
+        /// The practice trial.
+        trial: usize,
+        /// What to say.
+        text: String,
+    },
+    /// A break after main trial `after_trial`.
+    Break {
+        /// The last trial before the break.
+        after_trial: usize,
+    },
     /// The pause screen (experimenter: continue or quit).
     Pause,
     /// The end screen.
     End,
 }
 
-/// How a session ended, or that it has not.
+impl Screen {
+    /// The screen's name, as the event log writes it.
+    #[must_use]
+    pub fn name(&self) -> &'static str {
+        match self {
+            Screen::Consent { .. } => "consent",
+            Screen::Instructions => "instructions",
+            Screen::Preview { .. } => "preview",
+            Screen::Calibration { .. } => "calibration",
+            Screen::Stimulus { .. } => "stimulus",
+            Screen::Feedback { .. } => "feedback",
+            Screen::Break { .. } => "break",
+            Screen::Pause => "pause",
+            Screen::End => "end",
+        }
+    }
+}
+
+/// How a session (or one run of it) ended, or that it has not.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SessionStatus {
@@ -261,6 +355,25 @@ pub enum SessionStatus {
     Complete,
     /// Quit from the pause screen before the last trial.
     Aborted,
+    /// The participant declined consent: no trial was shown.
+    Declined,
+    /// A run that ended without finishing (crash, closed window): set when
+    /// a later run resumes the session.
+    Interrupted,
+}
+
+impl SessionStatus {
+    /// The name written in the sidecar.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            SessionStatus::Running => "running",
+            SessionStatus::Complete => "complete",
+            SessionStatus::Aborted => "aborted",
+            SessionStatus::Declined => "declined",
+            SessionStatus::Interrupted => "interrupted",
+        }
+    }
 }
 
 /// How a trial ended.
@@ -287,11 +400,37 @@ impl Outcome {
     }
 }
 
+/// How a trial ends given when the subject clicks: the trial rule in one
+/// place, for the machine and for simulations that skip it.
+/// `first_misclick_s` is the first off-target click after onset,
+/// `target_click_s` the first click on the target (seconds after onset).
+/// Returns the outcome and the ending time (`None` on timeout).
+#[must_use]
+pub fn trial_outcome(
+    settings: &TrialSettings,
+    first_misclick_s: Option<f64>,
+    target_click_s: Option<f64>,
+) -> (Outcome, Option<f64>) {
+    let ending = match (settings.response, first_misclick_s, target_click_s) {
+        (super::ResponsePolicy::FirstClick, Some(m), t) if t.is_none_or(|t| m < t) => {
+            Some((Outcome::Miss, m))
+        }
+        (_, _, Some(t)) => Some((Outcome::Hit, t)),
+        _ => None,
+    };
+    match ending {
+        Some((outcome, t)) if t < settings.timeout_s => (outcome, Some(t)),
+        _ => (Outcome::Timeout, None),
+    }
+}
+
 /// Everything measured in one trial.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrialRecord {
     /// 1-based trial number.
     pub trial: usize,
+    /// Whether it was a practice trial.
+    pub practice: bool,
     /// Layout id.
     pub layout: String,
     /// Condition shown.
@@ -323,6 +462,20 @@ pub struct TrialRecord {
     pub dropped_frames: u32,
     /// The longest frame interval while the stimulus was up, seconds.
     pub max_frame_interval_s: Option<f64>,
+    /// Accepted calibration click to stimulus onset, seconds.
+    pub onset_latency_s: f64,
+    /// Mean frame interval while the stimulus was up, seconds.
+    pub mean_frame_interval_s: Option<f64>,
+    /// First cursor movement after stimulus onset, seconds after onset.
+    pub movement_onset_s: Option<f64>,
+    /// Cursor path length from onset to the end, stimulus pixels.
+    pub path_length_px: Option<f64>,
+    /// Straight-line distance over path length.
+    pub path_efficiency: Option<f64>,
+    /// Words flagging something about the trial (empty in the lab).
+    pub flags: Vec<String>,
+    /// Every cursor position on the calibration and stimulus screens.
+    pub cursor: Vec<CursorSample>,
 }
 
 impl TrialRecord {
@@ -337,7 +490,7 @@ impl TrialRecord {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ClickKind {
-    /// Left the instructions.
+    /// Left the instructions, preview or feedback.
     Continue,
     /// On the calibration dot: the stimulus follows.
     CalibrationHit,
@@ -389,6 +542,20 @@ pub enum LogEntry {
         /// Which key.
         key: Key,
     },
+    /// The participant agreed to or declined the consent text.
+    Consent {
+        /// Time of the key.
+        t_ns: u64,
+        /// Whether they agreed.
+        agreed: bool,
+    },
+    /// A break was ended by the subject.
+    BreakEnd {
+        /// The last trial before the break.
+        after_trial: usize,
+        /// Time of the key or click.
+        t_ns: u64,
+    },
     /// A trial reached its timeout.
     Timeout {
         /// The trial.
@@ -427,20 +594,51 @@ pub enum Action {
         /// Screen y.
         y_px: f64,
     },
-    /// A trial has finished: append it to the session data.
-    Record(TrialRecord),
+    /// A trial has finished: append it to the session data (boxed: it
+    /// carries the trial's cursor path).
+    Record(Box<TrialRecord>),
     /// Append this line to the event log.
     Log(LogEntry),
     /// The session is over.
     Finish(SessionStatus),
 }
 
+/// What comes after a preview.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum AfterPreview {
+    /// The next trial's calibration (every-trial).
+    Calibration,
+    /// The next trial from its start (once).
+    NextTrial,
+}
+
 #[derive(Debug, Clone, PartialEq)]
 enum State {
+    Consent {
+        paragraph: usize,
+    },
     Instructions,
-    Calibration { onset_ns: Option<u64>, misses: u32 },
+    Preview {
+        onset_ns: Option<u64>,
+        then: AfterPreview,
+    },
+    Calibration {
+        onset_ns: Option<u64>,
+        misses: u32,
+        cursor: Vec<CursorSample>,
+    },
     Stimulus(StimulusState),
-    Paused { interrupted_trial: bool },
+    Feedback {
+        onset_ns: Option<u64>,
+    },
+    Break {
+        onset_ns: Option<u64>,
+        after_trial: usize,
+    },
+    Paused {
+        before: Box<State>,
+        screen: Screen,
+    },
     Finished,
 }
 
@@ -448,33 +646,52 @@ enum State {
 struct StimulusState {
     calibration_rt_s: f64,
     calibration_misses: u32,
+    calibration_click_ns: u64,
     onset_ns: Option<u64>,
     last_frame_ns: u64,
     frames: u32,
     dropped_frames: u32,
     max_interval_ns: Option<u64>,
     misclicks: u32,
+    /// Where the cursor was when the stimulus was asked for, stimulus pixels.
+    start_px: (f64, f64),
+    last_px: (f64, f64),
+    cursor: Vec<CursorSample>,
 }
 
-/// The trial flow of one session run. See the module documentation.
+/// At most this many cursor samples are kept per trial (10 minutes at 1 kHz);
+/// later ones are dropped, so a stuck trial cannot exhaust memory.
+pub const MAX_CURSOR_SAMPLES: usize = 600_000;
+
+/// The flow of one session run: consent, instructions, preview, the
+/// trials with their feedback and breaks, the end. See the module
+/// documentation and [`super::flow`].
 #[derive(Debug, Clone)]
 pub struct TrialMachine {
     calibration: CalibrationSettings,
     settings: TrialSettings,
     geometry: Geometry,
+    flow: FlowPlan,
     trials: Vec<PlannedTrial>,
     /// Index into `trials` of the trial under way or next.
     next: usize,
+    /// Ask for consent at the start (not when it was given in an earlier run).
+    ask_consent: bool,
     state: State,
     /// A screen asked for whose first frame has not been reported yet.
     awaiting_onset: Option<Screen>,
+    /// The last screen shown, for re-showing it after a pause.
+    shown: Option<Screen>,
+    /// The last cursor position, screen pixels.
+    cursor_px: Option<(f64, f64)>,
 }
 
 const NS_PER_S: f64 = 1e9;
 
 impl TrialMachine {
     /// A machine that runs `trials[first..]` (`first > 0` when resuming a
-    /// session whose earlier trials are recorded).
+    /// session whose earlier trials are recorded), with no consent,
+    /// preview, feedback or breaks; see [`TrialMachine::with_flow`].
     #[must_use]
     pub fn new(
         calibration: CalibrationSettings,
@@ -487,19 +704,38 @@ impl TrialMachine {
             calibration,
             settings,
             geometry,
+            flow: FlowPlan {
+                preview: super::definition::PreviewShow::None,
+                ..FlowPlan::default()
+            },
             next: first.min(trials.len()),
             trials,
+            ask_consent: false,
             state: State::Instructions,
             awaiting_onset: None,
+            shown: None,
+            cursor_px: None,
         }
     }
 
-    /// The first actions: show the instructions (or finish at once when no
-    /// trial is left).
+    /// The machine with the session flow `flow`; `ask_consent` false skips
+    /// the consent page (given in an earlier run).
+    #[must_use]
+    pub fn with_flow(mut self, flow: FlowPlan, ask_consent: bool) -> TrialMachine {
+        self.ask_consent = ask_consent && flow.consent_paragraphs > 0;
+        self.flow = flow;
+        self
+    }
+
+    /// The first actions: the consent page, or the instructions (or finish
+    /// at once when no trial is left).
     pub fn start(&mut self) -> Vec<Action> {
         let mut out = Vec::new();
         if self.next >= self.trials.len() {
             self.finish(SessionStatus::Complete, &mut out);
+        } else if self.ask_consent {
+            self.state = State::Consent { paragraph: 0 };
+            self.show(Screen::Consent { paragraph: 0 }, &mut out);
         } else {
             self.state = State::Instructions;
             self.show(Screen::Instructions, &mut out);
@@ -522,6 +758,18 @@ impl TrialMachine {
     #[must_use]
     pub fn current_trial(&self) -> Option<&PlannedTrial> {
         self.trials.get(self.next)
+    }
+
+    /// Every trial of the session, practice first.
+    #[must_use]
+    pub fn trials(&self) -> &[PlannedTrial] {
+        &self.trials
+    }
+
+    /// The session flow.
+    #[must_use]
+    pub fn flow(&self) -> &FlowPlan {
+        &self.flow
     }
 
     /// Whether the session has finished.
@@ -558,15 +806,20 @@ impl TrialMachine {
             // the stimulus; it must not count as the next screen's onset.
             Event::FramePresented { .. } if deadline.is_some() => {}
             Event::FramePresented { t_ns } => self.frame(t_ns, &mut out),
-            Event::MouseClicked { x_px, y_px, t_ns } => self.click(x_px, y_px, t_ns, &mut out),
+            Event::MouseClicked { x_px, y_px, t_ns } => {
+                self.cursor_px = Some((x_px, y_px));
+                self.click(x_px, y_px, t_ns, &mut out);
+            }
             Event::KeyPressed { key, t_ns } => self.key(key, t_ns, &mut out),
-            Event::MouseMoved { .. } | Event::Tick { .. } => {}
+            Event::MouseMoved { x_px, y_px, t_ns } => self.moved(x_px, y_px, t_ns),
+            Event::Tick { .. } => {}
         }
         out
     }
 
     fn show(&mut self, screen: Screen, out: &mut Vec<Action>) {
         self.awaiting_onset = Some(screen.clone());
+        self.shown = Some(screen.clone());
         out.push(Action::Show(screen));
     }
 
@@ -574,7 +827,10 @@ impl TrialMachine {
         if let Some(screen) = self.awaiting_onset.take() {
             out.push(Action::Log(LogEntry::ScreenOnset { screen, t_ns }));
             match &mut self.state {
-                State::Calibration { onset_ns, .. } => *onset_ns = Some(t_ns),
+                State::Calibration { onset_ns, .. }
+                | State::Preview { onset_ns, .. }
+                | State::Feedback { onset_ns }
+                | State::Break { onset_ns, .. } => *onset_ns = Some(t_ns),
                 State::Stimulus(s) => {
                     s.onset_ns = Some(t_ns);
                     s.last_frame_ns = t_ns;
@@ -599,6 +855,40 @@ impl TrialMachine {
         }
     }
 
+    /// Records a cursor position on the calibration and stimulus screens
+    /// (after their onset; before it the subject cannot have seen them).
+    fn moved(&mut self, x_px: f64, y_px: f64, t_ns: u64) {
+        self.cursor_px = Some((x_px, y_px));
+        let (sx, sy) = self.geometry.to_stimulus(x_px, y_px);
+        let sample = |screen, onset: u64| CursorSample {
+            screen,
+            t_s: t_ns.saturating_sub(onset) as f64 / NS_PER_S,
+            x_px: sx,
+            y_px: sy,
+        };
+        match &mut self.state {
+            State::Calibration {
+                onset_ns: Some(onset),
+                cursor,
+                ..
+            } if t_ns >= *onset && cursor.len() < MAX_CURSOR_SAMPLES => {
+                cursor.push(sample(CursorScreen::Calibration, *onset));
+            }
+            State::Stimulus(s) => {
+                s.last_px = (sx, sy);
+                if let Some(onset) = s.onset_ns.filter(|&o| t_ns >= o) {
+                    if s.cursor.len() < MAX_CURSOR_SAMPLES {
+                        s.cursor.push(sample(CursorScreen::Stimulus, onset));
+                    }
+                } else {
+                    // Before onset the subject cannot have seen it: the path starts here.
+                    s.start_px = (sx, sy);
+                }
+            }
+            _ => {}
+        }
+    }
+
     fn click(&mut self, x_px: f64, y_px: f64, t_ns: u64, out: &mut Vec<Action>) {
         let trial_number = self.trials.get(self.next).map(|t| t.trial);
         let log = |kind, stimulus: Option<(f64, f64)>, trial| {
@@ -615,9 +905,30 @@ impl TrialMachine {
         match &mut self.state {
             State::Instructions => {
                 out.push(log(ClickKind::Continue, None, None));
-                self.begin_trial(out);
+                self.after_instructions(out);
             }
-            State::Calibration { onset_ns, misses } => {
+            State::Preview { onset_ns, then } => {
+                if onset_ns.is_none_or(|o| t_ns < o) {
+                    out.push(log(ClickKind::Early, None, trial_number));
+                    return;
+                }
+                let then = *then;
+                out.push(log(ClickKind::Continue, None, trial_number));
+                self.after_preview(then, out);
+            }
+            State::Feedback { onset_ns } => {
+                if onset_ns.is_none_or(|o| t_ns < o) {
+                    out.push(log(ClickKind::Early, None, None));
+                    return;
+                }
+                out.push(log(ClickKind::Continue, None, None));
+                self.after_feedback(out);
+            }
+            State::Calibration {
+                onset_ns,
+                misses,
+                cursor,
+            } => {
                 let Some(onset) = *onset_ns else {
                     out.push(log(ClickKind::Early, None, trial_number));
                     return;
@@ -625,15 +936,20 @@ impl TrialMachine {
                 let (cx, cy) = self.geometry.centre();
                 if (x_px - cx).hypot(y_px - cy) <= self.calibration.click_tolerance_px {
                     out.push(log(ClickKind::CalibrationHit, None, trial_number));
+                    let start_px = self.geometry.to_stimulus(x_px, y_px);
                     let state = StimulusState {
                         calibration_rt_s: t_ns.saturating_sub(onset) as f64 / NS_PER_S,
                         calibration_misses: *misses,
+                        calibration_click_ns: t_ns,
                         onset_ns: None,
                         last_frame_ns: 0,
                         frames: 0,
                         dropped_frames: 0,
                         max_interval_ns: None,
                         misclicks: 0,
+                        start_px,
+                        last_px: start_px,
+                        cursor: std::mem::take(cursor),
                     };
                     self.state = State::Stimulus(state);
                     let t = &self.trials[self.next];
@@ -666,42 +982,129 @@ impl TrialMachine {
                     ClickKind::Misclick
                 };
                 out.push(log(kind, Some(stimulus), trial_number));
-                let ends = hit || self.settings.response == super::ResponsePolicy::FirstClick;
-                if !ends {
+                s.last_px = stimulus;
+                let since_onset_s = t_ns.saturating_sub(onset) as f64 / NS_PER_S;
+                let (outcome, ending) = if hit {
+                    trial_outcome(&self.settings, None, Some(since_onset_s))
+                } else {
+                    trial_outcome(&self.settings, Some(since_onset_s), None)
+                };
+                if ending.is_none() && outcome == Outcome::Timeout && !hit {
+                    // A misclick under until-hit: counted, the trial goes on.
                     s.misclicks += 1;
                     return;
                 }
-                let outcome = if hit { Outcome::Hit } else { Outcome::Miss };
                 let record = self.record(outcome, onset, t_ns, Some(stimulus));
                 self.end_trial(record, out);
             }
-            State::Paused { .. } | State::Finished => {
-                out.push(log(ClickKind::Ignored, None, trial_number))
-            }
+            State::Consent { .. }
+            | State::Break { .. }
+            | State::Paused { .. }
+            | State::Finished => out.push(log(ClickKind::Ignored, None, trial_number)),
         }
     }
 
     fn key(&mut self, key: Key, t_ns: u64, out: &mut Vec<Action>) {
         out.push(Action::Log(LogEntry::Key { t_ns, key }));
-        match (&self.state, key) {
-            (State::Instructions, Key::Continue) => self.begin_trial(out),
-            (State::Instructions | State::Calibration { .. } | State::Stimulus(_), Key::Escape) => {
-                let interrupted_trial = !matches!(self.state, State::Instructions);
+        match (&mut self.state, key) {
+            (State::Consent { paragraph }, Key::ScrollDown | Key::ScrollUp) => {
+                let last = self.flow.consent_paragraphs.saturating_sub(1);
+                let p = if key == Key::ScrollDown {
+                    (*paragraph + 1).min(last)
+                } else {
+                    paragraph.saturating_sub(1)
+                };
+                if p != *paragraph {
+                    *paragraph = p;
+                    self.show(Screen::Consent { paragraph: p }, out);
+                }
+            }
+            (State::Consent { .. }, Key::Agree) => {
+                out.push(Action::Log(LogEntry::Consent { t_ns, agreed: true }));
+                self.state = State::Instructions;
+                self.show(Screen::Instructions, out);
+            }
+            (State::Consent { .. }, Key::Decline) => {
+                out.push(Action::Log(LogEntry::Consent {
+                    t_ns,
+                    agreed: false,
+                }));
+                self.finish(SessionStatus::Declined, out);
+            }
+            (State::Instructions, Key::Continue) => self.after_instructions(out),
+            (
+                State::Preview {
+                    onset_ns: Some(o),
+                    then,
+                },
+                Key::Continue,
+            ) if t_ns >= *o => {
+                let then = *then;
+                self.after_preview(then, out);
+            }
+            (State::Feedback { onset_ns: Some(o) }, Key::Continue) if t_ns >= *o => {
+                self.after_feedback(out);
+            }
+            (
+                State::Break {
+                    onset_ns: Some(o),
+                    after_trial,
+                },
+                Key::Continue,
+            ) if t_ns >= *o + self.flow.break_min_ns => {
+                out.push(Action::Log(LogEntry::BreakEnd {
+                    after_trial: *after_trial,
+                    t_ns,
+                }));
+                self.begin_next_trial(out);
+            }
+            (
+                State::Instructions
+                | State::Preview { .. }
+                | State::Calibration { .. }
+                | State::Stimulus(_)
+                | State::Feedback { .. }
+                | State::Break { .. },
+                Key::Escape,
+            ) => {
+                let in_trial = matches!(self.state, State::Calibration { .. } | State::Stimulus(_));
                 out.push(Action::Log(LogEntry::Pause {
                     t_ns,
-                    interrupted_trial: interrupted_trial.then(|| self.trials[self.next].trial),
+                    interrupted_trial: in_trial.then(|| self.trials[self.next].trial),
                 }));
-                self.state = State::Paused { interrupted_trial };
+                let before = std::mem::replace(&mut self.state, State::Finished);
+                let screen = self.shown.clone().unwrap_or(Screen::Instructions);
+                self.state = State::Paused {
+                    before: Box::new(before),
+                    screen,
+                };
                 self.show(Screen::Pause, out);
             }
-            (State::Paused { interrupted_trial }, Key::Continue) => {
-                let interrupted_trial = *interrupted_trial;
+            (State::Paused { .. }, Key::Continue) => {
                 out.push(Action::Log(LogEntry::Resume { t_ns }));
-                if interrupted_trial {
-                    self.begin_trial(out);
-                } else {
-                    self.state = State::Instructions;
-                    self.show(Screen::Instructions, out);
+                let State::Paused { before, screen } =
+                    std::mem::replace(&mut self.state, State::Finished)
+                else {
+                    unreachable!("matched above")
+                };
+                match *before {
+                    State::Calibration { .. } | State::Stimulus(_) => self.begin_trial(out),
+                    other => {
+                        // Re-shown: its onset is the new screen's first frame.
+                        self.state = match other {
+                            State::Preview { then, .. } => State::Preview {
+                                onset_ns: None,
+                                then,
+                            },
+                            State::Feedback { .. } => State::Feedback { onset_ns: None },
+                            State::Break { after_trial, .. } => State::Break {
+                                onset_ns: None,
+                                after_trial,
+                            },
+                            other => other,
+                        };
+                        self.show(screen, out);
+                    }
                 }
             }
             (State::Paused { .. }, Key::Quit) => {
@@ -739,8 +1142,14 @@ impl TrialMachine {
             unreachable!("a trial is recorded only while its stimulus is up")
         };
         let t = &self.trials[self.next];
+        let path = super::flow::path_measures(
+            Some(s.start_px),
+            &s.cursor,
+            Some(click.unwrap_or(s.last_px)),
+        );
         TrialRecord {
             trial: t.trial,
+            practice: t.practice,
             layout: t.layout.clone(),
             condition: t.condition,
             image: t.image.clone(),
@@ -756,14 +1165,106 @@ impl TrialMachine {
             frames: s.frames,
             dropped_frames: s.dropped_frames,
             max_frame_interval_s: s.max_interval_ns.map(|i| i as f64 / NS_PER_S),
+            onset_latency_s: onset_ns.saturating_sub(s.calibration_click_ns) as f64 / NS_PER_S,
+            mean_frame_interval_s: (s.frames > 1)
+                .then(|| (s.last_frame_ns - onset_ns) as f64 / NS_PER_S / f64::from(s.frames - 1)),
+            movement_onset_s: path.movement_onset_s,
+            path_length_px: path.path_length_px,
+            path_efficiency: path.path_efficiency,
+            flags: Vec::new(),
+            cursor: s.cursor.clone(),
         }
     }
 
     fn end_trial(&mut self, record: TrialRecord, out: &mut Vec<Action>) {
-        out.push(Action::Record(record));
+        let (practice, trial, rt_s, hit) =
+            (record.practice, record.trial, record.rt_s, record.hit());
+        out.push(Action::Record(Box::new(record)));
         self.next += 1;
-        if self.next >= self.trials.len() {
+        if practice && self.flow.feedback {
+            let last_practice = self.trials.get(self.next).is_none_or(|t| !t.practice);
+            self.state = State::Feedback { onset_ns: None };
+            let text = super::flow::feedback_text(rt_s, hit, last_practice);
+            self.show(Screen::Feedback { trial, text }, out);
+            return;
+        }
+        self.after_trial(practice, trial, out);
+    }
+
+    fn after_feedback(&mut self, out: &mut Vec<Action>) {
+        let trial = self
+            .trials
+            .get(self.next.wrapping_sub(1))
+            .map_or(0, |t| t.trial);
+        self.after_trial(true, trial, out);
+    }
+
+    /// After a recorded trial (and its feedback): a break or the next trial.
+    fn after_trial(&mut self, practice: bool, trial: usize, out: &mut Vec<Action>) {
+        let every = self.flow.break_every_trials;
+        let main_done = self.trials[..self.next]
+            .iter()
+            .filter(|t| !t.practice)
+            .count();
+        let more = self.next < self.trials.len();
+        if !practice && every > 0 && more && main_done % every == 0 {
+            self.state = State::Break {
+                onset_ns: None,
+                after_trial: trial,
+            };
+            self.show(Screen::Break { after_trial: trial }, out);
+            return;
+        }
+        self.begin_next_trial(out);
+    }
+
+    fn after_instructions(&mut self, out: &mut Vec<Action>) {
+        if self.flow.preview == super::definition::PreviewShow::Once {
+            let layout = self
+                .flow
+                .preview_layout
+                .clone()
+                .unwrap_or_else(|| self.trials[self.next].layout.clone());
+            self.state = State::Preview {
+                onset_ns: None,
+                then: AfterPreview::NextTrial,
+            };
+            self.show(
+                Screen::Preview {
+                    layout,
+                    trial: None,
+                },
+                out,
+            );
+        } else {
+            self.begin_next_trial(out);
+        }
+    }
+
+    fn after_preview(&mut self, then: AfterPreview, out: &mut Vec<Action>) {
+        match then {
+            AfterPreview::Calibration => self.begin_trial(out),
+            AfterPreview::NextTrial => self.begin_next_trial(out),
+        }
+    }
+
+    /// The next trial from its start: its preview (every-trial) or its dot;
+    /// the end when none is left.
+    fn begin_next_trial(&mut self, out: &mut Vec<Action>) {
+        let Some(t) = self.trials.get(self.next) else {
             self.finish(SessionStatus::Complete, out);
+            return;
+        };
+        if self.flow.preview == super::definition::PreviewShow::EveryTrial {
+            let screen = Screen::Preview {
+                layout: t.layout.clone(),
+                trial: Some(t.trial),
+            };
+            self.state = State::Preview {
+                onset_ns: None,
+                then: AfterPreview::Calibration,
+            };
+            self.show(screen, out);
         } else {
             self.begin_trial(out);
         }
@@ -773,11 +1274,13 @@ impl TrialMachine {
         self.state = State::Calibration {
             onset_ns: None,
             misses: 0,
+            cursor: Vec::new(),
         };
         let trial = self.trials[self.next].trial;
         self.show(Screen::Calibration { trial }, out);
         if self.calibration.warp_cursor {
             let (x_px, y_px) = self.geometry.centre();
+            self.cursor_px = Some((x_px, y_px));
             out.push(Action::WarpCursor { x_px, y_px });
         }
     }
@@ -786,5 +1289,17 @@ impl TrialMachine {
         self.state = State::Finished;
         self.show(Screen::End, out);
         out.push(Action::Finish(status));
+    }
+
+    /// Feeds a frame presented after the session finished: logs the end
+    /// screen's onset (its first frame) and nothing else.
+    pub fn end_frame(&mut self, t_ns: u64) -> Vec<Action> {
+        let mut out = Vec::new();
+        if self.state == State::Finished {
+            if let Some(screen) = self.awaiting_onset.take() {
+                out.push(Action::Log(LogEntry::ScreenOnset { screen, t_ns }));
+            }
+        }
+        out
     }
 }

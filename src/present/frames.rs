@@ -113,6 +113,7 @@ fn render_loop(
             let timeout = wake.saturating_duration_since(Instant::now());
             match commands.recv_timeout(timeout) {
                 Ok(Command::Show { generation, screen }) => {
+                    target.renderer.prepare(&screen);
                     current = Some((generation, screen));
                     // A new screen is drawn now, not at the next wake-up;
                     // pacing restarts from it.
@@ -131,6 +132,9 @@ fn render_loop(
                     target
                         .renderer
                         .layout(width_px, height_px, stimulus_rect, dot_centre);
+                    if let Some((_, screen)) = &current {
+                        target.renderer.prepare(screen);
+                    }
                 }
                 Err(RecvTimeoutError::Timeout) => break,
                 Err(RecvTimeoutError::Disconnected) => return Ok(()),

@@ -22,13 +22,16 @@ pub struct StimulusImage {
     pub pixels: Vec<u8>,
 }
 
-/// Reads every image of every layout the experiment uses (all five
-/// conditions), checking each against the manifest.
-pub fn load_images(stimuli: &StimulusSet) -> Result<Vec<StimulusImage>, PresentError> {
+/// Reads every image of `layouts` (all five conditions; the main and the
+/// practice layouts), checking each against the manifest.
+pub fn load_images(
+    stimuli: &StimulusSet,
+    layouts: &[String],
+) -> Result<Vec<StimulusImage>, PresentError> {
     let m = &stimuli.manifest;
     m.images
         .iter()
-        .filter(|entry| stimuli.layouts.contains(&entry.layout))
+        .filter(|entry| layouts.contains(&entry.layout))
         .map(|entry| {
             let path = stimuli.dir.join(&entry.file);
             let bytes = std::fs::read(&path).map_err(|source| PresentError::ImageIo {
@@ -51,6 +54,118 @@ pub fn load_images(stimuli: &StimulusSet) -> Result<Vec<StimulusImage>, PresentE
             })
         })
         .collect()
+}
+
+/// Margin around the target's bounding box in a preview cut-out, pixels.
+pub const PREVIEW_MARGIN_PX: u32 = 12;
+
+/// The key under which `layout`'s target preview is uploaded and drawn.
+#[must_use]
+pub fn preview_key(layout: &str) -> String {
+    format!("preview:{layout}")
+}
+
+/// The target preview of `layout`: the set's `{layout}_target.png` when the
+/// manifest lists it (checked against its SHA-256), else cut out of the
+/// Original: the target's bounding box plus [`PREVIEW_MARGIN_PX`], pixels
+/// outside the target outline set to `background_grey` (as the thesis
+/// shows the search target, Figure 5-1a).
+pub fn preview_image(
+    stimuli: &StimulusSet,
+    layout: &str,
+    background_grey: u8,
+) -> Result<StimulusImage, PresentError> {
+    let m = &stimuli.manifest;
+    let listed = format!("{layout}_target.png");
+    if let Some(entry) = m.images.iter().find(|e| e.file == listed) {
+        let path = stimuli.dir.join(&entry.file);
+        let bytes = read_verified(&path, &entry.sha256)?;
+        let decoded = image::load_from_memory_with_format(&bytes, image::ImageFormat::Png)
+            .map_err(|e| PresentError::ImageFormat {
+                path: path.clone(),
+                message: format!("not a readable PNG: {e}"),
+            })?
+            .into_luma8();
+        return Ok(StimulusImage {
+            file: preview_key(layout),
+            width_px: decoded.width(),
+            height_px: decoded.height(),
+            pixels: decoded.into_raw(),
+        });
+    }
+    let entry = m
+        .image(layout, crate::condition::Condition::Original)
+        .ok_or_else(|| PresentError::ImageFormat {
+            path: stimuli.dir.clone(),
+            message: format!(
+                "no Original image of layout {layout:?} to cut the target preview from"
+            ),
+        })?;
+    let path = stimuli.dir.join(&entry.file);
+    let bytes = read_verified(&path, &entry.sha256)?;
+    let pixels = decode_grey(&path, &bytes, m.width_px, m.height_px)?;
+    Ok(cut_out(
+        &pixels,
+        m.width_px,
+        m.height_px,
+        &entry.target,
+        background_grey,
+        layout,
+    ))
+}
+
+/// The target cut out of a `width_px × height_px` grey image.
+#[must_use]
+pub fn cut_out(
+    pixels: &[u8],
+    width_px: u32,
+    height_px: u32,
+    target: &crate::stimuli::manifest::Region,
+    background_grey: u8,
+    layout: &str,
+) -> StimulusImage {
+    let b = &target.bbox;
+    let clampx = |v: f64| (v.max(0.0) as u32).min(width_px);
+    let clampy = |v: f64| (v.max(0.0) as u32).min(height_px);
+    let m = f64::from(PREVIEW_MARGIN_PX);
+    let (x0, x1) = (clampx((b.x0 - m).floor()), clampx((b.x1 + m).ceil()));
+    let (y0, y1) = (clampy((b.y0 - m).floor()), clampy((b.y1 + m).ceil()));
+    let (w, h) = ((x1 - x0).max(1), (y1 - y0).max(1));
+    let mut out = Vec::with_capacity((w * h) as usize);
+    for y in y0..y0 + h {
+        for x in x0..x0 + w {
+            let inside = x < width_px
+                && y < height_px
+                && target.contains(f64::from(x) + 0.5, f64::from(y) + 0.5, 0.0);
+            out.push(if inside {
+                pixels[(y * width_px + x) as usize]
+            } else {
+                background_grey
+            });
+        }
+    }
+    StimulusImage {
+        file: preview_key(layout),
+        width_px: w,
+        height_px: h,
+        pixels: out,
+    }
+}
+
+fn read_verified(path: &Path, expected: &str) -> Result<Vec<u8>, PresentError> {
+    let bytes = std::fs::read(path).map_err(|source| PresentError::ImageIo {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let found = sha256_hex(&bytes);
+    if found != expected {
+        return Err(PresentError::ImageChanged {
+            path: path.to_path_buf(),
+            expected: expected.to_string(),
+            found,
+        });
+    }
+    Ok(bytes)
 }
 
 /// Decodes `bytes` as an 8-bit grey PNG of exactly `width_px × height_px`.
@@ -98,6 +213,28 @@ mod tests {
         let bytes = png(&image::DynamicImage::ImageLuma8(img.clone()));
         let pixels = decode_grey(Path::new("a.png"), &bytes, 3, 2).unwrap();
         assert_eq!(pixels, img.into_raw());
+    }
+
+    #[test]
+    fn a_cut_out_keeps_the_target_and_greys_the_rest() {
+        let (w, h) = (60u32, 60u32);
+        let pixels: Vec<u8> = (0..w * h).map(|i| (i % 251) as u8).collect();
+        // A triangle: (20,15) (40,15) (20,35).
+        let target = crate::stimuli::manifest::Region::from_polygon(vec![
+            [20.0, 15.0],
+            [40.0, 15.0],
+            [20.0, 35.0],
+        ]);
+        let img = cut_out(&pixels, w, h, &target, 128, "L1");
+        let m = PREVIEW_MARGIN_PX;
+        assert_eq!((img.width_px, img.height_px), (20 + 2 * m, 20 + 2 * m));
+        let at = |x: u32, y: u32| img.pixels[(y * img.width_px + x) as usize];
+        // Inside the triangle near its right angle: the image's pixel.
+        assert_eq!(at(m + 2, m + 2), pixels[((15 + 2) * w + 22) as usize]);
+        // Beyond the hypotenuse and in the margin: background.
+        assert_eq!(at(m + 18, m + 18), 128);
+        assert_eq!(at(0, 0), 128);
+        assert_eq!(img.file, "preview:L1");
     }
 
     #[test]

@@ -3,8 +3,8 @@
 //! real input.
 //!
 //! - [`images`]: the stimulus set read, checked against the manifest's
-//!   SHA-256 and decoded before any window opens.
-//! - [`text`]: instruction, pause and end texts laid out and rasterised with
+//!   SHA-256 and decoded before any window opens; the target previews.
+//! - [`text`]: the texts of every screen laid out and rasterised with
 //!   the bundled DejaVu Sans (`assets/fonts/`).
 //! - [`screens`]: what each [`Screen`](crate::experiment::trial::Screen)
 //!   looks like: greys, where the text goes, the dot.
@@ -25,9 +25,11 @@
 //! behind a blocking present.
 //!
 //! ```no_run
+//! use texsearch::experiment::Experiment;
 //! use texsearch::present::{run, RunOptions};
+//! let experiment = Experiment::read("experiments/texture-search.toml".as_ref())?;
+//! let stimuli = experiment.load_stimuli()?;
 //! let options = RunOptions {
-//!     experiment: "experiments/texture-search.toml".into(),
 //!     subject: "01".parse()?,
 //!     session: 1,
 //!     resume: false,
@@ -35,8 +37,9 @@
 //!     monitor: None,
 //!     refresh_hz: None,
 //!     frame_log: None,
+//!     participant: Default::default(),
 //! };
-//! let outcome = run(&options)?;
+//! let outcome = run(&experiment, &stimuli, &options)?;
 //! println!("{:?}: {}", outcome.status, outcome.paths.csv.display());
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
@@ -50,7 +53,7 @@ pub mod screens;
 pub mod text;
 pub mod window;
 
-pub use window::{run, RunOptions, RunOutcome};
+pub use window::{run, run_with_progress, RunOptions, RunOutcome, RunProgress};
 
 use std::path::PathBuf;
 

@@ -45,6 +45,13 @@ pub struct Renderer {
     look: Look,
     typesetter: Typesetter,
     instructions: String,
+    /// The consent paragraphs, the preview's line, the break text.
+    consent: Vec<String>,
+    preview_text: String,
+    break_text: String,
+    /// Texts typeset for the screen now up (consent, feedback, break,
+    /// preview), by text; cleared on resize.
+    dynamic: HashMap<String, (Drawable, Rect)>,
     width_px: u32,
     height_px: u32,
     stimulus_rect: Rect,
@@ -154,6 +161,10 @@ impl Renderer {
             look,
             typesetter: Typesetter::new(),
             instructions: instructions.to_string(),
+            consent: Vec::new(),
+            preview_text: String::new(),
+            break_text: String::new(),
+            dynamic: HashMap::new(),
             width_px,
             height_px,
             stimulus_rect,
@@ -203,6 +214,7 @@ impl Renderer {
         (self.width_px, self.height_px) = (width_px, height_px);
         self.stimulus_rect = stimulus_rect;
         self.dot_centre = dot_centre;
+        self.dynamic.clear();
         let size_px = screens::text_size_px(height_px);
         let max_width_px = screens::text_max_width_px(width_px, size_px);
         for kind in [TextScreen::Instructions, TextScreen::Pause, TextScreen::End] {
@@ -231,16 +243,21 @@ impl Renderer {
         let scaled = stimulus_rect.width_px.round() as u32
             != self
                 .stimuli
-                .values()
-                .next()
-                .map_or(0, |d| d.texture.width());
+                .iter()
+                .find(|(k, _)| !k.starts_with("preview:"))
+                .map_or(0, |(_, d)| d.texture.width());
         let stimulus_mode = if scaled {
             Mode::ImageScaled
         } else {
             Mode::ImageNative
         };
-        for d in self.stimuli.values() {
-            self.write_uniform(d, stimulus_rect, stimulus_mode);
+        for (key, d) in &self.stimuli {
+            if key.starts_with("preview:") {
+                let rect = self.preview_rect(d);
+                self.write_uniform(d, rect, Mode::ImageNative);
+            } else {
+                self.write_uniform(d, stimulus_rect, stimulus_mode);
+            }
         }
         for (d, _, rect) in self.texts.values() {
             self.write_uniform(d, *rect, Mode::Text);
@@ -270,6 +287,144 @@ impl Renderer {
         self.gpu.queue.write_buffer(&d.uniform, 0, &bytes);
     }
 
+    /// Sets the texts of the consent page (its paragraphs), the preview's
+    /// line and the break screen.
+    pub fn set_flow_texts(&mut self, consent: Vec<String>, preview_text: &str, break_text: &str) {
+        self.consent = consent;
+        self.preview_text = preview_text.to_string();
+        self.break_text = break_text.to_string();
+    }
+
+    /// Uploads more images (target previews) after creation.
+    pub fn add_images(&mut self, images: &[StimulusImage]) {
+        for image in images {
+            let d = Drawable::new(
+                &self.gpu,
+                &self.bind_group_layout,
+                &self.sampler,
+                &image.file,
+                image.width_px,
+                image.height_px,
+                &image.pixels,
+            );
+            let rect = self.preview_rect(&d);
+            self.write_uniform(&d, rect, Mode::ImageNative);
+            self.stimuli.insert(image.file.clone(), d);
+        }
+    }
+
+    /// Where a preview image goes: centred horizontally, its centre at 40%
+    /// of the height, on whole pixels.
+    fn preview_rect(&self, d: &Drawable) -> Rect {
+        let (w, h) = (d.texture.width(), d.texture.height());
+        Rect {
+            x_px: (f64::from(self.width_px.saturating_sub(w)) / 2.0).floor(),
+            y_px: (f64::from(self.height_px) * 0.4 - f64::from(h) / 2.0)
+                .floor()
+                .max(0.0),
+            width_px: f64::from(w),
+            height_px: f64::from(h),
+        }
+    }
+
+    /// Typesets `text` (if not done yet) at `placement`: `None` centred,
+    /// `Some(y)` with its top at `y`, centred horizontally.
+    fn text_at(&mut self, text: &str, top_px: Option<f64>) {
+        let key = format!("{top_px:?}|{text}");
+        if self.dynamic.contains_key(&key) {
+            return;
+        }
+        let size_px = screens::text_size_px(self.height_px);
+        let max_width_px = screens::text_max_width_px(self.width_px, size_px);
+        let block = self.typesetter.set(text, size_px, max_width_px);
+        let mut rect = screens::text_rect(
+            self.width_px,
+            self.height_px,
+            block.width_px,
+            block.height_px,
+        );
+        if let Some(y) = top_px {
+            rect.y_px = y.floor();
+        }
+        let d = self.text_drawable(&block);
+        self.write_uniform(&d, rect, Mode::Text);
+        self.dynamic.insert(key, (d, rect));
+    }
+
+    fn text_drawable(&self, block: &TextBlock) -> Drawable {
+        Drawable::new(
+            &self.gpu,
+            &self.bind_group_layout,
+            &self.sampler,
+            "text",
+            block.width_px.max(1),
+            block.height_px.max(1),
+            if block.coverage.is_empty() {
+                &[0]
+            } else {
+                &block.coverage
+            },
+        )
+    }
+
+    /// The consent text from paragraph `first` on that fits above the key
+    /// line, as one string.
+    fn consent_text(&self, first: usize) -> String {
+        let size_px = screens::text_size_px(self.height_px);
+        let max_width_px = screens::text_max_width_px(self.width_px, size_px);
+        let room = f64::from(self.height_px) * 0.78;
+        let mut text = String::new();
+        for p in self.consent.iter().skip(first) {
+            let candidate = if text.is_empty() {
+                p.clone()
+            } else {
+                format!("{text}\n\n{p}")
+            };
+            let height = f64::from(
+                self.typesetter
+                    .set(&candidate, size_px, max_width_px)
+                    .height_px,
+            );
+            if height > room && !text.is_empty() {
+                break;
+            }
+            text = candidate;
+        }
+        text
+    }
+
+    /// Makes ready what `screen` needs that is not prepared at creation
+    /// (its texts). Call before drawing a newly shown screen.
+    pub fn prepare(&mut self, screen: &Screen) {
+        for (text, top) in self.screen_texts(screen) {
+            self.text_at(&text, top);
+        }
+    }
+
+    /// The dynamic texts of a screen and where they go.
+    fn screen_texts(&self, screen: &Screen) -> Vec<(String, Option<f64>)> {
+        let h = f64::from(self.height_px);
+        match screen {
+            Screen::Consent { paragraph } => vec![
+                (self.consent_text(*paragraph), Some(h * 0.05)),
+                (screens::CONSENT_KEYS_TEXT.to_string(), Some(h * 0.88)),
+            ],
+            Screen::Feedback { text, .. } => vec![(text.clone(), None)],
+            Screen::Break { .. } => vec![(self.break_text.clone(), None)],
+            Screen::Preview { layout, .. } => {
+                let below = self
+                    .stimuli
+                    .get(&super::images::preview_key(layout))
+                    .map_or(h * 0.5, |d| {
+                        let r = self.preview_rect(d);
+                        r.y_px + r.height_px + screens::text_size_px(self.height_px) as f64
+                    });
+                vec![(self.preview_text.clone(), Some(below))]
+            }
+            _ => Vec::new(),
+        }
+    }
+
     /// The format this renderer draws in.
     #[must_use]
     pub fn format(&self) -> wgpu::TextureFormat {
@@ -291,16 +446,26 @@ impl Renderer {
         view: &wgpu::TextureView,
         screen: &Screen,
     ) -> Result<(), PresentError> {
-        let drawable = match screen {
-            Screen::Instructions => &self.texts[&TextScreen::Instructions].0,
-            Screen::Pause => &self.texts[&TextScreen::Pause].0,
-            Screen::End => &self.texts[&TextScreen::End].0,
-            Screen::Calibration { .. } => &self.dot,
-            Screen::Stimulus { image, .. } => self
+        let missing = |what: &str| PresentError::Gpu(format!("{what} was not prepared"));
+        let mut drawables: Vec<&Drawable> = match screen {
+            Screen::Instructions => vec![&self.texts[&TextScreen::Instructions].0],
+            Screen::Pause => vec![&self.texts[&TextScreen::Pause].0],
+            Screen::End => vec![&self.texts[&TextScreen::End].0],
+            Screen::Calibration { .. } => vec![&self.dot],
+            Screen::Stimulus { image, .. } => vec![self
                 .stimuli
                 .get(image)
-                .ok_or_else(|| PresentError::Gpu(format!("stimulus {image} was not uploaded")))?,
+                .ok_or_else(|| PresentError::Gpu(format!("stimulus {image} was not uploaded")))?],
+            Screen::Preview { layout, .. } => vec![self
+                .stimuli
+                .get(&super::images::preview_key(layout))
+                .ok_or_else(|| missing(&format!("the target preview of {layout}")))?],
+            Screen::Consent { .. } | Screen::Feedback { .. } | Screen::Break { .. } => Vec::new(),
         };
+        for (text, top) in self.screen_texts(screen) {
+            let key = format!("{top:?}|{text}");
+            drawables.push(&self.dynamic.get(&key).ok_or_else(|| missing("a text"))?.0);
+        }
         let bg = f64::from(self.look.background_grey) / 255.0;
         let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: Some("screen"),
@@ -321,12 +486,15 @@ impl Renderer {
             ..Default::default()
         });
         pass.set_pipeline(&self.pipeline);
-        pass.set_bind_group(0, &drawable.bind_group, &[]);
-        pass.draw(0..4, 0..1);
+        for drawable in drawables {
+            pass.set_bind_group(0, &drawable.bind_group, &[]);
+            pass.draw(0..4, 0..1);
+        }
         Ok(())
     }
 
-    /// Draws `screen` into a new offscreen texture and reads it back.
+    /// Draws `screen` into a new offscreen texture and reads it back
+    /// (call [`Renderer::prepare`] first for screens with dynamic text).
     pub fn render_to_image(&self, screen: &Screen) -> Result<image::RgbaImage, PresentError> {
         let (w, h) = (self.width_px, self.height_px);
         let device = &self.gpu.device;

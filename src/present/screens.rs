@@ -2,8 +2,13 @@
 //! texts of the pause and end screens, where text blocks and the
 //! calibration dot go. [`super::renderer`] draws what this module describes.
 //!
-//! - Instructions, pause, end: a block of text (ink on the background grey),
-//!   centred on the screen.
+//! - Instructions, pause, end, feedback, break: a block of text (ink on the
+//!   background grey), centred on the screen.
+//! - Consent: the consent text from the scrolled-to paragraph on, top
+//!   aligned, as many paragraphs as fit, with [`CONSENT_KEYS_TEXT`] at the
+//!   bottom.
+//! - Preview: the target cut-out at native size, centred above the middle,
+//!   its line of text below it.
 //! - Calibration: a disc of `calibration.dot_radius_px` centred on the
 //!   screen centre the trial machine hit-tests against.
 //! - Stimulus: the image in the rectangle [`Rect::for_stimulus`] gives,
@@ -19,6 +24,21 @@ pub const PAUSE_TEXT: &str = "Paused.\n\n\
 
 /// The end screen's text.
 pub const END_TEXT: &str = "The session is over. Thank you!\n\nPress any key to close.";
+
+/// The line under the consent text.
+pub const CONSENT_KEYS_TEXT: &str =
+    "A: I agree and take part.   D: I do not agree.   Up/Down: scroll.";
+
+/// The break screen's text, `min_s` the shortest break.
+#[must_use]
+pub fn break_text(min_s: f64) -> String {
+    let wait = if min_s > 0.0 {
+        format!(" (after at least {min_s:.0} s)")
+    } else {
+        String::new()
+    };
+    format!("Take a short break.\n\nWhen you are ready, press space to go on{wait}.")
+}
 
 /// The text screens.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]

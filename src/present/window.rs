@@ -38,21 +38,24 @@ use winit::window::{Fullscreen, Window, WindowId};
 use super::clock::{Clock, FramePacer};
 use super::frames::{self, Command, PresentedFrames, RenderTarget, UserEvent};
 use super::gpu::{self, Gpu};
-use super::images::{load_images, StimulusImage};
+use super::images::{load_images, preview_image, StimulusImage};
 use super::renderer::Renderer;
 use super::screens::Look;
 use super::PresentError;
-use crate::experiment::definition::{Experiment, StimulusSet};
+use crate::experiment::definition::{Experiment, PreviewShow, StimulusSet, DEFAULT_PREVIEW_TEXT};
+use crate::experiment::participant::ParticipantInfo;
 use crate::experiment::schedule::SubjectId;
-use crate::experiment::session::{RunSetup, SessionError, SessionPaths};
-use crate::experiment::trial::{Action, Event, Geometry, Key, Rect, Screen, SessionStatus};
+use crate::experiment::session::{
+    RunSetup, SessionError, SessionLock, SessionPaths, TimingSummary,
+};
+use crate::experiment::trial::{
+    Action, Event, Geometry, Key, Outcome, Rect, SessionStatus, TrialRecord,
+};
 use crate::experiment::Session;
 
 /// What `texsearch run` was asked to do.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunOptions {
-    /// The experiment file.
-    pub experiment: PathBuf,
     /// The subject.
     pub subject: SubjectId,
     /// The session number.
@@ -69,6 +72,42 @@ pub struct RunOptions {
     pub refresh_hz: Option<f64>,
     /// Where to write every presented frame's time (a timing diagnostic).
     pub frame_log: Option<PathBuf>,
+    /// The participant information (validated by the caller), stored when
+    /// the session starts.
+    pub participant: ParticipantInfo,
+}
+
+/// What a run reports as it goes (the caller prints it, or not).
+#[derive(Debug, Clone, PartialEq)]
+pub enum RunProgress {
+    /// A trial was recorded.
+    Trial {
+        /// Trial number.
+        trial: usize,
+        /// Whether it was a practice trial.
+        practice: bool,
+        /// Layout.
+        layout: String,
+        /// Condition.
+        condition: crate::condition::Condition,
+        /// How it ended.
+        outcome: Outcome,
+        /// Search time, seconds.
+        rt_s: Option<f64>,
+    },
+}
+
+impl RunProgress {
+    fn of(record: &TrialRecord) -> RunProgress {
+        RunProgress::Trial {
+            trial: record.trial,
+            practice: record.practice,
+            layout: record.layout.clone(),
+            condition: record.condition,
+            outcome: record.outcome,
+            rt_s: record.rt_s,
+        }
+    }
 }
 
 /// How a run ended.
@@ -84,6 +123,8 @@ pub struct RunOutcome {
     pub started: bool,
     /// Trials recorded in this run.
     pub trials_recorded: usize,
+    /// The run's timing summary, when the session started.
+    pub timing: Option<TimingSummary>,
 }
 
 /// How long the window's size must stay unchanged before the session starts.
@@ -93,13 +134,33 @@ const SETTLE_TIMEOUT: Duration = Duration::from_secs(5);
 /// The refresh rate assumed when the monitor reports none.
 const ASSUMED_REFRESH_HZ: f64 = 60.0;
 
-/// Runs one subject's session in a window. See the module documentation.
-pub fn run(options: &RunOptions) -> Result<RunOutcome, PresentError> {
-    let experiment = Experiment::read(&options.experiment)?;
-    let stimuli = experiment.load_stimuli()?;
-    let images = load_images(&stimuli)?;
+/// Runs one subject's session of `experiment` with the stimulus set
+/// `stimuli` (both loaded by the caller) in a window. See the module
+/// documentation.
+pub fn run(
+    experiment: &Experiment,
+    stimuli: &StimulusSet,
+    options: &RunOptions,
+) -> Result<RunOutcome, PresentError> {
+    run_with_progress(experiment, stimuli, options, &mut |_| {})
+}
+
+/// [`run`], telling `progress` about every recorded trial.
+pub fn run_with_progress(
+    experiment: &Experiment,
+    stimuli: &StimulusSet,
+    options: &RunOptions,
+    progress: &mut dyn FnMut(RunProgress),
+) -> Result<RunOutcome, PresentError> {
+    let (main, practice) = experiment.split_layouts(&stimuli.manifest)?;
+    let layouts: Vec<String> = main.iter().chain(&practice).cloned().collect();
+    let images = load_images(stimuli, &layouts)?;
+    let previews = load_previews(experiment, stimuli, &layouts)?;
     let paths = SessionPaths::new(&experiment.data_dir(), &options.subject, options.session);
     check_session_files(&paths, options)?;
+    // Refused at once, before a window opens, when another process runs
+    // the session; the session takes the lock for good when it starts.
+    SessionLock::check(&paths)?;
     let frame_log = match &options.frame_log {
         Some(path) => Some(BufWriter::new(File::create(path).map_err(|source| {
             PresentError::Session(SessionError::Io {
@@ -109,26 +170,81 @@ pub fn run(options: &RunOptions) -> Result<RunOutcome, PresentError> {
         })?)),
         None => None,
     };
+    let _runtime_dir = ensure_runtime_dir();
     let event_loop = EventLoop::<UserEvent>::with_user_event()
         .build()
         .map_err(|e| PresentError::NoDisplay(e.to_string()))?;
     let mut app = App {
         options: options.clone(),
         proxy: event_loop.create_proxy(),
-        experiment,
-        stimuli,
+        experiment: experiment.clone(),
+        stimuli: stimuli.clone(),
         images,
+        previews,
         paths,
         frame_log,
         opening: None,
         running: None,
         error: None,
         trials_recorded: 0,
+        progress,
     };
     let result = event_loop.run_app(&mut app);
     let outcome = app.stop();
     result.map_err(|e| PresentError::Window(e.to_string()))?;
     outcome
+}
+
+/// The target previews the experiment shows: none, the one layout's, or
+/// every layout's.
+fn load_previews(
+    experiment: &Experiment,
+    stimuli: &StimulusSet,
+    layouts: &[String],
+) -> Result<Vec<StimulusImage>, PresentError> {
+    let p = &experiment.definition.preview;
+    let grey = experiment.definition.display.background_grey;
+    let wanted: Vec<&String> = match p.show {
+        PreviewShow::None => Vec::new(),
+        // The layout of the first trial differs between subjects: all of them.
+        PreviewShow::Once if p.layout.is_some() => p.layout.iter().collect(),
+        PreviewShow::Once | PreviewShow::EveryTrial => layouts.iter().collect(),
+    };
+    wanted
+        .into_iter()
+        .map(|layout| preview_image(stimuli, layout, grey))
+        .collect()
+}
+
+/// When `XDG_RUNTIME_DIR` is unset or not a private folder, points it at a
+/// new private (0700) temporary folder for this process, which the
+/// returned guard removes: the system libraries the window loads otherwise
+/// print an alarming `error: XDG_RUNTIME_DIR is invalid` line. Called
+/// before any thread is started, so changing the environment is safe.
+fn ensure_runtime_dir() -> Option<tempfile::TempDir> {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::{MetadataExt, PermissionsExt};
+        let valid = std::env::var_os("XDG_RUNTIME_DIR").is_some_and(|d| {
+            // Our own uid, as the owner of our /proc entry (Linux).
+            let uid = std::fs::metadata("/proc/self").map(|m| m.uid()).ok();
+            std::fs::metadata(&d).is_ok_and(|m| {
+                m.is_dir() && m.mode() & 0o077 == 0 && uid.is_none_or(|u| m.uid() == u)
+            })
+        });
+        if valid {
+            return None;
+        }
+        let dir = tempfile::Builder::new()
+            .prefix("texsearch-xdg-")
+            .tempdir()
+            .ok()?;
+        std::fs::set_permissions(dir.path(), std::fs::Permissions::from_mode(0o700)).ok()?;
+        std::env::set_var("XDG_RUNTIME_DIR", dir.path());
+        Some(dir)
+    }
+    #[cfg(not(unix))]
+    None
 }
 
 /// Refuses early (before a window opens) what `Session::start`/`resume`
@@ -141,10 +257,13 @@ fn check_session_files(paths: &SessionPaths, options: &RunOptions) -> Result<(),
             }
             .into());
         }
-    } else if let Some(path) = [&paths.sidecar, &paths.csv, &paths.events]
-        .into_iter()
-        .find(|p| p.exists())
-    {
+        let path = paths.sidecar.clone();
+        match crate::experiment::session::Sidecar::read(&paths.sidecar)?.status {
+            SessionStatus::Complete => return Err(SessionError::AlreadyComplete { path }.into()),
+            SessionStatus::Declined => return Err(SessionError::Declined { path }.into()),
+            _ => {}
+        }
+    } else if let Some(path) = paths.data_files().into_iter().find(|p| p.exists()) {
         return Err(SessionError::Exists {
             path: path.clone(),
             subject: options.subject.clone(),
@@ -184,21 +303,23 @@ struct Running {
     exit_now: bool,
 }
 
-struct App {
+struct App<'p> {
     options: RunOptions,
     proxy: EventLoopProxy<UserEvent>,
     experiment: Experiment,
     stimuli: StimulusSet,
     images: Vec<StimulusImage>,
+    previews: Vec<StimulusImage>,
     paths: SessionPaths,
     frame_log: Option<BufWriter<File>>,
     opening: Option<Opening>,
     running: Option<Running>,
     error: Option<PresentError>,
     trials_recorded: usize,
+    progress: &'p mut dyn FnMut(RunProgress),
 }
 
-impl App {
+impl App<'_> {
     fn fail(&mut self, event_loop: &ActiveEventLoop, error: PresentError) {
         if self.error.is_none() {
             self.error = Some(error);
@@ -325,46 +446,32 @@ impl App {
         Ok(false)
     }
 
-    /// Uploads everything, starts (or resumes) the session and the render thread.
-    fn start(&mut self, opening: Opening) -> Result<(), PresentError> {
-        let Opening {
-            window,
-            monitor,
-            gpu,
-            surface,
-            ..
-        } = opening;
-        let size = window.inner_size();
-        let d = &self.experiment.definition;
-        let m = &self.stimuli.manifest;
+    /// The refresh rate and where it came from: `--refresh-hz`, the
+    /// monitor, or the assumed 60 Hz.
+    fn refresh_rate(&self, monitor: &MonitorHandle) -> (f64, &'static str, Option<u32>) {
         let millihertz = monitor.refresh_rate_millihertz().filter(|&mhz| mhz > 0);
-        let (refresh_hz, refresh_source) = match (self.options.refresh_hz, millihertz) {
+        let (hz, source) = match (self.options.refresh_hz, millihertz) {
             (Some(hz), _) => (hz, "given with --refresh-hz"),
             (None, Some(mhz)) => (f64::from(mhz) / 1000.0, "monitor"),
             (None, None) => (ASSUMED_REFRESH_HZ, "assumed: the monitor reports none"),
         };
-        let geometry = geometry_for(
-            &self.experiment,
-            (m.width_px, m.height_px),
-            size,
-            refresh_hz,
-        )?;
-        let (config, view_format) = gpu::surface_config(&gpu, &surface, size.width, size.height)?;
-        surface.configure(&gpu.device, &config);
-        let renderer = Renderer::new(
-            &gpu,
-            view_format,
-            Look::new(&d.display, &d.calibration),
-            &d.instructions.text,
-            &self.images,
-            size.width,
-            size.height,
-            geometry.stimulus_rect,
-            geometry.centre(),
-        );
-        let pacer = FramePacer::new(refresh_hz);
+        (hz, source, millihertz)
+    }
+
+    /// The display facts the sidecar records for the run.
+    #[allow(clippy::too_many_arguments)]
+    fn display_facts(
+        &self,
+        window: &Window,
+        monitor: &MonitorHandle,
+        gpu: &Gpu,
+        config: &wgpu::SurfaceConfiguration,
+        view_format: wgpu::TextureFormat,
+        pacer: &FramePacer,
+        (refresh_hz, refresh_source, millihertz): (f64, &'static str, Option<u32>),
+    ) -> serde_json::Value {
         let position = monitor.position();
-        let display = serde_json::json!({
+        serde_json::json!({
             "presenter": "winit + wgpu",
             "window": if self.options.windowed { "windowed" } else { "borderless fullscreen" },
             "monitor": {
@@ -386,31 +493,96 @@ impl App {
             "present_mode": format!("{:?}", config.present_mode),
             "max_frame_latency": config.desired_maximum_frame_latency,
             "pacing_step_s": pacer.step().as_secs_f64(),
+            "operating_system": std::env::consts::OS,
             "onset": "time present() returned for the first frame showing the screen, after the GPU finished drawing it",
-        });
+        })
+    }
+
+    /// Starts or resumes the session (this is when its files are touched).
+    fn open_session(
+        &self,
+        geometry: Geometry,
+        display: serde_json::Value,
+    ) -> Result<Session, PresentError> {
         let setup = RunSetup {
             data_dir: self.experiment.data_dir(),
             pilot: false,
             geometry,
             display,
+            participant: self.options.participant.clone(),
         };
-        let mut session = if self.options.resume {
-            Session::resume(
-                &self.experiment,
-                &self.stimuli,
-                &self.options.subject,
-                self.options.session,
-                setup,
-            )?
+        let (e, s, o) = (&self.experiment, &self.stimuli, &self.options);
+        Ok(if o.resume {
+            Session::resume(e, s, &o.subject, o.session, setup)?
         } else {
-            Session::start(
-                &self.experiment,
-                &self.stimuli,
-                &self.options.subject,
-                self.options.session,
-                setup,
-            )?
-        };
+            Session::start(e, s, &o.subject, o.session, setup)?
+        })
+    }
+
+    /// The renderer with every stimulus, preview and text of the session.
+    fn renderer(
+        &self,
+        gpu: &Gpu,
+        view_format: wgpu::TextureFormat,
+        size: PhysicalSize<u32>,
+        geometry: &Geometry,
+    ) -> Renderer {
+        let d = &self.experiment.definition;
+        let mut renderer = Renderer::new(
+            gpu,
+            view_format,
+            Look::new(&d.display, &d.calibration),
+            &d.instructions.text,
+            &self.images,
+            size.width,
+            size.height,
+            geometry.stimulus_rect,
+            geometry.centre(),
+        );
+        renderer.add_images(&self.previews);
+        let consent = self
+            .experiment
+            .consent_text
+            .as_deref()
+            .map(crate::experiment::flow::paragraphs)
+            .unwrap_or_default();
+        let preview_text = d.preview.text.as_deref().unwrap_or(DEFAULT_PREVIEW_TEXT);
+        renderer.set_flow_texts(
+            consent,
+            preview_text,
+            &super::screens::break_text(d.breaks.min_s),
+        );
+        renderer
+    }
+
+    /// Uploads everything, starts (or resumes) the session and the render
+    /// thread.
+    fn start(&mut self, opening: Opening) -> Result<(), PresentError> {
+        let Opening {
+            window,
+            monitor,
+            gpu,
+            surface,
+            ..
+        } = opening;
+        let size = window.inner_size();
+        let m = &self.stimuli.manifest;
+        let refresh = self.refresh_rate(&monitor);
+        let geometry = geometry_for(&self.experiment, (m.width_px, m.height_px), size, refresh.0)?;
+        let (config, view_format) = gpu::surface_config(&gpu, &surface, size.width, size.height)?;
+        surface.configure(&gpu.device, &config);
+        let renderer = self.renderer(&gpu, view_format, size, &geometry);
+        let pacer = FramePacer::new(refresh.0);
+        let display = self.display_facts(
+            &window,
+            &monitor,
+            &gpu,
+            &config,
+            view_format,
+            &pacer,
+            refresh,
+        );
+        let mut session = self.open_session(geometry, display)?;
         let proxy = self.proxy.clone();
         gpu.device.set_device_lost_callback(move |reason, message| {
             let _ = proxy.send_event(UserEvent::RenderFailed(format!(
@@ -428,11 +600,12 @@ impl App {
         let (commands, presented, thread) = frames::spawn(target, clock, pacer, self.proxy.clone())
             .map_err(|e| PresentError::Gpu(format!("starting the render thread: {e}")))?;
         let actions = session.begin()?;
+        let stimulus_size = (m.width_px, m.height_px);
         self.running = Some(Running {
             window,
             session,
             clock,
-            stimulus_size: (m.width_px, m.height_px),
+            stimulus_size,
             generation: 0,
             screen_name: "",
             commands: Some(commands),
@@ -451,7 +624,8 @@ impl App {
         let Some(running) = &mut self.running else {
             return;
         };
-        if running.finished.is_some() {
+        // After the end, only frames (the end screen's onset) go in.
+        if running.finished.is_some() && !matches!(event, Event::FramePresented { .. }) {
             return;
         }
         match running.session.handle(event) {
@@ -468,7 +642,7 @@ impl App {
             match action {
                 Action::Show(screen) => {
                     running.generation += 1;
-                    running.screen_name = screen_name(&screen);
+                    running.screen_name = screen.name();
                     if let Some(commands) = &running.commands {
                         // A closed channel means the render thread ended; its
                         // RenderFailed event says why.
@@ -486,21 +660,13 @@ impl App {
                 }
                 Action::Record(record) => {
                     self.trials_recorded += 1;
-                    eprintln!(
-                        "trial {}: {} {} {}{}",
-                        record.trial,
-                        record.layout,
-                        record.condition,
-                        record.outcome.name(),
-                        record
-                            .rt_s
-                            .map_or(String::new(), |rt| format!(" {rt:.3} s"))
-                    );
+                    (self.progress)(RunProgress::of(&record));
                 }
                 Action::Finish(status) => {
                     running.finished = Some(status);
-                    // The experimenter quit: no end screen to dismiss.
-                    if status == SessionStatus::Aborted {
+                    // The experimenter quit or consent was declined: no end
+                    // screen to dismiss.
+                    if matches!(status, SessionStatus::Aborted | SessionStatus::Declined) {
                         running.exit_now = true;
                     }
                 }
@@ -533,12 +699,14 @@ impl App {
     /// Ends the render thread and reports how the run ended.
     fn stop(&mut self) -> Result<RunOutcome, PresentError> {
         let mut status = None;
+        let mut timing = None;
         if let Some(running) = &mut self.running {
             running.commands = None;
             if let Some(thread) = running.thread.take() {
                 let _ = thread.join();
             }
             status = running.finished;
+            timing = Some(running.session.timing());
         }
         if let Some(log) = &mut self.frame_log {
             let _ = log.flush();
@@ -551,6 +719,7 @@ impl App {
             paths: self.paths.clone(),
             started: self.running.is_some(),
             trials_recorded: self.trials_recorded,
+            timing,
         })
     }
 
@@ -612,7 +781,7 @@ impl App {
     }
 }
 
-impl ApplicationHandler<UserEvent> for App {
+impl ApplicationHandler<UserEvent> for App<'_> {
     fn resumed(&mut self, event_loop: &ActiveEventLoop) {
         if self.opening.is_some() || self.running.is_some() {
             return;
@@ -705,46 +874,32 @@ impl ApplicationHandler<UserEvent> for App {
 /// The trial machine's geometry for a window of `size`.
 fn geometry_for(
     experiment: &Experiment,
-    (stimulus_width_px, stimulus_height_px): (u32, u32),
+    stimulus_size: (u32, u32),
     size: PhysicalSize<u32>,
     refresh_hz: f64,
 ) -> Result<Geometry, PresentError> {
-    let rect = Rect::for_stimulus(
+    Ok(Geometry::for_screen(
         &experiment.definition.display,
-        size.width,
-        size.height,
-        stimulus_width_px,
-        stimulus_height_px,
-    )?;
-    Ok(Geometry {
-        screen_width_px: f64::from(size.width),
-        screen_height_px: f64::from(size.height),
-        stimulus_rect: rect,
-        stimulus_width_px: f64::from(stimulus_width_px),
-        stimulus_height_px: f64::from(stimulus_height_px),
+        (size.width, size.height),
+        stimulus_size,
         refresh_hz,
-    })
+    )?)
 }
 
 /// What a key means to the experiment: Escape pauses, Space or Enter
-/// continues, Q quits from the pause.
+/// continues, Q quits from the pause, A and D agree and decline on the
+/// consent page, the arrows and Page Up/Down scroll it.
 #[must_use]
 pub fn key_of(code: KeyCode) -> Key {
     match code {
         KeyCode::Escape => Key::Escape,
         KeyCode::Space | KeyCode::Enter | KeyCode::NumpadEnter => Key::Continue,
         KeyCode::KeyQ => Key::Quit,
+        KeyCode::KeyA => Key::Agree,
+        KeyCode::KeyD => Key::Decline,
+        KeyCode::ArrowUp | KeyCode::PageUp => Key::ScrollUp,
+        KeyCode::ArrowDown | KeyCode::PageDown => Key::ScrollDown,
         _ => Key::Other,
-    }
-}
-
-fn screen_name(screen: &Screen) -> &'static str {
-    match screen {
-        Screen::Instructions => "instructions",
-        Screen::Calibration { .. } => "calibration",
-        Screen::Stimulus { .. } => "stimulus",
-        Screen::Pause => "pause",
-        Screen::End => "end",
     }
 }
 
@@ -758,6 +913,9 @@ mod tests {
         assert_eq!(key_of(KeyCode::Space), Key::Continue);
         assert_eq!(key_of(KeyCode::Enter), Key::Continue);
         assert_eq!(key_of(KeyCode::KeyQ), Key::Quit);
-        assert_eq!(key_of(KeyCode::KeyA), Key::Other);
+        assert_eq!(key_of(KeyCode::KeyA), Key::Agree);
+        assert_eq!(key_of(KeyCode::KeyD), Key::Decline);
+        assert_eq!(key_of(KeyCode::PageDown), Key::ScrollDown);
+        assert_eq!(key_of(KeyCode::KeyX), Key::Other);
     }
 }

@@ -7,7 +7,9 @@
 //! presenter would fill them. A screen's onset is the first frame after the
 //! machine asked for it, and a click `t` seconds after onset arrives at
 //! exactly onset + `t`, so the recorded `rt_s` is the drawn search time to
-//! the nanosecond. Clicks land in screen pixels: calibration clicks near the
+//! the nanosecond. The observer goes through the whole flow a subject
+//! does: it agrees to consent, reads instructions, preview and feedback,
+//! rests through breaks, and does the practice trials. Clicks land in screen pixels: calibration clicks near the
 //! centre (or, for a calibration miss, beside the dot), misclicks anywhere
 //! on the stimulus off the target, target clicks uniformly inside the target
 //! polygon.
@@ -16,7 +18,7 @@ use super::observer::{Observer, SimSubject};
 use super::random::Stream;
 use super::SimError;
 use crate::experiment::definition::{Experiment, StimulusSet};
-use crate::experiment::trial::{Action, Event, Geometry, Rect, Screen, SessionStatus};
+use crate::experiment::trial::{Action, Event, Geometry, Key, Screen, SessionStatus};
 use crate::experiment::Session;
 use crate::stimuli::manifest::Region;
 
@@ -26,30 +28,21 @@ pub const REFRESH_HZ: f64 = 60.0;
 pub const SCREEN_PX: (u32, u32) = (1024, 768);
 
 /// The simulated display: at least [`SCREEN_PX`], the stimulus placed as
-/// the experiment's `display.scaling` says.
+/// the experiment's `display.scaling` says ([`Geometry::for_screen`]).
 ///
 /// # Errors
-/// [`SimError::Display`] if [`Rect::for_stimulus`] refuses the screen (it
-/// cannot, as the simulated screen is never smaller than the stimulus).
+/// [`SimError::Display`] if the screen is refused (it cannot be, as the
+/// simulated screen is never smaller than the stimulus).
 pub fn geometry(experiment: &Experiment, stimuli: &StimulusSet) -> Result<Geometry, SimError> {
     let m = &stimuli.manifest;
-    let (sw, sh) = (SCREEN_PX.0.max(m.width_px), SCREEN_PX.1.max(m.height_px));
-    let rect = Rect::for_stimulus(
+    let screen = (SCREEN_PX.0.max(m.width_px), SCREEN_PX.1.max(m.height_px));
+    Geometry::for_screen(
         &experiment.definition.display,
-        sw,
-        sh,
-        m.width_px,
-        m.height_px,
+        screen,
+        (m.width_px, m.height_px),
+        REFRESH_HZ,
     )
-    .map_err(|e| SimError::Display(e.to_string()))?;
-    Ok(Geometry {
-        screen_width_px: f64::from(sw),
-        screen_height_px: f64::from(sh),
-        stimulus_rect: rect,
-        stimulus_width_px: f64::from(m.width_px),
-        stimulus_height_px: f64::from(m.height_px),
-        refresh_hz: REFRESH_HZ,
-    })
+    .map_err(|e| SimError::Display(e.to_string()))
 }
 
 /// A point drawn uniformly inside `region` (rejection sampling in its
@@ -85,9 +78,22 @@ fn point_outside(
         .find(|&(x, y)| !region.contains(x, y, margin_px + 1.0))
 }
 
+/// One simulated input, at a time after the screen's onset.
+#[derive(Debug, Clone, Copy)]
+enum Input {
+    Click(f64, f64),
+    Move(f64, f64),
+    Key(Key),
+}
+
 /// Runs `session` of `experiment` to its end with `subject` of
-/// `observer`: instructions, every trial, the end screen. Returns how the
-/// session finished.
+/// `observer`: consent (agreed), instructions, preview, practice trials
+/// with their feedback, the main trials with their breaks, the end screen.
+/// Practice trials draw from a stream of their own (`<id>-practice`, with
+/// the subject's effect), so the main trials draw exactly what
+/// [`super::memory::simulate`] draws. The cursor moves in a straight line
+/// from the centre to the target click over the last 70% of each search.
+/// Returns how the session finished.
 ///
 /// # Errors
 /// [`SimError::Session`] when a session file cannot be written;
@@ -101,9 +107,11 @@ pub fn run_session(
     let d = &experiment.definition;
     let tolerance_px = d.calibration.click_tolerance_px;
     let margin_px = d.trial.hit_margin_px;
-    let guard_ns = ((d.trial.timeout_s + 10.0) * 1e9) as u64;
+    let guard_ns = ((d.trial.timeout_s + d.breaks.min_s + 10.0) * 1e9) as u64;
     let p = observer.params();
     let mut clicks = observer.click_stream(&subject.id);
+    let mut practice_subject = observer.subject(&format!("{}-practice", subject.id));
+    practice_subject.effect_log = subject.effect_log;
     let mut driver = Driver {
         session,
         t_ns: 1_000_000_000,
@@ -113,6 +121,7 @@ pub fn run_session(
     let actions = driver.session.begin()?;
     driver.take(actions);
     let mut draw = None;
+    let mut calibration_click = (0.0, 0.0);
     loop {
         if let Some(status) = driver.finished {
             return Ok(status);
@@ -120,35 +129,41 @@ pub fn run_session(
         let screen = driver.shown.take().ok_or(SimError::Stuck)?;
         let g = *driver.session.machine().geometry();
         let (cx, cy) = g.centre();
-        let to_screen = |(x, y): (f64, f64)| {
-            let r = &g.stimulus_rect;
-            (
-                r.x_px + x * r.width_px / g.stimulus_width_px,
-                r.y_px + y * r.height_px / g.stimulus_height_px,
-            )
-        };
         let trial = driver.session.machine().current_trial().cloned();
-        // Clicks as (seconds after onset, screen x, screen y).
-        let mut script: Vec<(f64, f64, f64)> = Vec::new();
+        let mut script: Vec<(f64, Input)> = Vec::new();
         match (&screen, trial) {
-            (Screen::Instructions, _) => script.push((p.instructions_s, cx, cy)),
+            (Screen::Consent { .. }, _) => script.push((p.instructions_s, Input::Key(Key::Agree))),
+            (Screen::Instructions | Screen::Preview { .. } | Screen::Feedback { .. }, _) => {
+                script.push((p.instructions_s, Input::Click(cx, cy)));
+            }
+            (Screen::Break { .. }, _) => {
+                script.push((d.breaks.min_s + p.instructions_s, Input::Key(Key::Continue)))
+            }
             (Screen::Calibration { .. }, Some(trial)) => {
                 // The trial's draws happen at its calibration screen, in
                 // presentation order, exactly as the in-memory simulation
                 // draws them.
-                let d = observer.trial(subject, &trial.layout, trial.condition);
+                let who = if trial.practice {
+                    &mut practice_subject
+                } else {
+                    &mut *subject
+                };
+                let d = observer.trial(who, &trial.layout, trial.condition);
                 if d.calibration_miss {
                     let angle = clicks.uniform_in(0.0, std::f64::consts::TAU);
                     let r = tolerance_px + clicks.uniform_in(4.0, 40.0);
                     script.push((
                         0.6 * d.calibration_s,
-                        cx + r * angle.cos(),
-                        cy + r * angle.sin(),
+                        Input::Click(cx + r * angle.cos(), cy + r * angle.sin()),
                     ));
                 }
                 let angle = clicks.uniform_in(0.0, std::f64::consts::TAU);
                 let r = 0.5 * tolerance_px * clicks.uniform().sqrt();
-                script.push((d.calibration_s, cx + r * angle.cos(), cy + r * angle.sin()));
+                calibration_click = (cx + r * angle.cos(), cy + r * angle.sin());
+                script.push((
+                    d.calibration_s,
+                    Input::Click(calibration_click.0, calibration_click.1),
+                ));
                 draw = Some(d);
             }
             (Screen::Stimulus { .. }, Some(trial)) => {
@@ -156,12 +171,25 @@ pub fn run_session(
                 for &t in &d.misclick_times_s {
                     let (w, h) = (g.stimulus_width_px, g.stimulus_height_px);
                     if let Some(pt) = point_outside(&trial.target, w, h, margin_px, &mut clicks) {
-                        let (x, y) = to_screen(pt);
-                        script.push((t, x, y));
+                        let (x, y) = g.to_screen(pt.0, pt.1);
+                        script.push((t, Input::Click(x, y)));
                     }
                 }
-                let (x, y) = to_screen(point_inside(&trial.target, &mut clicks));
-                script.push((d.search_time_s, x, y));
+                let target = point_inside(&trial.target, &mut clicks);
+                let (x, y) = g.to_screen(target.0, target.1);
+                let period_s = 1.0 / REFRESH_HZ;
+                let (t0, t1) = (0.3 * d.search_time_s, d.search_time_s);
+                let steps = ((t1 - t0) / period_s).floor() as usize;
+                let (sx, sy) = calibration_click;
+                for k in 1..steps {
+                    let f = k as f64 / steps as f64;
+                    script.push((
+                        t0 + k as f64 * period_s,
+                        Input::Move(sx + f * (x - sx), sy + f * (y - sy)),
+                    ));
+                }
+                script.push((d.search_time_s, Input::Click(x, y)));
+                script.sort_by(|a, b| a.0.total_cmp(&b.0));
             }
             // The end screen follows the last trial with `Finish`; a pause
             // never happens without a key.
@@ -171,7 +199,7 @@ pub fn run_session(
     }
 }
 
-/// Feeds the session frames and clicks on the simulated clock.
+/// Feeds the session frames and inputs on the simulated clock.
 struct Driver<'a> {
     session: &'a mut Session,
     t_ns: u64,
@@ -197,22 +225,27 @@ impl Driver<'_> {
         Ok(self.shown.is_some() || self.finished.is_some())
     }
 
-    /// Shows the current screen from the next frame on and clicks as
-    /// `script` says (seconds after onset), with a frame every refresh,
-    /// until the machine moves on (a click or the timeout).
-    fn present(&mut self, script: &[(f64, f64, f64)], guard_ns: u64) -> Result<(), SimError> {
+    /// Shows the current screen from the next frame on and gives the
+    /// inputs of `script` (seconds after onset), with a frame every
+    /// refresh, until the machine moves on (an input or the timeout). When
+    /// the session finished, the end screen's first frame is still shown.
+    fn present(&mut self, script: &[(f64, Input)], guard_ns: u64) -> Result<(), SimError> {
         let period_ns = (1e9 / REFRESH_HZ).round() as u64;
         let onset_ns = self.t_ns;
         let mut frame_ns = onset_ns;
-        let mut clicks = script
+        let mut inputs = script
             .iter()
-            .map(|&(t_s, x, y)| (onset_ns + (t_s * 1e9).round() as u64, x, y))
+            .map(|&(t_s, input)| (onset_ns + (t_s * 1e9).round() as u64, input))
             .peekable();
         loop {
-            let event = match clicks.peek() {
-                Some(&(t_ns, x_px, y_px)) if t_ns < frame_ns => {
-                    clicks.next();
-                    Event::MouseClicked { x_px, y_px, t_ns }
+            let event = match inputs.peek() {
+                Some(&(t_ns, input)) if t_ns < frame_ns => {
+                    inputs.next();
+                    match input {
+                        Input::Click(x_px, y_px) => Event::MouseClicked { x_px, y_px, t_ns },
+                        Input::Move(x_px, y_px) => Event::MouseMoved { x_px, y_px, t_ns },
+                        Input::Key(key) => Event::KeyPressed { key, t_ns },
+                    }
                 }
                 _ => {
                     let e = Event::FramePresented { t_ns: frame_ns };
@@ -224,6 +257,10 @@ impl Driver<'_> {
             if self.send(event)? {
                 // The next screen's first frame is the next refresh.
                 self.t_ns = t_ns + period_ns;
+                if self.finished.is_some() {
+                    self.session
+                        .handle(Event::FramePresented { t_ns: self.t_ns })?;
+                }
                 return Ok(());
             }
             if t_ns > onset_ns + guard_ns {

@@ -5,8 +5,8 @@
 //! session files per subject for each would cost far more than the analysis.
 //! [`simulate`] draws the same [`TrialDraw`]s in the same order as a pilot
 //! session does (the same subject streams, trial by trial in presentation
-//! order), applies the experiment's trial rules (timeout, response policy)
-//! as the trial machine would, and returns [`Trials`] for
+//! order), applies the trial machine's own outcome rule (timeout, response
+//! policy: [`trial_outcome`]) and returns [`Trials`] for
 //! [`crate::analysis::analyze`]. A pilot session and this function give the
 //! same `rt_s` for the same seed, which the tests check.
 
@@ -16,25 +16,24 @@ use super::observer::{Observer, TrialDraw};
 use super::SimError;
 use crate::analysis::data::{Source, Trials};
 use crate::condition::Condition;
-use crate::experiment::definition::{Experiment, ResponsePolicy, TrialSettings};
+use crate::experiment::definition::{Experiment, TrialSettings};
 use crate::experiment::schedule::{Schedule, SubjectId};
+use crate::experiment::trial::{trial_outcome, Outcome};
 
 /// The name standing for the data source in messages about simulated trials.
 pub const SOURCE_NAME: &str = "<simulated>";
 
-/// How a simulated trial ends under the experiment's trial settings, as the
-/// trial machine would end it: `(hit, rt_s)`, `rt_s` NaN on a timeout.
+/// How a simulated trial ends under the experiment's trial settings, by
+/// the trial machine's own rule ([`trial_outcome`]): `(hit, rt_s)`, `rt_s`
+/// NaN on a timeout.
 #[must_use]
 pub fn outcome(draw: &TrialDraw, settings: &TrialSettings) -> (bool, f64) {
-    let ending = match (settings.response, draw.misclick_times_s.first()) {
-        (ResponsePolicy::FirstClick, Some(&t)) => (false, t),
-        _ => (true, draw.search_time_s),
-    };
-    if ending.1 >= settings.timeout_s {
-        (false, f64::NAN)
-    } else {
-        ending
-    }
+    let (outcome, ending_s) = trial_outcome(
+        settings,
+        draw.misclick_times_s.first().copied(),
+        Some(draw.search_time_s),
+    );
+    (outcome == Outcome::Hit, ending_s.unwrap_or(f64::NAN))
 }
 
 /// The schedules of `subjects` (ids) in `experiment`, session 1, over `layouts`.
@@ -102,6 +101,7 @@ fn push(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::experiment::definition::ResponsePolicy;
 
     fn draw(search_time_s: f64, misclicks: &[f64]) -> TrialDraw {
         TrialDraw {

@@ -92,6 +92,17 @@ pub enum SimError {
     /// The pilot folder holds something that is not pilot data.
     #[error("{}: exists and is not a pilot run folder of texsearch (no pilot.json); move it away", .0.display())]
     NotPilotFolder(PathBuf),
+    /// A pilot folder holds a file no pilot writes.
+    #[error("{}: holds {}, which texsearch pilot did not write; move it away before running this pilot again", dir.display(), file.display())]
+    UnknownFile {
+        /// The pilot run folder.
+        dir: PathBuf,
+        /// The first unknown file.
+        file: PathBuf,
+    },
+    /// A folder could not be staged or put in place.
+    #[error(transparent)]
+    Atomic(#[from] crate::atomic::AtomicError),
     /// A file could not be written or removed.
     #[error("{}: {source}", path.display())]
     Io {

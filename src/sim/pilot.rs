@@ -3,24 +3,36 @@
 //!
 //! A pilot run folder, `<pilot dir>/<observer>-seed-<S>/`, holds
 //! `pilot.json` (what was simulated: observer and its parameters, seed,
-//! subjects, the random-stream derivation), `data/` (one session per
+//! subjects, the random-stream derivation) and `data/` (one session per
 //! simulated subject, written by [`Session`] exactly as for a subject in the
-//! lab, with `pilot: true` in each sidecar) and `analysis/` (the report of
-//! `texsearch analyze` on that data). The pilot dir is `pilot` beside the
-//! experiment's data folder (`experiments/<name>/pilot/` by default), so
-//! simulated and real data never mix. Running the same pilot again replaces
-//! its run folder; a folder without `pilot.json` is never removed.
+//! lab, with `pilot: true` in each sidecar, consent, preview, practice and
+//! breaks included, participant fields filled by
+//! [`simulated_values`]). The pilot dir is `pilot` beside the experiment's
+//! data folder (`experiments/<name>/pilot/` by default), so simulated and
+//! real data never mix. The folder is built in a staging sibling
+//! ([`StagedDir`]) and appears whole or not at all.
+//!
+//! The report of `texsearch analyze` on that data goes, like `analyze`'s,
+//! under `analysis/`: `analysis/<experiment>/pilot-<observer>-seed-<S>/`.
+//!
+//! Running the same pilot again replaces its run folder, but only when its
+//! `pilot.json` parses and every file in it is one a pilot writes
+//! (`pilot.json`, session files in `data/`, and the `analysis/` report
+//! folder older versions wrote there); otherwise it refuses, naming the
+//! first file it does not know.
 
 use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::drive::{geometry, run_session};
 use super::observer::{Observer, ObserverParams};
 use super::{random, subject_ids, SimError};
 use crate::analysis::{self, Analysis};
+use crate::atomic::StagedDir;
 use crate::experiment::definition::{Experiment, StimulusSet};
+use crate::experiment::participant::simulated_values;
 use crate::experiment::session::RunSetup;
 use crate::experiment::trial::SessionStatus;
 use crate::experiment::{Session, SubjectId};
@@ -43,6 +55,9 @@ pub struct PilotOptions {
     pub seed: Option<u64>,
     /// How the analysis is run.
     pub analysis: analysis::Options,
+    /// Where the report goes; `analysis/<experiment>/pilot-<observer>-seed-<S>`
+    /// (relative to the working folder) when `None`.
+    pub report_dir: Option<PathBuf>,
 }
 
 impl PilotOptions {
@@ -55,6 +70,7 @@ impl PilotOptions {
             subjects: THESIS_SUBJECTS,
             seed: None,
             analysis: analysis::Options::default(),
+            report_dir: None,
         }
     }
 }
@@ -69,7 +85,7 @@ pub struct PilotRecord {
     /// The simulation seed.
     pub seed: u64,
     /// How the random streams derive from it.
-    pub derivation: &'static str,
+    pub derivation: String,
     /// The observer and every parameter.
     pub observer: ObserverParams,
     /// Subject ids.
@@ -105,16 +121,79 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> SimError + '_ {
     }
 }
 
-/// Empties `dir` for a new pilot run: removes it if it is an earlier pilot
-/// run (has [`PILOT_FILE`]), refuses if it is anything else.
-fn clear_run_dir(dir: &Path) -> Result<(), SimError> {
+/// What a `pilot.json` must hold to count as one (the observer's
+/// parameters are only checked to be there).
+#[derive(Deserialize)]
+#[allow(dead_code)]
+struct RecordShape {
+    software: String,
+    experiment: PathBuf,
+    seed: u64,
+    derivation: String,
+    observer: serde_json::Map<String, serde_json::Value>,
+    subjects: Vec<String>,
+}
+
+/// Whether `name` is a file a pilot writes into `data/`: a session's
+/// files (`sub-<id>_ses-<n>` + `.csv`, `.json`, `_events.jsonl`,
+/// `_cursor.tsv.gz`, `.lock`).
+fn is_session_file(name: &str) -> bool {
+    name.starts_with("sub-")
+        && name.contains("_ses-")
+        && [".csv", ".json", "_events.jsonl", "_cursor.tsv.gz", ".lock"]
+            .iter()
+            .any(|ext| name.ends_with(ext))
+}
+
+/// Checks that `dir` may be replaced by a new pilot run: absent, or its
+/// `pilot.json` parses and every file in it is one a pilot writes.
+fn check_replaceable(dir: &Path) -> Result<(), SimError> {
     if !dir.exists() {
         return Ok(());
     }
-    if !dir.join(PILOT_FILE).is_file() {
+    let record = dir.join(PILOT_FILE);
+    let parses = std::fs::read(&record)
+        .ok()
+        .and_then(|b| serde_json::from_slice::<RecordShape>(&b).ok())
+        .is_some();
+    if !parses {
         return Err(SimError::NotPilotFolder(dir.to_path_buf()));
     }
-    std::fs::remove_dir_all(dir).map_err(io(dir))
+    let unknown = |path: PathBuf| SimError::UnknownFile {
+        dir: dir.to_path_buf(),
+        file: path,
+    };
+    for entry in std::fs::read_dir(dir).map_err(io(dir))? {
+        let entry = entry.map_err(io(dir))?;
+        let name = entry.file_name().to_string_lossy().into_owned();
+        let path = entry.path();
+        let kind = entry.file_type().map_err(io(&path))?;
+        match name.as_str() {
+            PILOT_FILE if kind.is_file() => {}
+            "data" if kind.is_dir() => {
+                for e in std::fs::read_dir(&path).map_err(io(&path))? {
+                    let e = e.map_err(io(&path))?;
+                    let n = e.file_name().to_string_lossy().into_owned();
+                    let is_file = e.file_type().map_err(io(&e.path()))?.is_file();
+                    if !(is_file && is_session_file(&n)) {
+                        return Err(unknown(e.path()));
+                    }
+                }
+            }
+            // Older versions wrote the report here.
+            "analysis" if kind.is_dir() => {}
+            _ => return Err(unknown(path)),
+        }
+    }
+    Ok(())
+}
+
+/// The default report folder of a pilot run.
+#[must_use]
+pub fn default_report_dir(experiment: &Experiment, kind: &str, seed: u64) -> PathBuf {
+    Path::new("analysis")
+        .join(&experiment.definition.name)
+        .join(format!("pilot-{kind}-seed-{seed}"))
 }
 
 /// Runs `options.subjects` simulated subjects through `experiment` with the
@@ -140,28 +219,32 @@ pub fn run_pilot(
     let kind = options.params.kind;
     let dir = pilot_dir(experiment).join(format!("{kind}-seed-{seed}"));
     let data_dir = dir.join("data");
-    let analysis_dir = dir.join("analysis");
-    let observer = Observer::new(
-        options.params.clone(),
-        &stimuli.layouts,
-        &stimuli.manifest,
-        seed,
-        0,
-    )?;
+    let analysis_dir = options
+        .report_dir
+        .clone()
+        .unwrap_or_else(|| default_report_dir(experiment, kind.name(), seed));
+    // The practice layouts come after the main ones, so the main layouts'
+    // effects are drawn exactly as the in-memory simulation draws them.
+    let (main, practice) = experiment
+        .split_layouts(&stimuli.manifest)
+        .map_err(|e| SimError::Invalid(e.to_string()))?;
+    let layouts: Vec<String> = main.into_iter().chain(practice).collect();
+    let observer = Observer::new(options.params.clone(), &layouts, &stimuli.manifest, seed, 0)?;
     let ids = subject_ids(options.subjects);
-    clear_run_dir(&dir)?;
-    std::fs::create_dir_all(&data_dir).map_err(io(&data_dir))?;
+    check_replaceable(&dir)?;
+    let (stage, _stale) = StagedDir::begin(&dir)?;
+    let stage_data = stage.path().join("data");
+    std::fs::create_dir_all(&stage_data).map_err(io(&stage_data))?;
     let record = PilotRecord {
         software: software_version(),
         experiment: experiment.path.clone(),
         seed,
-        derivation: random::DERIVATION,
+        derivation: random::DERIVATION.to_string(),
         observer: options.params.clone(),
         subjects: ids.clone(),
     };
     let json = serde_json::to_string_pretty(&record).expect("serialisable") + "\n";
-    let record_path = dir.join(PILOT_FILE);
-    std::fs::write(&record_path, json).map_err(io(&record_path))?;
+    crate::atomic::write_file(&stage.path().join(PILOT_FILE), json.as_bytes())?;
 
     let geometry = geometry(experiment, stimuli)?;
     let display = serde_json::json!({
@@ -170,14 +253,16 @@ pub fn run_pilot(
         "simulation_seed": seed,
         "pilot_record": PILOT_FILE,
     });
+    let participant = simulated_values(&experiment.definition.participant.fields);
     ids.par_iter()
         .map(|id| -> Result<(), SimError> {
             let subject_id: SubjectId = id.parse()?;
             let setup = RunSetup {
-                data_dir: data_dir.clone(),
+                data_dir: stage_data.clone(),
                 pilot: true,
                 geometry,
                 display: display.clone(),
+                participant: participant.clone(),
             };
             let mut session = Session::start(experiment, stimuli, &subject_id, 1, setup)?;
             let mut subject = observer.subject(id);
@@ -187,6 +272,7 @@ pub fn run_pilot(
             }
         })
         .collect::<Result<Vec<()>, SimError>>()?;
+    stage.commit()?;
 
     let analysis = analysis::run(
         std::slice::from_ref(&data_dir),

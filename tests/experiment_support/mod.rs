@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use texsearch::condition::Condition;
 use texsearch::experiment::definition::{Experiment, StimulusSet};
-use texsearch::experiment::trial::{Action, Event, Geometry, Rect, Screen};
+use texsearch::experiment::trial::{Action, Event, Geometry, Key, Rect, Screen};
 use texsearch::experiment::Session;
 use texsearch::stimuli::manifest::{
     ImageEntry, LayoutEntry, Manifest, Region, Transform, MANIFEST_FILE,
@@ -199,8 +199,16 @@ impl Subject {
         let mut out = session
             .handle(Event::FramePresented { t_ns: self.t_ns })
             .unwrap();
+        let key = match screen {
+            Screen::Consent { .. } => Some(Key::Agree),
+            Screen::Break { .. } => Some(Key::Continue),
+            _ => None,
+        };
         let (x_px, y_px, delay_ns) = match screen {
             Screen::Instructions => (10.0, 10.0, 2_000_000_000),
+            Screen::Preview { .. } | Screen::Feedback { .. } => (10.0, 10.0, 1_000_000_000),
+            // Longer than any break's min_s the tests set.
+            Screen::Consent { .. } | Screen::Break { .. } => (0.0, 0.0, 3_000_000_000),
             Screen::Calibration { .. } => (100.0, 50.0, 300_000_000),
             Screen::Stimulus { .. } => {
                 let trial = session.machine().current_trial().unwrap();
@@ -217,15 +225,18 @@ impl Subject {
             out.extend(session.handle(Event::FramePresented { t_ns: t }).unwrap());
         }
         self.t_ns += delay_ns;
-        out.extend(
-            session
-                .handle(Event::MouseClicked {
-                    x_px,
-                    y_px,
-                    t_ns: self.t_ns,
-                })
-                .unwrap(),
-        );
+        let event = match key {
+            Some(key) => Event::KeyPressed {
+                key,
+                t_ns: self.t_ns,
+            },
+            None => Event::MouseClicked {
+                x_px,
+                y_px,
+                t_ns: self.t_ns,
+            },
+        };
+        out.extend(session.handle(event).unwrap());
         self.t_ns += 50_000_000;
         out
     }
