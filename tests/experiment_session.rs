@@ -459,3 +459,85 @@ fn a_crash_before_the_first_row_leaves_a_session_that_resumes_from_trial_1() {
     assert_eq!(header, COLUMNS);
     assert_eq!(trial_column(&rows), vec![1, 2]);
 }
+
+fn gzip(text: &str) -> Vec<u8> {
+    let mut e = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::default());
+    e.write_all(text.as_bytes()).unwrap();
+    e.finish().unwrap()
+}
+
+#[test]
+fn the_cursor_file_is_cut_back_to_the_recorded_trials_and_the_rest_kept_aside() {
+    use std::io::Read;
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("sub-01_ses-1_cursor.tsv.gz");
+    let header = gzip("trial\tscreen\tt_s\tx_px\ty_px\n");
+    let one = gzip("1\tstimulus\t0.100000\t10.00\t20.00\n");
+    let two = gzip("2\tstimulus\t0.200000\t30.00\t40.00\n");
+    let torn = &gzip("3\tstimulus\t0.3\t1\t2\n")[..12];
+    let bytes = [header.clone(), one.clone(), two.clone(), torn.to_vec()].concat();
+    std::fs::write(&path, &bytes).unwrap();
+    // Trial 1 is in the CSV; trial 2's row never reached the disk.
+    let side = texsearch::experiment::session::repair_cursor_file(&path, 1)
+        .unwrap()
+        .expect("something was cut");
+    assert_eq!(std::fs::read(&path).unwrap(), [header, one].concat());
+    assert_eq!(
+        std::fs::read(&side).unwrap(),
+        [two, torn.to_vec()].concat(),
+        "nothing is lost"
+    );
+    let mut text = String::new();
+    flate2::read::MultiGzDecoder::new(std::fs::File::open(&path).unwrap())
+        .read_to_string(&mut text)
+        .unwrap();
+    assert_eq!(
+        text,
+        "trial\tscreen\tt_s\tx_px\ty_px\n1\tstimulus\t0.100000\t10.00\t20.00\n"
+    );
+    // A whole file is left alone.
+    assert_eq!(
+        texsearch::experiment::session::repair_cursor_file(&path, 1).unwrap(),
+        None
+    );
+}
+
+#[test]
+fn a_resumed_session_knows_practice_was_finished_and_skips_consent_once_given() {
+    let lab = Lab::new(
+        5,
+        "layouts = [\"L01\", \"L02\", \"L03\"]\n[consent]\ntext_file = \"consent.txt\"\n[practice]\nlayouts = [\"L04\", \"L05\"]\nfeedback = false\n",
+    );
+    std::fs::write(lab.dir.path().join("consent.txt"), "Agree?\n").unwrap();
+    let mut session = start(&lab, "21");
+    let paths = session.paths().clone();
+    let mut s = Subject::new();
+    // Consent given; both practice trials and main trial 3 done; the
+    // program dies on trial 4.
+    run_until_stimulus(&mut session, &mut s, 4);
+    drop(session);
+    let (_, rows) = read_csv(&paths.csv);
+    let practice: Vec<&str> = rows.iter().map(|r| r[20].as_str()).collect();
+    assert_eq!(practice, ["1", "1", "0"]);
+    let sidecar = Sidecar::read(&paths.sidecar).unwrap();
+    assert_eq!(sidecar.practice_trials, 2);
+    assert!(sidecar.consent.as_ref().unwrap().agreed);
+
+    let mut session = resume(&lab, "21").unwrap();
+    let first = session.begin().unwrap();
+    // No consent page again: the instructions, then main trial 4.
+    assert!(
+        first.contains(&Action::Show(Screen::Instructions)),
+        "{first:?}"
+    );
+    let next = session.machine().current_trial().unwrap();
+    assert_eq!((next.trial, next.practice), (4, false));
+    let log = events(&paths.events);
+    let start = log
+        .iter()
+        .rev()
+        .find(|e| e["event"] == "run_start")
+        .unwrap();
+    assert_eq!(start["practice_done"], true);
+    assert_eq!(start["first_trial"], 4);
+}

@@ -1429,3 +1429,52 @@ fn plan(
 fn absolute(path: &Path) -> PathBuf {
     std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_timing_summary_measures_intervals_within_screens_and_names_the_worst_trial() {
+        let mut t = TimingStats::default();
+        // Screen 1: frames 10 ms apart; screen 2 starts after a 500 ms gap
+        // that is not a frame interval; then 20 ms.
+        for (ns, new) in [
+            (0, true),
+            (10, false),
+            (20, false),
+            (520, true),
+            (540, false),
+        ] {
+            t.frame(ns * 1_000_000, new);
+        }
+        t.latencies_s = vec![0.03, 0.01, 0.02, 0.05];
+        t.dropped = vec![(1, 0), (2, 3), (3, 3), (4, 1)];
+        let s = t.summary(100.0);
+        assert_eq!(s.frame_intervals, 3);
+        assert!((s.refresh_interval_mean_s.unwrap() - 0.04 / 3.0).abs() < 1e-12);
+        // SD of 10, 10, 20 ms: sqrt(((−10/3)² · 2 + (20/3)²) / 2) ms = 5.7735 ms.
+        assert!((s.refresh_interval_sd_s.unwrap() - 0.005_773_5).abs() < 1e-7);
+        assert_eq!(s.onset_latency_median_s, Some(0.025));
+        assert_eq!(s.onset_latency_max_s, Some(0.05));
+        assert_eq!(
+            (
+                s.dropped_frames,
+                s.worst_trial,
+                s.worst_trial_dropped_frames
+            ),
+            (7, Some(2), 3)
+        );
+        assert!((s.nominal_refresh_interval_s - 0.01).abs() < 1e-15);
+        let lines = s.lines();
+        assert!(lines.last().unwrap().starts_with("warning:"), "{lines:?}");
+
+        let clean = TimingStats {
+            dropped: vec![(1, 0)],
+            ..TimingStats::default()
+        }
+        .summary(60.0);
+        assert_eq!(clean.worst_trial, None);
+        assert!(clean.lines().iter().all(|l| !l.starts_with("warning")));
+    }
+}
