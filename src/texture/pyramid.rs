@@ -33,6 +33,7 @@
 
 use std::f32::consts::FRAC_PI_2;
 use std::f64::consts::PI;
+use std::sync::{Arc, Mutex, OnceLock};
 
 use realfft::RealFftPlanner;
 use rustfft::num_complex::Complex32;
@@ -243,6 +244,48 @@ impl Geometry {
     }
 }
 
+/// How many image sizes [`geometry`] keeps: a stimulus set has one size,
+/// the contrast probes a few crop sizes.
+const GEOMETRY_CACHE_SIZES: usize = 8;
+
+/// The geometry (FFT plans and analytic masks) of a `width × height`
+/// pyramid of `levels` levels, built once per size and shared: every layout
+/// of a set has the same size, and building the masks costs about as much
+/// as the transform itself. The most recently used sizes are kept.
+fn geometry(width: usize, height: usize, levels: usize) -> Arc<Geometry> {
+    type Cache = Mutex<Vec<((usize, usize, usize), Arc<Geometry>)>>;
+    static CACHE: OnceLock<Cache> = OnceLock::new();
+    let cache = CACHE.get_or_init(Cache::default);
+    let key = (width, height, levels);
+    // A panic elsewhere while holding the lock leaves the list intact.
+    let lock = || {
+        cache
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    };
+    {
+        let mut entries = lock();
+        if let Some(i) = entries.iter().position(|(k, _)| *k == key) {
+            let entry = entries.remove(i);
+            let geometry = Arc::clone(&entry.1);
+            entries.push(entry);
+            return geometry;
+        }
+    }
+    // Built outside the lock, so other sizes are not held up; two threads
+    // may build the same size once each, and the first one kept wins.
+    let built = Arc::new(Geometry::new(width, height, levels));
+    let mut entries = lock();
+    if let Some((_, existing)) = entries.iter().find(|(k, _)| *k == key) {
+        return Arc::clone(existing);
+    }
+    if entries.len() >= GEOMETRY_CACHE_SIZES {
+        entries.remove(0);
+    }
+    entries.push((key, Arc::clone(&built)));
+    built
+}
+
 /// For each entry of a `child`-sized spectrum, the index of the same
 /// frequency in a `parent`-sized one.
 ///
@@ -273,7 +316,7 @@ fn multiply_by_i_mask(spectrum: &mut [Complex32], mask: &[f32]) {
 /// A steerable pyramid of one image: residual highpass, oriented bands by
 /// `(level, orientation)`, residual lowpass.
 pub struct SteerablePyramid {
-    geometry: Geometry,
+    geometry: Arc<Geometry>,
     highpass: Plane,
     /// The highpass band's share of the reconstruction, `DFT(image) · hi0²`,
     /// kept so that reconstructing does not transform the highpass again.
@@ -309,7 +352,7 @@ impl SteerablePyramid {
                 max,
             });
         }
-        let geometry = Geometry::new(w, h, levels);
+        let geometry = geometry(w, h, levels);
 
         let fft0 = &geometry.ffts[0];
         let mut work = FftWork::default();
@@ -490,6 +533,29 @@ mod tests {
                 .map(|b| (gain * (theta - PI * b as f64 / 4.0).cos().powi(ORDER)).powi(2))
                 .sum();
             assert!((sum - 1.0).abs() < 1e-12, "θ = {theta}: {sum}");
+        }
+    }
+
+    #[test]
+    fn pyramids_of_one_size_share_their_masks_and_stay_exact() {
+        let a = Plane::from_fn(97, 66, |x, y| ((x * 5 + y * 11) % 23) as f32);
+        let b = Plane::from_fn(97, 66, |x, y| ((x * 3 + y * 7) % 19) as f32);
+        let (pa, pb) = (
+            SteerablePyramid::build(&a, None).unwrap(),
+            SteerablePyramid::build(&b, None).unwrap(),
+        );
+        assert!(Arc::ptr_eq(&pa.geometry, &pb.geometry));
+        let other = SteerablePyramid::build(&a, Some(2)).unwrap();
+        assert!(!Arc::ptr_eq(&pa.geometry, &other.geometry));
+        for (p, image) in [(&pa, &a), (&pb, &b)] {
+            let back = p.reconstruct();
+            let worst = back
+                .data()
+                .iter()
+                .zip(image.data())
+                .map(|(x, y)| (x - y).abs())
+                .fold(0.0, f32::max);
+            assert!(worst < 1e-3, "{worst}");
         }
     }
 
