@@ -161,6 +161,30 @@ struct AnalyzeArgs {
     /// Add the condition × layout interaction (needs replicated cells)
     #[arg(long)]
     interaction: bool,
+    /// Also fit a model: lmm (linear mixed model, subjects and layouts
+    /// crossed random effects; see docs/analysis.md)
+    #[arg(long, value_name = "anova|lmm", default_value = "anova", value_parser = parse_model)]
+    model: analysis::ModelKind,
+    /// The mixed model's random part: intercepts ((1|subject) + (1|layout)),
+    /// slopes ((1 + condition|subject) + (1|layout)) or subject-condition
+    /// ((1|subject) + (1|subject:condition) + (1|layout))
+    #[arg(long, value_name = "STRUCTURE", default_value = "intercepts", value_parser = parse_random)]
+    random: analysis::lmm::Structure,
+    /// Fit the mixed model by maximum likelihood instead of REML
+    #[arg(long)]
+    ml: bool,
+}
+
+fn parse_model(s: &str) -> Result<analysis::ModelKind, String> {
+    match s {
+        "anova" => Ok(analysis::ModelKind::Anova),
+        "lmm" => Ok(analysis::ModelKind::Lmm),
+        _ => Err(format!("expected anova or lmm, got {s:?}")),
+    }
+}
+
+fn parse_random(s: &str) -> Result<analysis::lmm::Structure, String> {
+    s.parse()
 }
 
 #[derive(Subcommand)]
@@ -339,6 +363,9 @@ fn analyze(args: AnalyzeArgs) -> Result<()> {
         interaction: args.interaction,
         published: analysis::experiment_of(&data[0]).as_deref()
             == Some(analysis::DEFAULT_EXPERIMENT),
+        model: args.model,
+        random: args.random,
+        reml: !args.ml,
     };
     // The library's errors already name file and line; no extra context.
     let result = analysis::run(&data, &options, &out)?;

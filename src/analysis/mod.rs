@@ -21,6 +21,7 @@
 pub mod anova;
 pub mod data;
 pub mod emmeans;
+pub mod lmm;
 pub mod model;
 pub mod plot;
 pub mod report;
@@ -54,6 +55,23 @@ pub struct Options {
     pub interaction: bool,
     /// Show Su (2005)'s published means beside the table.
     pub published: bool,
+    /// Which model is fitted beside the per-condition table.
+    pub model: ModelKind,
+    /// The random part of the mixed model.
+    pub random: lmm::Structure,
+    /// Fit the mixed model by REML (else ML).
+    pub reml: bool,
+}
+
+/// The model `analyze` fits: the ANOVA always, the mixed model on request.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ModelKind {
+    /// The three-way ANOVA only.
+    #[default]
+    Anova,
+    /// The ANOVA and the linear mixed model.
+    Lmm,
 }
 
 fn ser_ss_type<S: serde::Serializer>(t: &SsType, s: S) -> Result<S::Ok, S::Error> {
@@ -69,6 +87,9 @@ impl Default for Options {
             log_rt: false,
             interaction: false,
             published: false,
+            model: ModelKind::Anova,
+            random: lmm::Structure::Intercepts,
+            reml: true,
         }
     }
 }
@@ -137,6 +158,14 @@ pub enum AnalysisError {
     /// The plot could not be drawn.
     #[error("drawing the plot: {0}")]
     Plot(String),
+    /// The mixed model could not be fitted.
+    #[error("{files}: {error}")]
+    Lmm {
+        /// The data files.
+        files: String,
+        /// What went wrong.
+        error: lmm::LmmError,
+    },
 }
 
 /// The result of an analysis: what `report.json` holds.
@@ -166,6 +195,9 @@ pub struct Analysis {
     pub emmeans: Vec<MarginalMean>,
     /// Pairwise comparisons of the marginal means, Holm-corrected.
     pub pairwise: Vec<Comparison>,
+    /// The linear mixed model, when asked for.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lmm: Option<lmm::LmmReport>,
 }
 
 /// "a.csv", "a.csv, b.csv" or "a.csv and 11 more files", for messages.
@@ -313,6 +345,17 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
     )
     .map_err(model_error)?;
     let emm = emmeans::emmeans(&ds, &within, &present).map_err(model_error)?;
+    let lmm = match options.model {
+        ModelKind::Anova => None,
+        ModelKind::Lmm => Some(
+            lmm::analyse(&ds, &present, options.random, options.reml).map_err(|error| {
+                AnalysisError::Lmm {
+                    files: files(),
+                    error,
+                }
+            })?,
+        ),
+    };
 
     Ok(Analysis {
         files: trials.files.clone(),
@@ -327,6 +370,7 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
         anova,
         emmeans: emm.means,
         pairwise: emm.pairs,
+        lmm,
     })
 }
 

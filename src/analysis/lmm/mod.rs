@@ -1,0 +1,935 @@
+//! The linear mixed model `rt ~ condition + (random part)`, subjects and
+//! layouts crossed random effects, fitted by REML or ML on lme4's profiled
+//! deviance (Bates et al. 2015), with the inference a reviewer asks for:
+//!
+//! - fixed effects with Satterthwaite df and the F test of condition, as
+//!   lmerTest (Kuznetsova, Brockhoff & Christensen 2017) computes them:
+//!   the asymptotic covariance of (θ, σ) from the Hessian of the deviance
+//!   in (θ, σ) and the gradient of vcov(β̂) in (θ, σ), both by Richardson
+//!   extrapolation of central differences, as numDeriv does;
+//! - the same F with Kenward–Roger df and scaling, as pbkrtest
+//!   ([`kenward_roger`]);
+//! - the likelihood-ratio test against the model without condition (two ML
+//!   fits, R's `anova(m0, m1)`);
+//! - estimated marginal means, Holm-corrected pairwise contrasts and the
+//!   planned linear trend over [`Condition::EMPHASIS_ORDER`], each with
+//!   Satterthwaite df (emmeans with `lmer.df = "satterthwaite"`).
+//!
+//! Condition is coded with sum-to-zero contrasts (R's `contr.sum`) over the
+//! levels present, in [`Condition::ALL`] order; the coefficients are named
+//! `condition1` … as R names them. The condition F test uses lmerTest's
+//! hypothesis basis for a model with one fixed term: the condition rows of
+//! the unit upper-triangular factor of XᵀX (its "type I" contrasts, which
+//! lmerTest also uses for type III when the model has a single term). For
+//! a multi-df test the Satterthwaite ddf depends on that basis.
+//!
+//! The fit itself is [`pls`] (the deviance) minimised by [`optimize`].
+
+// Index loops here and in the submodules mirror the matrix formulas they
+// implement; iterator chains over several matrices would hide them.
+#![allow(clippy::needless_range_loop)]
+
+pub mod kenward_roger;
+pub mod optimize;
+pub mod pls;
+
+use nalgebra::{DMatrix, SymmetricEigen};
+use statrs::function::gamma::gamma_ur;
+
+use super::anova::f_upper_tail;
+use super::emmeans::{holm, t_975, t_two_sided};
+use super::model::Dataset;
+use crate::condition::Condition;
+pub use pls::Structure;
+use pls::{Design, Eval};
+
+/// A variance parameter below this (relative to σ) makes the fit singular,
+/// as lme4's `isSingular(tol = 1e-4)`.
+pub const SINGULAR_TOLERANCE: f64 = 1e-4;
+
+/// The largest |gradient| of the deviance (free directions) at which a fit
+/// counts as converged, lme4's default `check.conv.grad` tolerance.
+pub const GRADIENT_TOLERANCE: f64 = 2e-3;
+
+/// Why a mixed model could not be fitted.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LmmError {
+    /// The deviance cannot be evaluated even at the starting values.
+    #[error("the mixed model cannot be fitted: the penalised least-squares system is singular")]
+    Singular,
+    /// Fewer trials than fixed effects plus one.
+    #[error(
+        "the mixed model needs more trials than fixed effects ({n} trials, {p} fixed effects)"
+    )]
+    TooFewTrials {
+        /// Trials.
+        n: usize,
+        /// Fixed effects.
+        p: usize,
+    },
+}
+
+/// A fitted model.
+#[derive(Debug, Clone)]
+pub struct Fitted {
+    /// The cross-products.
+    pub design: Design,
+    /// Whether fitted by REML.
+    pub reml: bool,
+    /// The relative covariance parameters at the optimum.
+    pub theta: Vec<f64>,
+    /// Residual standard deviation.
+    pub sigma: f64,
+    /// The PLS solution at θ̂.
+    pub eval: Eval,
+    /// The REML criterion or the ML deviance at θ̂.
+    pub deviance: f64,
+    /// Whether the optimiser met its tolerances and the gradient is small.
+    pub converged: bool,
+    /// Deviance evaluations used by the optimiser.
+    pub evaluations: usize,
+    /// Whether a variance parameter is (near) zero.
+    pub singular: bool,
+}
+
+fn lower_bounds(d: &Design) -> Vec<f64> {
+    (0..d.n_theta())
+        .map(|i| {
+            if d.structure.is_diagonal(i, d.n_conditions) {
+                0.0
+            } else {
+                f64::NEG_INFINITY
+            }
+        })
+        .collect()
+}
+
+/// Fits `ds` with the given random `structure`, by REML when `reml`, with
+/// condition as fixed effect when `with_condition`.
+///
+/// # Errors
+/// [`LmmError`] when the deviance cannot be evaluated.
+pub fn fit(
+    ds: &Dataset,
+    structure: Structure,
+    reml: bool,
+    with_condition: bool,
+) -> Result<Fitted, LmmError> {
+    fit_design(Design::new(ds, structure, with_condition), reml)
+}
+
+/// Fits a design (see [`fit`]).
+///
+/// # Errors
+/// [`LmmError`] when the deviance cannot be evaluated.
+pub fn fit_design(design: Design, reml: bool) -> Result<Fitted, LmmError> {
+    if design.n <= design.p {
+        return Err(LmmError::TooFewTrials {
+            n: design.n,
+            p: design.p,
+        });
+    }
+    let lower = lower_bounds(&design);
+    let start: Vec<f64> = lower
+        .iter()
+        .map(|&lo| if lo == 0.0 { 1.0 } else { 0.0 })
+        .collect();
+    if !design.deviance(&start, reml).is_finite() {
+        return Err(LmmError::Singular);
+    }
+    let mut f = |t: &[f64]| design.deviance(t, reml);
+    let min = optimize::minimize(
+        &mut f,
+        &start,
+        &lower,
+        0.25,
+        optimize::Tolerances::default(),
+    );
+    let eval = design.evaluate(&min.x).ok_or(LmmError::Singular)?;
+    let dfree = if reml { design.n - design.p } else { design.n };
+    let sigma = (eval.pwrss / dfree as f64).sqrt();
+    let gradient_ok = {
+        let g = gradient(&mut f, &min.x);
+        g.iter()
+            .zip(&min.x)
+            .zip(&lower)
+            .all(|((g, x), lo)| (*x <= *lo && *g >= 0.0) || g.abs() < GRADIENT_TOLERANCE)
+    };
+    let singular = min
+        .x
+        .iter()
+        .zip(&lower)
+        .any(|(x, lo)| *lo == 0.0 && *x < SINGULAR_TOLERANCE);
+    Ok(Fitted {
+        deviance: design.deviance_of(&eval, reml),
+        design,
+        reml,
+        theta: min.x,
+        sigma,
+        eval,
+        converged: min.converged && gradient_ok,
+        evaluations: min.evaluations,
+        singular,
+    })
+}
+
+/// Central-difference gradient (one-sided at a bound is not needed: the
+/// deviance is defined and smooth for negative θ too).
+fn gradient(f: &mut dyn FnMut(&[f64]) -> f64, x: &[f64]) -> Vec<f64> {
+    (0..x.len())
+        .map(|i| {
+            let h = 1e-5 * x[i].abs().max(1e-2);
+            let (mut a, mut b) = (x.to_vec(), x.to_vec());
+            a[i] += h;
+            b[i] -= h;
+            (f(&a) - f(&b)) / (2.0 * h)
+        })
+        .collect()
+}
+
+/// Richardson extrapolation of an estimate with an error series in even
+/// powers of the step: `estimate(h)` at h, h/2, h/4, h/8 (numDeriv's
+/// `r = 4, v = 2`).
+fn richardson(estimate: &mut dyn FnMut(f64) -> f64) -> f64 {
+    const LEVELS: usize = 4;
+    let mut t: Vec<f64> = (0..LEVELS)
+        .map(|m| estimate(0.5f64.powi(m as i32)))
+        .collect();
+    for k in 1..LEVELS {
+        let f = 4f64.powi(k as i32);
+        for m in 0..LEVELS - k {
+            t[m] = (f * t[m + 1] - t[m]) / (f - 1.0);
+        }
+    }
+    t[0]
+}
+
+/// [`richardson`] for a vector-valued estimate of length `n`.
+fn richardson_vec(n: usize, estimate: &mut dyn FnMut(f64) -> Vec<f64>) -> Vec<f64> {
+    const LEVELS: usize = 4;
+    let levels: Vec<Vec<f64>> = (0..LEVELS)
+        .map(|m| estimate(0.5f64.powi(m as i32)))
+        .collect();
+    (0..n)
+        .map(|e| {
+            let mut k = 0;
+            richardson(&mut |_| {
+                k += 1;
+                levels[k - 1][e]
+            })
+        })
+        .collect()
+}
+
+/// numDeriv's first step: `d·|x|`, or `eps` where x is (near) zero.
+fn base_step(x: f64, d: f64) -> f64 {
+    const ZERO_TOL: f64 = 1.781_111_161_631_3e-5; // sqrt(.Machine$double.eps / 7e-7)
+    (d * x).abs() + if x.abs() < ZERO_TOL { 1e-4 } else { 0.0 }
+}
+
+/// The Hessian of `f` at `x` by Richardson-extrapolated central
+/// differences with initial relative step 0.1 (numDeriv's `hessian`).
+fn hessian(f: &mut dyn FnMut(&[f64]) -> f64, x: &[f64]) -> DMatrix<f64> {
+    let n = x.len();
+    let h0: Vec<f64> = x.iter().map(|&v| base_step(v, 0.1)).collect();
+    let f0 = f(x);
+    let mut h = DMatrix::<f64>::zeros(n, n);
+    for i in 0..n {
+        let v = richardson(&mut |s| {
+            let hi = h0[i] * s;
+            let (mut a, mut b) = (x.to_vec(), x.to_vec());
+            a[i] += hi;
+            b[i] -= hi;
+            (f(&a) - 2.0 * f0 + f(&b)) / (hi * hi)
+        });
+        h[(i, i)] = v;
+        for j in 0..i {
+            let v = richardson(&mut |s| {
+                let (hi, hj) = (h0[i] * s, h0[j] * s);
+                let at = |di: f64, dj: f64| {
+                    let mut p = x.to_vec();
+                    p[i] += di;
+                    p[j] += dj;
+                    p
+                };
+                (f(&at(hi, hj)) - f(&at(hi, -hj)) - f(&at(-hi, hj)) + f(&at(-hi, -hj)))
+                    / (4.0 * hi * hj)
+            });
+            h[(i, j)] = v;
+            h[(j, i)] = v;
+        }
+    }
+    h
+}
+
+/// What lmerTest's Satterthwaite method needs: the asymptotic covariance
+/// A of (θ, σ) and the gradient of vcov(β̂) in each of them.
+#[derive(Debug, Clone)]
+pub struct Satterthwaite {
+    /// 2 H⁻¹ (Moore–Penrose where H is singular).
+    pub vcov_varpar: DMatrix<f64>,
+    /// ∂ vcov(β̂) / ∂ varpar_j.
+    pub jacobian: Vec<DMatrix<f64>>,
+    /// vcov(β̂).
+    pub vcov_beta: DMatrix<f64>,
+    /// Whether the Hessian had a non-positive eigenvalue.
+    pub hessian_not_positive: bool,
+}
+
+impl Fitted {
+    /// Number of fixed effects.
+    #[must_use]
+    pub fn p(&self) -> usize {
+        self.design.p
+    }
+
+    /// vcov(β̂) = σ² (R_XᵀR_X)⁻¹.
+    #[must_use]
+    pub fn vcov_beta(&self) -> DMatrix<f64> {
+        let p = self.p();
+        DMatrix::from_row_slice(p, p, &self.eval.rx_inv) * (self.sigma * self.sigma)
+    }
+
+    /// The covariance of (θ, σ) and the Jacobian of vcov(β̂).
+    #[must_use]
+    pub fn satterthwaite(&self) -> Satterthwaite {
+        let d = &self.design;
+        let nt = self.theta.len();
+        let mut varpar = self.theta.clone();
+        varpar.push(self.sigma);
+        let reml = self.reml;
+        let mut cache: Option<(Vec<f64>, Option<Eval>)> = None;
+        let mut eval_at = |theta: &[f64]| -> Option<Eval> {
+            if let Some((t, e)) = &cache {
+                if t == theta {
+                    return e.clone();
+                }
+            }
+            let e = d.evaluate(theta);
+            cache = Some((theta.to_vec(), e.clone()));
+            e
+        };
+        let mut dev = |vp: &[f64]| -> f64 {
+            eval_at(&vp[..nt]).map_or(f64::INFINITY, |e| d.deviance_at_sigma(&e, vp[nt], reml))
+        };
+        let h = hessian(&mut dev, &varpar);
+        let eig = SymmetricEigen::new(h);
+        let tol = 1e-8;
+        let hessian_not_positive = eig.eigenvalues.iter().any(|&v| v <= tol);
+        let n = varpar.len();
+        let mut inv = DMatrix::<f64>::zeros(n, n);
+        for (m, &v) in eig.eigenvalues.iter().enumerate() {
+            if v > tol {
+                let u = eig.eigenvectors.column(m);
+                inv += (u * u.transpose()) / v;
+            }
+        }
+        let p = self.p();
+        let mut jacobian = Vec::with_capacity(n);
+        for j in 0..nt {
+            let h0 = base_step(self.theta[j], 1e-4);
+            let entries = richardson_vec(p * p, &mut |s| {
+                let hj = h0 * s;
+                let (mut a, mut b) = (self.theta.clone(), self.theta.clone());
+                a[j] += hj;
+                b[j] -= hj;
+                let s2 = self.sigma * self.sigma;
+                match (d.evaluate(&a), d.evaluate(&b)) {
+                    (Some(ea), Some(eb)) => ea
+                        .rx_inv
+                        .iter()
+                        .zip(&eb.rx_inv)
+                        .map(|(fa, fb)| s2 * (fa - fb) / (2.0 * hj))
+                        .collect(),
+                    _ => vec![f64::NAN; p * p],
+                }
+            });
+            jacobian.push(DMatrix::from_row_slice(p, p, &entries));
+        }
+        // vcov(β̂) is σ² times a function of θ: its σ-derivative is exact.
+        jacobian.push(DMatrix::from_row_slice(p, p, &self.eval.rx_inv) * (2.0 * self.sigma));
+        Satterthwaite {
+            vcov_varpar: inv * 2.0,
+            jacobian,
+            vcov_beta: self.vcov_beta(),
+            hessian_not_positive,
+        }
+    }
+}
+
+/// A one-df contrast: estimate, SE and Satterthwaite df.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Contrast1 {
+    /// lᵀβ̂.
+    pub estimate: f64,
+    /// Its standard error.
+    pub se: f64,
+    /// Satterthwaite df.
+    pub df: f64,
+}
+
+fn qform(l: &[f64], m: &DMatrix<f64>) -> f64 {
+    let n = l.len();
+    let mut s = 0.0;
+    for a in 0..n {
+        for b in 0..n {
+            s += l[a] * m[(a, b)] * l[b];
+        }
+    }
+    s
+}
+
+impl Satterthwaite {
+    /// The contrast `l` of β̂ with its Satterthwaite df.
+    #[must_use]
+    pub fn contrast(&self, l: &[f64], beta: &[f64]) -> Contrast1 {
+        let var = qform(l, &self.vcov_beta);
+        let g: Vec<f64> = self.jacobian.iter().map(|j| qform(l, j)).collect();
+        let denom = qform(&g, &self.vcov_varpar);
+        Contrast1 {
+            estimate: l.iter().zip(beta).map(|(a, b)| a * b).sum(),
+            se: var.sqrt(),
+            df: 2.0 * var * var / denom,
+        }
+    }
+
+    /// The F test of `l β = 0` (rows of `l`), lmerTest's `contestMD`:
+    /// `(F, numerator df, denominator df)`.
+    #[must_use]
+    pub fn f_test(&self, l: &DMatrix<f64>, beta: &[f64]) -> (f64, usize, f64) {
+        let vl = l * &self.vcov_beta * l.transpose();
+        let eig = SymmetricEigen::new(vl);
+        let mut order: Vec<usize> = (0..eig.eigenvalues.len()).collect();
+        order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
+        let d0 = eig.eigenvalues[order[0]];
+        let tol = (f64::EPSILON.sqrt() * d0).max(0.0);
+        let pos: Vec<usize> = order
+            .into_iter()
+            .filter(|&m| eig.eigenvalues[m] > tol)
+            .collect();
+        let q = pos.len();
+        let rows: Vec<Vec<f64>> = pos
+            .iter()
+            .map(|&m| {
+                let v = eig.eigenvectors.column(m);
+                (0..l.ncols())
+                    .map(|c| (0..l.nrows()).map(|r| v[r] * l[(r, c)]).sum())
+                    .collect()
+            })
+            .collect();
+        if q == 1 {
+            let c = self.contrast(&rows[0], beta);
+            let t = c.estimate / c.se;
+            return (t * t, 1, c.df);
+        }
+        let mut f = 0.0;
+        let mut nu = Vec::with_capacity(q);
+        for (row, &m) in rows.iter().zip(&pos) {
+            let dm = eig.eigenvalues[m];
+            let est: f64 = row.iter().zip(beta).map(|(a, b)| a * b).sum();
+            f += est * est / dm;
+            let g: Vec<f64> = self.jacobian.iter().map(|j| qform(row, j)).collect();
+            nu.push(2.0 * dm * dm / qform(&g, &self.vcov_varpar));
+        }
+        (f / q as f64, q, f_statistic_ddf(&nu))
+    }
+}
+
+/// The denominator df of an F built from t statistics with df `nu`
+/// (lmerTest's rule: the mean when they agree, 2 when any is ≤ 2).
+fn f_statistic_ddf(nu: &[f64]) -> f64 {
+    if nu.len() == 1 {
+        return nu[0];
+    }
+    if nu.windows(2).all(|w| (w[1] - w[0]).abs() < 1e-8) {
+        return nu.iter().sum::<f64>() / nu.len() as f64;
+    }
+    if nu.iter().any(|&v| v <= 2.0) {
+        return 2.0;
+    }
+    let e: f64 = nu.iter().map(|v| v / (v - 2.0)).sum();
+    2.0 * e / (e - nu.len() as f64)
+}
+
+/// The hypothesis matrix of the condition test in lmerTest's basis: the
+/// condition rows of the unit upper-triangular factor U of XᵀX = UᵀDU
+/// (the transpose of its Doolittle factor), with entries below 1e-6 in
+/// magnitude set to zero as lmerTest does.
+#[must_use]
+pub fn condition_hypothesis(xx: &[f64], p: usize) -> DMatrix<f64> {
+    // LDLᵀ of XᵀX; L is the unit lower Doolittle factor.
+    let mut l = vec![0.0; p * p];
+    let mut d = vec![0.0; p];
+    for j in 0..p {
+        let mut dj = xx[j * p + j];
+        for k in 0..j {
+            dj -= l[j * p + k] * l[j * p + k] * d[k];
+        }
+        d[j] = dj;
+        l[j * p + j] = 1.0;
+        for i in j + 1..p {
+            let mut s = xx[i * p + j];
+            for k in 0..j {
+                s -= l[i * p + k] * l[j * p + k] * d[k];
+            }
+            l[i * p + j] = if dj.abs() < 1e-6 { 0.0 } else { s / dj };
+        }
+    }
+    let mut h = DMatrix::<f64>::zeros(p - 1, p);
+    for r in 1..p {
+        for c in 0..p {
+            let v = l[c * p + r]; // Lᵀ[r, c]
+            h[(r - 1, c)] = if v.abs() < 1e-6 { 0.0 } else { v };
+        }
+    }
+    h
+}
+
+/// Upper tail of χ²(df) at x.
+#[must_use]
+pub fn chisq_upper_tail(x: f64, df: f64) -> f64 {
+    if x <= 0.0 {
+        1.0
+    } else {
+        gamma_ur(df / 2.0, x / 2.0)
+    }
+}
+
+/// One fixed effect.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct FixedRow {
+    /// `(Intercept)`, `condition1`, …
+    pub term: String,
+    /// Estimate.
+    pub estimate: f64,
+    /// Standard error.
+    pub se: f64,
+    /// Satterthwaite df.
+    pub df: f64,
+    /// t statistic.
+    pub t: f64,
+    /// Two-sided p.
+    pub p: f64,
+}
+
+/// One variance component.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct VarianceRow {
+    /// `subject`, `layout`, `subject:condition` or `Residual`.
+    pub group: String,
+    /// The random effect: `(Intercept)`, or a slope `condition1` …
+    pub term: String,
+    /// Its standard deviation, in the response's unit.
+    pub sd: f64,
+}
+
+/// A correlation between two random effects of one group.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct CorrelationRow {
+    /// The group.
+    pub group: String,
+    /// The first random effect.
+    pub term1: String,
+    /// The second.
+    pub term2: String,
+    /// Their correlation.
+    pub r: f64,
+}
+
+/// The F test of condition.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct ConditionTest {
+    /// F (Wald F over its numerator df, as lmerTest's Satterthwaite table).
+    pub f: f64,
+    /// Numerator df.
+    pub num_df: usize,
+    /// Satterthwaite denominator df.
+    pub den_df_satterthwaite: f64,
+    /// p with Satterthwaite df.
+    pub p_satterthwaite: f64,
+    /// Kenward–Roger's scaled F (from the adjusted covariance); absent for
+    /// ML fits and designs with more than
+    /// [`kenward_roger::MAX_RANDOM_EFFECTS`] random effects.
+    pub f_kenward_roger: Option<f64>,
+    /// Kenward–Roger denominator df.
+    pub den_df_kenward_roger: Option<f64>,
+    /// p of the scaled F with Kenward–Roger df.
+    pub p_kenward_roger: Option<f64>,
+}
+
+/// The likelihood-ratio test against the model without condition.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Lrt {
+    /// Deviance difference of the two ML fits.
+    pub chisq: f64,
+    /// Difference in parameters.
+    pub df: usize,
+    /// Upper-tail χ² p.
+    pub p: f64,
+}
+
+/// An estimated marginal mean.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Emmean {
+    /// The condition.
+    pub condition: Condition,
+    /// The marginal mean, in the response's unit.
+    pub emmean: f64,
+    /// Its SE.
+    pub se: f64,
+    /// Satterthwaite df.
+    pub df: f64,
+    /// Lower 95% limit.
+    pub lower_cl: f64,
+    /// Upper 95% limit.
+    pub upper_cl: f64,
+}
+
+/// A pairwise contrast of marginal means.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Pairwise {
+    /// `"Original - Blurry"`.
+    pub contrast: String,
+    /// The difference.
+    pub estimate: f64,
+    /// Its SE.
+    pub se: f64,
+    /// Satterthwaite df.
+    pub df: f64,
+    /// t statistic.
+    pub t: f64,
+    /// Holm-adjusted two-sided p over all pairs.
+    pub p_holm: f64,
+}
+
+/// The planned linear trend over the emphasis order.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Trend {
+    /// Σ w_c · emmean_c with w = −2, −1, 0, 1, 2 along
+    /// [`Condition::EMPHASIS_ORDER`] (centred integer weights over the
+    /// conditions present).
+    pub estimate: f64,
+    /// Its SE.
+    pub se: f64,
+    /// Satterthwaite df.
+    pub df: f64,
+    /// t statistic.
+    pub t: f64,
+    /// Two-sided p.
+    pub p: f64,
+}
+
+/// The mixed model's section of `report.json`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct LmmReport {
+    /// The lme4 formula.
+    pub formula: String,
+    /// `REML` or `ML`.
+    pub method: &'static str,
+    /// Whether the optimiser converged.
+    pub converged: bool,
+    /// Whether a variance component is estimated as (near) zero.
+    pub singular: bool,
+    /// Fixed effects.
+    pub fixed: Vec<FixedRow>,
+    /// Variance components.
+    pub variance: Vec<VarianceRow>,
+    /// Correlations of random slopes (empty without slopes).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub correlations: Vec<CorrelationRow>,
+    /// The REML criterion (REML fits).
+    pub reml_criterion: Option<f64>,
+    /// Log-likelihood (REML or ML, as fitted).
+    pub loglik: f64,
+    /// AIC.
+    pub aic: f64,
+    /// BIC.
+    pub bic: f64,
+    /// F test of condition.
+    pub condition_test: ConditionTest,
+    /// Likelihood-ratio test of condition.
+    pub lrt: Lrt,
+    /// Estimated marginal means.
+    pub emmeans: Vec<Emmean>,
+    /// Pairwise contrasts.
+    pub pairwise: Vec<Pairwise>,
+    /// Linear trend over the emphasis order.
+    pub trend: Trend,
+    /// Warnings a reader must see (non-convergence, singularity, skipped
+    /// Kenward–Roger).
+    pub notes: Vec<String>,
+}
+
+fn fixed_names(nc: usize) -> Vec<String> {
+    std::iter::once("(Intercept)".to_string())
+        .chain((1..nc).map(|j| format!("condition{j}")))
+        .collect()
+}
+
+fn variance_rows(f: &Fitted) -> (Vec<VarianceRow>, Vec<CorrelationRow>) {
+    let d = &f.design;
+    let (k, s) = (d.k, f.sigma);
+    let row = |group: &str, term: &str, sd: f64| VarianceRow {
+        group: group.into(),
+        term: term.into(),
+        sd,
+    };
+    let mut rows = Vec::new();
+    let mut cors = Vec::new();
+    let th = &f.theta;
+    match d.structure {
+        Structure::Intercepts => rows.push(row("subject", "(Intercept)", s * th[0].abs())),
+        Structure::SubjectCondition => {
+            rows.push(row("subject", "(Intercept)", s * th[0].abs()));
+            rows.push(row("subject:condition", "(Intercept)", s * th[1].abs()));
+        }
+        Structure::Slopes => {
+            let (ls, _) = pls::lambda(d.structure, k, th);
+            let names = fixed_names(k);
+            let cov = |a: usize, b: usize| -> f64 {
+                s * s * (0..k).map(|r| ls[a * k + r] * ls[b * k + r]).sum::<f64>()
+            };
+            for a in 0..k {
+                rows.push(row("subject", &names[a], cov(a, a).sqrt()));
+            }
+            for a in 0..k {
+                for b in a + 1..k {
+                    let r = cov(a, b) / (cov(a, a) * cov(b, b)).sqrt();
+                    cors.push(CorrelationRow {
+                        group: "subject".into(),
+                        term1: names[a].clone(),
+                        term2: names[b].clone(),
+                        r: if r.is_finite() { r } else { f64::NAN },
+                    });
+                }
+            }
+        }
+    }
+    rows.push(row(
+        "layout",
+        "(Intercept)",
+        s * th.last().expect("θ").abs(),
+    ));
+    rows.push(row("Residual", "", s));
+    (rows, cors)
+}
+
+/// Fits the model and computes every table of the report. `conditions`
+/// names the condition levels of `ds` in order.
+///
+/// # Errors
+/// [`LmmError`] when a model cannot be fitted.
+pub fn analyse(
+    ds: &Dataset,
+    conditions: &[Condition],
+    structure: Structure,
+    reml: bool,
+) -> Result<LmmReport, LmmError> {
+    let fitted = fit(ds, structure, reml, true)?;
+    let d = &fitted.design;
+    let nc = ds.n_conditions;
+    let p = d.p;
+    let sat = fitted.satterthwaite();
+    let beta = &fitted.eval.beta;
+    let names = fixed_names(nc);
+    let fixed: Vec<FixedRow> = (0..p)
+        .map(|j| {
+            let mut l = vec![0.0; p];
+            l[j] = 1.0;
+            let c = sat.contrast(&l, beta);
+            let t = c.estimate / c.se;
+            FixedRow {
+                term: names[j].clone(),
+                estimate: c.estimate,
+                se: c.se,
+                df: c.df,
+                t,
+                p: t_two_sided(t, c.df),
+            }
+        })
+        .collect();
+    let (variance, correlations) = variance_rows(&fitted);
+
+    let h = condition_hypothesis(&d.xx, p);
+    let (f, num_df, ddf) = sat.f_test(&h, beta);
+    let mut notes = Vec::new();
+    let kr = if reml {
+        let adj = kenward_roger::adjust(ds, d, true, &fitted.theta, fitted.sigma, &sat.vcov_beta);
+        if adj.is_none() {
+            notes.push(format!(
+                "Kenward–Roger not computed: {} random effects (limit {})",
+                d.q(),
+                kenward_roger::MAX_RANDOM_EFFECTS
+            ));
+        }
+        adj.and_then(|a| a.test(&h, beta))
+    } else {
+        notes.push("Kenward–Roger is defined for REML fits only".into());
+        None
+    };
+    let condition_test = ConditionTest {
+        f,
+        num_df,
+        den_df_satterthwaite: ddf,
+        p_satterthwaite: f_upper_tail(f, num_df as f64, ddf),
+        f_kenward_roger: kr.map(|t| t.f),
+        den_df_kenward_roger: kr.map(|t| t.den_df),
+        p_kenward_roger: kr.map(|t| f_upper_tail(t.f, t.num_df as f64, t.den_df)),
+    };
+
+    let (ml1, ml0) = if reml {
+        (
+            fit(ds, structure, false, true)?,
+            fit(ds, structure, false, false)?,
+        )
+    } else {
+        (fitted.clone(), fit(ds, structure, false, false)?)
+    };
+    let chisq = (ml0.deviance - ml1.deviance).max(0.0);
+    let lrt = Lrt {
+        chisq,
+        df: nc - 1,
+        p: chisq_upper_tail(chisq, (nc - 1) as f64),
+    };
+
+    let mut x = Vec::new();
+    let rows: Vec<Vec<f64>> = (0..nc)
+        .map(|c| {
+            pls::x_row(c, nc, true, &mut x);
+            x.clone()
+        })
+        .collect();
+    let emmeans: Vec<Emmean> = (0..nc)
+        .map(|c| {
+            let k = sat.contrast(&rows[c], beta);
+            let q = t_975(k.df);
+            Emmean {
+                condition: conditions[c],
+                emmean: k.estimate,
+                se: k.se,
+                df: k.df,
+                lower_cl: k.estimate - q * k.se,
+                upper_cl: k.estimate + q * k.se,
+            }
+        })
+        .collect();
+    let mut pairwise = Vec::new();
+    let mut raw_p = Vec::new();
+    for i in 0..nc {
+        for j in i + 1..nc {
+            let l: Vec<f64> = rows[i].iter().zip(&rows[j]).map(|(a, b)| a - b).collect();
+            let k = sat.contrast(&l, beta);
+            let t = k.estimate / k.se;
+            raw_p.push(t_two_sided(t, k.df));
+            pairwise.push(Pairwise {
+                contrast: format!("{} - {}", conditions[i], conditions[j]),
+                estimate: k.estimate,
+                se: k.se,
+                df: k.df,
+                t,
+                p_holm: f64::NAN,
+            });
+        }
+    }
+    for (c, p) in pairwise.iter_mut().zip(holm(&raw_p)) {
+        c.p_holm = p;
+    }
+    let weights = trend_weights(conditions);
+    let mut l = vec![0.0; p];
+    for (c, w) in weights.iter().enumerate() {
+        for (o, v) in l.iter_mut().zip(&rows[c]) {
+            *o += w * v;
+        }
+    }
+    let k = sat.contrast(&l, beta);
+    let t = k.estimate / k.se;
+    let trend = Trend {
+        estimate: k.estimate,
+        se: k.se,
+        df: k.df,
+        t,
+        p: t_two_sided(t, k.df),
+    };
+
+    if !fitted.converged {
+        notes.push(format!(
+            "the optimiser did not converge ({} deviance evaluations): treat every number as provisional",
+            fitted.evaluations
+        ));
+    }
+    if fitted.singular {
+        notes.push("boundary (singular) fit: a variance component is estimated as zero".into());
+    }
+    if sat.hessian_not_positive {
+        notes.push(
+            "the Hessian of the deviance is not positive definite: Satterthwaite df use its pseudo-inverse"
+                .into(),
+        );
+    }
+    let npar = (p + fitted.theta.len() + 1) as f64;
+    let n = d.n as f64;
+    Ok(LmmReport {
+        formula: format!("rt ~ condition + {}", structure.formula()),
+        method: if reml { "REML" } else { "ML" },
+        converged: fitted.converged,
+        singular: fitted.singular,
+        fixed,
+        variance,
+        correlations,
+        reml_criterion: reml.then_some(fitted.deviance),
+        loglik: -fitted.deviance / 2.0,
+        aic: fitted.deviance + 2.0 * npar,
+        bic: fitted.deviance + n.ln() * npar,
+        condition_test,
+        lrt,
+        emmeans,
+        pairwise,
+        trend,
+        notes,
+    })
+}
+
+/// Linear-trend weights per condition level: centred ranks along
+/// [`Condition::EMPHASIS_ORDER`] among the conditions present (−2 … 2 for
+/// all five, emmeans' `poly` linear contrast).
+#[must_use]
+pub fn trend_weights(conditions: &[Condition]) -> Vec<f64> {
+    let ranks: Vec<f64> = conditions
+        .iter()
+        .map(|c| {
+            Condition::EMPHASIS_ORDER
+                .iter()
+                .filter(|o| conditions.contains(o))
+                .position(|o| o == c)
+                .expect("present") as f64
+        })
+        .collect();
+    let mean = ranks.iter().sum::<f64>() / ranks.len() as f64;
+    ranks.iter().map(|r| r - mean).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn trend_weights_follow_the_emphasis_order() {
+        assert_eq!(trend_weights(&Condition::ALL), [0.0, -1.0, -2.0, 1.0, 2.0]);
+    }
+
+    #[test]
+    fn f_ddf_rule_matches_lmertest() {
+        assert_eq!(f_statistic_ddf(&[10.0]), 10.0);
+        assert_eq!(f_statistic_ddf(&[10.0, 10.0]), 10.0);
+        assert_eq!(f_statistic_ddf(&[10.0, 1.5]), 2.0);
+        // E = 10/8 + 20/18; 2E/(E − 2)
+        let e: f64 = 10.0 / 8.0 + 20.0 / 18.0;
+        assert!((f_statistic_ddf(&[10.0, 20.0]) - 2.0 * e / (e - 2.0)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn chisq_tail_matches_r() {
+        // R: pchisq(9.49, 4, lower.tail = FALSE)
+        assert!((chisq_upper_tail(9.49, 4.0) / 0.049_953_131_223_294_9 - 1.0).abs() < 1e-8);
+    }
+}

@@ -1,0 +1,543 @@
+//! The penalised least-squares (PLS) core of lme4's profiled deviance
+//! (Bates, Mächler, Bolker & Walker 2015, JSS 67(1), §3), specialised to
+//! this experiment's designs: categorical fixed effects, one block of
+//! random effects per subject (an intercept, possibly condition slopes or
+//! subject × condition intercepts) and crossed layout intercepts.
+//!
+//! For a relative covariance factor Λ(θ) the PLS system is
+//!
+//! ```text
+//! [ ΛᵀZᵀZΛ + I   ΛᵀZᵀX ] [u]   [ΛᵀZᵀy]
+//! [ XᵀZΛ         XᵀX   ] [β] = [Xᵀy ]
+//! ```
+//!
+//! Every quantity the deviance needs comes from the cross-products of Z, X
+//! and y, which are accumulated once ([`Design::new`], O(trials)). The
+//! subject blocks of ΛᵀZᵀZΛ + I are block diagonal, so they are eliminated
+//! subject by subject (a Schur complement onto the layouts, the fixed
+//! effects and the response); what remains is one dense matrix of order
+//! `layouts + p + 1`, whose Cholesky factor gives log|L_θ|², log|R_X|² and
+//! the penalised residual sum of squares r² as its last pivot. A
+//! million trials cost one pass to accumulate and then only
+//! O(subjects · (layouts + p)²) per deviance evaluation.
+
+use crate::analysis::model::Dataset;
+
+/// Which random effects the subject block holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
+pub enum Structure {
+    /// `(1|subject) + (1|layout)`.
+    #[serde(rename = "intercepts")]
+    Intercepts,
+    /// `(1 + condition|subject) + (1|layout)`: correlated condition slopes.
+    #[serde(rename = "slopes")]
+    Slopes,
+    /// `(1|subject) + (1|subject:condition) + (1|layout)`.
+    #[serde(rename = "subject-condition")]
+    SubjectCondition,
+}
+
+/// The cross-products of one PLS problem.
+#[derive(Debug, Clone)]
+pub struct Design {
+    /// Trials.
+    pub n: usize,
+    /// Fixed-effect columns.
+    pub p: usize,
+    /// Random effects per subject.
+    pub k: usize,
+    /// Subjects.
+    pub n_subjects: usize,
+    /// Layouts.
+    pub n_layouts: usize,
+    /// Conditions (levels of the factor).
+    pub n_conditions: usize,
+    /// The subject block's structure.
+    pub structure: Structure,
+    /// Per subject, `k × k` row-major: Z_gᵀZ_g.
+    zz: Vec<f64>,
+    /// Per subject, `k × layouts`: Z_gᵀZ_layout (counts).
+    zl: Vec<f64>,
+    /// Per subject, `k × p`: Z_gᵀX.
+    zx: Vec<f64>,
+    /// Per subject, `k`: Z_gᵀy.
+    zy: Vec<f64>,
+    /// Trials per layout.
+    layout_n: Vec<f64>,
+    /// `layouts × p`: Z_layoutᵀX.
+    lx: Vec<f64>,
+    /// Z_layoutᵀy.
+    ly: Vec<f64>,
+    /// `p × p`: XᵀX.
+    pub xx: Vec<f64>,
+    xy: Vec<f64>,
+    yy: f64,
+}
+
+/// The fixed-effect row of condition level `c`: intercept and, when
+/// `with_condition`, the sum-to-zero (`contr.sum`) coded columns.
+pub fn x_row(c: usize, n_conditions: usize, with_condition: bool, out: &mut Vec<f64>) {
+    out.clear();
+    out.push(1.0);
+    if with_condition {
+        contr_sum(c, n_conditions, out);
+    }
+}
+
+/// Appends the `contr.sum` row of level `c` of `n` levels.
+fn contr_sum(c: usize, n: usize, out: &mut Vec<f64>) {
+    for j in 0..n - 1 {
+        out.push(if c == n - 1 {
+            -1.0
+        } else if c == j {
+            1.0
+        } else {
+            0.0
+        });
+    }
+}
+
+/// The subject block's random-effect row of condition level `c`.
+pub fn z_row(structure: Structure, c: usize, n_conditions: usize, out: &mut Vec<f64>) {
+    out.clear();
+    out.push(1.0);
+    match structure {
+        Structure::Intercepts => {}
+        Structure::Slopes => contr_sum(c, n_conditions, out),
+        Structure::SubjectCondition => {
+            out.extend((0..n_conditions).map(|j| if j == c { 1.0 } else { 0.0 }));
+        }
+    }
+}
+
+impl Structure {
+    /// Random effects per subject with `n_conditions` condition levels.
+    #[must_use]
+    pub fn block_size(self, n_conditions: usize) -> usize {
+        match self {
+            Structure::Intercepts => 1,
+            Structure::Slopes => n_conditions,
+            Structure::SubjectCondition => 1 + n_conditions,
+        }
+    }
+
+    /// Number of θ parameters (the layout's last).
+    #[must_use]
+    pub fn n_theta(self, n_conditions: usize) -> usize {
+        match self {
+            Structure::Intercepts => 2,
+            Structure::Slopes => {
+                let k = n_conditions;
+                k * (k + 1) / 2 + 1
+            }
+            Structure::SubjectCondition => 3,
+        }
+    }
+
+    /// Whether θ parameter `i` is a diagonal element of Λ (bounded below by
+    /// 0) rather than an off-diagonal one (unbounded).
+    #[must_use]
+    pub fn is_diagonal(self, i: usize, n_conditions: usize) -> bool {
+        match self {
+            Structure::Slopes => {
+                let k = n_conditions;
+                i >= k * (k + 1) / 2 || diagonal_starts(k).contains(&i)
+            }
+            _ => true,
+        }
+    }
+
+    /// The lme4 formula of the random part.
+    #[must_use]
+    pub fn formula(self) -> &'static str {
+        match self {
+            Structure::Intercepts => "(1 | subject) + (1 | layout)",
+            Structure::Slopes => "(1 + condition | subject) + (1 | layout)",
+            Structure::SubjectCondition => "(1 | subject) + (1 | subject:condition) + (1 | layout)",
+        }
+    }
+
+    /// The name on the command line.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Structure::Intercepts => "intercepts",
+            Structure::Slopes => "slopes",
+            Structure::SubjectCondition => "subject-condition",
+        }
+    }
+}
+
+impl std::str::FromStr for Structure {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        [
+            Structure::Intercepts,
+            Structure::Slopes,
+            Structure::SubjectCondition,
+        ]
+        .into_iter()
+        .find(|k| k.name() == s)
+        .ok_or_else(|| format!("expected intercepts, slopes or subject-condition, got {s:?}"))
+    }
+}
+
+/// Indices in the column-major lower triangle of a `k × k` matrix at which
+/// each column's diagonal element sits.
+fn diagonal_starts(k: usize) -> Vec<usize> {
+    let mut starts = Vec::with_capacity(k);
+    let mut i = 0;
+    for j in 0..k {
+        starts.push(i);
+        i += k - j;
+    }
+    starts
+}
+
+/// The subject block's factor Λ_s (`k × k`, row-major, lower triangular)
+/// and the layout's θ, from θ.
+#[must_use]
+pub fn lambda(structure: Structure, k: usize, theta: &[f64]) -> (Vec<f64>, f64) {
+    let mut l = vec![0.0; k * k];
+    match structure {
+        Structure::Intercepts => l[0] = theta[0],
+        Structure::SubjectCondition => {
+            l[0] = theta[0];
+            for a in 1..k {
+                l[a * k + a] = theta[1];
+            }
+        }
+        Structure::Slopes => {
+            let mut i = 0;
+            for col in 0..k {
+                for row in col..k {
+                    l[row * k + col] = theta[i];
+                    i += 1;
+                }
+            }
+        }
+    }
+    (l, *theta.last().expect("θ has the layout's element"))
+}
+
+/// One evaluation of the PLS system at θ.
+#[derive(Debug, Clone)]
+pub struct Eval {
+    /// log|L_θ|²: the log-determinant of ΛᵀZᵀZΛ + I.
+    pub ld_l2: f64,
+    /// log|R_X|²: the log-determinant of the Schur complement on X.
+    pub ld_rx2: f64,
+    /// Penalised residual sum of squares ‖y − Xβ − ZΛu‖² + ‖u‖².
+    pub pwrss: f64,
+    /// The fixed effects β̂(θ).
+    pub beta: Vec<f64>,
+    /// (R_XᵀR_X)⁻¹, `p × p` row-major: the covariance of β̂ over σ².
+    pub rx_inv: Vec<f64>,
+}
+
+/// Lower Cholesky factor of the symmetric `n × n` row-major `a` (lower
+/// triangle read) in place; `false` if it is not positive definite.
+pub fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
+    for j in 0..n {
+        let mut d = a[j * n + j];
+        for k in 0..j {
+            d -= a[j * n + k] * a[j * n + k];
+        }
+        if d.is_nan() || d <= 0.0 || !d.is_finite() {
+            return false;
+        }
+        let d = d.sqrt();
+        a[j * n + j] = d;
+        for i in j + 1..n {
+            let mut s = a[i * n + j];
+            let (ri, rj) = (&a[i * n..i * n + j], &a[j * n..j * n + j]);
+            for k in 0..j {
+                s -= ri[k] * rj[k];
+            }
+            a[i * n + j] = s / d;
+        }
+    }
+    true
+}
+
+impl Design {
+    /// Accumulates the cross-products of `ds` for `structure`; the fixed
+    /// part is the intercept plus, when `with_condition`, condition in
+    /// `contr.sum` coding.
+    #[must_use]
+    pub fn new(ds: &Dataset, structure: Structure, with_condition: bool) -> Design {
+        let nc = ds.n_conditions;
+        let p = if with_condition { nc } else { 1 };
+        let k = structure.block_size(nc);
+        let (s, nl) = (ds.n_subjects, ds.n_layouts);
+        let mut d = Design {
+            n: ds.len(),
+            p,
+            k,
+            n_subjects: s,
+            n_layouts: nl,
+            n_conditions: nc,
+            structure,
+            zz: vec![0.0; s * k * k],
+            zl: vec![0.0; s * k * nl],
+            zx: vec![0.0; s * k * p],
+            zy: vec![0.0; s * k],
+            layout_n: vec![0.0; nl],
+            lx: vec![0.0; nl * p],
+            ly: vec![0.0; nl],
+            xx: vec![0.0; p * p],
+            xy: vec![0.0; p],
+            yy: 0.0,
+        };
+        // Rows of X and Z depend only on the condition: built once each.
+        let rows: Vec<(Vec<f64>, Vec<f64>)> = (0..nc)
+            .map(|c| {
+                let (mut x, mut z) = (Vec::new(), Vec::new());
+                x_row(c, nc, with_condition, &mut x);
+                z_row(structure, c, nc, &mut z);
+                (x, z)
+            })
+            .collect();
+        for i in 0..ds.len() {
+            let (g, l, c, y) = (
+                ds.subject[i] as usize,
+                ds.layout[i] as usize,
+                ds.condition[i] as usize,
+                ds.y[i],
+            );
+            let (x, z) = &rows[c];
+            for (a, &za) in z.iter().enumerate() {
+                if za == 0.0 {
+                    continue;
+                }
+                let r = g * k + a;
+                for (b, &zb) in z.iter().enumerate() {
+                    d.zz[r * k + b] += za * zb;
+                }
+                d.zl[r * nl + l] += za;
+                for (b, &xb) in x.iter().enumerate() {
+                    d.zx[r * p + b] += za * xb;
+                }
+                d.zy[r] += za * y;
+            }
+            d.layout_n[l] += 1.0;
+            for (b, &xb) in x.iter().enumerate() {
+                d.lx[l * p + b] += xb;
+                d.xy[b] += xb * y;
+                for (a, &xa) in x.iter().enumerate() {
+                    d.xx[a * p + b] += xa * xb;
+                }
+            }
+            d.ly[l] += y;
+            d.yy += y * y;
+        }
+        d
+    }
+
+    /// Number of θ parameters.
+    #[must_use]
+    pub fn n_theta(&self) -> usize {
+        self.structure.n_theta(self.n_conditions)
+    }
+
+    /// Total random effects q.
+    #[must_use]
+    pub fn q(&self) -> usize {
+        self.n_subjects * self.k + self.n_layouts
+    }
+
+    /// Solves the PLS system at θ. `None` when the system is not positive
+    /// definite (which a valid θ never gives unless X is rank-deficient).
+    #[must_use]
+    pub fn evaluate(&self, theta: &[f64]) -> Option<Eval> {
+        let (k, p, nl) = (self.k, self.p, self.n_layouts);
+        let m = nl + p + 1;
+        let (ls, tl) = lambda(self.structure, k, theta);
+        // The dense remainder [layouts | X | y], lower triangle.
+        let mut big = vec![0.0; m * m];
+        for l in 0..nl {
+            big[l * m + l] = tl * tl * self.layout_n[l] + 1.0;
+            for b in 0..p {
+                big[(nl + b) * m + l] = tl * self.lx[l * p + b];
+            }
+            big[(m - 1) * m + l] = tl * self.ly[l];
+        }
+        for a in 0..p {
+            for b in 0..=a {
+                big[(nl + a) * m + nl + b] = self.xx[a * p + b];
+            }
+            big[(m - 1) * m + nl + a] = self.xy[a];
+        }
+        big[m * m - 1] = self.yy;
+
+        let mut ld_l2 = 0.0;
+        let mut bg = vec![0.0; k * k];
+        let mut tmp = vec![0.0; k * k];
+        let mut c = vec![0.0; k * m];
+        for g in 0..self.n_subjects {
+            let zz = &self.zz[g * k * k..(g + 1) * k * k];
+            // B = Λᵀ ZᵀZ Λ + I.
+            for a in 0..k {
+                for b in 0..k {
+                    tmp[a * k + b] = (0..k).map(|r| zz[a * k + r] * ls[r * k + b]).sum();
+                }
+            }
+            for a in 0..k {
+                for b in 0..k {
+                    bg[a * k + b] = (0..k).map(|r| ls[r * k + a] * tmp[r * k + b]).sum::<f64>()
+                        + if a == b { 1.0 } else { 0.0 };
+                }
+            }
+            if !cholesky_in_place(&mut bg, k) {
+                return None;
+            }
+            for a in 0..k {
+                ld_l2 += 2.0 * bg[a * k + a].ln();
+            }
+            // C = Λᵀ [θ_l Z_gᵀZ_L | Z_gᵀX | Z_gᵀy], then D = R⁻¹C.
+            c.fill(0.0);
+            for a in 0..k {
+                let row = &mut c[a * m..(a + 1) * m];
+                for r in 0..k {
+                    let w = ls[r * k + a];
+                    if w == 0.0 {
+                        continue;
+                    }
+                    let gr = g * k + r;
+                    let zl = &self.zl[gr * nl..(gr + 1) * nl];
+                    for (o, &v) in row[..nl].iter_mut().zip(zl) {
+                        *o += w * tl * v;
+                    }
+                    for b in 0..p {
+                        row[nl + b] += w * self.zx[gr * p + b];
+                    }
+                    row[m - 1] += w * self.zy[gr];
+                }
+            }
+            for a in 0..k {
+                for r in 0..a {
+                    let f = bg[a * k + r];
+                    if f != 0.0 {
+                        let (lo, hi) = c.split_at_mut(a * m);
+                        for (o, &v) in hi[..m].iter_mut().zip(&lo[r * m..(r + 1) * m]) {
+                            *o -= f * v;
+                        }
+                    }
+                }
+                let inv = 1.0 / bg[a * k + a];
+                for o in &mut c[a * m..(a + 1) * m] {
+                    *o *= inv;
+                }
+            }
+            // big −= DᵀD (lower triangle).
+            for a in 0..k {
+                let d = &c[a * m..(a + 1) * m];
+                for (i, &di) in d.iter().enumerate() {
+                    if di == 0.0 {
+                        continue;
+                    }
+                    let row = &mut big[i * m..i * m + i + 1];
+                    for (o, &dj) in row.iter_mut().zip(&d[..=i]) {
+                        *o -= di * dj;
+                    }
+                }
+            }
+        }
+        if !cholesky_in_place(&mut big, m) {
+            return None;
+        }
+        for l in 0..nl {
+            ld_l2 += 2.0 * big[l * m + l].ln();
+        }
+        let ld_rx2 = (0..p).map(|a| 2.0 * big[(nl + a) * m + nl + a].ln()).sum();
+        let r = big[m * m - 1];
+        // The X block of the factor is R_Xᵀ and the y row's X part is c
+        // with R_Xᵀc = X'V⁻¹y (scaled), so β̂ solves R_X β = c.
+        let rx_t: Vec<f64> = (0..p * p)
+            .map(|i| big[(nl + i / p) * m + nl + i % p])
+            .collect();
+        let cy: Vec<f64> = (0..p).map(|a| big[(m - 1) * m + nl + a]).collect();
+        let beta = solve_upper_from_lower(&rx_t, p, &cy);
+        let rx_inv = inverse_from_lower(&rx_t, p);
+        Some(Eval {
+            ld_l2,
+            ld_rx2,
+            pwrss: r * r,
+            beta,
+            rx_inv,
+        })
+    }
+
+    /// The profiled deviance (REML criterion when `reml`) at θ; +∞ where
+    /// the system cannot be solved.
+    #[must_use]
+    pub fn deviance(&self, theta: &[f64], reml: bool) -> f64 {
+        self.evaluate(theta)
+            .map_or(f64::INFINITY, |e| self.deviance_of(&e, reml))
+    }
+
+    /// The profiled deviance from an evaluation.
+    #[must_use]
+    pub fn deviance_of(&self, e: &Eval, reml: bool) -> f64 {
+        let tau = std::f64::consts::TAU;
+        if reml {
+            let nmp = (self.n - self.p) as f64;
+            e.ld_l2 + e.ld_rx2 + nmp * (1.0 + (tau * e.pwrss / nmp).ln())
+        } else {
+            let n = self.n as f64;
+            e.ld_l2 + n * (1.0 + (tau * e.pwrss / n).ln())
+        }
+    }
+
+    /// The deviance at θ and a given σ (not profiled), lmerTest's
+    /// `devfun_vp`: the function whose Hessian gives the asymptotic
+    /// covariance of (θ, σ).
+    #[must_use]
+    pub fn deviance_at_sigma(&self, e: &Eval, sigma: f64, reml: bool) -> f64 {
+        let tau = std::f64::consts::TAU;
+        let s2 = sigma * sigma;
+        let n = self.n as f64;
+        let dev = e.ld_l2 + e.pwrss / s2 + n * (tau * s2).ln();
+        if reml {
+            dev + e.ld_rx2 - self.p as f64 * (tau * s2).ln()
+        } else {
+            dev
+        }
+    }
+}
+
+/// Solves `Lᵀ x = b` for lower-triangular `L` (`n × n` row-major).
+fn solve_upper_from_lower(l: &[f64], n: usize, b: &[f64]) -> Vec<f64> {
+    let mut x = b.to_vec();
+    for i in (0..n).rev() {
+        let mut s = x[i];
+        for j in i + 1..n {
+            s -= l[j * n + i] * x[j];
+        }
+        x[i] = s / l[i * n + i];
+    }
+    x
+}
+
+/// `(L Lᵀ)⁻¹` for lower-triangular `L`, row-major.
+fn inverse_from_lower(l: &[f64], n: usize) -> Vec<f64> {
+    // Columns of L⁻¹ by forward substitution, then L⁻ᵀL⁻¹.
+    let mut li = vec![0.0; n * n];
+    for c in 0..n {
+        for i in c..n {
+            let mut s = if i == c { 1.0 } else { 0.0 };
+            for j in c..i {
+                s -= l[i * n + j] * li[j * n + c];
+            }
+            li[i * n + c] = s / l[i * n + i];
+        }
+    }
+    let mut out = vec![0.0; n * n];
+    for a in 0..n {
+        for b in 0..n {
+            out[a * n + b] = (0..n).map(|r| li[r * n + a] * li[r * n + b]).sum();
+        }
+    }
+    out
+}

@@ -1,0 +1,241 @@
+//! The linear mixed model against R: lme4, lmerTest, pbkrtest and emmeans
+//! on the datasets of `tests/fixtures/lmm/` (made by `make-fixtures.R`
+//! there). Every number the report holds is compared to 1e-5 relative
+//! (Kenward–Roger df to 1e-4).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use texsearch::analysis::lmm::{LmmReport, Structure};
+use texsearch::analysis::{analyze, data::Trials, ModelKind, Options};
+
+fn fixture(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures/lmm")
+        .join(name)
+}
+
+fn expected(name: &str) -> BTreeMap<String, String> {
+    let text = std::fs::read_to_string(fixture(name)).unwrap();
+    text.lines()
+        .skip(1)
+        .map(|l| {
+            let (k, v) = l.rsplit_once(',').unwrap();
+            (k.to_string(), v.to_string())
+        })
+        .collect()
+}
+
+fn fit(data: &str, structure: Structure, reml: bool, log_rt: bool) -> LmmReport {
+    let trials = Trials::read(&[fixture(&format!("{data}.csv"))]).unwrap();
+    let options = Options {
+        model: ModelKind::Lmm,
+        random: structure,
+        reml,
+        log_rt,
+        ..Options::default()
+    };
+    analyze(&trials, &options).unwrap().lmm.unwrap()
+}
+
+/// Every key of R's file against the report, each within `tol` relative
+/// (absolute below 1e-12, for p values that underflow differently).
+fn compare(report: &LmmReport, want: &BTreeMap<String, String>) {
+    let mut got: BTreeMap<String, f64> = BTreeMap::new();
+    for f in &report.fixed {
+        for (k, v) in [
+            ("estimate", f.estimate),
+            ("se", f.se),
+            ("df", f.df),
+            ("t", f.t),
+            ("p", f.p),
+        ] {
+            got.insert(format!("fixed.{}.{k}", f.term), v);
+        }
+    }
+    for v in &report.variance {
+        got.insert(format!("variance.{}.{}.sd", v.group, v.term), v.sd);
+    }
+    for c in &report.correlations {
+        got.insert(
+            format!("correlation.{}.{}.{}", c.group, c.term1, c.term2),
+            c.r,
+        );
+    }
+    if let Some(r) = report.reml_criterion {
+        got.insert("reml_criterion".into(), r);
+    }
+    got.insert("loglik".into(), report.loglik);
+    got.insert("aic".into(), report.aic);
+    got.insert("bic".into(), report.bic);
+    let t = &report.condition_test;
+    got.insert("condition_test.f".into(), t.f);
+    got.insert("condition_test.num_df".into(), t.num_df as f64);
+    got.insert(
+        "condition_test.den_df_satterthwaite".into(),
+        t.den_df_satterthwaite,
+    );
+    got.insert("condition_test.p_satterthwaite".into(), t.p_satterthwaite);
+    for (k, v) in [
+        ("f_kenward_roger", t.f_kenward_roger),
+        ("den_df_kenward_roger", t.den_df_kenward_roger),
+        ("p_kenward_roger", t.p_kenward_roger),
+    ] {
+        if let Some(v) = v {
+            got.insert(format!("condition_test.{k}"), v);
+        }
+    }
+    got.insert("lrt.chisq".into(), report.lrt.chisq);
+    got.insert("lrt.df".into(), report.lrt.df as f64);
+    got.insert("lrt.p".into(), report.lrt.p);
+    for e in &report.emmeans {
+        for (k, v) in [
+            ("emmean", e.emmean),
+            ("se", e.se),
+            ("df", e.df),
+            ("lower_cl", e.lower_cl),
+            ("upper_cl", e.upper_cl),
+        ] {
+            got.insert(format!("emmeans.{}.{k}", e.condition), v);
+        }
+    }
+    for c in &report.pairwise {
+        for (k, v) in [
+            ("estimate", c.estimate),
+            ("se", c.se),
+            ("df", c.df),
+            ("t", c.t),
+            ("p_holm", c.p_holm),
+        ] {
+            got.insert(format!("pairwise.{}.{k}", c.contrast), v);
+        }
+    }
+    let tr = &report.trend;
+    for (k, v) in [
+        ("estimate", tr.estimate),
+        ("se", tr.se),
+        ("df", tr.df),
+        ("t", tr.t),
+        ("p", tr.p),
+    ] {
+        got.insert(format!("trend.{k}"), v);
+    }
+    got.insert("singular".into(), f64::from(u8::from(report.singular)));
+
+    let mut failures = Vec::new();
+    let mut compared = 0;
+    for (key, value) in want {
+        if key.ends_with("_version") || key == "n" {
+            continue;
+        }
+        let w: f64 = value.parse().unwrap_or_else(|_| panic!("{key}: {value}"));
+        let Some(&g) = got.get(key) else {
+            failures.push(format!("{key}: missing (R: {w})"));
+            continue;
+        };
+        compared += 1;
+        let tol = if key.contains("kenward_roger") {
+            1e-4
+        } else {
+            1e-5
+        };
+        let ok = (g - w).abs() <= tol * w.abs() || (g - w).abs() < 1e-12;
+        if !ok {
+            failures.push(format!(
+                "{key}: {g} vs R {w} (rel {:.1e})",
+                (g - w).abs() / w.abs()
+            ));
+        }
+    }
+    assert!(
+        failures.is_empty(),
+        "{} of {compared} differ:\n{}",
+        failures.len(),
+        failures.join("\n")
+    );
+    // The report holds nothing R did not check (Kenward–Roger is absent
+    // from ML fits on both sides).
+    for key in got.keys() {
+        assert!(want.contains_key(key), "{key} not in the R fixture");
+    }
+}
+
+fn check(data: &str, structure: Structure, reml: bool, log_rt: bool) {
+    let report = fit(data, structure, reml, log_rt);
+    assert!(report.converged, "{:?}", report.notes);
+    let name = format!(
+        "expected-{data}-{}-{}.csv",
+        structure.name(),
+        if reml { "reml" } else { "ml" }
+    );
+    compare(&report, &expected(&name));
+}
+
+#[test]
+fn balanced_latin_square_matches_r() {
+    check("balanced", Structure::Intercepts, true, false);
+}
+
+#[test]
+fn balanced_subject_by_condition_variance_matches_r() {
+    check("balanced", Structure::SubjectCondition, true, false);
+}
+
+#[test]
+fn random_assignment_matches_r() {
+    check("random", Structure::Intercepts, true, false);
+}
+
+#[test]
+fn maximum_likelihood_fit_matches_r() {
+    check("random", Structure::Intercepts, false, false);
+}
+
+#[test]
+fn random_assignment_subject_by_condition_matches_r() {
+    check("random", Structure::SubjectCondition, true, false);
+}
+
+#[test]
+fn thirty_percent_dropped_matches_r() {
+    check("unbalanced", Structure::Intercepts, true, false);
+}
+
+#[test]
+fn a_subject_with_one_trial_matches_r() {
+    check("one-trial-subject", Structure::Intercepts, true, false);
+}
+
+#[test]
+fn a_layout_in_two_conditions_matches_r() {
+    check("two-condition-layout", Structure::Intercepts, true, false);
+}
+
+#[test]
+fn log_rt_matches_r() {
+    check("log-rt", Structure::Intercepts, true, true);
+}
+
+#[test]
+fn correlated_slopes_are_reported_singular_as_in_r() {
+    let report = fit("balanced", Structure::Slopes, true, false);
+    let want = expected("expected-balanced-slopes-reml.csv");
+    assert_eq!(want["singular"], "1");
+    assert!(report.singular, "{:?}", report.notes);
+    assert!(report.notes.iter().any(|n| n.contains("singular")));
+    // On the boundary the optimum is flat in some directions, so only the
+    // criterion and the fixed effects are compared (lme4's own optimisers
+    // disagree beyond that).
+    let crit: f64 = want["reml_criterion"].parse().unwrap();
+    let got = report.reml_criterion.unwrap();
+    assert!((got - crit).abs() < 1e-6 * crit.abs(), "{got} vs {crit}");
+    for f in &report.fixed {
+        let w: f64 = want[&format!("fixed.{}.estimate", f.term)].parse().unwrap();
+        assert!(
+            (f.estimate - w).abs() < 1e-4 * w.abs().max(0.1),
+            "{}: {} vs {w}",
+            f.term,
+            f.estimate
+        );
+    }
+}
