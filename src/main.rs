@@ -147,8 +147,8 @@ struct AnalyzeArgs {
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
     /// Sums of squares: 1 (sequential), 2, or 3 (sum-to-zero contrasts)
-    #[arg(long, value_name = "1|2|3", default_value_t = 3, value_parser = clap::value_parser!(u8).range(1..=3))]
-    ss_type: u8,
+    #[arg(long, value_name = "1|2|3", default_value = "3", value_parser = parse_ss_type)]
+    ss_type: SsType,
     /// Analyse misses too (by default only hits)
     #[arg(long)]
     include_misses: bool,
@@ -173,6 +173,13 @@ struct AnalyzeArgs {
     /// Fit the mixed model by maximum likelihood instead of REML
     #[arg(long)]
     ml: bool,
+}
+
+fn parse_ss_type(s: &str) -> Result<SsType, String> {
+    s.parse::<u8>()
+        .ok()
+        .and_then(SsType::from_number)
+        .ok_or_else(|| format!("expected 1, 2 or 3, got {s:?}"))
 }
 
 fn parse_model(s: &str) -> Result<analysis::ModelKind, String> {
@@ -350,19 +357,18 @@ fn run(args: RunArgs) -> Result<()> {
 
 fn analyze(args: AnalyzeArgs) -> Result<()> {
     let data = if args.data.is_empty() {
-        vec![analysis::default_data_dir(analysis::DEFAULT_EXPERIMENT)]
+        vec![Experiment::read(Path::new(DEFAULT_EXPERIMENT))?.data_dir()]
     } else {
         args.data
     };
     let out = args.out.unwrap_or_else(|| analysis::default_out_dir(&data));
     let options = analysis::Options {
-        ss_type: SsType::from_number(args.ss_type).context("--ss-type must be 1, 2 or 3")?,
+        ss_type: args.ss_type,
         include_misses: args.include_misses,
         max_rt_s: args.max_rt,
         log_rt: args.log_rt,
         interaction: args.interaction,
-        published: analysis::experiment_of(&data[0]).as_deref()
-            == Some(analysis::DEFAULT_EXPERIMENT),
+        published: analysis::options_for_data(&data).published,
         model: args.model,
         random: args.random,
         reml: !args.ml,
@@ -405,11 +411,7 @@ fn read_observer(args: &ObserverArgs) -> Result<(Experiment, StimulusSet, Observ
 }
 
 fn analysis_options(experiment: &Experiment, log_rt: bool) -> analysis::Options {
-    analysis::Options {
-        log_rt,
-        published: experiment.definition.name == analysis::DEFAULT_EXPERIMENT,
-        ..analysis::Options::default()
-    }
+    analysis::options_for(&experiment.definition.name, log_rt)
 }
 
 fn run_pilot(args: &PilotArgs) -> Result<()> {

@@ -117,6 +117,12 @@ fn defaults_read_the_default_experiment_and_show_published_means() {
     let data = dir.path().join("experiments/texture-search/data");
     std::fs::create_dir_all(&data).unwrap();
     std::fs::copy(fixture("unbalanced.csv"), data.join("sub-01_ses-1.csv")).unwrap();
+    // The default data folder is the default experiment's data_dir.
+    std::fs::copy(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments/texture-search.toml"),
+        dir.path().join("experiments/texture-search.toml"),
+    )
+    .unwrap();
     let run = texsearch(dir.path(), &["analyze"]);
     assert!(
         run.status.success(),
@@ -342,4 +348,188 @@ fn a_failed_run_leaves_an_earlier_report_untouched() {
         "earlier"
     );
     assert_eq!(std::fs::read_dir(&out).unwrap().count(), 1);
+}
+
+#[test]
+fn model_lmm_adds_the_mixed_model_to_report_json_and_md() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/lmm/random.csv");
+    let run = texsearch(
+        dir.path(),
+        &[
+            "analyze",
+            data.to_str().unwrap(),
+            "--model",
+            "lmm",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    );
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let lmm = &json["lmm"];
+    for key in [
+        "formula",
+        "method",
+        "converged",
+        "singular",
+        "fixed",
+        "variance",
+        "reml_criterion",
+        "loglik",
+        "aic",
+        "bic",
+        "condition_test",
+        "lrt",
+        "emmeans",
+        "pairwise",
+        "trend",
+    ] {
+        assert!(!lmm[key].is_null(), "lmm.{key} missing");
+    }
+    assert_eq!(lmm["method"], "REML");
+    assert_eq!(lmm["pairwise"][0]["contrast"], "Original - Blurry");
+    for key in [
+        "f",
+        "num_df",
+        "den_df_satterthwaite",
+        "p_satterthwaite",
+        "den_df_kenward_roger",
+        "p_kenward_roger",
+    ] {
+        assert!(
+            lmm["condition_test"][key].is_number(),
+            "condition_test.{key}"
+        );
+    }
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(md.contains("## Linear mixed model"), "{md}");
+    assert!(md.contains("Kenward–Roger: F(4, "), "{md}");
+    let ml = texsearch(
+        dir.path(),
+        &[
+            "analyze",
+            data.to_str().unwrap(),
+            "--model",
+            "lmm",
+            "--ml",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    );
+    assert!(ml.status.success());
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(json["lmm"]["method"], "ML");
+    assert!(json["lmm"]["reml_criterion"].is_null());
+}
+
+#[test]
+fn an_absurd_search_time_is_excluded_and_counted_not_a_hang() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut rows = good_rows();
+    rows[0] = rows[0].replacen(&rows[0].split(',').nth(4).unwrap().to_string(), "1e200", 1);
+    let csv = write_csv(dir.path(), "huge.csv", &rows);
+    let started = std::time::Instant::now();
+    let run = texsearch(
+        dir.path(),
+        &["analyze", csv.to_str().unwrap(), "--out", "out"],
+    );
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    assert!(started.elapsed().as_secs() < 60);
+    let md = std::fs::read_to_string(dir.path().join("out/report.md")).unwrap();
+    assert!(md.contains("1 implausible (over 3600 s"), "{md}");
+    assert!(md.contains("; 29 analysed"), "{md}");
+}
+
+#[test]
+fn constant_search_times_are_a_clear_error_not_nan() {
+    let dir = tempfile::tempdir().unwrap();
+    let rows: Vec<String> = good_rows()
+        .iter()
+        .map(|r| {
+            let mut f: Vec<&str> = r.split(',').collect();
+            f[4] = "2.5";
+            f.join(",")
+        })
+        .collect();
+    let csv = write_csv(dir.path(), "const.csv", &rows);
+    let run = texsearch(
+        dir.path(),
+        &["analyze", csv.to_str().unwrap(), "--out", "out"],
+    );
+    assert!(!run.status.success());
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(
+        err.contains("all 30 analysed search times are 2.5 s: there is no variation"),
+        "{err}"
+    );
+    assert!(!dir.path().join("out").exists());
+}
+
+#[test]
+fn a_header_naming_a_column_twice_is_an_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("dup.csv");
+    std::fs::write(
+        &path,
+        "subject,layout,condition,rt_s,hit,rt_s\nS1,L1,Sharp,1,1,2\n",
+    )
+    .unwrap();
+    let run = texsearch(
+        dir.path(),
+        &["analyze", path.to_str().unwrap(), "--out", "out"],
+    );
+    assert!(!run.status.success());
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(
+        err.contains("dup.csv:1: the header names column rt_s twice (fields 4 and 6)"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_failed_write_keeps_the_old_report_and_leaves_no_temporary() {
+    let dir = tempfile::tempdir().unwrap();
+    let csv = write_csv(dir.path(), "a.csv", &good_rows());
+    let out = dir.path().join("out");
+    let first = texsearch(
+        dir.path(),
+        &["analyze", csv.to_str().unwrap(), "--out", "out"],
+    );
+    assert!(first.status.success());
+    // A folder where a report file must go: that rename fails after every
+    // temporary was written.
+    std::fs::remove_file(out.join("report.json")).unwrap();
+    std::fs::create_dir(out.join("report.json")).unwrap();
+    std::fs::write(out.join("report.json/keep"), "x").unwrap();
+    let run = texsearch(
+        dir.path(),
+        &[
+            "analyze",
+            csv.to_str().unwrap(),
+            "--ss-type",
+            "1",
+            "--out",
+            "out",
+        ],
+    );
+    assert!(!run.status.success());
+    let names: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(names.iter().all(|n| !n.ends_with(".tmp")), "{names:?}");
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(err.contains("report.json"), "{err}");
 }

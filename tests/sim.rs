@@ -13,7 +13,7 @@ use texsearch::analysis::model::Term;
 use texsearch::condition::Condition;
 use texsearch::experiment::session::Sidecar;
 use texsearch::sim::memory::{schedules, simulate};
-use texsearch::sim::observer::{Observer, ObserverKind, ObserverParams, THESIS_MEANS_S};
+use texsearch::sim::observer::{Observer, ObserverKind, ObserverParams};
 use texsearch::sim::pilot::{run_pilot, PilotOptions, PILOT_FILE};
 use texsearch::sim::power::{power, PowerOptions};
 use texsearch::sim::{subject_ids, SimError};
@@ -288,7 +288,7 @@ fn the_thesis_observer_recovers_table_5_1_within_monte_carlo_error() {
     let params = ObserverParams::new(ObserverKind::Thesis);
     let means = condition_means(&params, &lab, 21, 300);
     for (k, &(mean, se)) in means.iter().enumerate() {
-        let want = THESIS_MEANS_S[k];
+        let want = Condition::ALL[k].su2005_mean_search_time_s();
         assert!(se < 0.03, "{se}");
         assert!(
             (mean - want).abs() < 4.0 * se,

@@ -66,6 +66,18 @@ pub enum ReadError {
         /// The required columns that are absent.
         missing: Vec<&'static str>,
     },
+    /// The header names a column twice, so which cell is meant is unclear.
+    #[error("{}:1: the header names column {column} twice (fields {first} and {second})", path.display())]
+    DuplicateColumn {
+        /// The file.
+        path: PathBuf,
+        /// The column name.
+        column: String,
+        /// Its first field, counted from 1.
+        first: usize,
+        /// The repeated field.
+        second: usize,
+    },
     /// A cell holds a value the column does not allow.
     #[error("{}:{line}: column {column}: expected {expected}, found {found:?}", path.display())]
     InvalidValue {
@@ -246,6 +258,22 @@ impl Trials {
                 h.trim_ascii() == name.as_bytes()
             })
         };
+        let names: Vec<&[u8]> = header
+            .iter()
+            .map(|h| h.strip_prefix(b"\xef\xbb\xbf").unwrap_or(h).trim_ascii())
+            .collect();
+        for (j, name) in names.iter().enumerate() {
+            if let Some(i) = names[..j].iter().position(|n| n == name) {
+                if !name.is_empty() {
+                    return Err(ReadError::DuplicateColumn {
+                        path: path.to_path_buf(),
+                        column: String::from_utf8_lossy(name).into_owned(),
+                        first: i + 1,
+                        second: j + 1,
+                    });
+                }
+            }
+        }
         let cols: Vec<Option<usize>> = REQUIRED_COLUMNS.iter().map(|c| find(c)).collect();
         let missing: Vec<&'static str> = REQUIRED_COLUMNS
             .iter()

@@ -39,6 +39,36 @@ use table::ConditionRow;
 /// The default experiment, whose published means are shown beside ours.
 pub const DEFAULT_EXPERIMENT: &str = "texture-search";
 
+/// The significance level of every "significant" in a report and of the
+/// power analysis's default.
+pub const ALPHA: f64 = 0.05;
+
+/// Whether Su (2005)'s published means apply to the experiment named
+/// `experiment`: only to the default experiment, which reproduces hers.
+#[must_use]
+pub fn published_means_apply(experiment: &str) -> bool {
+    experiment == DEFAULT_EXPERIMENT
+}
+
+/// The analysis options for the experiment named `experiment` with the
+/// defaults otherwise: the published means where they apply.
+#[must_use]
+pub fn options_for(experiment: &str, log_rt: bool) -> Options {
+    Options {
+        log_rt,
+        published: published_means_apply(experiment),
+        ..Options::default()
+    }
+}
+
+/// The analysis options for data at `paths`: the published means where
+/// the first path lies in the default experiment's data folder.
+#[must_use]
+pub fn options_for_data(paths: &[PathBuf]) -> Options {
+    let experiment = paths.first().and_then(|p| experiment_of(p));
+    options_for(experiment.as_deref().unwrap_or(""), false)
+}
+
 /// What enters the analysis and how it is modelled.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Options {
@@ -102,7 +132,14 @@ pub struct Excluded {
     pub misses: usize,
     /// Trials longer than `--max-rt`.
     pub max_rt: usize,
+    /// Search times above [`MAX_PLAUSIBLE_RT_S`]: recording errors, not
+    /// searches (always excluded, so one absurd value cannot swamp every
+    /// mean and the figure's axis).
+    pub implausible: usize,
 }
+
+/// The longest search time taken for a real one, s: an hour.
+pub const MAX_PLAUSIBLE_RT_S: f64 = 3600.0;
 
 /// Why an analysis failed.
 #[derive(Debug, thiserror::Error)]
@@ -141,6 +178,17 @@ pub enum AnalysisError {
         /// Analysed trials.
         n: usize,
     },
+    /// Every analysed search time is the same, so there is no variation
+    /// for any model to explain.
+    #[error("{files}: all {n} analysed search times are {value} s: there is no variation to analyse (F and p would be undefined)")]
+    ConstantResponse {
+        /// The data files.
+        files: String,
+        /// Analysed trials.
+        n: usize,
+        /// The one value.
+        value: f64,
+    },
     /// `--log-rt` met a search time of zero.
     #[error("{location}: column rt_s: 0 has no logarithm (--log-rt needs positive search times)")]
     LogOfZero {
@@ -148,13 +196,8 @@ pub enum AnalysisError {
         location: String,
     },
     /// An output file could not be written.
-    #[error("{}: {error}", path.display())]
-    Write {
-        /// The file or folder.
-        path: PathBuf,
-        /// The underlying error.
-        error: std::io::Error,
-    },
+    #[error(transparent)]
+    Write(#[from] crate::atomic::AtomicError),
     /// The plot could not be drawn.
     #[error("drawing the plot: {0}")]
     Plot(String),
@@ -240,6 +283,8 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
         let rt = trials.rt_s[i];
         if (!trials.hit[i] && !options.include_misses) || rt.is_nan() {
             excluded.misses += 1;
+        } else if rt > MAX_PLAUSIBLE_RT_S {
+            excluded.implausible += 1;
         } else if options.max_rt_s.is_some_and(|max| rt > max) {
             excluded.max_rt += 1;
         } else {
@@ -310,6 +355,14 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
         } else {
             y.push(rt);
         }
+    }
+    let first = trials.rt_s[kept[0]];
+    if kept.iter().all(|&i| trials.rt_s[i] == first) {
+        return Err(AnalysisError::ConstantResponse {
+            files: files(),
+            n: kept.len(),
+            value: first,
+        });
     }
     let ds = Dataset {
         subject,
@@ -382,12 +435,6 @@ pub fn experiment_of(path: &Path) -> Option<String> {
     parts.windows(3).rev().find_map(|w| {
         (w[0] == "experiments" && w[2] == "data").then(|| w[1].to_string_lossy().into_owned())
     })
-}
-
-/// The default data folder of an experiment: `experiments/<name>/data`.
-#[must_use]
-pub fn default_data_dir(experiment: &str) -> PathBuf {
-    Path::new("experiments").join(experiment).join("data")
 }
 
 /// The default output folder for data at `paths`: `analysis/<experiment>/`,

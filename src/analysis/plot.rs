@@ -23,15 +23,6 @@ use crate::condition::Condition;
 static FONT_BYTES: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
 pub(crate) const FONT: &str = "sans-serif";
 
-/// The x-axis order: emphasis from sharpened target to blurred target.
-const AXIS_ORDER: [Condition; 5] = [
-    Condition::Sharper,
-    Condition::Sharp,
-    Condition::Original,
-    Condition::Blurry,
-    Condition::Blurrier,
-];
-
 /// PNG size in pixels: 6.4 × 4.8 inches at 200 dpi.
 pub const PNG_SIZE_PX: (u32, u32) = (1280, 960);
 /// SVG size in (CSS) pixels.
@@ -57,8 +48,11 @@ fn draw<DB: DrawingBackend>(
     scale: f64,
 ) -> Result<(), AnalysisError> {
     let px = |v: f64| (v * scale).round() as u32;
-    let rows: Vec<&ConditionRow> = AXIS_ORDER
+    // Along the x axis from the most emphasised target to the most hidden:
+    // the emphasis order reversed.
+    let rows: Vec<&ConditionRow> = Condition::EMPHASIS_ORDER
         .iter()
+        .rev()
         .filter_map(|c| rows.iter().find(|r| r.condition == *c))
         .collect();
     let k = rows.len() as i32;
@@ -72,6 +66,13 @@ fn draw<DB: DrawingBackend>(
         .iter()
         .map(|r| hi(r).max(r.published_mean_s.unwrap_or(f64::MIN)))
         .fold(f64::MIN, f64::max);
+    if !(y_max - y_min).is_finite() || y_max - y_min < 1e-9 * y_max.abs().max(1.0) {
+        // A degenerate span (or a non-finite one) would give the axis no
+        // room for ticks; centre the points on a unit span instead.
+        let mid = if y_max.is_finite() { y_max } else { 0.0 };
+        y_min = mid - 0.5;
+        y_max = mid + 0.5;
+    }
     let pad = ((y_max - y_min) * 0.15).max(0.05);
     y_min = ((y_min - pad) * 10.0).floor() / 10.0;
     y_max = ((y_max + pad) * 10.0).ceil() / 10.0;

@@ -3,16 +3,16 @@
 //! `pairwise.csv`, and the figure as `conditions.png` and `conditions.svg`;
 //! plus the plain-text tables printed to the terminal.
 //!
-//! All files are rendered in memory first, then written under temporary
-//! names and renamed, so a failure leaves no half-written report and an
-//! earlier report is only replaced by a complete one.
+//! All files are rendered in memory first, then written together with
+//! [`crate::atomic::write_files`], so a failure leaves no half-written
+//! report and an earlier report is only replaced by a complete one.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use super::anova::TermRow;
 use super::model::Term;
-use super::{plot, Analysis, AnalysisError};
+use super::{plot, Analysis, AnalysisError, ALPHA};
 
 /// The files [`write_all`] writes, in order.
 pub const OUTPUT_FILES: [&str; 7] = [
@@ -24,9 +24,6 @@ pub const OUTPUT_FILES: [&str; 7] = [
     "conditions.png",
     "conditions.svg",
 ];
-
-/// Significance level of the sentences' "significant".
-const ALPHA: f64 = 0.05;
 
 /// A p value in APA style: `p = .035`, `p < .001`.
 #[must_use]
@@ -124,6 +121,14 @@ pub fn markdown(a: &Analysis) -> String {
     }
     if let Some(max) = a.options.max_rt_s {
         let _ = write!(excluded, ", {} longer than {max} s", a.excluded.max_rt);
+    }
+    if a.excluded.implausible > 0 {
+        let _ = write!(
+            excluded,
+            ", {} implausible (over {} s, a recording error)",
+            a.excluded.implausible,
+            super::MAX_PLAUSIBLE_RT_S
+        );
     }
     let _ = writeln!(
         s,
@@ -285,11 +290,182 @@ pub fn markdown(a: &Analysis) -> String {
             apa_p(c.p_holm)
         );
     }
+    if let Some(m) = &a.lmm {
+        lmm_markdown(&mut s, m, a.options.log_rt);
+    }
     let _ = writeln!(
         s,
         "\n![Mean search time by condition with 95% confidence intervals](conditions.png)"
     );
     s
+}
+
+/// A df for a table: one decimal.
+fn df_cell(df: f64) -> String {
+    format!("{df:.1}")
+}
+
+/// The mixed model's section of the Markdown report.
+fn lmm_markdown(s: &mut String, m: &super::lmm::LmmReport, log_rt: bool) {
+    let u = if log_rt { "ln s" } else { "s" };
+    let _ = writeln!(
+        s,
+        "\n## Linear mixed model\n\n`{}`, fitted by {} (lme4's profiled deviance), condition in sum-to-zero contrasts ({}).\n",
+        m.formula,
+        m.method,
+        if m.converged { "converged" } else { "**did not converge**" }
+    );
+    for n in &m.notes {
+        let _ = writeln!(s, "- **Note:** {n}");
+    }
+    if !m.notes.is_empty() {
+        s.push('\n');
+    }
+    let _ = writeln!(s, "| Fixed effect | Estimate ({u}) | SE | df | t | p |");
+    let _ = writeln!(s, "|---|---:|---:|---:|---:|---:|");
+    for f in &m.fixed {
+        let _ = writeln!(
+            s,
+            "| {} | {:.4} | {:.4} | {} | {:.2} | {} |",
+            f.term,
+            f.estimate,
+            f.se,
+            df_cell(f.df),
+            f.t,
+            p_cell(f.p)
+        );
+    }
+    let _ = writeln!(s, "\n| Group | Random effect | SD ({u}) |");
+    let _ = writeln!(s, "|---|---|---:|");
+    for v in &m.variance {
+        let _ = writeln!(s, "| {} | {} | {:.4} |", v.group, v.term, v.sd);
+    }
+    for c in &m.correlations {
+        let _ = writeln!(
+            s,
+            "\nCorrelation {} {} × {}: {:.3}",
+            c.group, c.term1, c.term2, c.r
+        );
+    }
+    let crit = m
+        .reml_criterion
+        .map_or(String::new(), |r| format!("REML criterion {r:.2}, "));
+    let _ = writeln!(
+        s,
+        "\n{crit}log-likelihood {:.2}, AIC {:.2}, BIC {:.2}.\n",
+        m.loglik, m.aic, m.bic
+    );
+    let t = &m.condition_test;
+    let _ = writeln!(
+        s,
+        "Condition: F({}, {:.1}) = {:.2}, {} (Satterthwaite df, lmerTest's basis).",
+        t.num_df,
+        t.den_df_satterthwaite,
+        t.f,
+        apa_p(t.p_satterthwaite)
+    );
+    if let (Some(f), Some(df), Some(p)) =
+        (t.f_kenward_roger, t.den_df_kenward_roger, t.p_kenward_roger)
+    {
+        let _ = writeln!(
+            s,
+            "Kenward–Roger: F({}, {:.1}) = {:.2}, {}.",
+            t.num_df,
+            df,
+            f,
+            apa_p(p)
+        );
+    }
+    let _ = writeln!(
+        s,
+        "Likelihood-ratio test against the model without condition (ML fits): χ²({}) = {:.2}, {}.\n",
+        m.lrt.df,
+        m.lrt.chisq,
+        apa_p(m.lrt.p)
+    );
+    let back = if log_rt {
+        " Geometric mean (s) | 95% CI (s) |"
+    } else {
+        ""
+    };
+    let _ = writeln!(
+        s,
+        "| Condition | EMM ({u}) | SE | df | 95% CI ({u}) |{back}"
+    );
+    let _ = writeln!(
+        s,
+        "|---|---:|---:|---:|---:|{}",
+        if log_rt { "---:|---:|" } else { "" }
+    );
+    for e in &m.emmeans {
+        let _ = write!(
+            s,
+            "| {} | {:.4} | {:.4} | {} | [{:.4}, {:.4}] |",
+            e.condition,
+            e.emmean,
+            e.se,
+            df_cell(e.df),
+            e.lower_cl,
+            e.upper_cl
+        );
+        if log_rt {
+            let _ = write!(
+                s,
+                " {:.3} | [{:.3}, {:.3}] |",
+                e.emmean.exp(),
+                e.lower_cl.exp(),
+                e.upper_cl.exp()
+            );
+        }
+        s.push('\n');
+    }
+    let ratio = if log_rt { " Ratio |" } else { "" };
+    let _ = writeln!(
+        s,
+        "\n| Contrast | Estimate ({u}) | SE | df | t | p (Holm) |{ratio}"
+    );
+    let _ = writeln!(
+        s,
+        "|---|---:|---:|---:|---:|---:|{}",
+        if log_rt { "---:|" } else { "" }
+    );
+    for c in &m.pairwise {
+        let _ = write!(
+            s,
+            "| {} | {:.4} | {:.4} | {} | {:.2} | {} |",
+            c.contrast,
+            c.estimate,
+            c.se,
+            df_cell(c.df),
+            c.t,
+            p_cell(c.p_holm)
+        );
+        if log_rt {
+            let _ = write!(s, " {:.3} |", c.estimate.exp());
+        }
+        s.push('\n');
+    }
+    let tr = &m.trend;
+    // Σw·μ of a line with slope b is b·Σw², so the per-step change of the
+    // least-squares line is the estimate over Σw².
+    let w2: f64 =
+        super::lmm::trend_weights(&m.emmeans.iter().map(|e| e.condition).collect::<Vec<_>>())
+            .iter()
+            .map(|w| w * w)
+            .sum();
+    let per_step = if log_rt {
+        format!(" (a factor of {:.3} per step)", (tr.estimate / w2).exp())
+    } else {
+        format!(" ({:.4} s per step)", tr.estimate / w2)
+    };
+    let _ = writeln!(
+        s,
+        "\nPlanned linear trend over the emphasis order Blurrier < Blurry < Original < Sharp < Sharper (weights −2 … 2): estimate {:.4} {u}{per_step}, t({:.1}) = {:.2}, {}.",
+        tr.estimate,
+        tr.df,
+        tr.t,
+        apa_p(tr.p)
+    );
 }
 
 /// `conditions.csv`: the per-condition table, full precision.
@@ -365,8 +541,8 @@ pub fn terminal(a: &Analysis) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "{} trials, {} analysed ({} subjects, {} layouts); excluded {} misses, {} over --max-rt\n",
-        a.n_trials, a.n_analysed, a.n_subjects, a.n_layouts, a.excluded.misses, a.excluded.max_rt
+        "{} trials, {} analysed ({} subjects, {} layouts); excluded {} misses, {} over --max-rt, {} implausible\n",
+        a.n_trials, a.n_analysed, a.n_subjects, a.n_layouts, a.excluded.misses, a.excluded.max_rt, a.excluded.implausible
     );
     let published = a.conditions.iter().any(|r| r.published_mean_s.is_some());
     let _ = writeln!(
@@ -429,6 +605,28 @@ pub fn terminal(a: &Analysis) -> String {
         "Residual", t.residual.ss, t.residual.df, t.residual.ms
     );
     let _ = writeln!(s, "{:<17} {:>14.4} {:>8}", "Total", t.total.ss, t.total.df);
+    if let Some(m) = &a.lmm {
+        let t = &m.condition_test;
+        let _ = writeln!(
+            s,
+            "\nLinear mixed model {} ({}{}{})\ncondition: F({}, {:.1}) = {:.3}, p {} (Satterthwaite){}; LRT χ²({}) = {:.3}, p {}",
+            m.formula,
+            m.method,
+            if m.converged { "" } else { ", NOT CONVERGED" },
+            if m.singular { ", singular" } else { "" },
+            t.num_df,
+            t.den_df_satterthwaite,
+            t.f,
+            p_cell(t.p_satterthwaite),
+            match (t.den_df_kenward_roger, t.p_kenward_roger) {
+                (Some(df), Some(p)) => format!("; Kenward–Roger ddf {df:.1}, p {}", p_cell(p)),
+                _ => String::new(),
+            },
+            m.lrt.df,
+            m.lrt.chisq,
+            p_cell(m.lrt.p)
+        );
+    }
     let _ = writeln!(s, "\nPairwise (marginal means, Holm)");
     for c in &a.pairwise {
         let _ = writeln!(
@@ -447,8 +645,8 @@ pub fn terminal(a: &Analysis) -> String {
 }
 
 /// Writes every file of [`OUTPUT_FILES`] into `out_dir` (created if
-/// needed). Each is written under a temporary name first and all are
-/// renamed at the end, so on failure no new file is left behind.
+/// needed) all together through [`crate::atomic::write_files`]: on failure
+/// the old files stay as they were and no temporary is left.
 ///
 /// # Errors
 /// [`AnalysisError::Write`] naming the file, or [`AnalysisError::Plot`].
@@ -462,38 +660,12 @@ pub fn write_all(a: &Analysis, out_dir: &Path) -> Result<Vec<PathBuf>, AnalysisE
         plot::png(&a.conditions)?,
         plot::svg(&a.conditions)?.into_bytes(),
     ];
-    std::fs::create_dir_all(out_dir).map_err(|error| AnalysisError::Write {
-        path: out_dir.to_path_buf(),
-        error,
-    })?;
-    let tmp_name = |name: &str| out_dir.join(format!(".{name}.tmp-{}", std::process::id()));
-    let mut written = Vec::new();
-    let result = (|| {
-        for (name, bytes) in OUTPUT_FILES.iter().zip(&contents) {
-            let tmp = tmp_name(name);
-            std::fs::write(&tmp, bytes).map_err(|error| AnalysisError::Write {
-                path: tmp.clone(),
-                error,
-            })?;
-            written.push(tmp);
-        }
-        let mut finals = Vec::new();
-        for name in OUTPUT_FILES {
-            let (tmp, path) = (tmp_name(name), out_dir.join(name));
-            std::fs::rename(&tmp, &path).map_err(|error| AnalysisError::Write {
-                path: path.clone(),
-                error,
-            })?;
-            finals.push(path);
-        }
-        Ok(finals)
-    })();
-    if result.is_err() {
-        for tmp in written {
-            let _ = std::fs::remove_file(tmp);
-        }
-    }
-    result
+    let files: Vec<(&str, &[u8])> = OUTPUT_FILES
+        .iter()
+        .zip(&contents)
+        .map(|(name, bytes)| (*name, bytes.as_slice()))
+        .collect();
+    Ok(crate::atomic::write_files(out_dir, &files)?)
 }
 
 #[cfg(test)]

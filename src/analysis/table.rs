@@ -1,29 +1,10 @@
 //! The per-condition table of search times (the thesis's Table 5.1): n,
 //! mean, SD, SE and 95% CI of the analysed trials, sorted by mean, with the
-//! published means of Su (2005) beside them for the default experiment.
+//! published means of Su (2005) ([`Condition::su2005_mean_search_time_s`])
+//! beside them for the default experiment.
 
 use super::emmeans::t_975;
 use crate::condition::Condition;
-
-/// Mean search times (time to fixation) of Su (2005), Table 5.1 (§5.1.1),
-/// in seconds.
-pub const PUBLISHED_MEANS_S: [(Condition, f64); 5] = [
-    (Condition::Sharper, 2.12),
-    (Condition::Sharp, 2.28),
-    (Condition::Original, 2.34),
-    (Condition::Blurry, 2.36),
-    (Condition::Blurrier, 2.76),
-];
-
-/// The published mean search time of `condition`, in seconds.
-#[must_use]
-pub fn published_mean_s(condition: Condition) -> f64 {
-    PUBLISHED_MEANS_S
-        .iter()
-        .find(|(c, _)| *c == condition)
-        .map(|(_, m)| *m)
-        .expect("every condition has a published mean")
-}
 
 /// One row of the per-condition table.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -89,7 +70,7 @@ pub fn condition_table(
             sd_s,
             se_s,
             ci95_s,
-            published_mean_s: with_published.then(|| published_mean_s(condition)),
+            published_mean_s: with_published.then(|| condition.su2005_mean_search_time_s()),
         });
     }
     rows.sort_by(|a, b| a.mean_s.total_cmp(&b.mean_s));

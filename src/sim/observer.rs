@@ -15,7 +15,7 @@
 //! search times are. Two models give `mean_s`:
 //!
 //! - [`ObserverKind::Thesis`]: the condition means of Su (2005) Table 5.1
-//!   ([`THESIS_MEANS_S`]), whatever the images look like.
+//!   ([`Condition::su2005_mean_search_time_s`]), whatever the images look like.
 //! - [`ObserverKind::Saliency`]: `base_s · exp(−slope_per_log_power ·
 //!   texture_contrast)`, with the target's texture contrast of that layout in
 //!   that condition read from the stimulus manifest, so the generated images
@@ -36,10 +36,6 @@ use super::random::Stream;
 use super::SimError;
 use crate::condition::Condition;
 use crate::stimuli::manifest::Manifest;
-
-/// Su (2005) Table 5.1: mean search time per condition, seconds, in the
-/// order of [`Condition::ALL`] (Original, Blurry, Blurrier, Sharp, Sharper).
-pub const THESIS_MEANS_S: [f64; 5] = [2.34, 2.36, 2.76, 2.28, 2.12];
 
 /// Stream domain of the layout effects.
 pub(crate) const LAYOUT_DOMAIN: &str = "texsearch/sim/layouts/v1";
@@ -127,7 +123,7 @@ impl ObserverParams {
     pub fn new(kind: ObserverKind) -> ObserverParams {
         ObserverParams {
             kind,
-            thesis_means_s: THESIS_MEANS_S,
+            thesis_means_s: Condition::ALL.map(Condition::su2005_mean_search_time_s),
             saliency_base_s: 2.34,
             saliency_slope_per_log_power: 0.25,
             subject_sd_log: 0.20,

@@ -24,8 +24,7 @@ use crate::analysis::{self, AnalysisError};
 use crate::experiment::definition::{Experiment, StimulusSet};
 use crate::provenance::software_version;
 
-/// The usual significance level.
-pub const ALPHA: f64 = 0.05;
+pub use crate::analysis::ALPHA;
 
 /// What to simulate.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -318,33 +317,22 @@ pub fn svg(result: &PowerResult) -> Result<String, AnalysisError> {
 }
 
 /// Writes `power.csv`, `power.json`, `power.png` and `power.svg` into
-/// `out_dir`, each under a temporary name renamed at the end. Returns the
-/// files.
+/// `out_dir` all together through [`crate::atomic::write_files`] (a failure
+/// leaves the old files and no temporary). Returns the files.
 ///
 /// # Errors
 /// [`SimError::Io`] or a plot error.
 pub fn write_all(result: &PowerResult, out_dir: &Path) -> Result<Vec<PathBuf>, SimError> {
-    let io = |path: &Path| {
-        let path = path.to_path_buf();
-        move |source| SimError::Io { path, source }
-    };
+    let json = serde_json::to_string_pretty(result).expect("serialisable") + "\n";
     let files: Vec<(&str, Vec<u8>)> = vec![
         ("power.csv", csv(result).into_bytes()),
-        (
-            "power.json",
-            (serde_json::to_string_pretty(result).expect("serialisable") + "\n").into_bytes(),
-        ),
+        ("power.json", json.into_bytes()),
         ("power.png", png(result)?),
         ("power.svg", svg(result)?.into_bytes()),
     ];
-    std::fs::create_dir_all(out_dir).map_err(io(out_dir))?;
-    let mut written = Vec::new();
-    for (name, bytes) in files {
-        let path = out_dir.join(name);
-        let tmp = out_dir.join(format!("{name}.tmp"));
-        std::fs::write(&tmp, bytes).map_err(io(&tmp))?;
-        std::fs::rename(&tmp, &path).map_err(io(&path))?;
-        written.push(path);
-    }
-    Ok(written)
+    let refs: Vec<(&str, &[u8])> = files.iter().map(|(n, b)| (*n, b.as_slice())).collect();
+    crate::atomic::write_files(out_dir, &refs).map_err(|e| SimError::Io {
+        path: e.path.clone(),
+        source: e.error,
+    })
 }
