@@ -55,3 +55,4 @@ pub use definition::{Assignment, Experiment, ResponsePolicy};
 pub use schedule::{Schedule, SubjectId};
 pub use session::{RunSetup, Session};
 pub use trial::{Action, Event, TrialMachine};
+

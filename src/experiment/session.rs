@@ -36,8 +36,8 @@ use super::schedule::{RngRecord, Schedule, ScheduleError, SubjectId};
 use super::trial::{
     Action, Event, Geometry, PlannedTrial, SessionStatus, TrialMachine, TrialRecord,
 };
-use crate::condition::Condition;
 use crate::provenance::{software_version, utc_now};
+use crate::condition::Condition;
 use crate::stimuli::manifest::MANIFEST_FILE;
 
 /// The CSV columns, in order.

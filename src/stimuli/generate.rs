@@ -17,8 +17,8 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use crate::provenance::{sha256_hex, software_version};
 use rayon::prelude::*;
+use crate::provenance::{sha256_hex, software_version};
 
 use crate::condition::{Condition, RegionScales};
 use crate::imageio::write_gray_png;
@@ -304,6 +304,7 @@ pub fn ks_map(
     });
     Plane::new(width, height, ks)
 }
+
 
 /// Writes one layout's five images and contact sheet into `dir`, with
 /// `analysis` of its image if it was already made.
