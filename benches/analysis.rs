@@ -9,7 +9,10 @@ use std::io::Write;
 use std::path::PathBuf;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use texsearch::analysis::{analyze, data::Trials, Options};
+use texsearch::analysis::data::Source;
+use texsearch::analysis::lmm::Structure;
+use texsearch::analysis::{analyze, data::Trials, ModelKind, Options};
+use texsearch::condition::Condition;
 
 const SUBJECTS: usize = 2000;
 const LAYOUTS: usize = 500;
@@ -102,5 +105,72 @@ fn million_trials(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, million_trials);
+/// In-memory trials: `subjects` × `layouts` × `repeats`, every subject
+/// sees every layout `repeats` times, each in a random condition;
+/// log-normal times with subject, layout and subject × condition effects.
+fn simulated_trials(subjects: usize, layouts: usize, repeats: usize, seed: u64) -> Trials {
+    let mut rng = SplitMix(seed);
+    let cond_eff = [0.0, 0.01, 0.16, -0.03, -0.1];
+    let layout_eff: Vec<f64> = (0..layouts).map(|_| 0.2 * rng.normal()).collect();
+    let mut t = Trials {
+        files: vec!["<bench>".into()],
+        subject_ids: (0..subjects).map(|s| format!("S{s}")).collect(),
+        layout_ids: (0..layouts).map(|l| format!("L{l}")).collect(),
+        ..Trials::default()
+    };
+    for s in 0..subjects {
+        let subject_eff = 0.15 * rng.normal();
+        let sc: Vec<f64> = (0..5).map(|_| 0.08 * rng.normal()).collect();
+        for l in (0..layouts).flat_map(|l| std::iter::repeat_n(l, repeats)) {
+            let c = (rng.next() % 5) as usize;
+            let rt = (2.3f64.ln()
+                + subject_eff
+                + layout_eff[l]
+                + cond_eff[c]
+                + sc[c]
+                + 0.35 * rng.normal())
+            .exp();
+            t.subject.push(s as u32);
+            t.layout.push(l as u32);
+            t.condition.push(Condition::ALL[c]);
+            t.rt_s.push(rt);
+            t.hit.push(true);
+            t.source.push(Source {
+                file: 0,
+                line: t.subject.len() as u64 + 1,
+            });
+        }
+    }
+    t
+}
+
+fn lmm_options(random: Structure) -> Options {
+    Options {
+        model: ModelKind::Lmm,
+        random,
+        ..Options::default()
+    }
+}
+
+/// The targets: the whole mixed-model report (REML fit,
+/// Satterthwaite, Kenward–Roger, two ML fits for the LRT, emmeans) on the
+/// thesis's 21 subjects × 20 layouts in ≤ 20 ms, and on 1,000,000 trials
+/// (1,000 subjects × 100 layouts, each seen 10 times) in ≤ 10 s.
+fn mixed_model(c: &mut Criterion) {
+    let mut group = c.benchmark_group("lmm");
+    let small = simulated_trials(21, 20, 1, 7);
+    for random in [Structure::Intercepts, Structure::SubjectCondition] {
+        group.bench_function(format!("analyze_21x20_{}", random.name()), |b| {
+            b.iter(|| black_box(analyze(&small, &lmm_options(random)).unwrap()))
+        });
+    }
+    group.sample_size(10);
+    let big = simulated_trials(1000, 100, 10, 11);
+    group.bench_function("analyze_1m_1000x100_intercepts", |b| {
+        b.iter(|| black_box(analyze(&big, &lmm_options(Structure::Intercepts)).unwrap()))
+    });
+    group.finish();
+}
+
+criterion_group!(benches, million_trials, mixed_model);
 criterion_main!(benches);

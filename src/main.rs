@@ -103,6 +103,10 @@ struct PowerArgs {
     /// Output folder [default: analysis/<experiment>-power/]
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
+    /// The test whose power is estimated: anova (the three-way ANOVA's F)
+    /// or lmm (the mixed model's Satterthwaite F of condition)
+    #[arg(long, value_name = "anova|lmm", default_value = "anova", value_parser = parse_model)]
+    model: analysis::ModelKind,
 }
 
 fn parse_observer(s: &str) -> Result<ObserverKind, String> {
@@ -445,7 +449,10 @@ fn run_power(args: &PowerArgs) -> Result<()> {
         runs: args.runs,
         seed: args.observer.seed.unwrap_or(experiment.definition.seed),
         alpha: args.alpha,
-        analysis: analysis_options(&experiment, args.observer.log_rt),
+        analysis: analysis::Options {
+            model: args.model,
+            ..analysis_options(&experiment, args.observer.log_rt)
+        },
     };
     let total = (options.sizes.len() * options.runs) as u64;
     let bar = if std::io::stderr().is_terminal() {

@@ -381,6 +381,33 @@ fn power_rises_with_the_number_of_subjects_and_repeats_from_the_seed() {
 }
 
 #[test]
+fn mixed_model_power_rises_with_subjects_and_holds_its_level() {
+    let lab = lab(10);
+    let (experiment, stimuli) = (lab.experiment(), lab.stimuli());
+    let options = PowerOptions {
+        params: ObserverParams::new(ObserverKind::Thesis),
+        sizes: vec![4, 30],
+        runs: 100,
+        seed: 8,
+        alpha: 0.05,
+        analysis: texsearch::analysis::Options {
+            model: texsearch::analysis::ModelKind::Lmm,
+            ..Default::default()
+        },
+    };
+    let r = power(&experiment, &stimuli, &options, &|| ()).unwrap().rows;
+    let margin = 2.0 * (r[0].mc_se.powi(2) + r[1].mc_se.powi(2)).sqrt();
+    assert!(r[1].power > r[0].power + margin, "{r:?}");
+    let mut null = options.clone();
+    null.params.thesis_means_s = [2.3; 5];
+    null.sizes = vec![10];
+    null.runs = 300;
+    let level = power(&experiment, &stimuli, &null, &|| ()).unwrap().rows[0].power;
+    // 0.05 ± 4 SE (SE = 0.013).
+    assert!((level - 0.05).abs() < 0.05, "{level}");
+}
+
+#[test]
 fn the_pilot_and_power_commands_print_and_write_their_reports() {
     let lab = lab(10);
     let bin = env!("CARGO_BIN_EXE_texsearch");

@@ -6,9 +6,15 @@
 //! effect, a layout effect and trial noise, all multiplicative:
 //!
 //! ```text
-//! rt_s = max(min_rt_s, mean_s(layout, condition) · exp(u_subject + v_layout + e_trial − (σu² + σv² + σe²)/2))
-//! u ~ N(0, subject_sd_log²), v ~ N(0, layout_sd_log²), e ~ N(0, trial_sd_log²)
+//! rt_s = max(min_rt_s, mean_s(layout, condition) · exp(u_subject + w_subject,condition + v_layout + e_trial − (σu² + σw² + σv² + σe²)/2))
+//! u ~ N(0, subject_sd_log²), w ~ N(0, subject_condition_sd_log²),
+//! v ~ N(0, layout_sd_log²), e ~ N(0, trial_sd_log²)
 //! ```
+//!
+//! The subject × condition effect `w` is how much a subject's benefit from
+//! a condition differs from the average benefit: real subjects differ in
+//! that too, and a simulation without it overstates the power of the
+//! condition effect (docs/pilot.md).
 //!
 //! The correction term makes `mean_s` the expected search time over subjects,
 //! layouts and trials, and the log-normal makes the times right-skewed as real
@@ -44,6 +50,9 @@ pub(crate) const SUBJECT_DOMAIN: &str = "texsearch/sim/subject/v1";
 /// Stream domain of a subject's click positions (pilot sessions only), kept
 /// apart so in-memory and on-disk simulations draw the same times.
 pub(crate) const CLICK_DOMAIN: &str = "texsearch/sim/clicks/v1";
+/// Stream domain of a subject's subject × condition effects, its own so
+/// that the search times' stream is the same with or without them.
+pub(crate) const SUBJECT_CONDITION_DOMAIN: &str = "texsearch/sim/subject-condition/v1";
 
 /// Which model gives the mean search time of a layout in a condition.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -98,6 +107,9 @@ pub struct ObserverParams {
     pub saliency_slope_per_log_power: f64,
     /// SD of the subject effect (log search time): some people are faster.
     pub subject_sd_log: f64,
+    /// SD of the subject × condition effect (log search time): subjects
+    /// differ in how much each condition helps them.
+    pub subject_condition_sd_log: f64,
     /// SD of the layout effect (log search time): some scenes are harder.
     pub layout_sd_log: f64,
     /// SD of the trial noise (log search time).
@@ -127,6 +139,7 @@ impl ObserverParams {
             saliency_base_s: 2.34,
             saliency_slope_per_log_power: 0.25,
             subject_sd_log: 0.20,
+            subject_condition_sd_log: 0.10,
             layout_sd_log: 0.25,
             trial_sd_log: 0.55,
             min_rt_s: 0.25,
@@ -139,7 +152,7 @@ impl ObserverParams {
     }
 
     /// The names [`ObserverParams::set`] accepts.
-    pub const NAMES: [&'static str; 16] = [
+    pub const NAMES: [&'static str; 17] = [
         "mean_Original_s",
         "mean_Blurry_s",
         "mean_Blurrier_s",
@@ -148,6 +161,7 @@ impl ObserverParams {
         "saliency_base_s",
         "saliency_slope_per_log_power",
         "subject_sd_log",
+        "subject_condition_sd_log",
         "layout_sd_log",
         "trial_sd_log",
         "min_rt_s",
@@ -219,6 +233,7 @@ impl ObserverParams {
             }
             "saliency_slope_per_log_power" => &mut self.saliency_slope_per_log_power,
             "subject_sd_log" => &mut self.subject_sd_log,
+            "subject_condition_sd_log" => &mut self.subject_condition_sd_log,
             "layout_sd_log" => &mut self.layout_sd_log,
             "trial_sd_log" => &mut self.trial_sd_log,
             "min_rt_s" => &mut self.min_rt_s,
@@ -287,6 +302,9 @@ pub struct SimSubject {
     pub id: String,
     /// The subject effect on log search time.
     pub effect_log: f64,
+    /// The subject × condition effects on log search time, in
+    /// [`Condition::ALL`] order.
+    pub condition_effect_log: [f64; 5],
     stream: Stream,
 }
 
@@ -362,9 +380,13 @@ impl Observer {
     pub fn subject(&self, id: &str) -> SimSubject {
         let mut stream = Stream::new(SUBJECT_DOMAIN, self.seed, self.run, id);
         let effect_log = self.params.subject_sd_log * stream.normal();
+        let mut own = Stream::new(SUBJECT_CONDITION_DOMAIN, self.seed, self.run, id);
+        let sd = self.params.subject_condition_sd_log;
+        let condition_effect_log = [(); 5].map(|()| sd * own.normal());
         SimSubject {
             id: id.to_string(),
             effect_log,
+            condition_effect_log,
             stream,
         }
     }
@@ -385,12 +407,19 @@ impl Observer {
             .mean_s(layout, condition)
             .unwrap_or_else(|| panic!("layout {layout:?} is not among the observer's layouts"));
         let v = self.layout_effect[layout];
-        let correction =
-            (p.subject_sd_log.powi(2) + p.layout_sd_log.powi(2) + p.trial_sd_log.powi(2)) / 2.0;
+        let correction = (p.subject_sd_log.powi(2)
+            + p.subject_condition_sd_log.powi(2)
+            + p.layout_sd_log.powi(2)
+            + p.trial_sd_log.powi(2))
+            / 2.0;
+        let w = subject.condition_effect_log[Condition::ALL
+            .iter()
+            .position(|c| *c == condition)
+            .expect("one of ALL")];
         let s = &mut subject.stream;
         let e = p.trial_sd_log * s.normal();
         let search_time_s =
-            (mean * (subject.effect_log + v + e - correction).exp()).max(p.min_rt_s);
+            (mean * (subject.effect_log + w + v + e - correction).exp()).max(p.min_rt_s);
         let mut misclick_times_s = Vec::new();
         while s.chance(p.misclick_p) {
             misclick_times_s.push(s.uniform() * search_time_s);
@@ -450,6 +479,34 @@ mod tests {
         let p = ObserverParams::new(ObserverKind::Saliency);
         let err = Observer::new(p, &["L01".into()], &manifest(), 1, 0).unwrap_err();
         assert!(matches!(err, SimError::MissingContrast { .. }), "{err}");
+    }
+
+    #[test]
+    fn subject_by_condition_effects_have_their_sd_and_vanish_at_zero() {
+        let mut p = ObserverParams::new(ObserverKind::Thesis);
+        p.set("subject_condition_sd_log", 0.3).unwrap();
+        let obs = Observer::new(p.clone(), &["L01".into()], &manifest(), 3, 0).unwrap();
+        let w: Vec<f64> = (0..4000)
+            .flat_map(|i| obs.subject(&format!("{i}")).condition_effect_log)
+            .collect();
+        let n = w.len() as f64;
+        let mean = w.iter().sum::<f64>() / n;
+        let sd = (w.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt();
+        // SE of an SD estimate from 20,000 normals: 0.3/√40000 = 0.0015.
+        assert!((sd - 0.3).abs() < 0.01 && mean.abs() < 0.01, "{sd} {mean}");
+        p.set("subject_condition_sd_log", 0.0).unwrap();
+        let obs = Observer::new(p, &["L01".into()], &manifest(), 3, 0).unwrap();
+        assert_eq!(obs.subject("7").condition_effect_log, [0.0; 5]);
+        // The subject effect's stream does not depend on it.
+        let other = Observer::new(
+            ObserverParams::new(ObserverKind::Thesis),
+            &["L01".into()],
+            &manifest(),
+            3,
+            0,
+        )
+        .unwrap();
+        assert_eq!(obs.subject("7").effect_log, other.subject("7").effect_log);
     }
 
     #[test]

@@ -132,11 +132,17 @@ pub fn power(
             )?;
             let trials = simulate(&observer, settings, &all[..n]);
             let result = analysis::analyze(&trials, &options.analysis)?;
-            let p = result
-                .anova
-                .term(Term::Condition)
-                .map(|t| t.p)
-                .ok_or_else(|| SimError::Invalid("the analysis has no condition term".into()))?;
+            // With the mixed model, its Satterthwaite F test of condition.
+            let p = match &result.lmm {
+                Some(m) => m.condition_test.p_satterthwaite,
+                None => result
+                    .anova
+                    .term(Term::Condition)
+                    .map(|t| t.p)
+                    .ok_or_else(|| {
+                        SimError::Invalid("the analysis has no condition term".into())
+                    })?,
+            };
             progress();
             Ok(p)
         })
