@@ -101,6 +101,10 @@ struct PowerArgs {
     /// Output folder [default: analysis/<experiment>-power/]
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
+    /// The test whose power is estimated: anova (the three-way ANOVA's F)
+    /// or lmm (the mixed model's Satterthwaite F of condition)
+    #[arg(long, value_name = "anova|lmm", default_value = "anova", value_parser = parse_model)]
+    model: analysis::ModelKind,
 }
 
 fn parse_observer(s: &str) -> Result<ObserverKind, String> {
@@ -149,8 +153,8 @@ struct AnalyzeArgs {
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
     /// Sums of squares: 1 (sequential), 2, or 3 (sum-to-zero contrasts)
-    #[arg(long, value_name = "1|2|3", default_value_t = 3, value_parser = clap::value_parser!(u8).range(1..=3))]
-    ss_type: u8,
+    #[arg(long, value_name = "1|2|3", default_value = "3", value_parser = parse_ss_type)]
+    ss_type: SsType,
     /// Analyse misses too (by default only hits)
     #[arg(long)]
     include_misses: bool,
@@ -163,6 +167,37 @@ struct AnalyzeArgs {
     /// Add the condition × layout interaction (needs replicated cells)
     #[arg(long)]
     interaction: bool,
+    /// Also fit a model: lmm (linear mixed model, subjects and layouts
+    /// crossed random effects; see docs/analysis.md)
+    #[arg(long, value_name = "anova|lmm", default_value = "anova", value_parser = parse_model)]
+    model: analysis::ModelKind,
+    /// The mixed model's random part: intercepts ((1|subject) + (1|layout)),
+    /// slopes ((1 + condition|subject) + (1|layout)) or subject-condition
+    /// ((1|subject) + (1|subject:condition) + (1|layout))
+    #[arg(long, value_name = "STRUCTURE", default_value = "intercepts", value_parser = parse_random)]
+    random: analysis::lmm::Structure,
+    /// Fit the mixed model by maximum likelihood instead of REML
+    #[arg(long)]
+    ml: bool,
+}
+
+fn parse_ss_type(s: &str) -> Result<SsType, String> {
+    s.parse::<u8>()
+        .ok()
+        .and_then(SsType::from_number)
+        .ok_or_else(|| format!("expected 1, 2 or 3, got {s:?}"))
+}
+
+fn parse_model(s: &str) -> Result<analysis::ModelKind, String> {
+    match s {
+        "anova" => Ok(analysis::ModelKind::Anova),
+        "lmm" => Ok(analysis::ModelKind::Lmm),
+        _ => Err(format!("expected anova or lmm, got {s:?}")),
+    }
+}
+
+fn parse_random(s: &str) -> Result<analysis::lmm::Structure, String> {
+    s.parse()
 }
 
 #[derive(Subcommand)]
@@ -446,19 +481,21 @@ fn participant_info(
 
 fn analyze(args: AnalyzeArgs) -> Result<()> {
     let data = if args.data.is_empty() {
-        vec![analysis::default_data_dir(analysis::DEFAULT_EXPERIMENT)]
+        vec![Experiment::read(Path::new(DEFAULT_EXPERIMENT))?.data_dir()]
     } else {
         args.data
     };
     let out = args.out.unwrap_or_else(|| analysis::default_out_dir(&data));
     let options = analysis::Options {
-        ss_type: SsType::from_number(args.ss_type).context("--ss-type must be 1, 2 or 3")?,
+        ss_type: args.ss_type,
         include_misses: args.include_misses,
         max_rt_s: args.max_rt,
         log_rt: args.log_rt,
         interaction: args.interaction,
-        published: analysis::experiment_of(&data[0]).as_deref()
-            == Some(analysis::DEFAULT_EXPERIMENT),
+        published: analysis::options_for_data(&data).published,
+        model: args.model,
+        random: args.random,
+        reml: !args.ml,
     };
     // The library's errors already name file and line; no extra context.
     let result = analysis::run(&data, &options, &out)?;
@@ -494,11 +531,7 @@ fn read_observer(args: &ObserverArgs) -> Result<(Experiment, StimulusSet, Observ
 }
 
 fn analysis_options(experiment: &Experiment, log_rt: bool) -> analysis::Options {
-    analysis::Options {
-        log_rt,
-        published: experiment.definition.name == analysis::DEFAULT_EXPERIMENT,
-        ..analysis::Options::default()
-    }
+    analysis::options_for(&experiment.definition.name, log_rt)
 }
 
 fn run_pilot(args: &PilotArgs) -> Result<()> {
@@ -533,7 +566,10 @@ fn run_power(args: &PowerArgs) -> Result<()> {
         runs: args.runs,
         seed: args.observer.seed.unwrap_or(experiment.definition.seed),
         alpha: args.alpha,
-        analysis: analysis_options(&experiment, args.observer.log_rt),
+        analysis: analysis::Options {
+            model: args.model,
+            ..analysis_options(&experiment, args.observer.log_rt)
+        },
     };
     let total = (options.sizes.len() * options.runs) as u64;
     let bar = if std::io::stderr().is_terminal() {

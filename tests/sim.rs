@@ -13,7 +13,7 @@ use texsearch::analysis::model::Term;
 use texsearch::condition::Condition;
 use texsearch::experiment::session::Sidecar;
 use texsearch::sim::memory::{schedules, simulate};
-use texsearch::sim::observer::{Observer, ObserverKind, ObserverParams, THESIS_MEANS_S};
+use texsearch::sim::observer::{Observer, ObserverKind, ObserverParams};
 use texsearch::sim::pilot::{run_pilot, PilotOptions, PILOT_FILE};
 use texsearch::sim::power::{power, PowerOptions};
 use texsearch::sim::{subject_ids, SimError};
@@ -316,7 +316,7 @@ fn the_thesis_observer_recovers_table_5_1_within_monte_carlo_error() {
     let params = ObserverParams::new(ObserverKind::Thesis);
     let means = condition_means(&params, &lab, 21, 300);
     for (k, &(mean, se)) in means.iter().enumerate() {
-        let want = THESIS_MEANS_S[k];
+        let want = Condition::ALL[k].su2005_mean_search_time_s();
         assert!(se < 0.03, "{se}");
         assert!(
             (mean - want).abs() < 4.0 * se,
@@ -406,6 +406,33 @@ fn power_rises_with_the_number_of_subjects_and_repeats_from_the_seed() {
     let level = power(&experiment, &stimuli, &null, &|| ()).unwrap().rows[0].power;
     // 0.05 ± 4 SE (SE = 0.011).
     assert!((level - 0.05).abs() < 0.044, "{level}");
+}
+
+#[test]
+fn mixed_model_power_rises_with_subjects_and_holds_its_level() {
+    let lab = lab(10);
+    let (experiment, stimuli) = (lab.experiment(), lab.stimuli());
+    let options = PowerOptions {
+        params: ObserverParams::new(ObserverKind::Thesis),
+        sizes: vec![4, 30],
+        runs: 100,
+        seed: 8,
+        alpha: 0.05,
+        analysis: texsearch::analysis::Options {
+            model: texsearch::analysis::ModelKind::Lmm,
+            ..Default::default()
+        },
+    };
+    let r = power(&experiment, &stimuli, &options, &|| ()).unwrap().rows;
+    let margin = 2.0 * (r[0].mc_se.powi(2) + r[1].mc_se.powi(2)).sqrt();
+    assert!(r[1].power > r[0].power + margin, "{r:?}");
+    let mut null = options.clone();
+    null.params.thesis_means_s = [2.3; 5];
+    null.sizes = vec![10];
+    null.runs = 300;
+    let level = power(&experiment, &stimuli, &null, &|| ()).unwrap().rows[0].power;
+    // 0.05 ± 4 SE (SE = 0.013).
+    assert!((level - 0.05).abs() < 0.05, "{level}");
 }
 
 #[test]
