@@ -657,19 +657,22 @@ impl Experiment {
     pub fn load_stimuli(&self) -> Result<StimulusSet, DefinitionError> {
         let mut set = StimulusSet::open(&self.stimulus_dir(), self.definition.layouts.as_deref())
             .map_err(|e| match e {
-                SetError::Missing { dir } => DefinitionError::StimulusSetMissing { dir },
-                SetError::Manifest(e) => DefinitionError::Manifest(e),
-                SetError::Incomplete { message, .. } => DefinitionError::StimulusSetMismatch {
-                    path: self.path.clone(),
-                    message,
-                },
-            })?;
+            SetError::Missing { dir } => DefinitionError::StimulusSetMissing { dir },
+            SetError::Manifest(e) => DefinitionError::Manifest(e),
+            SetError::Incomplete { message, .. } => DefinitionError::StimulusSetMismatch {
+                path: self.path.clone(),
+                message,
+            },
+        })?;
         // The main trials leave out the layouts drawn for practice.
         set.layouts = self.split_layouts(&set.manifest)?.0;
         if set.layouts.is_empty() {
             return Err(DefinitionError::StimulusSetMismatch {
                 path: self.path.clone(),
-                message: format!("stimulus set {} has no main-trial layouts", set.dir.display()),
+                message: format!(
+                    "stimulus set {} has no main-trial layouts",
+                    set.dir.display()
+                ),
             });
         }
         Ok(set)
