@@ -117,12 +117,19 @@ fn defaults_read_the_default_experiment_and_show_published_means() {
     let data = dir.path().join("experiments/texture-search/data");
     std::fs::create_dir_all(&data).unwrap();
     std::fs::copy(fixture("unbalanced.csv"), data.join("sub-01_ses-1.csv")).unwrap();
-    // The default data folder is the default experiment's data_dir.
-    std::fs::copy(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments/texture-search.toml"),
-        dir.path().join("experiments/texture-search.toml"),
-    )
-    .unwrap();
+    // The default data folder is the default experiment's data_dir; the
+    // experiment file comes with the files it names (its consent text).
+    let experiments = Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments");
+    for entry in std::fs::read_dir(&experiments).unwrap() {
+        let entry = entry.unwrap();
+        if entry.file_type().unwrap().is_file() {
+            std::fs::copy(
+                entry.path(),
+                dir.path().join("experiments").join(entry.file_name()),
+            )
+            .unwrap();
+        }
+    }
     let run = texsearch(dir.path(), &["analyze"]);
     assert!(
         run.status.success(),

@@ -9,7 +9,7 @@
 //!
 //! What lives here: finding the CSV files, parsing and validating rows,
 //! interning subject and layout ids, and the duplicate-trial check. What does
-//! not: which trials enter the analysis ([`super::Exclusions`]) and any
+//! not: which trials enter the analysis ([`super::Options`]) and any
 //! statistics.
 //!
 //! ```no_run

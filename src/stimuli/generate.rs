@@ -2,7 +2,7 @@
 //! its manifest and contact sheets.
 //!
 //! Per layout, one [`PowerMapAnalysis`] of the image serves the four
-//! modified conditions: each condition is a ks map (DESIGN.md's table,
+//! modified conditions: each condition is a ks map (the table in docs/design.md,
 //! [`Condition::region_scales`]) built from the feathered target and
 //! distractor masks, synthesised and quantised to 8 bits. The target's
 //! texture contrast ([`super::contrast`]) is measured on every condition's
