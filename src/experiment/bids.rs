@@ -603,21 +603,13 @@ fn beh_sidecar(sidecar: &Sidecar) -> Value {
 /// header). A torn last gzip member (a crash, not yet repaired by a resume)
 /// is left out; a missing file (sessions of older versions) has no rows.
 fn read_cursor(path: &Path) -> Result<Vec<Vec<String>>, BidsError> {
-    use std::io::Read;
     let bytes = match std::fs::read(path) {
         Ok(b) => b,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
         Err(e) => return Err(io(path)(e)),
     };
     let mut rows = Vec::new();
-    let mut rest: &[u8] = &bytes;
-    while !rest.is_empty() {
-        let mut decoder = flate2::bufread::GzDecoder::new(rest);
-        let mut text = String::new();
-        if decoder.read_to_string(&mut text).is_err() {
-            break;
-        }
-        rest = decoder.into_inner();
+    for (text, _) in super::session::cursor_members(&bytes) {
         for line in text.lines().filter(|l| !l.starts_with("trial\t")) {
             let fields: Vec<String> = line.split('\t').map(str::to_string).collect();
             if fields.len() != 5 {

@@ -883,6 +883,27 @@ pub fn repair_garbage_line(path: &Path) -> Result<Option<PathBuf>, SessionError>
     move_tail_aside(path, &mut file, &bytes, start).map(Some)
 }
 
+/// The complete gzip members at the start of a cursor file's `bytes`,
+/// each as its text and the byte offset just past it; stops at the first
+/// torn or undecodable member. The one reader of the member-per-trial
+/// format, for resume's repair and for the BIDS export.
+#[must_use]
+pub fn cursor_members(bytes: &[u8]) -> Vec<(String, usize)> {
+    use std::io::Read;
+    let mut members = Vec::new();
+    let mut rest = bytes;
+    while !rest.is_empty() {
+        let mut decoder = flate2::bufread::GzDecoder::new(rest);
+        let mut text = String::new();
+        if decoder.read_to_string(&mut text).is_err() {
+            break;
+        }
+        rest = decoder.into_inner();
+        members.push((text, bytes.len() - rest.len()));
+    }
+    members
+}
+
 /// Cuts the cursor file back to its complete gzip members that belong to
 /// trials `1..=recorded` (plus the header member), moving the rest (a torn
 /// member, or the path of a trial whose CSV row never reached the disk)
@@ -890,21 +911,13 @@ pub fn repair_garbage_line(path: &Path) -> Result<Option<PathBuf>, SessionError>
 pub fn repair_cursor_file(path: &Path, recorded: usize) -> Result<Option<PathBuf>, SessionError> {
     let (mut file, bytes) = read_for_repair(path)?;
     let mut keep = 0;
-    let mut rest: &[u8] = &bytes;
-    while !rest.is_empty() {
-        let mut decoder = flate2::bufread::GzDecoder::new(rest);
-        let mut text = String::new();
-        if decoder.read_to_string(&mut text).is_err() {
-            break;
-        }
-        let after = decoder.into_inner();
+    for (text, end) in cursor_members(&bytes) {
         let first = text.split(['\t', '\n']).next().unwrap_or("");
         let belongs = first == "trial" || first.parse::<usize>().is_ok_and(|t| t <= recorded);
         if !belongs {
             break;
         }
-        keep = bytes.len() - after.len();
-        rest = after;
+        keep = end;
     }
     if keep == bytes.len() {
         return Ok(None);
