@@ -16,6 +16,8 @@
 //! - A block that cannot run in a test (a real subject at a display, a
 //!   photograph of the user's own, a benchmark) has the line
 //!   `<!-- example: not run (REASON) -->` just before its fence.
+//! - A block marked `<!-- example: fails -->` shows an error: each of its
+//!   commands must exit with status 1 (a one-line error, not a panic).
 //! - A fenced `text` block preceded by `<!-- example output -->` shows what
 //!   the last command of the `sh` block before it prints: each of its
 //!   non-blank lines must appear in the output, in order, where `[..]`
@@ -277,7 +279,6 @@ fn wildcard_match(pattern: &str, text: &str) -> bool {
 }
 
 #[test]
-#[ignore = "the docs are not yet marked up for executed examples; run with --ignored to see what fails"]
 fn every_command_example_in_the_docs_runs_and_prints_what_the_docs_show() {
     let mut failures = Vec::new();
     let mut ran = 0;
@@ -311,6 +312,7 @@ fn every_command_example_in_the_docs_runs_and_prints_what_the_docs_show() {
             if marker.starts_with("<!-- example: not run") {
                 continue;
             }
+            let fails = marker.starts_with("<!-- example: fails");
             let dir = sandbox(marker.starts_with("<!-- example: fresh checkout"));
             for line in &joined_lines(&block.body) {
                 if line.trim().is_empty() || line.trim_start().starts_with('#') {
@@ -338,7 +340,15 @@ fn every_command_example_in_the_docs_runs_and_prints_what_the_docs_show() {
                     String::from_utf8_lossy(&output.stdout),
                     String::from_utf8_lossy(&output.stderr)
                 );
-                if !output.status.success() {
+                if fails && output.status.code() != Some(1) {
+                    failures.push(format!(
+                        "{}:{}: `{}` should fail with exit status 1 ({}):\n{printed}",
+                        block.doc,
+                        block.line,
+                        line.trim(),
+                        output.status
+                    ));
+                } else if !fails && !output.status.success() {
                     failures.push(format!(
                         "{}:{}: `{}` failed ({}):\n{printed}",
                         block.doc,
@@ -375,4 +385,299 @@ fn the_harness_reads_blocks_markers_and_wildcards() {
     assert!(find_in_order(&b[2].body, "F(3, 371) = 2.63\n").is_err());
     assert!(wildcard_match("a [..] c", "a bbb c"));
     assert!(!wildcard_match("a [..] c", "a bbb d"));
+}
+
+/// One row of a power table as `texsearch power` prints it:
+/// `subjects power mc_se significant/runs median_p`.
+#[derive(Debug, PartialEq)]
+struct PowerRow {
+    subjects: u32,
+    power: f64,
+    mc_se: f64,
+}
+
+fn power_rows(printed: &str) -> Vec<PowerRow> {
+    printed
+        .lines()
+        .filter_map(|line| {
+            let f: Vec<&str> = line.split_whitespace().collect();
+            if f.len() != 5 || !f[3].contains('/') {
+                return None;
+            }
+            Some(PowerRow {
+                subjects: f[0].parse().ok()?,
+                power: f[1].parse().ok()?,
+                mc_se: f[2].parse().ok()?,
+            })
+        })
+        .collect()
+}
+
+/// The figures files of program output that `scripts/doc-figures.sh`
+/// writes, those whose name starts with `prefix`: (name, the texsearch
+/// arguments of the command on the first line, `$ texsearch …`, the rest).
+fn figures_files(prefix: &str) -> Vec<(String, Vec<String>, String)> {
+    let mut out = Vec::new();
+    let mut paths: Vec<PathBuf> = std::fs::read_dir(root().join("docs/figures"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| {
+            p.file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with(prefix))
+        })
+        .collect();
+    paths.sort();
+    for path in paths {
+        let text = std::fs::read_to_string(&path).unwrap();
+        let (first, rest) = text.split_once('\n').unwrap_or((&text, ""));
+        // Measured figures (speed, timing) start with the machine instead.
+        let Some(command) = first.strip_prefix("$ ") else {
+            continue;
+        };
+        let args = texsearch_args(command)
+            .unwrap_or_else(|| panic!("{}: no command on its first line", path.display()));
+        let name = path.file_name().unwrap().to_string_lossy().into_owned();
+        out.push((name, args, rest.to_string()));
+    }
+    out
+}
+
+fn run_in_sandbox(args: &[String]) -> String {
+    let dir = sandbox(false);
+    let output = Command::new(env!("CARGO_BIN_EXE_texsearch"))
+        .args(args)
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "texsearch {args:?}: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    String::from_utf8_lossy(&output.stdout).into_owned()
+}
+
+/// The power figures the docs quote (docs/figures/power-*.txt, which the
+/// docs' tables must equal: tests/docs_figures.rs) hold for the program as
+/// it is, to three times the Monte-Carlo standard error they state.
+#[test]
+fn the_power_figures_hold_to_their_monte_carlo_error() {
+    let files = figures_files("power-");
+    assert!(files.len() >= 3, "power figures files: {}", files.len());
+    for (name, args, text) in files {
+        let quoted = power_rows(&text);
+        assert!(!quoted.is_empty(), "{name}: no power table");
+        let now = power_rows(&run_in_sandbox(&args));
+        assert_eq!(
+            now.iter().map(|r| r.subjects).collect::<Vec<_>>(),
+            quoted.iter().map(|r| r.subjects).collect::<Vec<_>>(),
+            "{name}: the subjects of the table"
+        );
+        for (q, n) in quoted.iter().zip(&now) {
+            let tolerance = 3.0 * q.mc_se.max(0.001);
+            assert!(
+                (q.power - n.power).abs() <= tolerance,
+                "{name}: {} subjects: the figures file says power {} (MC SE {}), \
+                 `texsearch {}` now gives {}: rerun scripts/doc-figures.sh and update the docs",
+                q.subjects,
+                q.power,
+                q.mc_se,
+                args.join(" "),
+                n.power
+            );
+        }
+    }
+}
+
+/// The pilot tables in docs/figures/pilot-*.txt are what `texsearch pilot`
+/// prints now, line for line (the pilot is seeded).
+#[test]
+fn the_pilot_figures_are_what_the_pilot_prints() {
+    let files = figures_files("pilot-");
+    assert!(!files.is_empty());
+    for (name, args, text) in files {
+        let expected: Vec<String> = text.lines().map(str::to_string).collect();
+        let printed = run_in_sandbox(&args);
+        if let Err(line) = find_in_order(&expected, &printed) {
+            panic!(
+                "{name}: `texsearch {}` no longer prints {line:?}: rerun \
+                 scripts/doc-figures.sh and update the docs\n--- printed ---\n{printed}",
+                args.join(" ")
+            );
+        }
+    }
+}
+
+/// The screens docs/experiment.md lists for `screen_onset` are the ones the
+/// program logs: every one of them appears in the simulated subjects' event
+/// logs (all but `pause`, which needs an experimenter's Escape and is
+/// checked through the window in tests/present_window.rs), and, as the doc
+/// says, the end screen's onset follows `run_end`.
+#[test]
+fn the_screens_documented_for_screen_onset_are_the_ones_logged() {
+    let doc = std::fs::read_to_string(root().join("docs/experiment.md")).unwrap();
+    let doc = doc.split_whitespace().collect::<Vec<_>>().join(" ");
+    let start = doc
+        .find("`screen_onset` (`screen`: ")
+        .expect("docs/experiment.md lists the screens of screen_onset");
+    let list = &doc[start + "`screen_onset` (`screen`: ".len()..];
+    let list = &list[..list.find("; `trial`)").unwrap()];
+    let mut documented: Vec<String> = list
+        .split(", ")
+        .map(|item| item.split('`').nth(1).unwrap().to_string())
+        .collect();
+    documented.sort();
+
+    let data = template().join("experiments/texture-search/data");
+    let mut logged = std::collections::BTreeSet::from(["pause".to_string()]);
+    let logs = files_named(&data, "sub-")
+        .into_iter()
+        .filter(|p| p.to_string_lossy().ends_with("_events.jsonl"))
+        .collect::<Vec<_>>();
+    assert_eq!(logs.len(), 3);
+    for log in logs {
+        let events: Vec<serde_json::Value> = std::fs::read_to_string(&log)
+            .unwrap()
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+        for e in &events {
+            if e["event"] == "screen_onset" {
+                logged.insert(e["screen"].as_str().unwrap().to_string());
+            }
+        }
+        let n = events.len();
+        assert_eq!(events[n - 2]["event"], "run_end", "{}", log.display());
+        assert_eq!(events[n - 1]["event"], "screen_onset", "{}", log.display());
+        assert_eq!(events[n - 1]["screen"], "end", "{}", log.display());
+    }
+    assert_eq!(
+        documented,
+        logged.into_iter().collect::<Vec<_>>(),
+        "docs/experiment.md's screen_onset screens against those logged"
+    );
+}
+
+#[test]
+fn power_rows_read_the_printed_table() {
+    let printed = "subjects    power     MC SE  significant  median p\n      10    0.309     0.015     309/1000    0.1543\n\n3000 simulated experiments in 2.2 s\n";
+    assert_eq!(
+        power_rows(printed),
+        [PowerRow {
+            subjects: 10,
+            power: 0.309,
+            mc_se: 0.015
+        }]
+    );
+}
+
+/// The decimal numbers (`3.04`, `0.589`) in `text`.
+fn decimals(text: &str) -> Vec<String> {
+    text.split(|c: char| !(c.is_ascii_digit() || c == '.'))
+        .map(|t| t.trim_matches('.'))
+        .filter(|t| {
+            t.split_once('.')
+                .is_some_and(|(a, b)| !a.is_empty() && !b.is_empty() && !b.contains('.'))
+        })
+        .map(str::to_string)
+        .collect()
+}
+
+/// Every figure the docs quote from a figures file is in it: the output
+/// shown for a command whose figures file `scripts/doc-figures.sh` writes
+/// (same command, same arguments) is a part of that file, line for line;
+/// and every decimal number of a paragraph or table after
+/// `<!-- figures: docs/figures/FILE -->` (up to the next blank line) is
+/// one of FILE's numbers. So a figure edited in the docs alone, or
+/// regenerated but not carried into the docs, fails here.
+#[test]
+fn the_docs_quote_the_figures_files() {
+    let files: Vec<(String, Vec<String>, String)> = figures_files("");
+    let mut checked = 0;
+    let mut failures = Vec::new();
+    for (name, text) in documents() {
+        let blocks = blocks(&name, &text);
+        for pair in blocks.windows(2) {
+            let (command, shown) = (&pair[0], &pair[1]);
+            if command.info != "sh"
+                || !shown
+                    .marker
+                    .as_deref()
+                    .is_some_and(|m| m.starts_with("<!-- example output"))
+            {
+                continue;
+            }
+            let Some(args) = joined_lines(&command.body)
+                .iter()
+                .rev()
+                .find(|l| !l.trim().is_empty())
+                .and_then(|l| texsearch_args(l))
+            else {
+                continue;
+            };
+            for (file, file_args, contents) in &files {
+                if *file_args != args {
+                    continue;
+                }
+                checked += 1;
+                let fixed: Vec<String> = shown
+                    .body
+                    .iter()
+                    .filter(|l| {
+                        !l.contains("[..]")
+                            && !l.starts_with("wrote ")
+                            && !l.starts_with("sessions: ")
+                            && !l.starts_with("report: ")
+                    })
+                    .cloned()
+                    .collect();
+                if let Err(line) = find_in_order(&fixed, contents) {
+                    failures.push(format!(
+                        "{name}:{}: shows {line:?}, which docs/figures/{file} does not have",
+                        shown.line
+                    ));
+                }
+            }
+        }
+        let lines: Vec<&str> = text.lines().collect();
+        for (i, line) in lines.iter().enumerate() {
+            let Some(file) = line
+                .trim()
+                .strip_prefix("<!-- figures: docs/figures/")
+                .and_then(|r| r.strip_suffix(" -->"))
+            else {
+                continue;
+            };
+            let contents = std::fs::read_to_string(root().join("docs/figures").join(file))
+                .unwrap_or_else(|e| panic!("{name}:{}: docs/figures/{file}: {e}", i + 1));
+            let known = decimals(&contents);
+            let quoted: Vec<String> = lines[i + 1..]
+                .iter()
+                .take_while(|l| !l.trim().is_empty())
+                .flat_map(|l| decimals(l))
+                .collect();
+            if quoted.is_empty() {
+                failures.push(format!("{name}:{}: no figures after the marker", i + 1));
+            }
+            for number in quoted {
+                checked += 1;
+                if !known.contains(&number) {
+                    failures.push(format!(
+                        "{name}:{}: quotes {number}, which docs/figures/{file} does not have",
+                        i + 1
+                    ));
+                }
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+    assert!(checked >= 8, "only {checked} quoted figures checked");
+}
+
+#[test]
+fn decimals_are_the_numbers_with_a_point() {
+    assert_eq!(
+        decimals("| 21 | 0.589 | 3.04 s | 2026-12-15 | v1.2.3 | 12. |"),
+        ["0.589", "3.04"]
+    );
 }
