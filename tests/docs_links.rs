@@ -151,3 +151,44 @@ fn the_checker_sees_links_and_headings() {
     .unwrap();
     assert_eq!(broken_links(&doc).len(), 2);
 }
+
+/// Every text file below `folder` (sources, docs, scripts, experiment
+/// files), skipping build output and dependencies.
+fn text_files(folder: &Path, out: &mut Vec<PathBuf>) {
+    for entry in std::fs::read_dir(folder).unwrap() {
+        let path = entry.unwrap().path();
+        let name = path.file_name().unwrap().to_string_lossy().into_owned();
+        if path.is_dir() {
+            if !matches!(
+                name.as_str(),
+                "target" | "tools" | "sets" | "data" | "pilot"
+            ) && !name.starts_with('.')
+            {
+                text_files(&path, out);
+            }
+        } else if ["rs", "md", "toml", "sh", "py", "R", "html", "js"]
+            .iter()
+            .any(|ext| name.ends_with(&format!(".{ext}")))
+        {
+            out.push(path);
+        }
+    }
+}
+
+/// Nothing cites a design document by the upper-case name `DESIGN` + `.md`:
+/// the repository's design document is docs/design.md, and a citation of
+/// the other name points nowhere.
+#[test]
+fn nothing_cites_a_design_document_the_repository_does_not_have() {
+    let wrong = ["DESIGN", ".md"].concat();
+    let mut files = Vec::new();
+    text_files(&root(), &mut files);
+    assert!(files.len() > 50, "only {} files searched", files.len());
+    let citing: Vec<String> = files
+        .iter()
+        .filter(|p| std::fs::read_to_string(p).is_ok_and(|t| t.contains(&wrong)))
+        .map(|p| p.strip_prefix(root()).unwrap().display().to_string())
+        .collect();
+    assert!(citing.is_empty(), "cite {wrong}: {citing:?}");
+    assert!(root().join("docs/design.md").is_file());
+}
