@@ -6,7 +6,8 @@
 //!
 //! - on a command line (a line of a code block, or an inline code span)
 //!   `texsearch SUB …` or `cargo run --release -- SUB …`: SUB (for
-//!   `export bids`, that subcommand); other `cargo …` lines are cargo's;
+//!   `export bids`, that subcommand); other `cargo …` lines are cargo's,
+//!   and `scripts/x.sh --flag` the script's;
 //! - elsewhere (option tables, prose): the subcommands named in the nearest
 //!   heading above that names one (`### \`texsearch generate\``); under a
 //!   heading that names none, any subcommand; cargo's own flags
@@ -90,7 +91,13 @@ fn command_of(line: &str) -> Result<(&'static str, &str), bool> {
         r
     } else if let Some(r) = line.strip_prefix("texsearch ") {
         r
-    } else if line.starts_with("cargo ") {
+    } else if line.starts_with("cargo ")
+        || line
+            .split_whitespace()
+            .next()
+            .is_some_and(|program| program.contains('/') && line.contains(' '))
+    {
+        // cargo, or a script such as `scripts/doc-figures.sh --timing`.
         return Err(true);
     } else {
         return Err(false);
@@ -252,7 +259,7 @@ fn every_flag_the_docs_mention_is_in_its_subcommands_help() {
 
 #[test]
 fn mentions_are_assigned_to_their_subcommands() {
-    let doc = "### `texsearch generate`\n\n| `--out DIR` | x |\n\n```sh\ntexsearch power --runs 10 # --not-this\ncargo test -- --nocapture\n```\n\nSee `texsearch export bids D O --include-practice` and `cargo bench --bench x`.\n## Other\n\n`--anywhere`\n";
+    let doc = "### `texsearch generate`\n\n| `--out DIR` | x |\n\n```sh\ntexsearch power --runs 10 # --not-this\ncargo test -- --nocapture\n```\n\nSee `texsearch export bids D O --include-practice`, `cargo bench --bench x`, `scripts/t.sh --x`.\n## Other\n\n`--anywhere`\n";
     let m = mentions("x.md", doc);
     let got: Vec<(usize, &str, Vec<&str>)> = m
         .iter()
