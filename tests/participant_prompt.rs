@@ -1,0 +1,109 @@
+//! The participant fields asked at the terminal: `texsearch run` without
+//! `--info`, its stdin a terminal (a pseudo-terminal from util-linux
+//! `script`), on a virtual display (Xvfb + openbox, keys from xdotool).
+//! A value out of range and one not among the levels are refused with a
+//! message naming what was expected and asked again; an optional field is
+//! skipped with Enter; the values given end up in the session's sidecar.
+//!
+//! Needs `scripts/setup.d/present.sh` (Xvfb, openbox, xdotool) and
+//! `script` (util-linux); never skipped.
+
+mod present_support;
+
+use std::io::{Read, Write};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use present_support::*;
+
+const FIELDS: &str = "[consent]\ntext_file = \"consent.md\"\n\
+    [participant]\nfields = [\n\
+    { name = \"age\", kind = \"integer\", min = 18, max = 99, required = true, units = \"year\", description = \"Age in years\" },\n\
+    { name = \"handedness\", kind = \"choice\", levels = [\"right\", \"left\"], required = true },\n\
+    { name = \"note\", kind = \"text\" },\n\
+    ]\n";
+
+#[test]
+fn the_terminal_prompt_refuses_bad_values_asks_again_and_stores_the_good_ones() {
+    let mut display = Display::start(800, 600);
+    let lab = Lab::new(2, FIELDS);
+    std::fs::write(lab.dir.path().join("consent.md"), "Consent to take part.").unwrap();
+    let command = format!(
+        "{} run {} --subject 05",
+        env!("CARGO_BIN_EXE_texsearch"),
+        lab.experiment_path.display()
+    );
+    let mut child = Command::new("script")
+        .args(["-q", "-e", "-c", &command, "/dev/null"])
+        .env("DISPLAY", &display.name)
+        .env("XDG_RUNTIME_DIR", display.runtime_dir.path())
+        .env_remove("WAYLAND_DISPLAY")
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("script (util-linux) runs");
+    // The experimenter's answers, typed into the terminal: an age out of
+    // range, then a valid one; a hand that is not a level, then a level;
+    // Enter for the optional note. The terminal's line discipline holds
+    // them until the program reads each line.
+    let mut keyboard = child.stdin.take().unwrap();
+    keyboard.write_all(b"150\n23\nsideways\nleft\n\n").unwrap();
+    keyboard.flush().unwrap();
+
+    let log = lab.file("05", 1, "_events.jsonl");
+    let (_, seen) = wait_event(&log, &mut child, 0, |e| onset(e, "consent", None));
+    // The window is up: the answers were taken. D declines, which ends the
+    // session (status declined) with the participant values stored.
+    display.key("d");
+    wait_event(&log, &mut child, seen, |e| e["event"] == "run_end");
+    let start = Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        assert!(
+            start.elapsed() < Duration::from_secs(15),
+            "texsearch did not exit"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    drop(keyboard);
+    let status = child.wait().unwrap();
+    let mut terminal = String::new();
+    child
+        .stdout
+        .take()
+        .unwrap()
+        .read_to_string(&mut terminal)
+        .unwrap();
+    assert!(status.success(), "{terminal}");
+
+    // What the terminal showed: each prompt, the refusals with what was
+    // expected, and the prompt again after each refusal.
+    let age_prompt = "age — Age in years [whole number]: ";
+    let hand_prompt = "handedness [right/left]: ";
+    assert_eq!(terminal.matches(age_prompt).count(), 2, "{terminal}");
+    assert_eq!(terminal.matches(hand_prompt).count(), 2, "{terminal}");
+    assert_eq!(
+        terminal.matches("note [text, Enter to skip]: ").count(),
+        1,
+        "{terminal}"
+    );
+    let refused_age = terminal
+        .find("\"150\": expected a whole number from 18 to 99")
+        .unwrap_or_else(|| panic!("no refusal of 150: {terminal}"));
+    assert!(terminal[refused_age..].contains(age_prompt), "{terminal}");
+    let refused_hand = terminal
+        .find("\"sideways\": expected one of right, left")
+        .unwrap_or_else(|| panic!("no refusal of sideways: {terminal}"));
+    assert!(refused_hand > refused_age);
+    assert!(terminal[refused_hand..].contains(hand_prompt), "{terminal}");
+
+    let side: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(lab.file("05", 1, ".json")).unwrap())
+            .unwrap();
+    assert_eq!(side["status"], "declined");
+    assert_eq!(
+        side["participant"],
+        serde_json::json!({ "age": 23, "handedness": "left" }),
+        "{side:#}"
+    );
+}
