@@ -280,92 +280,108 @@ fn wildcard_match(pattern: &str, text: &str) -> bool {
 
 #[test]
 fn every_command_example_in_the_docs_runs_and_prints_what_the_docs_show() {
-    let mut failures = Vec::new();
-    let mut ran = 0;
-    for (name, text) in documents() {
-        let blocks = blocks(&name, &text);
-        let mut last_output: Option<String> = None;
-        for block in &blocks {
-            let marker = block.marker.as_deref().unwrap_or("");
-            if block.info == "text" && marker.starts_with("<!-- example output") {
-                match &last_output {
-                    Some(out) => {
-                        if let Err(line) = find_in_order(&block.body, out) {
-                            failures.push(format!(
-                                "{}:{}: the output shown is not what the example prints; \
-                                 first line not found: {line:?}\n--- printed ---\n{out}",
-                                block.doc, block.line
-                            ));
-                        }
-                    }
-                    None => failures.push(format!(
-                        "{}:{}: example output without an example before it",
-                        block.doc, block.line
-                    )),
-                }
-                continue;
-            }
-            if block.info != "sh" {
-                continue;
-            }
-            last_output = None;
-            if marker.starts_with("<!-- example: not run") {
-                continue;
-            }
-            let fails = marker.starts_with("<!-- example: fails");
-            let dir = sandbox(marker.starts_with("<!-- example: fresh checkout"));
-            for line in &joined_lines(&block.body) {
-                if line.trim().is_empty() || line.trim_start().starts_with('#') {
-                    continue;
-                }
-                let Some(args) = texsearch_args(line) else {
-                    failures.push(format!(
-                        "{}:{}: `{}` is not a texsearch command; mark the block \
-                         `<!-- example: not run (reason) -->`",
-                        block.doc,
-                        block.line,
-                        line.trim()
-                    ));
-                    continue;
-                };
-                let output = Command::new(env!("CARGO_BIN_EXE_texsearch"))
-                    .args(&args)
-                    .current_dir(dir.path())
-                    .env("NO_COLOR", "1")
-                    .output()
-                    .unwrap();
-                ran += 1;
-                let printed = format!(
-                    "{}{}",
-                    String::from_utf8_lossy(&output.stdout),
-                    String::from_utf8_lossy(&output.stderr)
-                );
-                if fails && output.status.code() != Some(1) {
-                    failures.push(format!(
-                        "{}:{}: `{}` should fail with exit status 1 ({}):\n{printed}",
-                        block.doc,
-                        block.line,
-                        line.trim(),
-                        output.status
-                    ));
-                } else if !fails && !output.status.success() {
-                    failures.push(format!(
-                        "{}:{}: `{}` failed ({}):\n{printed}",
-                        block.doc,
-                        block.line,
-                        line.trim(),
-                        output.status
-                    ));
-                }
-                last_output = Some(printed);
-            }
-        }
-    }
+    template();
+    fresh_template();
+    // The documents in parallel: each example block has a sandbox of its own.
+    let results: Vec<(Vec<String>, usize)> = std::thread::scope(|scope| {
+        let handles: Vec<_> = documents()
+            .into_iter()
+            .map(|(name, text)| scope.spawn(move || run_examples(&name, &text)))
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    let ran: usize = results.iter().map(|r| r.1).sum();
+    let failures: Vec<String> = results.into_iter().flat_map(|r| r.0).collect();
     assert!(failures.is_empty(), "{}", failures.join("\n\n"));
     assert!(
         ran >= 10,
         "only {ran} examples ran: the docs lost their examples?"
     );
+}
+
+/// Runs the example blocks of one document in order; the failures and the
+/// number of commands run.
+fn run_examples(name: &str, text: &str) -> (Vec<String>, usize) {
+    let mut failures = Vec::new();
+    let mut ran = 0;
+    let blocks = blocks(name, text);
+    let mut last_output: Option<String> = None;
+    for block in &blocks {
+        let marker = block.marker.as_deref().unwrap_or("");
+        if block.info == "text" && marker.starts_with("<!-- example output") {
+            match &last_output {
+                Some(out) => {
+                    if let Err(line) = find_in_order(&block.body, out) {
+                        failures.push(format!(
+                            "{}:{}: the output shown is not what the example prints; \
+                             first line not found: {line:?}\n--- printed ---\n{out}",
+                            block.doc, block.line
+                        ));
+                    }
+                }
+                None => failures.push(format!(
+                    "{}:{}: example output without an example before it",
+                    block.doc, block.line
+                )),
+            }
+            continue;
+        }
+        if block.info != "sh" {
+            continue;
+        }
+        last_output = None;
+        if marker.starts_with("<!-- example: not run") {
+            continue;
+        }
+        let fails = marker.starts_with("<!-- example: fails");
+        let dir = sandbox(marker.starts_with("<!-- example: fresh checkout"));
+        for line in &joined_lines(&block.body) {
+            if line.trim().is_empty() || line.trim_start().starts_with('#') {
+                continue;
+            }
+            let Some(args) = texsearch_args(line) else {
+                failures.push(format!(
+                    "{}:{}: `{}` is not a texsearch command; mark the block \
+                     `<!-- example: not run (reason) -->`",
+                    block.doc,
+                    block.line,
+                    line.trim()
+                ));
+                continue;
+            };
+            let output = Command::new(env!("CARGO_BIN_EXE_texsearch"))
+                .args(&args)
+                .current_dir(dir.path())
+                .env("NO_COLOR", "1")
+                .output()
+                .unwrap();
+            ran += 1;
+            let printed = format!(
+                "{}{}",
+                String::from_utf8_lossy(&output.stdout),
+                String::from_utf8_lossy(&output.stderr)
+            );
+            if fails && output.status.code() != Some(1) {
+                failures.push(format!(
+                    "{}:{}: `{}` should fail with exit status 1 ({}):\n{printed}",
+                    block.doc,
+                    block.line,
+                    line.trim(),
+                    output.status
+                ));
+            } else if !fails && !output.status.success() {
+                failures.push(format!(
+                    "{}:{}: `{}` failed ({}):\n{printed}",
+                    block.doc,
+                    block.line,
+                    line.trim(),
+                    output.status
+                ));
+            }
+            last_output = Some(printed);
+        }
+    }
+    (failures, ran)
 }
 
 #[test]
