@@ -44,7 +44,10 @@ pub struct AtomicError {
 }
 
 impl AtomicError {
-    fn new(action: &'static str, path: &Path) -> impl FnOnce(std::io::Error) -> AtomicError + '_ {
+    fn new<'a>(
+        action: &'static str,
+        path: &'a Path,
+    ) -> impl FnOnce(std::io::Error) -> AtomicError + 'a {
         move |error| AtomicError {
             action,
             path: path.to_path_buf(),
@@ -199,8 +202,7 @@ impl StagedDir {
         let removed = remove_stale_siblings(destination)?;
         let staging = sibling(destination, "partial", std::process::id());
         if staging.exists() {
-            std::fs::remove_dir_all(&staging)
-                .map_err(AtomicError::new("removing", &staging))?;
+            std::fs::remove_dir_all(&staging).map_err(AtomicError::new("removing", &staging))?;
         }
         std::fs::create_dir(&staging).map_err(AtomicError::new("creating folder", &staging))?;
         Ok((
@@ -309,7 +311,10 @@ mod tests {
     fn several_files_appear_together_and_leave_no_temporaries() {
         let dir = tempfile::tempdir().unwrap();
         let paths = write_files(dir.path(), &[("a.txt", b"1"), ("b.txt", b"2")]).unwrap();
-        assert_eq!(paths, vec![dir.path().join("a.txt"), dir.path().join("b.txt")]);
+        assert_eq!(
+            paths,
+            vec![dir.path().join("a.txt"), dir.path().join("b.txt")]
+        );
         assert_eq!(names(dir.path()), ["a.txt", "b.txt"]);
         write_file(&dir.path().join("a.txt"), b"3").unwrap();
         assert_eq!(std::fs::read(dir.path().join("a.txt")).unwrap(), b"3");
@@ -321,8 +326,8 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         write_files(dir.path(), &[("a.txt", b"old")]).unwrap();
         // A name that cannot be a file in this folder makes the second write fail.
-        let err = write_files(dir.path(), &[("a.txt", b"new"), ("no/such/b.txt", b"x")])
-            .unwrap_err();
+        let err =
+            write_files(dir.path(), &[("a.txt", b"new"), ("no/such/b.txt", b"x")]).unwrap_err();
         assert!(err.to_string().contains("b.txt"), "{err}");
         assert_eq!(std::fs::read(dir.path().join("a.txt")).unwrap(), b"old");
         assert_eq!(names(dir.path()), ["a.txt"]);
