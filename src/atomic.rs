@@ -369,7 +369,7 @@ mod tests {
     }
 
     /// The message as an error chain prints it: each source after a colon.
-    fn anyhow_like(e: &(dyn std::error::Error)) -> String {
+    fn anyhow_like(e: &dyn std::error::Error) -> String {
         let mut text = e.to_string();
         let mut source = e.source();
         while let Some(s) = source {
