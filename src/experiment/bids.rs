@@ -309,7 +309,7 @@ fn bids_safe_name(name: &str) -> String {
 }
 
 /// The beh.tsv columns: (BIDS column, session CSV column).
-const BEH_COLUMNS: [(&str, &str); 18] = [
+const BEH_COLUMNS: [(&str, &str); 19] = [
     ("trial", "trial"),
     ("layout", "layout"),
     ("trial_type", "condition"),
@@ -328,6 +328,7 @@ const BEH_COLUMNS: [(&str, &str); 18] = [
     ("dropped_frames", "dropped_frames"),
     ("max_frame_interval", "max_frame_interval_s"),
     ("run", "run"),
+    ("flags", "flags"),
 ];
 
 fn beh_tsv(s: &SessionData, stim_dir: &str) -> String {
@@ -482,6 +483,10 @@ fn beh_sidecar(sidecar: &Sidecar) -> Value {
     v.insert(
         "run".into(),
         count("1 for the session's first start, 2 after its first resume, ...; onsets are on that run's clock"),
+    );
+    v.insert(
+        "flags".into(),
+        count("Semicolon-separated remarks on the trial; client-mismatch: an online client showed a screen the trial state machine did not ask for (docs/online.md); n/a when none"),
     );
     Value::Object(v)
 }

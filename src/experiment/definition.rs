@@ -61,6 +61,26 @@ pub struct Definition {
     /// The instruction screen.
     #[serde(default)]
     pub instructions: Instructions,
+    /// Running the experiment in a web browser (`texsearch serve`).
+    #[serde(default)]
+    pub online: OnlineSettings,
+}
+
+/// Settings of online sessions (`texsearch serve`, docs/online.md).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OnlineSettings {
+    /// Query parameters of the study link recorded for each participant, in
+    /// addition to `PROLIFIC_PID`, `STUDY_ID` and `SESSION_ID`.
+    pub id_params: Vec<String>,
+    /// Record the recruitment parameters as SHA-256 hashes instead of as given.
+    pub hash_id_params: bool,
+    /// Where a participant is sent after the last trial (e.g. Prolific's
+    /// completion link); none: the end screen stays.
+    pub completion_url: Option<String>,
+    /// Whether the open enrolment link (`/join`) assigns subject numbers;
+    /// without it only per-participant links work.
+    pub open_enrolment: bool,
 }
 
 /// How conditions are assigned to a subject's layouts.
@@ -375,6 +395,27 @@ impl Experiment {
                 "calibration.click_tolerance_px",
                 format!("{}: expected pixels ≥ 0", d.calibration.click_tolerance_px),
             ));
+        }
+        let o = &d.online;
+        if let Some(bad) = o.id_params.iter().find(|p| {
+            p.is_empty()
+                || p.len() > 64
+                || !p.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
+        }) {
+            return Err(invalid(
+                "online.id_params",
+                format!("{bad:?}: expected 1 to 64 letters, digits or '_'"),
+            ));
+        }
+        if let Some(url) = &o.completion_url {
+            if !(url.starts_with("https://") || url.starts_with("http://")) || url.len() > 2048 {
+                return Err(invalid(
+                    "online.completion_url",
+                    format!(
+                        "{url:?}: expected an http:// or https:// URL of at most 2048 characters"
+                    ),
+                ));
+            }
         }
         Ok(())
     }

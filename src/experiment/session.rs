@@ -36,12 +36,12 @@ use super::schedule::{RngRecord, Schedule, ScheduleError, SubjectId};
 use super::trial::{
     Action, Event, Geometry, PlannedTrial, SessionStatus, TrialMachine, TrialRecord,
 };
-use crate::provenance::{software_version, utc_now};
 use crate::condition::Condition;
+use crate::provenance::{software_version, utc_now};
 use crate::stimuli::manifest::MANIFEST_FILE;
 
 /// The CSV columns, in order.
-pub const COLUMNS: [&str; 20] = [
+pub const COLUMNS: [&str; 21] = [
     "subject",
     "session",
     "run",
@@ -62,6 +62,7 @@ pub const COLUMNS: [&str; 20] = [
     "frames",
     "dropped_frames",
     "max_frame_interval_s",
+    "flags",
 ];
 
 /// The three files of one session.
@@ -359,6 +360,8 @@ struct SessionWriter {
     events: AppendFile,
     sidecar: Sidecar,
     run: u32,
+    /// Words for the `flags` column of trials not yet recorded, by trial.
+    flags: std::collections::BTreeMap<usize, std::collections::BTreeSet<String>>,
 }
 
 impl SessionWriter {
@@ -395,11 +398,13 @@ impl SessionWriter {
 
     /// Appends one trial's row to the CSV and fsyncs it and the event log.
     fn record(&mut self, record: &TrialRecord) -> Result<(), SessionError> {
+        let flags = self.flags.remove(&record.trial).unwrap_or_default();
         let row = csv_row(
             &self.sidecar.subject,
             self.sidecar.session,
             self.run,
             record,
+            &flags,
         );
         self.events.sync()?;
         self.csv.append(&row)?;
@@ -423,7 +428,13 @@ impl SessionWriter {
 }
 
 /// One CSV row, newline-terminated.
-fn csv_row(subject: &SubjectId, session: u32, run: u32, r: &TrialRecord) -> Vec<u8> {
+fn csv_row(
+    subject: &SubjectId,
+    session: u32,
+    run: u32,
+    r: &TrialRecord,
+    flags: &std::collections::BTreeSet<String>,
+) -> Vec<u8> {
     let opt = |v: Option<f64>| v.map_or(String::new(), |v| v.to_string());
     let fields = [
         subject.to_string(),
@@ -446,6 +457,11 @@ fn csv_row(subject: &SubjectId, session: u32, run: u32, r: &TrialRecord) -> Vec<
         r.frames.to_string(),
         r.dropped_frames.to_string(),
         opt(r.max_frame_interval_s),
+        flags
+            .iter()
+            .map(String::as_str)
+            .collect::<Vec<_>>()
+            .join(";"),
     ];
     csv_line(&fields)
 }
@@ -688,6 +704,7 @@ impl Session {
             events,
             sidecar,
             run: 1,
+            flags: Default::default(),
         };
         Ok(Session::assemble(
             experiment,
@@ -787,6 +804,7 @@ impl Session {
             events,
             sidecar,
             run,
+            flags: Default::default(),
         };
         Ok(Session::assemble(
             experiment,
@@ -852,6 +870,19 @@ impl Session {
             left.push(action);
         }
         Ok(left)
+    }
+
+    /// Adds `word` (letters, digits and `-`) to the `flags` column of trial
+    /// `trial` when it is recorded in this run, e.g. `client-mismatch` when
+    /// an online client showed what the trial machine did not ask for.
+    /// Words are written sorted, once each, `;`-separated.
+    pub fn flag_trial(&mut self, trial: usize, word: &str) {
+        debug_assert!(word.chars().all(|c| c.is_ascii_alphanumeric() || c == '-'));
+        self.writer
+            .flags
+            .entry(trial)
+            .or_default()
+            .insert(word.to_string());
     }
 
     /// The trial machine (for its deadline, current trial and geometry).
