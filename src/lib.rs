@@ -16,12 +16,14 @@
 //! - [`analysis`]: per-condition search-time tables and the three-way ANOVA.
 //! - [`present`]: `texsearch run`, the fullscreen presenter (winit + wgpu).
 //! - [`sim`]: simulated observers, pilot runs and power analysis.
+//! - [`online`]: `texsearch serve`, the experiment in a web browser.
 
 pub mod analysis;
 pub mod atomic;
 pub mod condition;
 pub mod experiment;
 pub mod imageio;
+pub mod online;
 pub mod present;
 pub mod provenance;
 pub mod sim;

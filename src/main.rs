@@ -55,6 +55,30 @@ enum Command {
     /// Monte-Carlo power of the condition effect per number of subjects,
     /// under a simulated observer; writes power.csv/json/png/svg.
     Power(PowerArgs),
+    /// Serve the experiment to web browsers: online sessions recorded like
+    /// lab sessions (docs/online.md).
+    Serve(ServeArgs),
+}
+
+#[derive(Args)]
+struct ServeArgs {
+    /// The experiment file.
+    #[arg(default_value = DEFAULT_EXPERIMENT)]
+    experiment: PathBuf,
+    /// Address and port to listen on (put a TLS reverse proxy in front for
+    /// anything but a local test).
+    #[arg(long, default_value = "127.0.0.1:8080")]
+    listen: std::net::SocketAddr,
+    /// Session number every participant runs.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    session: u32,
+    /// Invite N participants: make their links, print them, then serve.
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    invite: usize,
+    /// The address participants use (e.g. https://study.example.org), for
+    /// the printed links [default: http://LISTEN].
+    #[arg(long, value_name = "URL")]
+    public_url: Option<String>,
 }
 
 #[derive(Args)]
@@ -282,6 +306,7 @@ fn main() {
         Command::Export(Export::Bids { data, out }) => export(&data, &out),
         Command::Pilot(args) => run_pilot(&args),
         Command::Power(args) => run_power(&args),
+        Command::Serve(args) => serve(args),
     };
     if let Err(err) = result {
         eprintln!("texsearch: {err:#}");
@@ -322,6 +347,19 @@ fn run(args: RunArgs) -> Result<()> {
         ),
     }
     Ok(())
+}
+
+fn serve(args: ServeArgs) -> Result<()> {
+    ensure_stimuli(&Experiment::read(&args.experiment)?)?;
+    let options = texsearch::online::ServeOptions {
+        experiment: args.experiment,
+        listen: args.listen,
+        session: args.session,
+        invite: args.invite,
+        public_url: args.public_url,
+    };
+    texsearch::online::serve(&options)
+        .with_context(|| format!("serving {}", options.experiment.display()))
 }
 
 fn analyze(args: AnalyzeArgs) -> Result<()> {

@@ -1,0 +1,349 @@
+//! The one place where the browser's event stream meets the experiment:
+//! a client's events replayed through [`Session`] (and so through the
+//! [`TrialMachine`](crate::experiment::TrialMachine) and the session writer)
+//! exactly as `sim::drive` feeds them simulated frames and clicks.
+//!
+//! - A frame event becomes [`Event::FramePresented`] at its rAF time, a
+//!   pointer-down [`Event::MouseClicked`], a move [`Event::MouseMoved`], a
+//!   key [`Event::KeyPressed`]; the run's clock is the page's
+//!   `performance.now()` clock.
+//! - Every [`Action::Show`] becomes a numbered [`ScreenMessage`] with a
+//!   generic [`View`]; the client echoes the number and id of the screen
+//!   each frame drew.
+//! - A frame is fed to the machine only when it drew the screen the machine
+//!   asked for last: a frame of an earlier screen is the client lagging
+//!   behind a transition only the server decides (a hit, a timeout), and is
+//!   not a presentation of the new screen. A frame of a screen the server
+//!   did not ask for, or an earlier screen still drawn after a transition
+//!   the client had to anticipate (the stimulus after an accepted
+//!   calibration click), flags the trial under way `client-mismatch`.
+//!
+//! When the experiment's flow gains screens (consent, preview, breaks),
+//! only [`view_of`] and [`Replay::on_accept`] here change.
+
+use serde_json::json;
+
+use super::protocol::{
+    ms_to_ns, Advance, ClientEvent, ClientInfo, InvalidRequest, KeyName, ScreenMessage,
+    StreamState, View,
+};
+use crate::experiment::definition::Definition;
+use crate::experiment::session::SessionError;
+use crate::experiment::trial::{Action, Event, Key, Screen, SessionStatus};
+use crate::experiment::Session;
+
+/// The flag word of a trial in which the client and the replay disagreed.
+pub const CLIENT_MISMATCH: &str = "client-mismatch";
+
+/// Why a batch could not be replayed.
+#[derive(Debug, thiserror::Error)]
+pub enum ReplayError {
+    /// The batch breaks the protocol's bounds; nothing of it was applied.
+    #[error(transparent)]
+    Invalid(#[from] InvalidRequest),
+    /// Writing the session failed.
+    #[error(transparent)]
+    Session(#[from] SessionError),
+}
+
+#[derive(Debug, Clone)]
+struct Shown {
+    message: ScreenMessage,
+    /// The client had to show it by itself on the next frame.
+    anticipated: bool,
+}
+
+/// A run of an online session being replayed.
+#[derive(Debug)]
+pub struct Replay {
+    session: Session,
+    definition: Definition,
+    screens: Vec<Shown>,
+    stream: StreamState,
+    applied: u64,
+    finished: Option<SessionStatus>,
+    mismatches: u32,
+}
+
+impl Replay {
+    /// Begins the run of `session` (started or resumed): logs its start and
+    /// asks for its first screen.
+    pub fn begin(mut session: Session, definition: &Definition) -> Result<Replay, ReplayError> {
+        let g = *session.machine().geometry();
+        let actions = session.begin()?;
+        let mut replay = Replay {
+            session,
+            definition: definition.clone(),
+            screens: Vec::new(),
+            stream: StreamState {
+                last_frame_ms: None,
+                last_input_ms: None,
+                width_px: g.screen_width_px,
+                height_px: g.screen_height_px,
+            },
+            applied: 0,
+            finished: None,
+            mismatches: 0,
+        };
+        replay.take(actions, false);
+        Ok(replay)
+    }
+
+    /// The display record of an online run for the session sidecar.
+    #[must_use]
+    pub fn display_record(
+        client: &ClientInfo,
+        recruitment: &serde_json::Value,
+    ) -> serde_json::Value {
+        json!({
+            "online": true,
+            "user_agent": client.user_agent,
+            "screen_css_px": [client.screen_width_css, client.screen_height_css],
+            "device_pixel_ratio": client.device_pixel_ratio,
+            "canvas_px": [client.canvas_width_px, client.canvas_height_px],
+            "refresh_hz_estimate": client.refresh_hz,
+            "fullscreen": client.fullscreen,
+            "clock": "the page's performance.now(); frame times are requestAnimationFrame callback times",
+            "recruitment": recruitment,
+        })
+    }
+
+    /// Number of the next event expected.
+    #[must_use]
+    pub fn next_seq(&self) -> u64 {
+        self.applied
+    }
+
+    /// The screen asked for last.
+    #[must_use]
+    pub fn screen(&self) -> &ScreenMessage {
+        &self
+            .screens
+            .last()
+            .expect("begin asks for a screen")
+            .message
+    }
+
+    /// How the session finished, once it has.
+    #[must_use]
+    pub fn finished(&self) -> Option<SessionStatus> {
+        self.finished
+    }
+
+    /// Frames that disagreed with the replay so far in this run.
+    #[must_use]
+    pub fn mismatches(&self) -> u32 {
+        self.mismatches
+    }
+
+    /// The session.
+    #[must_use]
+    pub fn session(&self) -> &Session {
+        &self.session
+    }
+
+    /// Applies a batch whose first event is number `first`: events already
+    /// applied are skipped (a resend); a batch beginning after the next
+    /// expected event is refused. The whole new part is validated before any
+    /// of it is applied. Returns the next expected event number.
+    pub fn apply(&mut self, first: u64, events: &[ClientEvent]) -> Result<u64, ReplayError> {
+        if first > self.applied {
+            return Err(InvalidRequest::Event {
+                seq: first,
+                message: format!("the next event expected is {}", self.applied),
+            }
+            .into());
+        }
+        let skip = usize::try_from(self.applied - first).unwrap_or(usize::MAX);
+        let new = events.get(skip..).unwrap_or(&[]);
+        if self.applied + new.len() as u64 > super::protocol::MAX_EVENTS_PER_RUN {
+            return Err(InvalidRequest::Event {
+                seq: self.applied,
+                message: "too many events in one run".into(),
+            }
+            .into());
+        }
+        self.stream = super::protocol::validate_batch(self.stream, self.applied, new)?;
+        for event in new {
+            self.applied += 1;
+            if self.finished.is_some() {
+                continue;
+            }
+            self.feed(event)?;
+        }
+        Ok(self.applied)
+    }
+
+    fn feed(&mut self, event: &ClientEvent) -> Result<(), ReplayError> {
+        let machine_event = match *event {
+            ClientEvent::Frame { t, n, ref s } => {
+                if !self.frame_matches(n, s) {
+                    return Ok(());
+                }
+                Event::FramePresented { t_ns: ms_to_ns(t) }
+            }
+            ClientEvent::Move { t, x, y } => Event::MouseMoved {
+                x_px: x,
+                y_px: y,
+                t_ns: ms_to_ns(t),
+            },
+            ClientEvent::Down { t, x, y } => Event::MouseClicked {
+                x_px: x,
+                y_px: y,
+                t_ns: ms_to_ns(t),
+            },
+            ClientEvent::Key { t, key } => Event::KeyPressed {
+                key: match key {
+                    KeyName::Escape => Key::Escape,
+                    KeyName::Continue => Key::Continue,
+                    KeyName::Quit => Key::Quit,
+                    KeyName::Other => Key::Other,
+                },
+                t_ns: ms_to_ns(t),
+            },
+        };
+        let is_click = matches!(event, ClientEvent::Down { .. });
+        let actions = self.session.handle(machine_event)?;
+        self.take(actions, is_click);
+        Ok(())
+    }
+
+    /// Whether a frame that drew screen `n` (id `id`) is a presentation of
+    /// the screen asked for last; flags the trial when client and replay
+    /// disagree.
+    fn frame_matches(&mut self, n: u32, id: &str) -> bool {
+        let current = self.screens.len();
+        let n = n as usize;
+        // Lagging behind a server-decided transition is fine; lagging behind
+        // one the client had to make by itself is not.
+        if n < current
+            && self.screens[n - 1].message.id == id
+            && !self.screens[current - 1].anticipated
+        {
+            return false;
+        }
+        let agrees = n == current && self.screens[n - 1].message.id == id;
+        if !agrees {
+            self.mismatch();
+        }
+        agrees
+    }
+
+    fn mismatch(&mut self) {
+        self.mismatches += 1;
+        if let Some(trial) = self.session.machine().current_trial().map(|t| t.trial) {
+            self.session.flag_trial(trial, CLIENT_MISMATCH);
+        }
+    }
+
+    fn take(&mut self, actions: Vec<Action>, after_click: bool) {
+        // The end screen's text depends on how the session ended, which the
+        // machine says right after asking for it.
+        if let Some(status) = actions.iter().find_map(|a| match a {
+            Action::Finish(status) => Some(*status),
+            _ => None,
+        }) {
+            self.finished = Some(status);
+        }
+        for action in actions {
+            match action {
+                Action::Show(screen) => {
+                    let anticipated = after_click && matches!(screen, Screen::Stimulus { .. });
+                    let n = self.screens.len() as u32 + 1;
+                    let message = self.message(n, &screen);
+                    self.screens.push(Shown {
+                        message,
+                        anticipated,
+                    });
+                }
+                Action::Finish(status) => self.finished = Some(status),
+                Action::WarpCursor { .. } | Action::Record(_) | Action::Log(_) => {}
+            }
+        }
+    }
+
+    fn message(&self, n: u32, screen: &Screen) -> ScreenMessage {
+        let on_accept = match screen {
+            Screen::Calibration { trial } => self.on_accept(n, *trial),
+            _ => None,
+        };
+        ScreenMessage {
+            n,
+            id: screen_id(screen),
+            view: view_of(screen, &self.definition, self.finished),
+            on_accept,
+        }
+    }
+
+    /// The stimulus an accepted click on calibration screen `n` of `trial`
+    /// brings, as the machine will ask for it.
+    fn on_accept(&self, n: u32, trial: usize) -> Option<Box<ScreenMessage>> {
+        let planned = self
+            .session
+            .machine()
+            .current_trial()
+            .filter(|t| t.trial == trial)?;
+        let stimulus = Screen::Stimulus {
+            trial,
+            image: planned.image.clone(),
+        };
+        Some(Box::new(ScreenMessage {
+            n: n + 1,
+            id: screen_id(&stimulus),
+            view: view_of(&stimulus, &self.definition, None),
+            on_accept: None,
+        }))
+    }
+}
+
+/// The id the client echoes for a screen.
+#[must_use]
+pub fn screen_id(screen: &Screen) -> String {
+    match screen {
+        Screen::Instructions => "instructions".into(),
+        Screen::Calibration { trial } => format!("calibration-{trial}"),
+        Screen::Stimulus { trial, .. } => format!("stimulus-{trial}"),
+        Screen::Pause => "pause".into(),
+        Screen::End => "end".into(),
+    }
+}
+
+fn paragraphs(text: &str) -> Vec<String> {
+    text.split("\n\n")
+        .map(|p| p.split_whitespace().collect::<Vec<_>>().join(" "))
+        .filter(|p| !p.is_empty())
+        .collect()
+}
+
+/// The generic view of one of the machine's screens.
+#[must_use]
+pub fn view_of(screen: &Screen, definition: &Definition, finished: Option<SessionStatus>) -> View {
+    match screen {
+        Screen::Instructions => View::Text {
+            title: None,
+            paragraphs: paragraphs(&definition.instructions.text),
+            advance: Advance::Click,
+            quit_key: false,
+        },
+        Screen::Calibration { trial } => View::Calibration { trial: *trial },
+        Screen::Stimulus { trial, image } => View::Stimulus {
+            trial: *trial,
+            image: image.clone(),
+        },
+        Screen::Pause => View::Text {
+            title: Some("Paused".into()),
+            paragraphs: vec![
+                "The study is paused: the page left fullscreen.".into(),
+                "Click or press the space bar to return to fullscreen and go on with the picture you were on. Press Q to stop the study here.".into(),
+            ],
+            advance: Advance::Key,
+            quit_key: true,
+        },
+        Screen::End => View::End {
+            paragraphs: match finished {
+                Some(SessionStatus::Aborted) => vec!["You stopped the study. Thank you for your time.".into()],
+                _ => vec!["The study is complete. Thank you!".into()],
+            },
+        },
+    }
+}

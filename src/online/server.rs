@@ -1,0 +1,846 @@
+//! The HTTP server of `texsearch serve` (axum on tokio).
+//!
+//! Routes:
+//!
+//! | route | what |
+//! |---|---|
+//! | `GET /s/<token>` | the client page of a participant's link |
+//! | `GET /join?PROLIFIC_PID=…` | the open enrolment link (when the experiment allows it) |
+//! | `GET /client.js`, `/client.css` | the client, embedded in the binary |
+//! | `GET /stimuli/<file>` | an image the experiment's manifest names; nothing else |
+//! | `POST /api/enrol`, `/api/open`, `/api/events` | the session protocol ([`super::protocol`]) |
+//! | `GET /admin/data`, `/admin/data/<file>` | the data folder's session files, with `Authorization: Bearer <admin token>` |
+//!
+//! Every participant's requests are serialised on that participant's own
+//! lock and replayed on a blocking thread (the session writer fsyncs); a
+//! token bucket bounds each participant's request rate and another the
+//! enrolments. A participant is held by one tab: another tab is refused
+//! while the holder sent anything in the last [`TAB_HOLD`].
+
+use std::collections::{BTreeMap, HashMap};
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use axum::body::Bytes;
+use axum::extract::{DefaultBodyLimit, Path as UrlPath, State};
+use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post};
+use axum::{Json, Router};
+use serde::de::DeserializeOwned;
+
+use super::protocol::{
+    check_id, ClientConfig, EnrolRequest, EnrolResponse, ErrorBody, EventsRequest, EventsResponse,
+    InvalidRequest, OpenRequest, OpenResponse, ScreenMessage, MAX_BODY_BYTES, MAX_EVENTS_PER_BATCH,
+};
+use super::registry::{new_token, Participant, Registry};
+use super::replay::{screen_id, view_of, Replay, ReplayError};
+use super::OnlineError;
+use crate::experiment::definition::{Experiment, StimulusSet};
+use crate::experiment::session::{RunSetup, Session, SessionPaths, Sidecar};
+use crate::experiment::trial::{Geometry, Rect, Screen, SessionStatus};
+use crate::provenance::sha256_hex;
+
+/// How long a tab holds its participant after its last request.
+pub const TAB_HOLD: Duration = Duration::from_secs(10);
+/// Requests a participant may make per second, sustained.
+pub const PARTICIPANT_RATE_PER_S: f64 = 25.0;
+/// Requests a participant may make at once.
+pub const PARTICIPANT_BURST: f64 = 50.0;
+/// Enrolments per second, sustained, over everybody.
+pub const ENROL_RATE_PER_S: f64 = 20.0;
+/// Environment variable that sets the admin token.
+pub const ADMIN_TOKEN_ENV: &str = "TEXSEARCH_ADMIN_TOKEN";
+/// Where the admin token's SHA-256 is kept, relative to the data folder.
+pub const ADMIN_HASH_FILE: &str = "online/admin-token.sha256";
+
+const PAGE_HTML: &str = include_str!("../../web/index.html");
+const CLIENT_JS: &str = include_str!("../../web/client.js");
+const CLIENT_CSS: &str = include_str!("../../web/client.css");
+const SECURITY_POLICY: &str = "default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self'; connect-src 'self'; base-uri 'none'; form-action 'none'; frame-ancestors 'none'";
+
+/// What `texsearch serve` was asked to do.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ServeOptions {
+    /// The experiment file.
+    pub experiment: PathBuf,
+    /// Address to listen on, e.g. `127.0.0.1:8080`.
+    pub listen: SocketAddr,
+    /// Session number every participant runs.
+    pub session: u32,
+    /// Participants to invite (links printed) before serving.
+    pub invite: usize,
+    /// The address participants reach, for the printed links
+    /// (`https://study.example.org`); the listen address when absent.
+    pub public_url: Option<String>,
+}
+
+/// A token bucket.
+#[derive(Debug, Clone)]
+struct Bucket {
+    level: f64,
+    at: Instant,
+    rate_per_s: f64,
+    burst: f64,
+}
+
+impl Bucket {
+    fn new(rate_per_s: f64, burst: f64) -> Bucket {
+        Bucket {
+            level: burst,
+            at: Instant::now(),
+            rate_per_s,
+            burst,
+        }
+    }
+
+    fn take(&mut self) -> bool {
+        let now = Instant::now();
+        let dt = now.duration_since(self.at).as_secs_f64();
+        self.at = now;
+        self.level = (self.level + dt * self.rate_per_s).min(self.burst);
+        if self.level >= 1.0 {
+            self.level -= 1.0;
+            true
+        } else {
+            false
+        }
+    }
+}
+
+/// A run in progress.
+#[derive(Debug)]
+struct ActiveRun {
+    key: String,
+    replay: Replay,
+}
+
+/// A participant the server has seen since it started.
+#[derive(Debug)]
+struct Live {
+    participant: Participant,
+    tab: Option<(String, Instant)>,
+    run: Option<ActiveRun>,
+    bucket: Bucket,
+}
+
+/// Everything the handlers share.
+#[derive(Debug)]
+pub struct App {
+    experiment: Experiment,
+    stimuli: StimulusSet,
+    data_dir: PathBuf,
+    session: u32,
+    images: HashMap<String, PathBuf>,
+    registry: Mutex<Registry>,
+    live: Mutex<HashMap<String, Arc<Mutex<Live>>>>,
+    admin_sha256: String,
+    enrol_bucket: Mutex<Bucket>,
+}
+
+/// An invitation made at start: the subject and their link token.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Invitation {
+    /// Subject id.
+    pub subject: String,
+    /// The link token (`/s/<token>`).
+    pub token: String,
+}
+
+impl App {
+    /// Loads the experiment and its stimulus set, opens the registry and
+    /// invites `invite` participants. `admin_token` overrides the stored
+    /// admin token; a new one is made (and returned) when neither exists.
+    pub fn prepare(
+        experiment: Experiment,
+        stimuli: StimulusSet,
+        session: u32,
+        invite: usize,
+        admin_token: Option<String>,
+    ) -> Result<(App, Vec<Invitation>, Option<String>), OnlineError> {
+        let data_dir = experiment.data_dir();
+        let mut images = HashMap::new();
+        for layout in &stimuli.layouts {
+            for image in stimuli
+                .manifest
+                .images
+                .iter()
+                .filter(|i| &i.layout == layout)
+            {
+                let path = stimuli.dir.join(&image.file);
+                if !path.is_file() {
+                    return Err(OnlineError::MissingImage { path });
+                }
+                images.insert(image.file.clone(), path);
+            }
+        }
+        let o = &experiment.definition.online;
+        let mut registry = Registry::open(&data_dir, &o.id_params, o.hash_id_params)?;
+        let mut invitations = Vec::new();
+        for _ in 0..invite {
+            let (p, token) = registry.enrol("invite", &BTreeMap::new())?;
+            invitations.push(Invitation {
+                subject: p.subject.to_string(),
+                token,
+            });
+        }
+        let (admin_sha256, new_admin) = admin_hash(&data_dir, admin_token)?;
+        let app = App {
+            experiment,
+            stimuli,
+            data_dir,
+            session,
+            images,
+            registry: Mutex::new(registry),
+            live: Mutex::new(HashMap::new()),
+            admin_sha256,
+            enrol_bucket: Mutex::new(Bucket::new(ENROL_RATE_PER_S, 2.0 * ENROL_RATE_PER_S)),
+        };
+        Ok((app, invitations, new_admin))
+    }
+
+    /// The axum router of this app.
+    pub fn router(self: Arc<App>) -> Router {
+        Router::new()
+            .route("/", get(home))
+            .route("/s/{token}", get(page))
+            .route("/join", get(join))
+            .route(
+                "/client.js",
+                get(|| async { asset("text/javascript; charset=utf-8", CLIENT_JS) }),
+            )
+            .route(
+                "/client.css",
+                get(|| async { asset("text/css; charset=utf-8", CLIENT_CSS) }),
+            )
+            .route("/stimuli/{file}", get(stimulus))
+            .route("/api/enrol", post(enrol))
+            .route("/api/open", post(open))
+            .route("/api/events", post(events))
+            .route("/admin/data", get(admin_list))
+            .route("/admin/data/{file}", get(admin_file))
+            .fallback(|| async {
+                api_error(StatusCode::NOT_FOUND, "not_found", "no such page".into())
+            })
+            .layer(DefaultBodyLimit::max(MAX_BODY_BYTES))
+            .layer(axum::middleware::map_response(security_headers))
+            .with_state(self)
+    }
+}
+
+/// The admin token's hash: from `token` (the environment), else the stored
+/// one, else a new token (returned so it can be shown once).
+fn admin_hash(
+    data_dir: &Path,
+    token: Option<String>,
+) -> Result<(String, Option<String>), OnlineError> {
+    if let Some(token) = token {
+        return Ok((sha256_hex(token.as_bytes()), None));
+    }
+    let path = data_dir.join(ADMIN_HASH_FILE);
+    match std::fs::read_to_string(&path) {
+        Ok(text) if text.trim().len() == 64 => Ok((text.trim().to_string(), None)),
+        Ok(_) => Err(OnlineError::Io {
+            path,
+            source: std::io::Error::new(
+                std::io::ErrorKind::InvalidData,
+                "expected a SHA-256 in hex",
+            ),
+        }),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            let token = new_token()?;
+            let hash = sha256_hex(token.as_bytes());
+            std::fs::create_dir_all(path.parent().expect("a file in a folder")).map_err(
+                |source| OnlineError::Io {
+                    path: path.clone(),
+                    source,
+                },
+            )?;
+            crate::atomic::create_new(&path, format!("{hash}\n").as_bytes())?;
+            Ok((hash, Some(token)))
+        }
+        Err(source) => Err(OnlineError::Io { path, source }),
+    }
+}
+
+/// Runs `texsearch serve`: prepares the app, prints the address, the
+/// invitations and a new admin token, and serves until interrupted.
+pub fn serve(options: &ServeOptions) -> Result<(), OnlineError> {
+    let experiment = Experiment::read(&options.experiment)?;
+    let stimuli = experiment.load_stimuli()?;
+    let admin = std::env::var(ADMIN_TOKEN_ENV)
+        .ok()
+        .filter(|t| !t.is_empty());
+    let (app, invitations, new_admin) =
+        App::prepare(experiment, stimuli, options.session, options.invite, admin)?;
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .map_err(|source| OnlineError::Listen {
+            addr: options.listen,
+            source,
+        })?;
+    runtime.block_on(async {
+        let listener = tokio::net::TcpListener::bind(options.listen)
+            .await
+            .map_err(|source| OnlineError::Listen {
+                addr: options.listen,
+                source,
+            })?;
+        let addr = listener.local_addr().map_err(|source| OnlineError::Listen {
+            addr: options.listen,
+            source,
+        })?;
+        let base = options
+            .public_url
+            .clone()
+            .unwrap_or_else(|| format!("http://{addr}"));
+        let base = base.trim_end_matches('/');
+        println!("listening on http://{addr}");
+        if app.experiment.definition.online.open_enrolment {
+            println!("open enrolment link: {base}/join (add ?PROLIFIC_PID={{{{%PROLIFIC_PID%}}}}&STUDY_ID={{{{%STUDY_ID%}}}}&SESSION_ID={{{{%SESSION_ID%}}}} for Prolific)");
+        }
+        for i in &invitations {
+            println!("subject {}: {base}/s/{}", i.subject, i.token);
+        }
+        if let Some(token) = new_admin {
+            println!("admin token (shown once; its SHA-256 is in {}): {token}", app.data_dir.join(ADMIN_HASH_FILE).display());
+        }
+        use std::io::Write;
+        let _ = std::io::stdout().flush();
+        let router = Arc::new(app).router();
+        axum::serve(listener, router.into_make_service())
+            .with_graceful_shutdown(async {
+                let _ = tokio::signal::ctrl_c().await;
+            })
+            .await
+            .map_err(|source| OnlineError::Listen {
+                addr: options.listen,
+                source,
+            })
+    })
+}
+
+async fn security_headers(mut response: Response) -> Response {
+    let h = response.headers_mut();
+    h.insert(
+        header::X_CONTENT_TYPE_OPTIONS,
+        HeaderValue::from_static("nosniff"),
+    );
+    // Links carry the participant's token in the path: never send it on.
+    h.insert(
+        header::REFERRER_POLICY,
+        HeaderValue::from_static("no-referrer"),
+    );
+    h.insert(
+        header::CONTENT_SECURITY_POLICY,
+        HeaderValue::from_static(SECURITY_POLICY),
+    );
+    h.entry(header::CACHE_CONTROL)
+        .or_insert(HeaderValue::from_static("no-store"));
+    response
+}
+
+fn asset(content_type: &'static str, body: &'static str) -> Response {
+    ([(header::CONTENT_TYPE, content_type)], body).into_response()
+}
+
+async fn home() -> Response {
+    asset(
+        "text/plain; charset=utf-8",
+        "texsearch study server. Participants open the link they were given.\n",
+    )
+}
+
+async fn page(UrlPath(token): UrlPath<String>) -> Response {
+    if check_id("token", &token).is_err() {
+        return api_error(StatusCode::NOT_FOUND, "not_found", "no such page".into());
+    }
+    asset("text/html; charset=utf-8", PAGE_HTML)
+}
+
+async fn join(State(app): State<Arc<App>>) -> Response {
+    if !app.experiment.definition.online.open_enrolment {
+        return api_error(
+            StatusCode::NOT_FOUND,
+            "closed",
+            "this study takes participants by invitation only".into(),
+        );
+    }
+    asset("text/html; charset=utf-8", PAGE_HTML)
+}
+
+async fn stimulus(State(app): State<Arc<App>>, UrlPath(file): UrlPath<String>) -> Response {
+    let Some(path) = app.images.get(&file).cloned() else {
+        return api_error(
+            StatusCode::NOT_FOUND,
+            "not_found",
+            "no such image in the stimulus set".into(),
+        );
+    };
+    match tokio::task::spawn_blocking(move || std::fs::read(path)).await {
+        Ok(Ok(bytes)) => (
+            [
+                (header::CONTENT_TYPE, "image/png"),
+                (header::CACHE_CONTROL, "private, max-age=86400"),
+            ],
+            bytes,
+        )
+            .into_response(),
+        _ => api_error(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            "server",
+            "the image could not be read".into(),
+        ),
+    }
+}
+
+fn api_error(status: StatusCode, code: &str, message: String) -> Response {
+    error_response(
+        status,
+        ErrorBody {
+            error: code.into(),
+            message,
+            next_seq: None,
+        },
+    )
+}
+
+fn error_response(status: StatusCode, body: ErrorBody) -> Response {
+    (status, Json(body)).into_response()
+}
+
+fn parse_body<T: DeserializeOwned>(body: &Bytes) -> Result<T, Response> {
+    serde_json::from_slice(body).map_err(|e| {
+        api_error(
+            StatusCode::BAD_REQUEST,
+            "bad_request",
+            format!("request body: {e}"),
+        )
+    })
+}
+
+fn invalid(e: &InvalidRequest) -> Response {
+    api_error(StatusCode::BAD_REQUEST, "bad_request", e.to_string())
+}
+
+fn server_error(context: &str, e: &dyn std::fmt::Display) -> Response {
+    eprintln!("texsearch serve: {context}: {e}");
+    api_error(
+        StatusCode::INTERNAL_SERVER_ERROR,
+        "server",
+        format!("{context} failed on the server; try again"),
+    )
+}
+
+async fn enrol(State(app): State<Arc<App>>, body: Bytes) -> Response {
+    if !app.experiment.definition.online.open_enrolment {
+        return api_error(
+            StatusCode::NOT_FOUND,
+            "closed",
+            "this study takes participants by invitation only".into(),
+        );
+    }
+    let request: EnrolRequest = match parse_body(&body) {
+        Ok(r) => r,
+        Err(response) => return response,
+    };
+    if request.params.len() > super::protocol::MAX_ID_PARAMS * 2
+        || request.params.keys().any(|k| k.len() > 64)
+    {
+        return api_error(
+            StatusCode::BAD_REQUEST,
+            "bad_request",
+            "too many or too long link parameters".into(),
+        );
+    }
+    if !app
+        .enrol_bucket
+        .lock()
+        .expect("no panics under the lock")
+        .take()
+    {
+        return api_error(
+            StatusCode::TOO_MANY_REQUESTS,
+            "rate",
+            "too many enrolments at once; try again in a second".into(),
+        );
+    }
+    let app2 = app.clone();
+    let result = tokio::task::spawn_blocking(move || {
+        app2.registry
+            .lock()
+            .expect("no panics under the lock")
+            .enrol("link", &request.params)
+    })
+    .await;
+    match result {
+        Ok(Ok((_, token))) => Json(EnrolResponse { token }).into_response(),
+        Ok(Err(e @ super::registry::RegistryError::Duplicate { .. })) => {
+            api_error(StatusCode::CONFLICT, "duplicate", e.to_string())
+        }
+        Ok(Err(e @ super::registry::RegistryError::BadParam { .. })) => {
+            api_error(StatusCode::BAD_REQUEST, "bad_request", e.to_string())
+        }
+        Ok(Err(e)) => server_error("enrolment", &e),
+        Err(e) => server_error("enrolment", &e),
+    }
+}
+
+/// The participant's live state, created on first sight.
+fn live(app: &App, token: &str) -> Result<Arc<Mutex<Live>>, Response> {
+    let participant = app
+        .registry
+        .lock()
+        .expect("no panics under the lock")
+        .find(token)
+        .cloned()
+        .ok_or_else(|| {
+            api_error(
+                StatusCode::NOT_FOUND,
+                "unknown_token",
+                "this link is not valid for this study".into(),
+            )
+        })?;
+    let mut live = app.live.lock().expect("no panics under the lock");
+    Ok(live
+        .entry(participant.token_sha256.clone())
+        .or_insert_with(|| {
+            Arc::new(Mutex::new(Live {
+                participant,
+                tab: None,
+                run: None,
+                bucket: Bucket::new(PARTICIPANT_RATE_PER_S, PARTICIPANT_BURST),
+            }))
+        })
+        .clone())
+}
+
+fn rate_limited() -> Response {
+    api_error(
+        StatusCode::TOO_MANY_REQUESTS,
+        "rate",
+        "too many requests; slow down".into(),
+    )
+}
+
+async fn open(State(app): State<Arc<App>>, body: Bytes) -> Response {
+    let request: OpenRequest = match parse_body(&body) {
+        Ok(r) => r,
+        Err(response) => return response,
+    };
+    if let Err(e) = check_id("token", &request.token)
+        .and_then(|()| check_id("tab", &request.tab))
+        .and_then(|()| request.client.check())
+    {
+        return invalid(&e);
+    }
+    let live = match live(&app, &request.token) {
+        Ok(live) => live,
+        Err(response) => return response,
+    };
+    match tokio::task::spawn_blocking(move || open_blocking(&app, &live, &request)).await {
+        Ok(response) => response,
+        Err(e) => server_error("opening the session", &e),
+    }
+}
+
+fn open_blocking(app: &App, live: &Mutex<Live>, request: &OpenRequest) -> Response {
+    let mut live = live
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    if !live.bucket.take() {
+        return rate_limited();
+    }
+    if let Some((tab, seen)) = &live.tab {
+        let running = live
+            .run
+            .as_ref()
+            .is_some_and(|r| r.replay.finished().is_none());
+        if *tab != request.tab && seen.elapsed() < TAB_HOLD && running {
+            return api_error(
+                StatusCode::CONFLICT,
+                "other_tab",
+                "this study is open in another tab or window; go on there (or close it, wait ten seconds and reload)".into(),
+            );
+        }
+    }
+    let m = &app.stimuli.manifest;
+    let c = &request.client;
+    let d = &app.experiment.definition;
+    let rect = match Rect::for_stimulus(
+        &d.display,
+        c.canvas_width_px,
+        c.canvas_height_px,
+        m.width_px,
+        m.height_px,
+    ) {
+        Ok(rect) => rect,
+        Err(e) => {
+            return api_error(
+                StatusCode::UNPROCESSABLE_ENTITY,
+                "too_small",
+                format!("{e}. Use a larger screen, or a fullscreen window."),
+            )
+        }
+    };
+    let geometry = Geometry {
+        screen_width_px: f64::from(c.canvas_width_px),
+        screen_height_px: f64::from(c.canvas_height_px),
+        stimulus_rect: rect,
+        stimulus_width_px: f64::from(m.width_px),
+        stimulus_height_px: f64::from(m.height_px),
+        refresh_hz: c.refresh_hz,
+    };
+    let config = ClientConfig {
+        background_grey: d.display.background_grey,
+        ink_grey: crate::present::screens::Look::new(&d.display, &d.calibration).ink_grey,
+        dot_radius_px: d.calibration.dot_radius_px,
+        click_tolerance_px: d.calibration.click_tolerance_px,
+        stimulus_rect: rect,
+        stimulus_width_px: m.width_px,
+        stimulus_height_px: m.height_px,
+    };
+    // A reload or a server restart: the old run ends here, as a closed
+    // window ends a lab run, and the session resumes in a new run.
+    live.run = None;
+    live.tab = Some((request.tab.clone(), Instant::now()));
+    let subject = live.participant.subject.clone();
+    let paths = SessionPaths::new(&app.data_dir, &subject, app.session);
+    let recruitment = serde_json::to_value(&live.participant.params).expect("strings serialise");
+    let setup = RunSetup {
+        data_dir: app.data_dir.clone(),
+        pilot: false,
+        geometry,
+        display: Replay::display_record(c, &recruitment),
+    };
+    let finished = |config| {
+        let end = Screen::End;
+        Json(OpenResponse {
+            run: String::new(),
+            run_number: 0,
+            subject: subject.to_string(),
+            config,
+            screen: ScreenMessage {
+                n: 1,
+                id: screen_id(&end),
+                view: view_of(&end, d, Some(SessionStatus::Complete)),
+                on_accept: None,
+            },
+            images: Vec::new(),
+            next_seq: 0,
+            finished: true,
+            completion_url: d.online.completion_url.clone(),
+        })
+        .into_response()
+    };
+    let session = if paths.sidecar.exists() {
+        match Sidecar::read(&paths.sidecar) {
+            Ok(s) if s.status == SessionStatus::Complete => return finished(config),
+            Ok(_) => Session::resume(&app.experiment, &app.stimuli, &subject, app.session, setup),
+            Err(e) => return server_error("reading the session", &e),
+        }
+    } else {
+        Session::start(&app.experiment, &app.stimuli, &subject, app.session, setup)
+    };
+    let replay = match session
+        .map_err(ReplayError::from)
+        .and_then(|s| Replay::begin(s, d))
+    {
+        Ok(replay) => replay,
+        Err(e) => return server_error("opening the session", &e),
+    };
+    let key = match new_token() {
+        Ok(t) => t[..32].to_string(),
+        Err(e) => return server_error("opening the session", &e),
+    };
+    let response = OpenResponse {
+        run: key.clone(),
+        run_number: replay.session().run(),
+        subject: subject.to_string(),
+        config,
+        screen: replay.screen().clone(),
+        images: replay
+            .session()
+            .sidecar()
+            .schedule
+            .iter()
+            .map(|e| e.image.clone())
+            .collect(),
+        next_seq: replay.next_seq(),
+        finished: replay.finished().is_some(),
+        completion_url: d.online.completion_url.clone(),
+    };
+    live.run = Some(ActiveRun { key, replay });
+    Json(response).into_response()
+}
+
+async fn events(State(app): State<Arc<App>>, body: Bytes) -> Response {
+    let request: EventsRequest = match parse_body(&body) {
+        Ok(r) => r,
+        Err(response) => return response,
+    };
+    if let Err(e) = check_id("token", &request.token)
+        .and_then(|()| check_id("tab", &request.tab))
+        .and_then(|()| check_id("run", &request.run))
+    {
+        return invalid(&e);
+    }
+    if request.events.len() > MAX_EVENTS_PER_BATCH {
+        return api_error(
+            StatusCode::BAD_REQUEST,
+            "bad_request",
+            format!("at most {MAX_EVENTS_PER_BATCH} events per batch"),
+        );
+    }
+    let live = match live(&app, &request.token) {
+        Ok(live) => live,
+        Err(response) => return response,
+    };
+    match tokio::task::spawn_blocking(move || events_blocking(&app, &live, &request)).await {
+        Ok(response) => response,
+        Err(e) => server_error("recording events", &e),
+    }
+}
+
+fn events_blocking(app: &App, live: &Mutex<Live>, request: &EventsRequest) -> Response {
+    let mut live = live
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    if !live.bucket.take() {
+        return rate_limited();
+    }
+    match &live.tab {
+        Some((tab, _)) if *tab == request.tab => {}
+        None => {
+            return api_error(
+                StatusCode::CONFLICT,
+                "run_gone",
+                "the server restarted; reopen the session".into(),
+            )
+        }
+        Some(_) => {
+            return api_error(
+                StatusCode::CONFLICT,
+                "other_tab",
+                "this study went on in another tab or window".into(),
+            )
+        }
+    }
+    let Some(run) = live.run.as_mut().filter(|r| r.key == request.run) else {
+        return api_error(StatusCode::CONFLICT, "run_gone", "this run has ended (the page was reopened or the server restarted); reopen the session".into());
+    };
+    match run.replay.apply(request.first, &request.events) {
+        Ok(acked) => {
+            let response = EventsResponse {
+                acked,
+                screen: run.replay.screen().clone(),
+                finished: run.replay.finished().is_some(),
+                completion_url: app.experiment.definition.online.completion_url.clone(),
+            };
+            live.tab = Some((request.tab.clone(), Instant::now()));
+            Json(response).into_response()
+        }
+        Err(ReplayError::Invalid(e)) if request.first > run.replay.next_seq() => error_response(
+            StatusCode::CONFLICT,
+            ErrorBody {
+                error: "gap".into(),
+                message: e.to_string(),
+                next_seq: Some(run.replay.next_seq()),
+            },
+        ),
+        Err(ReplayError::Invalid(e)) => invalid(&e),
+        Err(e @ ReplayError::Session(_)) => server_error("recording events", &e),
+    }
+}
+
+fn admin_allowed(app: &App, headers: &HeaderMap) -> bool {
+    headers
+        .get(header::AUTHORIZATION)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.strip_prefix("Bearer "))
+        .is_some_and(|token| sha256_hex(token.trim().as_bytes()) == app.admin_sha256)
+}
+
+fn unauthorised() -> Response {
+    api_error(
+        StatusCode::UNAUTHORIZED,
+        "unauthorised",
+        "the data needs the admin token (Authorization: Bearer …)".into(),
+    )
+}
+
+/// Session files of the data folder: `sub-…` plain files, by name.
+fn data_files(dir: &Path) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .map(|entries| {
+            entries
+                .filter_map(Result::ok)
+                .filter(|e| e.file_type().is_ok_and(|t| t.is_file()))
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| n.starts_with("sub-") && check_file_name(n))
+                .collect()
+        })
+        .unwrap_or_default();
+    names.sort();
+    names
+}
+
+fn check_file_name(name: &str) -> bool {
+    !name.is_empty()
+        && name.len() <= 255
+        && name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
+        && !name.starts_with('.')
+}
+
+async fn admin_list(State(app): State<Arc<App>>, headers: HeaderMap) -> Response {
+    if !admin_allowed(&app, &headers) {
+        return unauthorised();
+    }
+    let mut files = data_files(&app.data_dir);
+    files.push(super::registry::REGISTRY_FILE.replace('/', "_"));
+    Json(files).into_response()
+}
+
+async fn admin_file(
+    State(app): State<Arc<App>>,
+    headers: HeaderMap,
+    UrlPath(file): UrlPath<String>,
+) -> Response {
+    if !admin_allowed(&app, &headers) {
+        return unauthorised();
+    }
+    let path = if file == super::registry::REGISTRY_FILE.replace('/', "_") {
+        app.data_dir.join(super::registry::REGISTRY_FILE)
+    } else if data_files(&app.data_dir).contains(&file) {
+        app.data_dir.join(&file)
+    } else {
+        return api_error(
+            StatusCode::NOT_FOUND,
+            "not_found",
+            "no such session file".into(),
+        );
+    };
+    match tokio::task::spawn_blocking(move || std::fs::read(path)).await {
+        Ok(Ok(bytes)) => (
+            [
+                (header::CONTENT_TYPE, "application/octet-stream".to_string()),
+                (
+                    header::CONTENT_DISPOSITION,
+                    format!("attachment; filename=\"{file}\""),
+                ),
+            ],
+            bytes,
+        )
+            .into_response(),
+        _ => api_error(
+            StatusCode::NOT_FOUND,
+            "not_found",
+            "the file could not be read".into(),
+        ),
+    }
+}

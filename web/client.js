@@ -1,0 +1,675 @@
+// The texsearch browser client: shows the screens the server asks for and
+// sends every frame, pointer and key event, timestamped on the page's
+// performance.now() clock, to the server, which replays them through the
+// same trial state machine as the lab presenter (src/online/replay.rs).
+//
+// The client decides nothing that is recorded. It anticipates one thing: the
+// stimulus appears on the next frame after an accepted calibration click
+// (the server's calibration screen says which stimulus follows), so the
+// search does not wait for a network round trip. Everything else follows
+// the server's answers. Unacknowledged events are kept in localStorage and
+// sent again after a dropped connection or a reload.
+"use strict";
+
+(function () {
+  const canvas = document.getElementById("canvas");
+  const ctx = canvas.getContext("2d", { alpha: false, colorSpace: "srgb" });
+  const pageEl = document.getElementById("page");
+  const textEl = document.getElementById("text");
+  const noticeEl = document.getElementById("notice");
+  const FLUSH_MS = 200;
+  const MAX_BATCH = 1500;
+
+  const state = {
+    token: null,
+    tab: null,
+    run: null,
+    config: null,
+    screen: null, // the ScreenMessage drawn from the next frame on
+    screenCause: 0, // event number after which the client switched to it
+    framesOfScreen: 0,
+    drawnKey: null,
+    events: [], // unacknowledged, numbered from `first`
+    first: 0,
+    nextSeq: 0,
+    inFlight: false,
+    finished: false,
+    stopped: false,
+    images: new Map(),
+    wasFullscreen: false,
+    refreshHz: 60,
+    lastFlush: 0,
+    retryMs: 250,
+    completionUrl: null,
+    mismatchResets: 0,
+  };
+  // For tests and for the curious: what the client is doing.
+  window.texsearch = state;
+
+  function setState(s) {
+    document.body.dataset.state = s;
+  }
+
+  function randomId() {
+    const b = new Uint8Array(16);
+    crypto.getRandomValues(b);
+    return Array.from(b, (x) => x.toString(16).padStart(2, "0")).join("");
+  }
+
+  function show(id) {
+    for (const el of ["start", "loading", "text"]) {
+      document.getElementById(el).hidden = el !== id;
+    }
+    pageEl.classList.toggle("hidden", id === null);
+  }
+
+  function notice(message) {
+    noticeEl.textContent = message || "";
+    noticeEl.hidden = !message;
+  }
+
+  function stop(message, s) {
+    state.stopped = true;
+    setState(s || "stopped");
+    document.body.dataset.screen = "";
+    renderText({ title: null, paragraphs: [message] });
+    show("text");
+  }
+
+  // --- storage of unacknowledged events -------------------------------------
+
+  function pendingKey() {
+    return "texsearch-pending:" + state.token;
+  }
+
+  function savePending() {
+    try {
+      if (state.events.length === 0) {
+        localStorage.removeItem(pendingKey());
+      } else {
+        localStorage.setItem(
+          pendingKey(),
+          JSON.stringify({ run: state.run, tab: state.tab, first: state.first, events: state.events }),
+        );
+      }
+    } catch (e) {
+      // Storage full or disabled: the events are still kept in memory.
+    }
+  }
+
+  async function post(path, body) {
+    const response = await fetch(path, {
+      method: "POST",
+      headers: { "Content-Type": "application/json" },
+      body: JSON.stringify(body),
+      cache: "no-store",
+      credentials: "omit",
+    });
+    let json = null;
+    try {
+      json = await response.json();
+    } catch (e) {
+      json = { error: "server", message: "unreadable answer" };
+    }
+    return { status: response.status, json };
+  }
+
+  // Events a previous page of this tab left unacknowledged: the server still
+  // holds that run (same tab), so they are applied before the new run opens.
+  async function sendLeftovers() {
+    let pending = null;
+    try {
+      pending = JSON.parse(localStorage.getItem(pendingKey()) || "null");
+    } catch (e) {
+      pending = null;
+    }
+    if (!pending || !pending.run || pending.tab !== state.tab || !Array.isArray(pending.events)) {
+      return;
+    }
+    for (let attempt = 0; attempt < 20; attempt++) {
+      try {
+        let first = pending.first;
+        let events = pending.events;
+        while (events.length > 0) {
+          const batch = events.slice(0, MAX_BATCH);
+          const r = await post("/api/events", { token: state.token, tab: state.tab, run: pending.run, first, events: batch });
+          if (r.status !== 200) {
+            break; // run gone or refused: nothing more can be applied
+          }
+          const done = r.json.acked - first;
+          events = events.slice(Math.max(done, 0));
+          first = r.json.acked;
+          if (done <= 0) break;
+        }
+        break;
+      } catch (e) {
+        await new Promise((resolve) => setTimeout(resolve, 250 * (attempt + 1)));
+      }
+    }
+    localStorage.removeItem(pendingKey());
+  }
+
+  // --- enrolment and opening ---------------------------------------------
+
+  async function findToken() {
+    const m = location.pathname.match(/^\/s\/([A-Za-z0-9_-]{1,128})$/);
+    if (m) return m[1];
+    if (location.pathname !== "/join") return null;
+    const key = "texsearch-token:" + location.host;
+    const kept = localStorage.getItem(key);
+    if (kept) {
+      history.replaceState(null, "", "/s/" + kept);
+      return kept;
+    }
+    const params = {};
+    for (const [k, v] of new URLSearchParams(location.search)) params[k] = v;
+    const r = await post("/api/enrol", { params });
+    if (r.status !== 200) {
+      throw new Error(r.json.message || "enrolment failed");
+    }
+    localStorage.setItem(key, r.json.token);
+    history.replaceState(null, "", "/s/" + r.json.token);
+    return r.json.token;
+  }
+
+  function canvasSize() {
+    return { w: canvas.width, h: canvas.height };
+  }
+
+  function clientInfo() {
+    return {
+      user_agent: navigator.userAgent.slice(0, 500),
+      screen_width_css: screen.width,
+      screen_height_css: screen.height,
+      device_pixel_ratio: window.devicePixelRatio || 1,
+      canvas_width_px: canvas.width,
+      canvas_height_px: canvas.height,
+      refresh_hz: state.refreshHz,
+      fullscreen: !!document.fullscreenElement,
+    };
+  }
+
+  async function openRun() {
+    for (let attempt = 0; ; attempt++) {
+      let r;
+      try {
+        r = await post("/api/open", { token: state.token, tab: state.tab, client: clientInfo() });
+      } catch (e) {
+        notice("No connection to the study server; trying again…");
+        await new Promise((resolve) => setTimeout(resolve, Math.min(250 * 2 ** attempt, 3000)));
+        continue;
+      }
+      notice("");
+      if (r.status === 200) return r.json;
+      if (r.json.error === "other_tab") {
+        stop(r.json.message, "refused");
+        return null;
+      }
+      if (r.json.error === "rate" || r.status >= 500) {
+        await new Promise((resolve) => setTimeout(resolve, 1000));
+        continue;
+      }
+      stop(r.json.message || "The study could not be opened.", "error");
+      return null;
+    }
+  }
+
+  function begin(open) {
+    state.run = open.run;
+    state.config = open.config;
+    state.first = open.next_seq;
+    state.nextSeq = open.next_seq;
+    state.events = [];
+    state.completionUrl = open.completion_url;
+    state.finished = open.finished;
+    adopt(open.screen, open.next_seq);
+    savePending();
+  }
+
+  // --- images -------------------------------------------------------------
+
+  async function loadImage(file) {
+    const response = await fetch("/stimuli/" + encodeURIComponent(file), { credentials: "omit" });
+    if (!response.ok) throw new Error("image " + file + ": HTTP " + response.status);
+    const blob = await response.blob();
+    // Decoded now, with no colour conversion: the grey levels drawn are the file's.
+    return createImageBitmap(blob, { colorSpaceConversion: "none", premultiplyAlpha: "none" });
+  }
+
+  async function preload(files) {
+    const progress = document.getElementById("progress");
+    const todo = files.filter((f) => !state.images.has(f));
+    progress.max = Math.max(todo.length, 1);
+    progress.value = 0;
+    setState("loading");
+    show("loading");
+    let next = 0;
+    async function worker() {
+      while (next < todo.length) {
+        const file = todo[next++];
+        for (let attempt = 0; ; attempt++) {
+          try {
+            state.images.set(file, await loadImage(file));
+            break;
+          } catch (e) {
+            if (attempt >= 5) throw e;
+            await new Promise((resolve) => setTimeout(resolve, 500 * (attempt + 1)));
+          }
+        }
+        progress.value += 1;
+      }
+    }
+    await Promise.all([worker(), worker(), worker(), worker()]);
+  }
+
+  // --- the refresh rate -----------------------------------------------------
+
+  function measureRefresh(frames) {
+    return new Promise((resolve) => {
+      const times = [];
+      function tick(t) {
+        times.push(t);
+        if (times.length > frames) {
+          const d = [];
+          for (let i = 1; i < times.length; i++) d.push(times[i] - times[i - 1]);
+          d.sort((a, b) => a - b);
+          const median = d[Math.floor(d.length / 2)];
+          resolve(median > 0 ? Math.min(Math.max(1000 / median, 10), 1000) : 60);
+        } else {
+          requestAnimationFrame(tick);
+        }
+      }
+      requestAnimationFrame(tick);
+    });
+  }
+
+  // --- screens ------------------------------------------------------------
+
+  function renderText(view) {
+    textEl.replaceChildren();
+    if (view.title) {
+      const h = document.createElement("h1");
+      h.textContent = view.title;
+      textEl.appendChild(h);
+    }
+    if (view.image) {
+      const bitmap = state.images.get(view.image);
+      if (bitmap) {
+        const c = document.createElement("canvas");
+        c.width = bitmap.width;
+        c.height = bitmap.height;
+        const cx = c.getContext("2d");
+        cx.imageSmoothingEnabled = false;
+        cx.drawImage(bitmap, 0, 0);
+        textEl.appendChild(c);
+      }
+    }
+    for (const p of view.paragraphs || []) {
+      const el = document.createElement("p");
+      el.textContent = p;
+      textEl.appendChild(el);
+    }
+    if (view.link) {
+      const a = document.createElement("a");
+      a.href = view.link;
+      a.textContent = "Continue";
+      a.rel = "noreferrer";
+      textEl.appendChild(a);
+    }
+  }
+
+  function grey(v) {
+    return "rgb(" + v + "," + v + "," + v + ")";
+  }
+
+  // Draws the screen; text pages are HTML over the grey canvas.
+  function draw(message) {
+    const view = message.view;
+    const c = state.config;
+    ctx.imageSmoothingEnabled = false;
+    ctx.fillStyle = grey(c ? c.background_grey : 128);
+    ctx.fillRect(0, 0, canvas.width, canvas.height);
+    if (view.kind === "calibration") {
+      ctx.fillStyle = grey(c.ink_grey);
+      ctx.beginPath();
+      ctx.arc(canvas.width / 2, canvas.height / 2, c.dot_radius_px, 0, 2 * Math.PI);
+      ctx.fill();
+    } else if (view.kind === "stimulus") {
+      const r = c.stimulus_rect;
+      const bitmap = state.images.get(view.image);
+      if (bitmap) ctx.drawImage(bitmap, r.x_px, r.y_px, r.width_px, r.height_px);
+    }
+    if (state.drawnKey !== message.n + ":" + message.id) {
+      if (view.kind === "text" || view.kind === "image" || view.kind === "end") {
+        const v = Object.assign({}, view);
+        if (view.kind === "end" && state.completionUrl) v.link = state.completionUrl;
+        renderText(v);
+        show("text");
+        canvas.style.cursor = "default";
+      } else {
+        show(null);
+        canvas.style.cursor = "crosshair";
+      }
+      state.drawnKey = message.n + ":" + message.id;
+      document.body.dataset.screen = message.id;
+    }
+  }
+
+  // Switches to a screen from the next frame on; `cause` is the number of
+  // events the client had made when it switched.
+  function adopt(message, cause) {
+    state.screen = message;
+    state.screenCause = cause;
+    state.framesOfScreen = 0;
+  }
+
+  // The server's screen after it applied every event below `acked`.
+  function reconcile(server, acked) {
+    const mine = state.screen;
+    if (server.n > mine.n) {
+      adopt(server, acked);
+    } else if (server.n === mine.n && server.id !== mine.id) {
+      state.mismatchResets += 1;
+      adopt(server, acked);
+    } else if (server.n < mine.n && state.screenCause <= acked) {
+      // The server applied the click the client anticipated from and did not
+      // follow it: the server is right.
+      state.mismatchResets += 1;
+      adopt(server, acked);
+    }
+  }
+
+  function push(event) {
+    state.events.push(event);
+    state.nextSeq += 1;
+  }
+
+  function frame(t) {
+    if (state.stopped) return;
+    requestAnimationFrame(frame);
+    if (!state.run || !state.screen) return;
+    draw(state.screen);
+    state.framesOfScreen += 1;
+    // Once the end is acknowledged nothing more is recorded.
+    if (state.finished) return;
+    push({ k: "f", t, n: state.screen.n, s: state.screen.id });
+    if (performance.now() - state.lastFlush >= FLUSH_MS) flush();
+  }
+
+  function devicePoint(e) {
+    const sx = canvas.width / canvas.clientWidth;
+    const sy = canvas.height / canvas.clientHeight;
+    return { x: e.clientX * sx, y: e.clientY * sy };
+  }
+
+  function onPointerDown(e) {
+    if (!state.run || !state.screen || state.finished || e.button !== 0) return;
+    const view = state.screen.view;
+    const p = devicePoint(e);
+    if ((view.kind === "text" || view.kind === "image") && view.advance === "key") {
+      continueFromPause(e.timeStamp);
+      return;
+    }
+    push({ k: "d", t: e.timeStamp, x: p.x, y: p.y });
+    if (view.kind === "calibration" && state.screen.on_accept && state.framesOfScreen > 0) {
+      const c = state.config;
+      const dx = p.x - canvas.width / 2;
+      const dy = p.y - canvas.height / 2;
+      if (Math.hypot(dx, dy) <= c.click_tolerance_px) {
+        adopt(state.screen.on_accept, state.nextSeq);
+      }
+    }
+    flush();
+  }
+
+  async function continueFromPause(t) {
+    if (!document.fullscreenElement && document.documentElement.requestFullscreen) {
+      try {
+        await document.documentElement.requestFullscreen();
+        state.wasFullscreen = true;
+        await waitFrames(3);
+      } catch (e) {
+        // Fullscreen refused: go on in the window.
+      }
+    }
+    const size = canvasSize();
+    if (size.w !== state.runSize.w || size.h !== state.runSize.h) {
+      // The window changed size: the session goes on in a new run with the
+      // new geometry, as after a reload.
+      await flushAll();
+      await reopen();
+      return;
+    }
+    push({ k: "k", t, key: "continue" });
+    flush();
+  }
+
+  function keyName(e) {
+    if (e.key === " " || e.key === "Enter") return "continue";
+    if (e.key === "Escape") return "escape";
+    if (e.key === "q" || e.key === "Q") return "quit";
+    return "other";
+  }
+
+  function onKeyDown(e) {
+    if (!state.run || !state.screen || state.finished || e.repeat) return;
+    const name = keyName(e);
+    if (name === "continue") e.preventDefault();
+    const view = state.screen.view;
+    if (name === "continue" && (view.kind === "text" || view.kind === "image") && view.advance === "key") {
+      continueFromPause(e.timeStamp);
+      return;
+    }
+    if (name === "quit" && !(view.kind === "text" && view.quit_key)) {
+      push({ k: "k", t: e.timeStamp, key: "other" });
+    } else {
+      push({ k: "k", t: e.timeStamp, key: name });
+    }
+    flush();
+  }
+
+  function onPointerMove(e) {
+    if (!state.run || !state.screen) return;
+    const kind = state.screen.view.kind;
+    if (kind !== "calibration" && kind !== "stimulus") return;
+    const p = devicePoint(e);
+    push({ k: "m", t: e.timeStamp, x: p.x, y: p.y });
+  }
+
+  function onFullscreenChange(e) {
+    if (document.fullscreenElement) {
+      state.wasFullscreen = true;
+      return;
+    }
+    if (state.wasFullscreen && state.run && !state.finished) {
+      // Leaving fullscreen pauses the session, as Escape does in the lab.
+      push({ k: "k", t: e.timeStamp, key: "escape" });
+      flush();
+    }
+  }
+
+  // --- sending ----------------------------------------------------------------
+
+  async function flush() {
+    if (state.inFlight || state.stopped || !state.run) return;
+    state.lastFlush = performance.now();
+    if (state.events.length === 0) return;
+    state.inFlight = true;
+    savePending();
+    const run = state.run;
+    const batch = state.events.slice(0, MAX_BATCH);
+    let r = null;
+    try {
+      r = await post("/api/events", { token: state.token, tab: state.tab, run, first: state.first, events: batch });
+    } catch (e) {
+      r = null;
+    }
+    state.inFlight = false;
+    if (run !== state.run) return;
+    if (r === null || r.status === 429 || r.status >= 500) {
+      notice(r === null ? "Connection lost; your answers are kept and will be sent…" : "");
+      setTimeout(flush, state.retryMs);
+      state.retryMs = Math.min(state.retryMs * 2, 3000);
+      return;
+    }
+    state.retryMs = 250;
+    notice("");
+    if (r.status === 200) {
+      const done = r.json.acked - state.first;
+      if (done > 0) {
+        state.events = state.events.slice(done);
+        state.first = r.json.acked;
+      }
+      savePending();
+      reconcile(r.json.screen, r.json.acked);
+      if (r.json.finished && !state.finished && state.events.length === 0) finish(r.json);
+      if (state.events.length > MAX_BATCH) flush();
+      return;
+    }
+    const error = r.json.error;
+    if (error === "run_gone" || error === "gap") {
+      // The server restarted (or this run was replaced): the session goes on
+      // in a new run at its first unfinished trial.
+      await reopen();
+    } else if (error === "other_tab") {
+      stop(r.json.message, "refused");
+    } else {
+      stop(r.json.message || "The study stopped because of an error.", "error");
+    }
+  }
+
+  async function flushAll() {
+    for (let i = 0; i < 50 && state.events.length > 0 && !state.stopped; i++) {
+      while (state.inFlight) await new Promise((resolve) => setTimeout(resolve, 20));
+      await flush();
+    }
+  }
+
+  async function reopen() {
+    state.run = null;
+    state.events = [];
+    savePending();
+    const open = await openRun();
+    if (!open) return;
+    state.runSize = canvasSize();
+    begin(open);
+    if (open.finished) finish(open);
+  }
+
+  function finish(answer) {
+    state.finished = true;
+    setState("ended");
+    if (document.fullscreenElement && document.exitFullscreen) {
+      document.exitFullscreen().catch(() => {});
+    }
+    const url = answer.completion_url;
+    if (url) setTimeout(() => location.assign(url), 3000);
+  }
+
+  function waitFrames(n) {
+    return new Promise((resolve) => {
+      function tick() {
+        if (--n <= 0) resolve();
+        else requestAnimationFrame(tick);
+      }
+      requestAnimationFrame(tick);
+    });
+  }
+
+  // --- canvas size in device pixels ---------------------------------------------
+
+  function fitCanvas(width, height) {
+    if (canvas.width !== width || canvas.height !== height) {
+      canvas.width = width;
+      canvas.height = height;
+      state.drawnKey = null;
+      if (state.run && state.runSize && !state.finished && state.screen && !document.hidden && width > 0 && height > 0) {
+        const kind = state.screen.view.kind;
+        if ((width !== state.runSize.w || height !== state.runSize.h) && (kind === "calibration" || kind === "stimulus")) {
+          // The trial's geometry no longer holds: pause it.
+          push({ k: "k", t: performance.now(), key: "escape" });
+          flush();
+        }
+      }
+    }
+  }
+
+  function watchSize() {
+    const fallback = () =>
+      fitCanvas(
+        Math.round(canvas.clientWidth * (window.devicePixelRatio || 1)),
+        Math.round(canvas.clientHeight * (window.devicePixelRatio || 1)),
+      );
+    try {
+      const ro = new ResizeObserver((entries) => {
+        const e = entries[0];
+        if (e.devicePixelContentBoxSize) {
+          fitCanvas(e.devicePixelContentBoxSize[0].inlineSize, e.devicePixelContentBoxSize[0].blockSize);
+        } else {
+          fallback();
+        }
+      });
+      ro.observe(canvas, { box: "device-pixel-content-box" });
+    } catch (e) {
+      window.addEventListener("resize", fallback);
+    }
+    fallback();
+  }
+
+  // --- start ------------------------------------------------------------------
+
+  async function start() {
+    document.getElementById("start-button").disabled = true;
+    if (document.documentElement.requestFullscreen) {
+      try {
+        await document.documentElement.requestFullscreen();
+        state.wasFullscreen = true;
+      } catch (e) {
+        state.wasFullscreen = false;
+      }
+    }
+    await waitFrames(3);
+    state.refreshHz = await measureRefresh(30);
+    const open = await openRun();
+    if (!open) return;
+    state.runSize = canvasSize();
+    try {
+      await preload(open.images || []);
+    } catch (e) {
+      stop("The pictures could not be loaded (" + e.message + "). Please reload the page.", "error");
+      return;
+    }
+    begin(open);
+    setState("running");
+    if (open.finished) finish(open);
+    requestAnimationFrame(frame);
+  }
+
+  async function main() {
+    watchSize();
+    window.addEventListener("pointerdown", onPointerDown, true);
+    window.addEventListener("pointermove", onPointerMove, true);
+    window.addEventListener("keydown", onKeyDown, true);
+    document.addEventListener("fullscreenchange", onFullscreenChange);
+    window.addEventListener("pagehide", savePending);
+    document.addEventListener("contextmenu", (e) => e.preventDefault());
+    try {
+      state.token = await findToken();
+    } catch (e) {
+      stop(e.message, "error");
+      return;
+    }
+    if (!state.token) {
+      stop("This page needs a study link.", "error");
+      return;
+    }
+    state.tab = sessionStorage.getItem("texsearch-tab") || randomId();
+    sessionStorage.setItem("texsearch-tab", state.tab);
+    await sendLeftovers();
+    setState("start");
+    show("start");
+    document.getElementById("start-button").addEventListener("click", start, { once: true });
+  }
+
+  main();
+})();
