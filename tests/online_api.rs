@@ -1,0 +1,426 @@
+//! `texsearch serve` over plain HTTP: a scripted client's event stream
+//! recorded exactly, mismatches flagged, resends applied once, and every
+//! kind of forged or out-of-bounds request refused.
+
+mod online_support;
+
+use online_support::{column, http, Server, Study, ADMIN_TOKEN, HEIGHT_PX, WIDTH_PX};
+
+use serde_json::{json, Value};
+
+const CANVAS: (u32, u32) = (800, 600);
+
+fn client_info() -> Value {
+    json!({
+        "user_agent": "scripted test client",
+        "screen_width_css": 800.0, "screen_height_css": 600.0,
+        "device_pixel_ratio": 1.0,
+        "canvas_width_px": CANVAS.0, "canvas_height_px": CANVAS.1,
+        "refresh_hz": 60.0, "fullscreen": true,
+    })
+}
+
+async fn post(server: &Server, path: &str, body: &Value) -> (u16, Value) {
+    let (status, text) = http("POST", &server.url(path), &[], &body.to_string()).await;
+    (
+        status,
+        serde_json::from_str(&text).unwrap_or(Value::String(text)),
+    )
+}
+
+async fn open(server: &Server, token: &str, tab: &str) -> (u16, Value) {
+    post(
+        server,
+        "/api/open",
+        &json!({"token": token, "tab": tab, "client": client_info()}),
+    )
+    .await
+}
+
+/// A scripted participant: numbered events on a made-up page clock.
+struct Script<'a> {
+    server: &'a Server,
+    token: String,
+    tab: String,
+    run: String,
+    next: u64,
+    screen: Value,
+}
+
+impl<'a> Script<'a> {
+    async fn open(server: &'a Server, token: &str) -> Script<'a> {
+        let (status, r) = open(server, token, "tab1").await;
+        assert_eq!(status, 200, "{r}");
+        Script {
+            server,
+            token: token.into(),
+            tab: "tab1".into(),
+            run: r["run"].as_str().unwrap().into(),
+            next: r["next_seq"].as_u64().unwrap(),
+            screen: r["screen"].clone(),
+        }
+    }
+
+    async fn send(&mut self, events: Vec<Value>) -> (u16, Value) {
+        let n = events.len() as u64;
+        let body = json!({"token": self.token, "tab": self.tab, "run": self.run, "first": self.next, "events": events});
+        let (status, r) = post(self.server, "/api/events", &body).await;
+        if status == 200 {
+            assert_eq!(r["acked"].as_u64().unwrap(), self.next + n, "{r}");
+            self.next += n;
+            self.screen = r["screen"].clone();
+        }
+        (status, r)
+    }
+
+    fn n(&self) -> u64 {
+        self.screen["n"].as_u64().unwrap()
+    }
+
+    fn id(&self) -> String {
+        self.screen["id"].as_str().unwrap().to_string()
+    }
+
+    /// A frame of the screen the server asks for now.
+    fn frame(&self, t: f64) -> Value {
+        json!({"k": "f", "t": t, "n": self.n(), "s": self.id()})
+    }
+}
+
+fn down(t: f64, x: f64, y: f64) -> Value {
+    json!({"k": "d", "t": t, "x": x, "y": y})
+}
+
+/// Where the stimulus is on the 800×600 canvas (native scaling, centred).
+fn rect() -> (f64, f64) {
+    (
+        f64::from((CANVAS.0 - WIDTH_PX) / 2),
+        f64::from((CANVAS.1 - HEIGHT_PX) / 2),
+    )
+}
+
+#[tokio::test]
+async fn a_scripted_session_is_recorded_with_search_times_on_the_page_clock() {
+    let study = Study::new(3, "");
+    let server = Server::start(&study, 0, 1);
+    let token = server.invitations[0].1.clone();
+    let mut s = Script::open(&server, &token).await;
+    assert_eq!(s.id(), "instructions");
+    let (cx, cy) = (400.0, 300.0);
+    let mut t = 1000.0;
+    s.send(vec![s.frame(t), down(t + 500.0, 10.0, 10.0)]).await;
+    let mut expected_rt = Vec::new();
+    for trial in 1..=3 {
+        assert_eq!(s.id(), format!("calibration-{trial}"));
+        t += 1000.0;
+        // The anticipated stimulus, as the client draws it from the next frame.
+        let stimulus = s.screen["on_accept"].clone();
+        assert_eq!(stimulus["id"], format!("stimulus-{trial}"));
+        let onset = t + 316.0 + 16.7;
+        let image = stimulus["view"]["image"].as_str().unwrap().to_string();
+        let b = Study::target_of(&image).bbox;
+        let (rx, ry) = rect();
+        let click = onset + 250.0 * f64::from(trial);
+        let events = vec![
+            s.frame(t),
+            s.frame(t + 16.7),
+            down(t + 316.0, cx + 3.0, cy - 2.0),
+            json!({"k": "f", "t": onset, "n": stimulus["n"], "s": stimulus["id"]}),
+            json!({"k": "f", "t": onset + 16.7, "n": stimulus["n"], "s": stimulus["id"]}),
+            // A misclick in the image's corner, then the target.
+            down(onset + 20.0, rx + 1.0, ry + 1.0),
+            down(click, rx + (b.x0 + b.x1) / 2.0, ry + (b.y0 + b.y1) / 2.0),
+        ];
+        let (status, r) = s.send(events).await;
+        assert_eq!(status, 200, "{r}");
+        expected_rt.push((click - onset) / 1000.0);
+        t = click + 100.0;
+    }
+    assert_eq!(s.id(), "end");
+    let csv = study.csv(&server.invitations[0].0);
+    let rts: Vec<f64> = column(&csv, "rt_s")
+        .iter()
+        .map(|v| v.parse().unwrap())
+        .collect();
+    assert_eq!(rts.len(), 3);
+    for (rt, want) in rts.iter().zip(&expected_rt) {
+        assert!(
+            (rt - want).abs() < 1e-6,
+            "rt_s {rt}, the page's clock says {want}"
+        );
+    }
+    assert_eq!(column(&csv, "misclicks"), ["1", "1", "1"]);
+    assert_eq!(column(&csv, "hit"), ["1", "1", "1"]);
+    assert_eq!(column(&csv, "flags"), ["", "", ""]);
+    let cal: Vec<f64> = column(&csv, "calibration_rt_s")
+        .iter()
+        .map(|v| v.parse().unwrap())
+        .collect();
+    assert!(cal.iter().all(|c| (c - 0.316).abs() < 1e-6), "{cal:?}");
+    let sidecar: Value =
+        serde_json::from_slice(&std::fs::read(csv.with_extension("json")).unwrap()).unwrap();
+    assert_eq!(sidecar["status"], "complete");
+    let display = &sidecar["runs"][0]["display"];
+    assert_eq!(display["online"], true);
+    assert_eq!(display["user_agent"], "scripted test client");
+    assert_eq!(display["refresh_hz_estimate"], 60.0);
+    assert_eq!(sidecar["runs"][0]["geometry"]["screen_width_px"], 800.0);
+    // The finished session opens on its end screen, with no new run.
+    let (status, r) = open(&server, &token, "tab9").await;
+    assert_eq!((status, r["finished"].as_bool()), (200, Some(true)), "{r}");
+}
+
+#[tokio::test]
+async fn a_stimulus_the_server_did_not_ask_for_flags_the_trial_and_resends_apply_once() {
+    let study = Study::new(2, "");
+    let server = Server::start(&study, 0, 1);
+    let (subject, token) = server.invitations[0].clone();
+    let mut s = Script::open(&server, &token).await;
+    s.send(vec![s.frame(100.0), down(200.0, 5.0, 5.0)]).await;
+    let calibration = s.screen.clone();
+    let stimulus = calibration["on_accept"].clone();
+    // The client wrongly shows the stimulus after a click far off the dot.
+    let events = vec![
+        s.frame(300.0),
+        down(400.0, 700.0, 500.0),
+        json!({"k": "f", "t": 416.7, "n": stimulus["n"], "s": stimulus["id"]}),
+    ];
+    let (status, r) = s.send(events.clone()).await;
+    assert_eq!(status, 200, "{r}");
+    assert_eq!(s.id(), "calibration-1", "the server's screen stands");
+    // The same batch again (a lost acknowledgement): applied once.
+    let body =
+        json!({"token": token, "tab": "tab1", "run": s.run, "first": s.next - 3, "events": events});
+    let (status, r) = post(&server, "/api/events", &body).await;
+    assert_eq!((status, r["acked"].as_u64()), (200, Some(s.next)), "{r}");
+    // A batch that skips events is refused with the number expected.
+    let body = json!({"token": token, "tab": "tab1", "run": s.run, "first": s.next + 5, "events": [s.frame(500.0)]});
+    let (status, r) = post(&server, "/api/events", &body).await;
+    assert_eq!(
+        (status, r["error"].as_str(), r["next_seq"].as_u64()),
+        (409, Some("gap"), Some(s.next)),
+        "{r}"
+    );
+    // Then the trial is done properly.
+    let b = Study::target_of(stimulus["view"]["image"].as_str().unwrap()).bbox;
+    let (rx, ry) = rect();
+    let events = vec![
+        s.frame(500.0),
+        down(600.0, 400.0, 300.0),
+        json!({"k": "f", "t": 616.7, "n": stimulus["n"], "s": stimulus["id"]}),
+        down(900.0, rx + b.x0 + 5.0, ry + b.y0 + 5.0),
+    ];
+    let (status, r) = s.send(events).await;
+    assert_eq!(status, 200, "{r}");
+    assert_eq!(s.id(), "calibration-2");
+    let csv = study.csv(&subject);
+    assert_eq!(column(&csv, "flags"), ["client-mismatch"]);
+    assert_eq!(column(&csv, "calibration_misses"), ["1"]);
+    assert_eq!(column(&csv, "trial"), ["1"]);
+    let log =
+        std::fs::read_to_string(csv.with_file_name(format!("sub-{subject}_ses-1_events.jsonl")))
+            .unwrap();
+    assert_eq!(
+        log.matches("\"calibration_miss\"").count(),
+        1,
+        "the resent miss is logged once"
+    );
+}
+
+#[tokio::test]
+async fn forged_out_of_bounds_and_unauthorised_requests_are_refused() {
+    let study = Study::new(2, "");
+    let server = Server::start(&study, 0, 2);
+    let (a_subject, a) = server.invitations[0].clone();
+    let (b_subject, b) = server.invitations[1].clone();
+    let mut sa = Script::open(&server, &a).await;
+    sa.send(vec![sa.frame(10.0)]).await;
+
+    // B's token with A's run: B has no run, and A's run is not B's.
+    let forged = json!({"token": b, "tab": "tab1", "run": sa.run, "first": 1, "events": [down(20.0, 5.0, 5.0)]});
+    let (status, r) = post(&server, "/api/events", &forged).await;
+    assert_eq!(
+        (status, r["error"].as_str()),
+        (409, Some("run_gone")),
+        "{r}"
+    );
+    assert!(!study.csv(&b_subject).exists(), "nothing was written for B");
+    // A made-up token.
+    let (status, r) = open(&server, &"f".repeat(64), "tab1").await;
+    assert_eq!(
+        (status, r["error"].as_str()),
+        (404, Some("unknown_token")),
+        "{r}"
+    );
+    // A second tab of A while A's first tab is active.
+    let (status, r) = open(&server, &a, "tab2").await;
+    assert_eq!(
+        (status, r["error"].as_str()),
+        (409, Some("other_tab")),
+        "{r}"
+    );
+    let events = json!({"token": a, "tab": "tab2", "run": sa.run, "first": 1, "events": [down(20.0, 5.0, 5.0)]});
+    assert_eq!(post(&server, "/api/events", &events).await.0, 409);
+
+    // Out of bounds: time going back, a click off the canvas, NaN as a string,
+    // too many events, a body too large, unknown fields.
+    for (events, words) in [
+        (json!([sa.frame(5.0)]), "before the previous frame"),
+        (
+            json!([down(30.0, 900.0, 10.0)]),
+            "outside the 800×600 canvas",
+        ),
+        (
+            json!([{"k": "d", "t": "NaN", "x": 1, "y": 1}]),
+            "request body",
+        ),
+        (
+            json!([{"k": "f", "t": 30.0, "n": 1, "s": "instructions", "who": "B"}]),
+            "unknown field",
+        ),
+    ] {
+        let body =
+            json!({"token": a, "tab": "tab1", "run": sa.run, "first": sa.next, "events": events});
+        let (status, r) = post(&server, "/api/events", &body).await;
+        assert_eq!(status, 400, "{r}");
+        assert!(
+            r["message"].as_str().unwrap().contains(words),
+            "{words}: {r}"
+        );
+    }
+    let many: Vec<Value> = (0..2001).map(|i| sa.frame(100.0 + f64::from(i))).collect();
+    let body = json!({"token": a, "tab": "tab1", "run": sa.run, "first": sa.next, "events": many});
+    assert_eq!(post(&server, "/api/events", &body).await.0, 400);
+    let huge = format!("{{\"pad\": \"{}\"}}", "x".repeat(300 * 1024));
+    assert_eq!(
+        http("POST", &server.url("/api/events"), &[], &huge).await.0,
+        413
+    );
+
+    // Files: only the manifest's images; never the manifest, the data or the experiment.
+    assert_eq!(
+        http("GET", &server.url("/stimuli/L01_Original.png"), &[], "")
+            .await
+            .0,
+        200
+    );
+    for path in [
+        "/stimuli/manifest.json",
+        "/stimuli/..%2Fsecret.txt",
+        "/stimuli/../secret.txt",
+        "/secret.txt",
+        "/exp.toml",
+        "/texture-search/data/",
+        &format!("/stimuli/..%2Ftexture-search%2Fdata%2Fsub-{a_subject}_ses-1.csv"),
+    ] {
+        assert_eq!(
+            http("GET", &server.url(path), &[], "").await.0,
+            404,
+            "{path}"
+        );
+    }
+    // The data needs the admin token; a participant's token is not one.
+    assert_eq!(
+        http("GET", &server.url("/admin/data"), &[], "").await.0,
+        401
+    );
+    let bearer_a = format!("Bearer {a}");
+    assert_eq!(
+        http(
+            "GET",
+            &server.url("/admin/data"),
+            &[("authorization", &bearer_a)],
+            ""
+        )
+        .await
+        .0,
+        401
+    );
+    let admin = format!("Bearer {ADMIN_TOKEN}");
+    let (status, list) = http(
+        "GET",
+        &server.url("/admin/data"),
+        &[("authorization", &admin)],
+        "",
+    )
+    .await;
+    assert_eq!(status, 200);
+    let file = format!("sub-{a_subject}_ses-1.csv");
+    assert!(list.contains(&file), "{list}");
+    let (status, csv) = http(
+        "GET",
+        &server.url(&format!("/admin/data/{file}")),
+        &[("authorization", &admin)],
+        "",
+    )
+    .await;
+    assert_eq!(status, 200);
+    assert!(csv.starts_with("subject,session,run,trial"), "{csv}");
+    assert_eq!(
+        http(
+            "GET",
+            &server.url("/admin/data/..%2F..%2Fexp.toml"),
+            &[("authorization", &admin)],
+            ""
+        )
+        .await
+        .0,
+        404
+    );
+
+    // The request rate of one participant is bounded.
+    let body = json!({"token": a, "tab": "tab1", "run": sa.run, "first": 0, "events": []});
+    let mut limited = 0;
+    for _ in 0..120 {
+        if post(&server, "/api/events", &body).await.0 == 429 {
+            limited += 1;
+        }
+    }
+    assert!(limited > 0, "120 requests at once were all served");
+}
+
+#[tokio::test]
+async fn the_open_link_enrols_the_next_subjects_and_records_recruitment_ids() {
+    let study = Study::new(2, "[online]\nopen_enrolment = true\nid_params = [\"SONA_ID\"]\nhash_id_params = true\ncompletion_url = \"https://app.prolific.com/submissions/complete?cc=TEST\"\n");
+    std::fs::create_dir_all(study.data_dir()).unwrap();
+    let server = Server::start(&study, 0, 0);
+    let mut tokens = Vec::new();
+    for pid in ["p1", "p2"] {
+        let body =
+            json!({"params": {"PROLIFIC_PID": pid, "STUDY_ID": "s", "SONA_ID": "9", "other": "x"}});
+        let (status, r) = post(&server, "/api/enrol", &body).await;
+        assert_eq!(status, 200, "{r}");
+        tokens.push(r["token"].as_str().unwrap().to_string());
+    }
+    let again = json!({"params": {"PROLIFIC_PID": "p1"}});
+    assert_eq!(post(&server, "/api/enrol", &again).await.0, 409);
+    let registry =
+        std::fs::read_to_string(study.data_dir().join("online/participants.tsv")).unwrap();
+    let lines: Vec<&str> = registry.lines().collect();
+    assert_eq!(lines.len(), 3, "{registry}");
+    assert!(lines[0].contains("PROLIFIC_PID") && lines[0].contains("SONA_ID"));
+    assert!(
+        lines[1].starts_with("001\t") && lines[2].starts_with("002\t"),
+        "{registry}"
+    );
+    assert!(
+        !registry.contains("p1") && registry.contains("sha256:"),
+        "hashed: {registry}"
+    );
+    assert!(!registry.contains(&tokens[0]));
+    let s = Script::open(&server, &tokens[1]).await;
+    let sidecar: Value = serde_json::from_slice(
+        &std::fs::read(study.data_dir().join("sub-002_ses-1.json")).unwrap(),
+    )
+    .unwrap();
+    let recruitment = &sidecar["runs"][0]["display"]["recruitment"];
+    assert!(
+        recruitment["PROLIFIC_PID"]
+            .as_str()
+            .unwrap()
+            .starts_with("sha256:"),
+        "{recruitment}"
+    );
+    assert!(recruitment.get("other").is_none());
+    assert_eq!(s.id(), "instructions");
+}

@@ -1,0 +1,330 @@
+//! The real browser client (web/) in headless Chromium, driven through
+//! WebDriver with real (trusted) clicks: a whole session, a screenshot of a
+//! stimulus against its PNG, a reload and a server killed with SIGKILL
+//! mid-session, a second tab refused, and the BIDS export of the sessions
+//! through the official validator.
+
+mod online_support;
+
+use std::path::Path;
+use std::process::Command;
+use std::time::Duration;
+
+use online_support::{column, Browser, Server, Study, BROWSER_LOCK, WINDOW_PX};
+use serde_json::Value;
+
+fn sidecar(study: &Study, subject: &str) -> Value {
+    serde_json::from_slice(
+        &std::fs::read(study.data_dir().join(format!("sub-{subject}_ses-1.json"))).unwrap(),
+    )
+    .unwrap()
+}
+
+fn trials(study: &Study, subject: &str) -> Vec<String> {
+    column(&study.csv(subject), "trial")
+}
+
+fn validator() -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tools/bids-validator/node_modules/.bin/bids-validator")
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_whole_session_clicked_through_is_recorded_and_exports_to_valid_bids() {
+    let _one = BROWSER_LOCK.lock().await;
+    let study = Study::new(4, "");
+    let server = Server::start(&study, 0, 2);
+    let browser = Browser::launch().await;
+    let (subject, token) = server.invitations[0].clone();
+    browser
+        .open_and_start(&server.url(&format!("/s/{token}")))
+        .await;
+    browser.wait_screen("instructions").await;
+    browser.answer_until("end").await;
+    browser
+        .wait_until(
+            "document.body.dataset.state === 'ended'",
+            "the end",
+            Duration::from_secs(15),
+        )
+        .await;
+
+    let csv = study.csv(&subject);
+    assert_eq!(trials(&study, &subject), ["1", "2", "3", "4"]);
+    assert_eq!(column(&csv, "hit"), ["1", "1", "1", "1"]);
+    assert_eq!(
+        column(&csv, "flags"),
+        ["", "", "", ""],
+        "client and replay agreed"
+    );
+    for rt in column(&csv, "rt_s") {
+        let rt: f64 = rt.parse().unwrap();
+        assert!(rt > 0.0 && rt < 10.0, "rt_s {rt}");
+    }
+    let frames: Vec<u32> = column(&csv, "frames")
+        .iter()
+        .map(|f| f.parse().unwrap())
+        .collect();
+    assert!(
+        frames.iter().all(|&f| f >= 2),
+        "frames while the stimulus was up: {frames:?}"
+    );
+    let s = sidecar(&study, &subject);
+    assert_eq!(s["status"], "complete");
+    let display = &s["runs"][0]["display"];
+    assert_eq!(display["online"], true);
+    assert!(
+        display["user_agent"].as_str().unwrap().contains("Chrome"),
+        "{display}"
+    );
+    assert_eq!(display["device_pixel_ratio"], 1.0);
+    let hz = display["refresh_hz_estimate"].as_f64().unwrap();
+    assert!((20.0..=250.0).contains(&hz), "refresh estimate {hz}");
+    assert_eq!(
+        s["runs"][0]["geometry"]["screen_width_px"],
+        f64::from(WINDOW_PX.0),
+        "the canvas spans the window"
+    );
+    // The stimulus appeared on the frame after the accepted calibration
+    // click: onset − click is at most about one frame (plus scheduling).
+    let log = std::fs::read_to_string(
+        study
+            .data_dir()
+            .join(format!("sub-{subject}_ses-1_events.jsonl")),
+    )
+    .unwrap();
+    let mut click_ns = None;
+    let mut latencies_ms = Vec::new();
+    for line in log.lines() {
+        let v: Value = serde_json::from_str(line).unwrap();
+        if v["kind"] == "calibration_hit" {
+            click_ns = v["t_ns"].as_u64();
+        }
+        if v["event"] == "screen_onset" && v["screen"] == "stimulus" {
+            let onset = v["t_ns"].as_u64().unwrap();
+            latencies_ms.push((onset as f64 - click_ns.unwrap() as f64) / 1e6);
+        }
+    }
+    assert_eq!(latencies_ms.len(), 4);
+    eprintln!("calibration click to stimulus onset, ms: {latencies_ms:?}");
+    assert!(
+        latencies_ms.iter().all(|&l| l > -20.0 && l < 60.0),
+        "{latencies_ms:?}"
+    );
+    browser.close().await;
+
+    let bids = study.dir.path().join("bids");
+    let export = Command::new(env!("CARGO_BIN_EXE_texsearch"))
+        .args(["export", "bids"])
+        .arg(study.data_dir())
+        .arg(&bids)
+        .output()
+        .unwrap();
+    assert!(
+        export.status.success(),
+        "{}",
+        String::from_utf8_lossy(&export.stderr)
+    );
+    let beh = std::fs::read_to_string(bids.join(format!(
+        "sub-{subject}/beh/sub-{subject}_task-texturesearch_beh.tsv"
+    )))
+    .unwrap();
+    assert_eq!(beh.lines().count(), 5, "{beh}");
+    assert!(beh
+        .lines()
+        .next()
+        .unwrap()
+        .split('\t')
+        .any(|c| c == "flags"));
+    let bin = validator();
+    assert!(
+        bin.exists(),
+        "the BIDS validator is not installed at {}: run scripts/setup.d/bids-validator.sh",
+        bin.display()
+    );
+    let output = Command::new(&bin)
+        .arg(&bids)
+        .arg("--json")
+        .output()
+        .unwrap();
+    let report: Value =
+        serde_json::from_str(String::from_utf8_lossy(&output.stdout).trim()).unwrap();
+    let errors = report["issues"]["errors"].as_array().unwrap();
+    assert!(errors.is_empty(), "validator errors: {errors:?}");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_screenshot_of_a_stimulus_has_the_png_grey_levels() {
+    let _one = BROWSER_LOCK.lock().await;
+    let study = Study::new(2, "");
+    let server = Server::start(&study, 0, 1);
+    let browser = Browser::launch().await;
+    let token = server.invitations[0].1.clone();
+    browser
+        .open_and_start(&server.url(&format!("/s/{token}")))
+        .await;
+    browser.answer_until("stimulus-1").await;
+    browser
+        .wait_until(
+            "window.texsearch.framesOfScreen > 3",
+            "a few stimulus frames",
+            Duration::from_secs(10),
+        )
+        .await;
+    let image = browser
+        .js("return window.texsearch.screen.view.image;")
+        .await
+        .as_str()
+        .unwrap()
+        .to_string();
+    let (rx, ry, _, _) = browser.layout().await;
+    let shot = image::load_from_memory(&browser.client.screenshot().await.unwrap())
+        .unwrap()
+        .to_rgba8();
+    let png = image::open(study.image_path(&image)).unwrap().to_luma8();
+    assert_eq!(
+        shot.dimensions(),
+        browser.canvas().await,
+        "screenshot of the whole viewport"
+    );
+    let (x0, y0) = (rx as u32, ry as u32);
+    let mut differing = 0;
+    let mut max_diff = 0i32;
+    for (x, y, p) in png.enumerate_pixels() {
+        let s = shot.get_pixel(x0 + x, y0 + y);
+        let d = (i32::from(s[0]) - i32::from(p[0]))
+            .abs()
+            .max((i32::from(s[1]) - i32::from(p[0])).abs())
+            .max((i32::from(s[2]) - i32::from(p[0])).abs());
+        if d != 0 {
+            differing += 1;
+            max_diff = max_diff.max(d);
+        }
+    }
+    assert_eq!(
+        differing, 0,
+        "{differing} pixels differ from the PNG (max by {max_diff})"
+    );
+    // Around the stimulus: the background grey.
+    let bg = shot.get_pixel(x0 - 2, y0 - 2);
+    assert_eq!((bg[0], bg[1], bg[2]), (128, 128, 128));
+    browser.close().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_reload_mid_session_resumes_at_the_first_unfinished_trial() {
+    let _one = BROWSER_LOCK.lock().await;
+    let study = Study::new(4, "");
+    let server = Server::start(&study, 0, 1);
+    let browser = Browser::launch().await;
+    let (subject, token) = server.invitations[0].clone();
+    browser
+        .open_and_start(&server.url(&format!("/s/{token}")))
+        .await;
+    browser.answer_until("stimulus-3").await;
+    browser.client.refresh().await.unwrap();
+    browser.start().await;
+    browser.wait_screen("instructions").await;
+    browser.answer_until("end").await;
+    browser
+        .wait_until(
+            "document.body.dataset.state === 'ended'",
+            "the end",
+            Duration::from_secs(15),
+        )
+        .await;
+    assert_eq!(
+        trials(&study, &subject),
+        ["1", "2", "3", "4"],
+        "each trial once"
+    );
+    assert_eq!(column(&study.csv(&subject), "run"), ["1", "1", "2", "2"]);
+    let s = sidecar(&study, &subject);
+    assert_eq!(s["status"], "complete");
+    assert_eq!(s["runs"][1]["first_trial"], 3);
+    browser.close().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_server_killed_mid_session_and_restarted_resumes_it() {
+    let _one = BROWSER_LOCK.lock().await;
+    let study = Study::new(4, "");
+    let server = Server::start(&study, 0, 1);
+    let browser = Browser::launch().await;
+    let (subject, token) = server.invitations[0].clone();
+    browser
+        .open_and_start(&server.url(&format!("/s/{token}")))
+        .await;
+    browser.answer_until("calibration-3").await;
+    browser.wait_acked().await;
+    let port = server.kill();
+    // The page keeps drawing and keeping its events while the server is down.
+    tokio::time::sleep(Duration::from_millis(700)).await;
+    let server = Server::start(&study, port, 0);
+    browser.wait_until("document.body.dataset.screen === 'instructions' && window.texsearch.framesOfScreen > 0", "the resumed run's instructions", Duration::from_secs(20)).await;
+    browser.answer_until("end").await;
+    browser
+        .wait_until(
+            "document.body.dataset.state === 'ended'",
+            "the end",
+            Duration::from_secs(15),
+        )
+        .await;
+    assert_eq!(
+        trials(&study, &subject),
+        ["1", "2", "3", "4"],
+        "each trial once"
+    );
+    assert_eq!(column(&study.csv(&subject), "run"), ["1", "1", "2", "2"]);
+    assert_eq!(sidecar(&study, &subject)["status"], "complete");
+    drop(server);
+    browser.close().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_second_tab_of_the_same_participant_is_refused() {
+    let _one = BROWSER_LOCK.lock().await;
+    let study = Study::new(2, "");
+    let server = Server::start(&study, 0, 1);
+    let browser = Browser::launch().await;
+    let url = server.url(&format!("/s/{}", server.invitations[0].1));
+    browser.open_and_start(&url).await;
+    browser.wait_screen("instructions").await;
+    let first = browser.client.window().await.unwrap();
+    let second = browser.client.new_window(true).await.unwrap();
+    browser
+        .client
+        .switch_to_window(second.handle)
+        .await
+        .unwrap();
+    browser.client.goto(&url).await.unwrap();
+    browser
+        .wait_until(
+            "document.body.dataset.state === 'start'",
+            "the start page",
+            Duration::from_secs(15),
+        )
+        .await;
+    browser
+        .client
+        .find(fantoccini::Locator::Id("start-button"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    browser
+        .wait_until(
+            "document.body.dataset.state === 'refused'",
+            "the refusal",
+            Duration::from_secs(20),
+        )
+        .await;
+    let text = browser.js("return document.body.innerText;").await;
+    assert!(text.as_str().unwrap().contains("another tab"), "{text}");
+    // The first tab goes on.
+    browser.client.switch_to_window(first).await.unwrap();
+    browser.answer_until("end").await;
+    assert_eq!(trials(&study, &server.invitations[0].0), ["1", "2"]);
+    browser.close().await;
+}

@@ -1,0 +1,532 @@
+//! Fixtures of the online tests: a small textured stimulus set and an
+//! experiment beside it, the real `texsearch serve` as a child process
+//! (so it can be killed with SIGKILL and restarted), a plain HTTP client,
+//! and headless Chromium driven through chromedriver (WebDriver) with
+//! fantoccini.
+#![allow(dead_code)]
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use texsearch::condition::Condition;
+use texsearch::stimuli::manifest::{
+    ImageEntry, LayoutEntry, Manifest, Region, Transform, MANIFEST_FILE,
+};
+
+/// Stimulus size of the fixture set.
+pub const WIDTH_PX: u32 = 320;
+/// Stimulus size of the fixture set.
+pub const HEIGHT_PX: u32 = 240;
+/// The admin token the test servers use.
+pub const ADMIN_TOKEN: &str = "test-admin-token-0123456789";
+/// The browser window (CSS px = device px: the scale factor is forced to 1).
+pub const WINDOW_PX: (u32, u32) = (800, 600);
+
+/// The target of layout `i`: a 40×40 square.
+pub fn target(i: usize) -> Region {
+    let x0 = 30.0 + (i % 4) as f64 * 60.0;
+    let y0 = 30.0 + (i % 3) as f64 * 50.0;
+    Region::from_polygon(vec![
+        [x0, y0],
+        [x0 + 40.0, y0],
+        [x0 + 40.0, y0 + 40.0],
+        [x0, y0 + 40.0],
+    ])
+}
+
+/// Grey level of pixel `(x, y)` of layout `i` in condition `k`: a texture
+/// with every level from 0 to 255, different per image.
+pub fn texture(i: usize, k: usize, x: u32, y: u32) -> u8 {
+    let v = (x * 7 + y * 13 + (x * y) % 31) as usize + i * 17 + k * 41;
+    (v % 256) as u8
+}
+
+/// A study on disk: stimulus set and experiment file.
+pub struct Study {
+    pub dir: tempfile::TempDir,
+    pub experiment: PathBuf,
+    pub layouts: usize,
+}
+
+impl Study {
+    /// `layouts` layouts; `extra_toml` is appended to the experiment file.
+    pub fn new(layouts: usize, extra_toml: &str) -> Study {
+        let dir = tempfile::tempdir().unwrap();
+        let set = dir.path().join("set");
+        std::fs::create_dir_all(&set).unwrap();
+        let mut manifest = Manifest {
+            generator: "texsearch online tests".into(),
+            width_px: WIDTH_PX,
+            height_px: HEIGHT_PX,
+            seed: 1,
+            layouts: vec![],
+            images: vec![],
+        };
+        for i in 0..layouts {
+            let id = format!("L{:02}", i + 1);
+            manifest.layouts.push(LayoutEntry {
+                id: id.clone(),
+                source: format!("builtin:online{i}"),
+                seed: i as u64,
+                target: target(i),
+                distractors: vec![],
+                transform: Transform {
+                    scale: 1.0,
+                    offset_x_px: 0.0,
+                    offset_y_px: 0.0,
+                },
+                parameters: Default::default(),
+                texture_contrast: Default::default(),
+            });
+            for (k, condition) in Condition::ALL.into_iter().enumerate() {
+                let file = format!("{id}_{condition}.png");
+                let img = image::GrayImage::from_fn(WIDTH_PX, HEIGHT_PX, |x, y| {
+                    image::Luma([texture(i, k, x, y)])
+                });
+                img.save(set.join(&file)).unwrap();
+                let bytes = std::fs::read(set.join(&file)).unwrap();
+                manifest.images.push(ImageEntry {
+                    layout: id.clone(),
+                    condition,
+                    file,
+                    sha256: texsearch::provenance::sha256_hex(&bytes),
+                    target: target(i),
+                });
+            }
+        }
+        std::fs::write(
+            set.join(MANIFEST_FILE),
+            serde_json::to_string_pretty(&manifest).unwrap(),
+        )
+        .unwrap();
+        // A secret file beside the set that no request may reach.
+        std::fs::write(dir.path().join("secret.txt"), "not for participants").unwrap();
+        let experiment = dir.path().join("exp.toml");
+        std::fs::write(
+            &experiment,
+            format!(
+                "name = \"texture-search\"\nstimulus_set = \"set\"\nseed = 99\n\n[trial]\ntimeout_s = 20\n\n{extra_toml}"
+            ),
+        )
+        .unwrap();
+        Study {
+            dir,
+            experiment,
+            layouts,
+        }
+    }
+
+    pub fn data_dir(&self) -> PathBuf {
+        self.dir.path().join("texture-search/data")
+    }
+
+    pub fn csv(&self, subject: &str) -> PathBuf {
+        self.data_dir().join(format!("sub-{subject}_ses-1.csv"))
+    }
+
+    /// The image file of layout `layout` in the condition of `file`.
+    pub fn image_path(&self, file: &str) -> PathBuf {
+        self.dir.path().join("set").join(file)
+    }
+
+    /// The target of the layout an image file shows.
+    pub fn target_of(file: &str) -> Region {
+        let i: usize = file[1..3].parse().unwrap();
+        target(i - 1)
+    }
+}
+
+/// `texsearch serve` running as a child process.
+pub struct Server {
+    pub child: Child,
+    pub port: u16,
+    pub invitations: Vec<(String, String)>,
+    pub stdout: Vec<String>,
+}
+
+impl Server {
+    /// Starts the server on `port` (0: any free port), inviting `invite`.
+    pub fn start(study: &Study, port: u16, invite: usize) -> Server {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_texsearch"))
+            .arg("serve")
+            .arg(&study.experiment)
+            .arg("--listen")
+            .arg(format!("127.0.0.1:{port}"))
+            .arg("--invite")
+            .arg(invite.to_string())
+            .env("TEXSEARCH_ADMIN_TOKEN", ADMIN_TOKEN)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .unwrap();
+        let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+        let mut stdout = Vec::new();
+        let mut port_seen = None;
+        let mut invitations = Vec::new();
+        while port_seen.is_none() || invitations.len() < invite {
+            let line = lines
+                .next()
+                .expect("serve printed its address and links")
+                .unwrap();
+            if let Some(addr) = line.strip_prefix("listening on http://") {
+                port_seen = Some(addr.rsplit(':').next().unwrap().parse().unwrap());
+            }
+            if let Some(rest) = line.strip_prefix("subject ") {
+                let (subject, link) = rest.split_once(": ").unwrap();
+                let token = link.rsplit('/').next().unwrap().to_string();
+                invitations.push((subject.to_string(), token));
+            }
+            stdout.push(line);
+        }
+        // Keep draining stdout so the server never blocks on a full pipe.
+        std::thread::spawn(move || for _ in lines {});
+        Server {
+            child,
+            port: port_seen.unwrap(),
+            invitations,
+            stdout,
+        }
+    }
+
+    pub fn url(&self, path: &str) -> String {
+        format!("http://127.0.0.1:{}{path}", self.port)
+    }
+
+    /// SIGKILL, as a crash would.
+    pub fn kill(mut self) -> u16 {
+        self.child.kill().unwrap();
+        self.child.wait().unwrap();
+        self.port
+    }
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// A plain HTTP request; returns (status, body).
+pub async fn http(method: &str, url: &str, headers: &[(&str, &str)], body: &str) -> (u16, String) {
+    use http_body_util::BodyExt;
+    let client = hyper_util::client::legacy::Client::builder(hyper_util::rt::TokioExecutor::new())
+        .build_http::<http_body_util::Full<hyper::body::Bytes>>();
+    let mut request = hyper::Request::builder().method(method).uri(url);
+    for (k, v) in headers {
+        request = request.header(*k, *v);
+    }
+    if !body.is_empty() {
+        request = request.header("content-type", "application/json");
+    }
+    let request = request
+        .body(http_body_util::Full::new(hyper::body::Bytes::from(
+            body.to_string(),
+        )))
+        .unwrap();
+    let response = client.request(request).await.unwrap();
+    let status = response.status().as_u16();
+    let bytes = response.into_body().collect().await.unwrap().to_bytes();
+    (status, String::from_utf8_lossy(&bytes).into_owned())
+}
+
+/// A free TCP port on loopback (bound and released).
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// Headless Chromium under chromedriver.
+pub struct Browser {
+    pub client: fantoccini::Client,
+    driver: Child,
+    _profile: tempfile::TempDir,
+}
+
+impl Browser {
+    pub async fn launch() -> Browser {
+        let port = free_port();
+        let driver = Command::new("chromedriver")
+            .arg(format!("--port={port}"))
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("chromedriver on PATH (scripts/setup.d/chromium.sh installs Debian's chromium-driver)");
+        let profile = tempfile::tempdir().unwrap();
+        let args = vec![
+            "--headless=new".to_string(),
+            "--no-sandbox".into(),
+            "--disable-gpu".into(),
+            "--disable-quic".into(),
+            "--no-first-run".into(),
+            "--disable-background-networking".into(),
+            "--disable-component-update".into(),
+            "--disable-sync".into(),
+            "--disable-dev-shm-usage".into(),
+            "--force-device-scale-factor=1".into(),
+            "--force-color-profile=srgb".into(),
+            format!("--window-size={},{}", WINDOW_PX.0, WINDOW_PX.1),
+            format!("--user-data-dir={}", profile.path().display()),
+        ];
+        let mut caps = serde_json::Map::new();
+        caps.insert(
+            "goog:chromeOptions".into(),
+            serde_json::json!({"args": args, "binary": chromium_binary()}),
+        );
+        let deadline = Instant::now() + Duration::from_secs(30);
+        let client = loop {
+            let mut builder = fantoccini::ClientBuilder::new(
+                hyper_util::client::legacy::connect::HttpConnector::new(),
+            );
+            builder.capabilities(caps.clone());
+            match builder.connect(&format!("http://127.0.0.1:{port}")).await {
+                Ok(c) => break c,
+                Err(e) if Instant::now() < deadline => {
+                    let _ = e;
+                    tokio::time::sleep(Duration::from_millis(100)).await;
+                }
+                Err(e) => panic!("no WebDriver session: {e}"),
+            }
+        };
+        Browser {
+            client,
+            driver,
+            _profile: profile,
+        }
+    }
+
+    /// Runs `script` (a function body) and returns its value.
+    pub async fn js(&self, script: &str) -> serde_json::Value {
+        self.client.execute(script, vec![]).await.unwrap()
+    }
+
+    /// Waits until `condition` (a JS expression) is true; panics with
+    /// `what` and the page's state after `timeout`.
+    pub async fn wait_until(&self, condition: &str, what: &str, timeout: Duration) {
+        let deadline = Instant::now() + timeout;
+        let script = format!("return !!({condition});");
+        loop {
+            if self
+                .client
+                .execute(&script, vec![])
+                .await
+                .map(|v| v == serde_json::Value::Bool(true))
+                .unwrap_or(false)
+            {
+                return;
+            }
+            if Instant::now() > deadline {
+                let state = self.js("const t = window.texsearch; return {state: document.body.dataset.state, screen: t.screen, canvas: [document.getElementById('canvas').width, document.getElementById('canvas').height, innerWidth, innerHeight], frames: t.framesOfScreen, pending: t.events.length, last: t.events.slice(-3), text: document.body.innerText.slice(0, 400)};").await;
+                panic!("timed out after {timeout:?} waiting for {what}: {state}");
+            }
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+    }
+
+    /// Waits for the screen with this id to be drawn.
+    pub async fn wait_screen(&self, id: &str) {
+        self.wait_until(
+            &format!(
+                "document.body.dataset.screen === {id:?} && window.texsearch.framesOfScreen > 0"
+            ),
+            &format!("screen {id}"),
+            Duration::from_secs(15),
+        )
+        .await;
+    }
+
+    /// The screen id drawn now.
+    pub async fn screen(&self) -> String {
+        self.js("return document.body.dataset.screen || '';")
+            .await
+            .as_str()
+            .unwrap_or("")
+            .to_string()
+    }
+
+    /// A real (trusted) left click at viewport pixel `(x, y)`.
+    pub async fn click_at(&self, x: f64, y: f64) {
+        use fantoccini::actions::{InputSource, MouseActions, PointerAction, MOUSE_BUTTON_LEFT};
+        let mouse = MouseActions::new("mouse".into())
+            .then(PointerAction::MoveTo {
+                duration: None,
+                x: x.round(),
+                y: y.round(),
+            })
+            .then(PointerAction::Down {
+                button: MOUSE_BUTTON_LEFT,
+            })
+            .then(PointerAction::Up {
+                button: MOUSE_BUTTON_LEFT,
+            });
+        self.client.perform_actions(mouse).await.unwrap();
+        self.client.release_actions().await.unwrap();
+    }
+
+    /// Opens `url`, clicks Start and waits for the instructions.
+    pub async fn open_and_start(&self, url: &str) {
+        self.client.goto(url).await.unwrap();
+        self.start().await;
+    }
+
+    /// Clicks Start on the page shown and waits for the first screen.
+    pub async fn start(&self) {
+        self.wait_until(
+            "document.body.dataset.state === 'start' && !document.getElementById('start').hidden",
+            "the start page",
+            Duration::from_secs(15),
+        )
+        .await;
+        self.client
+            .find(fantoccini::Locator::Id("start-button"))
+            .await
+            .unwrap()
+            .click()
+            .await
+            .unwrap();
+        self.wait_until(
+            "document.body.dataset.state === 'running' && window.texsearch.framesOfScreen > 0",
+            "the first screen",
+            Duration::from_secs(20),
+        )
+        .await;
+    }
+
+    /// The canvas size in device (= CSS) pixels.
+    pub async fn canvas(&self) -> (u32, u32) {
+        let v = self
+            .js("const c = document.getElementById('canvas'); return [c.width, c.height];")
+            .await;
+        (v[0].as_u64().unwrap() as u32, v[1].as_u64().unwrap() as u32)
+    }
+
+    /// The stimulus rectangle and canvas size the client uses.
+    pub async fn layout(&self) -> (f64, f64, f64, f64) {
+        let v = self.js("const c = window.texsearch.config; return [c.stimulus_rect.x_px, c.stimulus_rect.y_px, canvas_w(), 0]; function canvas_w() { return document.getElementById('canvas').width; }").await;
+        let a = v.as_array().unwrap();
+        (
+            a[0].as_f64().unwrap(),
+            a[1].as_f64().unwrap(),
+            a[2].as_f64().unwrap(),
+            a[3].as_f64().unwrap(),
+        )
+    }
+
+    /// Clicks through the screen now up: the instructions (anywhere), the
+    /// calibration dot (the centre) or the stimulus (the target's centre).
+    /// Returns the screen id answered.
+    pub async fn answer(&self) -> String {
+        let screen = self.screen().await;
+        let (w, h) = self.canvas().await;
+        if screen == "instructions" || screen == "pause" || screen.starts_with("calibration-") {
+            // The calibration dot is at the canvas centre.
+            self.click_at(f64::from(w) / 2.0, f64::from(h) / 2.0).await;
+        } else if screen.starts_with("stimulus-") {
+            let image = self.js("return window.texsearch.screen.view.image;").await;
+            let target = Study::target_of(image.as_str().unwrap());
+            let (rx, ry, _, _) = self.layout().await;
+            let b = &target.bbox;
+            self.click_at(rx + (b.x0 + b.x1) / 2.0, ry + (b.y0 + b.y1) / 2.0)
+                .await;
+        } else {
+            panic!("no answer for screen {screen:?}");
+        }
+        screen
+    }
+
+    /// Answers screens until `stop` is drawn (a screen id).
+    pub async fn answer_until(&self, stop: &str) {
+        let deadline = Instant::now() + Duration::from_secs(60);
+        loop {
+            let screen = self.screen().await;
+            if screen == stop {
+                return;
+            }
+            assert!(
+                Instant::now() < deadline,
+                "never reached {stop}; at {screen}"
+            );
+            self.wait_until(
+                "window.texsearch.framesOfScreen > 2",
+                "frames of the screen",
+                Duration::from_secs(15),
+            )
+            .await;
+            let before = self.js("return window.texsearch.screen.n;").await;
+            let answered = self.answer().await;
+            self.wait_until(
+                &format!(
+                    "window.texsearch.screen.n !== {before} && window.texsearch.framesOfScreen > 0"
+                ),
+                &format!("the screen after {answered}"),
+                Duration::from_secs(15),
+            )
+            .await;
+        }
+    }
+
+    /// Waits until every event is acknowledged.
+    pub async fn wait_acked(&self) {
+        self.wait_until(
+            "window.texsearch.events.length < 30 && !window.texsearch.inFlight",
+            "acknowledgement",
+            Duration::from_secs(15),
+        )
+        .await;
+    }
+
+    pub async fn close(mut self) {
+        let _ = self.client.clone().close().await;
+        let _ = self.driver.kill();
+        let _ = self.driver.wait();
+    }
+}
+
+impl Drop for Browser {
+    fn drop(&mut self) {
+        let _ = self.driver.kill();
+        let _ = self.driver.wait();
+    }
+}
+
+fn chromium_binary() -> String {
+    for p in [
+        "/usr/bin/chromium",
+        "/usr/bin/chromium-browser",
+        "/usr/bin/google-chrome",
+    ] {
+        if Path::new(p).exists() {
+            return p.to_string();
+        }
+    }
+    panic!("no chromium binary: run scripts/setup.d/chromium.sh");
+}
+
+/// The rows of a session CSV as (header, rows).
+pub fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
+    let mut reader = csv::Reader::from_path(path).unwrap();
+    let header = reader.headers().unwrap().iter().map(String::from).collect();
+    let rows = reader
+        .records()
+        .map(|r| r.unwrap().iter().map(String::from).collect())
+        .collect();
+    (header, rows)
+}
+
+/// The value of `column` in every row.
+pub fn column(path: &Path, column: &str) -> Vec<String> {
+    let (header, rows) = read_csv(path);
+    let i = header
+        .iter()
+        .position(|h| h == column)
+        .unwrap_or_else(|| panic!("no column {column}"));
+    rows.into_iter().map(|r| r[i].clone()).collect()
+}
+
+/// Browser tests run one at a time: each starts a browser, and the machine has two cores.
+pub static BROWSER_LOCK: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
