@@ -68,6 +68,7 @@ fn write_study(dir: &std::path::Path) -> std::path::PathBuf {
             },
             parameters: Default::default(),
             texture_contrast: Default::default(),
+            target_preview: None,
         });
         for condition in Condition::ALL {
             let file = format!("{id}_{condition}.png");
@@ -90,7 +91,11 @@ fn write_study(dir: &std::path::Path) -> std::path::PathBuf {
     )
     .unwrap();
     let exp = dir.join("exp.toml");
-    std::fs::write(&exp, "name = \"load\"\nstimulus_set = \"set\"\nseed = 5\n").unwrap();
+    std::fs::write(
+        &exp,
+        "name = \"load\"\nstimulus_set = \"set\"\nseed = 5\n\n[preview]\nshow = \"none\"\n",
+    )
+    .unwrap();
     exp
 }
 

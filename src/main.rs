@@ -7,7 +7,6 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand};
 
 use texsearch::analysis::{self, anova::SsType};
-use texsearch::condition::Condition;
 use texsearch::experiment::bids::export_bids;
 use texsearch::experiment::definition::{
     DefinitionError, Experiment, StimulusSet, DEFAULT_EXPERIMENT,
@@ -21,7 +20,6 @@ use texsearch::sim::{pilot, power};
 use texsearch::stimuli::generate::{self, GenerateOptions, LayoutSource, Progress};
 use texsearch::stimuli::manifest::Manifest;
 use texsearch::stimuli::scene::DEFAULT_SEED;
-use texsearch::stimuli::sheet::SHEET_ORDER;
 use texsearch::texture::{self, EmphasisParams, Plane, PowerMapAnalysis};
 
 /// Visual-search experiments on texture-power-map emphasis (Su 2005).
@@ -127,6 +125,10 @@ struct PowerArgs {
     /// Output folder [default: analysis/<experiment>-power/]
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
+    /// The test whose power is estimated: anova (the three-way ANOVA's F)
+    /// or lmm (the mixed model's Satterthwaite F of condition)
+    #[arg(long, value_name = "anova|lmm", default_value = "anova", value_parser = parse_model)]
+    model: analysis::ModelKind,
 }
 
 fn parse_observer(s: &str) -> Result<ObserverKind, String> {
@@ -160,6 +162,10 @@ struct RunArgs {
     /// Write every presented frame's time to this file (timing checks).
     #[arg(long, value_name = "FILE")]
     frame_log: Option<PathBuf>,
+    /// A participant field, e.g. --info age=23 --info sex=F; fields not
+    /// given are asked for at the terminal.
+    #[arg(long, value_name = "NAME=VALUE")]
+    info: Vec<String>,
 }
 
 #[derive(Args)]
@@ -171,8 +177,8 @@ struct AnalyzeArgs {
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
     /// Sums of squares: 1 (sequential), 2, or 3 (sum-to-zero contrasts)
-    #[arg(long, value_name = "1|2|3", default_value_t = 3, value_parser = clap::value_parser!(u8).range(1..=3))]
-    ss_type: u8,
+    #[arg(long, value_name = "1|2|3", default_value = "3", value_parser = parse_ss_type)]
+    ss_type: SsType,
     /// Analyse misses too (by default only hits)
     #[arg(long)]
     include_misses: bool,
@@ -185,6 +191,37 @@ struct AnalyzeArgs {
     /// Add the condition × layout interaction (needs replicated cells)
     #[arg(long)]
     interaction: bool,
+    /// Also fit a model: lmm (linear mixed model, subjects and layouts
+    /// crossed random effects; see docs/analysis.md)
+    #[arg(long, value_name = "anova|lmm", default_value = "anova", value_parser = parse_model)]
+    model: analysis::ModelKind,
+    /// The mixed model's random part: intercepts ((1|subject) + (1|layout)),
+    /// slopes ((1 + condition|subject) + (1|layout)) or subject-condition
+    /// ((1|subject) + (1|subject:condition) + (1|layout))
+    #[arg(long, value_name = "STRUCTURE", default_value = "intercepts", value_parser = parse_random)]
+    random: analysis::lmm::Structure,
+    /// Fit the mixed model by maximum likelihood instead of REML
+    #[arg(long)]
+    ml: bool,
+}
+
+fn parse_ss_type(s: &str) -> Result<SsType, String> {
+    s.parse::<u8>()
+        .ok()
+        .and_then(SsType::from_number)
+        .ok_or_else(|| format!("expected 1, 2 or 3, got {s:?}"))
+}
+
+fn parse_model(s: &str) -> Result<analysis::ModelKind, String> {
+    match s {
+        "anova" => Ok(analysis::ModelKind::Anova),
+        "lmm" => Ok(analysis::ModelKind::Lmm),
+        _ => Err(format!("expected anova or lmm, got {s:?}")),
+    }
+}
+
+fn parse_random(s: &str) -> Result<analysis::lmm::Structure, String> {
+    s.parse()
 }
 
 #[derive(Subcommand)]
@@ -195,12 +232,16 @@ enum Export {
         data: PathBuf,
         /// The dataset folder to create (must be absent or empty).
         out: PathBuf,
+        /// Export practice trials too (left out by default).
+        #[arg(long)]
+        include_practice: bool,
     },
 }
 
 #[derive(Args)]
 struct GenerateArgs {
-    /// Layouts file (TOML); without it, the 20 built-in scenes.
+    /// Layouts file (TOML) or a LabelMe JSON annotation; without it, the 20
+    /// built-in scenes.
     layouts: Option<PathBuf>,
     /// Folder of the set [default: stimuli/sets/default, or
     /// stimuli/sets/<name of the layouts file>].
@@ -209,12 +250,43 @@ struct GenerateArgs {
     /// Layouts generated at once [default: one per CPU].
     #[arg(long, value_parser = clap::value_parser!(u16).range(1..))]
     jobs: Option<u16>,
-    /// Replace an existing set.
+    /// Replace an existing set (only a folder this program wrote: its
+    /// manifest lists every file in it).
     #[arg(long)]
     force: bool,
     /// Seed of the built-in scenes.
     #[arg(long, default_value_t = DEFAULT_SEED, conflicts_with = "layouts")]
     seed: u64,
+    /// Write the set even if a condition equals the Original or the target
+    /// contrast does not rise from Blurrier to Sharper.
+    #[arg(long)]
+    allow_flat: bool,
+    /// Largest photograph or mask read, in megapixels.
+    #[arg(long, value_name = "MP", default_value_t = imageio::DEFAULT_MAX_MEGAPIXELS, value_parser = megapixels)]
+    max_megapixels: f64,
+}
+
+/// The range of `--max-megapixels`.
+fn megapixels(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && (0.01..=1000.0).contains(&v) => Ok(v),
+        _ => Err(format!("expected megapixels from 0.01 to 1000, got {s:?}")),
+    }
+}
+
+/// Largest |ks| `emphasize` accepts: exp(8 · kh) already scales band
+/// amplitudes by orders of magnitude; the thesis uses |ks| ≤ 2.
+const MAX_ABS_KS: f32 = 8.0;
+
+fn ks_value(s: &str) -> Result<f32, String> {
+    let v = parse_number(s)?;
+    if v.abs() <= MAX_ABS_KS {
+        Ok(v)
+    } else {
+        Err(format!(
+            "expected ks from -{MAX_ABS_KS} to {MAX_ABS_KS} (the thesis uses ±1 and ±2), got {s}"
+        ))
+    }
 }
 
 #[derive(Args)]
@@ -225,7 +297,7 @@ struct EmphasizeArgs {
     paths: Vec<PathBuf>,
     /// Texture scale factor: +1/+2 increase texture variation ("sharpen"),
     /// −1/−2 decrease it ("blur").
-    #[arg(long, allow_negative_numbers = true, value_parser = finite)]
+    #[arg(long, allow_negative_numbers = true, value_parser = ks_value)]
     ks: f32,
     /// 8-bit grey PNG of the input's size: 255 applies ks fully, 0 not at
     /// all. Without a mask ks applies to the whole image.
@@ -247,6 +319,9 @@ struct EmphasizeArgs {
     /// mask instead of IN.
     #[arg(long, conflicts_with = "mask")]
     example: bool,
+    /// Largest input or mask read, in megapixels.
+    #[arg(long, value_name = "MP", default_value_t = imageio::DEFAULT_MAX_MEGAPIXELS, value_parser = megapixels)]
+    max_megapixels: f64,
 }
 
 fn parse_number(s: &str) -> Result<f32, String> {
@@ -258,10 +333,6 @@ fn parse_number(s: &str) -> Result<f32, String> {
     } else {
         Err(format!("expected a finite number, got {s}"))
     }
-}
-
-fn finite(s: &str) -> Result<f32, String> {
-    parse_number(s)
 }
 
 fn non_negative(s: &str) -> Result<f32, String> {
@@ -303,7 +374,11 @@ fn main() {
         Command::Generate(args) => run_generate(args),
         Command::Analyze(args) => analyze(args),
         Command::Run(args) => run(args),
-        Command::Export(Export::Bids { data, out }) => export(&data, &out),
+        Command::Export(Export::Bids {
+            data,
+            out,
+            include_practice,
+        }) => export(&data, &out, include_practice),
         Command::Pilot(args) => run_pilot(&args),
         Command::Power(args) => run_power(&args),
         Command::Serve(args) => serve(args),
@@ -315,9 +390,18 @@ fn main() {
 }
 
 fn run(args: RunArgs) -> Result<()> {
-    ensure_stimuli(&Experiment::read(&args.experiment)?)?;
+    let experiment = Experiment::read(&args.experiment)?;
+    let stimuli = ensure_stimuli(&experiment)?;
+    let participant = if args.resume {
+        // Stored when the session started; a resume asks nothing.
+        if !args.info.is_empty() {
+            bail!("--info is given when a session starts; the resumed session keeps its participant information");
+        }
+        Default::default()
+    } else {
+        participant_info(&experiment, &args.info)?
+    };
     let options = RunOptions {
-        experiment: args.experiment,
         subject: args.subject,
         session: args.session,
         resume: args.resume,
@@ -325,15 +409,32 @@ fn run(args: RunArgs) -> Result<()> {
         monitor: args.monitor,
         refresh_hz: args.refresh_hz,
         frame_log: args.frame_log,
+        participant,
     };
-    let outcome = present::run(&options).with_context(|| {
-        format!(
-            "running subject {} session {} of {}",
-            options.subject,
-            options.session,
-            options.experiment.display()
-        )
-    })?;
+    let mut progress = |p: present::RunProgress| match p {
+        present::RunProgress::Trial {
+            trial,
+            practice,
+            layout,
+            condition,
+            outcome,
+            rt_s,
+        } => eprintln!(
+            "trial {trial}{}: {layout} {condition} {}{}",
+            if practice { " (practice)" } else { "" },
+            outcome.name(),
+            rt_s.map_or(String::new(), |rt| format!(" {rt:.3} s"))
+        ),
+    };
+    let outcome = present::run_with_progress(&experiment, &stimuli, &options, &mut progress)
+        .with_context(|| {
+            format!(
+                "running subject {} session {} of {}",
+                options.subject,
+                options.session,
+                args.experiment.display()
+            )
+        })?;
     let csv = outcome.paths.csv.display();
     match outcome.status {
         _ if !outcome.started => {
@@ -341,10 +442,20 @@ fn run(args: RunArgs) -> Result<()> {
         }
         Some(SessionStatus::Complete) => println!("session complete: {csv}"),
         Some(SessionStatus::Aborted) => println!("session aborted (quit): {csv}"),
-        Some(SessionStatus::Running) | None => println!(
+        Some(SessionStatus::Declined) => println!(
+            "consent declined: no trial was shown or recorded ({})",
+            outcome.paths.sidecar.display()
+        ),
+        Some(SessionStatus::Running | SessionStatus::Interrupted) | None => println!(
             "window closed mid-session after {} trials: {csv}; continue with --resume",
             outcome.trials_recorded
         ),
+    }
+    if let Some(timing) = outcome.timing.filter(|_| outcome.started) {
+        println!("timing of this run:");
+        for line in timing.lines() {
+            println!("  {line}");
+        }
     }
     Ok(())
 }
@@ -362,21 +473,67 @@ fn serve(args: ServeArgs) -> Result<()> {
         .with_context(|| format!("serving {}", options.experiment.display()))
 }
 
+/// The participant fields: those given with `--info`, the rest asked at
+/// the terminal (required ones until valid), validated.
+fn participant_info(
+    experiment: &Experiment,
+    pairs: &[String],
+) -> Result<texsearch::experiment::participant::ParticipantInfo> {
+    use std::io::BufRead;
+    use texsearch::experiment::participant::{check_complete, parse_pairs, parse_value, prompt};
+    let fields = &experiment.definition.participant.fields;
+    let mut info = parse_pairs(fields, pairs)?;
+    let missing: Vec<_> = fields
+        .iter()
+        .filter(|f| !info.contains_key(&f.name))
+        .collect();
+    if !missing.is_empty() && !std::io::stdin().is_terminal() {
+        // Nobody to ask: only optional fields may be missing.
+        check_complete(fields, &info)?;
+        return Ok(info);
+    }
+    let stdin = std::io::stdin();
+    let mut lines = stdin.lock().lines();
+    for field in missing {
+        loop {
+            eprint!("{}", prompt(field));
+            let line = match lines.next() {
+                Some(line) => line.context("reading the participant information")?,
+                None => bail!("participant field {}: no answer (end of input)", field.name),
+            };
+            if line.trim().is_empty() && !field.required {
+                break;
+            }
+            match parse_value(field, &line) {
+                Ok(value) => {
+                    info.insert(field.name.clone(), value);
+                    break;
+                }
+                Err(message) => eprintln!("  {message}"),
+            }
+        }
+    }
+    check_complete(fields, &info)?;
+    Ok(info)
+}
+
 fn analyze(args: AnalyzeArgs) -> Result<()> {
     let data = if args.data.is_empty() {
-        vec![analysis::default_data_dir(analysis::DEFAULT_EXPERIMENT)]
+        vec![Experiment::read(Path::new(DEFAULT_EXPERIMENT))?.data_dir()]
     } else {
         args.data
     };
     let out = args.out.unwrap_or_else(|| analysis::default_out_dir(&data));
     let options = analysis::Options {
-        ss_type: SsType::from_number(args.ss_type).context("--ss-type must be 1, 2 or 3")?,
+        ss_type: args.ss_type,
         include_misses: args.include_misses,
         max_rt_s: args.max_rt,
         log_rt: args.log_rt,
         interaction: args.interaction,
-        published: analysis::experiment_of(&data[0]).as_deref()
-            == Some(analysis::DEFAULT_EXPERIMENT),
+        published: analysis::options_for_data(&data).published,
+        model: args.model,
+        random: args.random,
+        reml: !args.ml,
     };
     // The library's errors already name file and line; no extra context.
     let result = analysis::run(&data, &options, &out)?;
@@ -395,11 +552,7 @@ fn ensure_stimuli(experiment: &Experiment) -> Result<StimulusSet> {
                 "stimulus set {} not found: generating it from the built-in scenes",
                 dir.display()
             );
-            let options = GenerateOptions {
-                out: dir,
-                jobs: 0,
-                force: false,
-            };
+            let options = GenerateOptions::new(dir);
             generate_set(&LayoutSource::Builtin { seed: DEFAULT_SEED }, &options)?;
             Ok(experiment.load_stimuli()?)
         }
@@ -416,11 +569,7 @@ fn read_observer(args: &ObserverArgs) -> Result<(Experiment, StimulusSet, Observ
 }
 
 fn analysis_options(experiment: &Experiment, log_rt: bool) -> analysis::Options {
-    analysis::Options {
-        log_rt,
-        published: experiment.definition.name == analysis::DEFAULT_EXPERIMENT,
-        ..analysis::Options::default()
-    }
+    analysis::options_for(&experiment.definition.name, log_rt)
 }
 
 fn run_pilot(args: &PilotArgs) -> Result<()> {
@@ -430,6 +579,7 @@ fn run_pilot(args: &PilotArgs) -> Result<()> {
         subjects: args.subjects,
         seed: args.observer.seed,
         analysis: analysis_options(&experiment, args.observer.log_rt),
+        report_dir: None,
     };
     let started = std::time::Instant::now();
     let result = pilot::run_pilot(&experiment, &stimuli, &options)?;
@@ -454,7 +604,10 @@ fn run_power(args: &PowerArgs) -> Result<()> {
         runs: args.runs,
         seed: args.observer.seed.unwrap_or(experiment.definition.seed),
         alpha: args.alpha,
-        analysis: analysis_options(&experiment, args.observer.log_rt),
+        analysis: analysis::Options {
+            model: args.model,
+            ..analysis_options(&experiment, args.observer.log_rt)
+        },
     };
     let total = (options.sizes.len() * options.runs) as u64;
     let bar = if std::io::stderr().is_terminal() {
@@ -483,8 +636,9 @@ fn run_power(args: &PowerArgs) -> Result<()> {
     Ok(())
 }
 
-fn export(data: &Path, out: &Path) -> Result<()> {
-    let summary = export_bids(data, out).with_context(|| {
+fn export(data: &Path, out: &Path, include_practice: bool) -> Result<()> {
+    let options = texsearch::experiment::bids::ExportOptions { include_practice };
+    let summary = export_bids(data, out, &options).with_context(|| {
         format!(
             "exporting {} as BIDS into {}",
             data.display(),
@@ -516,6 +670,12 @@ fn generate_set(source: &LayoutSource, options: &GenerateOptions) -> Result<Mani
         bar
     });
     let report = |p: Progress<'_>| match (&bar, p) {
+        (_, Progress::RemovedStale { path }) => {
+            eprintln!(
+                "removed stale staging folder {} (left by a run that was stopped)",
+                path.display()
+            );
+        }
         (Some(bar), Progress::Started { layouts }) => bar.set_length(layouts as u64),
         (Some(bar), Progress::LayoutDone { id, done, .. }) => {
             bar.set_position(done as u64);
@@ -541,6 +701,8 @@ fn run_generate(args: GenerateArgs) -> Result<()> {
         jobs,
         force,
         seed,
+        allow_flat,
+        max_megapixels,
     } = args;
     let out = out.unwrap_or_else(|| match &layouts {
         None => PathBuf::from(generate::DEFAULT_SET_DIR),
@@ -559,6 +721,8 @@ fn run_generate(args: GenerateArgs) -> Result<()> {
         out: out.clone(),
         jobs: jobs.map_or(0, usize::from),
         force,
+        allow_flat,
+        read_limits: imageio::ReadLimits::from_megapixels(max_megapixels),
     };
     let started = std::time::Instant::now();
     let manifest = generate_set(&source, &options)?;
@@ -569,26 +733,13 @@ fn run_generate(args: GenerateArgs) -> Result<()> {
         out.display(),
         started.elapsed().as_secs_f64()
     );
-    println!("target texture contrast (nepers, target minus ring):");
-    print!("{:<12}", "layout");
-    for c in SHEET_ORDER {
-        print!("{:>10}", c.name());
-    }
-    println!();
-    for layout in &manifest.layouts {
-        print!("{:<12}", layout.id);
-        for c in SHEET_ORDER {
-            let v = layout.texture_contrast.get(Condition::name(c)).copied();
-            print!("{:>10}", v.map_or("-".to_string(), |v| format!("{v:.3}")));
-        }
-        println!();
-    }
+    print!("{}", generate::contrast_table(&manifest));
     Ok(())
 }
 
 /// Reads the mask at `path` as a ks weight map (0–1) of the given size.
-fn read_mask(path: &Path, size: (usize, usize)) -> Result<Plane> {
-    let mut mask = imageio::read_luma(path)?;
+fn read_mask(path: &Path, size: (usize, usize), limits: &imageio::ReadLimits) -> Result<Plane> {
+    let mut mask = imageio::read_luma(path, limits)?;
     if mask.size() != size {
         bail!(
             "--mask {}: the mask is {}×{}, expected the input's size {}×{}",
@@ -601,6 +752,21 @@ fn read_mask(path: &Path, size: (usize, usize)) -> Result<Plane> {
     }
     mask.data_mut().iter_mut().for_each(|v| *v /= 255.0);
     Ok(mask)
+}
+
+/// Whether `a` and `b` name the same file (`b` need not exist yet).
+fn same_file(a: &Path, b: &Path) -> bool {
+    let canonical = |p: &Path| {
+        p.canonicalize().ok().or_else(|| {
+            let parent = p.parent().filter(|d| !d.as_os_str().is_empty());
+            let dir = parent.unwrap_or(Path::new(".")).canonicalize().ok()?;
+            Some(dir.join(p.file_name()?))
+        })
+    };
+    match (canonical(a), canonical(b)) {
+        (Some(a), Some(b)) => a == b,
+        _ => a == b,
+    }
 }
 
 fn emphasize(args: &EmphasizeArgs) -> Result<()> {
@@ -616,11 +782,27 @@ fn emphasize(args: &EmphasizeArgs) -> Result<()> {
         }
         (true, _) => bail!("with --example give only OUT (the example is the input)"),
         (false, [input, output]) => {
-            let image = imageio::read_luma(input)?;
+            if same_file(input, output) {
+                bail!(
+                    "OUT {} is the input: write the result to another file",
+                    output.display()
+                );
+            }
+            if let Some(folder) = output.parent().filter(|p| !p.as_os_str().is_empty()) {
+                if !folder.is_dir() {
+                    bail!(
+                        "OUT {}: the folder {} does not exist",
+                        output.display(),
+                        folder.display()
+                    );
+                }
+            }
+            let limits = imageio::ReadLimits::from_megapixels(args.max_megapixels);
+            let image = imageio::read_luma(input, &limits)?;
             let weights = args
                 .mask
                 .as_deref()
-                .map(|m| read_mask(m, image.size()))
+                .map(|m| read_mask(m, image.size(), &limits))
                 .transpose()?;
             (image, weights, input.display().to_string(), output)
         }

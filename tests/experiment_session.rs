@@ -112,8 +112,9 @@ fn a_complete_session_writes_one_row_per_trial_a_sidecar_and_an_event_log() {
     let log = events(&paths.events);
     assert!(log.iter().all(|e| e["run"] == 1));
     let onsets = log.iter().filter(|e| e["event"] == "screen_onset").count();
-    // Instructions, calibration and stimulus per trial, the end screen.
-    assert_eq!(onsets, 1 + 2 * 5 + 1);
+    // Instructions, the target preview (shown once by default),
+    // calibration and stimulus per trial, the end screen.
+    assert_eq!(onsets, 1 + 1 + 2 * 5 + 1);
     let hits = log
         .iter()
         .filter(|e| e["event"] == "click" && e["kind"] == "hit")
@@ -169,12 +170,13 @@ fn an_existing_session_is_never_overwritten() {
 }
 
 /// Not a test on its own: the child process that `a_session_killed_mid_trial_
-/// and_resumed_records_each_trial_exactly_once` starts and kills.
+/// and_resumed_records_each_trial_exactly_once` starts (with `--ignored
+/// --exact`) and kills.
 #[test]
+#[ignore = "the child process of a_session_killed_mid_trial_and_resumed_records_each_trial_exactly_once"]
 fn child_session_killed_by_the_parent_test() {
-    let Ok(experiment) = std::env::var("TEXSEARCH_TEST_CHILD_EXPERIMENT") else {
-        return;
-    };
+    let experiment = std::env::var("TEXSEARCH_TEST_CHILD_EXPERIMENT")
+        .expect("started by the parent test, which sets TEXSEARCH_TEST_CHILD_EXPERIMENT");
     let experiment = texsearch::experiment::Experiment::read(experiment.as_ref()).unwrap();
     let stimuli = experiment.load_stimuli().unwrap();
     let setup = RunSetup::new(experiment.data_dir(), experiment_support::geometry());
@@ -203,6 +205,7 @@ fn a_session_killed_mid_trial_and_resumed_records_each_trial_exactly_once() {
     let lab = Lab::new(5, "");
     let mut child = Command::new(std::env::current_exe().unwrap())
         .args([
+            "--ignored",
             "--exact",
             "child_session_killed_by_the_parent_test",
             "--nocapture",
@@ -218,9 +221,17 @@ fn a_session_killed_mid_trial_and_resumed_records_each_trial_exactly_once() {
         .lines()
         .map_while(Result::ok)
         .any(|line| line.contains("MID_TRIAL"));
+    assert!(reached, "the child never reached trial 3");
+    // While the child runs the session, a resume is refused, naming it.
+    let err = resume(&lab, "03").unwrap_err();
+    assert!(
+        matches!(err, SessionError::Locked { .. })
+            && err.to_string().contains(&format!("pid={}", child.id())),
+        "{err}"
+    );
+    // SIGKILL: the child cannot clean up; its lock is left to the OS.
     child.kill().unwrap();
     child.wait().unwrap();
-    assert!(reached, "the child never reached trial 3");
 
     let paths = SessionPaths::new(&lab.data_dir(), &subject("03"), 1);
     let (_, rows) = read_csv(&paths.csv);
@@ -232,7 +243,13 @@ fn a_session_killed_mid_trial_and_resumed_records_each_trial_exactly_once() {
     let sidecar = Sidecar::read(&paths.sidecar).unwrap();
     assert_eq!(sidecar.status, SessionStatus::Running);
 
+    let child_pid = child.id();
     let mut session = resume(&lab, "03").unwrap();
+    assert_eq!(
+        session.sidecar().runs[1].took_over_lock_of_pid,
+        Some(child_pid),
+        "the killed child's stale lock is taken over and recorded"
+    );
     assert_eq!(session.run(), 2);
     assert_eq!(session.machine().current_trial().unwrap().trial, 3);
     let actions = run_to_end(&mut session, &mut Subject::new());
@@ -254,8 +271,8 @@ fn a_session_killed_mid_trial_and_resumed_records_each_trial_exactly_once() {
     assert_eq!(sidecar.runs.len(), 2);
     assert_eq!(
         sidecar.runs[0].status,
-        SessionStatus::Running,
-        "run 1 never ended cleanly"
+        SessionStatus::Interrupted,
+        "run 1 never ended cleanly: marked interrupted when run 2 resumed"
     );
     assert_eq!(sidecar.runs[1].first_trial, 3);
     // The killed run's misclick on trial 3 is still in the event log.
@@ -360,6 +377,7 @@ fn resume_refuses_a_complete_or_absent_session() {
     let lab = Lab::new(2, "");
     let mut session = start(&lab, "09");
     run_to_end(&mut session, &mut Subject::new());
+    drop(session);
     assert!(matches!(
         resume(&lab, "09"),
         Err(SessionError::AlreadyComplete { .. })
@@ -393,6 +411,7 @@ fn quitting_marks_the_session_aborted_and_it_can_be_resumed() {
     let sidecar = Sidecar::read(&paths.sidecar).unwrap();
     assert_eq!(sidecar.status, SessionStatus::Aborted);
     assert_eq!(trial_column(&read_csv(&paths.csv).1), vec![1]);
+    drop(session);
     let mut session = resume(&lab, "11").unwrap();
     run_to_end(&mut session, &mut Subject::new());
     assert_eq!(trial_column(&read_csv(&paths.csv).1), vec![1, 2, 3]);
@@ -439,4 +458,86 @@ fn a_crash_before_the_first_row_leaves_a_session_that_resumes_from_trial_1() {
     let (header, rows) = read_csv(&paths.csv);
     assert_eq!(header, COLUMNS);
     assert_eq!(trial_column(&rows), vec![1, 2]);
+}
+
+fn gzip(text: &str) -> Vec<u8> {
+    let mut e = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::default());
+    e.write_all(text.as_bytes()).unwrap();
+    e.finish().unwrap()
+}
+
+#[test]
+fn the_cursor_file_is_cut_back_to_the_recorded_trials_and_the_rest_kept_aside() {
+    use std::io::Read;
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("sub-01_ses-1_cursor.tsv.gz");
+    let header = gzip("trial\tscreen\tt_s\tx_px\ty_px\n");
+    let one = gzip("1\tstimulus\t0.100000\t10.00\t20.00\n");
+    let two = gzip("2\tstimulus\t0.200000\t30.00\t40.00\n");
+    let torn = &gzip("3\tstimulus\t0.3\t1\t2\n")[..12];
+    let bytes = [header.clone(), one.clone(), two.clone(), torn.to_vec()].concat();
+    std::fs::write(&path, &bytes).unwrap();
+    // Trial 1 is in the CSV; trial 2's row never reached the disk.
+    let side = texsearch::experiment::session::repair_cursor_file(&path, 1)
+        .unwrap()
+        .expect("something was cut");
+    assert_eq!(std::fs::read(&path).unwrap(), [header, one].concat());
+    assert_eq!(
+        std::fs::read(&side).unwrap(),
+        [two, torn.to_vec()].concat(),
+        "nothing is lost"
+    );
+    let mut text = String::new();
+    flate2::read::MultiGzDecoder::new(std::fs::File::open(&path).unwrap())
+        .read_to_string(&mut text)
+        .unwrap();
+    assert_eq!(
+        text,
+        "trial\tscreen\tt_s\tx_px\ty_px\n1\tstimulus\t0.100000\t10.00\t20.00\n"
+    );
+    // A whole file is left alone.
+    assert_eq!(
+        texsearch::experiment::session::repair_cursor_file(&path, 1).unwrap(),
+        None
+    );
+}
+
+#[test]
+fn a_resumed_session_knows_practice_was_finished_and_skips_consent_once_given() {
+    let lab = Lab::new(
+        5,
+        "layouts = [\"L01\", \"L02\", \"L03\"]\n[consent]\ntext_file = \"consent.txt\"\n[practice]\nlayouts = [\"L04\", \"L05\"]\nfeedback = false\n",
+    );
+    std::fs::write(lab.dir.path().join("consent.txt"), "Agree?\n").unwrap();
+    let mut session = start(&lab, "21");
+    let paths = session.paths().clone();
+    let mut s = Subject::new();
+    // Consent given; both practice trials and main trial 3 done; the
+    // program dies on trial 4.
+    run_until_stimulus(&mut session, &mut s, 4);
+    drop(session);
+    let (_, rows) = read_csv(&paths.csv);
+    let practice: Vec<&str> = rows.iter().map(|r| r[20].as_str()).collect();
+    assert_eq!(practice, ["1", "1", "0"]);
+    let sidecar = Sidecar::read(&paths.sidecar).unwrap();
+    assert_eq!(sidecar.practice_trials, 2);
+    assert!(sidecar.consent.as_ref().unwrap().agreed);
+
+    let mut session = resume(&lab, "21").unwrap();
+    let first = session.begin().unwrap();
+    // No consent page again: the instructions, then main trial 4.
+    assert!(
+        first.contains(&Action::Show(Screen::Instructions)),
+        "{first:?}"
+    );
+    let next = session.machine().current_trial().unwrap();
+    assert_eq!((next.trial, next.practice), (4, false));
+    let log = events(&paths.events);
+    let start = log
+        .iter()
+        .rev()
+        .find(|e| e["event"] == "run_start")
+        .unwrap();
+    assert_eq!(start["practice_done"], true);
+    assert_eq!(start["first_trial"], 4);
 }

@@ -424,3 +424,252 @@ async fn the_open_link_enrols_the_next_subjects_and_records_recruitment_ids() {
     assert!(recruitment.get("other").is_none());
     assert_eq!(s.id(), "instructions");
 }
+
+fn texsearch(args: &[&std::ffi::OsStr]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_texsearch"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+#[tokio::test]
+async fn recruitment_ids_go_into_the_bids_participants_table_and_are_described() {
+    let study = Study::new(
+        2,
+        "[online]\nopen_enrolment = true\nid_params = [\"SONA_ID\"]\n",
+    );
+    std::fs::create_dir_all(study.data_dir()).unwrap();
+    let server = Server::start(&study, 0, 0);
+    let body = json!({"params": {"PROLIFIC_PID": "pp1", "STUDY_ID": "st9", "SESSION_ID": "se3", "SONA_ID": "77"}});
+    let (status, r) = post(&server, "/api/enrol", &body).await;
+    assert_eq!(status, 200, "{r}");
+    let mut s = Script::open(&server, r["token"].as_str().unwrap()).await;
+    // The instructions, then each trial: the dot, then the target.
+    let (x0, y0) = rect();
+    s.send(vec![s.frame(10.0)]).await;
+    s.send(vec![down(20.0, 400.0, 300.0)]).await;
+    let mut t = 30.0;
+    for trial in 1..=2 {
+        assert_eq!(s.id(), format!("calibration-{trial}"));
+        s.send(vec![s.frame(t)]).await;
+        s.send(vec![down(t + 10.0, 400.0, 300.0)]).await;
+        assert_eq!(s.id(), format!("stimulus-{trial}"));
+        let image = s.screen["view"]["image"].as_str().unwrap().to_string();
+        let b = Study::target_of(&image).bbox;
+        s.send(vec![
+            s.frame(t + 20.0),
+            down(
+                t + 500.0,
+                x0 + (b.x0 + b.x1) / 2.0,
+                y0 + (b.y0 + b.y1) / 2.0,
+            ),
+        ])
+        .await;
+        t += 1000.0;
+    }
+    assert_eq!(column(&study.csv("001"), "trial"), ["1", "2"]);
+    let bids = study.dir.path().join("bids");
+    let out = texsearch(&[
+        "export".as_ref(),
+        "bids".as_ref(),
+        study.data_dir().as_os_str(),
+        bids.as_os_str(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let tsv = std::fs::read_to_string(bids.join("participants.tsv")).unwrap();
+    let rows: Vec<Vec<&str>> = tsv.lines().map(|l| l.split('\t').collect()).collect();
+    let at = |name: &str| {
+        rows[0]
+            .iter()
+            .position(|c| *c == name)
+            .unwrap_or_else(|| panic!("no {name}: {tsv}"))
+    };
+    assert_eq!(rows[1][0], "sub-001");
+    assert_eq!(rows[1][at("PROLIFIC_PID")], "pp1");
+    assert_eq!(rows[1][at("STUDY_ID")], "st9");
+    assert_eq!(rows[1][at("SESSION_ID")], "se3");
+    assert_eq!(rows[1][at("SONA_ID")], "77");
+    let described: Value =
+        serde_json::from_slice(&std::fs::read(bids.join("participants.json")).unwrap()).unwrap();
+    for name in ["PROLIFIC_PID", "STUDY_ID", "SESSION_ID", "SONA_ID"] {
+        let d = described[name]["Description"].as_str().unwrap_or_default();
+        assert!(
+            d.contains(name) && d.contains("as given"),
+            "{name}: {described}"
+        );
+    }
+}
+
+#[tokio::test]
+async fn the_shipped_experiment_asks_for_the_fields_and_a_declined_consent_records_nothing() {
+    let study = Study::shipped(4);
+    let server = Server::start(&study, 0, 1);
+    let (subject, token) = server.invitations[0].clone();
+    let open_with = |participant: Value| json!({"token": token, "tab": "tab1", "client": client_info(), "participant": participant});
+    // No values: the fields are asked for, nothing is created.
+    let (status, r) = open(&server, &token, "tab1").await;
+    assert_eq!(
+        (status, r["error"].as_str()),
+        (422, Some("participant_fields")),
+        "{r}"
+    );
+    let names: Vec<&str> = r["fields"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| f["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["age", "sex", "handedness"]);
+    assert!(!study
+        .data_dir()
+        .join(format!("sub-{subject}_ses-1.json"))
+        .exists());
+    // Wrong values: refused with the field named, as --info refuses them.
+    for (values, words) in [
+        (
+            json!({"age": "12", "sex": "F", "handedness": "right"}),
+            "age",
+        ),
+        (
+            json!({"age": "30", "sex": "X", "handedness": "right"}),
+            "sex",
+        ),
+        (
+            json!({"age": "30", "sex": "F", "handedness": ""}),
+            "handedness: please give a value",
+        ),
+        (
+            json!({"age": "30", "sex": "F", "handedness": "right", "shoe": "9"}),
+            "shoe",
+        ),
+    ] {
+        let (status, r) = post(&server, "/api/open", &open_with(values)).await;
+        assert_eq!(
+            (status, r["error"].as_str()),
+            (422, Some("participant_fields")),
+            "{r}"
+        );
+        assert!(
+            r["message"].as_str().unwrap().contains(words),
+            "{words}: {r}"
+        );
+    }
+    let (status, r) = post(
+        &server,
+        "/api/open",
+        &open_with(json!({"age": "30", "sex": "F", "handedness": "left"})),
+    )
+    .await;
+    assert_eq!(status, 200, "{r}");
+    let mut s = Script {
+        server: &server,
+        token: token.clone(),
+        tab: "tab1".into(),
+        run: r["run"].as_str().unwrap().into(),
+        next: 0,
+        screen: r["screen"].clone(),
+    };
+    assert_eq!(s.id(), "consent-0");
+    let buttons: Vec<&str> = s.screen["view"]["buttons"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|b| b["key"].as_str().unwrap())
+        .collect();
+    assert_eq!(buttons, ["scroll_down", "agree", "decline"]);
+    let paragraphs = s.screen["view"]["paragraphs"].as_array().unwrap().len();
+    s.send(vec![
+        s.frame(10.0),
+        json!({"k": "k", "t": 20.0, "key": "scroll_down"}),
+    ])
+    .await;
+    assert_eq!(s.id(), "consent-1");
+    assert_eq!(
+        s.screen["view"]["paragraphs"].as_array().unwrap().len(),
+        paragraphs - 1
+    );
+    let (status, r) = s
+        .send(vec![
+            s.frame(30.0),
+            json!({"k": "k", "t": 40.0, "key": "decline"}),
+        ])
+        .await;
+    assert_eq!(status, 200, "{r}");
+    assert_eq!(r["finished"], true);
+    assert_eq!(s.id(), "end");
+    let end = s.screen["view"]["paragraphs"][0].as_str().unwrap();
+    assert!(end.contains("nothing was recorded"), "{end}");
+    let sidecar: Value = serde_json::from_slice(
+        &std::fs::read(study.data_dir().join(format!("sub-{subject}_ses-1.json"))).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(sidecar["status"], "declined");
+    assert_eq!(sidecar["consent"]["agreed"], false);
+    assert_eq!(
+        sidecar["participant"],
+        json!({"age": 30, "sex": "F", "handedness": "left"}),
+        "stored as --info stores them"
+    );
+    assert!(
+        column(&study.csv(&subject), "trial").is_empty(),
+        "no trial recorded"
+    );
+    // Reopening shows the end again and starts nothing.
+    let (status, r) = open(&server, &token, "tab1").await;
+    assert_eq!((status, r["finished"].as_bool()), (200, Some(true)), "{r}");
+    assert!(r["screen"]["view"]["paragraphs"][0]
+        .as_str()
+        .unwrap()
+        .contains("did not agree"));
+}
+
+#[tokio::test]
+async fn the_data_zip_needs_the_admin_token_and_holds_the_session_files() {
+    let study = Study::new(2, "");
+    let server = Server::start(&study, 0, 1);
+    let (subject, token) = server.invitations[0].clone();
+    let mut s = Script::open(&server, &token).await;
+    s.send(vec![s.frame(10.0), down(20.0, 400.0, 300.0)]).await;
+    let url = server.url("/admin/data.zip");
+    assert_eq!(http("GET", &url, &[], "").await.0, 401);
+    let wrong = [("authorization", "Bearer not-the-token")];
+    assert_eq!(http("GET", &url, &wrong, "").await.0, 401);
+    let bearer = format!("Bearer {ADMIN_TOKEN}");
+    let (status, _) = http("GET", &url, &[("authorization", &bearer)], "").await;
+    assert_eq!(status, 200);
+    // The body as bytes (http() returns text): fetch it again raw.
+    let bytes = online_support::http_bytes(&url, &[("authorization", &bearer)]).await;
+    let mut zip = zip::ZipArchive::new(std::io::Cursor::new(bytes)).unwrap();
+    let mut names: Vec<String> = (0..zip.len())
+        .map(|i| zip.by_index(i).unwrap().name().to_string())
+        .collect();
+    names.sort();
+    let sub = format!("sub-{subject}_ses-1");
+    assert_eq!(
+        names,
+        [
+            "online/participants.tsv".to_string(),
+            format!("{sub}.csv"),
+            format!("{sub}.json"),
+            format!("{sub}_cursor.tsv.gz"),
+            format!("{sub}_events.jsonl"),
+        ]
+    );
+    for name in [format!("{sub}.json"), format!("{sub}_events.jsonl")] {
+        let mut inside = Vec::new();
+        std::io::Read::read_to_end(&mut zip.by_name(&name).unwrap(), &mut inside).unwrap();
+        assert_eq!(
+            inside,
+            std::fs::read(study.data_dir().join(&name)).unwrap(),
+            "{name}"
+        );
+    }
+    assert!(
+        !names.iter().any(|n| n.contains("admin")),
+        "the admin token's hash stays out"
+    );
+}

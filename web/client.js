@@ -42,6 +42,7 @@
     retryMs: 250,
     completionUrl: null,
     mismatchResets: 0,
+    participant: null, // the participant fields' values, once typed
   };
   // For tests and for the curious: what the client is doing.
   window.texsearch = state;
@@ -193,7 +194,9 @@
     for (let attempt = 0; ; attempt++) {
       let r;
       try {
-        r = await post("/api/open", { token: state.token, tab: state.tab, client: clientInfo() });
+        const body = { token: state.token, tab: state.tab, client: clientInfo() };
+        if (state.participant) body.participant = state.participant;
+        r = await post("/api/open", body);
       } catch (e) {
         notice("No connection to the study server; trying again…");
         await new Promise((resolve) => setTimeout(resolve, Math.min(250 * 2 ** attempt, 3000)));
@@ -205,6 +208,11 @@
         stop(r.json.message, "refused");
         return null;
       }
+      if (r.json.error === "participant_fields") {
+        // A new session: the fields the lab asks at the terminal, in a form.
+        state.participant = await askFields(r.json.fields || [], r.json.message);
+        continue;
+      }
       if (r.json.error === "rate" || r.status >= 500) {
         await new Promise((resolve) => setTimeout(resolve, 1000));
         continue;
@@ -212,6 +220,72 @@
       stop(r.json.message || "The study could not be opened.", "error");
       return null;
     }
+  }
+
+  // Shows the participant fields as a form and resolves with the values
+  // typed (validated by the server, which answers again when one is wrong).
+  function askFields(fields, message) {
+    return new Promise((resolve) => {
+      setState("fields");
+      textEl.replaceChildren();
+      const h = document.createElement("h1");
+      h.textContent = "About you";
+      textEl.appendChild(h);
+      if (message) {
+        const m = document.createElement("p");
+        m.className = "notice";
+        m.id = "fields-error";
+        m.textContent = message;
+        textEl.appendChild(m);
+      }
+      const inputs = {};
+      for (const f of fields) {
+        const row = document.createElement("p");
+        const label = document.createElement("label");
+        label.textContent = (f.description || f.name) + (f.required ? "" : " (optional)") + " ";
+        let input;
+        if (f.kind === "choice") {
+          input = document.createElement("select");
+          const none = document.createElement("option");
+          none.value = "";
+          none.textContent = "—";
+          input.appendChild(none);
+          for (const level of f.levels || []) {
+            const o = document.createElement("option");
+            o.value = level;
+            o.textContent = level;
+            input.appendChild(o);
+          }
+        } else {
+          input = document.createElement("input");
+          input.type = f.kind === "text" ? "text" : "number";
+          if (f.kind === "integer") input.step = "1";
+          if (f.kind === "number") input.step = "any";
+          if (f.min !== undefined && f.min !== null) input.min = String(f.min);
+          if (f.max !== undefined && f.max !== null) input.max = String(f.max);
+          if (f.kind === "text") input.maxLength = 200;
+        }
+        input.name = f.name;
+        input.id = "field-" + f.name;
+        const kept = state.participant && state.participant[f.name];
+        if (kept) input.value = kept;
+        inputs[f.name] = input;
+        label.appendChild(input);
+        row.appendChild(label);
+        textEl.appendChild(row);
+      }
+      const go = document.createElement("button");
+      go.type = "button";
+      go.id = "fields-submit";
+      go.textContent = "Continue";
+      go.addEventListener("click", () => {
+        const values = {};
+        for (const [name, input] of Object.entries(inputs)) values[name] = input.value;
+        resolve(values);
+      }, { once: true });
+      textEl.appendChild(go);
+      show("text");
+    });
   }
 
   function begin(open) {
@@ -308,6 +382,19 @@
       const el = document.createElement("p");
       el.textContent = p;
       textEl.appendChild(el);
+    }
+    if (view.buttons && view.buttons.length > 0) {
+      const row = document.createElement("p");
+      row.className = "buttons";
+      for (const b of view.buttons) {
+        const el = document.createElement("button");
+        el.type = "button";
+        el.textContent = b.label;
+        el.dataset.key = b.key;
+        el.addEventListener("click", (e) => sendKey(b.key, e.timeStamp));
+        row.appendChild(el);
+      }
+      textEl.appendChild(row);
     }
     if (view.link) {
       const a = document.createElement("a");
@@ -444,17 +531,31 @@
     flush();
   }
 
+  // The lab's keys (src/present/input.rs): space and Enter go on, Escape
+  // pauses, Q quits from the pause, A and D agree and decline on the
+  // consent page, the arrows and Page Up/Down scroll it.
   function keyName(e) {
     if (e.key === " " || e.key === "Enter") return "continue";
     if (e.key === "Escape") return "escape";
     if (e.key === "q" || e.key === "Q") return "quit";
+    if (e.key === "a" || e.key === "A") return "agree";
+    if (e.key === "d" || e.key === "D") return "decline";
+    if (e.key === "ArrowUp" || e.key === "PageUp") return "scroll_up";
+    if (e.key === "ArrowDown" || e.key === "PageDown") return "scroll_down";
     return "other";
+  }
+
+  // A key sent by a page's button (consent: agree, decline, scroll).
+  function sendKey(name, t) {
+    if (!state.run || !state.screen || state.finished) return;
+    push({ k: "k", t, key: name });
+    flush();
   }
 
   function onKeyDown(e) {
     if (!state.run || !state.screen || state.finished || e.repeat) return;
     const name = keyName(e);
-    if (name === "continue") e.preventDefault();
+    if (name !== "other") e.preventDefault();
     const view = state.screen.view;
     if (name === "continue" && (view.kind === "text" || view.kind === "image") && view.advance === "key") {
       continueFromPause(e.timeStamp);

@@ -9,7 +9,7 @@
 //!
 //! What lives here: finding the CSV files, parsing and validating rows,
 //! interning subject and layout ids, and the duplicate-trial check. What does
-//! not: which trials enter the analysis ([`super::Exclusions`]) and any
+//! not: which trials enter the analysis ([`super::Options`]) and any
 //! statistics.
 //!
 //! ```no_run
@@ -65,6 +65,18 @@ pub enum ReadError {
         path: PathBuf,
         /// The required columns that are absent.
         missing: Vec<&'static str>,
+    },
+    /// The header names a column twice, so which cell is meant is unclear.
+    #[error("{}:1: the header names column {column} twice (fields {first} and {second})", path.display())]
+    DuplicateColumn {
+        /// The file.
+        path: PathBuf,
+        /// The column name.
+        column: String,
+        /// Its first field, counted from 1.
+        first: usize,
+        /// The repeated field.
+        second: usize,
     },
     /// A cell holds a value the column does not allow.
     #[error("{}:{line}: column {column}: expected {expected}, found {found:?}", path.display())]
@@ -246,6 +258,22 @@ impl Trials {
                 h.trim_ascii() == name.as_bytes()
             })
         };
+        let names: Vec<&[u8]> = header
+            .iter()
+            .map(|h| h.strip_prefix(b"\xef\xbb\xbf").unwrap_or(h).trim_ascii())
+            .collect();
+        for (j, name) in names.iter().enumerate() {
+            if let Some(i) = names[..j].iter().position(|n| n == name) {
+                if !name.is_empty() {
+                    return Err(ReadError::DuplicateColumn {
+                        path: path.to_path_buf(),
+                        column: String::from_utf8_lossy(name).into_owned(),
+                        first: i + 1,
+                        second: j + 1,
+                    });
+                }
+            }
+        }
         let cols: Vec<Option<usize>> = REQUIRED_COLUMNS.iter().map(|c| find(c)).collect();
         let missing: Vec<&'static str> = REQUIRED_COLUMNS
             .iter()
@@ -261,6 +289,8 @@ impl Trials {
         }
         let [c_subject, c_layout, c_condition, c_rt, c_hit] =
             [0, 1, 2, 3, 4].map(|k| cols[k].expect("checked above"));
+        // Session files mark practice trials; they are not data.
+        let c_practice = find("practice");
 
         let file_index = self.files.len() as u32;
         self.files.push(path.to_path_buf());
@@ -275,6 +305,9 @@ impl Trials {
                 expected,
             };
             let field = |k: usize| record.get(k).unwrap_or(b"").trim_ascii();
+            if c_practice.is_some_and(|k| field(k) == b"1") {
+                continue;
+            }
 
             let subject = field(c_subject);
             if subject.is_empty() {

@@ -68,10 +68,16 @@ pub enum OnlineError {
         /// The underlying error.
         source: std::io::Error,
     },
-    /// A stimulus the experiment needs is not in the set's folder.
-    #[error("stimulus {path} is named in the manifest but missing")]
-    MissingImage {
-        /// The image.
-        path: PathBuf,
+    /// An image of the stimulus set is missing or not the one its
+    /// manifest lists.
+    #[error(transparent)]
+    Image(#[from] crate::stimuli::set::VerifyError),
+    /// The experiment shows target previews but the set has none for a layout.
+    #[error("stimulus set {}: layout {layout:?} has no target preview in its manifest, and the experiment shows previews; regenerate the set (texsearch generate) or set [preview] show = \"none\"", dir.display())]
+    MissingPreview {
+        /// The layout.
+        layout: String,
+        /// The set's folder.
+        dir: PathBuf,
     },
 }

@@ -86,6 +86,10 @@ pub struct OpenRequest {
     pub tab: String,
     /// The browser and display.
     pub client: ClientInfo,
+    /// The participant fields' values as typed into the form (by field
+    /// name; empty: not given), for a session not started yet.
+    #[serde(default)]
+    pub participant: Option<BTreeMap<String, String>>,
 }
 
 /// How the client draws things that are not pictures.
@@ -124,6 +128,10 @@ pub enum View {
         advance: Advance,
         /// Whether Q ends the session from this page.
         quit_key: bool,
+        /// Buttons under the text, each sending a key (consent: agree,
+        /// decline, scroll).
+        #[serde(default, skip_serializing_if = "Vec::is_empty")]
+        buttons: Vec<Button>,
     },
     /// A page with an image and text (e.g. a target preview).
     Image {
@@ -151,6 +159,15 @@ pub enum View {
         /// Paragraphs.
         paragraphs: Vec<String>,
     },
+}
+
+/// A button of a text page: clicking it sends `key`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Button {
+    /// Its label.
+    pub label: String,
+    /// The key it sends.
+    pub key: KeyName,
 }
 
 /// How a page is left.
@@ -212,6 +229,14 @@ pub enum KeyName {
     Continue,
     /// Q.
     Quit,
+    /// A (consent: agree).
+    Agree,
+    /// D (consent: decline).
+    Decline,
+    /// Up or Page Up (scroll a long text back).
+    ScrollUp,
+    /// Down or Page Down (scroll a long text on).
+    ScrollDown,
     /// Any other key.
     Other,
 }
@@ -306,13 +331,18 @@ pub struct EventsResponse {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ErrorBody {
     /// A stable code the client acts on: `bad_request`, `unknown_token`,
-    /// `other_tab`, `run_gone`, `gap`, `rate`, `too_small`, `closed`, `server`.
+    /// `other_tab`, `run_gone`, `gap`, `rate`, `too_small`, `closed`,
+    /// `participant_fields` (ask for them, then open again), `server`.
     pub error: String,
     /// A sentence for people.
     pub message: String,
     /// For `gap`: the next event number expected.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub next_seq: Option<u64>,
+    /// For `participant_fields`: the fields to ask for before the session
+    /// starts (the experiment's `[participant] fields`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub fields: Vec<crate::experiment::definition::ParticipantField>,
 }
 
 /// Why a request was refused before anything was applied.
@@ -348,6 +378,26 @@ pub fn check_id(field: &'static str, value: &str) -> Result<(), InvalidRequest> 
             field,
             message: "expected 1 to 128 letters, digits, '-' or '_'".into(),
         });
+    }
+    Ok(())
+}
+
+/// Checks the participant values sent with `open`: at most as many as
+/// the experiment can have fields, names and values bounded.
+pub fn check_participant(values: &BTreeMap<String, String>) -> Result<(), InvalidRequest> {
+    let field = |message: &str| InvalidRequest::Field {
+        field: "participant",
+        message: message.into(),
+    };
+    if values.len() > crate::experiment::participant::MAX_FIELDS {
+        return Err(field("too many values"));
+    }
+    if values.iter().any(|(k, v)| {
+        k.len() > 64 || v.chars().count() > crate::experiment::participant::MAX_TEXT_CHARS
+    }) {
+        return Err(field(
+            "expected names of at most 64 bytes and values of at most 200 characters",
+        ));
     }
     Ok(())
 }

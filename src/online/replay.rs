@@ -18,19 +18,71 @@
 //!   the client had to anticipate (the stimulus after an accepted
 //!   calibration click), flags the trial under way `client-mismatch`.
 //!
-//! When the experiment's flow gains screens (consent, preview, breaks),
-//! only [`view_of`] and [`Replay::on_accept`] here change.
+//! Every screen of [`crate::experiment::trial::Screen`] has its view here
+//! ([`view_of`]): consent (paragraphs from the scrolled-to one, agree,
+//! decline and scroll buttons sending the lab's keys), instructions, the
+//! target preview (the manifest's `target_preview` image), calibration,
+//! stimulus, practice feedback, breaks, the pause and the end. When the
+//! experiment's flow gains screens, only [`view_of`] and
+//! [`Replay::on_accept`] here change.
+
+use std::collections::BTreeMap;
 
 use serde_json::json;
 
 use super::protocol::{
-    ms_to_ns, Advance, ClientEvent, ClientInfo, InvalidRequest, KeyName, ScreenMessage,
+    ms_to_ns, Advance, Button, ClientEvent, ClientInfo, InvalidRequest, KeyName, ScreenMessage,
     StreamState, View,
 };
-use crate::experiment::definition::Definition;
+use crate::experiment::definition::StimulusSet;
+use crate::experiment::definition::{Experiment, DEFAULT_PREVIEW_TEXT};
+use crate::experiment::flow::paragraphs;
 use crate::experiment::session::SessionError;
 use crate::experiment::trial::{Action, Event, Key, Screen, SessionStatus};
 use crate::experiment::Session;
+
+/// The texts and images of the pages around the trials, from the
+/// experiment file and its stimulus set: what [`view_of`] needs besides the
+/// screen itself.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Pages {
+    instructions: Vec<String>,
+    consent: Vec<String>,
+    preview_text: Vec<String>,
+    break_text: Vec<String>,
+    /// The target preview image file of each layout the manifest gives one.
+    previews: BTreeMap<String, String>,
+}
+
+impl Pages {
+    /// The pages of `experiment` shown with `stimuli`.
+    #[must_use]
+    pub fn new(experiment: &Experiment, stimuli: &StimulusSet) -> Pages {
+        let d = &experiment.definition;
+        Pages {
+            instructions: paragraphs(&d.instructions.text),
+            consent: experiment
+                .consent_text
+                .as_deref()
+                .map(paragraphs)
+                .unwrap_or_default(),
+            preview_text: paragraphs(d.preview.text.as_deref().unwrap_or(DEFAULT_PREVIEW_TEXT)),
+            break_text: paragraphs(&crate::present::screens::break_text(d.breaks.min_s)),
+            previews: stimuli
+                .manifest
+                .layouts
+                .iter()
+                .filter_map(|l| Some((l.id.clone(), l.target_preview.as_ref()?.file.clone())))
+                .collect(),
+        }
+    }
+
+    /// The target preview image file of `layout`, if the set has one.
+    #[must_use]
+    pub fn preview_file(&self, layout: &str) -> Option<&str> {
+        self.previews.get(layout).map(String::as_str)
+    }
+}
 
 /// The flag word of a trial in which the client and the replay disagreed.
 pub const CLIENT_MISMATCH: &str = "client-mismatch";
@@ -57,7 +109,7 @@ struct Shown {
 #[derive(Debug)]
 pub struct Replay {
     session: Session,
-    definition: Definition,
+    pages: Pages,
     screens: Vec<Shown>,
     stream: StreamState,
     applied: u64,
@@ -68,12 +120,12 @@ pub struct Replay {
 impl Replay {
     /// Begins the run of `session` (started or resumed): logs its start and
     /// asks for its first screen.
-    pub fn begin(mut session: Session, definition: &Definition) -> Result<Replay, ReplayError> {
+    pub fn begin(mut session: Session, pages: &Pages) -> Result<Replay, ReplayError> {
         let g = *session.machine().geometry();
         let actions = session.begin()?;
         let mut replay = Replay {
             session,
-            definition: definition.clone(),
+            pages: pages.clone(),
             screens: Vec::new(),
             stream: StreamState {
                 last_frame_ms: None,
@@ -197,6 +249,10 @@ impl Replay {
                     KeyName::Escape => Key::Escape,
                     KeyName::Continue => Key::Continue,
                     KeyName::Quit => Key::Quit,
+                    KeyName::Agree => Key::Agree,
+                    KeyName::Decline => Key::Decline,
+                    KeyName::ScrollUp => Key::ScrollUp,
+                    KeyName::ScrollDown => Key::ScrollDown,
                     KeyName::Other => Key::Other,
                 },
                 t_ns: ms_to_ns(t),
@@ -270,7 +326,7 @@ impl Replay {
         ScreenMessage {
             n,
             id: screen_id(screen),
-            view: view_of(screen, &self.definition, self.finished),
+            view: view_of(screen, &self.pages, self.finished),
             on_accept,
         }
     }
@@ -290,46 +346,82 @@ impl Replay {
         Some(Box::new(ScreenMessage {
             n: n + 1,
             id: screen_id(&stimulus),
-            view: view_of(&stimulus, &self.definition, None),
+            view: view_of(&stimulus, &self.pages, None),
             on_accept: None,
         }))
     }
 }
 
-/// The id the client echoes for a screen.
+/// The id the client echoes for a screen: unique among the screens a run
+/// can ask for in a row, so a frame says which one it drew.
 #[must_use]
 pub fn screen_id(screen: &Screen) -> String {
     match screen {
+        Screen::Consent { paragraph } => format!("consent-{paragraph}"),
         Screen::Instructions => "instructions".into(),
+        Screen::Preview {
+            trial: Some(trial), ..
+        } => format!("preview-{trial}"),
+        Screen::Preview { trial: None, .. } => "preview".into(),
         Screen::Calibration { trial } => format!("calibration-{trial}"),
         Screen::Stimulus { trial, .. } => format!("stimulus-{trial}"),
+        Screen::Feedback { trial, .. } => format!("feedback-{trial}"),
+        Screen::Break { after_trial } => format!("break-{after_trial}"),
         Screen::Pause => "pause".into(),
         Screen::End => "end".into(),
     }
 }
 
-fn paragraphs(text: &str) -> Vec<String> {
-    text.split("\n\n")
-        .map(|p| p.split_whitespace().collect::<Vec<_>>().join(" "))
-        .filter(|p| !p.is_empty())
-        .collect()
+fn button(label: &str, key: KeyName) -> Button {
+    Button {
+        label: label.into(),
+        key,
+    }
 }
 
 /// The generic view of one of the machine's screens.
 #[must_use]
-pub fn view_of(screen: &Screen, definition: &Definition, finished: Option<SessionStatus>) -> View {
+pub fn view_of(screen: &Screen, pages: &Pages, finished: Option<SessionStatus>) -> View {
+    let text = |title: Option<&str>, paragraphs: Vec<String>, advance| View::Text {
+        title: title.map(str::to_string),
+        paragraphs,
+        advance,
+        quit_key: false,
+        buttons: Vec::new(),
+    };
     match screen {
-        Screen::Instructions => View::Text {
-            title: None,
-            paragraphs: paragraphs(&definition.instructions.text),
+        Screen::Consent { paragraph } => {
+            let last = pages.consent.len().saturating_sub(1);
+            let mut buttons = Vec::new();
+            if *paragraph > 0 {
+                buttons.push(button("Back (Up)", KeyName::ScrollUp));
+            }
+            if *paragraph < last {
+                buttons.push(button("More (Down)", KeyName::ScrollDown));
+            }
+            buttons.push(button("I agree and take part (A)", KeyName::Agree));
+            buttons.push(button("I do not agree (D)", KeyName::Decline));
+            View::Text {
+                title: Some("Consent".into()),
+                paragraphs: pages.consent.get(*paragraph..).unwrap_or(&[]).to_vec(),
+                advance: Advance::Click,
+                quit_key: false,
+                buttons,
+            }
+        }
+        Screen::Instructions => text(None, pages.instructions.clone(), Advance::Click),
+        Screen::Preview { layout, .. } => View::Image {
+            image: pages.preview_file(layout).unwrap_or_default().to_string(),
+            paragraphs: pages.preview_text.clone(),
             advance: Advance::Click,
-            quit_key: false,
         },
         Screen::Calibration { trial } => View::Calibration { trial: *trial },
         Screen::Stimulus { trial, image } => View::Stimulus {
             trial: *trial,
             image: image.clone(),
         },
+        Screen::Feedback { text: t, .. } => text(Some("Practice"), paragraphs(t), Advance::Click),
+        Screen::Break { .. } => text(Some("Break"), pages.break_text.clone(), Advance::Key),
         Screen::Pause => View::Text {
             title: Some("Paused".into()),
             paragraphs: vec![
@@ -338,10 +430,15 @@ pub fn view_of(screen: &Screen, definition: &Definition, finished: Option<Sessio
             ],
             advance: Advance::Key,
             quit_key: true,
+            buttons: Vec::new(),
         },
         Screen::End => View::End {
             paragraphs: match finished {
                 Some(SessionStatus::Aborted) => vec!["You stopped the study. Thank you for your time.".into()],
+                Some(SessionStatus::Declined) => vec![
+                    "You did not agree to take part, so the study ends here and nothing was recorded.".into(),
+                    "Thank you for your time; you may close this page.".into(),
+                ],
                 _ => vec!["The study is complete. Thank you!".into()],
             },
         },

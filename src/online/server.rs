@@ -10,6 +10,7 @@
 //! | `GET /stimuli/<file>` | an image the experiment's manifest names; nothing else |
 //! | `POST /api/enrol`, `/api/open`, `/api/events` | the session protocol ([`super::protocol`]) |
 //! | `GET /admin/data`, `/admin/data/<file>` | the data folder's session files, with `Authorization: Bearer <admin token>` |
+//! | `GET /admin/data.zip` | all of them in one zip, with the admin token |
 //!
 //! Every participant's requests are serialised on that participant's own
 //! lock and replayed on a blocking thread (the session writer fsyncs); a
@@ -36,12 +37,14 @@ use super::protocol::{
     InvalidRequest, OpenRequest, OpenResponse, ScreenMessage, MAX_BODY_BYTES, MAX_EVENTS_PER_BATCH,
 };
 use super::registry::{new_token, Participant, Registry};
-use super::replay::{screen_id, view_of, Replay, ReplayError};
+use super::replay::{screen_id, view_of, Pages, Replay, ReplayError};
 use super::OnlineError;
-use crate::experiment::definition::{Experiment, StimulusSet};
+use crate::experiment::definition::{Experiment, PreviewShow, StimulusSet};
+use crate::experiment::participant::{check_complete, parse_pairs, InfoError, ParticipantInfo};
 use crate::experiment::session::{RunSetup, Session, SessionPaths, Sidecar};
 use crate::experiment::trial::{Geometry, Rect, Screen, SessionStatus};
 use crate::provenance::sha256_hex;
+use crate::stimuli::set::verify_file;
 
 /// How long a tab holds its participant after its last request.
 pub const TAB_HOLD: Duration = Duration::from_secs(10);
@@ -133,7 +136,9 @@ pub struct App {
     stimuli: StimulusSet,
     data_dir: PathBuf,
     session: u32,
-    images: HashMap<String, PathBuf>,
+    /// Every file of the stimulus set that may be served, with its SHA-256.
+    images: HashMap<String, String>,
+    pages: Pages,
     registry: Mutex<Registry>,
     live: Mutex<HashMap<String, Arc<Mutex<Live>>>>,
     admin_sha256: String,
@@ -161,21 +166,8 @@ impl App {
         admin_token: Option<String>,
     ) -> Result<(App, Vec<Invitation>, Option<String>), OnlineError> {
         let data_dir = experiment.data_dir();
-        let mut images = HashMap::new();
-        for layout in &stimuli.layouts {
-            for image in stimuli
-                .manifest
-                .images
-                .iter()
-                .filter(|i| &i.layout == layout)
-            {
-                let path = stimuli.dir.join(&image.file);
-                if !path.is_file() {
-                    return Err(OnlineError::MissingImage { path });
-                }
-                images.insert(image.file.clone(), path);
-            }
-        }
+        let images = servable_images(&experiment, &stimuli)?;
+        let pages = Pages::new(&experiment, &stimuli);
         let o = &experiment.definition.online;
         let mut registry = Registry::open(&data_dir, &o.id_params, o.hash_id_params)?;
         let mut invitations = Vec::new();
@@ -193,6 +185,7 @@ impl App {
             data_dir,
             session,
             images,
+            pages,
             registry: Mutex::new(registry),
             live: Mutex::new(HashMap::new()),
             admin_sha256,
@@ -220,6 +213,7 @@ impl App {
             .route("/api/open", post(open))
             .route("/api/events", post(events))
             .route("/admin/data", get(admin_list))
+            .route("/admin/data.zip", get(admin_zip))
             .route("/admin/data/{file}", get(admin_file))
             .fallback(|| async {
                 api_error(StatusCode::NOT_FOUND, "not_found", "no such page".into())
@@ -228,6 +222,39 @@ impl App {
             .layer(axum::middleware::map_response(security_headers))
             .with_state(self)
     }
+}
+
+/// The files of the stimulus set a participant may fetch: every image the
+/// manifest lists and every target preview, each checked against its
+/// SHA-256 now (and again whenever it is served). A preview is needed for
+/// every layout when the experiment shows them.
+fn servable_images(
+    experiment: &Experiment,
+    stimuli: &StimulusSet,
+) -> Result<HashMap<String, String>, OnlineError> {
+    let m = &stimuli.manifest;
+    let mut images = HashMap::new();
+    for image in &m.images {
+        images.insert(image.file.clone(), image.sha256.clone());
+    }
+    for layout in &m.layouts {
+        match &layout.target_preview {
+            Some(p) => {
+                images.insert(p.file.clone(), p.sha256.clone());
+            }
+            None if experiment.definition.preview.show != PreviewShow::None => {
+                return Err(OnlineError::MissingPreview {
+                    layout: layout.id.clone(),
+                    dir: stimuli.dir.clone(),
+                })
+            }
+            None => {}
+        }
+    }
+    for (file, sha256) in &images {
+        verify_file(&stimuli.dir, file, sha256)?;
+    }
+    Ok(images)
 }
 
 /// The admin token's hash: from `token` (the environment), else the stored
@@ -373,14 +400,15 @@ async fn join(State(app): State<Arc<App>>) -> Response {
 }
 
 async fn stimulus(State(app): State<Arc<App>>, UrlPath(file): UrlPath<String>) -> Response {
-    let Some(path) = app.images.get(&file).cloned() else {
+    let Some(sha256) = app.images.get(&file).cloned() else {
         return api_error(
             StatusCode::NOT_FOUND,
             "not_found",
             "no such image in the stimulus set".into(),
         );
     };
-    match tokio::task::spawn_blocking(move || std::fs::read(path)).await {
+    let dir = app.stimuli.dir.clone();
+    match tokio::task::spawn_blocking(move || verify_file(&dir, &file, &sha256)).await {
         Ok(Ok(bytes)) => (
             [
                 (header::CONTENT_TYPE, "image/png"),
@@ -389,11 +417,8 @@ async fn stimulus(State(app): State<Arc<App>>, UrlPath(file): UrlPath<String>) -
             bytes,
         )
             .into_response(),
-        _ => api_error(
-            StatusCode::INTERNAL_SERVER_ERROR,
-            "server",
-            "the image could not be read".into(),
-        ),
+        Ok(Err(e)) => server_error("serving an image", &e),
+        Err(e) => server_error("serving an image", &e),
     }
 }
 
@@ -404,8 +429,51 @@ fn api_error(status: StatusCode, code: &str, message: String) -> Response {
             error: code.into(),
             message,
             next_seq: None,
+            fields: Vec::new(),
         },
     )
+}
+
+/// The participant values of a new session, validated as `--info` values
+/// are: `None` with the answer asking for them when they are missing or
+/// wrong.
+fn participant_values(app: &App, request: &OpenRequest) -> Result<ParticipantInfo, Response> {
+    let fields = &app.experiment.definition.participant.fields;
+    if fields.is_empty() {
+        return Ok(ParticipantInfo::new());
+    }
+    let ask = |message: String| {
+        error_response(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            ErrorBody {
+                error: "participant_fields".into(),
+                message,
+                next_seq: None,
+                fields: fields.clone(),
+            },
+        )
+    };
+    let Some(values) = &request.participant else {
+        return Err(ask(String::new()));
+    };
+    let pairs: Vec<String> = values
+        .iter()
+        .filter(|(_, v)| !v.trim().is_empty())
+        .map(|(k, v)| format!("{k}={}", v.trim()))
+        .collect();
+    let info = parse_pairs(fields, &pairs).map_err(|e| ask(info_message(&e)))?;
+    check_complete(fields, &info).map_err(|e| ask(info_message(&e)))?;
+    Ok(info)
+}
+
+/// An [`InfoError`] worded for the form rather than the command line.
+fn info_message(e: &InfoError) -> String {
+    match e {
+        InfoError::Missing(name) => format!("{name}: please give a value"),
+        InfoError::UnknownField { name, .. } => format!("{name}: not a field of this study"),
+        InfoError::Invalid { name, message } => format!("{name}: {message}"),
+        other => other.to_string(),
+    }
 }
 
 fn error_response(status: StatusCode, body: ErrorBody) -> Response {
@@ -534,6 +602,12 @@ async fn open(State(app): State<Arc<App>>, body: Bytes) -> Response {
     if let Err(e) = check_id("token", &request.token)
         .and_then(|()| check_id("tab", &request.tab))
         .and_then(|()| request.client.check())
+        .and_then(|()| {
+            request
+                .participant
+                .as_ref()
+                .map_or(Ok(()), super::protocol::check_participant)
+        })
     {
         return invalid(&e);
     }
@@ -610,13 +684,7 @@ fn open_blocking(app: &App, live: &Mutex<Live>, request: &OpenRequest) -> Respon
     let subject = live.participant.subject.clone();
     let paths = SessionPaths::new(&app.data_dir, &subject, app.session);
     let recruitment = serde_json::to_value(&live.participant.params).expect("strings serialise");
-    let setup = RunSetup {
-        data_dir: app.data_dir.clone(),
-        pilot: false,
-        geometry,
-        display: Replay::display_record(c, &recruitment),
-    };
-    let finished = |config| {
+    let finished = |config, status| {
         let end = Screen::End;
         Json(OpenResponse {
             run: String::new(),
@@ -626,7 +694,7 @@ fn open_blocking(app: &App, live: &Mutex<Live>, request: &OpenRequest) -> Respon
             screen: ScreenMessage {
                 n: 1,
                 id: screen_id(&end),
-                view: view_of(&end, d, Some(SessionStatus::Complete)),
+                view: view_of(&end, &app.pages, Some(status)),
                 on_accept: None,
             },
             images: Vec::new(),
@@ -636,18 +704,31 @@ fn open_blocking(app: &App, live: &Mutex<Live>, request: &OpenRequest) -> Respon
         })
         .into_response()
     };
+    let mut setup = RunSetup {
+        data_dir: app.data_dir.clone(),
+        pilot: false,
+        geometry,
+        display: Replay::display_record(c, &recruitment),
+        participant: ParticipantInfo::new(),
+    };
     let session = if paths.sidecar.exists() {
         match Sidecar::read(&paths.sidecar) {
-            Ok(s) if s.status == SessionStatus::Complete => return finished(config),
+            Ok(s) if matches!(s.status, SessionStatus::Complete | SessionStatus::Declined) => {
+                return finished(config, s.status)
+            }
             Ok(_) => Session::resume(&app.experiment, &app.stimuli, &subject, app.session, setup),
             Err(e) => return server_error("reading the session", &e),
         }
     } else {
+        setup.participant = match participant_values(app, request) {
+            Ok(info) => info,
+            Err(response) => return response,
+        };
         Session::start(&app.experiment, &app.stimuli, &subject, app.session, setup)
     };
     let replay = match session
         .map_err(ReplayError::from)
-        .and_then(|s| Replay::begin(s, d))
+        .and_then(|s| Replay::begin(s, &app.pages))
     {
         Ok(replay) => replay,
         Err(e) => return server_error("opening the session", &e),
@@ -662,19 +743,31 @@ fn open_blocking(app: &App, live: &Mutex<Live>, request: &OpenRequest) -> Respon
         subject: subject.to_string(),
         config,
         screen: replay.screen().clone(),
-        images: replay
-            .session()
-            .sidecar()
-            .schedule
-            .iter()
-            .map(|e| e.image.clone())
-            .collect(),
+        images: preload_images(app, replay.session().sidecar()),
         next_seq: replay.next_seq(),
         finished: replay.finished().is_some(),
         completion_url: d.online.completion_url.clone(),
     };
     live.run = Some(ActiveRun { key, replay });
     Json(response).into_response()
+}
+
+/// Every image the session can show: its stimuli and, when the
+/// experiment shows them, its layouts' target previews.
+fn preload_images(app: &App, sidecar: &Sidecar) -> Vec<String> {
+    let mut images: Vec<String> = sidecar.schedule.iter().map(|e| e.image.clone()).collect();
+    if app.experiment.definition.preview.show != PreviewShow::None {
+        images.extend(
+            sidecar
+                .schedule
+                .iter()
+                .filter_map(|e| app.pages.preview_file(&e.layout))
+                .map(str::to_string),
+        );
+    }
+    images.sort();
+    images.dedup();
+    images
 }
 
 async fn events(State(app): State<Arc<App>>, body: Bytes) -> Response {
@@ -749,6 +842,7 @@ fn events_blocking(app: &App, live: &Mutex<Live>, request: &EventsRequest) -> Re
                 error: "gap".into(),
                 message: e.to_string(),
                 next_seq: Some(run.replay.next_seq()),
+                fields: Vec::new(),
             },
         ),
         Err(ReplayError::Invalid(e)) => invalid(&e),
@@ -772,7 +866,7 @@ fn unauthorised() -> Response {
     )
 }
 
-/// Session files of the data folder: `sub-…` plain files, by name.
+/// Session files of the data folder: `sub-…` plain files but lock files, by name.
 fn data_files(dir: &Path) -> Vec<String> {
     let mut names: Vec<String> = std::fs::read_dir(dir)
         .map(|entries| {
@@ -780,7 +874,8 @@ fn data_files(dir: &Path) -> Vec<String> {
                 .filter_map(Result::ok)
                 .filter(|e| e.file_type().is_ok_and(|t| t.is_file()))
                 .map(|e| e.file_name().to_string_lossy().into_owned())
-                .filter(|n| n.starts_with("sub-") && check_file_name(n))
+                // The lock file is not data (and is held by a live run).
+                .filter(|n| n.starts_with("sub-") && !n.ends_with(".lock") && check_file_name(n))
                 .collect()
         })
         .unwrap_or_default();
@@ -842,5 +937,61 @@ async fn admin_file(
             "not_found",
             "the file could not be read".into(),
         ),
+    }
+}
+
+/// Most bytes the data download packs (far above any study's CSVs, logs
+/// and cursor files).
+pub const MAX_ZIP_BYTES: u64 = 4 << 30;
+
+/// The session files and the participant registry as one zip (deflated),
+/// named as in the data folder.
+fn data_zip(dir: &Path) -> Result<Vec<u8>, String> {
+    use std::io::Write;
+    let mut names = data_files(dir);
+    if dir.join(super::registry::REGISTRY_FILE).is_file() {
+        names.push(super::registry::REGISTRY_FILE.to_string());
+    }
+    let options = zip::write::SimpleFileOptions::default()
+        .compression_method(zip::CompressionMethod::Deflated);
+    let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
+    let mut total = 0u64;
+    for name in names {
+        let path = dir.join(&name);
+        let bytes = std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+        total += bytes.len() as u64;
+        if total > MAX_ZIP_BYTES {
+            return Err(format!(
+                "the data folder holds more than {MAX_ZIP_BYTES} bytes; copy it from the server instead"
+            ));
+        }
+        zip.start_file(name.as_str(), options)
+            .and_then(|()| zip.write_all(&bytes).map_err(zip::result::ZipError::Io))
+            .map_err(|e| format!("packing {name}: {e}"))?;
+    }
+    zip.finish()
+        .map(std::io::Cursor::into_inner)
+        .map_err(|e| format!("packing the zip: {e}"))
+}
+
+async fn admin_zip(State(app): State<Arc<App>>, headers: HeaderMap) -> Response {
+    if !admin_allowed(&app, &headers) {
+        return unauthorised();
+    }
+    let dir = app.data_dir.clone();
+    match tokio::task::spawn_blocking(move || data_zip(&dir)).await {
+        Ok(Ok(bytes)) => (
+            [
+                (header::CONTENT_TYPE, "application/zip".to_string()),
+                (
+                    header::CONTENT_DISPOSITION,
+                    "attachment; filename=\"data.zip\"".to_string(),
+                ),
+            ],
+            bytes,
+        )
+            .into_response(),
+        Ok(Err(e)) => server_error("packing the data", &e),
+        Err(e) => server_error("packing the data", &e),
     }
 }

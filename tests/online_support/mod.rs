@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use texsearch::condition::Condition;
 use texsearch::stimuli::manifest::{
-    ImageEntry, LayoutEntry, Manifest, Region, Transform, MANIFEST_FILE,
+    FileEntry, ImageEntry, LayoutEntry, Manifest, Region, Transform, MANIFEST_FILE,
 };
 
 /// Stimulus size of the fixture set.
@@ -51,8 +51,52 @@ pub struct Study {
 }
 
 impl Study {
-    /// `layouts` layouts; `extra_toml` is appended to the experiment file.
+    /// `layouts` layouts; `extra_toml` is appended to the experiment file
+    /// (with no target preview unless it has a `[preview]` table).
     pub fn new(layouts: usize, extra_toml: &str) -> Study {
+        let preview = if extra_toml.contains("[preview]") {
+            ""
+        } else {
+            "[preview]\nshow = \"none\"\n\n"
+        };
+        let study = Study::set_only(layouts);
+        std::fs::write(
+            &study.experiment,
+            format!(
+                "name = \"texture-search\"\nstimulus_set = \"set\"\nseed = 99\n\n[trial]\ntimeout_s = 20\n\n{preview}{extra_toml}"
+            ),
+        )
+        .unwrap();
+        study
+    }
+
+    /// The shipped experiments/texture-search.toml (consent, participant
+    /// fields, target previews, practice with feedback, breaks) and its
+    /// consent text, unchanged but for the stimulus set: the fixture set of
+    /// `layouts` layouts.
+    pub fn shipped(layouts: usize) -> Study {
+        let study = Study::set_only(layouts);
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments");
+        let toml = std::fs::read_to_string(root.join("texture-search.toml")).unwrap();
+        let line = toml
+            .lines()
+            .find(|l| l.starts_with("stimulus_set"))
+            .expect("the shipped experiment names its stimulus set");
+        std::fs::write(
+            &study.experiment,
+            toml.replace(line, "stimulus_set = \"set\""),
+        )
+        .unwrap();
+        std::fs::copy(
+            root.join("texture-search-consent.md"),
+            study.dir.path().join("texture-search-consent.md"),
+        )
+        .unwrap();
+        study
+    }
+
+    /// The stimulus set (with target previews) and no experiment file yet.
+    fn set_only(layouts: usize) -> Study {
         let dir = tempfile::tempdir().unwrap();
         let set = dir.path().join("set");
         std::fs::create_dir_all(&set).unwrap();
@@ -79,6 +123,7 @@ impl Study {
                 },
                 parameters: Default::default(),
                 texture_contrast: Default::default(),
+                target_preview: Some(preview_file(&set, &id, i)),
             });
             for (k, condition) in Condition::ALL.into_iter().enumerate() {
                 let file = format!("{id}_{condition}.png");
@@ -104,13 +149,6 @@ impl Study {
         // A secret file beside the set that no request may reach.
         std::fs::write(dir.path().join("secret.txt"), "not for participants").unwrap();
         let experiment = dir.path().join("exp.toml");
-        std::fs::write(
-            &experiment,
-            format!(
-                "name = \"texture-search\"\nstimulus_set = \"set\"\nseed = 99\n\n[trial]\ntimeout_s = 20\n\n{extra_toml}"
-            ),
-        )
-        .unwrap();
         Study {
             dir,
             experiment,
@@ -135,6 +173,22 @@ impl Study {
     pub fn target_of(file: &str) -> Region {
         let i: usize = file[1..3].parse().unwrap();
         target(i - 1)
+    }
+}
+
+/// Writes layout `i`'s target preview (the target's box of its Original)
+/// into the set and returns its manifest entry.
+fn preview_file(set: &Path, id: &str, i: usize) -> FileEntry {
+    let b = target(i).bbox;
+    let (x0, y0) = (b.x0 as u32, b.y0 as u32);
+    let (w, h) = ((b.x1 - b.x0) as u32, (b.y1 - b.y0) as u32);
+    let img = image::GrayImage::from_fn(w, h, |x, y| image::Luma([texture(i, 0, x0 + x, y0 + y)]));
+    let file = format!("{id}_target.png");
+    img.save(set.join(&file)).unwrap();
+    let bytes = std::fs::read(set.join(&file)).unwrap();
+    FileEntry {
+        file,
+        sha256: texsearch::provenance::sha256_hex(&bytes),
     }
 }
 
@@ -232,6 +286,27 @@ pub async fn http(method: &str, url: &str, headers: &[(&str, &str)], body: &str)
     (status, String::from_utf8_lossy(&bytes).into_owned())
 }
 
+/// A GET whose body is returned as bytes (status 200 expected).
+pub async fn http_bytes(url: &str, headers: &[(&str, &str)]) -> Vec<u8> {
+    use http_body_util::BodyExt;
+    let client = hyper_util::client::legacy::Client::builder(hyper_util::rt::TokioExecutor::new())
+        .build_http::<http_body_util::Full<hyper::body::Bytes>>();
+    let mut request = hyper::Request::builder().method("GET").uri(url);
+    for (k, v) in headers {
+        request = request.header(*k, *v);
+    }
+    let request = request.body(http_body_util::Full::default()).unwrap();
+    let response = client.request(request).await.unwrap();
+    assert_eq!(response.status().as_u16(), 200);
+    response
+        .into_body()
+        .collect()
+        .await
+        .unwrap()
+        .to_bytes()
+        .to_vec()
+}
+
 /// A free TCP port on loopback (bound and released).
 pub fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0")
@@ -251,10 +326,14 @@ pub struct Browser {
 impl Browser {
     pub async fn launch() -> Browser {
         let port = free_port();
+        use std::os::unix::process::CommandExt;
+        // Its own process group, so that Drop can end chromedriver and every
+        // Chromium process it started, whatever state the test left them in.
         let driver = Command::new("chromedriver")
             .arg(format!("--port={port}"))
             .stdout(Stdio::null())
             .stderr(Stdio::null())
+            .process_group(0)
             .spawn()
             .expect("chromedriver on PATH (scripts/setup.d/chromium.sh installs Debian's chromium-driver)");
         let profile = tempfile::tempdir().unwrap();
@@ -417,15 +496,65 @@ impl Browser {
         )
     }
 
-    /// Clicks through the screen now up: the instructions (anywhere), the
-    /// calibration dot (the centre) or the stimulus (the target's centre).
-    /// Returns the screen id answered.
+    /// A real click on the element `css` selects.
+    pub async fn click_element(&self, css: &str) {
+        self.client
+            .find(fantoccini::Locator::Css(css))
+            .await
+            .unwrap_or_else(|e| panic!("no element {css}: {e}"))
+            .click()
+            .await
+            .unwrap();
+    }
+
+    /// Fills the participant form (waits for it) and submits it.
+    pub async fn fill_fields(&self, values: &[(&str, &str)]) {
+        self.wait_until(
+            "document.body.dataset.state === 'fields' && !!document.getElementById('fields-submit')",
+            "the participant form",
+            Duration::from_secs(20),
+        )
+        .await;
+        for (name, value) in values {
+            self.client
+                .execute(
+                    "document.getElementById('field-' + arguments[0]).value = arguments[1];",
+                    vec![(*name).into(), (*value).into()],
+                )
+                .await
+                .unwrap();
+        }
+        self.click_element("#fields-submit").await;
+    }
+
+    /// Clicks through the screen now up: consent (the agree button), text
+    /// pages, previews and feedback (anywhere), a break (until its minimum
+    /// is over), the calibration dot (the centre) or the stimulus (the
+    /// target's centre). Returns the screen id answered.
     pub async fn answer(&self) -> String {
         let screen = self.screen().await;
         let (w, h) = self.canvas().await;
-        if screen == "instructions" || screen == "pause" || screen.starts_with("calibration-") {
+        let centre = (f64::from(w) / 2.0, f64::from(h) / 2.0);
+        if screen.starts_with("consent-") {
+            self.click_element("button[data-key='agree']").await;
+        } else if screen.starts_with("break-") {
+            // Continue is ignored until the break's min_s is over.
+            let n = self.js("return window.texsearch.screen.n;").await;
+            let deadline = Instant::now() + Duration::from_secs(30);
+            while self.js("return window.texsearch.screen.n;").await == n {
+                assert!(Instant::now() < deadline, "the break never ended");
+                self.click_at(centre.0, centre.1).await;
+                tokio::time::sleep(Duration::from_millis(500)).await;
+            }
+        } else if screen == "instructions"
+            || screen == "pause"
+            || screen == "preview"
+            || screen.starts_with("preview-")
+            || screen.starts_with("feedback-")
+            || screen.starts_with("calibration-")
+        {
             // The calibration dot is at the canvas centre.
-            self.click_at(f64::from(w) / 2.0, f64::from(h) / 2.0).await;
+            self.click_at(centre.0, centre.1).await;
         } else if screen.starts_with("stimulus-") {
             let image = self.js("return window.texsearch.screen.view.image;").await;
             let target = Study::target_of(image.as_str().unwrap());
@@ -441,7 +570,7 @@ impl Browser {
 
     /// Answers screens until `stop` is drawn (a screen id).
     pub async fn answer_until(&self, stop: &str) {
-        let deadline = Instant::now() + Duration::from_secs(60);
+        let deadline = Instant::now() + Duration::from_secs(240);
         loop {
             let screen = self.screen().await;
             if screen == stop {
@@ -470,6 +599,16 @@ impl Browser {
         }
     }
 
+    /// This browser's profile folder (named by its Chromium processes).
+    pub fn profile(&self) -> PathBuf {
+        self._profile.path().to_path_buf()
+    }
+
+    /// chromedriver's process id, also its process group's.
+    pub fn driver_pid(&self) -> u32 {
+        self.driver.id()
+    }
+
     /// Waits until every event is acknowledged.
     pub async fn wait_acked(&self) {
         self.wait_until(
@@ -480,18 +619,69 @@ impl Browser {
         .await;
     }
 
-    pub async fn close(mut self) {
+    pub async fn close(self) {
         let _ = self.client.clone().close().await;
-        let _ = self.driver.kill();
+        // Drop ends what is left.
+    }
+
+    /// Ends chromedriver and every Chromium process of this browser: its
+    /// process group, and any process that names this browser's own profile
+    /// folder on its command line (a Chromium helper that left the group).
+    fn end_processes(&mut self) {
+        let pgid = self.driver.id();
+        let _ = Command::new("kill")
+            .args(["-KILL", "--", &format!("-{pgid}")])
+            .stderr(Stdio::null())
+            .status();
         let _ = self.driver.wait();
+        for pid in processes_naming(self._profile.path()) {
+            let _ = Command::new("kill")
+                .args(["-KILL", &pid.to_string()])
+                .stderr(Stdio::null())
+                .status();
+        }
     }
 }
 
 impl Drop for Browser {
     fn drop(&mut self) {
-        let _ = self.driver.kill();
-        let _ = self.driver.wait();
+        self.end_processes();
     }
+}
+
+/// Processes in process group `pgid`.
+pub fn processes_in_group(pgid: u32) -> Vec<u32> {
+    let Ok(entries) = std::fs::read_dir("/proc") else {
+        return Vec::new();
+    };
+    entries
+        .filter_map(Result::ok)
+        .filter_map(|e| e.file_name().to_str()?.parse::<u32>().ok())
+        .filter(|pid| {
+            // Field 5 of stat is the process group; the name (2) is in parentheses.
+            std::fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|stat| {
+                stat.rsplit_once(')')
+                    .and_then(|(_, rest)| rest.split_whitespace().nth(2)?.parse::<u32>().ok())
+                    == Some(pgid)
+            })
+        })
+        .collect()
+}
+
+/// Processes whose command line contains `path`.
+pub fn processes_naming(path: &Path) -> Vec<u32> {
+    let needle = path.to_string_lossy().into_owned();
+    let Ok(entries) = std::fs::read_dir("/proc") else {
+        return Vec::new();
+    };
+    entries
+        .filter_map(Result::ok)
+        .filter_map(|e| e.file_name().to_str()?.parse::<u32>().ok())
+        .filter(|pid| {
+            std::fs::read(format!("/proc/{pid}/cmdline"))
+                .is_ok_and(|c| String::from_utf8_lossy(&c).contains(&needle))
+        })
+        .collect()
 }
 
 fn chromium_binary() -> String {
