@@ -667,8 +667,10 @@ fn participants(sessions: &[SessionData]) -> (String, Value) {
             .entry(s.sidecar.subject.as_str())
             .or_insert(&s.sidecar.participant);
     }
+    let recruited = recruitment_params(sessions);
     let mut tsv = std::iter::once("participant_id")
         .chain(fields.iter().map(|f| f.name.as_str()))
+        .chain(recruited.iter().map(|(name, _)| name.as_str()))
         .collect::<Vec<_>>()
         .join("\t");
     tsv.push('\n');
@@ -678,6 +680,9 @@ fn participants(sessions: &[SessionData]) -> (String, Value) {
             row.push(info.get(&f.name).map_or("n/a".to_string(), |v| {
                 v.to_string().replace(['\t', '\n', '\r'], " ")
             }));
+        }
+        for (name, _) in &recruited {
+            row.push(recruitment_value(sessions, sub, name).unwrap_or_else(|| "n/a".into()));
         }
         tsv.push_str(&row.join("\t"));
         tsv.push('\n');
@@ -706,7 +711,48 @@ fn participants(sessions: &[SessionData]) -> (String, Value) {
         }
         described.insert(f.name.clone(), Value::Object(d));
     }
+    for (name, hashed) in recruited {
+        let how = if hashed {
+            "the SHA-256 (hex) of the value, as [online] hash_id_params asks"
+        } else {
+            "as given"
+        };
+        described.insert(
+            name.clone(),
+            json!({"Description": format!("Recruitment parameter {name} of the participant's online study link (texsearch serve, docs/online.md), {how}; n/a for lab sessions and links without it")}),
+        );
+    }
     (tsv, Value::Object(described))
+}
+
+/// The recruitment parameters online sessions recorded (each run's
+/// `display.recruitment`), by name, with whether they were hashed.
+fn recruitment_params(sessions: &[SessionData]) -> Vec<(String, bool)> {
+    let mut names: BTreeMap<String, bool> = BTreeMap::new();
+    for s in sessions {
+        let hashed = s.sidecar.experiment.definition.online.hash_id_params;
+        for run in &s.sidecar.runs {
+            if let Some(params) = run.display.get("recruitment").and_then(Value::as_object) {
+                for name in params.keys() {
+                    if bids_safe_name(name) == *name && !name.is_empty() {
+                        *names.entry(name.clone()).or_default() |= hashed;
+                    }
+                }
+            }
+        }
+    }
+    names.into_iter().collect()
+}
+
+/// Recruitment parameter `name` of subject `sub`, from their first session
+/// and run that has it.
+fn recruitment_value(sessions: &[SessionData], sub: &str, name: &str) -> Option<String> {
+    sessions
+        .iter()
+        .filter(|s| s.sidecar.subject.as_str() == sub)
+        .flat_map(|s| &s.sidecar.runs)
+        .find_map(|run| run.display.get("recruitment")?.get(name)?.as_str())
+        .map(|v| v.replace(['\t', '\n', '\r'], " "))
 }
 
 fn write(path: &Path, bytes: &[u8]) -> Result<(), BidsError> {

@@ -650,6 +650,8 @@ struct SessionWriter {
     cursor: AppendFile,
     sidecar: Sidecar,
     run: u32,
+    /// Words for the `flags` column of trials not yet recorded, by trial.
+    flags: std::collections::BTreeMap<usize, std::collections::BTreeSet<String>>,
     _lock: SessionLock,
 }
 
@@ -671,11 +673,13 @@ impl SessionWriter {
     /// log, the cursor file and the CSV (in that order, so a row on disk
     /// always has its events and cursor path).
     fn record(&mut self, record: &TrialRecord) -> Result<(), SessionError> {
+        let flags = self.flags.remove(&record.trial).unwrap_or_default();
         let row = csv_row(
             &self.sidecar.subject,
             self.sidecar.session,
             self.run,
             record,
+            &flags,
         );
         self.events.sync()?;
         if !record.cursor.is_empty() {
@@ -719,7 +723,13 @@ impl SessionWriter {
 }
 
 /// One CSV row, newline-terminated.
-fn csv_row(subject: &SubjectId, session: u32, run: u32, r: &TrialRecord) -> Vec<u8> {
+fn csv_row(
+    subject: &SubjectId,
+    session: u32,
+    run: u32,
+    r: &TrialRecord,
+    flags: &std::collections::BTreeSet<String>,
+) -> Vec<u8> {
     let opt = |v: Option<f64>| v.map_or(String::new(), |v| v.to_string());
     let fields = [
         subject.to_string(),
@@ -746,9 +756,20 @@ fn csv_row(subject: &SubjectId, session: u32, run: u32, r: &TrialRecord) -> Vec<
         opt(r.movement_onset_s),
         opt(r.path_length_px),
         opt(r.path_efficiency),
-        r.flags.join(";"),
+        join_flags(&r.flags, flags),
     ];
     csv_line(&fields)
+}
+
+/// The `flags` column: the trial machine's words and the session's
+/// (`Session::flag_trial`), sorted, once each, `;`-separated.
+fn join_flags(machine: &[String], session: &std::collections::BTreeSet<String>) -> String {
+    let all: std::collections::BTreeSet<&str> = machine
+        .iter()
+        .map(String::as_str)
+        .chain(session.iter().map(String::as_str))
+        .collect();
+    all.into_iter().collect::<Vec<_>>().join(";")
 }
 
 fn csv_line<S: AsRef<[u8]>>(fields: &[S]) -> Vec<u8> {
@@ -1082,6 +1103,7 @@ impl Session {
             cursor,
             sidecar,
             run: 1,
+            flags: Default::default(),
             _lock: lock,
         };
         Ok(Session::assemble(
@@ -1220,6 +1242,7 @@ impl Session {
             cursor,
             sidecar,
             run,
+            flags: Default::default(),
             _lock: lock,
         };
         Ok(Session::assemble(
@@ -1333,6 +1356,19 @@ impl Session {
             left.push(action);
         }
         Ok(left)
+    }
+
+    /// Adds `word` (letters, digits and `-`) to the `flags` column of trial
+    /// `trial` when it is recorded in this run, e.g. `client-mismatch` when
+    /// an online client showed what the trial machine did not ask for.
+    /// Words are written sorted, once each, `;`-separated.
+    pub fn flag_trial(&mut self, trial: usize, word: &str) {
+        debug_assert!(word.chars().all(|c| c.is_ascii_alphanumeric() || c == '-'));
+        self.writer
+            .flags
+            .entry(trial)
+            .or_default()
+            .insert(word.to_string());
     }
 
     /// The trial machine (for its deadline, current trial and geometry).
