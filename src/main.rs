@@ -1,7 +1,10 @@
 //! The `texsearch` command line: a thin layer over the library.
 
+use std::fmt::Display;
 use std::io::IsTerminal;
+use std::ops::{Bound, RangeBounds};
 use std::path::{Path, PathBuf};
+use std::str::FromStr;
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand};
@@ -133,7 +136,7 @@ struct RunArgs {
     #[arg(long)]
     monitor: Option<usize>,
     /// The display's refresh rate in Hz, when the monitor does not report it.
-    #[arg(long, value_name = "HZ", value_parser = positive_hz)]
+    #[arg(long, value_name = "HZ", value_parser = REFRESH_HZ.parser())]
     refresh_hz: Option<f64>,
     /// Write every presented frame's time to this file (timing checks).
     #[arg(long, value_name = "FILE")]
@@ -159,7 +162,7 @@ struct AnalyzeArgs {
     #[arg(long)]
     include_misses: bool,
     /// Drop trials whose search time exceeds S seconds
-    #[arg(long, value_name = "S", value_parser = positive_f64)]
+    #[arg(long, value_name = "S", value_parser = MAX_RT_S.parser())]
     max_rt: Option<f64>,
     /// Analyse ln(rt_s) (the per-condition table stays in seconds)
     #[arg(long)]
@@ -238,31 +241,8 @@ struct GenerateArgs {
     #[arg(long)]
     allow_flat: bool,
     /// Largest photograph or mask read, in megapixels.
-    #[arg(long, value_name = "MP", default_value_t = imageio::DEFAULT_MAX_MEGAPIXELS, value_parser = megapixels)]
+    #[arg(long, value_name = "MP", default_value_t = imageio::DEFAULT_MAX_MEGAPIXELS, value_parser = MEGAPIXELS.parser())]
     max_megapixels: f64,
-}
-
-/// The range of `--max-megapixels`.
-fn megapixels(s: &str) -> Result<f64, String> {
-    match s.parse::<f64>() {
-        Ok(v) if v.is_finite() && (0.01..=1000.0).contains(&v) => Ok(v),
-        _ => Err(format!("expected megapixels from 0.01 to 1000, got {s:?}")),
-    }
-}
-
-/// Largest |ks| `emphasize` accepts: exp(8 · kh) already scales band
-/// amplitudes by orders of magnitude; the thesis uses |ks| ≤ 2.
-const MAX_ABS_KS: f32 = 8.0;
-
-fn ks_value(s: &str) -> Result<f32, String> {
-    let v = parse_number(s)?;
-    if v.abs() <= MAX_ABS_KS {
-        Ok(v)
-    } else {
-        Err(format!(
-            "expected ks from -{MAX_ABS_KS} to {MAX_ABS_KS} (the thesis uses ±1 and ±2), got {s}"
-        ))
-    }
 }
 
 #[derive(Args)]
@@ -273,20 +253,20 @@ struct EmphasizeArgs {
     paths: Vec<PathBuf>,
     /// Texture scale factor: +1/+2 increase texture variation ("sharpen"),
     /// −1/−2 decrease it ("blur").
-    #[arg(long, allow_negative_numbers = true, value_parser = ks_value)]
+    #[arg(long, allow_negative_numbers = true, value_parser = KS.parser())]
     ks: f32,
     /// 8-bit grey PNG of the input's size: 255 applies ks fully, 0 not at
     /// all. Without a mask ks applies to the whole image.
     #[arg(long, value_name = "MASK")]
     mask: Option<PathBuf>,
     /// σ of the power-map low-pass, in subband pixels.
-    #[arg(long, default_value_t = texture::SIGMA_LOW_PX, allow_negative_numbers = true, value_parser = non_negative)]
+    #[arg(long, default_value_t = texture::SIGMA_LOW_PX, allow_negative_numbers = true, value_parser = SIGMA_PX.parser())]
     sigma_low: f32,
     /// σ of the log-power high-pass at the finest level, in pixels.
-    #[arg(long, default_value_t = texture::SIGMA_HIGH_PX, allow_negative_numbers = true, value_parser = non_negative)]
+    #[arg(long, default_value_t = texture::SIGMA_HIGH_PX, allow_negative_numbers = true, value_parser = SIGMA_PX.parser())]
     sigma_high: f32,
     /// Clamp factor c of kh = c · max(phigh).
-    #[arg(long, default_value_t = texture::CLAMP, allow_negative_numbers = true, value_parser = positive)]
+    #[arg(long, default_value_t = texture::CLAMP, allow_negative_numbers = true, value_parser = CLAMP.parser())]
     clamp: f32,
     /// Pyramid height [default: floor(log2(min side)) − 2].
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
@@ -296,52 +276,108 @@ struct EmphasizeArgs {
     #[arg(long, conflicts_with = "mask")]
     example: bool,
     /// Largest input or mask read, in megapixels.
-    #[arg(long, value_name = "MP", default_value_t = imageio::DEFAULT_MAX_MEGAPIXELS, value_parser = megapixels)]
+    #[arg(long, value_name = "MP", default_value_t = imageio::DEFAULT_MAX_MEGAPIXELS, value_parser = MEGAPIXELS.parser())]
     max_megapixels: f64,
 }
 
-fn parse_number(s: &str) -> Result<f32, String> {
-    let v: f32 = s
-        .parse()
-        .map_err(|_| format!("expected a number, got {s:?}"))?;
-    if v.is_finite() {
-        Ok(v)
-    } else {
-        Err(format!("expected a finite number, got {s}"))
+/// A number from the command line checked against a range; its error
+/// names the quantity (with its unit) and the range, e.g. "expected a
+/// refresh rate in Hz > 0, got \"0\"". The one parser of every bounded
+/// floating-point option.
+#[derive(Debug, Clone, Copy)]
+struct InRange<T> {
+    low: Bound<T>,
+    high: Bound<T>,
+    /// What the number is, with its unit ("σ in pixels").
+    quantity: &'static str,
+}
+
+/// The floating-point types an [`InRange`] reads.
+trait Finite: FromStr + PartialOrd + Copy + Display + std::fmt::Debug + Send + Sync + 'static {
+    fn is_finite(self) -> bool;
+}
+
+impl Finite for f32 {
+    fn is_finite(self) -> bool {
+        f32::is_finite(self)
     }
 }
 
-fn non_negative(s: &str) -> Result<f32, String> {
-    let v = parse_number(s)?;
-    if v >= 0.0 {
-        Ok(v)
-    } else {
-        Err(format!("expected a finite number ≥ 0, got {s}"))
+impl Finite for f64 {
+    fn is_finite(self) -> bool {
+        f64::is_finite(self)
     }
 }
 
-fn positive(s: &str) -> Result<f32, String> {
-    let v = parse_number(s)?;
-    if v > 0.0 {
-        Ok(v)
-    } else {
-        Err(format!("expected a finite number > 0, got {s}"))
+impl<T: Finite> InRange<T> {
+    /// `low` or more.
+    const fn at_least(low: T, quantity: &'static str) -> Self {
+        InRange {
+            low: Bound::Included(low),
+            high: Bound::Unbounded,
+            quantity,
+        }
+    }
+
+    /// More than `low`.
+    const fn above(low: T, quantity: &'static str) -> Self {
+        InRange {
+            low: Bound::Excluded(low),
+            high: Bound::Unbounded,
+            quantity,
+        }
+    }
+
+    /// From `low` to `high`, both included.
+    const fn from_to(low: T, high: T, quantity: &'static str) -> Self {
+        InRange {
+            low: Bound::Included(low),
+            high: Bound::Included(high),
+            quantity,
+        }
+    }
+
+    /// The range in words: "≥ 0", "> 0", "from 0.01 to 1000".
+    fn describe(&self) -> String {
+        match (self.low, self.high) {
+            (Bound::Included(l), Bound::Included(h)) => format!("from {l} to {h}"),
+            (Bound::Included(l), Bound::Unbounded) => format!("≥ {l}"),
+            (Bound::Excluded(l), Bound::Unbounded) => format!("> {l}"),
+            (low, high) => format!("in {low:?}..{high:?}"),
+        }
+    }
+
+    /// `text` as a finite number in the range.
+    fn parse(&self, text: &str) -> Result<T, String> {
+        match text.parse::<T>() {
+            Ok(v) if v.is_finite() && (self.low, self.high).contains(&v) => Ok(v),
+            _ => Err(format!(
+                "expected {} {}, got {text:?}",
+                self.quantity,
+                self.describe()
+            )),
+        }
+    }
+
+    /// The parser clap calls.
+    fn parser(self) -> impl Fn(&str) -> Result<T, String> + Clone + Send + Sync + 'static {
+        move |text| self.parse(text)
     }
 }
 
-fn positive_hz(text: &str) -> Result<f64, String> {
-    match text.parse::<f64>() {
-        Ok(hz) if hz.is_finite() && hz > 0.0 => Ok(hz),
-        _ => Err(format!("{text:?} is not a refresh rate in Hz above 0")),
-    }
-}
-
-fn positive_f64(s: &str) -> Result<f64, String> {
-    match s.parse::<f64>() {
-        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
-        _ => Err(format!("expected a positive number of seconds, got {s:?}")),
-    }
-}
+/// `--ks`: exp(8 · kh) already scales band amplitudes by orders of
+/// magnitude; the thesis uses |ks| ≤ 2.
+const KS: InRange<f32> = InRange::from_to(-8.0, 8.0, "ks");
+/// `--sigma-low`, `--sigma-high`.
+const SIGMA_PX: InRange<f32> = InRange::at_least(0.0, "a σ in pixels");
+/// `--clamp`.
+const CLAMP: InRange<f32> = InRange::above(0.0, "a clamp factor");
+/// `--max-megapixels`.
+const MEGAPIXELS: InRange<f64> = InRange::from_to(0.01, 1000.0, "megapixels");
+/// `--refresh-hz`.
+const REFRESH_HZ: InRange<f64> = InRange::above(0.0, "a refresh rate in Hz");
+/// `--max-rt`.
+const MAX_RT_S: InRange<f64> = InRange::above(0.0, "a search time in seconds");
 
 fn main() {
     let cli = Cli::parse();
@@ -364,8 +400,26 @@ fn main() {
     }
 }
 
+/// The run's options; the participant information, which needs the
+/// experiment's fields, is filled in by [`run`].
+impl From<RunArgs> for RunOptions {
+    fn from(args: RunArgs) -> RunOptions {
+        RunOptions {
+            subject: args.subject,
+            session: args.session,
+            resume: args.resume,
+            windowed: args.windowed,
+            monitor: args.monitor,
+            refresh_hz: args.refresh_hz,
+            frame_log: args.frame_log,
+            participant: Default::default(),
+        }
+    }
+}
+
 fn run(args: RunArgs) -> Result<()> {
-    let experiment = Experiment::read(&args.experiment)?;
+    let experiment_path = args.experiment.clone();
+    let experiment = Experiment::read(&experiment_path)?;
     let stimuli = ensure_stimuli(&experiment)?;
     let participant = if args.resume {
         // Stored when the session started; a resume asks nothing.
@@ -377,14 +431,8 @@ fn run(args: RunArgs) -> Result<()> {
         participant_info(&experiment, &args.info)?
     };
     let options = RunOptions {
-        subject: args.subject,
-        session: args.session,
-        resume: args.resume,
-        windowed: args.windowed,
-        monitor: args.monitor,
-        refresh_hz: args.refresh_hz,
-        frame_log: args.frame_log,
         participant,
+        ..RunOptions::from(args)
     };
     let mut progress = |p: present::RunProgress| match p {
         present::RunProgress::Trial {
@@ -407,7 +455,7 @@ fn run(args: RunArgs) -> Result<()> {
                 "running subject {} session {} of {}",
                 options.subject,
                 options.session,
-                args.experiment.display()
+                experiment_path.display()
             )
         })?;
     let csv = outcome.paths.csv.display();
@@ -504,7 +552,6 @@ fn analyze(args: AnalyzeArgs) -> Result<()> {
     Ok(())
 }
 
-/// The experiment's stimulus set, generated first when it is missing.
 /// The experiment's stimulus set, generated from the built-in scenes first
 /// if it does not exist yet.
 fn ensure_stimuli(experiment: &Experiment) -> Result<StimulusSet> {
@@ -530,17 +577,13 @@ fn read_observer(args: &ObserverArgs) -> Result<(Experiment, StimulusSet, Observ
     Ok((experiment, stimuli, params))
 }
 
-fn analysis_options(experiment: &Experiment, log_rt: bool) -> analysis::Options {
-    analysis::options_for(&experiment.definition.name, log_rt)
-}
-
 fn run_pilot(args: &PilotArgs) -> Result<()> {
     let (experiment, stimuli, params) = read_observer(&args.observer)?;
     let options = pilot::PilotOptions {
         params,
         subjects: args.subjects,
         seed: args.observer.seed,
-        analysis: analysis_options(&experiment, args.observer.log_rt),
+        analysis: analysis::options_for(&experiment.definition.name, args.observer.log_rt),
         report_dir: None,
     };
     let started = std::time::Instant::now();
@@ -568,7 +611,7 @@ fn run_power(args: &PowerArgs) -> Result<()> {
         alpha: args.alpha,
         analysis: analysis::Options {
             model: args.model,
-            ..analysis_options(&experiment, args.observer.log_rt)
+            ..analysis::options_for(&experiment.definition.name, args.observer.log_rt)
         },
     };
     let total = (options.sizes.len() * options.runs) as u64;
@@ -586,9 +629,10 @@ fn run_power(args: &PowerArgs) -> Result<()> {
     let result = power::power(&experiment, &stimuli, &options, &|| bar.inc(1))?;
     bar.finish_and_clear();
     let elapsed_s = started.elapsed().as_secs_f64();
-    let out = args.out.clone().unwrap_or_else(|| {
-        Path::new("analysis").join(format!("{}-power", experiment.definition.name))
-    });
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| power::default_out_dir(&experiment));
     power::write_all(&result, &out)?;
     print!("{}", power::terminal(&result));
     println!(
@@ -666,19 +710,11 @@ fn run_generate(args: GenerateArgs) -> Result<()> {
         allow_flat,
         max_megapixels,
     } = args;
-    let out = out.unwrap_or_else(|| match &layouts {
-        None => PathBuf::from(generate::DEFAULT_SET_DIR),
-        Some(path) => {
-            let stem = path
-                .file_stem()
-                .map_or("layouts".into(), |s| s.to_string_lossy());
-            PathBuf::from("stimuli/sets").join(stem.as_ref())
-        }
-    });
     let source = match layouts {
         None => LayoutSource::Builtin { seed },
         Some(path) => LayoutSource::File(path),
     };
+    let out = out.unwrap_or_else(|| source.default_out_dir());
     let options = GenerateOptions {
         out: out.clone(),
         jobs: jobs.map_or(0, usize::from),
@@ -797,4 +833,77 @@ fn emphasize(args: &EmphasizeArgs) -> Result<()> {
         out.clipped
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bounded_numbers_name_the_quantity_and_the_range() {
+        assert_eq!(KS.parse("-2"), Ok(-2.0));
+        assert_eq!(KS.parse("8"), Ok(8.0));
+        assert_eq!(
+            KS.parse("8.5").unwrap_err(),
+            "expected ks from -8 to 8, got \"8.5\""
+        );
+        assert_eq!(SIGMA_PX.parse("0"), Ok(0.0));
+        assert_eq!(
+            SIGMA_PX.parse("-1").unwrap_err(),
+            "expected a σ in pixels ≥ 0, got \"-1\""
+        );
+        assert!(CLAMP.parse("0").is_err());
+        assert_eq!(CLAMP.parse("0.25"), Ok(0.25));
+        assert_eq!(
+            REFRESH_HZ.parse("0").unwrap_err(),
+            "expected a refresh rate in Hz > 0, got \"0\""
+        );
+        assert_eq!(MEGAPIXELS.parse("0.01"), Ok(0.01));
+        assert!(MEGAPIXELS.parse("1000.5").is_err());
+        for bad in ["inf", "NaN", "", "1e400", "x"] {
+            let err = MAX_RT_S.parse(bad).unwrap_err();
+            assert!(
+                err.starts_with("expected a search time in seconds > 0"),
+                "{bad}: {err}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_command_line_is_consistent() {
+        use clap::CommandFactory;
+        Cli::command().debug_assert();
+    }
+
+    #[test]
+    fn run_options_carry_every_run_argument() {
+        let Command::Run(args) = Cli::parse_from([
+            "texsearch",
+            "run",
+            "--subject",
+            "07",
+            "--session",
+            "2",
+            "--resume",
+            "--windowed",
+            "--monitor",
+            "1",
+            "--refresh-hz",
+            "59.94",
+            "--frame-log",
+            "f.log",
+        ])
+        .command
+        else {
+            panic!("not the run command");
+        };
+        let options = RunOptions::from(args);
+        assert_eq!(options.subject.to_string(), "07");
+        assert_eq!(options.session, 2);
+        assert!(options.resume && options.windowed);
+        assert_eq!(options.monitor, Some(1));
+        assert_eq!(options.refresh_hz, Some(59.94));
+        assert_eq!(options.frame_log.as_deref(), Some(Path::new("f.log")));
+        assert!(options.participant.is_empty());
+    }
 }

@@ -322,6 +322,13 @@ pub fn svg(result: &PowerResult) -> Result<String, AnalysisError> {
     render_svg(|root, scale| draw(root, result, scale))
 }
 
+/// The default output folder of a power analysis of `experiment`:
+/// `analysis/<experiment>-power/`.
+#[must_use]
+pub fn default_out_dir(experiment: &Experiment) -> PathBuf {
+    Path::new("analysis").join(format!("{}-power", experiment.definition.name))
+}
+
 /// Writes `power.csv`, `power.json`, `power.png` and `power.svg` into
 /// `out_dir` all together through [`crate::atomic::write_files`] (a failure
 /// leaves the old files and no temporary). Returns the files.

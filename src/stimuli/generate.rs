@@ -65,6 +65,23 @@ impl Default for LayoutSource {
     }
 }
 
+impl LayoutSource {
+    /// Where the set goes when no folder is given: [`DEFAULT_SET_DIR`] for
+    /// the built-in scenes, `stimuli/sets/<file stem>` for a layouts file.
+    #[must_use]
+    pub fn default_out_dir(&self) -> PathBuf {
+        match self {
+            LayoutSource::Builtin { .. } => PathBuf::from(DEFAULT_SET_DIR),
+            LayoutSource::File(path) => {
+                let stem = path
+                    .file_stem()
+                    .map_or("layouts".into(), |s| s.to_string_lossy());
+                Path::new("stimuli/sets").join(stem.as_ref())
+            }
+        }
+    }
+}
+
 /// How to write a set.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GenerateOptions {
@@ -609,6 +626,18 @@ fn analysis_height(params: &EmphasisParams, w: usize, h: usize) -> usize {
 mod tests {
     use super::*;
     use crate::stimuli::region::{rasterize_polygon, rectangle_polygon};
+
+    #[test]
+    fn default_folders_are_the_default_set_or_the_layouts_files_name() {
+        assert_eq!(
+            LayoutSource::Builtin { seed: 7 }.default_out_dir(),
+            Path::new(DEFAULT_SET_DIR)
+        );
+        assert_eq!(
+            LayoutSource::File("my/photos.toml".into()).default_out_dir(),
+            Path::new("stimuli/sets/photos")
+        );
+    }
 
     #[test]
     fn flat_layouts_are_named_with_their_numbers() {
