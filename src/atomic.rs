@@ -1,13 +1,14 @@
 //! Writing files so that a reader sees the old state or the new one, never
 //! a mix, and a failure leaves no temporary file behind.
 //!
-//! Three shapes, one mechanism (write a hidden temporary beside the target,
+//! Four shapes, one mechanism (write a hidden temporary beside the target,
 //! fsync it, rename it into place, fsync the folder):
 //!
 //! - [`write_file`]: one file replaced atomically;
 //! - [`write_files`]: several files in one folder; every temporary is
-//!   written and fsync'ed before the first rename, so a full disk or any
-//!   other write failure leaves every old file as it was;
+//!   written and fsync'ed before the first rename, and the files replaced
+//!   are kept as hidden backups until the last rename has succeeded, so a
+//!   full disk or a failure midway leaves every old file as it was;
 //! - [`create_new`]: one file that must not exist yet (exclusive, via a hard
 //!   link), for files that record a subject and may never be overwritten;
 //! - [`StagedDir`]: a whole folder built in a hidden sibling and renamed into
@@ -127,28 +128,101 @@ pub fn write_file(path: &Path, bytes: &[u8]) -> Result<(), AtomicError> {
 
 /// Writes several files into `folder` (created if missing) all together:
 /// every file goes to an fsync'ed temporary first, and only when all of
-/// them are complete are they renamed into place. Returns the final paths,
-/// in the order given.
+/// them are complete are they renamed into place, each existing file kept
+/// as a hidden hard-linked backup until every rename has succeeded.
+/// Returns the final paths, in the order given.
 ///
 /// # Errors
-/// Any write or fsync failure before the renames leaves every existing file
-/// untouched and no temporary behind. (A rename within one folder fails
-/// only if the folder itself vanishes.)
+/// Any write, fsync or rename failure. Files already renamed into place
+/// are then put back as they were (old contents restored, new files
+/// removed), so the folder holds the old state and no temporary or backup.
 pub fn write_files(folder: &Path, files: &[(&str, &[u8])]) -> Result<Vec<PathBuf>, AtomicError> {
     std::fs::create_dir_all(folder).map_err(AtomicError::new("creating folder", folder))?;
     let temps = files
         .iter()
         .map(|(name, bytes)| temporary_with(folder, name, bytes))
         .collect::<Result<Vec<_>, _>>()?;
-    let mut finals = Vec::with_capacity(files.len());
+    // (final path, backup of the file it replaced) for every file placed.
+    let mut placed: Vec<(PathBuf, Option<Backup>)> = Vec::with_capacity(files.len());
     for (temp, (name, _)) in temps.into_iter().zip(files) {
         let path = folder.join(name);
-        temp.persist(&path)
-            .map_err(|e| AtomicError::new("renaming into", &path)(e.error))?;
-        finals.push(path);
+        let step = backup(folder, name, &path).and_then(|backup| {
+            rename_into_place(temp, &path)?;
+            Ok(backup)
+        });
+        match step {
+            Ok(backup) => placed.push((path, backup)),
+            Err(e) => {
+                restore(placed);
+                return Err(e);
+            }
+        }
     }
     sync_folder(folder)?;
-    Ok(finals)
+    // Dropping the backups deletes them.
+    Ok(placed.into_iter().map(|(path, _)| path).collect())
+}
+
+/// A hidden second name of a file about to be replaced; deleted when dropped.
+type Backup = tempfile::NamedTempFile<()>;
+
+/// Renames a complete temporary onto `path`, with a test-only hook that
+/// makes a chosen rename fail (see the tests).
+fn rename_into_place(temp: tempfile::NamedTempFile, path: &Path) -> Result<(), AtomicError> {
+    #[cfg(test)]
+    if tests::rename_should_fail(path) {
+        return Err(AtomicError::new("renaming into", path)(
+            std::io::Error::other("injected failure"),
+        ));
+    }
+    temp.persist(path)
+        .map(drop)
+        .map_err(|e| AtomicError::new("renaming into", path)(e.error))
+}
+
+/// A hidden hard link (`.<name>.<random>.old`) of the file at `path` that is
+/// about to be replaced; `None` if there is no file there. Where the file
+/// system has no hard links the file is copied.
+fn backup(folder: &Path, name: &str, path: &Path) -> Result<Option<Backup>, AtomicError> {
+    match std::fs::symlink_metadata(path) {
+        // A folder cannot be replaced by a file: the rename will fail.
+        Ok(meta) if meta.is_dir() => return Ok(None),
+        Ok(_) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(AtomicError::new("reading", path)(e)),
+    }
+    let prefix = format!(".{name}.");
+    tempfile::Builder::new()
+        .prefix(&prefix)
+        .suffix(".old")
+        .make_in(folder, |link| {
+            std::fs::hard_link(path, link).or_else(|e| {
+                if e.kind() == std::io::ErrorKind::AlreadyExists {
+                    return Err(e);
+                }
+                let mut copy = std::fs::OpenOptions::new()
+                    .write(true)
+                    .create_new(true)
+                    .open(link)?;
+                std::io::copy(&mut File::open(path)?, &mut copy)?;
+                copy.sync_all()
+            })
+        })
+        .map(Some)
+        .map_err(AtomicError::new("keeping a backup of", path))
+}
+
+/// Undoes the renames of a failed [`write_files`], last first: each old
+/// file is renamed back over its new one, and files that did not exist
+/// before are removed. Best effort: the error being reported is the
+/// failure that started it.
+fn restore(placed: Vec<(PathBuf, Option<Backup>)>) {
+    for (path, backup) in placed.into_iter().rev() {
+        let _ = match backup {
+            Some(old) => old.persist(&path).map(drop).map_err(|e| e.error),
+            None => std::fs::remove_file(&path),
+        };
+    }
 }
 
 /// Creates `path` holding `bytes`, failing if it already exists (the file
@@ -331,6 +405,73 @@ mod tests {
         assert!(err.to_string().contains("b.txt"), "{err}");
         assert_eq!(std::fs::read(dir.path().join("a.txt")).unwrap(), b"old");
         assert_eq!(names(dir.path()), ["a.txt"]);
+    }
+
+    thread_local! {
+        /// The file name whose rename [`rename_into_place`] fails, on this
+        /// test's thread only.
+        static FAIL_RENAME_OF: std::cell::RefCell<Option<String>> =
+            const { std::cell::RefCell::new(None) };
+    }
+
+    pub(super) fn rename_should_fail(path: &Path) -> bool {
+        FAIL_RENAME_OF.with(|f| {
+            f.borrow()
+                .as_deref()
+                .is_some_and(|name| path.file_name().is_some_and(|n| n == name))
+        })
+    }
+
+    #[test]
+    fn a_rename_failing_midway_puts_every_old_file_back() {
+        let dir = tempfile::tempdir().unwrap();
+        write_files(dir.path(), &[("a.txt", b"old a"), ("c.txt", b"old c")]).unwrap();
+        FAIL_RENAME_OF.with(|f| *f.borrow_mut() = Some("c.txt".into()));
+        // a.txt is replaced and b.txt created before c.txt's rename fails.
+        let err = write_files(
+            dir.path(),
+            &[
+                ("a.txt", b"new a"),
+                ("b.txt", b"new b"),
+                ("c.txt", b"new c"),
+            ],
+        )
+        .unwrap_err();
+        FAIL_RENAME_OF.with(|f| *f.borrow_mut() = None);
+        assert!(err.to_string().contains("injected failure"), "{err}");
+        assert!(err.to_string().contains("c.txt"), "{err}");
+        assert_eq!(std::fs::read(dir.path().join("a.txt")).unwrap(), b"old a");
+        assert_eq!(std::fs::read(dir.path().join("c.txt")).unwrap(), b"old c");
+        assert_eq!(names(dir.path()), ["a.txt", "c.txt"]);
+        // Without the failure the same call replaces all three.
+        write_files(
+            dir.path(),
+            &[
+                ("a.txt", b"new a"),
+                ("b.txt", b"new b"),
+                ("c.txt", b"new c"),
+            ],
+        )
+        .unwrap();
+        assert_eq!(names(dir.path()), ["a.txt", "b.txt", "c.txt"]);
+        assert_eq!(std::fs::read(dir.path().join("c.txt")).unwrap(), b"new c");
+    }
+
+    #[test]
+    fn a_folder_in_the_way_fails_the_write_and_keeps_the_old_files() {
+        let dir = tempfile::tempdir().unwrap();
+        write_files(dir.path(), &[("a.txt", b"old")]).unwrap();
+        // A real rename failure: a file cannot replace a folder (EISDIR).
+        std::fs::create_dir(dir.path().join("b.txt")).unwrap();
+        std::fs::write(dir.path().join("b.txt/inside"), b"kept").unwrap();
+        let err = write_files(dir.path(), &[("a.txt", b"new"), ("b.txt", b"x")]).unwrap_err();
+        assert!(err.to_string().starts_with("renaming into"), "{err}");
+        assert_eq!(std::fs::read(dir.path().join("a.txt")).unwrap(), b"old");
+        assert_eq!(names(dir.path()), ["a.txt", "b.txt"]);
+        assert_eq!(
+            std::fs::read(dir.path().join("b.txt/inside")).unwrap(),
+            b"kept"
+        );
     }
 
     #[test]
