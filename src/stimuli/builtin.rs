@@ -10,7 +10,7 @@
 
 use crate::texture::{EmphasisParams, Plane, PowerMapAnalysis, TextureError};
 
-use super::contrast::{FrameMaps, RING_OUTER_PX};
+use super::contrast::{FrameMaps, CONTRAST_LEVELS, RING_OUTER_PX};
 use super::layouts::{PreparedLayout, StimulusRegion};
 use super::manifest::{Region, Transform};
 use super::region;
@@ -47,12 +47,10 @@ pub fn builtin_layout(
     let at = scene::target_positions(set_seed, index + 1)[index];
     let scene = scene::render_scene(seed, at);
     let image = Plane::new(scene.width, scene.height, scene.pixels.clone());
-    let analysis = PowerMapAnalysis::new(&image, params)?;
-    let maps = FrameMaps::from_pyramid(
-        analysis.pyramid(),
-        params.sigma_low_px,
-        params.power_floor_rel,
-    );
+    // The analysis's own log power maps: the same as FrameMaps::from_pyramid
+    // would compute again from its pyramid.
+    let (analysis, log_power) = PowerMapAnalysis::with_log_power(&image, params, CONTRAST_LEVELS)?;
+    let maps = FrameMaps::from_log_power(log_power);
     let object_contrast: Vec<f64> = scene
         .objects
         .iter()

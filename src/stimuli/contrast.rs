@@ -234,6 +234,15 @@ impl FrameMaps {
         FrameMaps { maps }
     }
 
+    /// Log power maps already computed, `maps[level][orientation]` for the
+    /// [`CONTRAST_LEVELS`] finest levels (as
+    /// [`PowerMapAnalysis::with_log_power`](crate::texture::PowerMapAnalysis::with_log_power)
+    /// returns them).
+    #[must_use]
+    pub fn from_log_power(maps: Vec<Vec<Plane>>) -> FrameMaps {
+        FrameMaps { maps }
+    }
+
     /// The texture contrast of the region with outline `polygon`.
     #[must_use]
     pub fn contrast(&self, polygon: &[[f64; 2]]) -> f64 {
@@ -311,6 +320,26 @@ mod tests {
             (crop - whole).abs() < 0.05 * whole.abs(),
             "{crop} vs {whole}"
         );
+    }
+
+    #[test]
+    fn an_analysiss_log_power_maps_measure_as_its_pyramid_does() {
+        use crate::texture::{EmphasisParams, PowerMapAnalysis};
+        let image = noise_square(320, 256, 120, 90, 60, 60.0);
+        let region = rectangle_polygon(120.0, 90.0, 60.0, 60.0);
+        let params = EmphasisParams::default();
+        let (analysis, maps) =
+            PowerMapAnalysis::with_log_power(&image, &params, CONTRAST_LEVELS).unwrap();
+        assert_eq!(maps.len(), CONTRAST_LEVELS);
+        let reused = FrameMaps::from_log_power(maps).contrast(&region);
+        let again = FrameMaps::from_pyramid(
+            analysis.pyramid(),
+            params.sigma_low_px,
+            params.power_floor_rel,
+        )
+        .contrast(&region);
+        assert_eq!(reused, again);
+        assert!(reused > 1.0, "{reused}");
     }
 
     #[test]

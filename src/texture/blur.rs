@@ -79,16 +79,35 @@ impl GaussianBlur {
     /// If `image` has another size.
     #[must_use]
     pub fn apply(&self, image: &Plane) -> Plane {
-        assert_eq!(
-            image.size(),
-            (self.width, self.height),
-            "image size differs from the plan"
-        );
+        match &self.axes {
+            Some((AxisMethod::Cosine(across), AxisMethod::Cosine(down))) => {
+                self.check_size(image);
+                Plane::new(
+                    self.width,
+                    self.height,
+                    blur_both_by_cosines(image.data(), across, down),
+                )
+            }
+            _ => self.apply_owned(image.clone()),
+        }
+    }
+
+    /// As [`apply`](Self::apply), reusing `image`'s buffer where the
+    /// method allows (a plane the caller no longer needs is not copied).
+    ///
+    /// # Panics
+    /// If `image` has another size.
+    #[must_use]
+    pub fn apply_owned(&self, image: Plane) -> Plane {
+        self.check_size(&image);
         let Some((rows, columns)) = &self.axes else {
-            return image.clone();
+            return image;
         };
         let (w, h) = (self.width, self.height);
-        let mut data = image.data().to_vec();
+        if let (AxisMethod::Cosine(across), AxisMethod::Cosine(down)) = (rows, columns) {
+            return Plane::new(w, h, blur_both_by_cosines(image.data(), across, down));
+        }
+        let mut data = image.into_data();
         match rows {
             AxisMethod::Direct(kernel) => convolve_rows(&mut data, w, kernel),
             AxisMethod::Cosine(basis) => data = basis.blur_rows(&data, h),
@@ -98,6 +117,16 @@ impl GaussianBlur {
             AxisMethod::Cosine(basis) => data = basis.blur_columns(&data, w),
         }
         Plane::new(w, h, data)
+    }
+}
+
+impl GaussianBlur {
+    fn check_size(&self, image: &Plane) {
+        assert_eq!(
+            image.size(),
+            (self.width, self.height),
+            "image size differs from the plan"
+        );
     }
 }
 
@@ -306,6 +335,57 @@ impl CosineBasis {
     }
 }
 
+/// Blurs a `down.len × across.len` image along both axes by cosines, with
+/// the projection done in two dimensions: `Bhᵀ·Gh·Bh · X · Bwᵀ·Gw·Bw`
+/// evaluated from the small `Kh × Kw` coefficient matrix in the middle, so
+/// the columns are transformed at `Kw` rather than `w` samples per row.
+/// The same product as blurring the rows and then the columns, about 40 %
+/// fewer multiply-adds.
+fn blur_both_by_cosines(data: &[f32], across: &CosineBasis, down: &CosineBasis) -> Vec<f32> {
+    let (w, kw) = (across.len, across.terms);
+    let (h, kh) = (down.len, down.terms);
+    // rows (h × kw) = data (h × w) · Bwᵀ (w × kw), scaled by the row gains
+    let mut rows = vec![0.0f32; h * kw];
+    matmul(h, w, kw, data, (w, 1), &across.basis, (1, w), &mut rows);
+    for row in rows.chunks_exact_mut(kw) {
+        for (c, &g) in row.iter_mut().zip(&across.gains) {
+            *c *= g;
+        }
+    }
+    // coefficients (kh × kw) = Bh (kh × h) · rows (h × kw), scaled by the column gains
+    let mut coefficients = vec![0.0f32; kh * kw];
+    matmul(
+        kh,
+        h,
+        kw,
+        &down.basis,
+        (h, 1),
+        &rows,
+        (kw, 1),
+        &mut coefficients,
+    );
+    for (row, &g) in coefficients.chunks_exact_mut(kw).zip(&down.gains) {
+        for c in row {
+            *c *= g;
+        }
+    }
+    // rows (h × kw) = Bhᵀ (h × kh) · coefficients (kh × kw)
+    matmul(
+        h,
+        kh,
+        kw,
+        &down.basis,
+        (1, h),
+        &coefficients,
+        (kw, 1),
+        &mut rows,
+    );
+    // out (h × w) = rows (h × kw) · Bw (kw × w)
+    let mut out = vec![0.0f32; h * w];
+    matmul(h, kw, w, &rows, (kw, 1), &across.basis, (w, 1), &mut out);
+    out
+}
+
 /// `c (m × n, row-major) = a (m × k) · b (k × n)`, with `a` and `b` given
 /// by their (row, column) strides.
 #[allow(clippy::too_many_arguments)]
@@ -455,6 +535,25 @@ mod tests {
             .map(|(a, b)| (a - b).abs())
             .fold(0.0, f32::max);
         assert!(err < 0.02, "{err}");
+    }
+
+    #[test]
+    fn the_two_dimensional_projection_is_rows_then_columns() {
+        let (w, h, sigma) = (300, 200, 24.0);
+        let plan = GaussianBlur::new(w, h, sigma);
+        let Some((AxisMethod::Cosine(across), AxisMethod::Cosine(down))) = &plan.axes else {
+            panic!("σ = {sigma} should use cosines on both axes of {w}×{h}");
+        };
+        let image = test_image(w, h);
+        let separate = down.blur_columns(&across.blur_rows(image.data(), h), w);
+        let both = plan.apply(&image);
+        let err = both
+            .data()
+            .iter()
+            .zip(&separate)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f32::max);
+        assert!(err < 1e-3, "{err}");
     }
 
     #[test]

@@ -143,7 +143,7 @@ pub fn log_power_map(band: &Plane, sigma_low_px: f32, floor_rel: f32) -> Plane {
 fn log_power_map_with(band: &Plane, low_pass: &GaussianBlur, floor_rel: f32) -> Plane {
     let (w, h) = band.size();
     let rectified = Plane::new(w, h, band.data().iter().map(|v| v.abs()).collect());
-    let mut power = low_pass.apply(&rectified);
+    let mut power = low_pass.apply_owned(rectified);
     let floor = ((floor_rel as f64 * power.mean()) as f32).max(f32::MIN_POSITIVE);
     fastmath::ln_with_floor(power.data_mut(), floor);
     power
@@ -211,21 +211,44 @@ impl PowerMapAnalysis {
     /// # Errors
     /// Invalid parameters, or an image too small for the pyramid height.
     pub fn new(image: &Plane, params: &EmphasisParams) -> Result<PowerMapAnalysis, TextureError> {
+        Ok(PowerMapAnalysis::with_log_power(image, params, 0)?.0)
+    }
+
+    /// As [`new`](Self::new), also returning the log power maps
+    /// ([`log_power_map`]) of the `levels` finest levels, by level and
+    /// orientation: the analysis computes them anyway, and measuring texture
+    /// contrast needs them.
+    ///
+    /// # Errors
+    /// As [`new`](Self::new).
+    pub fn with_log_power(
+        image: &Plane,
+        params: &EmphasisParams,
+        levels: usize,
+    ) -> Result<(PowerMapAnalysis, Vec<Vec<Plane>>), TextureError> {
         params.validate()?;
         let pyramid = SteerablePyramid::build(image, params.height)?;
         let mut high_pass = Vec::with_capacity(pyramid.levels() * ORIENTATIONS);
+        let mut kept = Vec::with_capacity(levels.min(pyramid.levels()));
         for level in 0..pyramid.levels() {
             let (w, h) = pyramid.band_size(level);
             let low_pass = GaussianBlur::new(w, h, params.sigma_low_px);
             let sigma_high_px = params.sigma_high_px / (1u32 << level) as f32;
             let smoothing = GaussianBlur::new(w, h, sigma_high_px);
+            let mut maps = Vec::new();
             for orientation in 0..ORIENTATIONS {
                 let band = pyramid.band(level, orientation);
                 let log_power = log_power_map_with(band, &low_pass, params.power_floor_rel);
                 high_pass.push(clamped_high_pass_with(&log_power, &smoothing, params.clamp));
+                if level < levels {
+                    maps.push(log_power);
+                }
+            }
+            if level < levels {
+                kept.push(maps);
             }
         }
-        Ok(PowerMapAnalysis { pyramid, high_pass })
+        Ok((PowerMapAnalysis { pyramid, high_pass }, kept))
     }
 
     /// The image's pyramid.
@@ -291,22 +314,8 @@ pub struct Quantized {
 /// clipped pixels. A non-finite value becomes 0 and counts as clipped.
 #[must_use]
 pub fn quantize_u8(image: &Plane) -> Quantized {
-    let mut clipped = 0;
-    let pixels = image
-        .data()
-        .iter()
-        .map(|&v| {
-            let r = v.round();
-            if r.is_nan() || !(0.0..=255.0).contains(&r) {
-                clipped += 1;
-            }
-            if r.is_nan() {
-                0
-            } else {
-                r.clamp(0.0, 255.0) as u8
-            }
-        })
-        .collect();
+    let mut pixels = vec![0u8; image.data().len()];
+    let clipped = fastmath::quantize(image.data(), &mut pixels);
     Quantized { pixels, clipped }
 }
 

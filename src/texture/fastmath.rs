@@ -55,12 +55,46 @@ pub(crate) fn ln(x: f32) -> f32 {
     e as f32 * LN_2 + series
 }
 
+/// Values per block of [`scale_band`]'s test for `ks = 0`.
+const BLOCK: usize = 16;
+
 /// `out[i] = band[i] · e^(ks[i] · high[i])`: a band scaled by its power map.
+/// Blocks where `ks` is 0 throughout are copied (`e^0` is exactly 1 here,
+/// so the result is the same): in the Blurry conditions that is most of
+/// the image.
 #[multiversion(targets("x86_64+avx2+fma"))]
 pub(crate) fn scale_band(out: &mut [f32], band: &[f32], high: &[f32], ks: &[f32]) {
-    for (((o, &p), &h), &k) in out.iter_mut().zip(band).zip(high).zip(ks) {
-        *o = p * exp(k * h);
+    let blocks = out
+        .chunks_mut(BLOCK)
+        .zip(band.chunks(BLOCK))
+        .zip(high.chunks(BLOCK))
+        .zip(ks.chunks(BLOCK));
+    for (((o, p), h), k) in blocks {
+        if k.iter().all(|&k| k == 0.0) {
+            o.copy_from_slice(p);
+        } else {
+            for (((o, &p), &h), &k) in o.iter_mut().zip(p).zip(h).zip(k) {
+                *o = p * exp(k * h);
+            }
+        }
     }
+}
+
+/// Rounds each value to the nearest integer (halves away from zero),
+/// clipped to 0–255 (NaN to 0), into `pixels`; returns how many were
+/// outside 0–255 or NaN.
+#[multiversion(targets("x86_64+avx2+fma"))]
+pub(crate) fn quantize(values: &[f32], pixels: &mut [u8]) -> usize {
+    let mut clipped = 0;
+    for (p, &v) in pixels.iter_mut().zip(values) {
+        let r = v.round();
+        clipped += usize::from(r.is_nan() || !(0.0..=255.0).contains(&r));
+        // `max` maps NaN to 0 (clamp would keep it); `as` saturates.
+        #[allow(clippy::manual_clamp)]
+        let clipped_value = r.max(0.0).min(255.0);
+        *p = clipped_value as u8;
+    }
+    clipped
 }
 
 /// `values[i] = ln(max(values[i], floor))`.
@@ -95,6 +129,25 @@ mod tests {
         }
         assert!(worst < 3e-7, "worst relative error {worst}");
         assert!(exp(-1000.0) > 0.0 && exp(1000.0).is_finite());
+    }
+
+    #[test]
+    fn scaling_copies_where_ks_is_zero_and_exponentiates_elsewhere() {
+        let n = 3 * BLOCK + 5;
+        let band: Vec<f32> = (0..n).map(|i| i as f32 - 20.0).collect();
+        let high: Vec<f32> = (0..n).map(|i| (i as f32 * 0.37).sin()).collect();
+        let mut ks = vec![0.0f32; n];
+        ks[BLOCK + 3] = 1.5;
+        ks[n - 1] = -2.0;
+        let mut out = vec![f32::NAN; n];
+        scale_band(&mut out, &band, &high, &ks);
+        for i in 0..n {
+            let expected = band[i] * (ks[i] * high[i]).exp();
+            assert!((out[i] - expected).abs() <= 1e-6 * expected.abs(), "{i}");
+            if ks[i] == 0.0 {
+                assert_eq!(out[i], band[i], "{i}");
+            }
+        }
     }
 
     #[test]

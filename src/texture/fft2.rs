@@ -20,6 +20,24 @@ pub(crate) struct FftWork {
     /// A copy of the input, which the row FFTs overwrite.
     row: Vec<f32>,
     scratch: Vec<Complex32>,
+    /// Spectra and a plane for the callers' own use (taken and put back).
+    pub(crate) spectra: [Vec<Complex32>; 3],
+    pub(crate) values: Vec<f32>,
+}
+
+thread_local! {
+    static WORK: std::cell::RefCell<FftWork> = std::cell::RefCell::new(FftWork::default());
+}
+
+/// Runs `f` with this thread's [`FftWork`], kept from call to call: a
+/// layout's transforms then reuse the same few megabytes instead of
+/// allocating (and page-faulting in) fresh ones each time. A nested call
+/// gets an empty one.
+pub(crate) fn with_work<R>(f: impl FnOnce(&mut FftWork) -> R) -> R {
+    let mut work = WORK.with(std::cell::RefCell::take);
+    let result = f(&mut work);
+    WORK.with(|w| *w.borrow_mut() = work);
+    result
 }
 
 /// The first `n` elements of `buffer`, growing it if needed.

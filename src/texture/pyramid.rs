@@ -40,7 +40,7 @@ use rustfft::num_complex::Complex32;
 use rustfft::FftPlanner;
 
 use super::fastmath;
-use super::fft2::{Fft2, FftWork};
+use super::fft2::{with_work, Fft2, FftWork};
 use super::{Plane, TextureError};
 
 /// Number of orientations per level (filter order 3, as in the thesis).
@@ -305,12 +305,80 @@ fn crop_indices(parent: (usize, usize), child: (usize, usize)) -> Vec<usize> {
     indices
 }
 
-/// Multiplies a spectrum by `i · mask`.
-fn multiply_by_i_mask(spectrum: &mut [Complex32], mask: &[f32]) {
-    for (s, &m) in spectrum.iter_mut().zip(mask) {
+/// `out = i · mask · spectrum`.
+fn i_mask_times(out: &mut [Complex32], spectrum: &[Complex32], mask: &[f32]) {
+    for ((o, s), &m) in out.iter_mut().zip(spectrum).zip(mask) {
         // i · m · (re + i·im) = m · (−im + i·re)
-        *s = Complex32::new(-m * s.im, m * s.re);
+        *o = Complex32::new(-m * s.im, m * s.re);
     }
+}
+
+/// A buffer of `len` values whose contents the caller overwrites.
+fn sized<T: Copy + Default>(mut buffer: Vec<T>, len: usize) -> Vec<T> {
+    buffer.resize(len, T::default());
+    buffer
+}
+
+/// The pyramid's bands of `image`: residual highpass, its share of the
+/// reconstruction, the oriented bands by level and orientation, and the
+/// residual lowpass.
+fn decompose(
+    g: &Geometry,
+    image: &Plane,
+    work: &mut FftWork,
+) -> (Plane, Vec<Complex32>, Vec<Plane>, Plane) {
+    let (w, h) = g.sizes[0];
+    let levels = g.levels();
+    let [mut lowpass_spectrum, mut spectrum, mut coarser] =
+        std::mem::take(&mut work.spectra).map(|b| sized(b, g.ffts[0].spectrum_len()));
+    let fft0 = &g.ffts[0];
+    // The image's spectrum, then its lowpass part in place.
+    fft0.forward(image.data(), &mut lowpass_spectrum, work);
+    for ((s, &s0), &m) in spectrum.iter_mut().zip(&lowpass_spectrum).zip(&g.highpass0) {
+        *s = s0 * m;
+    }
+    let highpass_term: Vec<Complex32> = lowpass_spectrum
+        .iter()
+        .zip(&g.highpass0)
+        .map(|(&s, &m)| s * (m * m))
+        .collect();
+    let mut highpass = Plane::filled(w, h, 0.0);
+    fft0.inverse(&mut spectrum, highpass.data_mut(), work);
+    for (s, &m) in lowpass_spectrum.iter_mut().zip(&g.lowpass0) {
+        *s *= m;
+    }
+
+    let mut bands = Vec::with_capacity(levels * ORIENTATIONS);
+    for k in 0..levels {
+        let (bw, bh) = g.sizes[k];
+        let len = g.ffts[k].spectrum_len();
+        for b in 0..ORIENTATIONS {
+            // (−i)^3 = i
+            i_mask_times(
+                &mut spectrum[..len],
+                &lowpass_spectrum[..len],
+                &g.bands[k * ORIENTATIONS + b],
+            );
+            let mut band = Plane::filled(bw, bh, 0.0);
+            g.ffts[k].inverse(&mut spectrum[..len], band.data_mut(), work);
+            bands.push(band);
+        }
+        let child = g.crops[k].len();
+        for ((c, &i), &m) in coarser[..child]
+            .iter_mut()
+            .zip(&g.crops[k])
+            .zip(&g.lowpass[k])
+        {
+            *c = lowpass_spectrum[i] * m;
+        }
+        std::mem::swap(&mut lowpass_spectrum, &mut coarser);
+    }
+    let (lw, lh) = g.sizes[levels];
+    let mut lowpass = Plane::filled(lw, lh, 0.0);
+    let len = g.ffts[levels].spectrum_len();
+    g.ffts[levels].inverse(&mut lowpass_spectrum[..len], lowpass.data_mut(), work);
+    work.spectra = [lowpass_spectrum, spectrum, coarser];
+    (highpass, highpass_term, bands, lowpass)
 }
 
 /// A steerable pyramid of one image: residual highpass, oriented bands by
@@ -353,54 +421,8 @@ impl SteerablePyramid {
             });
         }
         let geometry = geometry(w, h, levels);
-
-        let fft0 = &geometry.ffts[0];
-        let mut work = FftWork::default();
-        let mut image_spectrum = vec![Complex32::default(); fft0.spectrum_len()];
-        fft0.forward(image.data(), &mut image_spectrum, &mut work);
-
-        let mut highpass = Plane::filled(w, h, 0.0);
-        let mut spectrum: Vec<Complex32> = image_spectrum
-            .iter()
-            .zip(&geometry.highpass0)
-            .map(|(&s, &m)| s * m)
-            .collect();
-        fft0.inverse(&mut spectrum, highpass.data_mut(), &mut work);
-        let highpass_term: Vec<Complex32> = image_spectrum
-            .iter()
-            .zip(&geometry.highpass0)
-            .map(|(&s, &m)| s * (m * m))
-            .collect();
-
-        let mut lowpass_spectrum: Vec<Complex32> = image_spectrum
-            .iter()
-            .zip(&geometry.lowpass0)
-            .map(|(&s, &m)| s * m)
-            .collect();
-        drop(image_spectrum);
-
-        let mut bands = Vec::with_capacity(levels * ORIENTATIONS);
-        for k in 0..levels {
-            let (bw, bh) = geometry.sizes[k];
-            for b in 0..ORIENTATIONS {
-                spectrum.clear();
-                spectrum.extend_from_slice(&lowpass_spectrum);
-                // (−i)^3 = i
-                multiply_by_i_mask(&mut spectrum, &geometry.bands[k * ORIENTATIONS + b]);
-                let mut band = Plane::filled(bw, bh, 0.0);
-                geometry.ffts[k].inverse(&mut spectrum, band.data_mut(), &mut work);
-                bands.push(band);
-            }
-            lowpass_spectrum = geometry.crops[k]
-                .iter()
-                .zip(&geometry.lowpass[k])
-                .map(|(&i, &m)| lowpass_spectrum[i] * m)
-                .collect();
-        }
-        let (lw, lh) = geometry.sizes[levels];
-        let mut lowpass = Plane::filled(lw, lh, 0.0);
-        geometry.ffts[levels].inverse(&mut lowpass_spectrum, lowpass.data_mut(), &mut work);
-
+        let (highpass, highpass_term, bands, lowpass) =
+            with_work(|work| decompose(&geometry, image, work));
         Ok(SteerablePyramid {
             geometry,
             highpass,
@@ -455,37 +477,47 @@ impl SteerablePyramid {
     /// Reconstructs an image from this pyramid's residuals and bands that
     /// `fill(level, orientation, out)` writes into `out` (row-major, of
     /// [`band_size`](Self::band_size)`(level)`).
-    pub(crate) fn reconstruct_with(&self, mut fill: impl FnMut(usize, usize, &mut [f32])) -> Plane {
+    pub(crate) fn reconstruct_with(&self, fill: impl FnMut(usize, usize, &mut [f32])) -> Plane {
+        with_work(|work| self.reconstruct_in(fill, work))
+    }
+
+    fn reconstruct_in(
+        &self,
+        mut fill: impl FnMut(usize, usize, &mut [f32]),
+        work: &mut FftWork,
+    ) -> Plane {
         let g = &self.geometry;
         let levels = self.levels();
-        let mut work = FftWork::default();
-        let mut accumulated = vec![Complex32::default(); g.ffts[levels].spectrum_len()];
-        g.ffts[levels].forward(self.lowpass.data(), &mut accumulated, &mut work);
+        let full = g.ffts[0].spectrum_len();
+        let [mut accumulated, mut spectrum, mut band_spectrum] =
+            std::mem::take(&mut work.spectra).map(|b| sized(b, full));
+        let mut band_values = std::mem::take(&mut work.values);
+        let len = g.ffts[levels].spectrum_len();
+        g.ffts[levels].forward(self.lowpass.data(), &mut accumulated[..len], work);
 
-        let mut band_values = Vec::new();
-        let mut band_spectrum = Vec::new();
         for k in (0..levels).rev() {
             let (bw, bh) = g.sizes[k];
             let fft = &g.ffts[k];
-            let mut spectrum = vec![Complex32::default(); fft.spectrum_len()];
+            let len = fft.spectrum_len();
+            let level_spectrum = &mut spectrum[..len];
+            level_spectrum.fill(Complex32::default());
             for ((&i, &m), &s) in g.crops[k].iter().zip(&g.lowpass[k]).zip(&accumulated) {
-                spectrum[i] = s * m;
+                level_spectrum[i] = s * m;
             }
             band_values.resize(bw * bh, 0.0);
-            band_spectrum.resize(fft.spectrum_len(), Complex32::default());
             for b in 0..ORIENTATIONS {
                 fill(k, b, &mut band_values);
-                fft.forward_consuming(&mut band_values, &mut band_spectrum, &mut work);
+                fft.forward_consuming(&mut band_values, &mut band_spectrum[..len], work);
                 // spectrum += i^3 · mask · band = −i · mask · band
-                for ((s, &t), &m) in spectrum
+                for ((s, &t), &m) in level_spectrum
                     .iter_mut()
-                    .zip(&band_spectrum)
+                    .zip(&band_spectrum[..len])
                     .zip(&g.bands[k * ORIENTATIONS + b])
                 {
                     *s += Complex32::new(m * t.im, -m * t.re);
                 }
             }
-            accumulated = spectrum;
+            std::mem::swap(&mut accumulated, &mut spectrum);
         }
 
         let fft0 = &g.ffts[0];
@@ -498,7 +530,9 @@ impl SteerablePyramid {
         }
         let (w, h) = g.sizes[0];
         let mut image = Plane::filled(w, h, 0.0);
-        fft0.inverse(&mut accumulated, image.data_mut(), &mut work);
+        fft0.inverse(&mut accumulated, image.data_mut(), work);
+        work.spectra = [accumulated, spectrum, band_spectrum];
+        work.values = band_values;
         image
     }
 }
