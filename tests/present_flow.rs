@@ -20,12 +20,6 @@ use present_support::*;
 
 static SERIAL: Mutex<()> = Mutex::new(());
 
-const SCREEN_W: u32 = 800;
-const SCREEN_H: u32 = 600;
-const RECT_X: f64 = 240.0;
-const RECT_Y: f64 = 180.0;
-const CENTRE: (f64, f64) = (400.0, 300.0);
-
 const CONSENT: &str = "Consent to take part.\n\nFirst paragraph of the conditions.\n\nSecond paragraph.\n\nThird paragraph.";
 
 /// Four layouts: L04 for practice, L01–L03 the main trials; consent, one
@@ -75,21 +69,6 @@ fn finish(mut child: Child) -> (bool, String, String) {
         String::from_utf8_lossy(&out.stdout).into_owned(),
         String::from_utf8_lossy(&out.stderr).into_owned(),
     )
-}
-
-fn sidecar(lab: &Lab, subject: &str) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(lab.file(subject, 1, ".json")).unwrap()).unwrap()
-}
-
-/// The target centre of trial `trial` on the screen, from the sidecar's schedule.
-fn target_on_screen(lab: &Lab, subject: &str, trial: usize) -> (f64, f64) {
-    let layout = sidecar(lab, subject)["schedule"][trial - 1]["layout"]
-        .as_str()
-        .unwrap()
-        .to_string();
-    let i: usize = layout[1..].parse::<usize>().unwrap() - 1;
-    let (x, y) = centre(&target(i));
-    (RECT_X + x, RECT_Y + y)
 }
 
 /// Clicks the dot, waits for the stimulus, clicks the target.

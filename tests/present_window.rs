@@ -18,12 +18,6 @@ use present_support::*;
 /// small machine would measure the machine.
 static SERIAL: Mutex<()> = Mutex::new(());
 
-const SCREEN_W: u32 = 800;
-const SCREEN_H: u32 = 600;
-/// Where the 320×240 stimulus sits on the 800×600 screen.
-const RECT_X: f64 = 240.0;
-const RECT_Y: f64 = 180.0;
-const CENTRE: (f64, f64) = (400.0, 300.0);
 /// These tests are about the trials; the target preview has its own tests
 /// (tests/present_flow.rs).
 const NO_PREVIEW: &str = "[preview]\nshow = \"none\"\n";
@@ -51,21 +45,6 @@ fn finish(mut child: Child) -> std::process::Output {
         std::thread::sleep(Duration::from_millis(10));
     }
     child.wait_with_output().unwrap()
-}
-
-fn sidecar(lab: &Lab, subject: &str) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(lab.file(subject, 1, ".json")).unwrap()).unwrap()
-}
-
-/// The target centre of trial `trial` (1-based) on the screen.
-fn target_on_screen(lab: &Lab, subject: &str, trial: usize) -> (f64, f64) {
-    let layout = sidecar(lab, subject)["schedule"][trial - 1]["layout"]
-        .as_str()
-        .unwrap()
-        .to_string();
-    let i: usize = layout[1..].parse::<usize>().unwrap() - 1;
-    let (x, y) = centre(&target(i));
-    (RECT_X + x, RECT_Y + y)
 }
 
 #[test]

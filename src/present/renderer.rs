@@ -225,19 +225,7 @@ impl Renderer {
             };
             let block = self.typesetter.set(text, size_px, max_width_px);
             let rect = screens::text_rect(width_px, height_px, block.width_px, block.height_px);
-            let d = Drawable::new(
-                &self.gpu,
-                &self.bind_group_layout,
-                &self.sampler,
-                "text",
-                block.width_px.max(1),
-                block.height_px.max(1),
-                if block.coverage.is_empty() {
-                    &[0]
-                } else {
-                    &block.coverage
-                },
-            );
+            let d = self.text_drawable(&block);
             self.texts.insert(kind, (d, block, rect));
         }
         let scaled = stimulus_rect.width_px.round() as u32

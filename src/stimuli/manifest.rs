@@ -307,6 +307,19 @@ fn distance_to_outline(polygon: &[[f64; 2]], x: f64, y: f64) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
+/// A 64 × 48 manifest with no layouts or images, for tests.
+#[cfg(test)]
+pub(crate) fn empty_manifest() -> Manifest {
+    Manifest {
+        generator: "texsearch test".into(),
+        width_px: 64,
+        height_px: 48,
+        seed: 1,
+        layouts: vec![],
+        images: vec![],
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -329,14 +342,7 @@ mod tests {
     #[test]
     fn concave_polygons_are_hit_tested_by_their_outline() {
         // An L shape: the notch at the top right is outside.
-        let r = Region::from_polygon(vec![
-            [0.0, 0.0],
-            [10.0, 0.0],
-            [10.0, 5.0],
-            [5.0, 5.0],
-            [5.0, 10.0],
-            [0.0, 10.0],
-        ]);
+        let r = Region::from_polygon(crate::stimuli::region::l_shape());
         assert!(r.contains(2.0, 8.0, 0.0));
         assert!(!r.contains(8.0, 8.0, 0.0));
     }
@@ -346,11 +352,6 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join(MANIFEST_FILE);
         let manifest = Manifest {
-            generator: "texsearch test".into(),
-            width_px: 64,
-            height_px: 48,
-            seed: 1,
-            layouts: vec![],
             images: vec![ImageEntry {
                 layout: "ghost".into(),
                 condition: Condition::Original,
@@ -358,6 +359,7 @@ mod tests {
                 sha256: String::new(),
                 target: square(),
             }],
+            ..empty_manifest()
         };
         std::fs::write(&path, serde_json::to_string(&manifest).unwrap()).unwrap();
         let err = Manifest::read(&path).unwrap_err().to_string();

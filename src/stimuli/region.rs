@@ -616,6 +616,20 @@ pub fn rectangle_polygon(x: f64, y: f64, width: f64, height: f64) -> Vec<[f64; 2
     ]
 }
 
+/// A concave L, 10 × 10 with the top-right 5 × 5 quarter cut out, for
+/// the tests here and in [`super::manifest`].
+#[cfg(test)]
+pub(crate) fn l_shape() -> Vec<[f64; 2]> {
+    vec![
+        [0.0, 0.0],
+        [10.0, 0.0],
+        [10.0, 5.0],
+        [5.0, 5.0],
+        [5.0, 10.0],
+        [0.0, 10.0],
+    ]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -729,15 +743,7 @@ mod tests {
         let ellipse = ellipse_polygon(50.0, 40.0, 30.0, 12.0, 25.0);
         assert_eq!(self_intersection(&ellipse), None);
         // A concave L is simple.
-        let l = [
-            [0.0, 0.0],
-            [10.0, 0.0],
-            [10.0, 5.0],
-            [5.0, 5.0],
-            [5.0, 10.0],
-            [0.0, 10.0],
-        ];
-        assert_eq!(self_intersection(&l), None);
+        assert_eq!(self_intersection(&l_shape()), None);
         // Equal lobes (signed area 0) and unequal ones (area far from 0).
         let bowtie = [[0.0, 0.0], [10.0, 10.0], [10.0, 0.0], [0.0, 10.0]];
         assert!(self_intersection(&bowtie).is_some());

@@ -152,14 +152,7 @@ mod tests {
     #[test]
     fn a_set_with_a_foreign_file_is_refused_naming_it() {
         let dir = tempfile::tempdir().unwrap();
-        let manifest = Manifest {
-            generator: "texsearch test".into(),
-            width_px: 64,
-            height_px: 48,
-            seed: 1,
-            layouts: vec![],
-            images: vec![],
-        };
+        let manifest = crate::stimuli::manifest::empty_manifest();
         std::fs::write(
             dir.path().join(MANIFEST_FILE),
             serde_json::to_string(&manifest).unwrap(),

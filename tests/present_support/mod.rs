@@ -347,3 +347,31 @@ pub fn csv_rows(path: &Path) -> Vec<std::collections::HashMap<String, String>> {
         })
         .collect()
 }
+
+/// The virtual screen of the window tests.
+pub const SCREEN_W: u32 = 800;
+/// See [`SCREEN_W`].
+pub const SCREEN_H: u32 = 600;
+/// Where the 320×240 stimulus sits on the 800×600 screen.
+pub const RECT_X: f64 = 240.0;
+/// See [`RECT_X`].
+pub const RECT_Y: f64 = 180.0;
+/// The screen's centre (the fixation dot).
+pub const CENTRE: (f64, f64) = (400.0, 300.0);
+
+/// The sidecar of `subject`'s session 1.
+pub fn sidecar(lab: &Lab, subject: &str) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(lab.file(subject, 1, ".json")).unwrap()).unwrap()
+}
+
+/// The target centre of trial `trial` (1-based) on the screen, from the
+/// sidecar's schedule.
+pub fn target_on_screen(lab: &Lab, subject: &str, trial: usize) -> (f64, f64) {
+    let layout = sidecar(lab, subject)["schedule"][trial - 1]["layout"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let i: usize = layout[1..].parse::<usize>().unwrap() - 1;
+    let (x, y) = centre(&target(i));
+    (RECT_X + x, RECT_Y + y)
+}
