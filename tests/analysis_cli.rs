@@ -248,7 +248,7 @@ fn bad_values_are_rejected_naming_file_and_line() {
     assert_rejected(
         &spoil(9, "S1,1,L1,Blurrier,1.2,1"),
         &[],
-        "trials.csv:9: duplicate trial: subject S1, layout L1, condition Blurrier already at",
+        "trials.csv:9: duplicate trial: subject S1, trial 1 (layout L1, Blurrier) already at ",
     );
 }
 
@@ -539,4 +539,134 @@ fn a_failed_write_keeps_the_old_report_and_leaves_no_temporary() {
     assert!(names.iter().all(|n| !n.ends_with(".tmp")), "{names:?}");
     let err = String::from_utf8_lossy(&run.stderr);
     assert!(err.contains("report.json"), "{err}");
+}
+
+/// A session file as `texsearch run` writes it (every column of
+/// [`texsearch::experiment::session::COLUMNS`]): subject `s` of a latin
+/// square over 10 layouts, the same conditions in every session.
+fn session_csv(s: usize, session: u32) -> String {
+    use texsearch::experiment::session::COLUMNS;
+    let conds = ["Original", "Blurry", "Blurrier", "Sharp", "Sharper"];
+    let mut text = COLUMNS.join(",") + "\n";
+    for t in 1..=10usize {
+        let layout = (t * 3 + s) % 10;
+        let rt = 1.5
+            + 0.1 * s as f64
+            + 0.03 * layout as f64
+            + 0.2 * f64::from(session)
+            + ((t * 7 + s * 5 + session as usize) % 6) as f64 * 0.15;
+        let value = |column: &str| -> String {
+            match column {
+                "subject" => format!("0{s}"),
+                "session" => session.to_string(),
+                "run" => "1".into(),
+                "trial" => t.to_string(),
+                "layout" => format!("scene{layout:02}"),
+                "condition" => conds[(s + layout) % 5].into(),
+                "image" => format!("scene{layout:02}_x.png"),
+                "outcome" => "hit".into(),
+                "hit" => "1".into(),
+                "rt_s" => format!("{rt:.3}"),
+                "practice" => "0".into(),
+                "flags" => String::new(),
+                _ => "0".into(),
+            }
+        };
+        text += &COLUMNS.map(value).join(",");
+        text.push('\n');
+    }
+    text
+}
+
+#[test]
+fn sessions_one_and_two_of_the_same_subjects_are_pooled() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("experiments/texture-search/data");
+    std::fs::create_dir_all(&data).unwrap();
+    for s in 1..=5 {
+        for session in [1, 2] {
+            std::fs::write(
+                data.join(format!("sub-0{s}_ses-{session}.csv")),
+                session_csv(s, session),
+            )
+            .unwrap();
+        }
+    }
+    let run = texsearch(dir.path(), &["analyze", "experiments/texture-search/data"]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let out = dir.path().join("analysis/texture-search");
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(json["n_analysed"], 100);
+    assert_eq!(json["n_sessions"], 10);
+    assert_eq!(json["sessions"], serde_json::json!(["1", "2"]));
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        md.contains("100 analysed (5 subjects, 10 layouts, 10 sessions pooled (sessions 1 and 2))"),
+        "{md}"
+    );
+
+    // The interaction on the replicated cells: type II drops the 4 df the
+    // latin square aliases with subject and says so; type III refuses.
+    let run = texsearch(
+        dir.path(),
+        &[
+            "analyze",
+            "experiments/texture-search/data",
+            "--interaction",
+            "--ss-type",
+            "2",
+            "--out",
+            "o2",
+        ],
+    );
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let md = std::fs::read_to_string(dir.path().join("o2/report.md")).unwrap();
+    assert!(
+        md.contains("4 of the 36 degrees of freedom of condition:layout are aliased with subject, layout and condition in this design and were dropped: condition:layout is tested on the remaining 32"),
+        "{md}"
+    );
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("o2/report.json")).unwrap()).unwrap();
+    assert_eq!(json["anova"]["terms"][3]["df"], 32);
+    assert_eq!(json["anova"]["terms"][3]["aliased_df"], 4);
+    assert_eq!(json["anova"]["terms"][0]["aliased_df"], 4);
+    let run = texsearch(
+        dir.path(),
+        &[
+            "analyze",
+            "experiments/texture-search/data",
+            "--interaction",
+            "--out",
+            "o3",
+        ],
+    );
+    let stderr = String::from_utf8(run.stderr).unwrap();
+    assert!(!run.status.success());
+    assert!(
+        stderr.contains("type III sums of squares are not defined")
+            && stderr.contains("assignment = \"random\""),
+        "{stderr}"
+    );
+    assert!(!dir.path().join("o3").exists());
+
+    // The same session file given twice is still a duplicate, naming both
+    // lines.
+    let one = "experiments/texture-search/data/sub-01_ses-1.csv";
+    let run = texsearch(dir.path(), &["analyze", one, one, "--out", "o4"]);
+    let stderr = String::from_utf8(run.stderr).unwrap();
+    assert!(
+        stderr.contains(&format!(
+            "{one}:2: duplicate trial: subject 01, session 1, trial 1 (layout scene04, Original) already at {one}:2"
+        )),
+        "{stderr}"
+    );
 }

@@ -232,3 +232,77 @@ fn results_do_not_depend_on_row_order_or_level_order() {
         }
     }
 }
+
+/// The replicated designs of `make_sessions.R`: two sessions of the same
+/// subjects, latin-square (4 df of condition:layout aliased with subject)
+/// and random assignment. Every table R computes agrees; where R's
+/// `car::Anova(type = 3)` refuses, so does the analysis.
+#[test]
+fn replicated_sessions_agree_with_r_and_aliased_df_are_dropped_as_r_drops_them() {
+    let rows = expected("expected_sessions_anova.csv");
+    let mut checked = 0;
+    for row in &rows {
+        let dataset = &row["dataset"];
+        let interaction = row["model"] == "interaction";
+        let ss_type = SsType::from_number(row["ss_type"].parse().unwrap()).unwrap();
+        let trials = Trials::read(&[fixture(&format!("{dataset}.csv"))]).unwrap();
+        let options = Options {
+            ss_type,
+            interaction,
+            ..Options::default()
+        };
+        let a = analyze(&trials, &options).unwrap();
+        assert_eq!(a.n_sessions, trials.subject_ids.len() * 2, "{dataset}");
+        assert_eq!(a.sessions, ["1", "2"]);
+        let what = format!(
+            "{dataset} {} type {}: {}",
+            row["model"], row["ss_type"], row["term"]
+        );
+        if row["term"] == "Residual" {
+            assert_close(&what, a.anova.residual.ss, num(row, "ss"));
+            assert_eq!(a.anova.residual.df as f64, num(row, "df"), "{what}");
+        } else {
+            let term = if row["term"] == "layout:condition" {
+                "condition:layout"
+            } else {
+                &row["term"]
+            };
+            let got = a
+                .anova
+                .terms
+                .iter()
+                .find(|t| t.term.name() == term)
+                .unwrap();
+            assert_close(&format!("{what} SS"), got.ss, num(row, "ss"));
+            assert_eq!(got.df as f64, num(row, "df"), "{what} df");
+            assert_close(&format!("{what} F"), got.f, num(row, "f"));
+            assert_close(&format!("{what} p"), got.p, num(row, "p"));
+            // R's NA coefficients all belong to the interaction; type II
+            // takes as many df from subject, which it adjusts for it.
+            let aliased = num(row, "aliased") as usize;
+            let want = match (term, ss_type) {
+                ("condition:layout", _) | ("subject", SsType::II) => aliased,
+                _ => 0,
+            };
+            assert_eq!(got.aliased_df, want, "{what} aliased df");
+        }
+        checked += 1;
+    }
+    // latin: 2 models × (3 + 2 types); random: 2 models × 3 types.
+    assert_eq!(checked, 4 * 3 + 5 * 2 + 4 * 3 + 5 * 3);
+    let latin = Trials::read(&[fixture("sessions-latin.csv")]).unwrap();
+    let e = analyze(
+        &latin,
+        &Options {
+            interaction: true,
+            ..Options::default()
+        },
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("type III sums of squares are not defined for this design: 4 of the 36 degrees of freedom of condition:layout are aliased")
+            && e.contains("assignment = \"random\""),
+        "{e}"
+    );
+}

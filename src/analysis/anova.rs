@@ -66,6 +66,16 @@ pub enum ModelError {
         /// The terms before it in model order.
         earlier: Vec<Term>,
     },
+    /// Type III sums of squares of a design that aliases part of
+    /// condition × layout: each term given all others is not defined when
+    /// some of the interaction's columns are combinations of the others.
+    #[error("type III sums of squares are not defined for this design: {aliased} of the {columns} degrees of freedom of condition:layout are aliased with subject, layout and condition (with assignment = \"latin-square\" each condition × layout cell is seen by one group of subjects); use --ss-type 2 or 1, which test the estimable rest as R's anova() and car::Anova(type = 2) do, or collect the data with assignment = \"random\" in the experiment file")]
+    AliasedTypeIII {
+        /// Aliased columns of the interaction.
+        aliased: usize,
+        /// Its columns.
+        columns: usize,
+    },
     /// The interaction needs every condition × layout cell observed.
     #[error("condition:layout cannot be estimated: {empty} condition × layout cell{} without trials, e.g. layout {layout} in {condition}", if *empty == 1 { "" } else { "s" })]
     EmptyCells {
@@ -116,6 +126,11 @@ pub struct TermRow {
     pub p: f64,
     /// Partial η², `ss / (ss + residual ss)`.
     pub partial_eta_sq: f64,
+    /// Degrees of freedom of the term that the design aliases with the
+    /// terms it is adjusted for, dropped as R's `anova()` and
+    /// `car::Anova(type = 2)` drop them (`df` counts the rest); 0 in a
+    /// design that separates every term.
+    pub aliased_df: usize,
 }
 
 /// The residual (error) row.
@@ -185,12 +200,21 @@ fn explicit_terms(interaction: bool) -> Vec<Term> {
     t
 }
 
-/// Fails with the first term (in model order) that has aliased columns.
-fn check_aliasing(fit: &Fit) -> Result<(), ModelError> {
+/// Fails with the first main-effect term that has aliased columns, and with
+/// an interaction that is aliased entirely, or in part under type III. An
+/// interaction aliased in part is tested on its estimable columns.
+fn check_aliasing(fit: &Fit, ss_type: SsType) -> Result<(), ModelError> {
     let mut earlier = vec![Term::Subject];
     for (term, cols) in fit.blocks() {
         let aliased = fit.n_aliased(*term);
-        if aliased > 0 {
+        let partial_interaction = *term == Term::ConditionLayout && aliased < cols.len();
+        if aliased > 0 && partial_interaction && ss_type == SsType::III {
+            return Err(ModelError::AliasedTypeIII {
+                aliased,
+                columns: cols.len(),
+            });
+        }
+        if aliased > 0 && !partial_interaction {
             return Err(ModelError::Aliased {
                 term: *term,
                 aliased,
@@ -227,6 +251,7 @@ fn check_cells(
 
 /// The sums of squares and dfs the table is built from, before F and p.
 struct Partition {
+    /// Term, SS, df.
     ss: Vec<(Term, f64, usize)>,
     residual_ss: f64,
     residual_df: usize,
@@ -252,7 +277,7 @@ pub fn anova(
     }
     let explicit = explicit_terms(interaction);
     let full = within.fit(&explicit);
-    check_aliasing(&full)?;
+    check_aliasing(&full, ss_type)?;
     let n = ds.len();
     let rank = full.rank();
     if rank >= n {
@@ -277,10 +302,12 @@ pub fn anova(
         (fit.sequential_ss(t), fit.df(t))
     };
     // Subject is absorbed, so its adjusted SS is the rise in residual SS
-    // when it is left out (both residual sums computed from residuals).
+    // when it is left out (both residual sums computed from residuals), on
+    // the rise in rank: an interaction aliased with subject takes some of
+    // subject's df.
     let subject_adjusted = || {
         let without = Projected::new(ds, Absorb::Intercept, interaction).fit(&explicit);
-        (without.residual_ss(ds) - residual_ss, ds.n_subjects - 1)
+        (without.residual_ss(ds) - residual_ss, rank - without.rank())
     };
     let (sub, lay, con, cl) = (
         Term::Subject,
@@ -348,6 +375,12 @@ fn table(part: Partition, ss_type: SsType, ds: &Dataset) -> AnovaTable {
         .ss
         .into_iter()
         .map(|(term, ss, df)| {
+            let columns = match term {
+                Term::Subject => ds.n_subjects - 1,
+                Term::Layout => ds.n_layouts - 1,
+                Term::Condition => ds.n_conditions - 1,
+                Term::ConditionLayout => (ds.n_layouts - 1) * (ds.n_conditions - 1),
+            };
             let ms = ss / df as f64;
             let f = ms / ms_res;
             TermRow {
@@ -358,6 +391,7 @@ fn table(part: Partition, ss_type: SsType, ds: &Dataset) -> AnovaTable {
                 f,
                 p: f_upper_tail(f, df as f64, part.residual_df as f64),
                 partial_eta_sq: ss / (ss + part.residual_ss),
+                aliased_df: columns - df,
             }
         })
         .collect();

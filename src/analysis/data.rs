@@ -92,9 +92,10 @@ pub enum ReadError {
         /// What the column allows.
         expected: &'static str,
     },
-    /// The same subject saw the same layout in the same condition twice
-    /// (often the same session file given twice).
-    #[error("{}:{line}: duplicate trial: subject {subject}, layout {layout}, condition {condition} already at {}:{first_line}",
+    /// The same trial twice: the same (subject, session, trial) where the
+    /// files have those columns, else the same subject, layout and
+    /// condition (often the same file given twice, or a row written twice).
+    #[error("{}:{line}: duplicate trial: {what} already at {}:{first_line}{hint}",
             path.display(), first_path.display())]
     DuplicateTrial {
         /// The file of the repeated row.
@@ -105,12 +106,11 @@ pub enum ReadError {
         first_path: PathBuf,
         /// Its line.
         first_line: u64,
-        /// The subject id.
-        subject: String,
-        /// The layout id.
-        layout: String,
-        /// The condition.
-        condition: Condition,
+        /// What identifies the trial, e.g. `subject S1, session 1, trial 3
+        /// (layout L1, Sharp)`.
+        what: String,
+        /// How to tell repeats from duplicates, where the files cannot.
+        hint: &'static str,
     },
 }
 
@@ -148,7 +148,24 @@ pub struct Trials {
     pub hit: Vec<bool>,
     /// Per trial: file and line.
     pub source: Vec<Source>,
+    /// Session labels (the `session` column's values), in order of first
+    /// appearance.
+    pub session_ids: Vec<String>,
+    /// Per trial: index into `session_ids`, or [`NONE`] where the file has
+    /// no `session` column. May be empty for trials built in memory (the
+    /// simulator's), which then have no session.
+    pub session: Vec<u32>,
+    /// Trial labels (the `trial` column's values), in order of first
+    /// appearance.
+    pub trial_ids: Vec<String>,
+    /// Per trial: index into `trial_ids`, or [`NONE`] where the file has no
+    /// `trial` column; may be empty, as `session`.
+    pub trial: Vec<u32>,
 }
+
+/// The index of a per-trial label that is absent (the file has no such
+/// column).
+pub const NONE: u32 = u32::MAX;
 
 /// Interns ids, remembering the last one because consecutive rows of a
 /// session file nearly always share subject (and the lookup is the hot path
@@ -197,8 +214,16 @@ impl Trials {
         let mut trials = Trials::default();
         let mut subjects = Interner::new();
         let mut layouts = Interner::new();
+        let mut sessions = Interner::new();
+        let mut trial_labels = Interner::new();
         for file in csv_files(paths)? {
-            trials.read_file(&file, &mut subjects, &mut layouts)?;
+            let mut interners = Interners {
+                subjects: &mut subjects,
+                layouts: &mut layouts,
+                sessions: &mut sessions,
+                trials: &mut trial_labels,
+            };
+            trials.read_file(&file, &mut interners)?;
         }
         trials.check_duplicates()?;
         Ok(trials)
@@ -216,6 +241,20 @@ impl Trials {
         self.subject.is_empty()
     }
 
+    /// Trial `i`'s index into [`Trials::session_ids`], if its file has a
+    /// `session` column.
+    #[must_use]
+    pub fn session_of(&self, i: usize) -> Option<u32> {
+        self.session.get(i).copied().filter(|&s| s != NONE)
+    }
+
+    /// Trial `i`'s index into [`Trials::trial_ids`], if its file has a
+    /// `trial` column.
+    #[must_use]
+    pub fn trial_of(&self, i: usize) -> Option<u32> {
+        self.trial.get(i).copied().filter(|&t| t != NONE)
+    }
+
     /// The file and line of trial `i`.
     #[must_use]
     pub fn location(&self, i: usize) -> Location<'_> {
@@ -226,12 +265,7 @@ impl Trials {
         }
     }
 
-    fn read_file(
-        &mut self,
-        path: &Path,
-        subjects: &mut Interner,
-        layouts: &mut Interner,
-    ) -> Result<(), ReadError> {
+    fn read_file(&mut self, path: &Path, interners: &mut Interners<'_>) -> Result<(), ReadError> {
         let csv_error = |e: csv::Error| ReadError::Csv {
             path: path.to_path_buf(),
             line: e.position().map_or(0, csv::Position::line),
@@ -291,6 +325,9 @@ impl Trials {
             [0, 1, 2, 3, 4].map(|k| cols[k].expect("checked above"));
         // Session files mark practice trials; they are not data.
         let c_practice = find("practice");
+        // What identifies a trial, where the file says.
+        let c_session = find("session");
+        let c_trial = find("trial");
 
         let file_index = self.files.len() as u32;
         self.files.push(path.to_path_buf());
@@ -345,10 +382,24 @@ impl Trials {
                     .ok_or_else(|| invalid("rt_s", rt, "a non-negative number of seconds"))?
             };
 
+            let label = |c: Option<usize>, what: &'static str| match c {
+                None => Ok(None),
+                Some(k) if field(k).is_empty() => {
+                    Err(invalid(what, b"", "a value (the column is present)"))
+                }
+                Some(k) => Ok(Some(field(k))),
+            };
+            let session = label(c_session, "session")?;
+            let trial = label(c_trial, "trial")?;
             self.subject
-                .push(subjects.intern(subject, &mut self.subject_ids));
+                .push(interners.subjects.intern(subject, &mut self.subject_ids));
             self.layout
-                .push(layouts.intern(layout, &mut self.layout_ids));
+                .push(interners.layouts.intern(layout, &mut self.layout_ids));
+            self.session.push(session.map_or(NONE, |v| {
+                interners.sessions.intern(v, &mut self.session_ids)
+            }));
+            self.trial
+                .push(trial.map_or(NONE, |v| interners.trials.intern(v, &mut self.trial_ids)));
             self.condition.push(condition);
             self.rt_s.push(rt_s);
             self.hit.push(hit);
@@ -360,36 +411,73 @@ impl Trials {
         Ok(())
     }
 
-    /// Each subject sees a layout in a given condition at most once, so a
-    /// repeated (subject, layout, condition) is a data error; found by
-    /// sorting packed keys, which is much faster than hashing a million rows.
+    /// A trial is identified by (subject, session, trial) where the files
+    /// have those columns, so a subject may see a layout in a condition
+    /// several times (sessions, repeated blocks) but the same file given
+    /// twice, or a row written twice, is an error. Without a `trial` column
+    /// a repeat cannot be told from a duplicate, so there the key is
+    /// (subject, session, layout, condition). Found by sorting keys, which is
+    /// much faster than hashing a million rows.
     fn check_duplicates(&self) -> Result<(), ReadError> {
-        let mut keys: Vec<u128> = (0..self.len())
-            .map(|i| {
-                (u128::from(self.subject[i]) << 96)
-                    | (u128::from(self.layout[i]) << 64)
-                    | ((self.condition[i] as u128) << 32)
-                    | i as u128
-            })
-            .collect();
+        let key = |i: usize| -> (u32, u32, u64, u32) {
+            let session = self.session_of(i).unwrap_or(NONE);
+            let id = match self.trial_of(i) {
+                Some(t) => u64::from(t),
+                // Above every trial label, so the two kinds never meet.
+                None => (1 << 63) | (u64::from(self.layout[i]) << 8) | self.condition[i] as u64,
+            };
+            (self.subject[i], session, id, i as u32)
+        };
+        let mut keys: Vec<(u32, u32, u64, u32)> = (0..self.len()).map(key).collect();
         keys.sort_unstable();
         for w in keys.windows(2) {
-            if w[0] >> 32 == w[1] >> 32 {
-                let (first, dup) = ((w[0] & 0xffff_ffff) as usize, (w[1] & 0xffff_ffff) as usize);
+            if (w[0].0, w[0].1, w[0].2) == (w[1].0, w[1].1, w[1].2) {
+                let (first, dup) = (w[0].3 as usize, w[1].3 as usize);
                 let (a, b) = (self.location(first), self.location(dup));
                 return Err(ReadError::DuplicateTrial {
                     path: b.path.to_path_buf(),
                     line: b.line,
                     first_path: a.path.to_path_buf(),
                     first_line: a.line,
-                    subject: self.subject_ids[self.subject[dup] as usize].clone(),
-                    layout: self.layout_ids[self.layout[dup] as usize].clone(),
-                    condition: self.condition[dup],
+                    what: self.describe_trial(dup),
+                    hint: if self.trial_of(dup).is_some() {
+                        ""
+                    } else {
+                        " (without a trial column a repeat cannot be told from a duplicate: add trial and session columns for replicated designs)"
+                    },
                 });
             }
         }
         Ok(())
     }
+
+    /// `subject S1, session 1, trial 3 (layout L1, Sharp)`, or without a
+    /// trial column `subject S1, layout L1, condition Sharp`.
+    fn describe_trial(&self, i: usize) -> String {
+        let subject = &self.subject_ids[self.subject[i] as usize];
+        let layout = &self.layout_ids[self.layout[i] as usize];
+        let session = self.session_of(i).map_or(String::new(), |s| {
+            format!(", session {}", self.session_ids[s as usize])
+        });
+        match self.trial_of(i) {
+            Some(t) => format!(
+                "subject {subject}{session}, trial {} (layout {layout}, {})",
+                self.trial_ids[t as usize], self.condition[i]
+            ),
+            None => format!(
+                "subject {subject}{session}, layout {layout}, condition {}",
+                self.condition[i]
+            ),
+        }
+    }
+}
+
+/// The id interners shared by every file of one read.
+struct Interners<'a> {
+    subjects: &'a mut Interner,
+    layouts: &'a mut Interner,
+    sessions: &'a mut Interner,
+    trials: &'a mut Interner,
 }
 
 /// A file and line, displayed as `path:line`.
@@ -551,6 +639,75 @@ mod tests {
             e.contains(
                 "a.csv:2: duplicate trial: subject S1, layout L1, condition Sharp already at"
             ),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn sessions_and_repeated_blocks_are_trials_not_duplicates() {
+        let dir = tempfile::tempdir().unwrap();
+        let h = "subject,session,trial,layout,condition,rt_s,hit\n";
+        let one = write(
+            dir.path(),
+            "sub-1_ses-1.csv",
+            &format!("{h}S1,1,1,L1,Sharp,1.5,1\nS1,1,2,L1,Sharp,1.25,1\n"),
+        );
+        let two = write(
+            dir.path(),
+            "sub-1_ses-2.csv",
+            &format!("{h}S1,2,1,L1,Sharp,1.0,1\n"),
+        );
+        let t = Trials::read(&[one.clone(), two]).unwrap();
+        assert_eq!(t.len(), 3);
+        assert_eq!(t.session_ids, ["1", "2"]);
+        assert_eq!(t.session_of(2), Some(1));
+        assert_eq!(t.trial_of(1), Some(1));
+        let e = Trials::read(&[one.clone(), one]).unwrap_err().to_string();
+        assert!(
+            e.contains("sub-1_ses-1.csv:2: duplicate trial: subject S1, session 1, trial 1 (layout L1, Sharp) already at "),
+            "{e}"
+        );
+        assert!(e.ends_with("sub-1_ses-1.csv:2"), "{e}");
+    }
+
+    #[test]
+    fn a_trial_written_twice_names_both_lines() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = write(
+            dir.path(),
+            "a.csv",
+            "subject,session,trial,layout,condition,rt_s,hit\n\
+             S1,1,1,L1,Sharp,1,1\nS1,1,2,L2,Blurry,1,1\nS1,1,2,L2,Blurry,1,1\n",
+        );
+        let e = Trials::read(&[p]).unwrap_err().to_string();
+        assert!(
+            e.contains("a.csv:4: duplicate trial: subject S1, session 1, trial 2 (layout L2, Blurry) already at ")
+                && e.ends_with("a.csv:3"),
+            "{e}"
+        );
+        // An empty session cell in a file that has the column is an error,
+        // not a trial without a session.
+        let p = write(
+            dir.path(),
+            "b.csv",
+            "subject,session,trial,layout,condition,rt_s,hit\nS1,,1,L1,Sharp,1,1\n",
+        );
+        let e = Trials::read(&[p]).unwrap_err().to_string();
+        assert!(e.contains("b.csv:2: column session"), "{e}");
+    }
+
+    #[test]
+    fn without_a_trial_column_repeats_are_refused_with_a_hint() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = write(
+            dir.path(),
+            "a.csv",
+            "subject,session,layout,condition,rt_s,hit\nS1,1,L1,Sharp,1,1\nS1,2,L1,Sharp,1,1\nS1,2,L1,Sharp,2,1\n",
+        );
+        let e = Trials::read(&[p]).unwrap_err().to_string();
+        assert!(
+            e.contains("a.csv:4: duplicate trial: subject S1, session 2, layout L1, condition Sharp already at ")
+                && e.contains("a.csv:3 (without a trial column"),
             "{e}"
         );
     }

@@ -230,6 +230,13 @@ pub struct Analysis {
     pub n_subjects: usize,
     /// Layouts among the analysed trials.
     pub n_layouts: usize,
+    /// Sessions pooled among the analysed trials: distinct (subject,
+    /// session) pairs, a file without a `session` column counting as one
+    /// session per subject.
+    pub n_sessions: usize,
+    /// The session labels among the analysed trials (the `session`
+    /// column's values), in order of first appearance.
+    pub sessions: Vec<String>,
     /// The per-condition table, sorted by mean.
     pub conditions: Vec<ConditionRow>,
     /// The ANOVA table.
@@ -356,6 +363,7 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
             y.push(rt);
         }
     }
+    let (n_sessions, sessions) = pooled_sessions(trials, &kept);
     let first = trials.rt_s[kept[0]];
     if kept.iter().all(|&i| trials.rt_s[i] == first) {
         return Err(AnalysisError::ConstantResponse {
@@ -419,12 +427,41 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
         excluded,
         n_subjects: ds.n_subjects,
         n_layouts: ds.n_layouts,
+        n_sessions,
+        sessions,
         conditions,
         anova,
         emmeans: emm.means,
         pairwise: emm.pairs,
         lmm,
     })
+}
+
+/// The number of distinct (subject, session) pairs among `kept` (a trial
+/// without a session column in its file belongs to its file's session) and
+/// the session labels among them.
+fn pooled_sessions(trials: &Trials, kept: &[usize]) -> (usize, Vec<String>) {
+    let mut pairs: Vec<(u32, u64)> = kept
+        .iter()
+        .map(|&i| {
+            let session = trials
+                .session_of(i)
+                .map_or_else(|| (1 << 32) | u64::from(trials.source[i].file), u64::from);
+            (trials.subject[i], session)
+        })
+        .collect();
+    pairs.sort_unstable();
+    pairs.dedup();
+    let mut seen = vec![false; trials.session_ids.len()];
+    let mut labels = Vec::new();
+    for &i in kept {
+        if let Some(s) = trials.session_of(i) {
+            if !std::mem::replace(&mut seen[s as usize], true) {
+                labels.push(trials.session_ids[s as usize].clone());
+            }
+        }
+    }
+    (pairs.len(), labels)
 }
 
 /// The experiment a data path belongs to: `<name>` in

@@ -105,6 +105,47 @@ fn opt(v: Option<f64>, decimals: usize) -> String {
     v.map_or_else(|| "–".to_string(), |v| format!("{v:.decimals$}"))
 }
 
+/// "6 sessions pooled (sessions 1 and 2)", "1 session".
+fn sessions_phrase(a: &Analysis) -> String {
+    let n = a.n_sessions;
+    let mut s = format!("{n} session{}", if n == 1 { "" } else { "s" });
+    if n > 1 {
+        s.push_str(" pooled");
+    }
+    match a.sessions.as_slice() {
+        [] => {}
+        [one] => {
+            let _ = write!(s, " (session {one})");
+        }
+        [init @ .., last] => {
+            let _ = write!(s, " (sessions {} and {last})", init.join(", "));
+        }
+    }
+    s
+}
+
+/// Sentences on the df the design aliases, one per term that has any.
+fn aliased_notes(t: &super::anova::AnovaTable) -> Vec<String> {
+    t.terms
+        .iter()
+        .filter(|r| r.aliased_df > 0)
+        .map(|r| {
+            let with = match r.term {
+                Term::ConditionLayout => "subject, layout and condition",
+                _ => "condition:layout",
+            };
+            format!(
+                "{} of the {} degrees of freedom of {} are aliased with {with} in this design and were dropped: {} is tested on the remaining {}, as R's anova() and car::Anova(type = 2) do.",
+                r.aliased_df,
+                r.aliased_df + r.df,
+                r.term,
+                r.term,
+                r.df
+            )
+        })
+        .collect()
+}
+
 /// The Markdown report.
 #[must_use]
 pub fn markdown(a: &Analysis) -> String {
@@ -132,13 +173,14 @@ pub fn markdown(a: &Analysis) -> String {
     }
     let _ = writeln!(
         s,
-        "{} trials read from {} file{}; {} analysed ({} subjects, {} layouts). Excluded: {excluded}.\n",
+        "{} trials read from {} file{}; {} analysed ({} subjects, {} layouts, {}). Excluded: {excluded}.\n",
         a.n_trials,
         a.files.len(),
         if a.files.len() == 1 { "" } else { "s" },
         a.n_analysed,
         a.n_subjects,
         a.n_layouts,
+        sessions_phrase(a),
     );
 
     let _ = writeln!(s, "## Search time by condition\n");
@@ -218,6 +260,9 @@ pub fn markdown(a: &Analysis) -> String {
         "| Total | {:.3} | {} | | | | |\n",
         t.total.ss, t.total.df
     );
+    for note in aliased_notes(t) {
+        let _ = writeln!(s, "**Note:** {note}\n");
+    }
     for r in &t.terms {
         let _ = writeln!(
             s,
@@ -495,20 +540,20 @@ pub fn conditions_csv(a: &Analysis) -> String {
 #[must_use]
 pub fn anova_csv(a: &Analysis) -> String {
     let t = &a.anova;
-    let mut s = String::from("term,ss,df,ms,f,p,partial_eta_sq\n");
+    let mut s = String::from("term,ss,df,ms,f,p,partial_eta_sq,aliased_df\n");
     for r in &t.terms {
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{}",
-            r.term, r.ss, r.df, r.ms, r.f, r.p, r.partial_eta_sq
+            "{},{},{},{},{},{},{},{}",
+            r.term, r.ss, r.df, r.ms, r.f, r.p, r.partial_eta_sq, r.aliased_df
         );
     }
     let _ = writeln!(
         s,
-        "Residual,{},{},{},,,",
+        "Residual,{},{},{},,,,",
         t.residual.ss, t.residual.df, t.residual.ms
     );
-    let _ = writeln!(s, "Total,{},{},,,,", t.total.ss, t.total.df);
+    let _ = writeln!(s, "Total,{},{},,,,,", t.total.ss, t.total.df);
     s
 }
 
@@ -541,8 +586,8 @@ pub fn terminal(a: &Analysis) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "{} trials, {} analysed ({} subjects, {} layouts); excluded {} misses, {} over --max-rt, {} implausible\n",
-        a.n_trials, a.n_analysed, a.n_subjects, a.n_layouts, a.excluded.misses, a.excluded.max_rt, a.excluded.implausible
+        "{} trials, {} analysed ({} subjects, {} layouts, {}); excluded {} misses, {} over --max-rt, {} implausible\n",
+        a.n_trials, a.n_analysed, a.n_subjects, a.n_layouts, sessions_phrase(a), a.excluded.misses, a.excluded.max_rt, a.excluded.implausible
     );
     let published = a.conditions.iter().any(|r| r.published_mean_s.is_some());
     let _ = writeln!(
@@ -605,6 +650,9 @@ pub fn terminal(a: &Analysis) -> String {
         "Residual", t.residual.ss, t.residual.df, t.residual.ms
     );
     let _ = writeln!(s, "{:<17} {:>14.4} {:>8}", "Total", t.total.ss, t.total.df);
+    for note in aliased_notes(t) {
+        let _ = writeln!(s, "note: {note}");
+    }
     if let Some(m) = &a.lmm {
         let t = &m.condition_test;
         let _ = writeln!(
