@@ -179,6 +179,17 @@ struct AnalyzeArgs {
     /// Fit the mixed model by maximum likelihood instead of REML
     #[arg(long)]
     ml: bool,
+    /// Read column OURS from the file's column THEIRS, e.g. --column
+    /// subject=participant --column rt_s=mouse.time (repeatable; OURS is
+    /// subject, layout, condition, rt_s, hit, session, trial or practice)
+    #[arg(long = "column", value_name = "OURS=THEIRS")]
+    columns: Vec<analysis::data::ColumnMapping>,
+    /// The unit of the search-time column: s or ms
+    #[arg(long, value_name = "s|ms", default_value = "s")]
+    rt_unit: analysis::data::RtUnit,
+    /// The file's condition labels, e.g. "orig=Original,blur=Blurry"
+    #[arg(long, value_name = "LABEL=CONDITION,...")]
+    condition_map: Option<analysis::data::ConditionMap>,
 }
 
 fn parse_ss_type(s: &str) -> Result<SsType, String> {
@@ -496,6 +507,11 @@ fn analyze(args: AnalyzeArgs) -> Result<()> {
         model: args.model,
         random: args.random,
         reml: !args.ml,
+        read: analysis::data::ReadOptions {
+            columns: args.columns,
+            rt_unit: args.rt_unit,
+            conditions: args.condition_map.unwrap_or_default(),
+        },
     };
     // The library's errors already name file and line; no extra context.
     let result = analysis::run(&data, &options, &out)?;

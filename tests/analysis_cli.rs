@@ -242,7 +242,7 @@ fn bad_values_are_rejected_naming_file_and_line() {
     assert_rejected(
         &spoil(7, "S1,0,L0,Sharp,1.2,2"),
         &[],
-        "trials.csv:7: column hit: expected 1 or 0, found \"2\"",
+        "trials.csv:7: column hit: expected 1 or 0 (or true or false), found \"2\"",
     );
     assert_rejected(&spoil(8, "S1,1,L1,Sharpest,1.2,1"), &[], "trials.csv:8: column condition: expected one of Original, Blurry, Blurrier, Sharp, Sharper, found \"Sharpest\"");
     assert_rejected(
@@ -669,4 +669,179 @@ fn sessions_one_and_two_of_the_same_subjects_are_pooled() {
         )),
         "{stderr}"
     );
+}
+
+/// Runs `analyze` with `args` into `dir/<out>` and returns report.json.
+fn analyze_json(dir: &Path, out: &str, args: &[&str]) -> serde_json::Value {
+    let out_dir = dir.join(out);
+    let mut all = vec!["analyze", "--out", out_dir.to_str().unwrap()];
+    all.extend(args);
+    let run = texsearch(dir, &all);
+    assert!(
+        run.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    serde_json::from_slice(&std::fs::read(out_dir.join("report.json")).unwrap()).unwrap()
+}
+
+/// The numbers of two analyses that must agree (everything but the files
+/// and options).
+fn assert_same_numbers(a: &serde_json::Value, b: &serde_json::Value, what: &str) {
+    for key in ["n_analysed", "n_subjects", "n_layouts", "excluded"] {
+        assert_eq!(a[key], b[key], "{what}: {key}");
+    }
+    let close = |x: &serde_json::Value, y: &serde_json::Value, k: &str| {
+        let (x, y) = (x.as_f64().unwrap(), y.as_f64().unwrap());
+        assert!(
+            (x - y).abs() <= 1e-12 * x.abs().max(1.0),
+            "{what}: {k} {x} vs {y}"
+        );
+    };
+    for (x, y) in a["conditions"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(b["conditions"].as_array().unwrap())
+    {
+        assert_eq!(x["condition"], y["condition"], "{what}");
+        assert_eq!(x["n"], y["n"], "{what}");
+        close(&x["mean_s"], &y["mean_s"], "mean_s");
+    }
+    for (x, y) in a["anova"]["terms"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(b["anova"]["terms"].as_array().unwrap())
+    {
+        close(&x["ss"], &y["ss"], "ss");
+        close(&x["p"], &y["p"], "p");
+    }
+}
+
+#[test]
+fn psychopy_and_jspsych_files_read_with_column_maps_give_the_native_analysis() {
+    let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/other-tools");
+    let dir = tempfile::tempdir().unwrap();
+    let native = analyze_json(
+        dir.path(),
+        "native",
+        &[fixtures.join("native.csv").to_str().unwrap()],
+    );
+    assert_eq!(native["n_analysed"], 19);
+    assert_eq!(native["excluded"]["misses"], 1);
+
+    let psychopy = analyze_json(
+        dir.path(),
+        "psychopy",
+        &[
+            fixtures.join("psychopy").to_str().unwrap(),
+            "--column",
+            "subject=participant",
+            "--column",
+            "layout=scene",
+            "--column",
+            "condition=cond",
+            "--column",
+            "rt_s=mouse.time",
+            "--column",
+            "hit=correct",
+            "--column",
+            "trial=trials.thisN",
+            "--condition-map",
+            "orig=Original,blur1=Blurry,blur2=Blurrier,sharp1=Sharp,sharp2=Sharper",
+        ],
+    );
+    assert_same_numbers(&psychopy, &native, "PsychoPy");
+    // One instructions row per session file.
+    assert_eq!(psychopy["non_trial_rows"], 4);
+    assert_eq!(
+        psychopy["options"]["read"]["columns"][3]["theirs"],
+        "mouse.time"
+    );
+
+    let jspsych = analyze_json(
+        dir.path(),
+        "jspsych",
+        &[
+            fixtures.join("jspsych").to_str().unwrap(),
+            "--column",
+            "subject=subject_id",
+            "--column",
+            "layout=scene",
+            "--column",
+            "condition=emphasis",
+            "--column",
+            "rt_s=rt",
+            "--column",
+            "hit=correct",
+            "--column",
+            "trial=trial_index",
+            "--rt-unit",
+            "ms",
+            "--condition-map",
+            "original=Original,blurry-1=Blurry,blurry-2=Blurrier,sharp-1=Sharp,sharp-2=Sharper",
+        ],
+    );
+    assert_same_numbers(&jspsych, &native, "jsPsych");
+    // An instructions screen and five fixation crosses per subject.
+    assert_eq!(jspsych["non_trial_rows"], 4 * 6);
+    let md = std::fs::read_to_string(dir.path().join("jspsych/report.md")).unwrap();
+    assert!(md.contains("24 rows without layout and condition"), "{md}");
+
+    // Without the map, the first unknown label is an error that names the
+    // mapped column and the labels the map would allow.
+    let run = texsearch(
+        dir.path(),
+        &[
+            "analyze",
+            fixtures.join("psychopy").to_str().unwrap(),
+            "--column",
+            "subject=participant",
+            "--column",
+            "layout=scene",
+            "--column",
+            "condition=cond",
+            "--column",
+            "rt_s=mouse.time",
+            "--column",
+            "hit=correct",
+            "--condition-map",
+            "orig=Original",
+            "--out",
+            "x",
+        ],
+    );
+    let stderr = String::from_utf8(run.stderr).unwrap();
+    assert!(
+        stderr.contains(":3: column cond (condition): expected one of Original, Blurry, Blurrier, Sharp, Sharper or a --condition-map label (orig), found \"sharp2\""),
+        "{stderr}"
+    );
+    // A mapped column the file lacks is named as the file would name it.
+    let run = texsearch(
+        dir.path(),
+        &[
+            "analyze",
+            fixtures.join("native.csv").to_str().unwrap(),
+            "--column",
+            "rt_s=mouse.time",
+            "--out",
+            "x",
+        ],
+    );
+    let stderr = String::from_utf8(run.stderr).unwrap();
+    assert!(
+        stderr.contains("native.csv:1: missing column mouse.time (for rt_s)"),
+        "{stderr}"
+    );
+    // Malformed option strings are refused by the argument parser.
+    for bad in [
+        ["--column", "rt=mouse.time"],
+        ["--column", "rt_s"],
+        ["--rt-unit", "us"],
+        ["--condition-map", "orig=Sharpest"],
+    ] {
+        let run = texsearch(dir.path(), &["analyze", "native.csv", bad[0], bad[1]]);
+        assert_eq!(run.status.code(), Some(2), "{bad:?}");
+    }
 }

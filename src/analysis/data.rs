@@ -28,6 +28,174 @@ use crate::condition::Condition;
 /// The columns every trial file must have.
 pub const REQUIRED_COLUMNS: [&str; 5] = ["subject", "layout", "condition", "rt_s", "hit"];
 
+/// The columns the reader knows: the required ones, then those it uses
+/// where present.
+pub const KNOWN_COLUMNS: [&str; 8] = [
+    "subject",
+    "layout",
+    "condition",
+    "rt_s",
+    "hit",
+    "session",
+    "trial",
+    "practice",
+];
+
+/// One `--column OURS=THEIRS`: read our column `ours` from the file's
+/// column `theirs` (e.g. `subject=participant`, `rt_s=mouse.time`).
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+pub struct ColumnMapping {
+    /// One of [`KNOWN_COLUMNS`].
+    pub ours: &'static str,
+    /// The file's column name.
+    pub theirs: String,
+}
+
+/// Why an option string for the reader is malformed.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct OptionError(String);
+
+impl std::str::FromStr for ColumnMapping {
+    type Err = OptionError;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let (ours, theirs) = s.split_once('=').ok_or_else(|| {
+            OptionError(format!(
+                "expected OURS=THEIRS (e.g. subject=participant), got {s:?}"
+            ))
+        })?;
+        let ours = KNOWN_COLUMNS
+            .iter()
+            .find(|c| **c == ours.trim())
+            .ok_or_else(|| {
+                OptionError(format!(
+                    "{:?} is not a column the analysis reads (one of {})",
+                    ours.trim(),
+                    KNOWN_COLUMNS.join(", ")
+                ))
+            })?;
+        let theirs = theirs.trim();
+        if theirs.is_empty() || theirs.len() > 200 {
+            return Err(OptionError(format!(
+                "--column {ours}=: expected the file's column name (1 to 200 characters)"
+            )));
+        }
+        Ok(ColumnMapping {
+            ours,
+            theirs: theirs.to_string(),
+        })
+    }
+}
+
+/// The unit of the search-time column.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RtUnit {
+    /// Seconds (this crate's session files, PsychoPy).
+    #[default]
+    S,
+    /// Milliseconds (jsPsych, E-Prime, many web tools).
+    Ms,
+}
+
+impl RtUnit {
+    /// Units per second. Values are divided by it: 2256 / 1000 is the
+    /// double nearest 2.256, 2256 × 0.001 is not.
+    #[must_use]
+    pub fn per_second(self) -> f64 {
+        match self {
+            RtUnit::S => 1.0,
+            RtUnit::Ms => 1000.0,
+        }
+    }
+}
+
+impl std::str::FromStr for RtUnit {
+    type Err = OptionError;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "s" => Ok(RtUnit::S),
+            "ms" => Ok(RtUnit::Ms),
+            _ => Err(OptionError(format!("expected s or ms, got {s:?}"))),
+        }
+    }
+}
+
+/// `--condition-map "orig=Original,blur=Blurry,…"`: the file's condition
+/// labels and the conditions they stand for. Labels not in the map must
+/// be condition names.
+#[derive(Debug, Clone, PartialEq, Eq, Default, serde::Serialize)]
+pub struct ConditionMap(pub Vec<(String, Condition)>);
+
+impl ConditionMap {
+    fn get(&self, label: &[u8]) -> Option<Condition> {
+        self.0
+            .iter()
+            .find(|(l, _)| l.as_bytes() == label)
+            .map(|(_, c)| *c)
+    }
+}
+
+impl std::str::FromStr for ConditionMap {
+    type Err = OptionError;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let mut pairs: Vec<(String, Condition)> = Vec::new();
+        for item in s.split(',').map(str::trim).filter(|i| !i.is_empty()) {
+            let (label, name) = item.split_once('=').ok_or_else(|| {
+                OptionError(format!(
+                    "expected LABEL=CONDITION (e.g. orig=Original), got {item:?}"
+                ))
+            })?;
+            let label = label.trim();
+            let condition = name.trim().parse::<Condition>().map_err(|_| {
+                OptionError(format!(
+                    "{label}={}: expected one of Original, Blurry, Blurrier, Sharp, Sharper after '='",
+                    name.trim()
+                ))
+            })?;
+            if label.is_empty() || pairs.iter().any(|(l, _)| l == label) {
+                return Err(OptionError(format!(
+                    "{item:?}: each label must be non-empty and given once"
+                )));
+            }
+            pairs.push((label.to_string(), condition));
+        }
+        if pairs.is_empty() || pairs.len() > 1000 {
+            return Err(OptionError(
+                "expected 1 to 1000 LABEL=CONDITION pairs, comma-separated".into(),
+            ));
+        }
+        Ok(ConditionMap(pairs))
+    }
+}
+
+/// How files from other tools are read: column names, the search time's
+/// unit and condition labels.
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize)]
+pub struct ReadOptions {
+    /// Our column → the file's column; unmapped columns keep our names.
+    pub columns: Vec<ColumnMapping>,
+    /// The unit of the search-time column.
+    pub rt_unit: RtUnit,
+    /// Condition labels other than our names.
+    pub conditions: ConditionMap,
+}
+
+impl ReadOptions {
+    /// The file's name for our column `ours`.
+    #[must_use]
+    pub fn column<'a>(&'a self, ours: &'a str) -> &'a str {
+        self.columns
+            .iter()
+            .rev()
+            .find(|m| m.ours == ours)
+            .map_or(ours, |m| m.theirs.as_str())
+    }
+}
+
 /// Why trial data could not be read. Every variant names the file, and the
 /// line where one applies (line 1 is the header).
 #[derive(Debug, thiserror::Error)]
@@ -58,13 +226,14 @@ pub enum ReadError {
         message: String,
     },
     /// The header lacks required columns.
-    #[error("{}:1: missing column{} {} (a trial file needs subject, layout, condition, rt_s, hit)",
+    #[error("{}:1: missing column{} {} (a trial file needs subject, layout, condition, rt_s, hit; --column maps other names)",
             path.display(), if missing.len() > 1 { "s" } else { "" }, missing.join(", "))]
     MissingColumns {
+        /// The required columns that are absent, as the file would name
+        /// them (`mouse.time (for rt_s)` where mapped).
+        missing: Vec<String>,
         /// The file.
         path: PathBuf,
-        /// The required columns that are absent.
-        missing: Vec<&'static str>,
     },
     /// The header names a column twice, so which cell is meant is unclear.
     #[error("{}:1: the header names column {column} twice (fields {first} and {second})", path.display())]
@@ -85,12 +254,13 @@ pub enum ReadError {
         path: PathBuf,
         /// The line of the row.
         line: u64,
-        /// The column.
-        column: &'static str,
+        /// The column: ours, with the file's name where `--column` maps it
+        /// (`mouse.time (rt_s)`).
+        column: String,
         /// The value found, as written.
         found: String,
         /// What the column allows.
-        expected: &'static str,
+        expected: std::borrow::Cow<'static, str>,
     },
     /// The same trial twice: the same (subject, session, trial) where the
     /// files have those columns, else the same subject, layout and
@@ -161,6 +331,9 @@ pub struct Trials {
     /// Per trial: index into `trial_ids`, or [`NONE`] where the file has no
     /// `trial` column; may be empty, as `session`.
     pub trial: Vec<u32>,
+    /// Rows skipped because they have neither layout nor condition: the
+    /// rows other tools write for instructions, fixation and the like.
+    pub non_trial_rows: usize,
 }
 
 /// The index of a per-trial label that is absent (the file has no such
@@ -211,6 +384,15 @@ impl Trials {
     /// The first unreadable file, missing column, invalid value or duplicate
     /// trial, as a [`ReadError`] naming file and line.
     pub fn read(paths: &[PathBuf]) -> Result<Trials, ReadError> {
+        Trials::read_with(paths, &ReadOptions::default())
+    }
+
+    /// Reads every trial from `paths` as [`Trials::read`], with the column
+    /// names, search-time unit and condition labels of `options`.
+    ///
+    /// # Errors
+    /// As [`Trials::read`].
+    pub fn read_with(paths: &[PathBuf], options: &ReadOptions) -> Result<Trials, ReadError> {
         let mut trials = Trials::default();
         let mut subjects = Interner::new();
         let mut layouts = Interner::new();
@@ -223,7 +405,7 @@ impl Trials {
                 sessions: &mut sessions,
                 trials: &mut trial_labels,
             };
-            trials.read_file(&file, &mut interners)?;
+            trials.read_file(&file, &mut interners, options)?;
         }
         trials.check_duplicates()?;
         Ok(trials)
@@ -265,7 +447,12 @@ impl Trials {
         }
     }
 
-    fn read_file(&mut self, path: &Path, interners: &mut Interners<'_>) -> Result<(), ReadError> {
+    fn read_file(
+        &mut self,
+        path: &Path,
+        interners: &mut Interners<'_>,
+        options: &ReadOptions,
+    ) -> Result<(), ReadError> {
         let csv_error = |e: csv::Error| ReadError::Csv {
             path: path.to_path_buf(),
             line: e.position().map_or(0, csv::Position::line),
@@ -284,7 +471,8 @@ impl Trials {
             .buffer_capacity(1 << 16)
             .from_reader(std::io::BufReader::with_capacity(1 << 16, file));
         let header = reader.byte_headers().map_err(csv_error)?.clone();
-        let find = |name: &str| {
+        let find = |ours: &str| {
+            let name = options.column(ours);
             header.iter().position(|h| {
                 // A UTF-8 byte-order mark (Excel writes one) would otherwise
                 // hide the first column's name.
@@ -309,11 +497,14 @@ impl Trials {
             }
         }
         let cols: Vec<Option<usize>> = REQUIRED_COLUMNS.iter().map(|c| find(c)).collect();
-        let missing: Vec<&'static str> = REQUIRED_COLUMNS
+        let missing: Vec<String> = REQUIRED_COLUMNS
             .iter()
             .zip(&cols)
             .filter(|(_, c)| c.is_none())
-            .map(|(name, _)| *name)
+            .map(|(name, _)| match options.column(name) {
+                theirs if theirs == *name => theirs.to_string(),
+                theirs => format!("{theirs} (for {name})"),
+            })
             .collect();
         if !missing.is_empty() {
             return Err(ReadError::MissingColumns {
@@ -334,15 +525,23 @@ impl Trials {
         let mut record = csv::ByteRecord::new();
         while reader.read_byte_record(&mut record).map_err(csv_error)? {
             let line = record.position().map_or(0, csv::Position::line);
-            let invalid = |column, found: &[u8], expected| ReadError::InvalidValue {
-                path: path.to_path_buf(),
-                line,
-                column,
-                found: String::from_utf8_lossy(found).into_owned(),
-                expected,
-            };
+            let invalid =
+                |column: &str, found: &[u8], expected: &'static str| ReadError::InvalidValue {
+                    path: path.to_path_buf(),
+                    line,
+                    column: column_name(options, column),
+                    found: String::from_utf8_lossy(found).into_owned(),
+                    expected: expected.into(),
+                };
             let field = |k: usize| record.get(k).unwrap_or(b"").trim_ascii();
             if c_practice.is_some_and(|k| field(k) == b"1") {
+                continue;
+            }
+            // PsychoPy and jsPsych write a row for every routine or plugin
+            // (instructions, fixation) into the same file; a row with
+            // neither layout nor condition is one of those, not a trial.
+            if field(c_layout).is_empty() && field(c_condition).is_empty() {
+                self.non_trial_rows += 1;
                 continue;
             }
 
@@ -355,31 +554,39 @@ impl Trials {
                 return Err(invalid("layout", layout, "a layout id"));
             }
             let condition = field(c_condition);
-            let condition = std::str::from_utf8(condition)
-                .ok()
-                .and_then(|s| s.parse::<Condition>().ok())
-                .ok_or_else(|| {
-                    invalid(
-                        "condition",
-                        condition,
-                        "one of Original, Blurry, Blurrier, Sharp, Sharper",
-                    )
+            let condition = options
+                .conditions
+                .get(condition)
+                .or_else(|| {
+                    std::str::from_utf8(condition)
+                        .ok()
+                        .and_then(|s| s.parse::<Condition>().ok())
+                })
+                .ok_or_else(|| ReadError::InvalidValue {
+                    path: path.to_path_buf(),
+                    line,
+                    column: column_name(options, "condition"),
+                    found: String::from_utf8_lossy(condition).into_owned(),
+                    expected: condition_expected(&options.conditions).into(),
                 })?;
-            let hit = match field(c_hit) {
-                b"1" => true,
-                b"0" => false,
-                other => return Err(invalid("hit", other, "1 or 0")),
-            };
+            let hit = parse_hit(field(c_hit))
+                .ok_or_else(|| invalid("hit", field(c_hit), "1 or 0 (or true or false)"))?;
             let rt = field(c_rt);
-            let rt_s = if rt.is_empty() && !hit {
-                // A miss may have no search time (the presenter's timeout).
-                f64::NAN
-            } else {
-                std::str::from_utf8(rt)
-                    .ok()
-                    .and_then(|s| s.parse::<f64>().ok())
-                    .filter(|v| v.is_finite() && *v >= 0.0)
-                    .ok_or_else(|| invalid("rt_s", rt, "a non-negative number of seconds"))?
+            let rt_s = match parse_rt(rt) {
+                // A miss may have no search time (the presenter's timeout,
+                // jsPsych's null).
+                None if !hit => f64::NAN,
+                Some(v) if v.is_finite() && v >= 0.0 => v / options.rt_unit.per_second(),
+                _ => {
+                    return Err(invalid(
+                        "rt_s",
+                        rt,
+                        match options.rt_unit {
+                            RtUnit::S => "a non-negative number of seconds",
+                            RtUnit::Ms => "a non-negative number of milliseconds (--rt-unit ms)",
+                        },
+                    ))
+                }
             };
 
             let label = |c: Option<usize>, what: &'static str| match c {
@@ -478,6 +685,54 @@ struct Interners<'a> {
     layouts: &'a mut Interner,
     sessions: &'a mut Interner,
     trials: &'a mut Interner,
+}
+
+/// `rt_s`, or `mouse.time (rt_s)` where `--column` maps it.
+fn column_name(options: &ReadOptions, ours: &str) -> String {
+    match options.column(ours) {
+        theirs if theirs == ours => ours.to_string(),
+        theirs => format!("{theirs} ({ours})"),
+    }
+}
+
+/// What a condition cell may hold: our names, and the labels of
+/// `--condition-map`.
+fn condition_expected(map: &ConditionMap) -> String {
+    let names = "one of Original, Blurry, Blurrier, Sharp, Sharper";
+    if map.0.is_empty() {
+        names.to_string()
+    } else {
+        let labels: Vec<&str> = map.0.iter().map(|(l, _)| l.as_str()).collect();
+        format!("{names} or a --condition-map label ({})", labels.join(", "))
+    }
+}
+
+/// `1`/`0`, or `true`/`false` in any case (jsPsych and PsychoPy write
+/// booleans so).
+fn parse_hit(cell: &[u8]) -> Option<bool> {
+    match cell {
+        b"1" => Some(true),
+        b"0" => Some(false),
+        c if c.eq_ignore_ascii_case(b"true") => Some(true),
+        c if c.eq_ignore_ascii_case(b"false") => Some(false),
+        _ => None,
+    }
+}
+
+/// A search-time cell: a number, or a list of click times as PsychoPy's
+/// mouse writes them (`[0.81, 2.35]`), whose last element is the click that
+/// ended the trial. `None` for no time at all (empty, `null`, `None`, `NA`,
+/// `[]`), which only a miss may have; an unparsable cell gives NaN.
+fn parse_rt(cell: &[u8]) -> Option<f64> {
+    let text = std::str::from_utf8(cell).ok()?.trim();
+    let text = match text.strip_prefix('[').and_then(|t| t.strip_suffix(']')) {
+        Some(list) => list.rsplit(',').next().unwrap_or("").trim(),
+        None => text,
+    };
+    if ["", "null", "None", "NA", "NaN"].contains(&text) {
+        return None;
+    }
+    Some(text.parse::<f64>().unwrap_or(f64::NAN))
 }
 
 /// A file and line, displayed as `path:line`.
@@ -622,7 +877,7 @@ mod tests {
         let p = write(dir.path(), "a.csv", "subject,layout,rt\nS1,L1,2\n");
         let e = Trials::read(&[p]).unwrap_err().to_string();
         assert!(e.ends_with(
-            "a.csv:1: missing columns condition, rt_s, hit (a trial file needs subject, layout, condition, rt_s, hit)"
+            "a.csv:1: missing columns condition, rt_s, hit (a trial file needs subject, layout, condition, rt_s, hit; --column maps other names)"
         ), "{e}");
     }
 
@@ -710,5 +965,60 @@ mod tests {
                 && e.contains("a.csv:3 (without a trial column"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn option_strings_parse_or_say_what_was_expected() {
+        let m: ColumnMapping = "rt_s = mouse.time".parse().unwrap();
+        assert_eq!((m.ours, m.theirs.as_str()), ("rt_s", "mouse.time"));
+        let e = "rt=mouse.time".parse::<ColumnMapping>().unwrap_err();
+        assert!(e.to_string().contains("\"rt\" is not a column"), "{e}");
+        assert!("subject".parse::<ColumnMapping>().is_err());
+        assert_eq!("ms".parse::<RtUnit>().unwrap(), RtUnit::Ms);
+        assert!("sec".parse::<RtUnit>().is_err());
+        let map: ConditionMap = "orig=Original, b=Blurrier".parse().unwrap();
+        assert_eq!(map.get(b"b"), Some(Condition::Blurrier));
+        assert_eq!(map.get(b"Blurrier"), None);
+        assert!("orig=Original,orig=Sharp".parse::<ConditionMap>().is_err());
+        assert!("orig=Sharpest".parse::<ConditionMap>().is_err());
+        assert!("".parse::<ConditionMap>().is_err());
+    }
+
+    #[test]
+    fn cells_of_other_tools_read_as_their_documentation_writes_them() {
+        assert_eq!(parse_hit(b"TRUE"), Some(true));
+        assert_eq!(parse_hit(b"false"), Some(false));
+        assert_eq!(parse_hit(b"yes"), None);
+        assert_eq!(parse_rt(b"[0.81, 2.35]"), Some(2.35));
+        assert_eq!(parse_rt(b"[1.5]"), Some(1.5));
+        assert_eq!(parse_rt(b"[]"), None);
+        assert_eq!(parse_rt(b"null"), None);
+        assert!(parse_rt(b"fast").unwrap().is_nan());
+        let dir = tempfile::tempdir().unwrap();
+        let p = write(
+            dir.path(),
+            "js.csv",
+            "\"rt\",\"pid\",\"scene\",\"emph\",\"correct\"\n\"null\",\"7\",\"\",\"\",\"\"\n\"2256\",\"7\",\"L1\",\"s2\",\"true\"\n\"null\",\"7\",\"L2\",\"o\",\"false\"\n",
+        );
+        let options = ReadOptions {
+            columns: [
+                "subject=pid",
+                "layout=scene",
+                "condition=emph",
+                "rt_s=rt",
+                "hit=correct",
+            ]
+            .iter()
+            .map(|m| m.parse().unwrap())
+            .collect(),
+            rt_unit: RtUnit::Ms,
+            conditions: "s2=Sharper,o=Original".parse().unwrap(),
+        };
+        let t = Trials::read_with(&[p], &options).unwrap();
+        assert_eq!(t.len(), 2);
+        assert_eq!(t.non_trial_rows, 1);
+        assert_eq!(t.rt_s[0], 2.256);
+        assert_eq!(t.condition, [Condition::Sharper, Condition::Original]);
+        assert!(!t.hit[1] && t.rt_s[1].is_nan());
     }
 }

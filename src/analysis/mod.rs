@@ -91,6 +91,9 @@ pub struct Options {
     pub random: lmm::Structure,
     /// Fit the mixed model by REML (else ML).
     pub reml: bool,
+    /// How the data files are read (other tools' column names, units and
+    /// condition labels); used by [`run`].
+    pub read: data::ReadOptions,
 }
 
 /// The model `analyze` fits: the ANOVA always, the mixed model on request.
@@ -120,6 +123,7 @@ impl Default for Options {
             model: ModelKind::Anova,
             random: lmm::Structure::Intercepts,
             reml: true,
+            read: data::ReadOptions::default(),
         }
     }
 }
@@ -224,6 +228,9 @@ pub struct Analysis {
     pub n_trials: usize,
     /// Trials analysed.
     pub n_analysed: usize,
+    /// Rows skipped as not trials (neither layout nor condition: other
+    /// tools' instruction or fixation rows).
+    pub non_trial_rows: usize,
     /// Trials excluded, by reason.
     pub excluded: Excluded,
     /// Subjects among the analysed trials.
@@ -424,6 +431,7 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
         response: if options.log_rt { "ln_rt_s" } else { "rt_s" },
         n_trials: trials.len(),
         n_analysed: kept.len(),
+        non_trial_rows: trials.non_trial_rows,
         excluded,
         n_subjects: ds.n_subjects,
         n_layouts: ds.n_layouts,
@@ -498,7 +506,7 @@ pub fn run(
     options: &Options,
     out_dir: &Path,
 ) -> Result<Analysis, AnalysisError> {
-    let trials = Trials::read(paths)?;
+    let trials = Trials::read_with(paths, &options.read)?;
     let analysis = analyze(&trials, options)?;
     report::write_all(&analysis, out_dir)?;
     Ok(analysis)

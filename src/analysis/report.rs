@@ -183,6 +183,15 @@ pub fn markdown(a: &Analysis) -> String {
         sessions_phrase(a),
     );
 
+    if a.non_trial_rows > 0 {
+        let _ = writeln!(
+            s,
+            "{} row{} without layout and condition (another tool's instruction or fixation screens) {} skipped as not trials.\n",
+            a.non_trial_rows,
+            if a.non_trial_rows == 1 { "" } else { "s" },
+            if a.non_trial_rows == 1 { "was" } else { "were" }
+        );
+    }
     let _ = writeln!(s, "## Search time by condition\n");
     let published = a.conditions.iter().any(|r| r.published_mean_s.is_some());
     let _ = writeln!(
