@@ -155,6 +155,8 @@ fn marginal_means_and_pairwise_tests_agree_with_r() {
             assert_close(&format!("{what} t"), c.t, num(row, "t"));
             assert_close(&format!("{what} p"), c.p, num(row, "p"));
             assert_close(&format!("{what} p Holm"), c.p_holm, num(row, "p_holm"));
+            assert_close(&format!("{what} CI low"), c.ci95[0], num(row, "lower_cl"));
+            assert_close(&format!("{what} CI high"), c.ci95[1], num(row, "upper_cl"));
         }
     }
 }
@@ -305,4 +307,65 @@ fn replicated_sessions_agree_with_r_and_aliased_df_are_dropped_as_r_drops_them()
             && e.contains("assignment = \"random\""),
         "{e}"
     );
+}
+
+/// Generalised η² as `afex` computes it (Olejnik & Algina 2003), by hand
+/// from R's sums of squares: `SS / (SS + SSE + Σ SS of measured terms −
+/// (SS if the term is measured))`, subject, layout and the interaction
+/// (which contains layout) measured, condition manipulated.
+#[test]
+fn generalized_eta_squared_follows_the_afex_formula_on_rs_sums_of_squares() {
+    let rows = expected("expected_anova.csv");
+    let mut checked = 0;
+    let key = |r: &HashMap<String, String>| {
+        (
+            r["dataset"].clone(),
+            r["model"].clone(),
+            r["ss_type"].clone(),
+        )
+    };
+    let mut groups: Vec<(String, String, String)> = rows.iter().map(key).collect();
+    groups.dedup();
+    for g in groups {
+        let table: Vec<_> = rows.iter().filter(|r| key(r) == g).collect();
+        let sse = num(
+            table.iter().find(|r| r["term"] == "Residual").unwrap(),
+            "ss",
+        );
+        let measured = |t: &str| t != "condition";
+        let obs: f64 = table
+            .iter()
+            .filter(|r| r["term"] != "Residual" && measured(&r["term"]))
+            .map(|r| num(r, "ss"))
+            .sum();
+        let a = run(
+            &g.0,
+            SsType::from_number(g.2.parse().unwrap()).unwrap(),
+            g.1 == "interaction",
+        );
+        for r in table.iter().filter(|r| r["term"] != "Residual") {
+            let ss = num(r, "ss");
+            let own = if measured(&r["term"]) { ss } else { 0.0 };
+            let want = ss / (ss + sse + obs - own);
+            let term = if r["term"] == "layout:condition" {
+                "condition:layout"
+            } else {
+                &r["term"]
+            };
+            let got = a
+                .anova
+                .terms
+                .iter()
+                .find(|t| t.term.name() == term)
+                .unwrap();
+            assert_close(
+                &format!("{g:?} {term} generalised eta²"),
+                got.generalized_eta_sq,
+                want,
+            );
+            assert!(got.generalized_eta_sq <= got.partial_eta_sq + 1e-15);
+            checked += 1;
+        }
+    }
+    assert_eq!(checked, 51 - 12);
 }

@@ -126,6 +126,11 @@ pub struct TermRow {
     pub p: f64,
     /// Partial η², `ss / (ss + residual ss)`.
     pub partial_eta_sq: f64,
+    /// Generalised η² (Olejnik & Algina 2003) with subject, layout and the
+    /// terms containing layout as measured factors and condition as
+    /// manipulated: `ss / (δ·ss + Σ measured ss + residual ss)`, δ = 0 for
+    /// a measured term and 1 for condition (the `afex`/`ez` formula).
+    pub generalized_eta_sq: f64,
     /// Degrees of freedom of the term that the design aliases with the
     /// terms it is adjusted for, dropped as R's `anova()` and
     /// `car::Anova(type = 2)` drop them (`df` counts the rest); 0 in a
@@ -369,12 +374,41 @@ pub fn anova(
     ))
 }
 
+/// Whether `term` is a measured (not manipulated) factor for generalised
+/// η²: subjects and layouts are sampled, condition is assigned.
+#[must_use]
+pub fn is_measured(term: Term) -> bool {
+    term != Term::Condition
+}
+
+/// Generalised η² of each term of `ss` (term, SS) with `residual_ss`
+/// (Olejnik & Algina 2003, as `afex` computes it).
+#[must_use]
+pub fn generalized_eta_sq(ss: &[(Term, f64)], residual_ss: f64) -> Vec<f64> {
+    let measured: f64 = ss
+        .iter()
+        .filter(|(t, _)| is_measured(*t))
+        .map(|(_, s)| s)
+        .sum();
+    ss.iter()
+        .map(|&(t, s)| {
+            let own = if is_measured(t) { 0.0 } else { s };
+            s / (own + measured + residual_ss)
+        })
+        .collect()
+}
+
 fn table(part: Partition, ss_type: SsType, ds: &Dataset) -> AnovaTable {
     let ms_res = part.residual_ss / part.residual_df as f64;
+    let ges = generalized_eta_sq(
+        &part.ss.iter().map(|&(t, s, _)| (t, s)).collect::<Vec<_>>(),
+        part.residual_ss,
+    );
     let terms = part
         .ss
         .into_iter()
-        .map(|(term, ss, df)| {
+        .zip(ges)
+        .map(|((term, ss, df), generalized_eta_sq)| {
             let columns = match term {
                 Term::Subject => ds.n_subjects - 1,
                 Term::Layout => ds.n_layouts - 1,
@@ -391,6 +425,7 @@ fn table(part: Partition, ss_type: SsType, ds: &Dataset) -> AnovaTable {
                 f,
                 p: f_upper_tail(f, df as f64, part.residual_df as f64),
                 partial_eta_sq: ss / (ss + part.residual_ss),
+                generalized_eta_sq,
                 aliased_df: columns - df,
             }
         })

@@ -56,6 +56,9 @@ pub struct Comparison {
     pub p: f64,
     /// Holm-corrected p value.
     pub p_holm: f64,
+    /// 95% confidence interval of the difference (t on the residual df,
+    /// not adjusted for multiplicity).
+    pub ci95: [f64; 2],
 }
 
 /// Marginal means and all pairwise comparisons.
@@ -183,6 +186,7 @@ pub fn emmeans(
                 df,
                 p: t_two_sided(t, df as f64),
                 p_holm: f64::NAN,
+                ci95: [estimate - q * se, estimate + q * se],
             });
         }
     }

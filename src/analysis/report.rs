@@ -244,30 +244,38 @@ pub fn markdown(a: &Analysis) -> String {
             "search time in s"
         }
     );
-    let _ = writeln!(s, "| Source | SS | df | MS | F | p | partial η² |");
-    let _ = writeln!(s, "|---|---:|---:|---:|---:|---:|---:|");
+    let _ = writeln!(
+        s,
+        "| Source | SS | df | MS | F | p | partial η² | generalised η² |"
+    );
+    let _ = writeln!(s, "|---|---:|---:|---:|---:|---:|---:|---:|");
     for r in &t.terms {
         let _ = writeln!(
             s,
-            "| {} | {:.3} | {} | {:.4} | {:.2} | {} | {} |",
+            "| {} | {:.3} | {} | {:.4} | {:.2} | {} | {} | {} |",
             r.term,
             r.ss,
             r.df,
             r.ms,
             r.f,
             p_cell(r.p),
-            no_leading_zero(r.partial_eta_sq, 3)
+            no_leading_zero(r.partial_eta_sq, 3),
+            no_leading_zero(r.generalized_eta_sq, 3)
         );
     }
     let _ = writeln!(
         s,
-        "| Residual | {:.3} | {} | {:.4} | | | |",
+        "| Residual | {:.3} | {} | {:.4} | | | | |",
         t.residual.ss, t.residual.df, t.residual.ms
     );
     let _ = writeln!(
         s,
-        "| Total | {:.3} | {} | | | | |\n",
+        "| Total | {:.3} | {} | | | | | |\n",
         t.total.ss, t.total.df
+    );
+    let _ = writeln!(
+        s,
+        "Generalised η² (Olejnik & Algina 2003) treats subject, layout and condition:layout as measured factors and condition as manipulated.\n"
     );
     for note in aliased_notes(t) {
         let _ = writeln!(s, "**Note:** {note}\n");
@@ -300,17 +308,19 @@ pub fn markdown(a: &Analysis) -> String {
     }
     let _ = writeln!(
         s,
-        "\n| Contrast | Difference ({u}) | SE ({u}) | t | p | p (Holm) |"
+        "\n| Contrast | Difference ({u}) | SE ({u}) | 95% CI ({u}) | t | p | p (Holm) |"
     );
-    let _ = writeln!(s, "|---|---:|---:|---:|---:|---:|");
+    let _ = writeln!(s, "|---|---:|---:|---:|---:|---:|---:|");
     for c in &a.pairwise {
         let _ = writeln!(
             s,
-            "| {} − {} | {:.3} | {:.3} | {:.2} | {} | {} |",
+            "| {} − {} | {:.3} | {:.3} | [{:.3}, {:.3}] | {:.2} | {} | {} |",
             c.a,
             c.b,
             c.estimate,
             c.se,
+            c.ci95[0],
+            c.ci95[1],
             c.t,
             p_cell(c.p),
             p_cell(c.p_holm)
@@ -549,32 +559,40 @@ pub fn conditions_csv(a: &Analysis) -> String {
 #[must_use]
 pub fn anova_csv(a: &Analysis) -> String {
     let t = &a.anova;
-    let mut s = String::from("term,ss,df,ms,f,p,partial_eta_sq,aliased_df\n");
+    let mut s = String::from("term,ss,df,ms,f,p,partial_eta_sq,generalized_eta_sq,aliased_df\n");
     for r in &t.terms {
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{},{}",
-            r.term, r.ss, r.df, r.ms, r.f, r.p, r.partial_eta_sq, r.aliased_df
+            "{},{},{},{},{},{},{},{},{}",
+            r.term,
+            r.ss,
+            r.df,
+            r.ms,
+            r.f,
+            r.p,
+            r.partial_eta_sq,
+            r.generalized_eta_sq,
+            r.aliased_df
         );
     }
     let _ = writeln!(
         s,
-        "Residual,{},{},{},,,,",
+        "Residual,{},{},{},,,,,",
         t.residual.ss, t.residual.df, t.residual.ms
     );
-    let _ = writeln!(s, "Total,{},{},,,,,", t.total.ss, t.total.df);
+    let _ = writeln!(s, "Total,{},{},,,,,,", t.total.ss, t.total.df);
     s
 }
 
 /// `pairwise.csv`: the comparisons of marginal means.
 #[must_use]
 pub fn pairwise_csv(a: &Analysis) -> String {
-    let mut s = String::from("a,b,estimate,se,t,df,p,p_holm\n");
+    let mut s = String::from("a,b,estimate,se,t,df,p,p_holm,ci95_low,ci95_high\n");
     for c in &a.pairwise {
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{},{}",
-            c.a, c.b, c.estimate, c.se, c.t, c.df, c.p, c.p_holm
+            "{},{},{},{},{},{},{},{},{},{}",
+            c.a, c.b, c.estimate, c.se, c.t, c.df, c.p, c.p_holm, c.ci95[0], c.ci95[1]
         );
     }
     s
@@ -637,20 +655,21 @@ pub fn terminal(a: &Analysis) -> String {
     );
     let _ = writeln!(
         s,
-        "{:<17} {:>14} {:>8} {:>12} {:>9} {:>9} {:>7}",
-        "source", "SS", "df", "MS", "F", "p", "ηp²"
+        "{:<17} {:>14} {:>8} {:>12} {:>9} {:>9} {:>7} {:>7}",
+        "source", "SS", "df", "MS", "F", "p", "ηp²", "ηG²"
     );
     for r in &t.terms {
         let _ = writeln!(
             s,
-            "{:<17} {:>14.4} {:>8} {:>12.5} {:>9.3} {:>9} {:>7.3}",
+            "{:<17} {:>14.4} {:>8} {:>12.5} {:>9.3} {:>9} {:>7.3} {:>7.3}",
             r.term.name(),
             r.ss,
             r.df,
             r.ms,
             r.f,
             p_cell(r.p),
-            r.partial_eta_sq
+            r.partial_eta_sq,
+            r.generalized_eta_sq
         );
     }
     let _ = writeln!(
