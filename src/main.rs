@@ -161,6 +161,9 @@ struct AnalyzeArgs {
     /// Drop trials whose search time exceeds S seconds
     #[arg(long, value_name = "S", value_parser = positive_f64)]
     max_rt: Option<f64>,
+    /// Drop trials whose search time is below S seconds (anticipations)
+    #[arg(long, value_name = "S", value_parser = positive_f64)]
+    min_rt: Option<f64>,
     /// Analyse ln(rt_s) (the per-condition table stays in seconds)
     #[arg(long)]
     log_rt: bool,
@@ -501,6 +504,7 @@ fn analyze(args: AnalyzeArgs) -> Result<()> {
         ss_type: args.ss_type,
         include_misses: args.include_misses,
         max_rt_s: args.max_rt,
+        min_rt_s: args.min_rt,
         log_rt: args.log_rt,
         interaction: args.interaction,
         published: analysis::options_for_data(&data).published,

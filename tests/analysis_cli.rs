@@ -845,3 +845,35 @@ fn psychopy_and_jspsych_files_read_with_column_maps_give_the_native_analysis() {
         assert_eq!(run.status.code(), Some(2), "{bad:?}");
     }
 }
+
+#[test]
+fn min_rt_drops_anticipations_and_counts_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = fixture("unbalanced.csv");
+    let text = std::fs::read_to_string(&data).unwrap();
+    // Hits faster than 1.5 s in the fixture, counted independently.
+    let fast = text
+        .lines()
+        .skip(1)
+        .filter(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            f[5] == "1" && f[4].parse::<f64>().unwrap() < 1.5
+        })
+        .count();
+    assert!(fast > 0);
+    let json = analyze_json(
+        dir.path(),
+        "o",
+        &[data.to_str().unwrap(), "--min-rt", "1.5"],
+    );
+    assert_eq!(json["excluded"]["min_rt"], fast);
+    assert_eq!(
+        json["n_analysed"].as_u64().unwrap() as usize,
+        106 - 5 - fast
+    );
+    let md = std::fs::read_to_string(dir.path().join("o/report.md")).unwrap();
+    assert!(
+        md.contains(&format!("{fast} shorter than 1.5 s (anticipations)")),
+        "{md}"
+    );
+}

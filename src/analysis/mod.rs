@@ -79,6 +79,8 @@ pub struct Options {
     pub include_misses: bool,
     /// Drop trials with a search time above this, s.
     pub max_rt_s: Option<f64>,
+    /// Drop trials with a search time below this, s (anticipations).
+    pub min_rt_s: Option<f64>,
     /// Analyse ln(rt_s) instead of rt_s (the table stays in seconds).
     pub log_rt: bool,
     /// Add the condition × layout interaction to the ANOVA.
@@ -117,6 +119,7 @@ impl Default for Options {
             ss_type: SsType::III,
             include_misses: false,
             max_rt_s: None,
+            min_rt_s: None,
             log_rt: false,
             interaction: false,
             published: false,
@@ -136,6 +139,8 @@ pub struct Excluded {
     pub misses: usize,
     /// Trials longer than `--max-rt`.
     pub max_rt: usize,
+    /// Trials shorter than `--min-rt` (anticipations).
+    pub min_rt: usize,
     /// Search times above [`MAX_PLAUSIBLE_RT_S`]: recording errors, not
     /// searches (always excluded, so one absurd value cannot swamp every
     /// mean and the figure's axis).
@@ -301,6 +306,8 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
             excluded.implausible += 1;
         } else if options.max_rt_s.is_some_and(|max| rt > max) {
             excluded.max_rt += 1;
+        } else if options.min_rt_s.is_some_and(|min| rt < min) {
+            excluded.min_rt += 1;
         } else {
             kept.push(i);
         }

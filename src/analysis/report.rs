@@ -163,6 +163,13 @@ pub fn markdown(a: &Analysis) -> String {
     if let Some(max) = a.options.max_rt_s {
         let _ = write!(excluded, ", {} longer than {max} s", a.excluded.max_rt);
     }
+    if let Some(min) = a.options.min_rt_s {
+        let _ = write!(
+            excluded,
+            ", {} shorter than {min} s (anticipations)",
+            a.excluded.min_rt
+        );
+    }
     if a.excluded.implausible > 0 {
         let _ = write!(
             excluded,
@@ -613,8 +620,8 @@ pub fn terminal(a: &Analysis) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "{} trials, {} analysed ({} subjects, {} layouts, {}); excluded {} misses, {} over --max-rt, {} implausible\n",
-        a.n_trials, a.n_analysed, a.n_subjects, a.n_layouts, sessions_phrase(a), a.excluded.misses, a.excluded.max_rt, a.excluded.implausible
+        "{} trials, {} analysed ({} subjects, {} layouts, {}); excluded {} misses, {} over --max-rt, {} under --min-rt, {} implausible\n",
+        a.n_trials, a.n_analysed, a.n_subjects, a.n_layouts, sessions_phrase(a), a.excluded.misses, a.excluded.max_rt, a.excluded.min_rt, a.excluded.implausible
     );
     let published = a.conditions.iter().any(|r| r.published_mean_s.is_some());
     let _ = writeln!(
