@@ -188,6 +188,9 @@ struct AnalyzeArgs {
     /// Drop trials whose search time exceeds S seconds
     #[arg(long, value_name = "S", value_parser = MAX_RT_S.parser())]
     max_rt: Option<f64>,
+    /// Drop trials whose search time is below S seconds (anticipations)
+    #[arg(long, value_name = "S", value_parser = positive_f64)]
+    min_rt: Option<f64>,
     /// Analyse ln(rt_s) (the per-condition table stays in seconds)
     #[arg(long)]
     log_rt: bool,
@@ -206,6 +209,17 @@ struct AnalyzeArgs {
     /// Fit the mixed model by maximum likelihood instead of REML
     #[arg(long)]
     ml: bool,
+    /// Read column OURS from the file's column THEIRS, e.g. --column
+    /// subject=participant --column rt_s=mouse.time (repeatable; OURS is
+    /// subject, layout, condition, rt_s, hit, session, trial or practice)
+    #[arg(long = "column", value_name = "OURS=THEIRS")]
+    columns: Vec<analysis::data::ColumnMapping>,
+    /// The unit of the search-time column: s or ms
+    #[arg(long, value_name = "s|ms", default_value = "s")]
+    rt_unit: analysis::data::RtUnit,
+    /// The file's condition labels, e.g. "orig=Original,blur=Blurry"
+    #[arg(long, value_name = "LABEL=CONDITION,...")]
+    condition_map: Option<analysis::data::ConditionMap>,
 }
 
 fn parse_ss_type(s: &str) -> Result<SsType, String> {
@@ -576,12 +590,18 @@ fn analyze(args: AnalyzeArgs) -> Result<()> {
         ss_type: args.ss_type,
         include_misses: args.include_misses,
         max_rt_s: args.max_rt,
+        min_rt_s: args.min_rt,
         log_rt: args.log_rt,
         interaction: args.interaction,
         published: analysis::options_for_data(&data).published,
         model: args.model,
         random: args.random,
         reml: !args.ml,
+        read: analysis::data::ReadOptions {
+            columns: args.columns,
+            rt_unit: args.rt_unit,
+            conditions: args.condition_map.unwrap_or_default(),
+        },
     };
     // The library's errors already name file and line; no extra context.
     let result = analysis::run(&data, &options, &out)?;

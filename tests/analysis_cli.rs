@@ -242,13 +242,13 @@ fn bad_values_are_rejected_naming_file_and_line() {
     assert_rejected(
         &spoil(7, "S1,0,L0,Sharp,1.2,2"),
         &[],
-        "trials.csv:7: column hit: expected 1 or 0, found \"2\"",
+        "trials.csv:7: column hit: expected 1 or 0 (or true or false), found \"2\"",
     );
     assert_rejected(&spoil(8, "S1,1,L1,Sharpest,1.2,1"), &[], "trials.csv:8: column condition: expected one of Original, Blurry, Blurrier, Sharp, Sharper, found \"Sharpest\"");
     assert_rejected(
         &spoil(9, "S1,1,L1,Blurrier,1.2,1"),
         &[],
-        "trials.csv:9: duplicate trial: subject S1, layout L1, condition Blurrier already at",
+        "trials.csv:9: duplicate trial: subject S1, trial 1 (layout L1, Blurrier) already at ",
     );
 }
 
@@ -539,4 +539,341 @@ fn a_failed_write_keeps_the_old_report_and_leaves_no_temporary() {
     assert!(names.iter().all(|n| !n.ends_with(".tmp")), "{names:?}");
     let err = String::from_utf8_lossy(&run.stderr);
     assert!(err.contains("report.json"), "{err}");
+}
+
+/// A session file as `texsearch run` writes it (every column of
+/// [`texsearch::experiment::session::COLUMNS`]): subject `s` of a latin
+/// square over 10 layouts, the same conditions in every session.
+fn session_csv(s: usize, session: u32) -> String {
+    use texsearch::experiment::session::COLUMNS;
+    let conds = ["Original", "Blurry", "Blurrier", "Sharp", "Sharper"];
+    let mut text = COLUMNS.join(",") + "\n";
+    for t in 1..=10usize {
+        let layout = (t * 3 + s) % 10;
+        let rt = 1.5
+            + 0.1 * s as f64
+            + 0.03 * layout as f64
+            + 0.2 * f64::from(session)
+            + ((t * 7 + s * 5 + session as usize) % 6) as f64 * 0.15;
+        let value = |column: &str| -> String {
+            match column {
+                "subject" => format!("0{s}"),
+                "session" => session.to_string(),
+                "run" => "1".into(),
+                "trial" => t.to_string(),
+                "layout" => format!("scene{layout:02}"),
+                "condition" => conds[(s + layout) % 5].into(),
+                "image" => format!("scene{layout:02}_x.png"),
+                "outcome" => "hit".into(),
+                "hit" => "1".into(),
+                "rt_s" => format!("{rt:.3}"),
+                "practice" => "0".into(),
+                "flags" => String::new(),
+                _ => "0".into(),
+            }
+        };
+        text += &COLUMNS.map(value).join(",");
+        text.push('\n');
+    }
+    text
+}
+
+#[test]
+fn sessions_one_and_two_of_the_same_subjects_are_pooled() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("experiments/texture-search/data");
+    std::fs::create_dir_all(&data).unwrap();
+    for s in 1..=5 {
+        for session in [1, 2] {
+            std::fs::write(
+                data.join(format!("sub-0{s}_ses-{session}.csv")),
+                session_csv(s, session),
+            )
+            .unwrap();
+        }
+    }
+    let run = texsearch(dir.path(), &["analyze", "experiments/texture-search/data"]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let out = dir.path().join("analysis/texture-search");
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(json["n_analysed"], 100);
+    assert_eq!(json["n_sessions"], 10);
+    assert_eq!(json["sessions"], serde_json::json!(["1", "2"]));
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        md.contains("100 analysed (5 subjects, 10 layouts, 10 sessions pooled (sessions 1 and 2))"),
+        "{md}"
+    );
+
+    // The interaction on the replicated cells: type II drops the 4 df the
+    // latin square aliases with subject and says so; type III refuses.
+    let run = texsearch(
+        dir.path(),
+        &[
+            "analyze",
+            "experiments/texture-search/data",
+            "--interaction",
+            "--ss-type",
+            "2",
+            "--out",
+            "o2",
+        ],
+    );
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let md = std::fs::read_to_string(dir.path().join("o2/report.md")).unwrap();
+    assert!(
+        md.contains("4 of the 36 degrees of freedom of condition:layout are aliased with subject, layout and condition in this design and were dropped: condition:layout is tested on the remaining 32"),
+        "{md}"
+    );
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("o2/report.json")).unwrap()).unwrap();
+    assert_eq!(json["anova"]["terms"][3]["df"], 32);
+    assert_eq!(json["anova"]["terms"][3]["aliased_df"], 4);
+    assert_eq!(json["anova"]["terms"][0]["aliased_df"], 4);
+    let run = texsearch(
+        dir.path(),
+        &[
+            "analyze",
+            "experiments/texture-search/data",
+            "--interaction",
+            "--out",
+            "o3",
+        ],
+    );
+    let stderr = String::from_utf8(run.stderr).unwrap();
+    assert!(!run.status.success());
+    assert!(
+        stderr.contains("type III sums of squares are not defined")
+            && stderr.contains("assignment = \"random\""),
+        "{stderr}"
+    );
+    assert!(!dir.path().join("o3").exists());
+
+    // The same session file given twice is still a duplicate, naming both
+    // lines.
+    let one = "experiments/texture-search/data/sub-01_ses-1.csv";
+    let run = texsearch(dir.path(), &["analyze", one, one, "--out", "o4"]);
+    let stderr = String::from_utf8(run.stderr).unwrap();
+    assert!(
+        stderr.contains(&format!(
+            "{one}:2: duplicate trial: subject 01, session 1, trial 1 (layout scene04, Original) already at {one}:2"
+        )),
+        "{stderr}"
+    );
+}
+
+/// Runs `analyze` with `args` into `dir/<out>` and returns report.json.
+fn analyze_json(dir: &Path, out: &str, args: &[&str]) -> serde_json::Value {
+    let out_dir = dir.join(out);
+    let mut all = vec!["analyze", "--out", out_dir.to_str().unwrap()];
+    all.extend(args);
+    let run = texsearch(dir, &all);
+    assert!(
+        run.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    serde_json::from_slice(&std::fs::read(out_dir.join("report.json")).unwrap()).unwrap()
+}
+
+/// The numbers of two analyses that must agree (everything but the files
+/// and options).
+fn assert_same_numbers(a: &serde_json::Value, b: &serde_json::Value, what: &str) {
+    for key in ["n_analysed", "n_subjects", "n_layouts", "excluded"] {
+        assert_eq!(a[key], b[key], "{what}: {key}");
+    }
+    let close = |x: &serde_json::Value, y: &serde_json::Value, k: &str| {
+        let (x, y) = (x.as_f64().unwrap(), y.as_f64().unwrap());
+        assert!(
+            (x - y).abs() <= 1e-12 * x.abs().max(1.0),
+            "{what}: {k} {x} vs {y}"
+        );
+    };
+    for (x, y) in a["conditions"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(b["conditions"].as_array().unwrap())
+    {
+        assert_eq!(x["condition"], y["condition"], "{what}");
+        assert_eq!(x["n"], y["n"], "{what}");
+        close(&x["mean_s"], &y["mean_s"], "mean_s");
+    }
+    for (x, y) in a["anova"]["terms"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(b["anova"]["terms"].as_array().unwrap())
+    {
+        close(&x["ss"], &y["ss"], "ss");
+        close(&x["p"], &y["p"], "p");
+    }
+}
+
+#[test]
+fn psychopy_and_jspsych_files_read_with_column_maps_give_the_native_analysis() {
+    let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/other-tools");
+    let dir = tempfile::tempdir().unwrap();
+    let native = analyze_json(
+        dir.path(),
+        "native",
+        &[fixtures.join("native.csv").to_str().unwrap()],
+    );
+    assert_eq!(native["n_analysed"], 19);
+    assert_eq!(native["excluded"]["misses"], 1);
+
+    let psychopy = analyze_json(
+        dir.path(),
+        "psychopy",
+        &[
+            fixtures.join("psychopy").to_str().unwrap(),
+            "--column",
+            "subject=participant",
+            "--column",
+            "layout=scene",
+            "--column",
+            "condition=cond",
+            "--column",
+            "rt_s=mouse.time",
+            "--column",
+            "hit=correct",
+            "--column",
+            "trial=trials.thisN",
+            "--condition-map",
+            "orig=Original,blur1=Blurry,blur2=Blurrier,sharp1=Sharp,sharp2=Sharper",
+        ],
+    );
+    assert_same_numbers(&psychopy, &native, "PsychoPy");
+    // One instructions row per session file.
+    assert_eq!(psychopy["non_trial_rows"], 4);
+    assert_eq!(
+        psychopy["options"]["read"]["columns"][3]["theirs"],
+        "mouse.time"
+    );
+
+    let jspsych = analyze_json(
+        dir.path(),
+        "jspsych",
+        &[
+            fixtures.join("jspsych").to_str().unwrap(),
+            "--column",
+            "subject=subject_id",
+            "--column",
+            "layout=scene",
+            "--column",
+            "condition=emphasis",
+            "--column",
+            "rt_s=rt",
+            "--column",
+            "hit=correct",
+            "--column",
+            "trial=trial_index",
+            "--rt-unit",
+            "ms",
+            "--condition-map",
+            "original=Original,blurry-1=Blurry,blurry-2=Blurrier,sharp-1=Sharp,sharp-2=Sharper",
+        ],
+    );
+    assert_same_numbers(&jspsych, &native, "jsPsych");
+    // An instructions screen and five fixation crosses per subject.
+    assert_eq!(jspsych["non_trial_rows"], 4 * 6);
+    let md = std::fs::read_to_string(dir.path().join("jspsych/report.md")).unwrap();
+    assert!(md.contains("24 rows without layout and condition"), "{md}");
+
+    // Without the map, the first unknown label is an error that names the
+    // mapped column and the labels the map would allow.
+    let run = texsearch(
+        dir.path(),
+        &[
+            "analyze",
+            fixtures.join("psychopy").to_str().unwrap(),
+            "--column",
+            "subject=participant",
+            "--column",
+            "layout=scene",
+            "--column",
+            "condition=cond",
+            "--column",
+            "rt_s=mouse.time",
+            "--column",
+            "hit=correct",
+            "--condition-map",
+            "orig=Original",
+            "--out",
+            "x",
+        ],
+    );
+    let stderr = String::from_utf8(run.stderr).unwrap();
+    assert!(
+        stderr.contains(":3: column cond (condition): expected one of Original, Blurry, Blurrier, Sharp, Sharper or a --condition-map label (orig), found \"sharp2\""),
+        "{stderr}"
+    );
+    // A mapped column the file lacks is named as the file would name it.
+    let run = texsearch(
+        dir.path(),
+        &[
+            "analyze",
+            fixtures.join("native.csv").to_str().unwrap(),
+            "--column",
+            "rt_s=mouse.time",
+            "--out",
+            "x",
+        ],
+    );
+    let stderr = String::from_utf8(run.stderr).unwrap();
+    assert!(
+        stderr.contains("native.csv:1: missing column mouse.time (for rt_s)"),
+        "{stderr}"
+    );
+    // Malformed option strings are refused by the argument parser.
+    for bad in [
+        ["--column", "rt=mouse.time"],
+        ["--column", "rt_s"],
+        ["--rt-unit", "us"],
+        ["--condition-map", "orig=Sharpest"],
+    ] {
+        let run = texsearch(dir.path(), &["analyze", "native.csv", bad[0], bad[1]]);
+        assert_eq!(run.status.code(), Some(2), "{bad:?}");
+    }
+}
+
+#[test]
+fn min_rt_drops_anticipations_and_counts_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = fixture("unbalanced.csv");
+    let text = std::fs::read_to_string(&data).unwrap();
+    // Hits faster than 1.5 s in the fixture, counted independently.
+    let fast = text
+        .lines()
+        .skip(1)
+        .filter(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            f[5] == "1" && f[4].parse::<f64>().unwrap() < 1.5
+        })
+        .count();
+    assert!(fast > 0);
+    let json = analyze_json(
+        dir.path(),
+        "o",
+        &[data.to_str().unwrap(), "--min-rt", "1.5"],
+    );
+    assert_eq!(json["excluded"]["min_rt"], fast);
+    assert_eq!(
+        json["n_analysed"].as_u64().unwrap() as usize,
+        106 - 5 - fast
+    );
+    let md = std::fs::read_to_string(dir.path().join("o/report.md")).unwrap();
+    assert!(
+        md.contains(&format!("{fast} shorter than 1.5 s (anticipations)")),
+        "{md}"
+    );
 }

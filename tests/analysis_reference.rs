@@ -155,6 +155,8 @@ fn marginal_means_and_pairwise_tests_agree_with_r() {
             assert_close(&format!("{what} t"), c.t, num(row, "t"));
             assert_close(&format!("{what} p"), c.p, num(row, "p"));
             assert_close(&format!("{what} p Holm"), c.p_holm, num(row, "p_holm"));
+            assert_close(&format!("{what} CI low"), c.ci95[0], num(row, "lower_cl"));
+            assert_close(&format!("{what} CI high"), c.ci95[1], num(row, "upper_cl"));
         }
     }
 }
@@ -231,4 +233,139 @@ fn results_do_not_depend_on_row_order_or_level_order() {
             assert_close(&format!("EMM {}", x.condition), x.emm, y.emm);
         }
     }
+}
+
+/// The replicated designs of `make_sessions.R`: two sessions of the same
+/// subjects, latin-square (4 df of condition:layout aliased with subject)
+/// and random assignment. Every table R computes agrees; where R's
+/// `car::Anova(type = 3)` refuses, so does the analysis.
+#[test]
+fn replicated_sessions_agree_with_r_and_aliased_df_are_dropped_as_r_drops_them() {
+    let rows = expected("expected_sessions_anova.csv");
+    let mut checked = 0;
+    for row in &rows {
+        let dataset = &row["dataset"];
+        let interaction = row["model"] == "interaction";
+        let ss_type = SsType::from_number(row["ss_type"].parse().unwrap()).unwrap();
+        let trials = Trials::read(&[fixture(&format!("{dataset}.csv"))]).unwrap();
+        let options = Options {
+            ss_type,
+            interaction,
+            ..Options::default()
+        };
+        let a = analyze(&trials, &options).unwrap();
+        assert_eq!(a.n_sessions, trials.subject_ids.len() * 2, "{dataset}");
+        assert_eq!(a.sessions, ["1", "2"]);
+        let what = format!(
+            "{dataset} {} type {}: {}",
+            row["model"], row["ss_type"], row["term"]
+        );
+        if row["term"] == "Residual" {
+            assert_close(&what, a.anova.residual.ss, num(row, "ss"));
+            assert_eq!(a.anova.residual.df as f64, num(row, "df"), "{what}");
+        } else {
+            let term = if row["term"] == "layout:condition" {
+                "condition:layout"
+            } else {
+                &row["term"]
+            };
+            let got = a
+                .anova
+                .terms
+                .iter()
+                .find(|t| t.term.name() == term)
+                .unwrap();
+            assert_close(&format!("{what} SS"), got.ss, num(row, "ss"));
+            assert_eq!(got.df as f64, num(row, "df"), "{what} df");
+            assert_close(&format!("{what} F"), got.f, num(row, "f"));
+            assert_close(&format!("{what} p"), got.p, num(row, "p"));
+            // R's NA coefficients all belong to the interaction; type II
+            // takes as many df from subject, which it adjusts for it.
+            let aliased = num(row, "aliased") as usize;
+            let want = match (term, ss_type) {
+                ("condition:layout", _) | ("subject", SsType::II) => aliased,
+                _ => 0,
+            };
+            assert_eq!(got.aliased_df, want, "{what} aliased df");
+        }
+        checked += 1;
+    }
+    // latin: 2 models × (3 + 2 types); random: 2 models × 3 types.
+    assert_eq!(checked, 4 * 3 + 5 * 2 + 4 * 3 + 5 * 3);
+    let latin = Trials::read(&[fixture("sessions-latin.csv")]).unwrap();
+    let e = analyze(
+        &latin,
+        &Options {
+            interaction: true,
+            ..Options::default()
+        },
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("type III sums of squares are not defined for this design: 4 of the 36 degrees of freedom of condition:layout are aliased")
+            && e.contains("assignment = \"random\""),
+        "{e}"
+    );
+}
+
+/// Generalised η² as `afex` computes it (Olejnik & Algina 2003), by hand
+/// from R's sums of squares: `SS / (SS + SSE + Σ SS of measured terms −
+/// (SS if the term is measured))`, subject, layout and the interaction
+/// (which contains layout) measured, condition manipulated.
+#[test]
+fn generalized_eta_squared_follows_the_afex_formula_on_rs_sums_of_squares() {
+    let rows = expected("expected_anova.csv");
+    let mut checked = 0;
+    let key = |r: &HashMap<String, String>| {
+        (
+            r["dataset"].clone(),
+            r["model"].clone(),
+            r["ss_type"].clone(),
+        )
+    };
+    let mut groups: Vec<(String, String, String)> = rows.iter().map(key).collect();
+    groups.dedup();
+    for g in groups {
+        let table: Vec<_> = rows.iter().filter(|r| key(r) == g).collect();
+        let sse = num(
+            table.iter().find(|r| r["term"] == "Residual").unwrap(),
+            "ss",
+        );
+        let measured = |t: &str| t != "condition";
+        let obs: f64 = table
+            .iter()
+            .filter(|r| r["term"] != "Residual" && measured(&r["term"]))
+            .map(|r| num(r, "ss"))
+            .sum();
+        let a = run(
+            &g.0,
+            SsType::from_number(g.2.parse().unwrap()).unwrap(),
+            g.1 == "interaction",
+        );
+        for r in table.iter().filter(|r| r["term"] != "Residual") {
+            let ss = num(r, "ss");
+            let own = if measured(&r["term"]) { ss } else { 0.0 };
+            let want = ss / (ss + sse + obs - own);
+            let term = if r["term"] == "layout:condition" {
+                "condition:layout"
+            } else {
+                &r["term"]
+            };
+            let got = a
+                .anova
+                .terms
+                .iter()
+                .find(|t| t.term.name() == term)
+                .unwrap();
+            assert_close(
+                &format!("{g:?} {term} generalised eta²"),
+                got.generalized_eta_sq,
+                want,
+            );
+            assert!(got.generalized_eta_sq <= got.partial_eta_sq + 1e-15);
+            checked += 1;
+        }
+    }
+    assert_eq!(checked, 51 - 12);
 }

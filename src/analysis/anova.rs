@@ -66,6 +66,16 @@ pub enum ModelError {
         /// The terms before it in model order.
         earlier: Vec<Term>,
     },
+    /// Type III sums of squares of a design that aliases part of
+    /// condition × layout: each term given all others is not defined when
+    /// some of the interaction's columns are combinations of the others.
+    #[error("type III sums of squares are not defined for this design: {aliased} of the {columns} degrees of freedom of condition:layout are aliased with subject, layout and condition (with assignment = \"latin-square\" each condition × layout cell is seen by one group of subjects); use --ss-type 2 or 1, which test the estimable rest as R's anova() and car::Anova(type = 2) do, or collect the data with assignment = \"random\" in the experiment file")]
+    AliasedTypeIII {
+        /// Aliased columns of the interaction.
+        aliased: usize,
+        /// Its columns.
+        columns: usize,
+    },
     /// The interaction needs every condition × layout cell observed.
     #[error("condition:layout cannot be estimated: {empty} condition × layout cell{} without trials, e.g. layout {layout} in {condition}", if *empty == 1 { "" } else { "s" })]
     EmptyCells {
@@ -116,6 +126,16 @@ pub struct TermRow {
     pub p: f64,
     /// Partial η², `ss / (ss + residual ss)`.
     pub partial_eta_sq: f64,
+    /// Generalised η² (Olejnik & Algina 2003) with subject, layout and the
+    /// terms containing layout as measured factors and condition as
+    /// manipulated: `ss / (δ·ss + Σ measured ss + residual ss)`, δ = 0 for
+    /// a measured term and 1 for condition (the `afex`/`ez` formula).
+    pub generalized_eta_sq: f64,
+    /// Degrees of freedom of the term that the design aliases with the
+    /// terms it is adjusted for, dropped as R's `anova()` and
+    /// `car::Anova(type = 2)` drop them (`df` counts the rest); 0 in a
+    /// design that separates every term.
+    pub aliased_df: usize,
 }
 
 /// The residual (error) row.
@@ -185,12 +205,21 @@ fn explicit_terms(interaction: bool) -> Vec<Term> {
     t
 }
 
-/// Fails with the first term (in model order) that has aliased columns.
-fn check_aliasing(fit: &Fit) -> Result<(), ModelError> {
+/// Fails with the first main-effect term that has aliased columns, and with
+/// an interaction that is aliased entirely, or in part under type III. An
+/// interaction aliased in part is tested on its estimable columns.
+fn check_aliasing(fit: &Fit, ss_type: SsType) -> Result<(), ModelError> {
     let mut earlier = vec![Term::Subject];
     for (term, cols) in fit.blocks() {
         let aliased = fit.n_aliased(*term);
-        if aliased > 0 {
+        let partial_interaction = *term == Term::ConditionLayout && aliased < cols.len();
+        if aliased > 0 && partial_interaction && ss_type == SsType::III {
+            return Err(ModelError::AliasedTypeIII {
+                aliased,
+                columns: cols.len(),
+            });
+        }
+        if aliased > 0 && !partial_interaction {
             return Err(ModelError::Aliased {
                 term: *term,
                 aliased,
@@ -227,6 +256,7 @@ fn check_cells(
 
 /// The sums of squares and dfs the table is built from, before F and p.
 struct Partition {
+    /// Term, SS, df.
     ss: Vec<(Term, f64, usize)>,
     residual_ss: f64,
     residual_df: usize,
@@ -252,7 +282,7 @@ pub fn anova(
     }
     let explicit = explicit_terms(interaction);
     let full = within.fit(&explicit);
-    check_aliasing(&full)?;
+    check_aliasing(&full, ss_type)?;
     let n = ds.len();
     let rank = full.rank();
     if rank >= n {
@@ -277,10 +307,12 @@ pub fn anova(
         (fit.sequential_ss(t), fit.df(t))
     };
     // Subject is absorbed, so its adjusted SS is the rise in residual SS
-    // when it is left out (both residual sums computed from residuals).
+    // when it is left out (both residual sums computed from residuals), on
+    // the rise in rank: an interaction aliased with subject takes some of
+    // subject's df.
     let subject_adjusted = || {
         let without = Projected::new(ds, Absorb::Intercept, interaction).fit(&explicit);
-        (without.residual_ss(ds) - residual_ss, ds.n_subjects - 1)
+        (without.residual_ss(ds) - residual_ss, rank - without.rank())
     };
     let (sub, lay, con, cl) = (
         Term::Subject,
@@ -342,12 +374,47 @@ pub fn anova(
     ))
 }
 
+/// Whether `term` is a measured (not manipulated) factor for generalised
+/// η²: subjects and layouts are sampled, condition is assigned.
+#[must_use]
+pub fn is_measured(term: Term) -> bool {
+    term != Term::Condition
+}
+
+/// Generalised η² of each term of `ss` (term, SS) with `residual_ss`
+/// (Olejnik & Algina 2003, as `afex` computes it).
+#[must_use]
+pub fn generalized_eta_sq(ss: &[(Term, f64)], residual_ss: f64) -> Vec<f64> {
+    let measured: f64 = ss
+        .iter()
+        .filter(|(t, _)| is_measured(*t))
+        .map(|(_, s)| s)
+        .sum();
+    ss.iter()
+        .map(|&(t, s)| {
+            let own = if is_measured(t) { 0.0 } else { s };
+            s / (own + measured + residual_ss)
+        })
+        .collect()
+}
+
 fn table(part: Partition, ss_type: SsType, ds: &Dataset) -> AnovaTable {
     let ms_res = part.residual_ss / part.residual_df as f64;
+    let ges = generalized_eta_sq(
+        &part.ss.iter().map(|&(t, s, _)| (t, s)).collect::<Vec<_>>(),
+        part.residual_ss,
+    );
     let terms = part
         .ss
         .into_iter()
-        .map(|(term, ss, df)| {
+        .zip(ges)
+        .map(|((term, ss, df), generalized_eta_sq)| {
+            let columns = match term {
+                Term::Subject => ds.n_subjects - 1,
+                Term::Layout => ds.n_layouts - 1,
+                Term::Condition => ds.n_conditions - 1,
+                Term::ConditionLayout => (ds.n_layouts - 1) * (ds.n_conditions - 1),
+            };
             let ms = ss / df as f64;
             let f = ms / ms_res;
             TermRow {
@@ -358,6 +425,8 @@ fn table(part: Partition, ss_type: SsType, ds: &Dataset) -> AnovaTable {
                 f,
                 p: f_upper_tail(f, df as f64, part.residual_df as f64),
                 partial_eta_sq: ss / (ss + part.residual_ss),
+                generalized_eta_sq,
+                aliased_df: columns - df,
             }
         })
         .collect();

@@ -28,6 +28,174 @@ use crate::condition::Condition;
 /// The columns every trial file must have.
 pub const REQUIRED_COLUMNS: [&str; 5] = ["subject", "layout", "condition", "rt_s", "hit"];
 
+/// The columns the reader knows: the required ones, then those it uses
+/// where present.
+pub const KNOWN_COLUMNS: [&str; 8] = [
+    "subject",
+    "layout",
+    "condition",
+    "rt_s",
+    "hit",
+    "session",
+    "trial",
+    "practice",
+];
+
+/// One `--column OURS=THEIRS`: read our column `ours` from the file's
+/// column `theirs` (e.g. `subject=participant`, `rt_s=mouse.time`).
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+pub struct ColumnMapping {
+    /// One of [`KNOWN_COLUMNS`].
+    pub ours: &'static str,
+    /// The file's column name.
+    pub theirs: String,
+}
+
+/// Why an option string for the reader is malformed.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct OptionError(String);
+
+impl std::str::FromStr for ColumnMapping {
+    type Err = OptionError;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let (ours, theirs) = s.split_once('=').ok_or_else(|| {
+            OptionError(format!(
+                "expected OURS=THEIRS (e.g. subject=participant), got {s:?}"
+            ))
+        })?;
+        let ours = KNOWN_COLUMNS
+            .iter()
+            .find(|c| **c == ours.trim())
+            .ok_or_else(|| {
+                OptionError(format!(
+                    "{:?} is not a column the analysis reads (one of {})",
+                    ours.trim(),
+                    KNOWN_COLUMNS.join(", ")
+                ))
+            })?;
+        let theirs = theirs.trim();
+        if theirs.is_empty() || theirs.len() > 200 {
+            return Err(OptionError(format!(
+                "--column {ours}=: expected the file's column name (1 to 200 characters)"
+            )));
+        }
+        Ok(ColumnMapping {
+            ours,
+            theirs: theirs.to_string(),
+        })
+    }
+}
+
+/// The unit of the search-time column.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RtUnit {
+    /// Seconds (this crate's session files, PsychoPy).
+    #[default]
+    S,
+    /// Milliseconds (jsPsych, E-Prime, many web tools).
+    Ms,
+}
+
+impl RtUnit {
+    /// Units per second. Values are divided by it: 2256 / 1000 is the
+    /// double nearest 2.256, 2256 × 0.001 is not.
+    #[must_use]
+    pub fn per_second(self) -> f64 {
+        match self {
+            RtUnit::S => 1.0,
+            RtUnit::Ms => 1000.0,
+        }
+    }
+}
+
+impl std::str::FromStr for RtUnit {
+    type Err = OptionError;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "s" => Ok(RtUnit::S),
+            "ms" => Ok(RtUnit::Ms),
+            _ => Err(OptionError(format!("expected s or ms, got {s:?}"))),
+        }
+    }
+}
+
+/// `--condition-map "orig=Original,blur=Blurry,…"`: the file's condition
+/// labels and the conditions they stand for. Labels not in the map must
+/// be condition names.
+#[derive(Debug, Clone, PartialEq, Eq, Default, serde::Serialize)]
+pub struct ConditionMap(pub Vec<(String, Condition)>);
+
+impl ConditionMap {
+    fn get(&self, label: &[u8]) -> Option<Condition> {
+        self.0
+            .iter()
+            .find(|(l, _)| l.as_bytes() == label)
+            .map(|(_, c)| *c)
+    }
+}
+
+impl std::str::FromStr for ConditionMap {
+    type Err = OptionError;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let mut pairs: Vec<(String, Condition)> = Vec::new();
+        for item in s.split(',').map(str::trim).filter(|i| !i.is_empty()) {
+            let (label, name) = item.split_once('=').ok_or_else(|| {
+                OptionError(format!(
+                    "expected LABEL=CONDITION (e.g. orig=Original), got {item:?}"
+                ))
+            })?;
+            let label = label.trim();
+            let condition = name.trim().parse::<Condition>().map_err(|_| {
+                OptionError(format!(
+                    "{label}={}: expected one of Original, Blurry, Blurrier, Sharp, Sharper after '='",
+                    name.trim()
+                ))
+            })?;
+            if label.is_empty() || pairs.iter().any(|(l, _)| l == label) {
+                return Err(OptionError(format!(
+                    "{item:?}: each label must be non-empty and given once"
+                )));
+            }
+            pairs.push((label.to_string(), condition));
+        }
+        if pairs.is_empty() || pairs.len() > 1000 {
+            return Err(OptionError(
+                "expected 1 to 1000 LABEL=CONDITION pairs, comma-separated".into(),
+            ));
+        }
+        Ok(ConditionMap(pairs))
+    }
+}
+
+/// How files from other tools are read: column names, the search time's
+/// unit and condition labels.
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize)]
+pub struct ReadOptions {
+    /// Our column → the file's column; unmapped columns keep our names.
+    pub columns: Vec<ColumnMapping>,
+    /// The unit of the search-time column.
+    pub rt_unit: RtUnit,
+    /// Condition labels other than our names.
+    pub conditions: ConditionMap,
+}
+
+impl ReadOptions {
+    /// The file's name for our column `ours`.
+    #[must_use]
+    pub fn column<'a>(&'a self, ours: &'a str) -> &'a str {
+        self.columns
+            .iter()
+            .rev()
+            .find(|m| m.ours == ours)
+            .map_or(ours, |m| m.theirs.as_str())
+    }
+}
+
 /// Why trial data could not be read. Every variant names the file, and the
 /// line where one applies (line 1 is the header).
 #[derive(Debug, thiserror::Error)]
@@ -58,13 +226,14 @@ pub enum ReadError {
         message: String,
     },
     /// The header lacks required columns.
-    #[error("{}:1: missing column{} {} (a trial file needs subject, layout, condition, rt_s, hit)",
+    #[error("{}:1: missing column{} {} (a trial file needs subject, layout, condition, rt_s, hit; --column maps other names)",
             path.display(), if missing.len() > 1 { "s" } else { "" }, missing.join(", "))]
     MissingColumns {
+        /// The required columns that are absent, as the file would name
+        /// them (`mouse.time (for rt_s)` where mapped).
+        missing: Vec<String>,
         /// The file.
         path: PathBuf,
-        /// The required columns that are absent.
-        missing: Vec<&'static str>,
     },
     /// The header names a column twice, so which cell is meant is unclear.
     #[error("{}:1: the header names column {column} twice (fields {first} and {second})", path.display())]
@@ -85,16 +254,18 @@ pub enum ReadError {
         path: PathBuf,
         /// The line of the row.
         line: u64,
-        /// The column.
-        column: &'static str,
+        /// The column: ours, with the file's name where `--column` maps it
+        /// (`mouse.time (rt_s)`).
+        column: String,
         /// The value found, as written.
         found: String,
         /// What the column allows.
-        expected: &'static str,
+        expected: std::borrow::Cow<'static, str>,
     },
-    /// The same subject saw the same layout in the same condition twice
-    /// (often the same session file given twice).
-    #[error("{}:{line}: duplicate trial: subject {subject}, layout {layout}, condition {condition} already at {}:{first_line}",
+    /// The same trial twice: the same (subject, session, trial) where the
+    /// files have those columns, else the same subject, layout and
+    /// condition (often the same file given twice, or a row written twice).
+    #[error("{}:{line}: duplicate trial: {what} already at {}:{first_line}{hint}",
             path.display(), first_path.display())]
     DuplicateTrial {
         /// The file of the repeated row.
@@ -105,12 +276,11 @@ pub enum ReadError {
         first_path: PathBuf,
         /// Its line.
         first_line: u64,
-        /// The subject id.
-        subject: String,
-        /// The layout id.
-        layout: String,
-        /// The condition.
-        condition: Condition,
+        /// What identifies the trial, e.g. `subject S1, session 1, trial 3
+        /// (layout L1, Sharp)`.
+        what: String,
+        /// How to tell repeats from duplicates, where the files cannot.
+        hint: &'static str,
     },
 }
 
@@ -148,7 +318,27 @@ pub struct Trials {
     pub hit: Vec<bool>,
     /// Per trial: file and line.
     pub source: Vec<Source>,
+    /// Session labels (the `session` column's values), in order of first
+    /// appearance.
+    pub session_ids: Vec<String>,
+    /// Per trial: index into `session_ids`, or [`NONE`] where the file has
+    /// no `session` column. May be empty for trials built in memory (the
+    /// simulator's), which then have no session.
+    pub session: Vec<u32>,
+    /// Trial labels (the `trial` column's values), in order of first
+    /// appearance.
+    pub trial_ids: Vec<String>,
+    /// Per trial: index into `trial_ids`, or [`NONE`] where the file has no
+    /// `trial` column; may be empty, as `session`.
+    pub trial: Vec<u32>,
+    /// Rows skipped because they have neither layout nor condition: the
+    /// rows other tools write for instructions, fixation and the like.
+    pub non_trial_rows: usize,
 }
+
+/// The index of a per-trial label that is absent (the file has no such
+/// column).
+pub const NONE: u32 = u32::MAX;
 
 /// Interns ids, remembering the last one because consecutive rows of a
 /// session file nearly always share subject (and the lookup is the hot path
@@ -194,11 +384,28 @@ impl Trials {
     /// The first unreadable file, missing column, invalid value or duplicate
     /// trial, as a [`ReadError`] naming file and line.
     pub fn read(paths: &[PathBuf]) -> Result<Trials, ReadError> {
+        Trials::read_with(paths, &ReadOptions::default())
+    }
+
+    /// Reads every trial from `paths` as [`Trials::read`], with the column
+    /// names, search-time unit and condition labels of `options`.
+    ///
+    /// # Errors
+    /// As [`Trials::read`].
+    pub fn read_with(paths: &[PathBuf], options: &ReadOptions) -> Result<Trials, ReadError> {
         let mut trials = Trials::default();
         let mut subjects = Interner::new();
         let mut layouts = Interner::new();
+        let mut sessions = Interner::new();
+        let mut trial_labels = Interner::new();
         for file in csv_files(paths)? {
-            trials.read_file(&file, &mut subjects, &mut layouts)?;
+            let mut interners = Interners {
+                subjects: &mut subjects,
+                layouts: &mut layouts,
+                sessions: &mut sessions,
+                trials: &mut trial_labels,
+            };
+            trials.read_file(&file, &mut interners, options)?;
         }
         trials.check_duplicates()?;
         Ok(trials)
@@ -216,6 +423,20 @@ impl Trials {
         self.subject.is_empty()
     }
 
+    /// Trial `i`'s index into [`Trials::session_ids`], if its file has a
+    /// `session` column.
+    #[must_use]
+    pub fn session_of(&self, i: usize) -> Option<u32> {
+        self.session.get(i).copied().filter(|&s| s != NONE)
+    }
+
+    /// Trial `i`'s index into [`Trials::trial_ids`], if its file has a
+    /// `trial` column.
+    #[must_use]
+    pub fn trial_of(&self, i: usize) -> Option<u32> {
+        self.trial.get(i).copied().filter(|&t| t != NONE)
+    }
+
     /// The file and line of trial `i`.
     #[must_use]
     pub fn location(&self, i: usize) -> Location<'_> {
@@ -229,8 +450,8 @@ impl Trials {
     fn read_file(
         &mut self,
         path: &Path,
-        subjects: &mut Interner,
-        layouts: &mut Interner,
+        interners: &mut Interners<'_>,
+        options: &ReadOptions,
     ) -> Result<(), ReadError> {
         let csv_error = |e: csv::Error| ReadError::Csv {
             path: path.to_path_buf(),
@@ -250,7 +471,8 @@ impl Trials {
             .buffer_capacity(1 << 16)
             .from_reader(std::io::BufReader::with_capacity(1 << 16, file));
         let header = reader.byte_headers().map_err(csv_error)?.clone();
-        let find = |name: &str| {
+        let find = |ours: &str| {
+            let name = options.column(ours);
             header.iter().position(|h| {
                 // A UTF-8 byte-order mark (Excel writes one) would otherwise
                 // hide the first column's name.
@@ -275,11 +497,14 @@ impl Trials {
             }
         }
         let cols: Vec<Option<usize>> = REQUIRED_COLUMNS.iter().map(|c| find(c)).collect();
-        let missing: Vec<&'static str> = REQUIRED_COLUMNS
+        let missing: Vec<String> = REQUIRED_COLUMNS
             .iter()
             .zip(&cols)
             .filter(|(_, c)| c.is_none())
-            .map(|(name, _)| *name)
+            .map(|(name, _)| match options.column(name) {
+                theirs if theirs == *name => theirs.to_string(),
+                theirs => format!("{theirs} (for {name})"),
+            })
             .collect();
         if !missing.is_empty() {
             return Err(ReadError::MissingColumns {
@@ -291,21 +516,32 @@ impl Trials {
             [0, 1, 2, 3, 4].map(|k| cols[k].expect("checked above"));
         // Session files mark practice trials; they are not data.
         let c_practice = find("practice");
+        // What identifies a trial, where the file says.
+        let c_session = find("session");
+        let c_trial = find("trial");
 
         let file_index = self.files.len() as u32;
         self.files.push(path.to_path_buf());
         let mut record = csv::ByteRecord::new();
         while reader.read_byte_record(&mut record).map_err(csv_error)? {
             let line = record.position().map_or(0, csv::Position::line);
-            let invalid = |column, found: &[u8], expected| ReadError::InvalidValue {
-                path: path.to_path_buf(),
-                line,
-                column,
-                found: String::from_utf8_lossy(found).into_owned(),
-                expected,
-            };
+            let invalid =
+                |column: &str, found: &[u8], expected: &'static str| ReadError::InvalidValue {
+                    path: path.to_path_buf(),
+                    line,
+                    column: column_name(options, column),
+                    found: String::from_utf8_lossy(found).into_owned(),
+                    expected: expected.into(),
+                };
             let field = |k: usize| record.get(k).unwrap_or(b"").trim_ascii();
             if c_practice.is_some_and(|k| field(k) == b"1") {
+                continue;
+            }
+            // PsychoPy and jsPsych write a row for every routine or plugin
+            // (instructions, fixation) into the same file; a row with
+            // neither layout nor condition is one of those, not a trial.
+            if field(c_layout).is_empty() && field(c_condition).is_empty() {
+                self.non_trial_rows += 1;
                 continue;
             }
 
@@ -318,37 +554,59 @@ impl Trials {
                 return Err(invalid("layout", layout, "a layout id"));
             }
             let condition = field(c_condition);
-            let condition = std::str::from_utf8(condition)
-                .ok()
-                .and_then(|s| s.parse::<Condition>().ok())
-                .ok_or_else(|| {
-                    invalid(
-                        "condition",
-                        condition,
-                        "one of Original, Blurry, Blurrier, Sharp, Sharper",
-                    )
+            let condition = options
+                .conditions
+                .get(condition)
+                .or_else(|| {
+                    std::str::from_utf8(condition)
+                        .ok()
+                        .and_then(|s| s.parse::<Condition>().ok())
+                })
+                .ok_or_else(|| ReadError::InvalidValue {
+                    path: path.to_path_buf(),
+                    line,
+                    column: column_name(options, "condition"),
+                    found: String::from_utf8_lossy(condition).into_owned(),
+                    expected: condition_expected(&options.conditions).into(),
                 })?;
-            let hit = match field(c_hit) {
-                b"1" => true,
-                b"0" => false,
-                other => return Err(invalid("hit", other, "1 or 0")),
-            };
+            let hit = parse_hit(field(c_hit))
+                .ok_or_else(|| invalid("hit", field(c_hit), "1 or 0 (or true or false)"))?;
             let rt = field(c_rt);
-            let rt_s = if rt.is_empty() && !hit {
-                // A miss may have no search time (the presenter's timeout).
-                f64::NAN
-            } else {
-                std::str::from_utf8(rt)
-                    .ok()
-                    .and_then(|s| s.parse::<f64>().ok())
-                    .filter(|v| v.is_finite() && *v >= 0.0)
-                    .ok_or_else(|| invalid("rt_s", rt, "a non-negative number of seconds"))?
+            let rt_s = match parse_rt(rt) {
+                // A miss may have no search time (the presenter's timeout,
+                // jsPsych's null).
+                None if !hit => f64::NAN,
+                Some(v) if v.is_finite() && v >= 0.0 => v / options.rt_unit.per_second(),
+                _ => {
+                    return Err(invalid(
+                        "rt_s",
+                        rt,
+                        match options.rt_unit {
+                            RtUnit::S => "a non-negative number of seconds",
+                            RtUnit::Ms => "a non-negative number of milliseconds (--rt-unit ms)",
+                        },
+                    ))
+                }
             };
 
+            let label = |c: Option<usize>, what: &'static str| match c {
+                None => Ok(None),
+                Some(k) if field(k).is_empty() => {
+                    Err(invalid(what, b"", "a value (the column is present)"))
+                }
+                Some(k) => Ok(Some(field(k))),
+            };
+            let session = label(c_session, "session")?;
+            let trial = label(c_trial, "trial")?;
             self.subject
-                .push(subjects.intern(subject, &mut self.subject_ids));
+                .push(interners.subjects.intern(subject, &mut self.subject_ids));
             self.layout
-                .push(layouts.intern(layout, &mut self.layout_ids));
+                .push(interners.layouts.intern(layout, &mut self.layout_ids));
+            self.session.push(session.map_or(NONE, |v| {
+                interners.sessions.intern(v, &mut self.session_ids)
+            }));
+            self.trial
+                .push(trial.map_or(NONE, |v| interners.trials.intern(v, &mut self.trial_ids)));
             self.condition.push(condition);
             self.rt_s.push(rt_s);
             self.hit.push(hit);
@@ -360,36 +618,121 @@ impl Trials {
         Ok(())
     }
 
-    /// Each subject sees a layout in a given condition at most once, so a
-    /// repeated (subject, layout, condition) is a data error; found by
-    /// sorting packed keys, which is much faster than hashing a million rows.
+    /// A trial is identified by (subject, session, trial) where the files
+    /// have those columns, so a subject may see a layout in a condition
+    /// several times (sessions, repeated blocks) but the same file given
+    /// twice, or a row written twice, is an error. Without a `trial` column
+    /// a repeat cannot be told from a duplicate, so there the key is
+    /// (subject, session, layout, condition). Found by sorting keys, which is
+    /// much faster than hashing a million rows.
     fn check_duplicates(&self) -> Result<(), ReadError> {
-        let mut keys: Vec<u128> = (0..self.len())
-            .map(|i| {
-                (u128::from(self.subject[i]) << 96)
-                    | (u128::from(self.layout[i]) << 64)
-                    | ((self.condition[i] as u128) << 32)
-                    | i as u128
-            })
-            .collect();
+        let key = |i: usize| -> (u32, u32, u64, u32) {
+            let session = self.session_of(i).unwrap_or(NONE);
+            let id = match self.trial_of(i) {
+                Some(t) => u64::from(t),
+                // Above every trial label, so the two kinds never meet.
+                None => (1 << 63) | (u64::from(self.layout[i]) << 8) | self.condition[i] as u64,
+            };
+            (self.subject[i], session, id, i as u32)
+        };
+        let mut keys: Vec<(u32, u32, u64, u32)> = (0..self.len()).map(key).collect();
         keys.sort_unstable();
         for w in keys.windows(2) {
-            if w[0] >> 32 == w[1] >> 32 {
-                let (first, dup) = ((w[0] & 0xffff_ffff) as usize, (w[1] & 0xffff_ffff) as usize);
+            if (w[0].0, w[0].1, w[0].2) == (w[1].0, w[1].1, w[1].2) {
+                let (first, dup) = (w[0].3 as usize, w[1].3 as usize);
                 let (a, b) = (self.location(first), self.location(dup));
                 return Err(ReadError::DuplicateTrial {
                     path: b.path.to_path_buf(),
                     line: b.line,
                     first_path: a.path.to_path_buf(),
                     first_line: a.line,
-                    subject: self.subject_ids[self.subject[dup] as usize].clone(),
-                    layout: self.layout_ids[self.layout[dup] as usize].clone(),
-                    condition: self.condition[dup],
+                    what: self.describe_trial(dup),
+                    hint: if self.trial_of(dup).is_some() {
+                        ""
+                    } else {
+                        " (without a trial column a repeat cannot be told from a duplicate: add trial and session columns for replicated designs)"
+                    },
                 });
             }
         }
         Ok(())
     }
+
+    /// `subject S1, session 1, trial 3 (layout L1, Sharp)`, or without a
+    /// trial column `subject S1, layout L1, condition Sharp`.
+    fn describe_trial(&self, i: usize) -> String {
+        let subject = &self.subject_ids[self.subject[i] as usize];
+        let layout = &self.layout_ids[self.layout[i] as usize];
+        let session = self.session_of(i).map_or(String::new(), |s| {
+            format!(", session {}", self.session_ids[s as usize])
+        });
+        match self.trial_of(i) {
+            Some(t) => format!(
+                "subject {subject}{session}, trial {} (layout {layout}, {})",
+                self.trial_ids[t as usize], self.condition[i]
+            ),
+            None => format!(
+                "subject {subject}{session}, layout {layout}, condition {}",
+                self.condition[i]
+            ),
+        }
+    }
+}
+
+/// The id interners shared by every file of one read.
+struct Interners<'a> {
+    subjects: &'a mut Interner,
+    layouts: &'a mut Interner,
+    sessions: &'a mut Interner,
+    trials: &'a mut Interner,
+}
+
+/// `rt_s`, or `mouse.time (rt_s)` where `--column` maps it.
+fn column_name(options: &ReadOptions, ours: &str) -> String {
+    match options.column(ours) {
+        theirs if theirs == ours => ours.to_string(),
+        theirs => format!("{theirs} ({ours})"),
+    }
+}
+
+/// What a condition cell may hold: our names, and the labels of
+/// `--condition-map`.
+fn condition_expected(map: &ConditionMap) -> String {
+    let names = "one of Original, Blurry, Blurrier, Sharp, Sharper";
+    if map.0.is_empty() {
+        names.to_string()
+    } else {
+        let labels: Vec<&str> = map.0.iter().map(|(l, _)| l.as_str()).collect();
+        format!("{names} or a --condition-map label ({})", labels.join(", "))
+    }
+}
+
+/// `1`/`0`, or `true`/`false` in any case (jsPsych and PsychoPy write
+/// booleans so).
+fn parse_hit(cell: &[u8]) -> Option<bool> {
+    match cell {
+        b"1" => Some(true),
+        b"0" => Some(false),
+        c if c.eq_ignore_ascii_case(b"true") => Some(true),
+        c if c.eq_ignore_ascii_case(b"false") => Some(false),
+        _ => None,
+    }
+}
+
+/// A search-time cell: a number, or a list of click times as PsychoPy's
+/// mouse writes them (`[0.81, 2.35]`), whose last element is the click that
+/// ended the trial. `None` for no time at all (empty, `null`, `None`, `NA`,
+/// `[]`), which only a miss may have; an unparsable cell gives NaN.
+fn parse_rt(cell: &[u8]) -> Option<f64> {
+    let text = std::str::from_utf8(cell).ok()?.trim();
+    let text = match text.strip_prefix('[').and_then(|t| t.strip_suffix(']')) {
+        Some(list) => list.rsplit(',').next().unwrap_or("").trim(),
+        None => text,
+    };
+    if ["", "null", "None", "NA", "NaN"].contains(&text) {
+        return None;
+    }
+    Some(text.parse::<f64>().unwrap_or(f64::NAN))
 }
 
 /// A file and line, displayed as `path:line`.
@@ -534,7 +877,7 @@ mod tests {
         let p = write(dir.path(), "a.csv", "subject,layout,rt\nS1,L1,2\n");
         let e = Trials::read(&[p]).unwrap_err().to_string();
         assert!(e.ends_with(
-            "a.csv:1: missing columns condition, rt_s, hit (a trial file needs subject, layout, condition, rt_s, hit)"
+            "a.csv:1: missing columns condition, rt_s, hit (a trial file needs subject, layout, condition, rt_s, hit; --column maps other names)"
         ), "{e}");
     }
 
@@ -553,5 +896,129 @@ mod tests {
             ),
             "{e}"
         );
+    }
+
+    #[test]
+    fn sessions_and_repeated_blocks_are_trials_not_duplicates() {
+        let dir = tempfile::tempdir().unwrap();
+        let h = "subject,session,trial,layout,condition,rt_s,hit\n";
+        let one = write(
+            dir.path(),
+            "sub-1_ses-1.csv",
+            &format!("{h}S1,1,1,L1,Sharp,1.5,1\nS1,1,2,L1,Sharp,1.25,1\n"),
+        );
+        let two = write(
+            dir.path(),
+            "sub-1_ses-2.csv",
+            &format!("{h}S1,2,1,L1,Sharp,1.0,1\n"),
+        );
+        let t = Trials::read(&[one.clone(), two]).unwrap();
+        assert_eq!(t.len(), 3);
+        assert_eq!(t.session_ids, ["1", "2"]);
+        assert_eq!(t.session_of(2), Some(1));
+        assert_eq!(t.trial_of(1), Some(1));
+        let e = Trials::read(&[one.clone(), one]).unwrap_err().to_string();
+        assert!(
+            e.contains("sub-1_ses-1.csv:2: duplicate trial: subject S1, session 1, trial 1 (layout L1, Sharp) already at "),
+            "{e}"
+        );
+        assert!(e.ends_with("sub-1_ses-1.csv:2"), "{e}");
+    }
+
+    #[test]
+    fn a_trial_written_twice_names_both_lines() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = write(
+            dir.path(),
+            "a.csv",
+            "subject,session,trial,layout,condition,rt_s,hit\n\
+             S1,1,1,L1,Sharp,1,1\nS1,1,2,L2,Blurry,1,1\nS1,1,2,L2,Blurry,1,1\n",
+        );
+        let e = Trials::read(&[p]).unwrap_err().to_string();
+        assert!(
+            e.contains("a.csv:4: duplicate trial: subject S1, session 1, trial 2 (layout L2, Blurry) already at ")
+                && e.ends_with("a.csv:3"),
+            "{e}"
+        );
+        // An empty session cell in a file that has the column is an error,
+        // not a trial without a session.
+        let p = write(
+            dir.path(),
+            "b.csv",
+            "subject,session,trial,layout,condition,rt_s,hit\nS1,,1,L1,Sharp,1,1\n",
+        );
+        let e = Trials::read(&[p]).unwrap_err().to_string();
+        assert!(e.contains("b.csv:2: column session"), "{e}");
+    }
+
+    #[test]
+    fn without_a_trial_column_repeats_are_refused_with_a_hint() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = write(
+            dir.path(),
+            "a.csv",
+            "subject,session,layout,condition,rt_s,hit\nS1,1,L1,Sharp,1,1\nS1,2,L1,Sharp,1,1\nS1,2,L1,Sharp,2,1\n",
+        );
+        let e = Trials::read(&[p]).unwrap_err().to_string();
+        assert!(
+            e.contains("a.csv:4: duplicate trial: subject S1, session 2, layout L1, condition Sharp already at ")
+                && e.contains("a.csv:3 (without a trial column"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn option_strings_parse_or_say_what_was_expected() {
+        let m: ColumnMapping = "rt_s = mouse.time".parse().unwrap();
+        assert_eq!((m.ours, m.theirs.as_str()), ("rt_s", "mouse.time"));
+        let e = "rt=mouse.time".parse::<ColumnMapping>().unwrap_err();
+        assert!(e.to_string().contains("\"rt\" is not a column"), "{e}");
+        assert!("subject".parse::<ColumnMapping>().is_err());
+        assert_eq!("ms".parse::<RtUnit>().unwrap(), RtUnit::Ms);
+        assert!("sec".parse::<RtUnit>().is_err());
+        let map: ConditionMap = "orig=Original, b=Blurrier".parse().unwrap();
+        assert_eq!(map.get(b"b"), Some(Condition::Blurrier));
+        assert_eq!(map.get(b"Blurrier"), None);
+        assert!("orig=Original,orig=Sharp".parse::<ConditionMap>().is_err());
+        assert!("orig=Sharpest".parse::<ConditionMap>().is_err());
+        assert!("".parse::<ConditionMap>().is_err());
+    }
+
+    #[test]
+    fn cells_of_other_tools_read_as_their_documentation_writes_them() {
+        assert_eq!(parse_hit(b"TRUE"), Some(true));
+        assert_eq!(parse_hit(b"false"), Some(false));
+        assert_eq!(parse_hit(b"yes"), None);
+        assert_eq!(parse_rt(b"[0.81, 2.35]"), Some(2.35));
+        assert_eq!(parse_rt(b"[1.5]"), Some(1.5));
+        assert_eq!(parse_rt(b"[]"), None);
+        assert_eq!(parse_rt(b"null"), None);
+        assert!(parse_rt(b"fast").unwrap().is_nan());
+        let dir = tempfile::tempdir().unwrap();
+        let p = write(
+            dir.path(),
+            "js.csv",
+            "\"rt\",\"pid\",\"scene\",\"emph\",\"correct\"\n\"null\",\"7\",\"\",\"\",\"\"\n\"2256\",\"7\",\"L1\",\"s2\",\"true\"\n\"null\",\"7\",\"L2\",\"o\",\"false\"\n",
+        );
+        let options = ReadOptions {
+            columns: [
+                "subject=pid",
+                "layout=scene",
+                "condition=emph",
+                "rt_s=rt",
+                "hit=correct",
+            ]
+            .iter()
+            .map(|m| m.parse().unwrap())
+            .collect(),
+            rt_unit: RtUnit::Ms,
+            conditions: "s2=Sharper,o=Original".parse().unwrap(),
+        };
+        let t = Trials::read_with(&[p], &options).unwrap();
+        assert_eq!(t.len(), 2);
+        assert_eq!(t.non_trial_rows, 1);
+        assert_eq!(t.rt_s[0], 2.256);
+        assert_eq!(t.condition, [Condition::Sharper, Condition::Original]);
+        assert!(!t.hit[1] && t.rt_s[1].is_nan());
     }
 }

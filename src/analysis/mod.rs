@@ -79,6 +79,8 @@ pub struct Options {
     pub include_misses: bool,
     /// Drop trials with a search time above this, s.
     pub max_rt_s: Option<f64>,
+    /// Drop trials with a search time below this, s (anticipations).
+    pub min_rt_s: Option<f64>,
     /// Analyse ln(rt_s) instead of rt_s (the table stays in seconds).
     pub log_rt: bool,
     /// Add the condition × layout interaction to the ANOVA.
@@ -91,6 +93,9 @@ pub struct Options {
     pub random: lmm::Structure,
     /// Fit the mixed model by REML (else ML).
     pub reml: bool,
+    /// How the data files are read (other tools' column names, units and
+    /// condition labels); used by [`run`].
+    pub read: data::ReadOptions,
 }
 
 /// The model `analyze` fits: the ANOVA always, the mixed model on request.
@@ -114,12 +119,14 @@ impl Default for Options {
             ss_type: SsType::III,
             include_misses: false,
             max_rt_s: None,
+            min_rt_s: None,
             log_rt: false,
             interaction: false,
             published: false,
             model: ModelKind::Anova,
             random: lmm::Structure::Intercepts,
             reml: true,
+            read: data::ReadOptions::default(),
         }
     }
 }
@@ -132,6 +139,8 @@ pub struct Excluded {
     pub misses: usize,
     /// Trials longer than `--max-rt`.
     pub max_rt: usize,
+    /// Trials shorter than `--min-rt` (anticipations).
+    pub min_rt: usize,
     /// Search times above [`MAX_PLAUSIBLE_RT_S`]: recording errors, not
     /// searches (always excluded, so one absurd value cannot swamp every
     /// mean and the figure's axis).
@@ -224,12 +233,22 @@ pub struct Analysis {
     pub n_trials: usize,
     /// Trials analysed.
     pub n_analysed: usize,
+    /// Rows skipped as not trials (neither layout nor condition: other
+    /// tools' instruction or fixation rows).
+    pub non_trial_rows: usize,
     /// Trials excluded, by reason.
     pub excluded: Excluded,
     /// Subjects among the analysed trials.
     pub n_subjects: usize,
     /// Layouts among the analysed trials.
     pub n_layouts: usize,
+    /// Sessions pooled among the analysed trials: distinct (subject,
+    /// session) pairs, a file without a `session` column counting as one
+    /// session per subject.
+    pub n_sessions: usize,
+    /// The session labels among the analysed trials (the `session`
+    /// column's values), in order of first appearance.
+    pub sessions: Vec<String>,
     /// The per-condition table, sorted by mean.
     pub conditions: Vec<ConditionRow>,
     /// The ANOVA table.
@@ -287,6 +306,8 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
             excluded.implausible += 1;
         } else if options.max_rt_s.is_some_and(|max| rt > max) {
             excluded.max_rt += 1;
+        } else if options.min_rt_s.is_some_and(|min| rt < min) {
+            excluded.min_rt += 1;
         } else {
             kept.push(i);
         }
@@ -356,6 +377,7 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
             y.push(rt);
         }
     }
+    let (n_sessions, sessions) = pooled_sessions(trials, &kept);
     let first = trials.rt_s[kept[0]];
     if kept.iter().all(|&i| trials.rt_s[i] == first) {
         return Err(AnalysisError::ConstantResponse {
@@ -416,15 +438,45 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
         response: if options.log_rt { "ln_rt_s" } else { "rt_s" },
         n_trials: trials.len(),
         n_analysed: kept.len(),
+        non_trial_rows: trials.non_trial_rows,
         excluded,
         n_subjects: ds.n_subjects,
         n_layouts: ds.n_layouts,
+        n_sessions,
+        sessions,
         conditions,
         anova,
         emmeans: emm.means,
         pairwise: emm.pairs,
         lmm,
     })
+}
+
+/// The number of distinct (subject, session) pairs among `kept` (a trial
+/// without a session column in its file belongs to its file's session) and
+/// the session labels among them.
+fn pooled_sessions(trials: &Trials, kept: &[usize]) -> (usize, Vec<String>) {
+    let mut pairs: Vec<(u32, u64)> = kept
+        .iter()
+        .map(|&i| {
+            let session = trials
+                .session_of(i)
+                .map_or_else(|| (1 << 32) | u64::from(trials.source[i].file), u64::from);
+            (trials.subject[i], session)
+        })
+        .collect();
+    pairs.sort_unstable();
+    pairs.dedup();
+    let mut seen = vec![false; trials.session_ids.len()];
+    let mut labels = Vec::new();
+    for &i in kept {
+        if let Some(s) = trials.session_of(i) {
+            if !std::mem::replace(&mut seen[s as usize], true) {
+                labels.push(trials.session_ids[s as usize].clone());
+            }
+        }
+    }
+    (pairs.len(), labels)
 }
 
 /// The experiment a data path belongs to: `<name>` in
@@ -461,7 +513,7 @@ pub fn run(
     options: &Options,
     out_dir: &Path,
 ) -> Result<Analysis, AnalysisError> {
-    let trials = Trials::read(paths)?;
+    let trials = Trials::read_with(paths, &options.read)?;
     let analysis = analyze(&trials, options)?;
     report::write_all(&analysis, out_dir)?;
     Ok(analysis)

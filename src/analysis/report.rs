@@ -105,6 +105,47 @@ fn opt(v: Option<f64>, decimals: usize) -> String {
     v.map_or_else(|| "–".to_string(), |v| format!("{v:.decimals$}"))
 }
 
+/// "6 sessions pooled (sessions 1 and 2)", "1 session".
+fn sessions_phrase(a: &Analysis) -> String {
+    let n = a.n_sessions;
+    let mut s = format!("{n} session{}", if n == 1 { "" } else { "s" });
+    if n > 1 {
+        s.push_str(" pooled");
+    }
+    match a.sessions.as_slice() {
+        [] => {}
+        [one] => {
+            let _ = write!(s, " (session {one})");
+        }
+        [init @ .., last] => {
+            let _ = write!(s, " (sessions {} and {last})", init.join(", "));
+        }
+    }
+    s
+}
+
+/// Sentences on the df the design aliases, one per term that has any.
+fn aliased_notes(t: &super::anova::AnovaTable) -> Vec<String> {
+    t.terms
+        .iter()
+        .filter(|r| r.aliased_df > 0)
+        .map(|r| {
+            let with = match r.term {
+                Term::ConditionLayout => "subject, layout and condition",
+                _ => "condition:layout",
+            };
+            format!(
+                "{} of the {} degrees of freedom of {} are aliased with {with} in this design and were dropped: {} is tested on the remaining {}, as R's anova() and car::Anova(type = 2) do.",
+                r.aliased_df,
+                r.aliased_df + r.df,
+                r.term,
+                r.term,
+                r.df
+            )
+        })
+        .collect()
+}
+
 /// The Markdown report.
 #[must_use]
 pub fn markdown(a: &Analysis) -> String {
@@ -122,6 +163,13 @@ pub fn markdown(a: &Analysis) -> String {
     if let Some(max) = a.options.max_rt_s {
         let _ = write!(excluded, ", {} longer than {max} s", a.excluded.max_rt);
     }
+    if let Some(min) = a.options.min_rt_s {
+        let _ = write!(
+            excluded,
+            ", {} shorter than {min} s (anticipations)",
+            a.excluded.min_rt
+        );
+    }
     if a.excluded.implausible > 0 {
         let _ = write!(
             excluded,
@@ -132,15 +180,25 @@ pub fn markdown(a: &Analysis) -> String {
     }
     let _ = writeln!(
         s,
-        "{} trials read from {} file{}; {} analysed ({} subjects, {} layouts). Excluded: {excluded}.\n",
+        "{} trials read from {} file{}; {} analysed ({} subjects, {} layouts, {}). Excluded: {excluded}.\n",
         a.n_trials,
         a.files.len(),
         if a.files.len() == 1 { "" } else { "s" },
         a.n_analysed,
         a.n_subjects,
         a.n_layouts,
+        sessions_phrase(a),
     );
 
+    if a.non_trial_rows > 0 {
+        let _ = writeln!(
+            s,
+            "{} row{} without layout and condition (another tool's instruction or fixation screens) {} skipped as not trials.\n",
+            a.non_trial_rows,
+            if a.non_trial_rows == 1 { "" } else { "s" },
+            if a.non_trial_rows == 1 { "was" } else { "were" }
+        );
+    }
     let _ = writeln!(s, "## Search time by condition\n");
     let published = a.conditions.iter().any(|r| r.published_mean_s.is_some());
     let _ = writeln!(
@@ -193,31 +251,42 @@ pub fn markdown(a: &Analysis) -> String {
             "search time in s"
         }
     );
-    let _ = writeln!(s, "| Source | SS | df | MS | F | p | partial η² |");
-    let _ = writeln!(s, "|---|---:|---:|---:|---:|---:|---:|");
+    let _ = writeln!(
+        s,
+        "| Source | SS | df | MS | F | p | partial η² | generalised η² |"
+    );
+    let _ = writeln!(s, "|---|---:|---:|---:|---:|---:|---:|---:|");
     for r in &t.terms {
         let _ = writeln!(
             s,
-            "| {} | {:.3} | {} | {:.4} | {:.2} | {} | {} |",
+            "| {} | {:.3} | {} | {:.4} | {:.2} | {} | {} | {} |",
             r.term,
             r.ss,
             r.df,
             r.ms,
             r.f,
             p_cell(r.p),
-            no_leading_zero(r.partial_eta_sq, 3)
+            no_leading_zero(r.partial_eta_sq, 3),
+            no_leading_zero(r.generalized_eta_sq, 3)
         );
     }
     let _ = writeln!(
         s,
-        "| Residual | {:.3} | {} | {:.4} | | | |",
+        "| Residual | {:.3} | {} | {:.4} | | | | |",
         t.residual.ss, t.residual.df, t.residual.ms
     );
     let _ = writeln!(
         s,
-        "| Total | {:.3} | {} | | | | |\n",
+        "| Total | {:.3} | {} | | | | | |\n",
         t.total.ss, t.total.df
     );
+    let _ = writeln!(
+        s,
+        "Generalised η² (Olejnik & Algina 2003) treats subject, layout and condition:layout as measured factors and condition as manipulated.\n"
+    );
+    for note in aliased_notes(t) {
+        let _ = writeln!(s, "**Note:** {note}\n");
+    }
     for r in &t.terms {
         let _ = writeln!(
             s,
@@ -246,17 +315,19 @@ pub fn markdown(a: &Analysis) -> String {
     }
     let _ = writeln!(
         s,
-        "\n| Contrast | Difference ({u}) | SE ({u}) | t | p | p (Holm) |"
+        "\n| Contrast | Difference ({u}) | SE ({u}) | 95% CI ({u}) | t | p | p (Holm) |"
     );
-    let _ = writeln!(s, "|---|---:|---:|---:|---:|---:|");
+    let _ = writeln!(s, "|---|---:|---:|---:|---:|---:|---:|");
     for c in &a.pairwise {
         let _ = writeln!(
             s,
-            "| {} − {} | {:.3} | {:.3} | {:.2} | {} | {} |",
+            "| {} − {} | {:.3} | {:.3} | [{:.3}, {:.3}] | {:.2} | {} | {} |",
             c.a,
             c.b,
             c.estimate,
             c.se,
+            c.ci95[0],
+            c.ci95[1],
             c.t,
             p_cell(c.p),
             p_cell(c.p_holm)
@@ -495,32 +566,40 @@ pub fn conditions_csv(a: &Analysis) -> String {
 #[must_use]
 pub fn anova_csv(a: &Analysis) -> String {
     let t = &a.anova;
-    let mut s = String::from("term,ss,df,ms,f,p,partial_eta_sq\n");
+    let mut s = String::from("term,ss,df,ms,f,p,partial_eta_sq,generalized_eta_sq,aliased_df\n");
     for r in &t.terms {
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{}",
-            r.term, r.ss, r.df, r.ms, r.f, r.p, r.partial_eta_sq
+            "{},{},{},{},{},{},{},{},{}",
+            r.term,
+            r.ss,
+            r.df,
+            r.ms,
+            r.f,
+            r.p,
+            r.partial_eta_sq,
+            r.generalized_eta_sq,
+            r.aliased_df
         );
     }
     let _ = writeln!(
         s,
-        "Residual,{},{},{},,,",
+        "Residual,{},{},{},,,,,",
         t.residual.ss, t.residual.df, t.residual.ms
     );
-    let _ = writeln!(s, "Total,{},{},,,,", t.total.ss, t.total.df);
+    let _ = writeln!(s, "Total,{},{},,,,,,", t.total.ss, t.total.df);
     s
 }
 
 /// `pairwise.csv`: the comparisons of marginal means.
 #[must_use]
 pub fn pairwise_csv(a: &Analysis) -> String {
-    let mut s = String::from("a,b,estimate,se,t,df,p,p_holm\n");
+    let mut s = String::from("a,b,estimate,se,t,df,p,p_holm,ci95_low,ci95_high\n");
     for c in &a.pairwise {
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{},{}",
-            c.a, c.b, c.estimate, c.se, c.t, c.df, c.p, c.p_holm
+            "{},{},{},{},{},{},{},{},{},{}",
+            c.a, c.b, c.estimate, c.se, c.t, c.df, c.p, c.p_holm, c.ci95[0], c.ci95[1]
         );
     }
     s
@@ -541,8 +620,8 @@ pub fn terminal(a: &Analysis) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "{} trials, {} analysed ({} subjects, {} layouts); excluded {} misses, {} over --max-rt, {} implausible\n",
-        a.n_trials, a.n_analysed, a.n_subjects, a.n_layouts, a.excluded.misses, a.excluded.max_rt, a.excluded.implausible
+        "{} trials, {} analysed ({} subjects, {} layouts, {}); excluded {} misses, {} over --max-rt, {} under --min-rt, {} implausible\n",
+        a.n_trials, a.n_analysed, a.n_subjects, a.n_layouts, sessions_phrase(a), a.excluded.misses, a.excluded.max_rt, a.excluded.min_rt, a.excluded.implausible
     );
     let published = a.conditions.iter().any(|r| r.published_mean_s.is_some());
     let _ = writeln!(
@@ -583,20 +662,21 @@ pub fn terminal(a: &Analysis) -> String {
     );
     let _ = writeln!(
         s,
-        "{:<17} {:>14} {:>8} {:>12} {:>9} {:>9} {:>7}",
-        "source", "SS", "df", "MS", "F", "p", "ηp²"
+        "{:<17} {:>14} {:>8} {:>12} {:>9} {:>9} {:>7} {:>7}",
+        "source", "SS", "df", "MS", "F", "p", "ηp²", "ηG²"
     );
     for r in &t.terms {
         let _ = writeln!(
             s,
-            "{:<17} {:>14.4} {:>8} {:>12.5} {:>9.3} {:>9} {:>7.3}",
+            "{:<17} {:>14.4} {:>8} {:>12.5} {:>9.3} {:>9} {:>7.3} {:>7.3}",
             r.term.name(),
             r.ss,
             r.df,
             r.ms,
             r.f,
             p_cell(r.p),
-            r.partial_eta_sq
+            r.partial_eta_sq,
+            r.generalized_eta_sq
         );
     }
     let _ = writeln!(
@@ -605,6 +685,9 @@ pub fn terminal(a: &Analysis) -> String {
         "Residual", t.residual.ss, t.residual.df, t.residual.ms
     );
     let _ = writeln!(s, "{:<17} {:>14.4} {:>8}", "Total", t.total.ss, t.total.df);
+    for note in aliased_notes(t) {
+        let _ = writeln!(s, "note: {note}");
+    }
     if let Some(m) = &a.lmm {
         let t = &m.condition_test;
         let _ = writeln!(
