@@ -186,10 +186,10 @@ struct AnalyzeArgs {
     #[arg(long)]
     include_misses: bool,
     /// Drop trials whose search time exceeds S seconds
-    #[arg(long, value_name = "S", value_parser = MAX_RT_S.parser())]
+    #[arg(long, value_name = "S", value_parser = RT_S.parser())]
     max_rt: Option<f64>,
     /// Drop trials whose search time is below S seconds (anticipations)
-    #[arg(long, value_name = "S", value_parser = positive_f64)]
+    #[arg(long, value_name = "S", value_parser = RT_S.parser())]
     min_rt: Option<f64>,
     /// Analyse ln(rt_s) (the per-condition table stays in seconds)
     #[arg(long)]
@@ -415,7 +415,7 @@ const MEGAPIXELS: InRange<f64> = InRange::from_to(0.01, 1000.0, "megapixels");
 /// `--refresh-hz`.
 const REFRESH_HZ: InRange<f64> = InRange::above(0.0, "a refresh rate in Hz");
 /// `--max-rt`.
-const MAX_RT_S: InRange<f64> = InRange::above(0.0, "a search time in seconds");
+const RT_S: InRange<f64> = InRange::above(0.0, "a search time in seconds");
 
 fn main() {
     let cli = Cli::parse();
@@ -919,7 +919,7 @@ mod tests {
         assert_eq!(MEGAPIXELS.parse("0.01"), Ok(0.01));
         assert!(MEGAPIXELS.parse("1000.5").is_err());
         for bad in ["inf", "NaN", "", "1e400", "x"] {
-            let err = MAX_RT_S.parse(bad).unwrap_err();
+            let err = RT_S.parse(bad).unwrap_err();
             assert!(
                 err.starts_with("expected a search time in seconds > 0"),
                 "{bad}: {err}"
