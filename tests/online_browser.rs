@@ -178,6 +178,7 @@ async fn the_shipped_experiment_clicked_through_is_recorded_analysed_and_exports
         ("stimulus", 9),
         ("feedback", 2),
         ("break", 1),
+        ("end", 1),
     ] {
         assert_eq!(onsets.get(screen), Some(&n), "{screen}: {onsets:?}");
     }

@@ -32,6 +32,8 @@
     events: [], // unacknowledged, numbered from `first`
     first: 0,
     nextSeq: 0,
+    // The number of the first frame event that drew the end screen.
+    endSeq: null,
     inFlight: false,
     finished: false,
     stopped: false,
@@ -296,6 +298,7 @@
     state.events = [];
     state.completionUrl = open.completion_url;
     state.finished = open.finished;
+    state.endSeq = null;
     adopt(open.screen, open.next_seq);
     savePending();
   }
@@ -479,6 +482,9 @@
     state.framesOfScreen += 1;
     // Once the end is acknowledged nothing more is recorded.
     if (state.finished) return;
+    // The end screen's first frame is its onset; the session ends on this
+    // page once the server has that frame.
+    if (state.screen.view.kind === "end" && state.endSeq === null) state.endSeq = state.nextSeq;
     push({ k: "f", t, n: state.screen.n, s: state.screen.id });
     if (performance.now() - state.lastFlush >= FLUSH_MS) flush();
   }
@@ -623,7 +629,8 @@
       }
       savePending();
       reconcile(r.json.screen, r.json.acked);
-      if (r.json.finished && !state.finished && state.events.length === 0) finish(r.json);
+      const endAcked = state.endSeq !== null && r.json.acked > state.endSeq;
+      if (r.json.finished && !state.finished && state.events.length === 0 && endAcked) finish(r.json);
       if (state.events.length > MAX_BATCH) flush();
       return;
     }

@@ -218,7 +218,9 @@ impl Replay {
         self.stream = super::protocol::validate_batch(self.stream, self.applied, new)?;
         for event in new {
             self.applied += 1;
-            if self.finished.is_some() {
+            // After the end only frames go in, as in the lab: the first one
+            // that draws the end screen is its onset.
+            if self.finished.is_some() && !matches!(event, ClientEvent::Frame { .. }) {
                 continue;
             }
             self.feed(event)?;
