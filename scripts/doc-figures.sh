@@ -6,6 +6,9 @@
 #                                     wall-clock figures of pilot, power, generate
 #   scripts/doc-figures.sh --timing   also the presenter's timing figures
 #                                     (tests/present_window.rs under Xvfb, 5 runs)
+#   scripts/doc-figures.sh --bench    also the criterion benchmarks of one
+#                                     layout's texture work (pinned to one core)
+#                                     and of the whole default set (2 cores)
 #
 # The seeded figures (docs/figures/power-*.txt, pilot-thesis.txt) are what
 # the program prints; tests/docs_figures.rs reruns them and checks that the
@@ -20,10 +23,12 @@ set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 figures="$root/docs/figures"
 timing=no
+bench=no
 for arg in "$@"; do
   case "$arg" in
     --timing) timing=yes ;;
-    *) echo "usage: scripts/doc-figures.sh [--timing]" >&2; exit 2 ;;
+    --bench) bench=yes ;;
+    *) echo "usage: scripts/doc-figures.sh [--timing] [--bench]" >&2; exit 2 ;;
   esac
 done
 
@@ -99,7 +104,31 @@ if [[ $timing == yes ]]; then
       (cd "$root" && cargo test --test present_window timing -- --nocapture 2>/dev/null) \
         | grep '^refresh '
     done
-  } >"$out.partial"
-  mv "$out.partial" "$out"
+  } >"$work/figures.partial"
+  mv "$work/figures.partial" "$out"
   echo "wrote docs/figures/timing-present.txt"
+fi
+
+if [[ $bench == yes ]]; then
+  out="$figures/bench.txt"
+  criterion="$root/target/criterion"
+  {
+    machine
+    echo "# cargo bench (criterion, release profile); median of the samples"
+    echo "# texture_1024x768 pinned to one core (taskset -c 0); default set on $(nproc) cores"
+    (cd "$root" && taskset -c 0 cargo bench --bench texture -- texture_1024x768 >/dev/null 2>&1)
+    (cd "$root" && cargo bench --bench generate -- "default set" >/dev/null 2>&1)
+    printf 'benchmark\tmedian_ms\n'
+    python3 - "$criterion" <<'PY'
+import json, pathlib, sys
+for bench in sorted(pathlib.Path(sys.argv[1]).glob("*/*/new/benchmark.json")):
+    full_id = json.loads(bench.read_text())["full_id"]
+    if not full_id.startswith(("texture_1024x768/", "default set/")):
+        continue
+    median_ns = json.loads((bench.parent / "estimates.json").read_text())["median"]["point_estimate"]
+    print(f"{full_id}\t{median_ns / 1e6:.1f}")
+PY
+  } >"$work/figures.partial"
+  mv "$work/figures.partial" "$out"
+  echo "wrote docs/figures/bench.txt"
 fi
