@@ -116,6 +116,8 @@ if [[ $bench == yes ]]; then
     machine
     echo "# cargo bench (criterion, release profile); median of the samples"
     echo "# texture_1024x768 pinned to one core (taskset -c 0); default set on $(nproc) cores"
+    # Built first on every core; only the measurement is pinned.
+    (cd "$root" && cargo bench --bench texture --bench generate --no-run >/dev/null 2>&1)
     (cd "$root" && taskset -c 0 cargo bench --bench texture -- texture_1024x768 >/dev/null 2>&1)
     (cd "$root" && cargo bench --bench generate -- "default set" >/dev/null 2>&1)
     printf 'benchmark\tmedian_ms\n'
