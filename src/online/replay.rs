@@ -24,7 +24,7 @@
 //! target preview (the manifest's `target_preview` image), calibration,
 //! stimulus, practice feedback, breaks, the pause and the end. When the
 //! experiment's flow gains screens, only [`view_of`] and
-//! [`Replay::on_accept`] here change.
+//! `Replay::on_accept` here change.
 
 use std::collections::BTreeMap;
 
