@@ -27,9 +27,9 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
+mod docs_support;
+
+use docs_support::{documents, root};
 
 /// One fenced block of a document.
 #[derive(Debug)]
@@ -72,25 +72,6 @@ fn blocks(doc: &str, text: &str) -> Vec<Block> {
         }
     }
     out
-}
-
-/// The documents whose examples run.
-fn documents() -> Vec<(String, String)> {
-    let mut paths = vec![root().join("README.md")];
-    let mut docs: Vec<PathBuf> = std::fs::read_dir(root().join("docs"))
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|x| x == "md"))
-        .collect();
-    docs.sort();
-    paths.extend(docs);
-    paths
-        .into_iter()
-        .map(|p| {
-            let name = p.strip_prefix(root()).unwrap().display().to_string();
-            (name, std::fs::read_to_string(&p).unwrap())
-        })
-        .collect()
 }
 
 /// The block's lines with `\`-continued lines joined.

@@ -17,12 +17,11 @@
 //! usage synopses), not when they show output.
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::path::PathBuf;
 use std::process::Command;
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
+mod docs_support;
+
+use docs_support::documents;
 
 /// The subcommands, as the words after `texsearch`.
 const SUBCOMMANDS: &[&str] = &[
@@ -189,24 +188,6 @@ fn mentions(name: &str, text: &str) -> Vec<Mention> {
         }
     }
     out
-}
-
-fn documents() -> Vec<(String, String)> {
-    let mut paths = vec![root().join("README.md")];
-    let mut docs: Vec<PathBuf> = std::fs::read_dir(root().join("docs"))
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|x| x == "md"))
-        .collect();
-    docs.sort();
-    paths.extend(docs);
-    paths
-        .into_iter()
-        .map(|p| {
-            let name = p.strip_prefix(root()).unwrap().display().to_string();
-            (name, std::fs::read_to_string(&p).unwrap())
-        })
-        .collect()
 }
 
 #[test]

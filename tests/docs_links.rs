@@ -6,20 +6,14 @@
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
+mod docs_support;
+
+use docs_support::root;
 
 /// The markdown files whose links are checked.
 fn documents() -> Vec<PathBuf> {
     let mut docs = vec![root().join("README.md"), root().join("analysis/README.md")];
-    let mut more: Vec<PathBuf> = std::fs::read_dir(root().join("docs"))
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|x| x == "md"))
-        .collect();
-    more.sort();
-    docs.extend(more);
+    docs.extend(docs_support::docs_markdown());
     docs
 }
 
