@@ -63,7 +63,8 @@ seeded() {
     echo "\$ texsearch $*"
     (cd "$work" && "$TEXSEARCH" "$@" 2>/dev/null) \
       | grep -v -e ' in [0-9.]* s$' -e '^wrote ' -e '^sessions: ' -e '^report: '
-  } >"$figures/$name.txt"
+  } >"$work/figures.partial"
+  mv "$work/figures.partial" "$figures/$name.txt"
   echo "wrote docs/figures/$name.txt"
 }
 
@@ -92,7 +93,8 @@ seeded pilot-thesis pilot
   timed "texsearch pilot" pilot
   timed "texsearch power --subjects 10,21,40 --runs 1000" power --subjects 10,21,40 --runs 1000
   timed "texsearch power --model lmm --subjects 21 --runs 1000" power --model lmm --subjects 21 --runs 1000
-} >"$figures/speed.txt"
+} >"$work/figures.partial"
+mv "$work/figures.partial" "$figures/speed.txt"
 echo "wrote docs/figures/speed.txt"
 
 if [[ $timing == yes ]]; then
