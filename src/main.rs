@@ -125,7 +125,7 @@ struct PowerArgs {
     /// Significance level
     #[arg(long, default_value_t = power::ALPHA)]
     alpha: f64,
-    /// Output folder [default: analysis/<experiment>-power/]
+    /// Output folder [default: analysis/<experiment>/power-<observer>-seed-<S>/]
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
     /// The test whose power is estimated: anova (the three-way ANOVA's F)
@@ -690,7 +690,7 @@ fn run_power(args: &PowerArgs) -> Result<()> {
     let out = args
         .out
         .clone()
-        .unwrap_or_else(|| power::default_out_dir(&experiment));
+        .unwrap_or_else(|| power::default_out_dir(&experiment, &options));
     power::write_all(&result, &out)?;
     print!("{}", power::terminal(&result));
     println!(

@@ -322,11 +322,18 @@ pub fn svg(result: &PowerResult) -> Result<String, AnalysisError> {
     render_svg(|root, scale| draw(root, result, scale))
 }
 
-/// The default output folder of a power analysis of `experiment`:
-/// `analysis/<experiment>-power/`.
+/// The default output folder of a power analysis of `experiment` with
+/// `options`: `analysis/<experiment>/power-<observer>-seed-<S>/`, beside the
+/// experiment's `analyze` report and pilot reports, so that everything made
+/// from one experiment lies in one folder.
 #[must_use]
-pub fn default_out_dir(experiment: &Experiment) -> PathBuf {
-    Path::new("analysis").join(format!("{}-power", experiment.definition.name))
+pub fn default_out_dir(experiment: &Experiment, options: &PowerOptions) -> PathBuf {
+    Path::new("analysis")
+        .join(&experiment.definition.name)
+        .join(format!(
+            "power-{}-seed-{}",
+            options.params.kind, options.seed
+        ))
 }
 
 /// Writes `power.csv`, `power.json`, `power.png` and `power.svg` into
