@@ -191,7 +191,17 @@ struct AnalyzeArgs {
     /// Drop trials whose search time is below S seconds (anticipations)
     #[arg(long, value_name = "S", value_parser = RT_S.parser())]
     min_rt: Option<f64>,
-    /// Analyse ln(rt_s) (the per-condition table stays in seconds)
+    /// Drop trials more than K SDs from their subject's mean, per subject,
+    /// after the other exclusions, on the analysed scale (ln s with
+    /// --log-rt); 1 to 10
+    #[arg(long, value_name = "K", value_parser = TRIM_SD.parser())]
+    trim_sd: Option<f64>,
+    /// Drop every trial of subjects whose hit rate over their main trials
+    /// (misses included) is below A; 0 to 1
+    #[arg(long, value_name = "A", value_parser = HIT_RATE.parser())]
+    min_accuracy: Option<f64>,
+    /// Analyse ln(rt_s) (the per-condition table stays in seconds, with
+    /// geometric means beside it)
     #[arg(long)]
     log_rt: bool,
     /// Add the condition × layout interaction (needs replicated cells)
@@ -211,7 +221,8 @@ struct AnalyzeArgs {
     ml: bool,
     /// Read column OURS from the file's column THEIRS, e.g. --column
     /// subject=participant --column rt_s=mouse.time (repeatable; OURS is
-    /// subject, layout, condition, rt_s, hit, session, trial or practice)
+    /// subject, layout, condition, rt_s, hit, session, trial, practice or
+    /// misclicks)
     #[arg(long = "column", value_name = "OURS=THEIRS")]
     columns: Vec<analysis::data::ColumnMapping>,
     /// The unit of the search-time column: s or ms
@@ -416,6 +427,10 @@ const MEGAPIXELS: InRange<f64> = InRange::from_to(0.01, 1000.0, "megapixels");
 const REFRESH_HZ: InRange<f64> = InRange::above(0.0, "a refresh rate in Hz");
 /// `--max-rt`.
 const RT_S: InRange<f64> = InRange::above(0.0, "a search time in seconds");
+/// `--trim-sd`: the range of `analysis::exclusions::TRIM_SD_RANGE`.
+const TRIM_SD: InRange<f64> = InRange::from_to(1.0, 10.0, "a number of SDs");
+/// `--min-accuracy`.
+const HIT_RATE: InRange<f64> = InRange::from_to(0.0, 1.0, "a hit rate");
 
 fn main() {
     let cli = Cli::parse();
@@ -591,6 +606,8 @@ fn analyze(args: AnalyzeArgs) -> Result<()> {
         include_misses: args.include_misses,
         max_rt_s: args.max_rt,
         min_rt_s: args.min_rt,
+        trim_sd: args.trim_sd,
+        min_accuracy: args.min_accuracy,
         log_rt: args.log_rt,
         interaction: args.interaction,
         published: analysis::options_for_data(&data).published,

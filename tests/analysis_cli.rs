@@ -138,8 +138,15 @@ fn defaults_read_the_default_experiment_and_show_published_means() {
     );
     let out = dir.path().join("analysis/texture-search");
     let table = std::fs::read_to_string(out.join("conditions.csv")).unwrap();
+    let column = table
+        .lines()
+        .next()
+        .unwrap()
+        .split(',')
+        .position(|c| c == "published_mean_s")
+        .unwrap();
     let sharper = table.lines().find(|l| l.starts_with("Sharper,")).unwrap();
-    assert!(sharper.ends_with(",2.12"), "{sharper}");
+    assert_eq!(sharper.split(',').nth(column), Some("2.12"), "{sharper}");
     let json = std::fs::read_to_string(out.join("report.json")).unwrap();
     assert!(
         json.contains("\"misses\": 5"),

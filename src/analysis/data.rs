@@ -1,7 +1,8 @@
 //! Reading trial data: long-format CSV files, one row per trial.
 //!
 //! Any CSV with a header that names the columns `subject`, `layout`,
-//! `condition`, `rt_s` and `hit` is read; other columns (trial index, click
+//! `condition`, `rt_s` and `hit` is read, with `session`, `trial`,
+//! `practice` and `misclicks` where present; other columns (click
 //! position, timestamps...) are ignored, so session files of this crate and
 //! data from other tools read alike. Every value is checked as it is read and
 //! the first bad one is reported with its file and line, so a mistyped cell
@@ -30,7 +31,7 @@ pub const REQUIRED_COLUMNS: [&str; 5] = ["subject", "layout", "condition", "rt_s
 
 /// The columns the reader knows: the required ones, then those it uses
 /// where present.
-pub const KNOWN_COLUMNS: [&str; 8] = [
+pub const KNOWN_COLUMNS: [&str; 9] = [
     "subject",
     "layout",
     "condition",
@@ -39,7 +40,12 @@ pub const KNOWN_COLUMNS: [&str; 8] = [
     "session",
     "trial",
     "practice",
+    "misclicks",
 ];
+
+/// The most misclicks one trial may record: far above any real count, so
+/// a larger value is a corrupt cell, not a search.
+pub const MAX_MISCLICKS: u32 = 100_000;
 
 /// One `--column OURS=THEIRS`: read our column `ours` from the file's
 /// column `theirs` (e.g. `subject=participant`, `rt_s=mouse.time`).
@@ -331,6 +337,10 @@ pub struct Trials {
     /// Per trial: index into `trial_ids`, or [`NONE`] where the file has no
     /// `trial` column; may be empty, as `session`.
     pub trial: Vec<u32>,
+    /// Per trial: clicks off the target (the session file's `misclicks`
+    /// column), or [`NONE`] where the file has no such column; may be
+    /// empty, as `session`.
+    pub misclicks: Vec<u32>,
     /// Rows skipped because they have neither layout nor condition: the
     /// rows other tools write for instructions, fixation and the like.
     pub non_trial_rows: usize,
@@ -430,6 +440,12 @@ impl Trials {
         self.session.get(i).copied().filter(|&s| s != NONE)
     }
 
+    /// Trial `i`'s misclicks, if its file has a `misclicks` column.
+    #[must_use]
+    pub fn misclicks_of(&self, i: usize) -> Option<u32> {
+        self.misclicks.get(i).copied().filter(|&m| m != NONE)
+    }
+
     /// Trial `i`'s index into [`Trials::trial_ids`], if its file has a
     /// `trial` column.
     #[must_use]
@@ -519,6 +535,8 @@ impl Trials {
         // What identifies a trial, where the file says.
         let c_session = find("session");
         let c_trial = find("trial");
+        // Session files count clicks off the target; other tools may not.
+        let c_misclicks = find("misclicks");
 
         let file_index = self.files.len() as u32;
         self.files.push(path.to_path_buf());
@@ -598,6 +616,20 @@ impl Trials {
             };
             let session = label(c_session, "session")?;
             let trial = label(c_trial, "trial")?;
+            let misclicks = match c_misclicks {
+                None => NONE,
+                Some(k) => std::str::from_utf8(field(k))
+                    .ok()
+                    .and_then(|v| v.parse::<u32>().ok())
+                    .filter(|&m| m <= MAX_MISCLICKS)
+                    .ok_or_else(|| {
+                        invalid(
+                            "misclicks",
+                            field(k),
+                            "a whole number of clicks from 0 to 100000",
+                        )
+                    })?,
+            };
             self.subject
                 .push(interners.subjects.intern(subject, &mut self.subject_ids));
             self.layout
@@ -607,6 +639,7 @@ impl Trials {
             }));
             self.trial
                 .push(trial.map_or(NONE, |v| interners.trials.intern(v, &mut self.trial_ids)));
+            self.misclicks.push(misclicks);
             self.condition.push(condition);
             self.rt_s.push(rt_s);
             self.hit.push(hit);
@@ -965,6 +998,40 @@ mod tests {
                 && e.contains("a.csv:3 (without a trial column"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn misclicks_are_read_where_the_file_has_them_and_checked() {
+        let dir = tempfile::tempdir().unwrap();
+        let with = write(
+            dir.path(),
+            "a.csv",
+            "subject,layout,condition,rt_s,hit,misclicks\nS1,L1,Sharp,1,1,2\nS1,L2,Sharp,,0,0\n",
+        );
+        let without = write(
+            dir.path(),
+            "b.csv",
+            "subject,layout,condition,rt_s,hit\nS2,L1,Sharp,1,1\n",
+        );
+        let t = Trials::read(&[with, without]).unwrap();
+        assert_eq!(
+            (0..3).map(|i| t.misclicks_of(i)).collect::<Vec<_>>(),
+            [Some(2), Some(0), None]
+        );
+        for bad in ["-1", "1.5", "", "100001"] {
+            let p = write(
+                dir.path(),
+                "c.csv",
+                &format!("subject,layout,condition,rt_s,hit,misclicks\nS1,L1,Sharp,1,1,{bad}\n"),
+            );
+            let e = Trials::read(&[p]).unwrap_err().to_string();
+            assert!(
+                e.contains(
+                    "c.csv:2: column misclicks: expected a whole number of clicks from 0 to 100000"
+                ),
+                "{e}"
+            );
+        }
     }
 
     #[test]

@@ -35,6 +35,13 @@ pub struct MarginalMean {
     pub df: usize,
     /// 95% confidence interval.
     pub ci95: [f64; 2],
+    /// With `--log-rt`: the back-transformed (geometric) marginal mean,
+    /// exp(emm), s.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub geometric_mean_s: Option<f64>,
+    /// With `--log-rt`: exp of the confidence interval, s.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub geometric_ci95_s: Option<[f64; 2]>,
 }
 
 /// One pairwise comparison `a − b`.
@@ -59,6 +66,12 @@ pub struct Comparison {
     /// 95% confidence interval of the difference (t on the residual df,
     /// not adjusted for multiplicity).
     pub ci95: [f64; 2],
+    /// With `--log-rt`: the ratio of geometric means `a / b`, exp(estimate).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ratio: Option<f64>,
+    /// With `--log-rt`: exp of the confidence interval, the ratio's interval.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ratio_ci95: Option<[f64; 2]>,
 }
 
 /// Marginal means and all pairwise comparisons.
@@ -68,6 +81,22 @@ pub struct Emmeans {
     pub means: Vec<MarginalMean>,
     /// Every pair `(a, b)` with `a` before `b` in that order.
     pub pairs: Vec<Comparison>,
+}
+
+impl Emmeans {
+    /// Adds the back-transformed values of a fit on ln(rt_s): geometric
+    /// means and ratios of geometric means, with their intervals (exp of
+    /// the log-scale ones, so they are not symmetric).
+    pub fn back_transform(&mut self) {
+        for m in &mut self.means {
+            m.geometric_mean_s = Some(m.emm.exp());
+            m.geometric_ci95_s = Some(m.ci95.map(f64::exp));
+        }
+        for c in &mut self.pairs {
+            c.ratio = Some(c.estimate.exp());
+            c.ratio_ci95 = Some(c.ci95.map(f64::exp));
+        }
+    }
 }
 
 /// Two-sided p value of a t statistic, from the incomplete beta function so
@@ -166,6 +195,8 @@ pub fn emmeans(
                 se,
                 df,
                 ci95: [emm - q * se, emm + q * se],
+                geometric_mean_s: None,
+                geometric_ci95_s: None,
             }
         })
         .collect();
@@ -187,6 +218,8 @@ pub fn emmeans(
                 p: t_two_sided(t, df as f64),
                 p_holm: f64::NAN,
                 ci95: [estimate - q * se, estimate + q * se],
+                ratio: None,
+                ratio_ci95: None,
             });
         }
     }

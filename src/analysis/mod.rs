@@ -21,6 +21,7 @@
 pub mod anova;
 pub mod data;
 pub mod emmeans;
+pub mod exclusions;
 pub mod lmm;
 pub mod model;
 pub mod plot;
@@ -33,8 +34,9 @@ use crate::condition::Condition;
 use anova::{AnovaTable, ModelError, SsType};
 use data::{ReadError, Trials};
 use emmeans::{Comparison, MarginalMean};
+use exclusions::SubjectAccuracy;
 use model::Dataset;
-use table::ConditionRow;
+use table::{AccuracyTable, ConditionRow};
 
 /// The default experiment, whose published means are shown beside ours.
 pub const DEFAULT_EXPERIMENT: &str = "texture-search";
@@ -81,6 +83,13 @@ pub struct Options {
     pub max_rt_s: Option<f64>,
     /// Drop trials with a search time below this, s (anticipations).
     pub min_rt_s: Option<f64>,
+    /// Drop trials more than this many sample SDs from their subject's
+    /// mean (after the other trial exclusions, on the analysed scale);
+    /// within [`exclusions::TRIM_SD_RANGE`].
+    pub trim_sd: Option<f64>,
+    /// Drop every trial of subjects whose hit rate over their main trials
+    /// is below this (0 to 1).
+    pub min_accuracy: Option<f64>,
     /// Analyse ln(rt_s) instead of rt_s (the table stays in seconds).
     pub log_rt: bool,
     /// Add the condition × layout interaction to the ANOVA.
@@ -120,6 +129,8 @@ impl Default for Options {
             include_misses: false,
             max_rt_s: None,
             min_rt_s: None,
+            trim_sd: None,
+            min_accuracy: None,
             log_rt: false,
             interaction: false,
             published: false,
@@ -131,8 +142,12 @@ impl Default for Options {
     }
 }
 
-/// Trials left out, by reason.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+/// Trials left out, by reason, in the order the exclusions are applied:
+/// subjects below `--min-accuracy` (all their trials), then misses,
+/// implausible times, `--max-rt`, `--min-rt`, and last the per-subject
+/// `--trim-sd` on what is left. A trial is counted under the first reason
+/// that excludes it.
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize)]
 pub struct Excluded {
     /// Misses (not clicked on the target), or misses without a search time
     /// when misses are included.
@@ -145,6 +160,66 @@ pub struct Excluded {
     /// searches (always excluded, so one absurd value cannot swamp every
     /// mean and the figure's axis).
     pub implausible: usize,
+    /// Trials more than `--trim-sd` SDs from their subject's mean.
+    pub trim_sd: usize,
+    /// Subjects that `--trim-sd` left untrimmed because fewer than
+    /// [`exclusions::MIN_TRIALS_TO_TRIM`] of their trials were left.
+    pub trim_sd_untrimmed_subjects: Vec<String>,
+    /// Trials of the subjects excluded by `--min-accuracy`.
+    pub min_accuracy: usize,
+    /// Those subjects, with their accuracy.
+    pub min_accuracy_subjects: Vec<SubjectAccuracy>,
+}
+
+/// "a", "a and b", "a, b and c".
+fn join_and(items: &[String]) -> String {
+    match items {
+        [] => String::new(),
+        [one] => one.clone(),
+        [init @ .., last] => format!("{} and {last}", init.join(", ")),
+    }
+}
+
+/// "s" for a count other than one.
+fn plural(n: usize) -> &'static str {
+    if n == 1 {
+        ""
+    } else {
+        "s"
+    }
+}
+
+impl Excluded {
+    /// The exclusions in a few words each, for the message when nothing is
+    /// left: "2 misses and 30 over --max-rt". Misses are always named, the
+    /// optional reasons where their option was given, implausible times
+    /// where there were any.
+    #[must_use]
+    pub fn summary(&self, options: &Options) -> String {
+        let mut parts = Vec::new();
+        if let Some(a) = options.min_accuracy {
+            let k = self.min_accuracy_subjects.len();
+            parts.push(format!(
+                "{} of {k} subject{} below --min-accuracy {a}",
+                self.min_accuracy,
+                plural(k)
+            ));
+        }
+        parts.push(format!("{} misses", self.misses));
+        if self.implausible > 0 {
+            parts.push(format!("{} implausible", self.implausible));
+        }
+        if options.max_rt_s.is_some() {
+            parts.push(format!("{} over --max-rt", self.max_rt));
+        }
+        if options.min_rt_s.is_some() {
+            parts.push(format!("{} under --min-rt", self.min_rt));
+        }
+        if let Some(k) = options.trim_sd {
+            parts.push(format!("{} beyond --trim-sd {k}", self.trim_sd));
+        }
+        join_and(&parts)
+    }
 }
 
 /// The longest search time taken for a real one, s: an hour.
@@ -165,7 +240,7 @@ pub enum AnalysisError {
         error: ModelError,
     },
     /// Every trial was excluded.
-    #[error("{files}: no trials left to analyse: {n_trials} read, {} misses and {} over --max-rt excluded", excluded.misses, excluded.max_rt)]
+    #[error("{files}: no trials left to analyse: {n_trials} read, {reasons} excluded")]
     NoTrials {
         /// The data files.
         files: String,
@@ -173,6 +248,18 @@ pub enum AnalysisError {
         n_trials: usize,
         /// Exclusions.
         excluded: Excluded,
+        /// [`Excluded::summary`].
+        reasons: String,
+    },
+    /// An option is outside its range.
+    #[error("{option} {value}: expected {expected}")]
+    OptionRange {
+        /// The option, as the command line spells it.
+        option: &'static str,
+        /// The value given.
+        value: f64,
+        /// The range, in words.
+        expected: &'static str,
     },
     /// A factor has a single level among the analysed trials, so it has no
     /// effect to test.
@@ -238,6 +325,9 @@ pub struct Analysis {
     pub non_trial_rows: usize,
     /// Trials excluded, by reason.
     pub excluded: Excluded,
+    /// Hits, hit rate and misclicks per condition over the main trials,
+    /// before the search-time exclusions (see [`table::ACCURACY_BASIS`]).
+    pub accuracy: AccuracyTable,
     /// Subjects among the analysed trials.
     pub n_subjects: usize,
     /// Layouts among the analysed trials.
@@ -296,9 +386,39 @@ fn dense_levels(codes: impl Iterator<Item = u32>, n_codes: usize) -> (Vec<u32>, 
 /// `--log-rt` meets a zero, or the design cannot be fitted.
 pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisError> {
     let files = || describe_files(&trials.files);
+    check_ranges(options)?;
     let mut excluded = Excluded::default();
-    let mut kept = Vec::with_capacity(trials.len());
-    for i in 0..trials.len() {
+
+    // Accuracy is judged on every main trial, misses included, before any
+    // search time is looked at.
+    let n_subjects = trials.subject_ids.len();
+    let counts =
+        exclusions::subject_hits(&trials.subject, &trials.hit, 0..trials.len(), n_subjects);
+    let mut dropped = vec![false; n_subjects];
+    if let Some(min) = options.min_accuracy {
+        for (s, &(n, hits)) in counts.iter().enumerate() {
+            if exclusions::below_accuracy(n, hits, min) {
+                dropped[s] = true;
+                excluded.min_accuracy += n;
+                excluded.min_accuracy_subjects.push(SubjectAccuracy {
+                    subject: trials.subject_ids[s].clone(),
+                    trials: n,
+                    hits,
+                    hit_rate: hits as f64 / n as f64,
+                });
+            }
+        }
+    }
+    let main: Vec<usize> = (0..trials.len())
+        .filter(|&i| !dropped[trials.subject[i] as usize])
+        .collect();
+    let accuracy = table::accuracy_table(
+        main.iter()
+            .map(|&i| (trials.condition[i], trials.hit[i], trials.misclicks_of(i))),
+    );
+
+    let mut kept = Vec::with_capacity(main.len());
+    for &i in &main {
         let rt = trials.rt_s[i];
         if (!trials.hit[i] && !options.include_misses) || rt.is_nan() {
             excluded.misses += 1;
@@ -312,12 +432,49 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
             kept.push(i);
         }
     }
+    let no_trials = |excluded: Excluded| AnalysisError::NoTrials {
+        files: files(),
+        n_trials: trials.len(),
+        reasons: excluded.summary(options),
+        excluded,
+    };
     if kept.is_empty() {
-        return Err(AnalysisError::NoTrials {
-            files: files(),
-            n_trials: trials.len(),
-            excluded,
-        });
+        return Err(no_trials(excluded));
+    }
+
+    let mut y = Vec::with_capacity(kept.len());
+    for &i in &kept {
+        let rt = trials.rt_s[i];
+        if options.log_rt {
+            if rt <= 0.0 {
+                return Err(AnalysisError::LogOfZero {
+                    location: trials.location(i).to_string(),
+                });
+            }
+            y.push(rt.ln());
+        } else {
+            y.push(rt);
+        }
+    }
+    // The trim is last, on the scale analysed: a time 3 SDs out in seconds
+    // may be well inside on the log scale, where the model assumes
+    // normality.
+    if let Some(k) = options.trim_sd {
+        let subject: Vec<u32> = kept.iter().map(|&i| trials.subject[i]).collect();
+        let trim = exclusions::trim_sd(&subject, &y, n_subjects, k);
+        excluded.trim_sd = trim.beyond.iter().filter(|&&b| b).count();
+        excluded.trim_sd_untrimmed_subjects = trim
+            .untrimmed
+            .iter()
+            .map(|&s| trials.subject_ids[s as usize].clone())
+            .collect();
+        let mut beyond = trim.beyond.iter();
+        kept.retain(|_| !*beyond.next().expect("one flag per trial"));
+        let mut beyond = trim.beyond.iter();
+        y.retain(|_| !*beyond.next().expect("one flag per trial"));
+        if kept.is_empty() {
+            return Err(no_trials(excluded));
+        }
     }
 
     let (subject, subject_levels) = dense_levels(
@@ -363,20 +520,6 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
         return Err(single("condition", present[0].name().to_string()));
     }
 
-    let mut y = Vec::with_capacity(kept.len());
-    for &i in &kept {
-        let rt = trials.rt_s[i];
-        if options.log_rt {
-            if rt <= 0.0 {
-                return Err(AnalysisError::LogOfZero {
-                    location: trials.location(i).to_string(),
-                });
-            }
-            y.push(rt.ln());
-        } else {
-            y.push(rt);
-        }
-    }
     let (n_sessions, sessions) = pooled_sessions(trials, &kept);
     let first = trials.rt_s[kept[0]];
     if kept.iter().all(|&i| trials.rt_s[i] == first) {
@@ -399,6 +542,7 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
     let conditions = table::condition_table(
         kept.iter().map(|&i| (trials.condition[i], trials.rt_s[i])),
         options.published,
+        options.log_rt,
     );
     let layout_ids: Vec<String> = layout_levels
         .iter()
@@ -419,7 +563,10 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
         &names,
     )
     .map_err(model_error)?;
-    let emm = emmeans::emmeans(&ds, &within, &present).map_err(model_error)?;
+    let mut emm = emmeans::emmeans(&ds, &within, &present).map_err(model_error)?;
+    if options.log_rt {
+        emm.back_transform();
+    }
     let lmm = match options.model {
         ModelKind::Anova => None,
         ModelKind::Lmm => Some(
@@ -440,6 +587,7 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
         n_analysed: kept.len(),
         non_trial_rows: trials.non_trial_rows,
         excluded,
+        accuracy,
         n_subjects: ds.n_subjects,
         n_layouts: ds.n_layouts,
         n_sessions,
@@ -450,6 +598,29 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
         pairwise: emm.pairs,
         lmm,
     })
+}
+
+/// Refuses a `--trim-sd` or `--min-accuracy` outside its range (the
+/// command line's parser already does; this guards other callers).
+fn check_ranges(options: &Options) -> Result<(), AnalysisError> {
+    if let Some(k) = options
+        .trim_sd
+        .filter(|k| !exclusions::TRIM_SD_RANGE.contains(k))
+    {
+        return Err(AnalysisError::OptionRange {
+            option: "--trim-sd",
+            value: k,
+            expected: "a number of SDs from 1 to 10",
+        });
+    }
+    if let Some(a) = options.min_accuracy.filter(|a| !(0.0..=1.0).contains(a)) {
+        return Err(AnalysisError::OptionRange {
+            option: "--min-accuracy",
+            value: a,
+            expected: "a hit rate from 0 to 1",
+        });
+    }
+    Ok(())
 }
 
 /// The number of distinct (subject, session) pairs among `kept` (a trial

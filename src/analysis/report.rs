@@ -1,6 +1,6 @@
 //! Writing an [`Analysis`]: `report.md` (tables and APA-style sentences to
 //! paste into a paper), `report.json`, `conditions.csv`, `anova.csv`,
-//! `pairwise.csv`, and the figure as `conditions.png` and `conditions.svg`;
+//! `pairwise.csv`, `accuracy.csv`, and the figure as `conditions.png` and `conditions.svg`;
 //! plus the plain-text tables printed to the terminal.
 //!
 //! All files are rendered in memory first, then written together with
@@ -15,12 +15,13 @@ use super::model::Term;
 use super::{plot, Analysis, AnalysisError, ALPHA};
 
 /// The files [`write_all`] writes, in order.
-pub const OUTPUT_FILES: [&str; 7] = [
+pub const OUTPUT_FILES: [&str; 8] = [
     "report.md",
     "report.json",
     "conditions.csv",
     "anova.csv",
     "pairwise.csv",
+    "accuracy.csv",
     "conditions.png",
     "conditions.svg",
 ];
@@ -146,38 +147,156 @@ fn aliased_notes(t: &super::anova::AnovaTable) -> Vec<String> {
         .collect()
 }
 
+/// `[1.234, 2.345]`, or `–` where there is no interval.
+fn interval(ci: Option<[f64; 2]>) -> String {
+    ci.map_or("–".to_string(), |c| format!("[{:.3}, {:.3}]", c[0], c[1]))
+}
+
+/// "S05: 12 of 20 hits; S09: 13 of 20 hits", for the subjects
+/// `--min-accuracy` excluded.
+fn subjects_with_rates(subjects: &[super::exclusions::SubjectAccuracy]) -> String {
+    let items: Vec<String> = subjects
+        .iter()
+        .map(|s| format!("{}: {} of {} hits", s.subject, s.hits, s.trials))
+        .collect();
+    items.join("; ")
+}
+
+/// What follows "Excluded:" in the report: every reason, in the order
+/// the exclusions are applied.
+fn excluded_phrase(a: &Analysis) -> String {
+    let e = &a.excluded;
+    let mut parts = Vec::new();
+    if let Some(min) = a.options.min_accuracy {
+        let k = e.min_accuracy_subjects.len();
+        parts.push(if k == 0 {
+            format!("no subject with a hit rate below {min}")
+        } else {
+            format!(
+                "{} trial{} of {k} subject{} with a hit rate below {min} ({})",
+                e.min_accuracy,
+                if e.min_accuracy == 1 { "" } else { "s" },
+                if k == 1 { "" } else { "s" },
+                subjects_with_rates(&e.min_accuracy_subjects)
+            )
+        });
+    }
+    let mut misses = format!("{} miss{}", e.misses, if e.misses == 1 { "" } else { "es" });
+    if a.options.include_misses {
+        misses += " without a search time";
+    }
+    parts.push(misses);
+    if let Some(max) = a.options.max_rt_s {
+        parts.push(format!("{} longer than {max} s", e.max_rt));
+    }
+    if let Some(min) = a.options.min_rt_s {
+        parts.push(format!("{} shorter than {min} s (anticipations)", e.min_rt));
+    }
+    if e.implausible > 0 {
+        parts.push(format!(
+            "{} implausible (over {} s, a recording error)",
+            e.implausible,
+            super::MAX_PLAUSIBLE_RT_S
+        ));
+    }
+    if let Some(k) = a.options.trim_sd {
+        parts.push(format!(
+            "{} more than {k} SDs from their subject's mean{}",
+            e.trim_sd,
+            if a.options.log_rt { " of ln rt_s" } else { "" }
+        ));
+    }
+    parts.join(", ")
+}
+
+/// With `--trim-sd`: how the trim was made, and the subjects it could
+/// not trim.
+fn trim_note(a: &Analysis) -> Option<String> {
+    let k = a.options.trim_sd?;
+    let mut note = format!(
+        "The {k}-SD trim was made once per subject, on {} of the trials left after the other exclusions (sample SD, n − 1).",
+        if a.options.log_rt { "ln rt_s" } else { "the search times" }
+    );
+    let untrimmed = &a.excluded.trim_sd_untrimmed_subjects;
+    if !untrimmed.is_empty() {
+        let n = untrimmed.len();
+        let _ = write!(
+            note,
+            " Subject{} {} had fewer than {} trials left and {} not trimmed.",
+            if n == 1 { "" } else { "s" },
+            super::join_and(untrimmed),
+            super::exclusions::MIN_TRIALS_TO_TRIM,
+            if n == 1 { "was" } else { "were" }
+        );
+    }
+    Some(note)
+}
+
+/// The accuracy table of the Markdown report.
+fn accuracy_markdown(s: &mut String, a: &Analysis) {
+    let t = &a.accuracy;
+    let misclicks = t.misclicks_per_trial.is_some();
+    let _ = writeln!(s, "\n## Accuracy by condition\n\nOver the {}.\n", t.basis);
+    let _ = writeln!(
+        s,
+        "| Condition | Trials | Hits | Hit rate |{}",
+        if misclicks {
+            " Misclicks per trial |"
+        } else {
+            ""
+        }
+    );
+    let _ = writeln!(
+        s,
+        "|---|---:|---:|---:|{}",
+        if misclicks { "---:|" } else { "" }
+    );
+    let rows = t
+        .conditions
+        .iter()
+        .map(|r| {
+            (
+                r.condition.name(),
+                r.trials,
+                r.hits,
+                r.hit_rate,
+                r.misclicks_per_trial,
+            )
+        })
+        .chain(std::iter::once((
+            "All",
+            t.trials,
+            t.hits,
+            t.hit_rate,
+            t.misclicks_per_trial,
+        )));
+    for (name, trials, hits, rate, per_trial) in rows {
+        let _ = write!(
+            s,
+            "| {name} | {trials} | {hits} | {} |",
+            no_leading_zero(rate, 3)
+        );
+        if let Some(m) = per_trial {
+            let _ = write!(s, " {m:.3} |");
+        }
+        s.push('\n');
+    }
+    if !misclicks {
+        let _ = writeln!(
+            s,
+            "\nMisclicks are not shown: {} of the {} trials come from files without a `misclicks` column.",
+            t.trials_without_misclicks, t.trials
+        );
+    }
+}
+
 /// The Markdown report.
 #[must_use]
 pub fn markdown(a: &Analysis) -> String {
     let mut s = String::new();
     let u = unit(a);
     let _ = writeln!(s, "# Search-time analysis\n");
-    let mut excluded = format!(
-        "{} miss{}",
-        a.excluded.misses,
-        if a.excluded.misses == 1 { "" } else { "es" }
-    );
-    if a.options.include_misses {
-        excluded += " without a search time";
-    }
-    if let Some(max) = a.options.max_rt_s {
-        let _ = write!(excluded, ", {} longer than {max} s", a.excluded.max_rt);
-    }
-    if let Some(min) = a.options.min_rt_s {
-        let _ = write!(
-            excluded,
-            ", {} shorter than {min} s (anticipations)",
-            a.excluded.min_rt
-        );
-    }
-    if a.excluded.implausible > 0 {
-        let _ = write!(
-            excluded,
-            ", {} implausible (over {} s, a recording error)",
-            a.excluded.implausible,
-            super::MAX_PLAUSIBLE_RT_S
-        );
-    }
+    let excluded = excluded_phrase(a);
     let _ = writeln!(
         s,
         "{} trials read from {} file{}; {} analysed ({} subjects, {} layouts, {}). Excluded: {excluded}.\n",
@@ -189,6 +308,9 @@ pub fn markdown(a: &Analysis) -> String {
         a.n_layouts,
         sessions_phrase(a),
     );
+    if let Some(note) = trim_note(a) {
+        let _ = writeln!(s, "{note}\n");
+    }
 
     if a.non_trial_rows > 0 {
         let _ = writeln!(
@@ -201,20 +323,24 @@ pub fn markdown(a: &Analysis) -> String {
     }
     let _ = writeln!(s, "## Search time by condition\n");
     let published = a.conditions.iter().any(|r| r.published_mean_s.is_some());
+    let geometric = a.options.log_rt;
     let _ = writeln!(
         s,
-        "| Condition | n | Mean (s) | SD (s) | SE (s) | 95% CI (s) |{}",
+        "| Condition | n | Mean (s) | SD (s) | SE (s) | 95% CI (s) |{}{}",
+        if geometric {
+            " Geometric mean (s) | 95% CI (s) |"
+        } else {
+            ""
+        },
         if published { " Su (2005) (s) |" } else { "" }
     );
     let _ = writeln!(
         s,
-        "|---|---:|---:|---:|---:|---:|{}",
+        "|---|---:|---:|---:|---:|---:|{}{}",
+        if geometric { "---:|---:|" } else { "" },
         if published { "---:|" } else { "" }
     );
     for r in &a.conditions {
-        let ci = r
-            .ci95_s
-            .map_or("–".to_string(), |c| format!("[{:.3}, {:.3}]", c[0], c[1]));
         let _ = write!(
             s,
             "| {} | {} | {:.3} | {} | {} | {} |",
@@ -223,13 +349,28 @@ pub fn markdown(a: &Analysis) -> String {
             r.mean_s,
             opt(r.sd_s, 3),
             opt(r.se_s, 3),
-            ci
+            interval(r.ci95_s)
         );
+        if geometric {
+            let _ = write!(
+                s,
+                " {} | {} |",
+                opt(r.geometric_mean_s, 3),
+                interval(r.geometric_ci95_s)
+            );
+        }
         if published {
             let _ = write!(s, " {} |", opt(r.published_mean_s, 2));
         }
         s.push('\n');
     }
+    if geometric {
+        let _ = writeln!(
+            s,
+            "\nThe geometric mean is exp(mean of ln rt_s); its interval is the 95% CI of the mean of ln rt_s, back-transformed."
+        );
+    }
+    accuracy_markdown(&mut s, a);
 
     let t = &a.anova;
     let _ = writeln!(
@@ -304,22 +445,52 @@ pub fn markdown(a: &Analysis) -> String {
         a.pairwise.first().map_or(0, |c| c.df),
         a.pairwise.len()
     );
-    let _ = writeln!(s, "| Condition | EMM ({u}) | SE ({u}) | 95% CI ({u}) |");
-    let _ = writeln!(s, "|---|---:|---:|---:|");
+    let back = if geometric {
+        " Geometric mean (s) | 95% CI (s) |"
+    } else {
+        ""
+    };
+    let _ = writeln!(
+        s,
+        "| Condition | EMM ({u}) | SE ({u}) | 95% CI ({u}) |{back}"
+    );
+    let _ = writeln!(
+        s,
+        "|---|---:|---:|---:|{}",
+        if geometric { "---:|---:|" } else { "" }
+    );
     for m in &a.emmeans {
-        let _ = writeln!(
+        let _ = write!(
             s,
             "| {} | {:.3} | {:.3} | [{:.3}, {:.3}] |",
             m.condition, m.emm, m.se, m.ci95[0], m.ci95[1]
         );
+        if geometric {
+            let _ = write!(
+                s,
+                " {} | {} |",
+                opt(m.geometric_mean_s, 3),
+                interval(m.geometric_ci95_s)
+            );
+        }
+        s.push('\n');
     }
+    let ratio = if geometric {
+        " Ratio | 95% CI (ratio) |"
+    } else {
+        ""
+    };
     let _ = writeln!(
         s,
-        "\n| Contrast | Difference ({u}) | SE ({u}) | 95% CI ({u}) | t | p | p (Holm) |"
+        "\n| Contrast | Difference ({u}) | SE ({u}) | 95% CI ({u}) | t | p | p (Holm) |{ratio}"
     );
-    let _ = writeln!(s, "|---|---:|---:|---:|---:|---:|---:|");
+    let _ = writeln!(
+        s,
+        "|---|---:|---:|---:|---:|---:|---:|{}",
+        if geometric { "---:|---:|" } else { "" }
+    );
     for c in &a.pairwise {
-        let _ = writeln!(
+        let _ = write!(
             s,
             "| {} − {} | {:.3} | {:.3} | [{:.3}, {:.3}] | {:.2} | {} | {} |",
             c.a,
@@ -331,6 +502,16 @@ pub fn markdown(a: &Analysis) -> String {
             c.t,
             p_cell(c.p),
             p_cell(c.p_holm)
+        );
+        if geometric {
+            let _ = write!(s, " {} | {} |", opt(c.ratio, 3), interval(c.ratio_ci95));
+        }
+        s.push('\n');
+    }
+    if geometric {
+        let _ = writeln!(
+            s,
+            "\nOn the log scale a marginal mean back-transforms to a geometric mean (s) and a difference to the ratio of two geometric means; their intervals are the log-scale ones, back-transformed."
         );
     }
     s.push('\n');
@@ -539,16 +720,22 @@ fn lmm_markdown(s: &mut String, m: &super::lmm::LmmReport, log_rt: bool) {
     );
 }
 
-/// `conditions.csv`: the per-condition table, full precision.
+/// A CSV cell: the value at full precision, or empty.
+fn cell(v: Option<f64>) -> String {
+    v.map_or(String::new(), |v| v.to_string())
+}
+
+/// `conditions.csv`: the per-condition table, full precision; the
+/// geometric columns are empty without `--log-rt`.
 #[must_use]
 pub fn conditions_csv(a: &Analysis) -> String {
-    let mut s =
-        String::from("condition,n,mean_s,sd_s,se_s,ci95_low_s,ci95_high_s,published_mean_s\n");
-    let cell = |v: Option<f64>| v.map_or(String::new(), |v| v.to_string());
+    let mut s = String::from(
+        "condition,n,mean_s,sd_s,se_s,ci95_low_s,ci95_high_s,published_mean_s,geometric_mean_s,geometric_ci95_low_s,geometric_ci95_high_s\n",
+    );
     for r in &a.conditions {
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{}",
             r.condition,
             r.n,
             r.mean_s,
@@ -556,7 +743,10 @@ pub fn conditions_csv(a: &Analysis) -> String {
             cell(r.se_s),
             cell(r.ci95_s.map(|c| c[0])),
             cell(r.ci95_s.map(|c| c[1])),
-            cell(r.published_mean_s)
+            cell(r.published_mean_s),
+            cell(r.geometric_mean_s),
+            cell(r.geometric_ci95_s.map(|c| c[0])),
+            cell(r.geometric_ci95_s.map(|c| c[1]))
         );
     }
     s
@@ -591,16 +781,73 @@ pub fn anova_csv(a: &Analysis) -> String {
     s
 }
 
-/// `pairwise.csv`: the comparisons of marginal means.
+/// `pairwise.csv`: the comparisons of marginal means; with `--log-rt`
+/// also the ratios of geometric means (empty cells otherwise).
 #[must_use]
 pub fn pairwise_csv(a: &Analysis) -> String {
-    let mut s = String::from("a,b,estimate,se,t,df,p,p_holm,ci95_low,ci95_high\n");
+    let mut s = String::from(
+        "a,b,estimate,se,t,df,p,p_holm,ci95_low,ci95_high,ratio,ratio_ci95_low,ratio_ci95_high\n",
+    );
     for c in &a.pairwise {
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{},{},{},{}",
-            c.a, c.b, c.estimate, c.se, c.t, c.df, c.p, c.p_holm, c.ci95[0], c.ci95[1]
+            "{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            c.a,
+            c.b,
+            c.estimate,
+            c.se,
+            c.t,
+            c.df,
+            c.p,
+            c.p_holm,
+            c.ci95[0],
+            c.ci95[1],
+            cell(c.ratio),
+            cell(c.ratio_ci95.map(|r| r[0])),
+            cell(c.ratio_ci95.map(|r| r[1]))
         );
+    }
+    s
+}
+
+/// `accuracy.csv`: the accuracy table, full precision, with a last row
+/// `All`; the `misclicks_per_trial` column only where every trial records
+/// misclicks.
+#[must_use]
+pub fn accuracy_csv(a: &Analysis) -> String {
+    let t = &a.accuracy;
+    let misclicks = t.misclicks_per_trial.is_some();
+    let mut s = String::from("condition,trials,hits,hit_rate");
+    s.push_str(if misclicks {
+        ",misclicks_per_trial\n"
+    } else {
+        "\n"
+    });
+    let rows = t
+        .conditions
+        .iter()
+        .map(|r| {
+            (
+                r.condition.name(),
+                r.trials,
+                r.hits,
+                r.hit_rate,
+                r.misclicks_per_trial,
+            )
+        })
+        .chain(std::iter::once((
+            "All",
+            t.trials,
+            t.hits,
+            t.hit_rate,
+            t.misclicks_per_trial,
+        )));
+    for (name, trials, hits, rate, per_trial) in rows {
+        let _ = write!(s, "{name},{trials},{hits},{rate}");
+        if let Some(m) = per_trial {
+            let _ = write!(s, ",{m}");
+        }
+        s.push('\n');
     }
     s
 }
@@ -618,11 +865,24 @@ pub fn json(a: &Analysis) -> String {
 #[must_use]
 pub fn terminal(a: &Analysis) -> String {
     let mut s = String::new();
-    let _ = writeln!(
+    let _ = write!(
         s,
-        "{} trials, {} analysed ({} subjects, {} layouts, {}); excluded {} misses, {} over --max-rt, {} under --min-rt, {} implausible\n",
+        "{} trials, {} analysed ({} subjects, {} layouts, {}); excluded {} misses, {} over --max-rt, {} under --min-rt, {} implausible",
         a.n_trials, a.n_analysed, a.n_subjects, a.n_layouts, sessions_phrase(a), a.excluded.misses, a.excluded.max_rt, a.excluded.min_rt, a.excluded.implausible
     );
+    if a.options.trim_sd.is_some() {
+        let _ = write!(s, ", {} beyond --trim-sd", a.excluded.trim_sd);
+    }
+    if a.options.min_accuracy.is_some() {
+        let k = a.excluded.min_accuracy_subjects.len();
+        let _ = write!(
+            s,
+            ", {} of {k} subject{} below --min-accuracy",
+            a.excluded.min_accuracy,
+            if k == 1 { "" } else { "s" }
+        );
+    }
+    s.push_str("\n\n");
     let published = a.conditions.iter().any(|r| r.published_mean_s.is_some());
     let _ = writeln!(
         s,
@@ -734,12 +994,13 @@ pub fn terminal(a: &Analysis) -> String {
 /// # Errors
 /// [`AnalysisError::Write`] naming the file, or [`AnalysisError::Plot`].
 pub fn write_all(a: &Analysis, out_dir: &Path) -> Result<Vec<PathBuf>, AnalysisError> {
-    let contents: [Vec<u8>; 7] = [
+    let contents: [Vec<u8>; 8] = [
         markdown(a).into_bytes(),
         json(a).into_bytes(),
         conditions_csv(a).into_bytes(),
         anova_csv(a).into_bytes(),
         pairwise_csv(a).into_bytes(),
+        accuracy_csv(a).into_bytes(),
         plot::png(&a.conditions)?,
         plot::svg(&a.conditions)?.into_bytes(),
     ];

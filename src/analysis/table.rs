@@ -1,7 +1,9 @@
-//! The per-condition table of search times (the thesis's Table 5.1): n,
+//! The per-condition tables: search times (the thesis's Table 5.1: n,
 //! mean, SD, SE and 95% CI of the analysed trials, sorted by mean, with the
 //! published means of Su (2005) ([`Condition::su2005_mean_search_time_s`])
-//! beside them for the default experiment.
+//! beside them for the default experiment, and with `--log-rt` the
+//! geometric means), and accuracy (trials, hits, hit rate and misclicks per
+//! trial, over the main trials before the search-time exclusions).
 
 use super::emmeans::t_975;
 use crate::condition::Condition;
@@ -24,57 +26,157 @@ pub struct ConditionRow {
     /// Su (2005)'s mean for this condition, s, where shown.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub published_mean_s: Option<f64>,
+    /// With `--log-rt`: the geometric mean, exp(mean of ln rt_s), s.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub geometric_mean_s: Option<f64>,
+    /// With `--log-rt`: its 95% confidence interval, the interval of the
+    /// mean of ln rt_s (t, n − 1 df) back-transformed, s.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub geometric_ci95_s: Option<[f64; 2]>,
+}
+
+/// Mean, sample SD (n − 1; `None` for one value) and the 95% CI of the
+/// mean (t, n − 1 df) of `values`, in two passes: the one-pass formula
+/// loses digits when the SD is small against the mean.
+fn describe(values: &[f64]) -> (f64, Option<f64>, Option<[f64; 2]>) {
+    let n = values.len();
+    let mean = values.iter().sum::<f64>() / n as f64;
+    let squares: f64 = values.iter().map(|v| (v - mean).powi(2)).sum();
+    let sd = (n > 1).then(|| (squares / (n - 1) as f64).sqrt());
+    let ci = sd.map(|sd| {
+        let half = t_975((n - 1) as f64) * (sd / (n as f64).sqrt());
+        [mean - half, mean + half]
+    });
+    (mean, sd, ci)
 }
 
 /// Summarises `rt_s` by condition (pairs of condition and search time),
-/// sorted by mean search time, fastest first.
+/// sorted by mean search time, fastest first; with `geometric`, also the
+/// geometric means (every time must then be positive).
 #[must_use]
 pub fn condition_table(
-    trials: impl Iterator<Item = (Condition, f64)> + Clone,
+    trials: impl Iterator<Item = (Condition, f64)>,
     with_published: bool,
+    geometric: bool,
 ) -> Vec<ConditionRow> {
-    let index = |c: Condition| {
-        Condition::ALL
-            .iter()
-            .position(|x| *x == c)
-            .expect("one of ALL")
-    };
-    let (mut n, mut sum) = ([0usize; 5], [0.0f64; 5]);
-    for (c, v) in trials.clone() {
-        n[index(c)] += 1;
-        sum[index(c)] += v;
-    }
-    let mean: Vec<f64> = sum.iter().zip(&n).map(|(s, &k)| s / k as f64).collect();
-    // Two passes: the one-pass formula loses digits when the SD is small
-    // against the mean.
-    let mut squares = [0.0f64; 5];
+    let mut by_condition: [Vec<f64>; 5] = Default::default();
     for (c, v) in trials {
-        squares[index(c)] += (v - mean[index(c)]).powi(2);
+        by_condition[c as usize].push(v);
     }
     let mut rows = Vec::new();
-    for (k, condition) in Condition::ALL.into_iter().enumerate() {
-        if n[k] == 0 {
+    for (values, condition) in by_condition.iter().zip(Condition::ALL) {
+        if values.is_empty() {
             continue;
         }
-        let mean_s = mean[k];
-        let sd_s = (n[k] > 1).then(|| (squares[k] / (n[k] - 1) as f64).sqrt());
-        let se_s = sd_s.map(|sd| sd / (n[k] as f64).sqrt());
-        let ci95_s = se_s.map(|se| {
-            let q = t_975((n[k] - 1) as f64);
-            [mean_s - q * se, mean_s + q * se]
-        });
+        let n = values.len();
+        let (mean_s, sd_s, ci95_s) = describe(values);
+        let se_s = sd_s.map(|sd| sd / (n as f64).sqrt());
+        let (geometric_mean_s, geometric_ci95_s) = if geometric {
+            let logs: Vec<f64> = values.iter().map(|v| v.ln()).collect();
+            let (mean, _, ci) = describe(&logs);
+            (Some(mean.exp()), ci.map(|c| c.map(f64::exp)))
+        } else {
+            (None, None)
+        };
         rows.push(ConditionRow {
             condition,
-            n: n[k],
+            n,
             mean_s,
             sd_s,
             se_s,
             ci95_s,
             published_mean_s: with_published.then(|| condition.su2005_mean_search_time_s()),
+            geometric_mean_s,
+            geometric_ci95_s,
         });
     }
     rows.sort_by(|a, b| a.mean_s.total_cmp(&b.mean_s));
     rows
+}
+
+/// One row of the accuracy table.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct AccuracyRow {
+    /// The condition.
+    pub condition: Condition,
+    /// Main trials in this condition, misses included.
+    pub trials: usize,
+    /// Hits among them.
+    pub hits: usize,
+    /// `hits / trials`.
+    pub hit_rate: f64,
+    /// Mean clicks off the target per trial; absent where the data have no
+    /// `misclicks` column (never a zero that was not recorded).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub misclicks_per_trial: Option<f64>,
+}
+
+/// The accuracy table: per condition, and over all of them.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct AccuracyTable {
+    /// Which trials it counts, in words.
+    pub basis: &'static str,
+    /// One row per condition with trials, in the order Original, Blurry,
+    /// Blurrier, Sharp, Sharper.
+    pub conditions: Vec<AccuracyRow>,
+    /// Main trials over all conditions.
+    pub trials: usize,
+    /// Hits over all conditions.
+    pub hits: usize,
+    /// `hits / trials` over all conditions.
+    pub hit_rate: f64,
+    /// Mean misclicks per trial over all conditions, where recorded.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub misclicks_per_trial: Option<f64>,
+    /// Trials whose file has no `misclicks` column. Misclicks are shown
+    /// only when this is zero.
+    pub trials_without_misclicks: usize,
+}
+
+/// What [`accuracy_table`] counts.
+pub const ACCURACY_BASIS: &str = "main (non-practice) trials, misses included, before the search-time exclusions and after the subject exclusion by --min-accuracy";
+
+/// Tallies (condition, hit, misclicks) per condition. Misclicks per trial
+/// are given only if every trial records them.
+#[must_use]
+pub fn accuracy_table(
+    trials: impl Iterator<Item = (Condition, bool, Option<u32>)>,
+) -> AccuracyTable {
+    let mut n = [0usize; 5];
+    let mut hits = [0usize; 5];
+    let mut misclicks = [0u64; 5];
+    let mut without = 0usize;
+    for (c, hit, m) in trials {
+        n[c as usize] += 1;
+        hits[c as usize] += usize::from(hit);
+        match m {
+            Some(m) => misclicks[c as usize] += u64::from(m),
+            None => without += 1,
+        }
+    }
+    let per_trial = |m: u64, n: usize| (without == 0).then(|| m as f64 / n as f64);
+    let conditions = Condition::ALL
+        .into_iter()
+        .enumerate()
+        .filter(|&(k, _)| n[k] > 0)
+        .map(|(k, condition)| AccuracyRow {
+            condition,
+            trials: n[k],
+            hits: hits[k],
+            hit_rate: hits[k] as f64 / n[k] as f64,
+            misclicks_per_trial: per_trial(misclicks[k], n[k]),
+        })
+        .collect();
+    let (total, total_hits) = (n.iter().sum::<usize>(), hits.iter().sum::<usize>());
+    AccuracyTable {
+        basis: ACCURACY_BASIS,
+        conditions,
+        trials: total,
+        hits: total_hits,
+        hit_rate: total_hits as f64 / total as f64,
+        misclicks_per_trial: per_trial(misclicks.iter().sum(), total),
+        trials_without_misclicks: without,
+    }
 }
 
 #[cfg(test)]
@@ -91,7 +193,7 @@ mod tests {
             (Condition::Sharper, 3.0),
             (Condition::Original, 2.5),
         ];
-        let rows = condition_table(data.iter().copied(), true);
+        let rows = condition_table(data.iter().copied(), true, false);
         let order: Vec<Condition> = rows.iter().map(|r| r.condition).collect();
         assert_eq!(
             order,
@@ -104,5 +206,39 @@ mod tests {
         // qt(0.975, 1) = 12.706204736174698; SE = sqrt(2)/sqrt(2) = 1.
         let ci = rows[2].ci95_s.unwrap();
         assert!((ci[1] - (4.0 + 12.706_204_736_174_698)).abs() < 1e-8);
+        assert_eq!(rows[0].geometric_mean_s, None);
+        // Geometric mean of 1, 2, 3 is 6^(1/3).
+        let rows = condition_table(data.iter().copied(), false, true);
+        let g = rows[0].geometric_mean_s.unwrap();
+        assert!((g - 6f64.powf(1.0 / 3.0)).abs() < 1e-12, "{g}");
+        assert_eq!(rows[1].geometric_ci95_s, None);
+    }
+
+    #[test]
+    fn accuracy_counts_misses_and_omits_unrecorded_misclicks() {
+        let data = [
+            (Condition::Sharp, true, Some(2)),
+            (Condition::Sharp, false, Some(0)),
+            (Condition::Original, true, Some(1)),
+        ];
+        let t = accuracy_table(data.iter().copied());
+        let first = &t.conditions[0];
+        assert_eq!(
+            (first.condition, first.trials, first.hits),
+            (Condition::Original, 1, 1)
+        );
+        assert_eq!(t.conditions[1].hit_rate, 0.5);
+        assert_eq!(t.conditions[1].misclicks_per_trial, Some(1.0));
+        assert_eq!(t.misclicks_per_trial, Some(1.0));
+        let mixed = [
+            (Condition::Sharp, true, Some(2)),
+            (Condition::Sharp, true, None),
+        ];
+        let t = accuracy_table(mixed.iter().copied());
+        assert_eq!(t.conditions[0].misclicks_per_trial, None);
+        assert_eq!(
+            (t.trials_without_misclicks, t.misclicks_per_trial),
+            (1, None)
+        );
     }
 }
