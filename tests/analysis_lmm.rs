@@ -239,3 +239,49 @@ fn correlated_slopes_are_reported_singular_as_in_r() {
         );
     }
 }
+
+#[test]
+fn replicated_sessions_match_r() {
+    // Every subject sees every layout in the same condition in sessions 1
+    // and 2; the reader keys trials on (subject, session, trial).
+    check("replicated", Structure::Intercepts, true, false);
+    check("replicated", Structure::SubjectCondition, true, false);
+}
+
+#[test]
+fn replicated_sessions_anova_matches_r_with_and_without_the_interaction() {
+    use texsearch::analysis::anova::SsType;
+    let want = expected("expected-replicated-anova-type1.csv");
+    let trials = Trials::read(&[fixture("replicated.csv")]).unwrap();
+    let mut compared = 0;
+    for (model, interaction) in [("main", false), ("interaction", true)] {
+        let options = Options {
+            ss_type: SsType::I,
+            interaction,
+            ..Options::default()
+        };
+        let a = analyze(&trials, &options).unwrap();
+        assert_eq!((a.n_sessions, a.n_analysed), (24, 360));
+        let mut got: Vec<(String, f64)> = Vec::new();
+        for t in &a.anova.terms {
+            let key = format!("{model}.{}", t.term.name());
+            got.push((format!("{key}.ss"), t.ss));
+            got.push((format!("{key}.df"), t.df as f64));
+            got.push((format!("{key}.f"), t.f));
+            got.push((format!("{key}.p"), t.p));
+        }
+        got.push((format!("{model}.Residual.ss"), a.anova.residual.ss));
+        got.push((format!("{model}.Residual.df"), a.anova.residual.df as f64));
+        for (key, g) in got {
+            let w: f64 = want
+                .get(&key)
+                .unwrap_or_else(|| panic!("{key} not in the R fixture"))
+                .parse()
+                .unwrap();
+            assert!((g - w).abs() <= 1e-8 * w.abs(), "{key}: {g} vs R {w}");
+            compared += 1;
+        }
+    }
+    // Every line of R's file (less the header) was compared.
+    assert_eq!(compared, want.len());
+}
