@@ -154,7 +154,7 @@ pub fn accuracy_table(
             None => without += 1,
         }
     }
-    let per_trial = |m: u64, n: usize| (without == 0).then(|| m as f64 / n as f64);
+    let per_trial = |m: u64, n: usize| (without == 0).then_some(m as f64 / n as f64);
     let conditions = Condition::ALL
         .into_iter()
         .enumerate()
