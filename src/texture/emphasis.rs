@@ -160,12 +160,10 @@ pub fn clamped_high_pass(log_power: &Plane, sigma_px: f32, clamp: f32) -> Plane 
 
 fn clamped_high_pass_with(log_power: &Plane, smoothing: &GaussianBlur, clamp: f32) -> Plane {
     let mut high = smoothing.apply(log_power);
-    let mut max = f32::NEG_INFINITY;
     for (v, &p) in high.data_mut().iter_mut().zip(log_power.data()) {
         *v = p - *v;
-        max = max.max(*v);
     }
-    let kh = clamp * max;
+    let kh = clamp * fastmath::max(high.data());
     if kh > 0.0 {
         fastmath::soft_clamp_all(high.data_mut(), kh);
     } else {
@@ -285,17 +283,20 @@ impl PowerMapAnalysis {
                 expected: "finite values",
             });
         }
-        let mut ks_levels = vec![ks.clone()];
+        // Level 0 is `ks` itself; the coarser levels are made from it.
+        let mut coarser: Vec<Plane> = Vec::with_capacity(self.pyramid.levels());
         for level in 1..self.pyramid.levels() {
-            let coarser = downsample_area(&ks_levels[level - 1], self.pyramid.band_size(level));
-            ks_levels.push(coarser);
+            let finer = coarser.last().unwrap_or(ks);
+            let next = downsample_area(finer, self.pyramid.band_size(level));
+            coarser.push(next);
         }
+        let ks_at = |level: usize| if level == 0 { ks } else { &coarser[level - 1] };
         Ok(self.pyramid.reconstruct_with(|level, orientation, out| {
             fastmath::scale_band(
                 out,
                 self.pyramid.band(level, orientation).data(),
                 self.high_pass(level, orientation).data(),
-                ks_levels[level].data(),
+                ks_at(level).data(),
             );
         }))
     }

@@ -97,6 +97,47 @@ pub(crate) fn quantize(values: &[f32], pixels: &mut [u8]) -> usize {
     clipped
 }
 
+/// Accumulators of [`max`] and [`sum_f64`], so that their loops vectorise
+/// instead of waiting on one running value.
+const ACCUMULATORS: usize = 16;
+
+/// The largest value, NaNs ignored (`−∞` for none). The same value as a
+/// running `f32::max`, taken in another order (max is associative).
+#[multiversion(targets("x86_64+avx2+fma"))]
+pub(crate) fn max(values: &[f32]) -> f32 {
+    let mut lanes = [f32::NEG_INFINITY; ACCUMULATORS];
+    let chunks = values.chunks_exact(ACCUMULATORS);
+    let rest = chunks.remainder();
+    for chunk in chunks {
+        for (m, &v) in lanes.iter_mut().zip(chunk) {
+            *m = m.max(v);
+        }
+    }
+    for (m, &v) in lanes.iter_mut().zip(rest) {
+        *m = m.max(v);
+    }
+    lanes.into_iter().fold(f32::NEG_INFINITY, f32::max)
+}
+
+/// The sum of `values` in `f64`, accumulated in several lanes (so the
+/// rounding differs from a running sum's by a few units in the last
+/// place of `f64`).
+#[multiversion(targets("x86_64+avx2+fma"))]
+pub(crate) fn sum_f64(values: &[f32]) -> f64 {
+    let mut lanes = [0.0f64; ACCUMULATORS];
+    let chunks = values.chunks_exact(ACCUMULATORS);
+    let rest = chunks.remainder();
+    for chunk in chunks {
+        for (s, &v) in lanes.iter_mut().zip(chunk) {
+            *s += f64::from(v);
+        }
+    }
+    for (s, &v) in lanes.iter_mut().zip(rest) {
+        *s += f64::from(v);
+    }
+    lanes.into_iter().sum()
+}
+
 /// `values[i] = ln(max(values[i], floor))`.
 #[multiversion(targets("x86_64+avx2+fma"))]
 pub(crate) fn ln_with_floor(values: &mut [f32], floor: f32) {
@@ -148,6 +189,25 @@ mod tests {
                 assert_eq!(out[i], band[i], "{i}");
             }
         }
+    }
+
+    #[test]
+    fn max_and_sum_agree_with_running_ones() {
+        for n in [0, 1, 15, 16, 17, 1000, 4099] {
+            let values: Vec<f32> = (0..n)
+                .map(|i| ((i * 7919) % 1013) as f32 * 0.37 - 150.0)
+                .collect();
+            let running = values.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+            assert_eq!(max(&values), running, "{n}");
+            let sum: f64 = values.iter().map(|&v| f64::from(v)).sum();
+            assert!(
+                (sum_f64(&values) - sum).abs() <= 1e-12 * sum.abs().max(1.0),
+                "{n}"
+            );
+        }
+        let with_nan = [1.0, f32::NAN, 3.0, -2.0];
+        assert_eq!(max(&with_nan), 3.0);
+        assert_eq!(max(&[f32::NAN]), f32::NEG_INFINITY);
     }
 
     #[test]

@@ -106,6 +106,6 @@ impl Plane {
     /// The mean of all samples, accumulated in `f64`.
     #[must_use]
     pub fn mean(&self) -> f64 {
-        self.data.iter().map(|&v| f64::from(v)).sum::<f64>() / self.data.len().max(1) as f64
+        super::fastmath::sum_f64(&self.data) / self.data.len().max(1) as f64
     }
 }
