@@ -319,31 +319,30 @@ fn sized<T: Copy + Default>(mut buffer: Vec<T>, len: usize) -> Vec<T> {
     buffer
 }
 
-/// The pyramid's bands of `image`: residual highpass, its share of the
-/// reconstruction, the oriented bands by level and orientation, and the
-/// residual lowpass.
+/// The pyramid's bands of `image`: the residual highpass band's spectrum,
+/// its share of the reconstruction, the oriented bands by level and
+/// orientation, and the residual lowpass.
 fn decompose(
     g: &Geometry,
     image: &Plane,
     work: &mut FftWork,
-) -> (Plane, Vec<Complex32>, Vec<Plane>, Plane) {
-    let (w, h) = g.sizes[0];
+) -> (Vec<Complex32>, Vec<Complex32>, Vec<Plane>, Plane) {
     let levels = g.levels();
     let [mut lowpass_spectrum, mut spectrum, mut coarser] =
         std::mem::take(&mut work.spectra).map(|b| sized(b, g.ffts[0].spectrum_len()));
     let fft0 = &g.ffts[0];
     // The image's spectrum, then its lowpass part in place.
     fft0.forward(image.data(), &mut lowpass_spectrum, work);
-    for ((s, &s0), &m) in spectrum.iter_mut().zip(&lowpass_spectrum).zip(&g.highpass0) {
-        *s = s0 * m;
-    }
+    let highpass_spectrum: Vec<Complex32> = lowpass_spectrum
+        .iter()
+        .zip(&g.highpass0)
+        .map(|(&s0, &m)| s0 * m)
+        .collect();
     let highpass_term: Vec<Complex32> = lowpass_spectrum
         .iter()
         .zip(&g.highpass0)
         .map(|(&s, &m)| s * (m * m))
         .collect();
-    let mut highpass = Plane::filled(w, h, 0.0);
-    fft0.inverse(&mut spectrum, highpass.data_mut(), work);
     for (s, &m) in lowpass_spectrum.iter_mut().zip(&g.lowpass0) {
         *s *= m;
     }
@@ -378,14 +377,18 @@ fn decompose(
     let len = g.ffts[levels].spectrum_len();
     g.ffts[levels].inverse(&mut lowpass_spectrum[..len], lowpass.data_mut(), work);
     work.spectra = [lowpass_spectrum, spectrum, coarser];
-    (highpass, highpass_term, bands, lowpass)
+    (highpass_spectrum, highpass_term, bands, lowpass)
 }
 
 /// A steerable pyramid of one image: residual highpass, oriented bands by
 /// `(level, orientation)`, residual lowpass.
 pub struct SteerablePyramid {
     geometry: Arc<Geometry>,
-    highpass: Plane,
+    /// The residual highpass band, transformed back from
+    /// `highpass_spectrum` when first asked for: the power-map pipeline
+    /// never looks at it, so an analysis saves a full-size inverse FFT.
+    highpass: OnceLock<Plane>,
+    highpass_spectrum: Vec<Complex32>,
     /// The highpass band's share of the reconstruction, `DFT(image) · hi0²`,
     /// kept so that reconstructing does not transform the highpass again.
     highpass_term: Vec<Complex32>,
@@ -421,11 +424,12 @@ impl SteerablePyramid {
             });
         }
         let geometry = geometry(w, h, levels);
-        let (highpass, highpass_term, bands, lowpass) =
+        let (highpass_spectrum, highpass_term, bands, lowpass) =
             with_work(|work| decompose(&geometry, image, work));
         Ok(SteerablePyramid {
             geometry,
-            highpass,
+            highpass: OnceLock::new(),
+            highpass_spectrum,
             highpass_term,
             bands,
             lowpass,
@@ -454,10 +458,19 @@ impl SteerablePyramid {
         &self.bands[level * ORIENTATIONS + orientation]
     }
 
-    /// The residual highpass band (image size).
+    /// The residual highpass band (image size), transformed back from its
+    /// spectrum on the first call.
     #[must_use]
     pub fn highpass(&self) -> &Plane {
-        &self.highpass
+        self.highpass.get_or_init(|| {
+            let (w, h) = self.geometry.sizes[0];
+            let mut spectrum = self.highpass_spectrum.clone();
+            let mut highpass = Plane::filled(w, h, 0.0);
+            with_work(|work| {
+                self.geometry.ffts[0].inverse(&mut spectrum, highpass.data_mut(), work)
+            });
+            highpass
+        })
     }
 
     /// The residual lowpass band (size of level `levels`).
