@@ -5,7 +5,10 @@
 //! `spectrum[kx * height + ky]` for `kx` in `0..=width/2` and `ky` in
 //! `0..height`. Keeping the column FFTs contiguous saves a transpose per
 //! transform; every operation on spectra in this crate is element-wise, so
-//! the order does not matter elsewhere.
+//! the order does not matter elsewhere. The transposition is done a block
+//! of [`BLOCK_ROWS`] rows at a time, between the row transforms and the
+//! spectrum, so the row spectra never make a full-size round trip through
+//! memory.
 
 use std::sync::Arc;
 
@@ -13,9 +16,14 @@ use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
 use rustfft::num_complex::Complex32;
 use rustfft::{Fft, FftPlanner};
 
+/// Image rows transformed together and moved to or from the (transposed)
+/// spectrum as one block: their spectra stay in cache.
+const BLOCK_ROWS: usize = 16;
+
 /// Reusable buffers for [`Fft2`], so repeated transforms do not allocate.
 #[derive(Default)]
 pub(crate) struct FftWork {
+    /// The spectra of one block of rows.
     rows: Vec<Complex32>,
     /// A copy of the input, which the row FFTs overwrite.
     row: Vec<f32>,
@@ -102,14 +110,23 @@ impl Fft2 {
         let (w, h, hw) = (self.width, self.height, self.half_width);
         debug_assert_eq!(image.len(), w * h);
         debug_assert_eq!(spectrum.len(), hw * h);
-        let rows = prefix(&mut work.rows, hw * h);
+        let rows = prefix(&mut work.rows, hw * BLOCK_ROWS);
         let scratch = prefix(&mut work.scratch, self.row_forward.get_scratch_len());
-        for (pixels, out) in image.chunks_exact_mut(w).zip(rows.chunks_exact_mut(hw)) {
-            self.row_forward
-                .process_with_scratch(pixels, out, scratch)
-                .expect("row buffers are sized by the plan");
+        for (block, pixels) in image.chunks_mut(w * BLOCK_ROWS).enumerate() {
+            let n = pixels.len() / w;
+            for (pixels, out) in pixels.chunks_exact_mut(w).zip(rows.chunks_exact_mut(hw)) {
+                self.row_forward
+                    .process_with_scratch(pixels, out, scratch)
+                    .expect("row buffers are sized by the plan");
+            }
+            // spectrum[kx · h + y] = rows[(y − y0) · hw + kx]
+            let y0 = block * BLOCK_ROWS;
+            for (kx, column) in spectrum.chunks_exact_mut(h).enumerate() {
+                for (j, c) in column[y0..y0 + n].iter_mut().enumerate() {
+                    *c = rows[j * hw + kx];
+                }
+            }
         }
-        transpose::transpose(rows, spectrum, hw, h);
         let scratch = prefix(
             &mut work.scratch,
             self.column_forward.get_inplace_scratch_len(),
@@ -134,22 +151,31 @@ impl Fft2 {
             self.column_inverse.get_inplace_scratch_len(),
         );
         self.column_inverse.process_with_scratch(spectrum, scratch);
-        let rows = prefix(&mut work.rows, hw * h);
-        transpose::transpose(spectrum, rows, h, hw);
+        let rows = prefix(&mut work.rows, hw * BLOCK_ROWS);
         let scratch = prefix(&mut work.scratch, self.row_inverse.get_scratch_len());
         let scale = 1.0 / (w * h) as f32;
-        for (freqs, out) in rows.chunks_exact_mut(hw).zip(image.chunks_exact_mut(w)) {
-            // The DC and Nyquist bins of a real signal are real; what is left
-            // of their imaginary parts here is rounding error.
-            freqs[0].im = 0.0;
-            if w % 2 == 0 {
-                freqs[hw - 1].im = 0.0;
+        for (block, pixels) in image.chunks_mut(w * BLOCK_ROWS).enumerate() {
+            let n = pixels.len() / w;
+            // rows[(y − y0) · hw + kx] = spectrum[kx · h + y]
+            let y0 = block * BLOCK_ROWS;
+            for (kx, column) in spectrum.chunks_exact(h).enumerate() {
+                for (j, &c) in column[y0..y0 + n].iter().enumerate() {
+                    rows[j * hw + kx] = c;
+                }
             }
-            self.row_inverse
-                .process_with_scratch(freqs, out, scratch)
-                .expect("row buffers are sized by the plan and the DC/Nyquist bins are real");
-            for v in out.iter_mut() {
-                *v *= scale;
+            for (freqs, out) in rows.chunks_exact_mut(hw).zip(pixels.chunks_exact_mut(w)) {
+                // The DC and Nyquist bins of a real signal are real; what is
+                // left of their imaginary parts here is rounding error.
+                freqs[0].im = 0.0;
+                if w % 2 == 0 {
+                    freqs[hw - 1].im = 0.0;
+                }
+                self.row_inverse
+                    .process_with_scratch(freqs, out, scratch)
+                    .expect("row buffers are sized by the plan and the DC/Nyquist bins are real");
+                for v in out.iter_mut() {
+                    *v *= scale;
+                }
             }
         }
     }
