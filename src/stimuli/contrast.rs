@@ -155,46 +155,89 @@ impl ContrastProbe {
         }
         let crop = Plane::new(self.w, self.h, data);
         let pyramid = SteerablePyramid::build(&crop, Some(CONTRAST_LEVELS))?;
-        let mut sum = 0.0;
-        let mut bands = 0;
+        let mut mean = BandMean::default();
         for level in 0..CONTRAST_LEVELS.min(pyramid.levels()) {
-            for orientation in 0..ORIENTATIONS {
-                let map = log_power_map(pyramid.band(level, orientation), sigma_low_px, floor_rel);
-                if let Some(c) = self.band_contrast(level, &map, self.x0 >> level, self.y0 >> level)
-                {
-                    sum += c;
-                    bands += 1;
-                }
-            }
+            let maps: [Plane; ORIENTATIONS] = std::array::from_fn(|orientation| {
+                log_power_map(pyramid.band(level, orientation), sigma_low_px, floor_rel)
+            });
+            let contrasts = self.level_contrasts(level, &maps, self.x0 >> level, self.y0 >> level);
+            contrasts.into_iter().for_each(|c| mean.add(c));
         }
-        Ok(if bands > 0 {
-            sum / f64::from(bands)
-        } else {
-            0.0
-        })
+        Ok(mean.value())
     }
 
-    /// Mean of `map` under the target weights minus under the ring weights
-    /// at `level`; `(ox, oy)` is the map's origin in this level's pixels of
-    /// the window's frame. `None` if either weight misses the map.
-    fn band_contrast(&self, level: usize, map: &Plane, ox: isize, oy: isize) -> Option<f64> {
-        // Where the window starts in the map's pixels.
+    /// For each of a level's maps (all of one size), the mean of the map
+    /// under the target weights at `level` minus its mean under the ring
+    /// weights; `(ox, oy)` is the maps' origin in this level's pixels of the
+    /// window's frame. `None` if either weight misses the maps. One pass
+    /// over the weights serves every map, each map's sums kept apart and
+    /// added in the weights' order.
+    ///
+    /// # Panics
+    /// If the maps differ in size.
+    fn level_contrasts(
+        &self,
+        level: usize,
+        maps: &[Plane],
+        ox: isize,
+        oy: isize,
+    ) -> Vec<Option<f64>> {
+        let Some(first) = maps.first() else {
+            return Vec::new();
+        };
+        assert!(
+            maps.iter().all(|m| m.size() == first.size()),
+            "a level's maps have one size"
+        );
+        // Where the window starts in the maps' pixels.
         let (sx, sy) = ((self.x0 >> level) - ox, (self.y0 >> level) - oy);
-        let (mw, mh) = (map.width() as isize, map.height() as isize);
-        let data = map.data();
-        let (mut st, mut wt, mut sr, mut wr) = (0.0_f64, 0.0_f64, 0.0_f64, 0.0_f64);
+        let (mw, mh) = (first.width() as isize, first.height() as isize);
+        let data: Vec<&[f32]> = maps.iter().map(Plane::data).collect();
+        let (mut st, mut sr) = (vec![0.0_f64; maps.len()], vec![0.0_f64; maps.len()]);
+        let (mut wt, mut wr) = (0.0_f64, 0.0_f64);
         for w in &self.levels[level] {
             let (mx, my) = (sx + w.i as isize, sy + w.j as isize);
             if mx < 0 || my < 0 || mx >= mw || my >= mh {
                 continue;
             }
-            let v = f64::from(data[(my * mw + mx) as usize]);
-            st += f64::from(w.target) * v;
-            wt += f64::from(w.target);
-            sr += f64::from(w.ring) * v;
-            wr += f64::from(w.ring);
+            let at = (my * mw + mx) as usize;
+            let (target, ring) = (f64::from(w.target), f64::from(w.ring));
+            for ((st, sr), d) in st.iter_mut().zip(&mut sr).zip(&data) {
+                let v = f64::from(d[at]);
+                *st += target * v;
+                *sr += ring * v;
+            }
+            wt += target;
+            wr += ring;
         }
-        (wt > 0.0 && wr > 0.0).then(|| st / wt - sr / wr)
+        st.iter()
+            .zip(&sr)
+            .map(|(st, sr)| (wt > 0.0 && wr > 0.0).then(|| st / wt - sr / wr))
+            .collect()
+    }
+}
+
+/// The mean of the band contrasts that could be measured (0 for none).
+#[derive(Default)]
+struct BandMean {
+    sum: f64,
+    bands: u32,
+}
+
+impl BandMean {
+    fn add(&mut self, contrast: Option<f64>) {
+        if let Some(c) = contrast {
+            self.sum += c;
+            self.bands += 1;
+        }
+    }
+
+    fn value(&self) -> f64 {
+        if self.bands > 0 {
+            self.sum / f64::from(self.bands)
+        } else {
+            0.0
+        }
     }
 }
 
@@ -247,21 +290,12 @@ impl FrameMaps {
     #[must_use]
     pub fn contrast(&self, polygon: &[[f64; 2]]) -> f64 {
         let probe = ContrastProbe::with_margin(polygon, 0.0);
-        let mut sum = 0.0;
-        let mut bands = 0;
+        let mut mean = BandMean::default();
         for (level, maps) in self.maps.iter().enumerate() {
-            for map in maps {
-                if let Some(c) = probe.band_contrast(level, map, 0, 0) {
-                    sum += c;
-                    bands += 1;
-                }
-            }
+            let contrasts = probe.level_contrasts(level, maps, 0, 0);
+            contrasts.into_iter().for_each(|c| mean.add(c));
         }
-        if bands > 0 {
-            sum / f64::from(bands)
-        } else {
-            0.0
-        }
+        mean.value()
     }
 }
 
