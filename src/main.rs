@@ -220,6 +220,11 @@ struct AnalyzeArgs {
     /// The file's condition labels, e.g. "orig=Original,blur=Blurry"
     #[arg(long, value_name = "LABEL=CONDITION,...")]
     condition_map: Option<analysis::data::ConditionMap>,
+    /// The condition plot's 95% intervals: between (the mean over the
+    /// pooled trials, as the table) or within (Cousineau–Morey
+    /// within-subject intervals)
+    #[arg(long, value_name = "between|within", default_value = "between")]
+    ci: analysis::figures::CiKind,
 }
 
 fn parse_ss_type(s: &str) -> Result<SsType, String> {
@@ -602,6 +607,7 @@ fn analyze(args: AnalyzeArgs) -> Result<()> {
             rt_unit: args.rt_unit,
             conditions: args.condition_map.unwrap_or_default(),
         },
+        ci: args.ci,
     };
     // The library's errors already name file and line; no extra context.
     let result = analysis::run(&data, &options, &out)?;

@@ -19,8 +19,10 @@
 //! ```
 
 pub mod anova;
+pub mod cursor;
 pub mod data;
 pub mod emmeans;
+pub mod figures;
 pub mod lmm;
 pub mod model;
 pub mod plot;
@@ -96,6 +98,8 @@ pub struct Options {
     /// How the data files are read (other tools' column names, units and
     /// condition labels); used by [`run`].
     pub read: data::ReadOptions,
+    /// The interval the condition plot draws (`--ci`).
+    pub ci: figures::CiKind,
 }
 
 /// The model `analyze` fits: the ANOVA always, the mixed model on request.
@@ -127,6 +131,7 @@ impl Default for Options {
             random: lmm::Structure::Intercepts,
             reml: true,
             read: data::ReadOptions::default(),
+            ci: figures::CiKind::Between,
         }
     }
 }
@@ -210,6 +215,9 @@ pub enum AnalysisError {
     /// The plot could not be drawn.
     #[error("drawing the plot: {0}")]
     Plot(String),
+    /// A cursor file (or its sidecar) could not be used for the figures.
+    #[error(transparent)]
+    Cursor(#[from] cursor::CursorError),
     /// The mixed model could not be fitted.
     #[error("{files}: {error}")]
     Lmm {
@@ -260,6 +268,9 @@ pub struct Analysis {
     /// The linear mixed model, when asked for.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub lmm: Option<lmm::LmmReport>,
+    /// What the figures need (the interval drawn, search times, cursor
+    /// trials).
+    pub figures: figures::FigureData,
 }
 
 /// "a.csv", "a.csv, b.csv" or "a.csv and 11 more files", for messages.
@@ -449,6 +460,7 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
         emmeans: emm.means,
         pairwise: emm.pairs,
         lmm,
+        figures: figures::FigureData::new(trials, &kept, options),
     })
 }
 

@@ -1,5 +1,10 @@
 //! The figure: mean search time per condition with 95% CI error bars, and
-//! Su (2005)'s published means where shown, as PNG and SVG.
+//! Su (2005)'s published means where shown, as PNG and SVG. The interval
+//! is either the table's (the mean over the pooled trials) or, with
+//! `--ci within`, the Cousineau–Morey within-subject interval around the
+//! mean of the subjects' means ([`super::figures::cousineau_morey`]); the
+//! legend says which. Search times are in seconds whatever `--log-rt`
+//! says, as in the table.
 //!
 //! Conditions run along the x axis from the most sharpened target to the
 //! most blurred (Sharper, Sharp, Original, Blurry, Blurrier), the order of
@@ -15,6 +20,7 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 use plotters::style::FontStyle;
 
+use super::figures::WithinCi;
 use super::table::ConditionRow;
 use super::AnalysisError;
 use crate::condition::Condition;
@@ -45,6 +51,7 @@ pub(crate) fn plot_error<E: std::fmt::Debug>(e: E) -> AnalysisError {
 fn draw<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     rows: &[ConditionRow],
+    label: &str,
     scale: f64,
 ) -> Result<(), AnalysisError> {
     let px = |v: f64| (v * scale).round() as u32;
@@ -148,7 +155,7 @@ fn draw<DB: DrawingBackend>(
                 .map(|(i, r)| Circle::new((i as f64 - offset, r.mean_s), px(5.5), BLACK.filled())),
         )
         .map_err(plot_error)?
-        .label("This study: mean ± 95% CI")
+        .label(label)
         .legend(move |(x, y)| Circle::new((x, y), px(5.5), BLACK.filled()));
 
     let published: Vec<(f64, f64)> = rows
@@ -181,20 +188,47 @@ fn draw<DB: DrawingBackend>(
     Ok(())
 }
 
-/// Renders the figure as PNG bytes.
+/// The rows to draw and the legend's label: `rows` as they are, or with
+/// each mean and interval replaced by the within-subject one of `within`
+/// (when not empty).
+fn with_interval(rows: &[ConditionRow], within: &[WithinCi]) -> (Vec<ConditionRow>, &'static str) {
+    if within.is_empty() {
+        return (rows.to_vec(), "This study: mean ± 95% CI (pooled trials)");
+    }
+    let rows = rows
+        .iter()
+        .filter_map(|r| {
+            let w = within.iter().find(|w| w.condition == r.condition)?;
+            Some(ConditionRow {
+                mean_s: w.mean_s,
+                ci95_s: w.ci95_s,
+                ..r.clone()
+            })
+        })
+        .collect();
+    (
+        rows,
+        "This study: mean ± 95% within-subject CI (Cousineau–Morey)",
+    )
+}
+
+/// Renders the figure as PNG bytes; `within` holds the within-subject
+/// intervals to draw instead of the table's (empty for the table's).
 ///
 /// # Errors
 /// [`AnalysisError::Plot`] if drawing or encoding fails.
-pub fn png(rows: &[ConditionRow]) -> Result<Vec<u8>, AnalysisError> {
-    render_png(|root, scale| draw(root, rows, scale))
+pub fn png(rows: &[ConditionRow], within: &[WithinCi]) -> Result<Vec<u8>, AnalysisError> {
+    let (rows, label) = with_interval(rows, within);
+    render_png(|root, scale| draw(root, &rows, label, scale))
 }
 
-/// Renders the figure as an SVG document.
+/// Renders the figure as an SVG document (`within` as in [`png`]).
 ///
 /// # Errors
 /// [`AnalysisError::Plot`] if drawing fails.
-pub fn svg(rows: &[ConditionRow]) -> Result<String, AnalysisError> {
-    render_svg(|root, scale| draw(root, rows, scale))
+pub fn svg(rows: &[ConditionRow], within: &[WithinCi]) -> Result<String, AnalysisError> {
+    let (rows, label) = with_interval(rows, within);
+    render_svg(|root, scale| draw(root, &rows, label, scale))
 }
 
 /// Draws a figure of [`PNG_SIZE_PX`] with `draw(root, scale)` on an RGB

@@ -15,7 +15,7 @@ use super::model::Term;
 use super::{plot, Analysis, AnalysisError, ALPHA};
 
 /// The files [`write_all`] writes, in order.
-pub const OUTPUT_FILES: [&str; 7] = [
+pub const OUTPUT_FILES: [&str; 9] = [
     "report.md",
     "report.json",
     "conditions.csv",
@@ -23,6 +23,8 @@ pub const OUTPUT_FILES: [&str; 7] = [
     "pairwise.csv",
     "conditions.png",
     "conditions.svg",
+    "distribution.png",
+    "distribution.svg",
 ];
 
 /// A p value in APA style: `p = .035`, `p < .001`.
@@ -366,7 +368,8 @@ pub fn markdown(a: &Analysis) -> String {
     }
     let _ = writeln!(
         s,
-        "\n![Mean search time by condition with 95% confidence intervals](conditions.png)"
+        "\n![{}](conditions.png)",
+        super::figures::interval_phrase(a)
     );
     s
 }
@@ -734,19 +737,25 @@ pub fn terminal(a: &Analysis) -> String {
 /// # Errors
 /// [`AnalysisError::Write`] naming the file, or [`AnalysisError::Plot`].
 pub fn write_all(a: &Analysis, out_dir: &Path) -> Result<Vec<PathBuf>, AnalysisError> {
+    // The figures first: their section ends report.md, and a corrupt
+    // cursor file stops the report before anything is written.
+    let figures = super::figures::render(a)?;
+    let (distribution, extra) = figures.files.split_at(2);
+    let within = &a.figures.within_ci;
     let contents: [Vec<u8>; 7] = [
-        markdown(a).into_bytes(),
+        (markdown(a) + &figures.markdown).into_bytes(),
         json(a).into_bytes(),
         conditions_csv(a).into_bytes(),
         anova_csv(a).into_bytes(),
         pairwise_csv(a).into_bytes(),
-        plot::png(&a.conditions)?,
-        plot::svg(&a.conditions)?.into_bytes(),
+        plot::png(&a.conditions, within)?,
+        plot::svg(&a.conditions, within)?.into_bytes(),
     ];
     let files: Vec<(&str, &[u8])> = OUTPUT_FILES
         .iter()
-        .zip(&contents)
+        .zip(contents.iter().chain(distribution.iter().map(|(_, b)| b)))
         .map(|(name, bytes)| (*name, bytes.as_slice()))
+        .chain(extra.iter().map(|(n, b)| (n.as_str(), b.as_slice())))
         .collect();
     Ok(crate::atomic::write_files(out_dir, &files)?)
 }
