@@ -19,9 +19,11 @@
 //! ```
 
 pub mod anova;
+pub mod cursor;
 pub mod data;
 pub mod emmeans;
 pub mod exclusions;
+pub mod figures;
 pub mod lmm;
 pub mod model;
 pub mod plot;
@@ -105,6 +107,8 @@ pub struct Options {
     /// How the data files are read (other tools' column names, units and
     /// condition labels); used by [`run`].
     pub read: data::ReadOptions,
+    /// The interval the condition plot draws (`--ci`).
+    pub ci: figures::CiKind,
 }
 
 /// The model `analyze` fits: the ANOVA always, the mixed model on request.
@@ -138,6 +142,7 @@ impl Default for Options {
             random: lmm::Structure::Intercepts,
             reml: true,
             read: data::ReadOptions::default(),
+            ci: figures::CiKind::Between,
         }
     }
 }
@@ -297,6 +302,9 @@ pub enum AnalysisError {
     /// The plot could not be drawn.
     #[error("drawing the plot: {0}")]
     Plot(String),
+    /// A cursor file (or its sidecar) could not be used for the figures.
+    #[error(transparent)]
+    Cursor(#[from] cursor::CursorError),
     /// The mixed model could not be fitted.
     #[error("{files}: {error}")]
     Lmm {
@@ -350,6 +358,9 @@ pub struct Analysis {
     /// The linear mixed model, when asked for.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub lmm: Option<lmm::LmmReport>,
+    /// What the figures need (the interval drawn, search times, cursor
+    /// trials).
+    pub figures: figures::FigureData,
 }
 
 /// "a.csv", "a.csv, b.csv" or "a.csv and 11 more files", for messages.
@@ -597,6 +608,7 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
         emmeans: emm.means,
         pairwise: emm.pairs,
         lmm,
+        figures: figures::FigureData::new(trials, &kept, options),
     })
 }
 
