@@ -306,7 +306,10 @@
   // --- images -------------------------------------------------------------
 
   async function loadImage(file) {
-    const response = await fetch("/stimuli/" + encodeURIComponent(file), { credentials: "omit" });
+    // A name starting with "/" is a route of the server (the experiment's own
+    // preview image); any other is a file of the stimulus set.
+    const url = file.startsWith("/") ? file : "/stimuli/" + encodeURIComponent(file);
+    const response = await fetch(url, { credentials: "omit" });
     if (!response.ok) throw new Error("image " + file + ": HTTP " + response.status);
     const blob = await response.blob();
     // Decoded now, with no colour conversion: the grey levels drawn are the file's.

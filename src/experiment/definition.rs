@@ -118,6 +118,11 @@ pub struct PreviewSettings {
     /// With `once`: the layout whose target is shown; the first trial's
     /// layout (practice included) when absent.
     pub layout: Option<String>,
+    /// With `once`, instead of a layout's target: an image file of the
+    /// experiment's own (relative to the experiment file), shown in grey
+    /// levels like the stimuli.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub image: Option<PathBuf>,
     /// The line of text under the target.
     pub text: Option<String>,
 }
@@ -397,6 +402,184 @@ pub struct Experiment {
     pub definition: Definition,
     /// The consent text, read from `[consent] text_file`.
     pub consent_text: Option<String>,
+    /// The image `[preview] image` names, checked and hashed when the
+    /// experiment was read.
+    pub preview_image: Option<PreviewImage>,
+}
+
+/// The experiment's own target preview image (`[preview] image`): where it
+/// is and what it was when the experiment was read. Whoever shows it reads
+/// it again with [`PreviewImage::read_grey`], which refuses a file changed
+/// since.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct PreviewImage {
+    /// The path as the experiment file writes it.
+    pub file: PathBuf,
+    /// The path from the working folder (the experiment file's folder joined).
+    pub path: PathBuf,
+    /// SHA-256 of the file's bytes when the experiment was read, lower-case hex.
+    pub sha256: String,
+    /// Width, pixels, upright (after its EXIF orientation).
+    pub width_px: u32,
+    /// Height, pixels, upright.
+    pub height_px: u32,
+}
+
+/// Largest `[preview] image` file, bytes: room for a 64-megapixel
+/// photograph as a JPEG or an 8-bit grey PNG.
+pub const MAX_PREVIEW_IMAGE_BYTES: u64 = 128 << 20;
+
+/// Why a preview image could not be read, or is no longer the one read
+/// when the experiment was loaded.
+#[derive(Debug, thiserror::Error)]
+pub enum PreviewImageError {
+    /// The file could not be read, is too large, or is not an image.
+    #[error("{path}: {message}")]
+    Read {
+        /// The image file.
+        path: PathBuf,
+        /// What went wrong and what was expected.
+        message: String,
+    },
+    /// Its bytes differ from those hashed when the experiment was read.
+    #[error("{path} changed since the experiment was read (SHA-256 was {expected}, is {found}); restart with the image the experiment was checked with")]
+    Changed {
+        /// The image file.
+        path: PathBuf,
+        /// SHA-256 when the experiment was read.
+        expected: String,
+        /// SHA-256 now.
+        found: String,
+    },
+}
+
+/// What [`PreviewImage`] expects of a file, for error messages.
+fn preview_image_expectation() -> String {
+    let limits = crate::imageio::ReadLimits::default();
+    format!(
+        "expected a readable image file (PNG, JPEG, …) of at most {MAX_PREVIEW_IMAGE_BYTES} bytes, \
+         {:.0} megapixels and {} pixels a side",
+        limits.max_pixels as f64 / 1e6,
+        limits.max_side_px
+    )
+}
+
+/// The bytes of `path`, at most [`MAX_PREVIEW_IMAGE_BYTES`] of them.
+fn read_preview_bytes(path: &Path) -> Result<Vec<u8>, PreviewImageError> {
+    use std::io::Read;
+    let read_error = |message: String| PreviewImageError::Read {
+        path: path.to_path_buf(),
+        message: format!("{message}; {}", preview_image_expectation()),
+    };
+    let mut bytes = Vec::new();
+    std::fs::File::open(path)
+        .and_then(|f| f.take(MAX_PREVIEW_IMAGE_BYTES + 1).read_to_end(&mut bytes))
+        .map_err(|e| read_error(e.to_string()))?;
+    if bytes.len() as u64 > MAX_PREVIEW_IMAGE_BYTES {
+        return Err(read_error(format!(
+            "larger than {MAX_PREVIEW_IMAGE_BYTES} bytes"
+        )));
+    }
+    Ok(bytes)
+}
+
+impl PreviewImage {
+    /// Reads, hashes and decodes the image `file` names (relative to
+    /// `base_dir`), with the bounds [`crate::imageio::read_luma`] applies
+    /// to photographs.
+    ///
+    /// # Errors
+    /// [`PreviewImageError::Read`] for a missing, too large or undecodable
+    /// file.
+    pub fn load(base_dir: &Path, file: &Path) -> Result<PreviewImage, PreviewImageError> {
+        let path = base_dir.join(file);
+        let sha256 = crate::provenance::sha256_hex(&read_preview_bytes(&path)?);
+        let mut image = PreviewImage {
+            file: file.to_path_buf(),
+            path,
+            sha256,
+            width_px: 0,
+            height_px: 0,
+        };
+        let plane = image.read_grey()?;
+        let (w, h) = plane.size();
+        // read_luma admits at most MAX_MAX_SIDE_PX a side, so these fit.
+        image.width_px = u32::try_from(w).unwrap_or(u32::MAX);
+        image.height_px = u32::try_from(h).unwrap_or(u32::MAX);
+        Ok(image)
+    }
+
+    /// The image's grey levels (Rec. 709 luma, 0–255, upright), read now
+    /// and checked to be the file hashed when the experiment was read:
+    /// hashed before and after decoding, so a file replaced meanwhile is
+    /// refused, not shown.
+    ///
+    /// # Errors
+    /// [`PreviewImageError::Changed`] if the file's bytes differ;
+    /// [`PreviewImageError::Read`] if it can no longer be read.
+    pub fn read_grey(&self) -> Result<crate::texture::Plane, PreviewImageError> {
+        self.verify()?;
+        let plane = crate::imageio::read_luma(&self.path, &crate::imageio::ReadLimits::default())
+            .map_err(|e| PreviewImageError::Read {
+            path: self.path.clone(),
+            message: match e {
+                crate::imageio::ImageIoError::Read { message, .. } => {
+                    format!(
+                        "not a readable image ({message}); {}",
+                        preview_image_expectation()
+                    )
+                }
+                crate::imageio::ImageIoError::TooLarge {
+                    width_px,
+                    height_px,
+                    ..
+                } => format!(
+                    "{width_px}×{height_px} pixels is too large; {}",
+                    preview_image_expectation()
+                ),
+                other => other.to_string(),
+            },
+        })?;
+        self.verify()?;
+        Ok(plane)
+    }
+
+    /// The image as 8-bit grey pixels (row-major): [`PreviewImage::read_grey`] rounded.
+    ///
+    /// # Errors
+    /// As [`PreviewImage::read_grey`].
+    pub fn read_grey_u8(&self) -> Result<(u32, u32, Vec<u8>), PreviewImageError> {
+        let plane = self.read_grey()?;
+        let (w, h) = plane.size();
+        let pixels = plane
+            .data()
+            .iter()
+            .map(|&v| v.round().clamp(0.0, 255.0) as u8)
+            .collect();
+        Ok((
+            u32::try_from(w).unwrap_or(u32::MAX),
+            u32::try_from(h).unwrap_or(u32::MAX),
+            pixels,
+        ))
+    }
+
+    /// Checks that the file's bytes are still the ones hashed when the
+    /// experiment was read; returns them.
+    ///
+    /// # Errors
+    /// [`PreviewImageError::Changed`] or [`PreviewImageError::Read`].
+    pub fn verify(&self) -> Result<Vec<u8>, PreviewImageError> {
+        let bytes = read_preview_bytes(&self.path)?;
+        let found = crate::provenance::sha256_hex(&bytes);
+        if found != self.sha256 {
+            return Err(PreviewImageError::Changed {
+                path: self.path.clone(),
+                expected: self.sha256.clone(),
+                found,
+            });
+        }
+        Ok(bytes)
+    }
 }
 
 /// Why an experiment could not be read or its stimulus set not loaded.
@@ -487,8 +670,19 @@ impl Experiment {
             sha256: crate::provenance::sha256_hex(text.as_bytes()),
             definition,
             consent_text: None,
+            preview_image: None,
         };
         experiment.check()?;
+        if let Some(file) = &experiment.definition.preview.image {
+            let image = PreviewImage::load(experiment.base_dir(), file).map_err(|e| {
+                DefinitionError::Invalid {
+                    path: experiment.path.clone(),
+                    key: "preview.image",
+                    message: e.to_string(),
+                }
+            })?;
+            experiment.preview_image = Some(image);
+        }
         if let Some(consent) = &experiment.definition.consent {
             let file = experiment.base_dir().join(&consent.text_file);
             let text = read_bounded_text(&file, MAX_CONSENT_BYTES).map_err(|message| {
@@ -654,6 +848,26 @@ impl Experiment {
                 "preview.layout",
                 "only with preview.show = \"once\"".into(),
             ));
+        }
+        if let Some(image) = &d.preview.image {
+            if d.preview.show != PreviewShow::Once {
+                return Err(invalid(
+                    "preview.image",
+                    "only with preview.show = \"once\" (every-trial previews show each trial's own target)".into(),
+                ));
+            }
+            if d.preview.layout.is_some() {
+                return Err(invalid(
+                    "preview.image",
+                    "give preview.image or preview.layout, not both".into(),
+                ));
+            }
+            if image.as_os_str().is_empty() {
+                return Err(invalid(
+                    "preview.image",
+                    "expected the path of an image file".into(),
+                ));
+            }
         }
         if let Some(a) = d.dataset.authors.iter().find(|a| a.trim().is_empty()) {
             return Err(invalid(
@@ -897,6 +1111,146 @@ mod tests {
             Path::new("experiments/../stimuli/sets/default")
         );
         assert!(d.instructions.text.contains("click"));
+    }
+
+    /// An experiment file in a fresh folder with `preview` as its
+    /// `[preview]` table; `image` (if any) written beside it as `t.png`.
+    fn with_preview(
+        preview: &str,
+        image: Option<&[u8]>,
+    ) -> (tempfile::TempDir, Result<Experiment, DefinitionError>) {
+        let dir = tempfile::tempdir().unwrap();
+        if let Some(bytes) = image {
+            std::fs::write(dir.path().join("t.png"), bytes).unwrap();
+        }
+        let path = dir.path().join("x.toml");
+        std::fs::write(
+            &path,
+            format!("name = \"x\"\nstimulus_set = \"s\"\nseed = 3\n[preview]\n{preview}\n"),
+        )
+        .unwrap();
+        let result = Experiment::read(&path);
+        (dir, result)
+    }
+
+    fn png(image: image::DynamicImage) -> Vec<u8> {
+        let mut out = std::io::Cursor::new(Vec::new());
+        image.write_to(&mut out, image::ImageFormat::Png).unwrap();
+        out.into_inner()
+    }
+
+    fn preview_error(preview: &str, image: Option<&[u8]>) -> String {
+        let (_dir, result) = with_preview(preview, image);
+        let err = result.expect_err("an invalid [preview]");
+        assert!(
+            matches!(
+                &err,
+                DefinitionError::Invalid {
+                    key: "preview.image",
+                    ..
+                }
+            ),
+            "{err}"
+        );
+        let msg = err.to_string();
+        assert!(
+            msg.contains("x.toml") && msg.contains("preview.image"),
+            "{msg}"
+        );
+        msg
+    }
+
+    #[test]
+    fn a_preview_image_is_read_hashed_and_sized_relative_to_the_experiment() {
+        let grey = image::GrayImage::from_fn(7, 3, |x, y| image::Luma([(x * 30 + y) as u8]));
+        let bytes = png(image::DynamicImage::ImageLuma8(grey.clone()));
+        let (dir, result) = with_preview("image = \"t.png\"", Some(&bytes));
+        let e = result.unwrap();
+        let p = e.preview_image.as_ref().expect("the preview image");
+        assert_eq!(p.file, Path::new("t.png"));
+        assert_eq!(p.path, dir.path().join("t.png"));
+        assert_eq!(p.sha256, crate::provenance::sha256_hex(&bytes));
+        assert_eq!((p.width_px, p.height_px), (7, 3));
+        assert_eq!(p.read_grey_u8().unwrap(), (7, 3, grey.into_raw()));
+        // Without the key there is none.
+        let (_d, result) = with_preview("show = \"once\"", None);
+        assert!(result.unwrap().preview_image.is_none());
+    }
+
+    #[test]
+    fn a_preview_image_with_a_layout_or_without_once_is_refused() {
+        let ok = png(image::DynamicImage::ImageLuma8(image::GrayImage::new(2, 2)));
+        let msg = preview_error("image = \"t.png\"\nlayout = \"L01\"", Some(&ok));
+        assert!(msg.contains("not both"), "{msg}");
+        for show in ["every-trial", "none"] {
+            let msg = preview_error(&format!("show = \"{show}\"\nimage = \"t.png\""), Some(&ok));
+            assert!(msg.contains("only with preview.show = \"once\""), "{msg}");
+        }
+    }
+
+    #[test]
+    fn a_missing_undecodable_or_too_large_preview_image_is_refused() {
+        let msg = preview_error("image = \"t.png\"", None);
+        assert!(
+            msg.contains("t.png") && msg.contains("expected a readable image"),
+            "{msg}"
+        );
+        let msg = preview_error("image = \"t.png\"", Some(b"this is text, not a PNG"));
+        assert!(
+            msg.contains("not a readable image") && msg.contains("t.png"),
+            "{msg}"
+        );
+        // One pixel wider than any photograph the reader admits: refused
+        // from the header, before decoding.
+        let side = crate::imageio::ReadLimits::default().max_side_px + 1;
+        let wide = png(image::DynamicImage::ImageLuma8(image::GrayImage::new(
+            side, 1,
+        )));
+        let msg = preview_error("image = \"t.png\"", Some(&wide));
+        assert!(
+            msg.contains(&format!("{side}×1 pixels is too large")),
+            "{msg}"
+        );
+        // A file above the byte bound (sparse: no disk used) is refused unread.
+        let dir = tempfile::tempdir().unwrap();
+        let big = dir.path().join("big.png");
+        std::fs::File::create(&big)
+            .unwrap()
+            .set_len(MAX_PREVIEW_IMAGE_BYTES + 1)
+            .unwrap();
+        let err = PreviewImage::load(dir.path(), Path::new("big.png")).unwrap_err();
+        assert!(
+            err.to_string()
+                .contains(&format!("larger than {MAX_PREVIEW_IMAGE_BYTES} bytes")),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn a_preview_image_changed_after_loading_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("t.png");
+        std::fs::write(
+            &file,
+            png(image::DynamicImage::ImageLuma8(image::GrayImage::new(4, 4))),
+        )
+        .unwrap();
+        let image = PreviewImage::load(dir.path(), Path::new("t.png")).unwrap();
+        assert!(image.read_grey().is_ok());
+        std::fs::write(
+            &file,
+            png(image::DynamicImage::ImageLuma8(
+                image::GrayImage::from_pixel(4, 4, image::Luma([255])),
+            )),
+        )
+        .unwrap();
+        let err = image.read_grey().unwrap_err();
+        assert!(matches!(err, PreviewImageError::Changed { .. }), "{err}");
+        assert!(
+            err.to_string()
+                .contains("changed since the experiment was read"),
+            "{err}"
+        );
     }
 
     #[test]

@@ -12,7 +12,7 @@
 //! ```text
 //! consent (A agrees, D declines → status declined, nothing recorded)
 //!   → instructions
-//!   → preview (show = "once")
+//!   → preview (show = "once": the experiment's image, or a layout's target)
 //!   → per trial, practice trials first:
 //!       [preview (show = "every-trial")] → calibration dot → stimulus
 //!       → [feedback, practice trials only]
@@ -46,6 +46,9 @@ pub struct FlowPlan {
     pub preview: PreviewShow,
     /// With `once`: the layout whose target is shown (the first trial's if `None`).
     pub preview_layout: Option<String>,
+    /// With `once`: the experiment's own preview image (`[preview] image`
+    /// as written), shown instead of a layout's target.
+    pub preview_image: Option<String>,
     /// Feedback after practice trials.
     pub feedback: bool,
     /// A break after every this many main trials (0: none).
@@ -63,6 +66,11 @@ impl FlowPlan {
             consent_paragraphs: consent_text.map_or(0, |t| paragraphs(t).len()),
             preview: d.preview.show,
             preview_layout: d.preview.layout.clone(),
+            preview_image: d
+                .preview
+                .image
+                .as_ref()
+                .map(|p| p.to_string_lossy().into_owned()),
             feedback: d.practice.feedback,
             break_every_trials: d.breaks.every_trials,
             break_min_ns: (d.breaks.min_s * 1e9).round() as u64,

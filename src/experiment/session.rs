@@ -371,6 +371,18 @@ pub struct Sidecar {
     /// How many of the scheduled trials are practice trials (the first ones).
     #[serde(default)]
     pub practice_trials: usize,
+    /// The experiment's own target preview image (`[preview] image`), when it names one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub preview_image: Option<PreviewImageRecord>,
+}
+
+/// The `[preview] image` file as the sidecar records it.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PreviewImageRecord {
+    /// The image file (absolute when it could be resolved).
+    pub path: PathBuf,
+    /// SHA-256 of its bytes when the experiment was read.
+    pub sha256: String,
 }
 
 impl Sidecar {
@@ -1076,6 +1088,13 @@ impl Session {
             participant: setup.participant,
             consent: None,
             practice_trials,
+            preview_image: experiment
+                .preview_image
+                .as_ref()
+                .map(|p| PreviewImageRecord {
+                    path: absolute(&p.path),
+                    sha256: p.sha256.clone(),
+                }),
         };
         // The sidecar first, exclusively: of two starts racing past the
         // lock (they cannot, but a copied folder might), one fails here,
@@ -1165,6 +1184,16 @@ impl Session {
                 expected: sidecar.stimulus_set.manifest_sha256,
                 found: stimuli.manifest_sha256.clone(),
             });
+        }
+        let now = experiment.preview_image.as_ref().map(|p| p.sha256.as_str());
+        if let (Some(was), Some(now)) = (&sidecar.preview_image, now) {
+            if was.sha256 != now {
+                return Err(SessionError::Changed {
+                    what: format!("preview image {}", was.path.display()),
+                    expected: was.sha256.clone(),
+                    found: now.to_string(),
+                });
+            }
         }
         let (_, planned, entries) = plan(experiment, stimuli, subject, session)?;
         if entries != sidecar.schedule {

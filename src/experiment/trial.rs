@@ -290,10 +290,16 @@ pub enum Screen {
     },
     /// The instruction text.
     Instructions,
-    /// The target of `layout`, with a line of text.
+    /// The target of `layout`, or the experiment's own preview image, with
+    /// a line of text.
     Preview {
-        /// The layout whose target is shown.
-        layout: String,
+        /// The layout whose target is shown; absent when `image` is shown.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        layout: Option<String>,
+        /// The experiment's preview image (`[preview] image` as written),
+        /// shown instead of a layout's target (`once` only).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        image: Option<String>,
         /// The trial it precedes (`every-trial`), or `None` (`once`).
         trial: Option<usize>,
     },
@@ -1220,22 +1226,28 @@ impl TrialMachine {
 
     fn after_instructions(&mut self, out: &mut Vec<Action>) {
         if self.flow.preview == super::definition::PreviewShow::Once {
-            let layout = self
-                .flow
-                .preview_layout
-                .clone()
-                .unwrap_or_else(|| self.trials[self.next].layout.clone());
+            let screen = match &self.flow.preview_image {
+                Some(image) => Screen::Preview {
+                    layout: None,
+                    image: Some(image.clone()),
+                    trial: None,
+                },
+                None => Screen::Preview {
+                    layout: Some(
+                        self.flow
+                            .preview_layout
+                            .clone()
+                            .unwrap_or_else(|| self.trials[self.next].layout.clone()),
+                    ),
+                    image: None,
+                    trial: None,
+                },
+            };
             self.state = State::Preview {
                 onset_ns: None,
                 then: AfterPreview::NextTrial,
             };
-            self.show(
-                Screen::Preview {
-                    layout,
-                    trial: None,
-                },
-                out,
-            );
+            self.show(screen, out);
         } else {
             self.begin_next_trial(out);
         }
@@ -1257,7 +1269,8 @@ impl TrialMachine {
         };
         if self.flow.preview == super::definition::PreviewShow::EveryTrial {
             let screen = Screen::Preview {
-                layout: t.layout.clone(),
+                layout: Some(t.layout.clone()),
+                image: None,
                 trial: Some(t.trial),
             };
             self.state = State::Preview {

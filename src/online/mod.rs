@@ -72,6 +72,9 @@ pub enum OnlineError {
     /// manifest lists.
     #[error(transparent)]
     Image(#[from] crate::stimuli::set::VerifyError),
+    /// The experiment's `[preview] image` cannot be read or made servable.
+    #[error("target preview image: {0}")]
+    PreviewImage(#[from] crate::experiment::definition::PreviewImageError),
     /// The experiment shows target previews but the set has none for a layout.
     #[error("stimulus set {}: layout {layout:?} has no target preview in its manifest, and the experiment shows previews; regenerate the set (texsearch generate) or set [preview] show = \"none\"", dir.display())]
     MissingPreview {

@@ -135,7 +135,8 @@ pub enum View {
     },
     /// A page with an image and text (e.g. a target preview).
     Image {
-        /// Image file of the stimulus set.
+        /// Image file of the stimulus set, or a route of the server
+        /// (starting with `/`: the experiment's own preview image).
         image: String,
         /// Paragraphs under it.
         paragraphs: Vec<String>,

@@ -21,7 +21,9 @@
 //! Every screen of [`crate::experiment::trial::Screen`] has its view here
 //! ([`view_of`]): consent (paragraphs from the scrolled-to one, agree,
 //! decline and scroll buttons sending the lab's keys), instructions, the
-//! target preview (the manifest's `target_preview` image), calibration,
+//! target preview (the manifest's `target_preview` image, or the
+//! experiment's own `[preview] image` from the server's
+//! `/preview-image`), calibration,
 //! stimulus, practice feedback, breaks, the pause and the end. When the
 //! experiment's flow gains screens, only [`view_of`] and
 //! `Replay::on_accept` here change.
@@ -52,6 +54,8 @@ pub struct Pages {
     break_text: Vec<String>,
     /// The target preview image file of each layout the manifest gives one.
     previews: BTreeMap<String, String>,
+    /// Where the experiment's own preview image is fetched, when it names one.
+    preview_image: Option<String>,
 }
 
 impl Pages {
@@ -74,7 +78,18 @@ impl Pages {
                 .iter()
                 .filter_map(|l| Some((l.id.clone(), l.target_preview.as_ref()?.file.clone())))
                 .collect(),
+            preview_image: experiment
+                .preview_image
+                .as_ref()
+                .map(|_| super::server::PREVIEW_IMAGE_ROUTE.to_string()),
         }
+    }
+
+    /// Where the page fetches the experiment's own preview image (a route
+    /// of the server, starting with `/`), when the experiment names one.
+    #[must_use]
+    pub fn preview_image(&self) -> Option<&str> {
+        self.preview_image.as_deref()
     }
 
     /// The target preview image file of `layout`, if the set has one.
@@ -412,8 +427,12 @@ pub fn view_of(screen: &Screen, pages: &Pages, finished: Option<SessionStatus>) 
             }
         }
         Screen::Instructions => text(None, pages.instructions.clone(), Advance::Click),
-        Screen::Preview { layout, .. } => View::Image {
-            image: pages.preview_file(layout).unwrap_or_default().to_string(),
+        Screen::Preview { layout, image, .. } => View::Image {
+            image: match (image, layout) {
+                (Some(_), _) => pages.preview_image().unwrap_or_default().to_string(),
+                (None, Some(layout)) => pages.preview_file(layout).unwrap_or_default().to_string(),
+                (None, None) => String::new(),
+            },
             paragraphs: pages.preview_text.clone(),
             advance: Advance::Click,
         },

@@ -8,6 +8,7 @@
 //! | `GET /join?PROLIFIC_PID=…` | the open enrolment link (when the experiment allows it) |
 //! | `GET /client.js`, `/client.css` | the client, embedded in the binary |
 //! | `GET /stimuli/<file>` | an image the experiment's manifest names; nothing else |
+//! | `GET /preview-image` | the experiment's own target preview (`[preview] image`), as an 8-bit grey PNG |
 //! | `POST /api/enrol`, `/api/open`, `/api/events` | the session protocol ([`super::protocol`]) |
 //! | `GET /admin/data`, `/admin/data/<file>` | the data folder's session files, with `Authorization: Bearer <admin token>` |
 //! | `GET /admin/data.zip` | all of them in one zip, with the admin token |
@@ -138,6 +139,9 @@ pub struct App {
     session: u32,
     /// Every file of the stimulus set that may be served, with its SHA-256.
     images: HashMap<String, String>,
+    /// The experiment's `[preview] image` as the grey PNG served at
+    /// [`PREVIEW_IMAGE_ROUTE`], when it names one.
+    preview_png: Option<Vec<u8>>,
     pages: Pages,
     registry: Mutex<Registry>,
     live: Mutex<HashMap<String, Arc<Mutex<Live>>>>,
@@ -167,6 +171,7 @@ impl App {
     ) -> Result<(App, Vec<Invitation>, Option<String>), OnlineError> {
         let data_dir = experiment.data_dir();
         let images = servable_images(&experiment, &stimuli)?;
+        let preview_png = servable_preview(&experiment)?;
         let pages = Pages::new(&experiment, &stimuli);
         let o = &experiment.definition.online;
         let mut registry = Registry::open(&data_dir, &o.id_params, o.hash_id_params)?;
@@ -185,6 +190,7 @@ impl App {
             data_dir,
             session,
             images,
+            preview_png,
             pages,
             registry: Mutex::new(registry),
             live: Mutex::new(HashMap::new()),
@@ -209,6 +215,7 @@ impl App {
                 get(|| async { asset("text/css; charset=utf-8", CLIENT_CSS) }),
             )
             .route("/stimuli/{file}", get(stimulus))
+            .route(PREVIEW_IMAGE_ROUTE, get(preview_image))
             .route("/api/enrol", post(enrol))
             .route("/api/open", post(open))
             .route("/api/events", post(events))
@@ -237,12 +244,15 @@ fn servable_images(
     for image in &m.images {
         images.insert(image.file.clone(), image.sha256.clone());
     }
+    // An experiment showing its own image needs no layout's target.
+    let needs_targets = experiment.definition.preview.show != PreviewShow::None
+        && experiment.preview_image.is_none();
     for layout in &m.layouts {
         match &layout.target_preview {
             Some(p) => {
                 images.insert(p.file.clone(), p.sha256.clone());
             }
-            None if experiment.definition.preview.show != PreviewShow::None => {
+            None if needs_targets => {
                 return Err(OnlineError::MissingPreview {
                     layout: layout.id.clone(),
                     dir: stimuli.dir.clone(),
@@ -255,6 +265,31 @@ fn servable_images(
         verify_file(&stimuli.dir, file, sha256)?;
     }
     Ok(images)
+}
+
+/// Where the experiment's own preview image is served.
+pub const PREVIEW_IMAGE_ROUTE: &str = "/preview-image";
+
+/// The experiment's `[preview] image` as the page shows it: its grey levels
+/// (as the lab window shows them: Rec. 709 luma, upright) in an 8-bit grey
+/// PNG, made once here from the file checked against the hash taken when
+/// the experiment was read. Each request checks the file again.
+fn servable_preview(experiment: &Experiment) -> Result<Option<Vec<u8>>, OnlineError> {
+    let Some(image) = &experiment.preview_image else {
+        return Ok(None);
+    };
+    if experiment.definition.preview.show != PreviewShow::Once {
+        return Ok(None);
+    }
+    let (w, h, pixels) = image.read_grey_u8()?;
+    let png =
+        crate::imageio::encode_gray_png(w as usize, h as usize, &pixels).map_err(|message| {
+            crate::experiment::definition::PreviewImageError::Read {
+                path: image.path.clone(),
+                message,
+            }
+        })?;
+    Ok(Some(png))
 }
 
 /// The admin token's hash: from `token` (the environment), else the stored
@@ -419,6 +454,32 @@ async fn stimulus(State(app): State<Arc<App>>, UrlPath(file): UrlPath<String>) -
             .into_response(),
         Ok(Err(e)) => server_error("serving an image", &e),
         Err(e) => server_error("serving an image", &e),
+    }
+}
+
+async fn preview_image(State(app): State<Arc<App>>) -> Response {
+    let (Some(png), Some(image)) = (
+        app.preview_png.clone(),
+        app.experiment.preview_image.clone(),
+    ) else {
+        return api_error(
+            StatusCode::NOT_FOUND,
+            "not_found",
+            "this experiment names no preview image".into(),
+        );
+    };
+    // Refused, not served, when the file changed since the server started.
+    match tokio::task::spawn_blocking(move || image.verify()).await {
+        Ok(Ok(_)) => (
+            [
+                (header::CONTENT_TYPE, "image/png"),
+                (header::CACHE_CONTROL, "private, max-age=86400"),
+            ],
+            png,
+        )
+            .into_response(),
+        Ok(Err(e)) => server_error("serving the preview image", &e),
+        Err(e) => server_error("serving the preview image", &e),
     }
 }
 
@@ -756,7 +817,9 @@ fn open_blocking(app: &App, live: &Mutex<Live>, request: &OpenRequest) -> Respon
 /// experiment shows them, its layouts' target previews.
 fn preload_images(app: &App, sidecar: &Sidecar) -> Vec<String> {
     let mut images: Vec<String> = sidecar.schedule.iter().map(|e| e.image.clone()).collect();
-    if app.experiment.definition.preview.show != PreviewShow::None {
+    if let Some(route) = app.pages.preview_image() {
+        images.push(route.to_string());
+    } else if app.experiment.definition.preview.show != PreviewShow::None {
         images.extend(
             sidecar
                 .schedule

@@ -54,6 +54,38 @@ pub fn preview_key(layout: &str) -> String {
     format!("preview:{layout}")
 }
 
+/// The key under which the experiment's own preview image
+/// (`[preview] image`) is uploaded and drawn. No layout's key
+/// ([`preview_key`]) can equal it: layout ids hold no `/`.
+pub const PREVIEW_IMAGE_KEY: &str = "preview:/image";
+
+/// The key of the image a preview screen shows: the experiment's own image
+/// when the screen names one, else `layout`'s target.
+#[must_use]
+pub fn preview_key_for(layout: Option<&str>, image: Option<&str>) -> String {
+    match image {
+        Some(_) => PREVIEW_IMAGE_KEY.to_string(),
+        None => preview_key(layout.unwrap_or_default()),
+    }
+}
+
+/// The experiment's own preview image, read now as 8-bit grey levels and
+/// checked to be the file hashed when the experiment was read.
+///
+/// # Errors
+/// [`PresentError::PreviewImage`] when it cannot be read or has changed.
+pub fn named_preview_image(
+    image: &crate::experiment::definition::PreviewImage,
+) -> Result<StimulusImage, PresentError> {
+    let (width_px, height_px, pixels) = image.read_grey_u8()?;
+    Ok(StimulusImage {
+        file: PREVIEW_IMAGE_KEY.to_string(),
+        width_px,
+        height_px,
+        pixels,
+    })
+}
+
 /// The target preview of `layout`: the set's `{layout}_target.png` when the
 /// manifest lists it (checked against its SHA-256), else cut out of the
 /// Original: the target's bounding box plus [`PREVIEW_MARGIN_PX`], pixels

@@ -93,6 +93,10 @@ pub enum PresentError {
         /// What was wrong.
         message: String,
     },
+    /// The experiment's `[preview] image` cannot be read, or changed since
+    /// the experiment was read.
+    #[error("target preview image: {0}")]
+    PreviewImage(#[from] crate::experiment::definition::PreviewImageError),
     /// There is no display to open a window on.
     #[error("no display: {0} (is DISPLAY set and the X server running?)")]
     NoDisplay(String),

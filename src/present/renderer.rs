@@ -241,8 +241,8 @@ impl Renderer {
         };
         for (key, d) in &self.stimuli {
             if key.starts_with("preview:") {
-                let rect = self.preview_rect(d);
-                self.write_uniform(d, rect, Mode::ImageNative);
+                let (rect, mode) = self.preview_placement(d);
+                self.write_uniform(d, rect, mode);
             } else {
                 self.write_uniform(d, stimulus_rect, stimulus_mode);
             }
@@ -295,24 +295,31 @@ impl Renderer {
                 image.height_px,
                 &image.pixels,
             );
-            let rect = self.preview_rect(&d);
-            self.write_uniform(&d, rect, Mode::ImageNative);
+            let (rect, mode) = self.preview_placement(&d);
+            self.write_uniform(&d, rect, mode);
             self.stimuli.insert(image.file.clone(), d);
         }
     }
 
-    /// Where a preview image goes: centred horizontally, its centre at 40%
-    /// of the height, on whole pixels.
+    /// Where a preview image goes and how it is sampled
+    /// ([`screens::preview_rect`]).
     fn preview_rect(&self, d: &Drawable) -> Rect {
-        let (w, h) = (d.texture.width(), d.texture.height());
-        Rect {
-            x_px: (f64::from(self.width_px.saturating_sub(w)) / 2.0).floor(),
-            y_px: (f64::from(self.height_px) * 0.4 - f64::from(h) / 2.0)
-                .floor()
-                .max(0.0),
-            width_px: f64::from(w),
-            height_px: f64::from(h),
-        }
+        self.preview_placement(d).0
+    }
+
+    fn preview_placement(&self, d: &Drawable) -> (Rect, Mode) {
+        let (rect, scaled) = screens::preview_rect(
+            self.width_px,
+            self.height_px,
+            d.texture.width(),
+            d.texture.height(),
+        );
+        let mode = if scaled {
+            Mode::ImageScaled
+        } else {
+            Mode::ImageNative
+        };
+        (rect, mode)
     }
 
     /// Typesets `text` (if not done yet) at `placement`: `None` centred,
@@ -399,10 +406,13 @@ impl Renderer {
             ],
             Screen::Feedback { text, .. } => vec![(text.clone(), None)],
             Screen::Break { .. } => vec![(self.break_text.clone(), None)],
-            Screen::Preview { layout, .. } => {
+            Screen::Preview { layout, image, .. } => {
                 let below = self
                     .stimuli
-                    .get(&super::images::preview_key(layout))
+                    .get(&super::images::preview_key_for(
+                        layout.as_deref(),
+                        image.as_deref(),
+                    ))
                     .map_or(h * 0.5, |d| {
                         let r = self.preview_rect(d);
                         r.y_px + r.height_px + screens::text_size_px(self.height_px) as f64
@@ -444,10 +454,20 @@ impl Renderer {
                 .stimuli
                 .get(image)
                 .ok_or_else(|| PresentError::Gpu(format!("stimulus {image} was not uploaded")))?],
-            Screen::Preview { layout, .. } => vec![self
+            Screen::Preview { layout, image, .. } => vec![self
                 .stimuli
-                .get(&super::images::preview_key(layout))
-                .ok_or_else(|| missing(&format!("the target preview of {layout}")))?],
+                .get(&super::images::preview_key_for(
+                    layout.as_deref(),
+                    image.as_deref(),
+                ))
+                .ok_or_else(|| {
+                    missing(&match image {
+                        Some(image) => format!("the preview image {image}"),
+                        None => {
+                            format!("the target preview of {}", layout.as_deref().unwrap_or("?"))
+                        }
+                    })
+                })?],
             Screen::Consent { .. } | Screen::Feedback { .. } | Screen::Break { .. } => Vec::new(),
         };
         for (text, top) in self.screen_texts(screen) {

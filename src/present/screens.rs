@@ -7,8 +7,10 @@
 //! - Consent: the consent text from the scrolled-to paragraph on, top
 //!   aligned, as many paragraphs as fit, with [`CONSENT_KEYS_TEXT`] at the
 //!   bottom.
-//! - Preview: the target cut-out at native size, centred above the middle,
-//!   its line of text below it.
+//! - Preview: the target cut-out, or the experiment's own preview image,
+//!   centred above the middle ([`preview_rect`]: native size, scaled down
+//!   with its aspect ratio kept when larger than the preview area), its
+//!   line of text below it.
 //! - Calibration: a disc of `calibration.dot_radius_px` centred on the
 //!   screen centre the trial machine hit-tests against.
 //! - Stimulus: the image in the rectangle [`Rect::for_stimulus`] gives,
@@ -107,6 +109,44 @@ pub fn text_rect(
     }
 }
 
+/// The preview area's width, as a fraction of the screen width.
+pub const PREVIEW_MAX_WIDTH_FRACTION: f64 = 0.9;
+/// The preview area's height, as a fraction of the screen height (room
+/// below for the preview's text).
+pub const PREVIEW_MAX_HEIGHT_FRACTION: f64 = 0.5;
+
+/// Where a `width_px × height_px` preview image goes: centred horizontally,
+/// its centre at 40% of the height, on whole pixels; at native size when it
+/// fits the preview area ([`PREVIEW_MAX_WIDTH_FRACTION`] ×
+/// [`PREVIEW_MAX_HEIGHT_FRACTION`] of the screen), else scaled down (never
+/// up) to fit it with its aspect ratio kept. The second value says whether
+/// it was scaled.
+#[must_use]
+pub fn preview_rect(
+    screen_width_px: u32,
+    screen_height_px: u32,
+    width_px: u32,
+    height_px: u32,
+) -> (Rect, bool) {
+    let (sw, sh) = (f64::from(screen_width_px), f64::from(screen_height_px));
+    let (w, h) = (f64::from(width_px.max(1)), f64::from(height_px.max(1)));
+    let scale = (PREVIEW_MAX_WIDTH_FRACTION * sw / w)
+        .min(PREVIEW_MAX_HEIGHT_FRACTION * sh / h)
+        .min(1.0);
+    let (w, h) = if scale < 1.0 {
+        ((w * scale).round().max(1.0), (h * scale).round().max(1.0))
+    } else {
+        (w, h)
+    };
+    let rect = Rect {
+        x_px: ((sw - w).max(0.0) / 2.0).floor(),
+        y_px: (sh * 0.4 - h / 2.0).floor().max(0.0),
+        width_px: w,
+        height_px: h,
+    };
+    (rect, scale < 1.0)
+}
+
 /// The square the calibration disc is drawn in: centred on `(x_px, y_px)`,
 /// one pixel larger than the disc on every side for its antialiased edge.
 #[must_use]
@@ -131,6 +171,27 @@ mod tests {
         assert_eq!(Look::new(&display, &calibration).ink_grey, 0);
         display.background_grey = 40;
         assert_eq!(Look::new(&display, &calibration).ink_grey, 255);
+    }
+
+    #[test]
+    fn a_preview_fits_its_area_with_its_aspect_ratio_kept() {
+        // A small cut-out: native size, centred, its centre at 40%.
+        let (r, scaled) = preview_rect(1024, 768, 40, 30);
+        assert!(!scaled);
+        assert_eq!(
+            (r.x_px, r.y_px, r.width_px, r.height_px),
+            (492.0, 292.0, 40.0, 30.0)
+        );
+        // A 4000×3000 photograph on 1024×768: the height bound (384 px)
+        // binds; 4:3 kept.
+        let (r, scaled) = preview_rect(1024, 768, 4000, 3000);
+        assert!(scaled);
+        assert_eq!((r.width_px, r.height_px), (512.0, 384.0));
+        assert_eq!((r.x_px, r.y_px), (256.0, 115.0));
+        // A panorama: the width bound binds.
+        let (r, _) = preview_rect(1000, 1000, 3000, 300);
+        assert_eq!((r.width_px, r.height_px), (900.0, 90.0));
+        assert!(r.x_px + r.width_px <= 1000.0 && r.y_px >= 0.0);
     }
 
     #[test]

@@ -38,7 +38,7 @@ use winit::window::{Fullscreen, Window, WindowId};
 use super::clock::{Clock, FramePacer};
 use super::frames::{self, Command, PresentedFrames, RenderTarget, UserEvent};
 use super::gpu::{self, Gpu};
-use super::images::{load_images, preview_image, StimulusImage};
+use super::images::{load_images, named_preview_image, preview_image, StimulusImage};
 use super::renderer::Renderer;
 use super::screens::Look;
 use super::PresentError;
@@ -195,8 +195,8 @@ pub fn run_with_progress(
     outcome
 }
 
-/// The target previews the experiment shows: none, the one layout's, or
-/// every layout's.
+/// The target previews the experiment shows: none, its own image, the one
+/// layout's, or every layout's.
 fn load_previews(
     experiment: &Experiment,
     stimuli: &StimulusSet,
@@ -204,6 +204,11 @@ fn load_previews(
 ) -> Result<Vec<StimulusImage>, PresentError> {
     let p = &experiment.definition.preview;
     let grey = experiment.definition.display.background_grey;
+    if let (PreviewShow::Once, Some(image)) = (p.show, &experiment.preview_image) {
+        // Read again now and checked against the hash taken when the
+        // experiment was read.
+        return Ok(vec![named_preview_image(image)?]);
+    }
     let wanted: Vec<&String> = match p.show {
         PreviewShow::None => Vec::new(),
         // The layout of the first trial differs between subjects: all of them.
