@@ -459,7 +459,7 @@ fn jspsych_data_without_misclicks_give_the_same_exclusions_through_column_maps()
                     .parse()
                     .unwrap(),
         };
-        let trials = Trials::read_with(&[js.clone()], &read).unwrap();
+        let trials = Trials::read_with(std::slice::from_ref(&js), &read).unwrap();
         assert_matches_r(&analyze(&trials, &options(case)).unwrap(), case, false);
         // No misclicks column: the column is absent, never zeros.
         for row in json["accuracy"]["conditions"].as_array().unwrap() {

@@ -246,8 +246,9 @@ pub enum AnalysisError {
         files: String,
         /// Trials read.
         n_trials: usize,
-        /// Exclusions.
-        excluded: Excluded,
+        /// Exclusions (boxed: with its subject lists it would make every
+        /// `Result` of the analysis large).
+        excluded: Box<Excluded>,
         /// [`Excluded::summary`].
         reasons: String,
     },
@@ -436,7 +437,7 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
         files: files(),
         n_trials: trials.len(),
         reasons: excluded.summary(options),
-        excluded,
+        excluded: Box::new(excluded),
     };
     if kept.is_empty() {
         return Err(no_trials(excluded));
