@@ -12,7 +12,8 @@ use std::process::{Command, Output};
 
 use texsearch::analysis::{analyze, data::Trials, Analysis, AnalysisError, Options};
 
-const TOLERANCE: f64 = 1e-8;
+mod r_reference_support;
+use r_reference_support::{assert_close, num, rows};
 
 fn fixture(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -20,46 +21,18 @@ fn fixture(name: &str) -> PathBuf {
         .join(name)
 }
 
-/// The rows of `expected-<what>.csv` for `case`, as maps from column to
-/// value.
+/// The rows of `expected-<what>.csv` for `case`.
 fn expected(what: &str, case: &str) -> Vec<HashMap<String, String>> {
-    let mut reader = csv::ReaderBuilder::new()
-        .trim(csv::Trim::All)
-        .from_path(fixture(&format!("expected-{what}.csv")))
-        .unwrap();
-    let header = reader.headers().unwrap().clone();
-    reader
-        .records()
-        .map(|r| {
-            let r = r.unwrap();
-            header
-                .iter()
-                .map(String::from)
-                .zip(r.iter().map(String::from))
-                .collect::<HashMap<_, _>>()
-        })
+    rows(&fixture(&format!("expected-{what}.csv")))
+        .into_iter()
         .filter(|row| row["case"] == case)
         .collect()
-}
-
-fn num(row: &HashMap<String, String>, key: &str) -> f64 {
-    row[key]
-        .parse()
-        .unwrap_or_else(|_| panic!("{key} = {:?}", row[key]))
 }
 
 fn count(row: &HashMap<String, String>, key: &str) -> usize {
     row[key]
         .parse()
         .unwrap_or_else(|_| panic!("{key} = {:?}", row[key]))
-}
-
-fn assert_close(what: &str, got: f64, want: f64) {
-    let scale = got.abs().max(want.abs());
-    assert!(
-        (got - want).abs() <= TOLERANCE * scale,
-        "{what}: got {got:e}, R says {want:e}"
-    );
 }
 
 /// The options of the fixture's cases (make-fixtures.R's `cases`).

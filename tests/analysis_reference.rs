@@ -9,7 +9,8 @@ use std::path::{Path, PathBuf};
 
 use texsearch::analysis::{analyze, anova::SsType, data::Trials, Analysis, Options};
 
-const TOLERANCE: f64 = 1e-8;
+mod r_reference_support;
+use r_reference_support::{assert_close, num, rows};
 
 fn fixture(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -17,39 +18,9 @@ fn fixture(name: &str) -> PathBuf {
         .join(name)
 }
 
-/// Rows of an expected-values CSV as maps from column to (trimmed) value.
+/// Rows of an expected-values CSV in `tests/fixtures/anova/`.
 fn expected(name: &str) -> Vec<HashMap<String, String>> {
-    let mut reader = csv::ReaderBuilder::new()
-        .trim(csv::Trim::All)
-        .from_path(fixture(name))
-        .unwrap();
-    let header = reader.headers().unwrap().clone();
-    reader
-        .records()
-        .map(|r| {
-            let r = r.unwrap();
-            header
-                .iter()
-                .map(String::from)
-                .zip(r.iter().map(String::from))
-                .collect()
-        })
-        .collect()
-}
-
-fn num(row: &HashMap<String, String>, key: &str) -> f64 {
-    row[key]
-        .parse()
-        .unwrap_or_else(|_| panic!("{key} = {:?}", row[key]))
-}
-
-fn assert_close(what: &str, got: f64, want: f64) {
-    let scale = got.abs().max(want.abs());
-    assert!(
-        (got - want).abs() <= TOLERANCE * scale,
-        "{what}: got {got:e}, R says {want:e} (relative difference {:e})",
-        (got - want).abs() / scale
-    );
+    rows(&fixture(name))
 }
 
 fn run(dataset: &str, ss_type: SsType, interaction: bool) -> Analysis {
