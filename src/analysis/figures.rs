@@ -26,7 +26,7 @@ use plotters::prelude::*;
 
 use super::data::Trials;
 use super::emmeans::t_975;
-use super::plot::{plot_error, render_png, render_svg, FONT};
+use super::plot::{draw_legend, plot_error, render_png, render_svg, FONT};
 use super::{cursor, Analysis, AnalysisError, Options};
 use crate::condition::Condition;
 
@@ -402,15 +402,7 @@ fn draw_distribution<DB: DrawingBackend>(
                 PathElement::new(vec![(x - 8, y), (x + 8, y)], colour.stroke_width(3))
             });
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
-        .background_style(WHITE.mix(0.9))
-        .border_style(RGBColor(200, 200, 200))
-        .label_font((FONT, px(16.0)).into_font().color(&BLACK))
-        .margin(px(8.0))
-        .draw()
-        .map_err(plot_error)?;
+    draw_legend(&mut chart, SeriesLabelPosition::LowerRight, scale)?;
     root.present().map_err(plot_error)?;
     Ok(())
 }

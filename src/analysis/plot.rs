@@ -42,6 +42,25 @@ pub(crate) fn register_font() {
     });
 }
 
+/// Draws `chart`'s series labels at `position` in the style every figure
+/// shares (a light box, 16-pixel labels at `scale`).
+pub(crate) fn draw_legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    position: SeriesLabelPosition,
+    scale: f64,
+) -> Result<(), AnalysisError> {
+    let px = |v: f64| (v * scale).round() as u32;
+    chart
+        .configure_series_labels()
+        .position(position)
+        .background_style(WHITE.mix(0.9))
+        .border_style(RGBColor(200, 200, 200))
+        .label_font((FONT, px(16.0)).into_font().color(&BLACK))
+        .margin(px(8.0))
+        .draw()
+        .map_err(plot_error)
+}
+
 pub(crate) fn plot_error<E: std::fmt::Debug>(e: E) -> AnalysisError {
     AnalysisError::Plot(format!("{e:?}"))
 }
@@ -175,15 +194,7 @@ fn draw<DB: DrawingBackend>(
             .label("Su (2005), Table 5.1")
             .legend(move |(x, y)| TriangleMarker::new((x, y), px(7.0), grey));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.9))
-        .border_style(RGBColor(200, 200, 200))
-        .label_font((FONT, px(16.0)).into_font().color(&BLACK))
-        .margin(px(8.0))
-        .draw()
-        .map_err(plot_error)?;
+    draw_legend(&mut chart, SeriesLabelPosition::UpperLeft, scale)?;
     root.present().map_err(plot_error)?;
     Ok(())
 }

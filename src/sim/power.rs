@@ -19,7 +19,7 @@ use super::memory::{schedules, simulate};
 use super::observer::{Observer, ObserverParams};
 use super::{random, subject_ids, SimError};
 use crate::analysis::model::Term;
-use crate::analysis::plot::{plot_error, render_png, render_svg, FONT};
+use crate::analysis::plot::{draw_legend, plot_error, render_png, render_svg, FONT};
 use crate::analysis::{self, AnalysisError};
 use crate::experiment::definition::{Experiment, StimulusSet};
 use crate::provenance::software_version;
@@ -293,15 +293,7 @@ fn draw<DB: DrawingBackend>(
             result.options.params.kind, result.options.runs
         ))
         .legend(move |(x, y)| Circle::new((x, y), px(5.5), BLACK.filled()));
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
-        .background_style(WHITE.mix(0.9))
-        .border_style(RGBColor(200, 200, 200))
-        .label_font((FONT, px(16.0)).into_font().color(&BLACK))
-        .margin(px(8.0))
-        .draw()
-        .map_err(plot_error)?;
+    draw_legend(&mut chart, SeriesLabelPosition::LowerRight, scale)?;
     root.present().map_err(plot_error)?;
     Ok(())
 }
