@@ -181,8 +181,10 @@ fn convolve_rows(data: &mut [f32], w: usize, half: &[f32]) {
     let mut padded = vec![0.0f32; w + 2 * r];
     let mut out = vec![0.0f32; w];
     for row in data.chunks_exact_mut(w) {
-        for (j, p) in padded.iter_mut().enumerate() {
-            *p = row[reflect(j as isize - r as isize, w)];
+        // Only the 2r border samples need the (dividing) reflection.
+        padded[r..r + w].copy_from_slice(row);
+        for j in (0..r).chain(r + w..w + 2 * r) {
+            padded[j] = row[reflect(j as isize - r as isize, w)];
         }
         for (o, &p) in out.iter_mut().zip(&padded[r..]) {
             *o = half[0] * p;
