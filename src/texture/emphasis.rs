@@ -291,14 +291,16 @@ impl PowerMapAnalysis {
             coarser.push(next);
         }
         let ks_at = |level: usize| if level == 0 { ks } else { &coarser[level - 1] };
-        Ok(self.pyramid.reconstruct_with(|level, orientation, out| {
-            fastmath::scale_band(
-                out,
-                self.pyramid.band(level, orientation).data(),
-                self.high_pass(level, orientation).data(),
-                ks_at(level).data(),
-            );
-        }))
+        Ok(self
+            .pyramid
+            .reconstruct_with(|level, orientation, range, out| {
+                fastmath::scale_band(
+                    out,
+                    &self.pyramid.band(level, orientation).data()[range.clone()],
+                    &self.high_pass(level, orientation).data()[range.clone()],
+                    &ks_at(level).data()[range],
+                );
+            }))
     }
 }
 

@@ -20,17 +20,21 @@ use rustfft::{Fft, FftPlanner};
 /// spectrum as one block: their spectra stay in cache.
 const BLOCK_ROWS: usize = 16;
 
+/// Columns of a spectrum transformed together right after or before the
+/// caller of [`Fft2::forward_fused`] or [`Fft2::inverse_fused`] works on
+/// them: about 100 KB at 768 rows, so they are still in cache.
+const BLOCK_COLUMNS: usize = 16;
+
 /// Reusable buffers for [`Fft2`], so repeated transforms do not allocate.
 #[derive(Default)]
 pub(crate) struct FftWork {
     /// The spectra of one block of rows.
     rows: Vec<Complex32>,
-    /// A copy of the input, which the row FFTs overwrite.
+    /// A block of input rows, which the row FFTs overwrite.
     row: Vec<f32>,
     scratch: Vec<Complex32>,
-    /// Spectra and a plane for the callers' own use (taken and put back).
+    /// Spectra for the callers' own use (taken and put back).
     pub(crate) spectra: [Vec<Complex32>; 3],
-    pub(crate) values: Vec<f32>,
 }
 
 thread_local! {
@@ -92,46 +96,75 @@ impl Fft2 {
 
     /// The unnormalised DFT of `image` (row-major, `width × height`).
     pub(crate) fn forward(&self, image: &[f32], spectrum: &mut [Complex32], work: &mut FftWork) {
-        let mut copy = std::mem::take(&mut work.row);
-        copy.clear();
-        copy.extend_from_slice(image);
-        self.forward_consuming(&mut copy, spectrum, work);
-        work.row = copy;
+        debug_assert_eq!(image.len(), self.width * self.height);
+        let w = self.width;
+        self.forward_fused(
+            |y0, rows| rows.copy_from_slice(&image[y0 * w..y0 * w + rows.len()]),
+            spectrum,
+            |_, _| {},
+            work,
+        );
     }
 
-    /// As [`forward`](Self::forward), using `image` as scratch space (it is
-    /// left undefined), which saves a copy.
-    pub(crate) fn forward_consuming(
+    /// The DFT of an image that `fill(y0, rows)` writes a block of rows at
+    /// a time (rows `y0..`, row-major, as many as `rows` holds), with each
+    /// run of transformed columns handed to `consume(offset, columns)`
+    /// (`columns` is `spectrum[offset..]` up to a whole number of columns)
+    /// while it is still in cache. The same values as
+    /// [`forward`](Self::forward) of the filled image, with neither the image
+    /// nor the spectrum making a separate trip through memory.
+    pub(crate) fn forward_fused(
         &self,
-        image: &mut [f32],
+        mut fill: impl FnMut(usize, &mut [f32]),
         spectrum: &mut [Complex32],
+        mut consume: impl FnMut(usize, &[Complex32]),
         work: &mut FftWork,
     ) {
         let (w, h, hw) = (self.width, self.height, self.half_width);
-        debug_assert_eq!(image.len(), w * h);
         debug_assert_eq!(spectrum.len(), hw * h);
+        let mut pixels = std::mem::take(&mut work.row);
         let rows = prefix(&mut work.rows, hw * BLOCK_ROWS);
         let scratch = prefix(&mut work.scratch, self.row_forward.get_scratch_len());
-        for (block, pixels) in image.chunks_mut(w * BLOCK_ROWS).enumerate() {
-            let n = pixels.len() / w;
-            for (pixels, out) in pixels.chunks_exact_mut(w).zip(rows.chunks_exact_mut(hw)) {
-                self.row_forward
-                    .process_with_scratch(pixels, out, scratch)
-                    .expect("row buffers are sized by the plan");
-            }
-            // spectrum[kx · h + y] = rows[(y − y0) · hw + kx]
-            let y0 = block * BLOCK_ROWS;
-            for (kx, column) in spectrum.chunks_exact_mut(h).enumerate() {
-                for (j, c) in column[y0..y0 + n].iter_mut().enumerate() {
-                    *c = rows[j * hw + kx];
-                }
-            }
+        for y0 in (0..h).step_by(BLOCK_ROWS) {
+            let n = BLOCK_ROWS.min(h - y0);
+            let block = prefix(&mut pixels, w * n);
+            fill(y0, block);
+            self.forward_rows(block, y0, rows, scratch, spectrum);
         }
+        work.row = pixels;
         let scratch = prefix(
             &mut work.scratch,
             self.column_forward.get_inplace_scratch_len(),
         );
-        self.column_forward.process_with_scratch(spectrum, scratch);
+        for (i, columns) in spectrum.chunks_mut(h * BLOCK_COLUMNS).enumerate() {
+            self.column_forward.process_with_scratch(columns, scratch);
+            consume(i * h * BLOCK_COLUMNS, columns);
+        }
+    }
+
+    /// Transforms the rows of `pixels` (image rows `y0..`, which it leaves
+    /// undefined) and stores their spectra in the transposed `spectrum`.
+    fn forward_rows(
+        &self,
+        pixels: &mut [f32],
+        y0: usize,
+        rows: &mut [Complex32],
+        scratch: &mut [Complex32],
+        spectrum: &mut [Complex32],
+    ) {
+        let (w, h, hw) = (self.width, self.height, self.half_width);
+        let n = pixels.len() / w;
+        for (pixels, out) in pixels.chunks_exact_mut(w).zip(rows.chunks_exact_mut(hw)) {
+            self.row_forward
+                .process_with_scratch(pixels, out, scratch)
+                .expect("row buffers are sized by the plan");
+        }
+        // spectrum[kx · h + y] = rows[(y − y0) · hw + kx]
+        for (kx, column) in spectrum.chunks_exact_mut(h).enumerate() {
+            for (j, c) in column[y0..y0 + n].iter_mut().enumerate() {
+                *c = rows[j * hw + kx];
+            }
+        }
     }
 
     /// The inverse DFT of `spectrum`, divided by `width · height` (so that
@@ -143,6 +176,20 @@ impl Fft2 {
         image: &mut [f32],
         work: &mut FftWork,
     ) {
+        self.inverse_fused(|_, _| {}, spectrum, image, work);
+    }
+
+    /// As [`inverse`](Self::inverse) of the spectrum that
+    /// `prepare(offset, columns)` makes a run of columns at a time
+    /// (`columns` is `spectrum[offset..]` up to a whole number of columns),
+    /// each transformed while it is still in cache.
+    pub(crate) fn inverse_fused(
+        &self,
+        mut prepare: impl FnMut(usize, &mut [Complex32]),
+        spectrum: &mut [Complex32],
+        image: &mut [f32],
+        work: &mut FftWork,
+    ) {
         let (w, h, hw) = (self.width, self.height, self.half_width);
         debug_assert_eq!(image.len(), w * h);
         debug_assert_eq!(spectrum.len(), hw * h);
@@ -150,7 +197,10 @@ impl Fft2 {
             &mut work.scratch,
             self.column_inverse.get_inplace_scratch_len(),
         );
-        self.column_inverse.process_with_scratch(spectrum, scratch);
+        for (i, columns) in spectrum.chunks_mut(h * BLOCK_COLUMNS).enumerate() {
+            prepare(i * h * BLOCK_COLUMNS, columns);
+            self.column_inverse.process_with_scratch(columns, scratch);
+        }
         let rows = prefix(&mut work.rows, hw * BLOCK_ROWS);
         let scratch = prefix(&mut work.scratch, self.row_inverse.get_scratch_len());
         let scale = 1.0 / (w * h) as f32;
@@ -202,6 +252,94 @@ mod tests {
             for (a, b) in image.iter().zip(&back) {
                 assert!((a - b).abs() < 1e-3, "{w}×{h}: {a} vs {b}");
             }
+        }
+    }
+
+    /// The DFT done the plain way: every row, a whole transposition, every
+    /// column in one call.
+    fn unblocked_forward(f: &Fft2, image: &[f32]) -> Vec<Complex32> {
+        let (w, h, hw) = (f.width, f.height, f.half_width);
+        let mut scratch = vec![Complex32::default(); f.row_forward.get_scratch_len()];
+        let mut rows = vec![Complex32::default(); hw * h];
+        let mut copy = image.to_vec();
+        for (pixels, out) in copy.chunks_exact_mut(w).zip(rows.chunks_exact_mut(hw)) {
+            f.row_forward
+                .process_with_scratch(pixels, out, &mut scratch)
+                .unwrap();
+        }
+        let mut spectrum: Vec<Complex32> =
+            (0..hw * h).map(|i| rows[(i % h) * hw + i / h]).collect();
+        f.column_forward.process(&mut spectrum);
+        spectrum
+    }
+
+    #[test]
+    fn the_blocked_forward_gives_the_same_bits_and_every_column_once() {
+        for (w, h) in [(37, 50), (64, 16), (1024, 20)] {
+            let f = plan(w, h);
+            let image: Vec<f32> = (0..w * h).map(|i| ((i * 53) % 97) as f32 - 40.0).collect();
+            let mut work = FftWork::default();
+            let expected = unblocked_forward(&f, &image);
+            let mut spectrum = vec![Complex32::default(); f.spectrum_len()];
+            let mut consumed = vec![Complex32::default(); f.spectrum_len()];
+            let mut calls = 0;
+            f.forward_fused(
+                |y0, rows| rows.copy_from_slice(&image[y0 * w..y0 * w + rows.len()]),
+                &mut spectrum,
+                |offset, columns| {
+                    assert_eq!(offset % h, 0);
+                    assert_eq!(columns.len() % h, 0);
+                    consumed[offset..offset + columns.len()].copy_from_slice(columns);
+                    calls += 1;
+                },
+                &mut work,
+            );
+            assert_eq!(calls, (w / 2 + 1).div_ceil(BLOCK_COLUMNS), "{w}×{h}");
+            let bits = |s: &[Complex32]| -> Vec<(u32, u32)> {
+                s.iter().map(|c| (c.re.to_bits(), c.im.to_bits())).collect()
+            };
+            assert_eq!(bits(&consumed), bits(&expected), "{w}×{h}");
+            assert_eq!(bits(&spectrum), bits(&expected), "{w}×{h}");
+        }
+    }
+
+    #[test]
+    fn the_blocked_inverse_gives_the_same_bits_as_one_done_whole() {
+        for (w, h) in [(37, 50), (1024, 20)] {
+            let f = plan(w, h);
+            let image: Vec<f32> = (0..w * h).map(|i| ((i * 29) % 83) as f32).collect();
+            let mut work = FftWork::default();
+            let spectrum = unblocked_forward(&f, &image);
+            // The plain way: every column in one call, then the rows.
+            let mut whole = spectrum.clone();
+            f.column_inverse.process(&mut whole);
+            let mut expected = vec![0.0; w * h];
+            let mut scratch = vec![Complex32::default(); f.row_inverse.get_scratch_len()];
+            for (y, out) in expected.chunks_exact_mut(w).enumerate() {
+                let mut freqs: Vec<Complex32> =
+                    (0..f.half_width).map(|kx| whole[kx * h + y]).collect();
+                freqs[0].im = 0.0;
+                if w % 2 == 0 {
+                    freqs[f.half_width - 1].im = 0.0;
+                }
+                f.row_inverse
+                    .process_with_scratch(&mut freqs, out, &mut scratch)
+                    .unwrap();
+                out.iter_mut().for_each(|v| *v *= 1.0 / (w * h) as f32);
+            }
+            // Blocked, with the spectrum made column by column.
+            let mut blocked = vec![Complex32::default(); spectrum.len()];
+            let mut back = vec![0.0; w * h];
+            f.inverse_fused(
+                |offset, columns| {
+                    columns.copy_from_slice(&spectrum[offset..offset + columns.len()]);
+                },
+                &mut blocked,
+                &mut back,
+                &mut work,
+            );
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&back), bits(&expected), "{w}×{h}");
         }
     }
 

@@ -33,6 +33,7 @@
 
 use std::f32::consts::FRAC_PI_2;
 use std::f64::consts::PI;
+use std::ops::Range;
 use std::sync::{Arc, Mutex, OnceLock};
 
 use realfft::RealFftPlanner;
@@ -352,14 +353,18 @@ fn decompose(
         let (bw, bh) = g.sizes[k];
         let len = g.ffts[k].spectrum_len();
         for b in 0..ORIENTATIONS {
-            // (−i)^3 = i
-            i_mask_times(
-                &mut spectrum[..len],
-                &lowpass_spectrum[..len],
-                &g.bands[k * ORIENTATIONS + b],
-            );
+            let mask = &g.bands[k * ORIENTATIONS + b];
             let mut band = Plane::filled(bw, bh, 0.0);
-            g.ffts[k].inverse(&mut spectrum[..len], band.data_mut(), work);
+            g.ffts[k].inverse_fused(
+                // (−i)^3 = i
+                |offset, columns| {
+                    let end = offset + columns.len();
+                    i_mask_times(columns, &lowpass_spectrum[offset..end], &mask[offset..end]);
+                },
+                &mut spectrum[..len],
+                band.data_mut(),
+                work,
+            );
             bands.push(band);
         }
         let child = g.crops[k].len();
@@ -482,21 +487,25 @@ impl SteerablePyramid {
     /// The image the pyramid represents.
     #[must_use]
     pub fn reconstruct(&self) -> Plane {
-        self.reconstruct_with(|level, orientation, out| {
-            out.copy_from_slice(self.band(level, orientation).data());
+        self.reconstruct_with(|level, orientation, range, out| {
+            out.copy_from_slice(&self.band(level, orientation).data()[range]);
         })
     }
 
     /// Reconstructs an image from this pyramid's residuals and bands that
-    /// `fill(level, orientation, out)` writes into `out` (row-major, of
-    /// [`band_size`](Self::band_size)`(level)`).
-    pub(crate) fn reconstruct_with(&self, fill: impl FnMut(usize, usize, &mut [f32])) -> Plane {
+    /// `fill(level, orientation, range, out)` writes a block of rows at a
+    /// time: `out` is to hold `range` of the band (row-major, of
+    /// [`band_size`](Self::band_size)`(level)`), a whole number of rows.
+    pub(crate) fn reconstruct_with(
+        &self,
+        fill: impl FnMut(usize, usize, Range<usize>, &mut [f32]),
+    ) -> Plane {
         with_work(|work| self.reconstruct_in(fill, work))
     }
 
     fn reconstruct_in(
         &self,
-        mut fill: impl FnMut(usize, usize, &mut [f32]),
+        mut fill: impl FnMut(usize, usize, Range<usize>, &mut [f32]),
         work: &mut FftWork,
     ) -> Plane {
         let g = &self.geometry;
@@ -504,12 +513,11 @@ impl SteerablePyramid {
         let full = g.ffts[0].spectrum_len();
         let [mut accumulated, mut spectrum, mut band_spectrum] =
             std::mem::take(&mut work.spectra).map(|b| sized(b, full));
-        let mut band_values = std::mem::take(&mut work.values);
         let len = g.ffts[levels].spectrum_len();
         g.ffts[levels].forward(self.lowpass.data(), &mut accumulated[..len], work);
 
         for k in (0..levels).rev() {
-            let (bw, bh) = g.sizes[k];
+            let bw = g.sizes[k].0;
             let fft = &g.ffts[k];
             let len = fft.spectrum_len();
             let level_spectrum = &mut spectrum[..len];
@@ -517,18 +525,24 @@ impl SteerablePyramid {
             for ((&i, &m), &s) in g.crops[k].iter().zip(&g.lowpass[k]).zip(&accumulated) {
                 level_spectrum[i] = s * m;
             }
-            band_values.resize(bw * bh, 0.0);
             for b in 0..ORIENTATIONS {
-                fill(k, b, &mut band_values);
-                fft.forward_consuming(&mut band_values, &mut band_spectrum[..len], work);
-                // spectrum += i^3 · mask · band = −i · mask · band
-                for ((s, &t), &m) in level_spectrum
-                    .iter_mut()
-                    .zip(&band_spectrum[..len])
-                    .zip(&g.bands[k * ORIENTATIONS + b])
-                {
-                    *s += Complex32::new(m * t.im, -m * t.re);
-                }
+                let mask = &g.bands[k * ORIENTATIONS + b];
+                fft.forward_fused(
+                    |y0, rows| fill(k, b, y0 * bw..y0 * bw + rows.len(), rows),
+                    &mut band_spectrum[..len],
+                    // spectrum += i^3 · mask · band = −i · mask · band
+                    |offset, band| {
+                        let end = offset + band.len();
+                        for ((s, &t), &m) in level_spectrum[offset..end]
+                            .iter_mut()
+                            .zip(band)
+                            .zip(&mask[offset..end])
+                        {
+                            *s += Complex32::new(m * t.im, -m * t.re);
+                        }
+                    },
+                    work,
+                );
             }
             std::mem::swap(&mut accumulated, &mut spectrum);
         }
@@ -545,7 +559,6 @@ impl SteerablePyramid {
         let mut image = Plane::filled(w, h, 0.0);
         fft0.inverse(&mut accumulated, image.data_mut(), work);
         work.spectra = [accumulated, spectrum, band_spectrum];
-        work.values = band_values;
         image
     }
 }
