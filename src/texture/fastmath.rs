@@ -89,10 +89,12 @@ pub(crate) fn quantize(values: &[f32], pixels: &mut [u8]) -> usize {
     for (p, &v) in pixels.iter_mut().zip(values) {
         let r = v.round();
         clipped += usize::from(r.is_nan() || !(0.0..=255.0).contains(&r));
-        // `max` maps NaN to 0 (clamp would keep it); `as` saturates.
+        // `max` maps NaN to 0 (clamp would keep it). The value is then a
+        // whole number in 0–255, which `as i32` converts exactly and in
+        // vector registers (a float-to-u8 `as` is converted one at a time).
         #[allow(clippy::manual_clamp)]
         let clipped_value = r.max(0.0).min(255.0);
-        *p = clipped_value as u8;
+        *p = clipped_value as i32 as u8;
     }
     clipped
 }
