@@ -8,6 +8,8 @@
 //! and feathered edge, so that no ks region of a distractor reaches the
 //! target's measure.
 
+use rayon::prelude::*;
+
 use crate::texture::{EmphasisParams, Plane, PowerMapAnalysis, TextureError};
 
 use super::contrast::{FrameMaps, CONTRAST_LEVELS, RING_OUTER_PX};
@@ -53,7 +55,7 @@ pub fn builtin_layout(
     let maps = FrameMaps::from_log_power(log_power);
     let object_contrast: Vec<f64> = scene
         .objects
-        .iter()
+        .par_iter()
         .map(|o| maps.contrast(&o.polygon))
         .collect();
     let count = 3 + (seed % 3) as usize;

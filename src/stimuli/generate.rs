@@ -414,37 +414,41 @@ fn generate_layout(
         .map(|d| feather(&d.mask, feather_px))
         .collect();
     let probe = ContrastProbe::new(&layout.target.region.polygon);
-    let mut pixels: Vec<(Condition, Vec<u8>)> = Vec::with_capacity(Condition::ALL.len());
-    let mut contrast = BTreeMap::new();
-    for condition in Condition::ALL {
-        let output = if condition == Condition::Original {
-            image.clone()
-        } else {
-            let ks = ks_map(
+    // The conditions are independent; made in parallel they also keep both
+    // workers busy while the last layouts of a set finish.
+    let made: Vec<(Condition, Vec<u8>, f64)> = Condition::ALL
+        .into_par_iter()
+        .map(|condition| {
+            let output = if condition == Condition::Original {
+                image.clone()
+            } else {
+                let ks = ks_map(
+                    w,
+                    h,
+                    &target_mask,
+                    &distractor_masks,
+                    condition.region_scales(),
+                );
+                analysis.synthesize(&ks).map_err(texture_err)?
+            };
+            let quantized = quantize_u8(&output);
+            let shown = Plane::new(
                 w,
                 h,
-                &target_mask,
-                &distractor_masks,
-                condition.region_scales(),
+                quantized.pixels.iter().map(|&v| f32::from(v)).collect(),
             );
-            analysis.synthesize(&ks).map_err(texture_err)?
-        };
-        let quantized = quantize_u8(&output);
-        let shown = Plane::new(
-            w,
-            h,
-            quantized.pixels.iter().map(|&v| f32::from(v)).collect(),
-        );
-        let c = probe
-            .measure(
-                &shown,
-                settings.params.sigma_low_px,
-                settings.params.power_floor_rel,
-            )
-            .map_err(texture_err)?;
-        contrast.insert(condition, c);
-        pixels.push((condition, quantized.pixels));
-    }
+            let c = probe
+                .measure(
+                    &shown,
+                    settings.params.sigma_low_px,
+                    settings.params.power_floor_rel,
+                )
+                .map_err(texture_err)?;
+            Ok((condition, quantized.pixels, c))
+        })
+        .collect::<Result<_, GenerateError>>()?;
+    let contrast: BTreeMap<Condition, f64> = made.iter().map(|&(c, _, v)| (c, v)).collect();
+    let pixels: Vec<(Condition, Vec<u8>)> = made.into_iter().map(|(c, p, _)| (c, p)).collect();
     if !allow_flat {
         check_not_flat(&pixels, &contrast).map_err(|message| GenerateError::Flat {
             layout: layout.id.clone(),
@@ -456,20 +460,26 @@ fn generate_layout(
         .iter()
         .map(|d| d.region.clone())
         .collect();
-    let mut files: Vec<(String, Vec<u8>)> = Vec::with_capacity(Condition::ALL.len() + 2);
-    let mut images = Vec::with_capacity(Condition::ALL.len());
-    for (condition, p) in &pixels {
-        let file = image_file_name(&layout.id, *condition);
-        let bytes = encode_gray_png(w, h, p).map_err(|m| write_err(&file, m))?;
-        images.push(ImageEntry {
+    let encoded: Vec<(String, Vec<u8>)> = pixels
+        .par_iter()
+        .map(|(condition, p)| {
+            let file = image_file_name(&layout.id, *condition);
+            let bytes = encode_gray_png(w, h, p).map_err(|m| write_err(&file, m))?;
+            Ok((file, bytes))
+        })
+        .collect::<Result<_, GenerateError>>()?;
+    let images: Vec<ImageEntry> = pixels
+        .iter()
+        .zip(&encoded)
+        .map(|((condition, _), (file, bytes))| ImageEntry {
             layout: layout.id.clone(),
             condition: *condition,
             file: file.clone(),
-            sha256: sha256_hex(&bytes),
+            sha256: sha256_hex(bytes),
             target: layout.target.region.clone(),
-        });
-        files.push((file, bytes));
-    }
+        })
+        .collect();
+    let mut files = encoded;
     let views: Vec<(Condition, &[u8])> = pixels.iter().map(|(c, p)| (*c, p.as_slice())).collect();
     let (sw, sh, sheet) = contact_sheet(&views, w, h, &layout.target.region, &distractor_regions);
     let sheet_file = contact_sheet_file_name(&layout.id);
