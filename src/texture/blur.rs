@@ -179,24 +179,23 @@ fn reflect(i: isize, n: usize) -> usize {
 fn convolve_rows(data: &mut [f32], w: usize, half: &[f32]) {
     let r = half.len() - 1;
     let mut padded = vec![0.0f32; w + 2 * r];
-    let mut out = vec![0.0f32; w];
     for row in data.chunks_exact_mut(w) {
         // Only the 2r border samples need the (dividing) reflection.
         padded[r..r + w].copy_from_slice(row);
         for j in (0..r).chain(r + w..w + 2 * r) {
             padded[j] = row[reflect(j as isize - r as isize, w)];
         }
-        for (o, &p) in out.iter_mut().zip(&padded[r..]) {
+        // The row is read from `padded` only, so it takes the output.
+        for (o, &p) in row.iter_mut().zip(&padded[r..]) {
             *o = half[0] * p;
         }
         for (k, &c) in half.iter().enumerate().skip(1) {
             let left = &padded[r - k..];
             let right = &padded[r + k..];
-            for ((o, &a), &b) in out.iter_mut().zip(left).zip(right) {
+            for ((o, &a), &b) in row.iter_mut().zip(left).zip(right) {
                 *o += c * (a + b);
             }
         }
-        row.copy_from_slice(&out);
     }
 }
 

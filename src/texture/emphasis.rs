@@ -276,7 +276,13 @@ impl PowerMapAnalysis {
                 found: ks.size(),
             });
         }
-        if let Some(&bad) = ks.data().iter().find(|v| !v.is_finite()) {
+        if !fastmath::all_finite(ks.data()) {
+            let bad = ks
+                .data()
+                .iter()
+                .copied()
+                .find(|v| !v.is_finite())
+                .unwrap_or(f32::NAN);
             return Err(TextureError::InvalidParameter {
                 name: "ks",
                 value: f64::from(bad),

@@ -64,18 +64,37 @@ const BLOCK: usize = 16;
 /// the image.
 #[multiversion(targets("x86_64+avx2+fma"))]
 pub(crate) fn scale_band(out: &mut [f32], band: &[f32], high: &[f32], ks: &[f32]) {
+    let whole = out.len() - out.len() % BLOCK;
+    let (out, out_rest) = out.split_at_mut(whole);
+    let (band, band_rest) = band.split_at(whole);
+    let (high, high_rest) = high.split_at(whole);
+    let (ks, ks_rest) = ks.split_at(whole);
     let blocks = out
-        .chunks_mut(BLOCK)
-        .zip(band.chunks(BLOCK))
-        .zip(high.chunks(BLOCK))
-        .zip(ks.chunks(BLOCK));
+        .chunks_exact_mut(BLOCK)
+        .zip(band.chunks_exact(BLOCK))
+        .zip(high.chunks_exact(BLOCK))
+        .zip(ks.chunks_exact(BLOCK));
+    // Fixed-size blocks, so that the test, the copy and the loop are each
+    // a few vector instructions rather than a loop and a memcpy call.
     for (((o, p), h), k) in blocks {
-        if k.iter().all(|&k| k == 0.0) {
-            o.copy_from_slice(p);
-        } else {
-            for (((o, &p), &h), &k) in o.iter_mut().zip(p).zip(h).zip(k) {
-                *o = p * exp(k * h);
-            }
+        let o: &mut [f32; BLOCK] = o.try_into().expect("blocks of BLOCK");
+        let p: &[f32; BLOCK] = p.try_into().expect("blocks of BLOCK");
+        let h: &[f32; BLOCK] = h.try_into().expect("blocks of BLOCK");
+        let k: &[f32; BLOCK] = k.try_into().expect("blocks of BLOCK");
+        scale_block(o, p, h, k);
+    }
+    scale_block(out_rest, band_rest, high_rest, ks_rest);
+}
+
+/// [`scale_band`] of one block.
+#[inline(always)]
+fn scale_block(out: &mut [f32], band: &[f32], high: &[f32], ks: &[f32]) {
+    // Whether every ks is ±0, without a branch per value.
+    if ks.iter().fold(0u32, |any, k| any | (k.to_bits() << 1)) == 0 {
+        out.copy_from_slice(band);
+    } else {
+        for (((o, &p), &h), &k) in out.iter_mut().zip(band).zip(high).zip(ks) {
+            *o = p * exp(k * h);
         }
     }
 }
@@ -88,7 +107,10 @@ pub(crate) fn quantize(values: &[f32], pixels: &mut [u8]) -> usize {
     let mut clipped = 0;
     for (p, &v) in pixels.iter_mut().zip(values) {
         let r = v.round();
-        clipped += usize::from(r.is_nan() || !(0.0..=255.0).contains(&r));
+        // A NaN fails both comparisons, so it counts as clipped.
+        #[allow(clippy::manual_range_contains)] // contains() is not vectorised
+        let inside = r >= 0.0 && r <= 255.0;
+        clipped += usize::from(!inside);
         // `max` maps NaN to 0 (clamp would keep it). The value is then a
         // whole number in 0–255, which `as i32` converts exactly and in
         // vector registers (a float-to-u8 `as` is converted one at a time).
@@ -138,6 +160,17 @@ pub(crate) fn sum_f64(values: &[f32]) -> f64 {
         *s += f64::from(v);
     }
     lanes.into_iter().sum()
+}
+
+/// Whether no value is infinite or NaN (those have every exponent bit
+/// set), tested without a branch per value.
+#[multiversion(targets("x86_64+avx2+fma"))]
+pub(crate) fn all_finite(values: &[f32]) -> bool {
+    const EXPONENT: u32 = 0x7f80_0000;
+    let non_finite = values.iter().fold(0u32, |any, v| {
+        any | u32::from(v.to_bits() & EXPONENT == EXPONENT)
+    });
+    non_finite == 0
 }
 
 /// `values[i] = ln(max(values[i], floor))`.
@@ -190,6 +223,33 @@ mod tests {
             if ks[i] == 0.0 {
                 assert_eq!(out[i], band[i], "{i}");
             }
+        }
+    }
+
+    #[test]
+    fn a_block_of_negative_zeros_is_copied_too() {
+        let band: Vec<f32> = (0..BLOCK).map(|i| i as f32 + 0.5).collect();
+        let mut out = vec![f32::NAN; BLOCK];
+        scale_band(&mut out, &band, &vec![3.0; BLOCK], &vec![-0.0; BLOCK]);
+        assert_eq!(out, band);
+        // A denormal ks is not zero.
+        let mut ks = vec![0.0; BLOCK];
+        ks[7] = f32::from_bits(1);
+        scale_band(&mut out, &band, &vec![3.0; BLOCK], &ks);
+        assert_eq!(out[7], band[7] * exp(ks[7] * 3.0));
+    }
+
+    #[test]
+    fn finiteness_is_tested_for_every_value() {
+        let mut values = vec![1.0f32; 1001];
+        assert!(all_finite(&values) && all_finite(&[]));
+        values[0] = f32::MAX;
+        values[1] = f32::from_bits(1);
+        assert!(all_finite(&values));
+        for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+            values[1000] = bad;
+            assert!(!all_finite(&values), "{bad}");
+            values[1000] = 1.0;
         }
     }
 
