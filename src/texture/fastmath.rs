@@ -230,12 +230,12 @@ mod tests {
     fn a_block_of_negative_zeros_is_copied_too() {
         let band: Vec<f32> = (0..BLOCK).map(|i| i as f32 + 0.5).collect();
         let mut out = vec![f32::NAN; BLOCK];
-        scale_band(&mut out, &band, &vec![3.0; BLOCK], &vec![-0.0; BLOCK]);
+        scale_band(&mut out, &band, &[3.0; BLOCK], &[-0.0; BLOCK]);
         assert_eq!(out, band);
         // A denormal ks is not zero.
         let mut ks = vec![0.0; BLOCK];
         ks[7] = f32::from_bits(1);
-        scale_band(&mut out, &band, &vec![3.0; BLOCK], &ks);
+        scale_band(&mut out, &band, &[3.0; BLOCK], &ks);
         assert_eq!(out[7], band[7] * exp(ks[7] * 3.0));
     }
 
