@@ -107,6 +107,9 @@ impl GaussianBlur {
         if let (AxisMethod::Cosine(across), AxisMethod::Cosine(down)) = (rows, columns) {
             return Plane::new(w, h, blur_both_by_cosines(image.data(), across, down));
         }
+        if let (AxisMethod::Direct(across), AxisMethod::Direct(down)) = (rows, columns) {
+            return Plane::new(w, h, blur_direct(image.data(), w, h, across, down, |v| v));
+        }
         let mut data = image.into_data();
         match rows {
             AxisMethod::Direct(kernel) => convolve_rows(&mut data, w, kernel),
@@ -121,6 +124,27 @@ impl GaussianBlur {
 }
 
 impl GaussianBlur {
+    /// The blur of `|image|`: the same values as
+    /// [`apply_owned`](Self::apply_owned) of the rectified image, without
+    /// making it first where both axes convolve directly.
+    ///
+    /// # Panics
+    /// If `image` has another size.
+    #[must_use]
+    pub fn apply_to_magnitude(&self, image: &Plane) -> Plane {
+        self.check_size(image);
+        if let Some((AxisMethod::Direct(across), AxisMethod::Direct(down))) = &self.axes {
+            let (w, h) = (self.width, self.height);
+            return Plane::new(
+                w,
+                h,
+                blur_direct(image.data(), w, h, across, down, f32::abs),
+            );
+        }
+        let rectified = image.data().iter().map(|v| v.abs()).collect();
+        self.apply_owned(Plane::new(self.width, self.height, rectified))
+    }
+
     fn check_size(&self, image: &Plane) {
         assert_eq!(
             image.size(),
@@ -175,27 +199,98 @@ fn reflect(i: isize, n: usize) -> usize {
 }
 
 /// Convolves every row of `data` (rows of `w` samples) with the symmetric kernel.
-#[multiversion(targets("x86_64+avx2+fma"))]
 fn convolve_rows(data: &mut [f32], w: usize, half: &[f32]) {
-    let r = half.len() - 1;
-    let mut padded = vec![0.0f32; w + 2 * r];
+    let mut padded = vec![0.0f32; w + 2 * (half.len() - 1)];
     for row in data.chunks_exact_mut(w) {
-        // Only the 2r border samples need the (dividing) reflection.
-        padded[r..r + w].copy_from_slice(row);
-        for j in (0..r).chain(r + w..w + 2 * r) {
-            padded[j] = row[reflect(j as isize - r as isize, w)];
-        }
+        pad_row(&mut padded, row, |v| v);
         // The row is read from `padded` only, so it takes the output.
-        for (o, &p) in row.iter_mut().zip(&padded[r..]) {
-            *o = half[0] * p;
+        convolve_padded(row, &padded, half);
+    }
+}
+
+/// Fills `padded` with `map` of `row`, extended by `(padded.len() − row.len()) / 2`
+/// reflected samples at either end.
+fn pad_row(padded: &mut [f32], row: &[f32], map: impl Fn(f32) -> f32) {
+    let w = row.len();
+    let r = (padded.len() - w) / 2;
+    for (p, &v) in padded[r..r + w].iter_mut().zip(row) {
+        *p = map(v);
+    }
+    // Only the 2r border samples need the (dividing) reflection.
+    for j in (0..r).chain(r + w..w + 2 * r) {
+        padded[j] = map(row[reflect(j as isize - r as isize, w)]);
+    }
+}
+
+/// `out[x] = Σ half[|k|] · padded[x + r + k]`: one row convolved with the
+/// symmetric kernel, its taps paired and added in order from the centre.
+#[multiversion(targets("x86_64+avx2+fma"))]
+fn convolve_padded(out: &mut [f32], padded: &[f32], half: &[f32]) {
+    let r = half.len() - 1;
+    for (o, &p) in out.iter_mut().zip(&padded[r..]) {
+        *o = half[0] * p;
+    }
+    for (k, &c) in half.iter().enumerate().skip(1) {
+        let left = &padded[r - k..];
+        let right = &padded[r + k..];
+        for ((o, &a), &b) in out.iter_mut().zip(left).zip(right) {
+            *o += c * (a + b);
         }
-        for (k, &c) in half.iter().enumerate().skip(1) {
-            let left = &padded[r - k..];
-            let right = &padded[r + k..];
-            for ((o, &a), &b) in row.iter_mut().zip(left).zip(right) {
-                *o += c * (a + b);
-            }
+    }
+}
+
+/// Blurs `data` (`h` rows of `w`) by direct convolution along both axes,
+/// `map` applied to every sample first. Each row is convolved into a ring
+/// of the `2r + 1` rows the column kernel spans, and each output row made
+/// from the ring as soon as its rows are there and appended to the result,
+/// so no full-size intermediate is written. The same values, in the same
+/// order of operations, as [`convolve_rows`] and then [`convolve_columns`].
+fn blur_direct(
+    data: &[f32],
+    w: usize,
+    h: usize,
+    across: &[f32],
+    down: &[f32],
+    map: impl Fn(f32) -> f32,
+) -> Vec<f32> {
+    let r = down.len() - 1;
+    let slots = (2 * r + 1).min(h);
+    let mut padded = vec![0.0f32; w + 2 * (across.len() - 1)];
+    let mut ring = vec![0.0f32; slots * w];
+    let mut out = vec![0.0f32; w];
+    let mut blurred = Vec::with_capacity(w * h);
+    let mut loaded = 0;
+    for y in 0..h {
+        // Rows y − r ..= y + r, reflected, must be in the ring: with r < h
+        // (direct convolution is only chosen then) those are rows at most
+        // 2r before the last one loaded, or all rows when h ≤ 2r + 1.
+        while loaded < h && loaded <= y + r {
+            pad_row(&mut padded, &data[loaded * w..(loaded + 1) * w], &map);
+            let slot = loaded % slots;
+            convolve_padded(&mut ring[slot * w..(slot + 1) * w], &padded, across);
+            loaded += 1;
         }
+        let row = |dy: isize| {
+            let slot = reflect(y as isize + dy, h) % slots;
+            &ring[slot * w..(slot + 1) * w]
+        };
+        for (o, &p) in out.iter_mut().zip(row(0)) {
+            *o = down[0] * p;
+        }
+        for (k, &c) in down.iter().enumerate().skip(1) {
+            let k = k as isize;
+            add_pair(&mut out, row(-k), row(k), c);
+        }
+        blurred.extend_from_slice(&out);
+    }
+    blurred
+}
+
+/// `out[x] += c · (a[x] + b[x])`.
+#[multiversion(targets("x86_64+avx2+fma"))]
+fn add_pair(out: &mut [f32], a: &[f32], b: &[f32], c: f32) {
+    for ((o, &a), &b) in out.iter_mut().zip(a).zip(b) {
+        *o += c * (a + b);
     }
 }
 
@@ -536,6 +631,35 @@ mod tests {
             .map(|(a, b)| (a - b).abs())
             .fold(0.0, f32::max);
         assert!(err < 0.02, "{err}");
+    }
+
+    #[test]
+    fn the_ring_blur_gives_the_bits_of_rows_then_columns() {
+        // Heights below, at and above the ring's 2r + 1 rows (r = 8 here).
+        for (w, h, sigma) in [
+            (40, 9, 2.0),
+            (33, 17, 2.0),
+            (50, 18, 2.0),
+            (64, 120, 2.0),
+            (1024, 60, 5.0),
+        ] {
+            let plan = GaussianBlur::new(w, h, sigma);
+            let Some((AxisMethod::Direct(across), AxisMethod::Direct(down))) = &plan.axes else {
+                panic!("σ = {sigma} should convolve both axes of {w}×{h} directly");
+            };
+            let base = test_image(w, h);
+            let image = Plane::from_fn(w, h, |x, y| {
+                base.get(x, y) * if (x + 2 * y) % 3 == 0 { -1.0 } else { 1.0 }
+            });
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            let mut separate: Vec<f32> = image.data().iter().map(|v| v.abs()).collect();
+            convolve_rows(&mut separate, w, across);
+            let separate = convolve_columns(&separate, w, h, down);
+            let fused = plan.apply_to_magnitude(&image);
+            assert_eq!(bits(fused.data()), bits(&separate), "{w}×{h}");
+            let rectified = Plane::new(w, h, image.data().iter().map(|v| v.abs()).collect());
+            assert_eq!(plan.apply(&rectified), fused, "{w}×{h}");
+        }
     }
 
     #[test]

@@ -141,9 +141,7 @@ pub fn log_power_map(band: &Plane, sigma_low_px: f32, floor_rel: f32) -> Plane {
 }
 
 fn log_power_map_with(band: &Plane, low_pass: &GaussianBlur, floor_rel: f32) -> Plane {
-    let (w, h) = band.size();
-    let rectified = Plane::new(w, h, band.data().iter().map(|v| v.abs()).collect());
-    let mut power = low_pass.apply_owned(rectified);
+    let mut power = low_pass.apply_to_magnitude(band);
     let floor = ((floor_rel as f64 * power.mean()) as f32).max(f32::MIN_POSITIVE);
     fastmath::ln_with_floor(power.data_mut(), floor);
     power

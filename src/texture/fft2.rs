@@ -168,15 +168,10 @@ impl Fft2 {
     }
 
     /// The inverse DFT of `spectrum`, divided by `width · height` (so that
-    /// `inverse(forward(x)) == x`), written to `image`. `spectrum` is used as
-    /// scratch space and left undefined.
-    pub(crate) fn inverse(
-        &self,
-        spectrum: &mut [Complex32],
-        image: &mut [f32],
-        work: &mut FftWork,
-    ) {
-        self.inverse_fused(|_, _| {}, spectrum, image, work);
+    /// `inverse(forward(x)) == x`): a row-major `width × height` image.
+    /// `spectrum` is used as scratch space and left undefined.
+    pub(crate) fn inverse(&self, spectrum: &mut [Complex32], work: &mut FftWork) -> Vec<f32> {
+        self.inverse_fused(|_, _| {}, spectrum, work)
     }
 
     /// As [`inverse`](Self::inverse) of the spectrum that
@@ -187,11 +182,9 @@ impl Fft2 {
         &self,
         mut prepare: impl FnMut(usize, &mut [Complex32]),
         spectrum: &mut [Complex32],
-        image: &mut [f32],
         work: &mut FftWork,
-    ) {
+    ) -> Vec<f32> {
         let (w, h, hw) = (self.width, self.height, self.half_width);
-        debug_assert_eq!(image.len(), w * h);
         debug_assert_eq!(spectrum.len(), hw * h);
         let scratch = prefix(
             &mut work.scratch,
@@ -204,10 +197,14 @@ impl Fft2 {
         let rows = prefix(&mut work.rows, hw * BLOCK_ROWS);
         let scratch = prefix(&mut work.scratch, self.row_inverse.get_scratch_len());
         let scale = 1.0 / (w * h) as f32;
-        for (block, pixels) in image.chunks_mut(w * BLOCK_ROWS).enumerate() {
-            let n = pixels.len() / w;
+        // Each block of rows is made in a small buffer and appended, so the
+        // image is written once (not zeroed first).
+        let mut image = Vec::with_capacity(w * h);
+        let mut block = std::mem::take(&mut work.row);
+        for y0 in (0..h).step_by(BLOCK_ROWS) {
+            let n = BLOCK_ROWS.min(h - y0);
+            let pixels = prefix(&mut block, w * n);
             // rows[(y − y0) · hw + kx] = spectrum[kx · h + y]
-            let y0 = block * BLOCK_ROWS;
             for (kx, column) in spectrum.chunks_exact(h).enumerate() {
                 for (j, &c) in column[y0..y0 + n].iter().enumerate() {
                     rows[j * hw + kx] = c;
@@ -227,7 +224,10 @@ impl Fft2 {
                     *v *= scale;
                 }
             }
+            image.extend_from_slice(pixels);
         }
+        work.row = block;
+        image
     }
 }
 
@@ -247,8 +247,7 @@ mod tests {
             let mut spectrum = vec![Complex32::default(); f.spectrum_len()];
             let mut work = FftWork::default();
             f.forward(&image, &mut spectrum, &mut work);
-            let mut back = vec![0.0; w * h];
-            f.inverse(&mut spectrum, &mut back, &mut work);
+            let back = f.inverse(&mut spectrum, &mut work);
             for (a, b) in image.iter().zip(&back) {
                 assert!((a - b).abs() < 1e-3, "{w}×{h}: {a} vs {b}");
             }
@@ -329,13 +328,11 @@ mod tests {
             }
             // Blocked, with the spectrum made column by column.
             let mut blocked = vec![Complex32::default(); spectrum.len()];
-            let mut back = vec![0.0; w * h];
-            f.inverse_fused(
+            let back = f.inverse_fused(
                 |offset, columns| {
                     columns.copy_from_slice(&spectrum[offset..offset + columns.len()]);
                 },
                 &mut blocked,
-                &mut back,
                 &mut work,
             );
             let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();

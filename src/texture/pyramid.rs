@@ -354,18 +354,16 @@ fn decompose(
         let len = g.ffts[k].spectrum_len();
         for b in 0..ORIENTATIONS {
             let mask = &g.bands[k * ORIENTATIONS + b];
-            let mut band = Plane::filled(bw, bh, 0.0);
-            g.ffts[k].inverse_fused(
+            let band = g.ffts[k].inverse_fused(
                 // (−i)^3 = i
                 |offset, columns| {
                     let end = offset + columns.len();
                     i_mask_times(columns, &lowpass_spectrum[offset..end], &mask[offset..end]);
                 },
                 &mut spectrum[..len],
-                band.data_mut(),
                 work,
             );
-            bands.push(band);
+            bands.push(Plane::new(bw, bh, band));
         }
         let child = g.crops[k].len();
         for ((c, &i), &m) in coarser[..child]
@@ -378,9 +376,12 @@ fn decompose(
         std::mem::swap(&mut lowpass_spectrum, &mut coarser);
     }
     let (lw, lh) = g.sizes[levels];
-    let mut lowpass = Plane::filled(lw, lh, 0.0);
     let len = g.ffts[levels].spectrum_len();
-    g.ffts[levels].inverse(&mut lowpass_spectrum[..len], lowpass.data_mut(), work);
+    let lowpass = Plane::new(
+        lw,
+        lh,
+        g.ffts[levels].inverse(&mut lowpass_spectrum[..len], work),
+    );
     work.spectra = [lowpass_spectrum, spectrum, coarser];
     (highpass_spectrum, highpass_term, bands, lowpass)
 }
@@ -470,11 +471,8 @@ impl SteerablePyramid {
         self.highpass.get_or_init(|| {
             let (w, h) = self.geometry.sizes[0];
             let mut spectrum = self.highpass_spectrum.clone();
-            let mut highpass = Plane::filled(w, h, 0.0);
-            with_work(|work| {
-                self.geometry.ffts[0].inverse(&mut spectrum, highpass.data_mut(), work)
-            });
-            highpass
+            let highpass = with_work(|work| self.geometry.ffts[0].inverse(&mut spectrum, work));
+            Plane::new(w, h, highpass)
         })
     }
 
@@ -556,8 +554,7 @@ impl SteerablePyramid {
             *s = *s * lo + h;
         }
         let (w, h) = g.sizes[0];
-        let mut image = Plane::filled(w, h, 0.0);
-        fft0.inverse(&mut accumulated, image.data_mut(), work);
+        let image = Plane::new(w, h, fft0.inverse(&mut accumulated, work));
         work.spectra = [accumulated, spectrum, band_spectrum];
         image
     }
