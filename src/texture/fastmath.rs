@@ -99,6 +99,9 @@ fn scale_block(out: &mut [f32], band: &[f32], high: &[f32], ks: &[f32]) {
     }
 }
 
+/// 2²³: the `f32` whose mantissa's last bit is worth 1.
+const MANTISSA_UNIT: f32 = 8_388_608.0;
+
 /// Rounds each value to the nearest integer (halves away from zero),
 /// clipped to 0–255 (NaN to 0), into `pixels`; returns how many were
 /// outside 0–255 or NaN.
@@ -112,11 +115,12 @@ pub(crate) fn quantize(values: &[f32], pixels: &mut [u8]) -> usize {
         let inside = r >= 0.0 && r <= 255.0;
         clipped += usize::from(!inside);
         // `max` maps NaN to 0 (clamp would keep it). The value is then a
-        // whole number in 0–255, which `as i32` converts exactly and in
-        // vector registers (a float-to-u8 `as` is converted one at a time).
+        // whole number in 0–255, and adding 2²³ puts it in the low mantissa
+        // bits exactly: a conversion that stays in vector registers (an
+        // `as` cast saturates, which is done one value at a time).
         #[allow(clippy::manual_clamp)]
         let clipped_value = r.max(0.0).min(255.0);
-        *p = clipped_value as i32 as u8;
+        *p = (clipped_value + MANTISSA_UNIT).to_bits() as u8;
     }
     clipped
 }
@@ -237,6 +241,36 @@ mod tests {
         ks[7] = f32::from_bits(1);
         scale_band(&mut out, &band, &[3.0; BLOCK], &ks);
         assert_eq!(out[7], band[7] * exp(ks[7] * 3.0));
+    }
+
+    #[test]
+    fn quantizing_agrees_with_round_and_a_saturating_cast() {
+        let mut values: Vec<f32> = (-400..=5600).map(|i| i as f32 * 0.05).collect();
+        values.extend([
+            f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            -0.0,
+            0.5,
+            254.5,
+            255.5,
+        ]);
+        values.extend([0.499_999_97, 1e9, -1e9, f32::MAX, f32::MIN_POSITIVE]);
+        let mut pixels = vec![0u8; values.len()];
+        let clipped = quantize(&values, &mut pixels);
+        for (&v, &p) in values.iter().zip(&pixels) {
+            let expected = if v.is_nan() {
+                0
+            } else {
+                v.round().clamp(0.0, 255.0) as u8
+            };
+            assert_eq!(p, expected, "{v}");
+        }
+        let outside = values
+            .iter()
+            .filter(|v| v.is_nan() || v.round() < 0.0 || v.round() > 255.0)
+            .count();
+        assert_eq!(clipped, outside);
     }
 
     #[test]
