@@ -70,7 +70,9 @@ impl ContrastProbe {
         let up = |v: f64| ((v + grow).ceil() as isize + ALIGN - 1).div_euclid(ALIGN) * ALIGN;
         let (x0, y0) = (down(bx0), down(by0));
         let (w, h) = ((up(bx1) - x0) as usize, (up(by1) - y0) as usize);
-        let field = super::region::distance_field(polygon, x0, y0, w, h, RING_OUTER_PX + 1.0);
+        // Inside, only whether a pixel is more than half a pixel deep
+        // matters (its coverage is then 1), so the field stops at 1 px.
+        let field = super::region::distance_field(polygon, x0, y0, w, h, RING_OUTER_PX + 1.0, 1.0);
         let target: Vec<f32> = field.iter().map(|&d| (0.5 - d).clamp(0.0, 1.0)).collect();
         let ring: Vec<f32> = field
             .iter()

@@ -164,7 +164,7 @@ pub fn rasterize_polygon(
     let (x0, x1) = (clamp_x((bx0 - 1.0).floor()), clamp_x((bx1 + 1.0).ceil()));
     let (y0, y1) = (clamp_y((by0 - 1.0).floor()), clamp_y((by1 + 1.0).ceil()));
     let (width, height) = (x1.saturating_sub(x0), y1.saturating_sub(y0));
-    let field = distance_field(polygon, x0 as isize, y0 as isize, width, height, 1.0);
+    let field = distance_field(polygon, x0 as isize, y0 as isize, width, height, 1.0, 1.0);
     let data = field.iter().map(|&d| (0.5 - d).clamp(0.0, 1.0)).collect();
     SoftMask {
         frame_width,
@@ -179,11 +179,14 @@ pub fn rasterize_polygon(
 
 /// The signed distance (negative inside) from every pixel centre of the
 /// window `x0, y0, width × height` to the outline of `polygon`, exact
-/// within `reach_px` of the outline and clamped to `±reach_px` beyond it.
+/// within `reach_px` of the outline outside it and within
+/// `inside_reach_px` inside, and clamped to `reach_px` and
+/// `−inside_reach_px` beyond.
 ///
 /// It visits, per 16×16 tile, only the edges that can be nearest, and
 /// takes inside/outside from each row's crossings, so a window costs about
-/// its area rather than its area times the number of edges.
+/// its area rather than its area times the number of edges; a tile wholly
+/// beyond the reach on its side costs nothing more.
 #[must_use]
 pub fn distance_field(
     polygon: &[[f64; 2]],
@@ -192,6 +195,7 @@ pub fn distance_field(
     width: usize,
     height: usize,
     reach_px: f64,
+    inside_reach_px: f64,
 ) -> Vec<f32> {
     const TILE: usize = 16;
     let n = polygon.len();
@@ -230,13 +234,26 @@ pub fn distance_field(
                 .collect();
             let nearest = dists.iter().copied().fold(f64::INFINITY, f64::min);
             let (tw, th) = (TILE.min(width - tx), TILE.min(height - ty));
-            if nearest - half_diag > reach_px {
-                for j in ty..ty + th {
-                    for v in &mut out[j * width + tx..j * width + tx + tw] {
-                        *v *= reach_px as f32;
-                    }
+            let reach_on = |sign: f32| {
+                if sign < 0.0 {
+                    inside_reach_px
+                } else {
+                    reach_px
                 }
-                continue;
+            };
+            // Every pixel of the tile is at least `clear` from the outline.
+            let clear = nearest - half_diag;
+            // Then no outline crosses the tile: its pixels share one side.
+            if clear > 0.0 {
+                let reach = reach_on(out[ty * width + tx]);
+                if clear > reach {
+                    for j in ty..ty + th {
+                        for v in &mut out[j * width + tx..j * width + tx + tw] {
+                            *v *= reach as f32;
+                        }
+                    }
+                    continue;
+                }
             }
             // An edge farther than the nearest by more than the tile's
             // diagonal cannot be the nearest to any pixel of the tile.
@@ -257,7 +274,7 @@ pub fn distance_field(
                         .map(|&(a, b)| segment_distance2([px, py], a, b))
                         .fold(f64::INFINITY, f64::min)
                         .sqrt()
-                        .min(reach_px);
+                        .min(reach_on(out[j * width + i]));
                     out[j * width + i] *= d as f32;
                 }
             }
@@ -723,15 +740,21 @@ mod tests {
             [8.0, 55.0],
         ];
         let (x0, y0, w, h) = (-5_isize, -3_isize, 90, 70);
-        let field = distance_field(&poly, x0, y0, w, h, 20.0);
-        for j in 0..h {
-            for i in 0..w {
-                let (px, py) = (
-                    (x0 + i as isize) as f64 + 0.5,
-                    (y0 + j as isize) as f64 + 0.5,
-                );
-                let d = signed_distance(&poly, px, py).clamp(-20.0, 20.0);
-                assert!((f64::from(field[j * w + i]) - d).abs() < 1e-4, "{i} {j}");
+        // The same reach on both sides, and a shorter one inside.
+        for (reach, inside) in [(20.0, 20.0), (20.0, 1.0), (3.0, 12.0)] {
+            let field = distance_field(&poly, x0, y0, w, h, reach, inside);
+            for j in 0..h {
+                for i in 0..w {
+                    let (px, py) = (
+                        (x0 + i as isize) as f64 + 0.5,
+                        (y0 + j as isize) as f64 + 0.5,
+                    );
+                    let d = signed_distance(&poly, px, py).clamp(-inside, reach);
+                    assert!(
+                        (f64::from(field[j * w + i]) - d).abs() < 1e-4,
+                        "{i} {j}, reach {reach} / {inside}"
+                    );
+                }
             }
         }
     }
