@@ -39,8 +39,9 @@ fn a_frozen_stimulus_drops_frames_and_the_summary_warns() {
         .unwrap();
     let log = lab.file("07", 1, "_events.jsonl");
     let (_, seen) = wait_event(&log, &mut child, 0, |e| onset(e, "instructions", None));
-    display.key("space");
-    let (_, seen) = wait_event(&log, &mut child, seen, |e| onset(e, "calibration", Some(1)));
+    let (_, seen) = press_until(&mut display, "space", &log, &mut child, seen, |e| {
+        onset(e, "calibration", Some(1))
+    });
     display.click(400.0, 300.0);
     let (_, seen) = wait_event(&log, &mut child, seen, |e| onset(e, "stimulus", Some(1)));
     std::thread::sleep(Duration::from_millis(100));

@@ -327,6 +327,41 @@ pub fn wait_event(
     }
 }
 
+/// Presses `key` on `display` until an event that `wanted` accepts is
+/// logged after the first `seen`, again every half second: a key pressed
+/// while the window manager is still giving the new window the focus is
+/// lost. Only for keys the next screen ignores (Space at the calibration
+/// dot). Returns as [`wait_event`].
+pub fn press_until(
+    display: &mut Display,
+    key: &str,
+    path: &Path,
+    child: &mut Child,
+    seen: usize,
+    wanted: impl Fn(&serde_json::Value) -> bool,
+) -> (serde_json::Value, usize) {
+    let start = Instant::now();
+    loop {
+        display.key(key);
+        let pressed = Instant::now();
+        while pressed.elapsed() < Duration::from_millis(500) {
+            let all = events(path);
+            if let Some((i, e)) = all.iter().enumerate().skip(seen).find(|(_, e)| wanted(e)) {
+                return (e.clone(), i + 1);
+            }
+            if let Ok(Some(status)) = child.try_wait() {
+                panic!("texsearch exited ({status}) while waiting; log: {all:#?}");
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(20),
+            "timed out pressing {key}; log: {:#?}",
+            events(path)
+        );
+    }
+}
+
 /// Whether `e` is the onset of screen `screen` (and trial `trial`, if given).
 pub fn onset(e: &serde_json::Value, screen: &str, trial: Option<u64>) -> bool {
     e["event"] == "screen_onset" && e["screen"] == screen && trial.is_none_or(|t| e["trial"] == t)
