@@ -301,6 +301,9 @@ pub fn events(path: &Path) -> Vec<serde_json::Value> {
         .collect()
 }
 
+/// How long [`wait_event`] and [`press_until`] wait in all.
+const EVENT_TIMEOUT: Duration = Duration::from_secs(20);
+
 /// Waits until the event log has an event matching `wanted` beyond the
 /// first `seen` events; returns it and the new count. Panics (with the log)
 /// after 20 s, or at once if `child` exited.
@@ -310,21 +313,8 @@ pub fn wait_event(
     seen: usize,
     wanted: impl Fn(&serde_json::Value) -> bool,
 ) -> (serde_json::Value, usize) {
-    let start = Instant::now();
-    loop {
-        let all = events(path);
-        if let Some((i, e)) = all.iter().enumerate().skip(seen).find(|(_, e)| wanted(e)) {
-            return (e.clone(), i + 1);
-        }
-        if let Ok(Some(status)) = child.try_wait() {
-            panic!("texsearch exited ({status}) while waiting; log: {all:#?}");
-        }
-        assert!(
-            start.elapsed() < Duration::from_secs(20),
-            "timed out waiting for an event; log: {all:#?}"
-        );
-        std::thread::sleep(Duration::from_millis(2));
-    }
+    poll_event(path, child, seen, &wanted, EVENT_TIMEOUT)
+        .unwrap_or_else(|| panic!("timed out waiting for an event; log: {:#?}", events(path)))
 }
 
 /// Presses `key` on `display` until an event that `wanted` accepts is
@@ -343,22 +333,40 @@ pub fn press_until(
     let start = Instant::now();
     loop {
         display.key(key);
-        let pressed = Instant::now();
-        while pressed.elapsed() < Duration::from_millis(500) {
-            let all = events(path);
-            if let Some((i, e)) = all.iter().enumerate().skip(seen).find(|(_, e)| wanted(e)) {
-                return (e.clone(), i + 1);
-            }
-            if let Ok(Some(status)) = child.try_wait() {
-                panic!("texsearch exited ({status}) while waiting; log: {all:#?}");
-            }
-            std::thread::sleep(Duration::from_millis(2));
+        if let Some(found) = poll_event(path, child, seen, &wanted, Duration::from_millis(500)) {
+            return found;
         }
         assert!(
-            start.elapsed() < Duration::from_secs(20),
+            start.elapsed() < EVENT_TIMEOUT,
             "timed out pressing {key}; log: {:#?}",
             events(path)
         );
+    }
+}
+
+/// The first event beyond the first `seen` that `wanted` accepts, and the
+/// new count, if one is logged `within` the given time. Panics (with the
+/// log) if `child` exits meanwhile.
+fn poll_event(
+    path: &Path,
+    child: &mut Child,
+    seen: usize,
+    wanted: &impl Fn(&serde_json::Value) -> bool,
+    within: Duration,
+) -> Option<(serde_json::Value, usize)> {
+    let start = Instant::now();
+    loop {
+        let all = events(path);
+        if let Some((i, e)) = all.iter().enumerate().skip(seen).find(|(_, e)| wanted(e)) {
+            return Some((e.clone(), i + 1));
+        }
+        if let Ok(Some(status)) = child.try_wait() {
+            panic!("texsearch exited ({status}) while waiting; log: {all:#?}");
+        }
+        if start.elapsed() >= within {
+            return None;
+        }
+        std::thread::sleep(Duration::from_millis(2));
     }
 }
 
