@@ -223,19 +223,29 @@ fn pad_row(padded: &mut [f32], row: &[f32], map: impl Fn(f32) -> f32) {
 }
 
 /// `out[x] = Σ half[|k|] · padded[x + r + k]`: one row convolved with the
-/// symmetric kernel, its taps paired and added in order from the centre.
-#[multiversion(targets("x86_64+avx2+fma"))]
+/// symmetric kernel.
 fn convolve_padded(out: &mut [f32], padded: &[f32], half: &[f32]) {
-    let r = half.len() - 1;
-    for (o, &p) in out.iter_mut().zip(&padded[r..]) {
-        *o = half[0] * p;
-    }
+    let r = half.len() as isize - 1;
+    convolve_into(out, half, |k| &padded[(r + k) as usize..]);
+}
+
+/// `out = Σ half[|k|] · row(k)` for `k` in `−r..=r`: the symmetric kernel
+/// applied to the rows (or row offsets) that `row` gives, its taps paired
+/// and added in order from the centre. Every direct convolution here is
+/// this sum, so they all round alike.
+fn convolve_into<'a>(out: &mut [f32], half: &[f32], row: impl Fn(isize) -> &'a [f32]) {
+    scale_into(out, row(0), half[0]);
     for (k, &c) in half.iter().enumerate().skip(1) {
-        let left = &padded[r - k..];
-        let right = &padded[r + k..];
-        for ((o, &a), &b) in out.iter_mut().zip(left).zip(right) {
-            *o += c * (a + b);
-        }
+        let k = k as isize;
+        add_pair(out, row(-k), row(k), c);
+    }
+}
+
+/// `out[x] = c · a[x]`.
+#[multiversion(targets("x86_64+avx2+fma"))]
+fn scale_into(out: &mut [f32], a: &[f32], c: f32) {
+    for (o, &a) in out.iter_mut().zip(a) {
+        *o = c * a;
     }
 }
 
@@ -270,17 +280,10 @@ fn blur_direct(
             convolve_padded(&mut ring[slot * w..(slot + 1) * w], &padded, across);
             loaded += 1;
         }
-        let row = |dy: isize| {
+        convolve_into(&mut out, down, |dy| {
             let slot = reflect(y as isize + dy, h) % slots;
             &ring[slot * w..(slot + 1) * w]
-        };
-        for (o, &p) in out.iter_mut().zip(row(0)) {
-            *o = down[0] * p;
-        }
-        for (k, &c) in down.iter().enumerate().skip(1) {
-            let k = k as isize;
-            add_pair(&mut out, row(-k), row(k), c);
-        }
+        });
         blurred.extend_from_slice(&out);
     }
     blurred
@@ -295,25 +298,13 @@ fn add_pair(out: &mut [f32], a: &[f32], b: &[f32], c: f32) {
 }
 
 /// Convolves every column of `data` (`h` rows of `w`) with the symmetric kernel.
-#[multiversion(targets("x86_64+avx2+fma"))]
 fn convolve_columns(data: &[f32], w: usize, h: usize, half: &[f32]) -> Vec<f32> {
-    let r = half.len() as isize - 1;
-    let row = |y: isize| {
-        let y = reflect(y, h);
-        &data[y * w..(y + 1) * w]
-    };
     let mut out = vec![0.0f32; w * h];
     for (y, o) in out.chunks_exact_mut(w).enumerate() {
-        let y = y as isize;
-        for (o, &p) in o.iter_mut().zip(row(y)) {
-            *o = half[0] * p;
-        }
-        for k in 1..=r {
-            let c = half[k as usize];
-            for ((o, &a), &b) in o.iter_mut().zip(row(y - k)).zip(row(y + k)) {
-                *o += c * (a + b);
-            }
-        }
+        convolve_into(o, half, |dy| {
+            let y = reflect(y as isize + dy, h);
+            &data[y * w..(y + 1) * w]
+        });
     }
     out
 }
