@@ -112,26 +112,7 @@ fn assert_matches_r(a: &Analysis, case: &str, misclicks: bool) {
     let acc = expected("accuracy", case);
     let (all, by_condition) = acc.split_last().unwrap();
     assert_eq!(a.accuracy.conditions.len(), by_condition.len());
-    let rows = a
-        .accuracy
-        .conditions
-        .iter()
-        .map(|r| {
-            (
-                r.condition.name(),
-                r.trials,
-                r.hits,
-                r.hit_rate,
-                r.misclicks_per_trial,
-            )
-        })
-        .chain(std::iter::once((
-            "All",
-            a.accuracy.trials,
-            a.accuracy.hits,
-            a.accuracy.hit_rate,
-            a.accuracy.misclicks_per_trial,
-        )));
+    let rows = a.accuracy.rows();
     for (got, want) in rows.zip(by_condition.iter().chain(std::iter::once(all))) {
         let what = format!("{case} accuracy {}", want["condition"]);
         assert_eq!(got.0, want["condition"], "{what}");

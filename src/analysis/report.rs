@@ -235,31 +235,6 @@ fn trim_note(a: &Analysis) -> Option<String> {
 }
 
 /// The accuracy table of the Markdown report.
-/// The accuracy table's rows, each condition then `All`: name, trials,
-/// hits, hit rate, misclicks per trial (where recorded).
-fn accuracy_rows(
-    t: &super::table::AccuracyTable,
-) -> impl Iterator<Item = (&'static str, usize, usize, f64, Option<f64>)> + '_ {
-    t.conditions
-        .iter()
-        .map(|r| {
-            (
-                r.condition.name(),
-                r.trials,
-                r.hits,
-                r.hit_rate,
-                r.misclicks_per_trial,
-            )
-        })
-        .chain(std::iter::once((
-            "All",
-            t.trials,
-            t.hits,
-            t.hit_rate,
-            t.misclicks_per_trial,
-        )))
-}
-
 fn accuracy_markdown(s: &mut String, a: &Analysis) {
     let t = &a.accuracy;
     let misclicks = t.misclicks_per_trial.is_some();
@@ -278,7 +253,7 @@ fn accuracy_markdown(s: &mut String, a: &Analysis) {
         "|---|---:|---:|---:|{}",
         if misclicks { "---:|" } else { "" }
     );
-    let rows = accuracy_rows(t);
+    let rows = t.rows();
     for (name, trials, hits, rate, per_trial) in rows {
         let _ = write!(
             s,
@@ -833,7 +808,7 @@ pub fn accuracy_csv(a: &Analysis) -> String {
     } else {
         "\n"
     });
-    let rows = accuracy_rows(t);
+    let rows = t.rows();
     for (name, trials, hits, rate, per_trial) in rows {
         let _ = write!(s, "{name},{trials},{hits},{rate}");
         if let Some(m) = per_trial {

@@ -133,6 +133,33 @@ pub struct AccuracyTable {
     pub trials_without_misclicks: usize,
 }
 
+impl AccuracyTable {
+    /// The table's rows, each condition then `All`: name, trials, hits,
+    /// hit rate, misclicks per trial (where recorded).
+    pub fn rows(
+        &self,
+    ) -> impl Iterator<Item = (&'static str, usize, usize, f64, Option<f64>)> + '_ {
+        self.conditions
+            .iter()
+            .map(|r| {
+                (
+                    r.condition.name(),
+                    r.trials,
+                    r.hits,
+                    r.hit_rate,
+                    r.misclicks_per_trial,
+                )
+            })
+            .chain(std::iter::once((
+                "All",
+                self.trials,
+                self.hits,
+                self.hit_rate,
+                self.misclicks_per_trial,
+            )))
+    }
+}
+
 /// What [`accuracy_table`] counts.
 pub const ACCURACY_BASIS: &str = "main (non-practice) trials, misses included, before the search-time exclusions and after the subject exclusion by --min-accuracy";
 
