@@ -5,7 +5,7 @@
 
 mod experiment_support;
 
-use experiment_support::{geometry, sha256, target, Lab, Subject};
+use experiment_support::{geometry, sha256, shows, target, Lab, Subject};
 use texsearch::condition::Condition;
 use texsearch::experiment::definition::{CalibrationSettings, PreviewShow, TrialSettings};
 use texsearch::experiment::flow::FlowPlan;
@@ -34,16 +34,6 @@ fn machine(flow: FlowPlan) -> TrialMachine {
         0,
     )
     .with_flow(flow, false)
-}
-
-fn shows(actions: &[Action]) -> Vec<Screen> {
-    actions
-        .iter()
-        .filter_map(|a| match a {
-            Action::Show(s) => Some(s.clone()),
-            _ => None,
-        })
-        .collect()
 }
 
 /// The screen shown after the instructions, and the log of its first frame.

@@ -2,7 +2,7 @@
 
 mod experiment_support;
 
-use experiment_support::{geometry, target};
+use experiment_support::{geometry, shows, target};
 use texsearch::condition::Condition;
 use texsearch::experiment::definition::{
     CalibrationSettings, DisplaySettings, ResponsePolicy, Scaling, TrialSettings,
@@ -39,16 +39,6 @@ fn machine(response: ResponsePolicy, n: usize) -> TrialMachine {
         warp_cursor: true,
     };
     TrialMachine::new(calibration, settings(response), geometry(), trials(n), 0)
-}
-
-fn shows(actions: &[Action]) -> Vec<Screen> {
-    actions
-        .iter()
-        .filter_map(|a| match a {
-            Action::Show(s) => Some(s.clone()),
-            _ => None,
-        })
-        .collect()
 }
 
 fn records(actions: &[Action]) -> Vec<TrialRecord> {

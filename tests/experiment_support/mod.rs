@@ -253,3 +253,14 @@ pub fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
         .collect();
     (header, rows)
 }
+
+/// The screens among `actions`, in order.
+pub fn shows(actions: &[Action]) -> Vec<Screen> {
+    actions
+        .iter()
+        .filter_map(|a| match a {
+            Action::Show(s) => Some(s.clone()),
+            _ => None,
+        })
+        .collect()
+}
