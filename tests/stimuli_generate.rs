@@ -193,6 +193,20 @@ fn a_user_set_records_the_fit_transform_and_is_reproducible() {
 }
 
 #[test]
+fn one_worker_and_two_make_the_same_set() {
+    // Layouts, conditions and contrast probes run in parallel; the bytes
+    // and the measured contrasts must not depend on how they are spread.
+    let (dir, path) = user_layouts("");
+    let source = LayoutSource::File(path);
+    let two = generate(&source, &options(dir.path().join("two"), false), &|_| {}).unwrap();
+    let mut single = options(dir.path().join("one"), false);
+    single.jobs = 1;
+    let one = generate(&source, &single, &|_| {}).unwrap();
+    assert_eq!(one.images, two.images);
+    assert_eq!(one.layouts, two.layouts);
+}
+
+#[test]
 fn a_bad_layout_stops_the_run_before_anything_is_written() {
     let (dir, path) =
         user_layouts("distractors = [{ rect = { x = 350, y = 100, width = 40, height = 40 } }]\n");
