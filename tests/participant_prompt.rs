@@ -54,9 +54,11 @@ fn the_terminal_prompt_refuses_bad_values_asks_again_and_stores_the_good_ones() 
     let log = lab.file("05", 1, "_events.jsonl");
     let (_, seen) = wait_event(&log, &mut child, 0, |e| onset(e, "consent", None));
     // The window is up: the answers were taken. D declines, which ends the
-    // session (status declined) with the participant values stored.
-    display.key("d");
-    wait_event(&log, &mut child, seen, |e| e["event"] == "run_end");
+    // session (status declined) with the participant values stored. A
+    // repeated D finds the session over and does nothing.
+    press_until(&mut display, "d", &log, &mut child, seen, |e| {
+        e["event"] == "run_end"
+    });
     let start = Instant::now();
     while child.try_wait().unwrap().is_none() {
         assert!(

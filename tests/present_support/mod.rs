@@ -321,7 +321,7 @@ pub fn wait_event(
 /// logged after the first `seen`, again every half second: a key pressed
 /// while the window manager is still giving the new window the focus is
 /// lost. Only for keys the next screen ignores (Space at the calibration
-/// dot). Returns as [`wait_event`].
+/// dot, D once the session has ended). Returns as [`wait_event`].
 pub fn press_until(
     display: &mut Display,
     key: &str,
