@@ -884,3 +884,15 @@ fn min_rt_drops_anticipations_and_counts_them() {
         "{md}"
     );
 }
+
+#[test]
+fn a_device_given_as_data_is_a_one_line_error_not_an_abort() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = texsearch(dir.path(), &["analyze", "/dev/zero"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("/dev/zero") && stderr.contains("not a regular file"),
+        "{stderr}"
+    );
+}

@@ -509,3 +509,22 @@ fn the_pilot_and_power_commands_print_and_write_their_reports() {
         "{stderr}"
     );
 }
+
+#[test]
+fn absurd_numbers_of_subjects_and_runs_are_refused_before_anything_is_simulated() {
+    let lab = lab(10);
+    let bin = env!("CARGO_BIN_EXE_texsearch");
+    let exp = lab.experiment_path.to_str().unwrap();
+    for args in [
+        vec!["pilot", exp, "--subjects", "1000000000000"],
+        vec!["power", exp, "--subjects", "100000000000"],
+        vec!["power", exp, "--subjects", "10", "--runs", "1000000000"],
+    ] {
+        let out = Command::new(bin).args(&args).output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        // A one-line error, not an allocation abort (SIGABRT).
+        assert_eq!(out.status.code(), Some(1), "{args:?}: {stderr}");
+        assert!(stderr.contains("at most"), "{args:?}: {stderr}");
+    }
+    assert!(!lab.dir.path().join("texture-search/pilot").exists());
+}

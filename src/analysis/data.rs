@@ -792,7 +792,14 @@ fn csv_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>, ReadError> {
             path: path.clone(),
             error,
         };
-        if std::fs::metadata(path).map_err(io)?.is_dir() {
+        let meta = std::fs::metadata(path).map_err(io)?;
+        if !meta.is_dir() && !meta.is_file() {
+            // A device or a FIFO (`/dev/zero`, a pipe) never ends or blocks.
+            return Err(io(std::io::Error::other(
+                "not a regular file or folder of CSV files",
+            )));
+        }
+        if meta.is_dir() {
             let mut found: Vec<PathBuf> = std::fs::read_dir(path)
                 .map_err(io)?
                 .map(|e| e.map(|e| e.path()))

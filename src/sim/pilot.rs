@@ -38,6 +38,10 @@ use crate::experiment::trial::SessionStatus;
 use crate::experiment::{Session, SubjectId};
 use crate::provenance::software_version;
 
+/// The most subjects a pilot simulates: each is a complete session
+/// written to disk, and the ids have at most 5 digits.
+pub const MAX_SUBJECTS: usize = 10_000;
+
 /// The number of subjects of Su (2005) §5.1.2, the default.
 pub const THESIS_SUBJECTS: usize = 21;
 
@@ -212,6 +216,12 @@ pub fn run_pilot(
     if options.subjects < 2 {
         return Err(SimError::Invalid(format!(
             "--subjects {}: the ANOVA needs at least 2 subjects",
+            options.subjects
+        )));
+    }
+    if options.subjects > MAX_SUBJECTS {
+        return Err(SimError::Invalid(format!(
+            "--subjects {}: at most {MAX_SUBJECTS} simulated subjects (each is a session on disk)",
             options.subjects
         )));
     }

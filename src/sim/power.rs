@@ -75,12 +75,22 @@ pub struct PowerResult {
     pub rows: Vec<PowerRow>,
 }
 
+/// The most subjects of one simulated experiment (its design matrix grows
+/// with the number of subjects).
+pub const MAX_SUBJECTS: usize = 10_000;
+/// The most numbers of subjects one power analysis tries.
+pub const MAX_SIZES: usize = 100;
+/// The most simulated experiments per number of subjects.
+pub const MAX_RUNS: usize = 1_000_000;
+
 /// Simulates and analyses `options.runs` experiments for every size in
 /// `options.sizes`, in parallel; `progress` is called once per finished
 /// experiment (from any thread).
 ///
 /// # Errors
-/// [`SimError::Invalid`] for no sizes, a size below 2 or no runs; the first
+/// [`SimError::Invalid`] for no sizes, a size below 2 or above
+/// [`MAX_SUBJECTS`], no runs or more than [`MAX_RUNS`], more than
+/// [`MAX_SIZES`] sizes; the first
 /// failing simulation or analysis otherwise.
 pub fn power(
     experiment: &Experiment,
@@ -96,6 +106,18 @@ pub fn power(
     if let Some(n) = options.sizes.iter().find(|&&n| n < 2) {
         return Err(SimError::Invalid(format!(
             "--subjects {n}: the ANOVA needs at least 2 subjects"
+        )));
+    }
+    if let Some(n) = options.sizes.iter().find(|&&n| n > MAX_SUBJECTS) {
+        return Err(SimError::Invalid(format!(
+            "--subjects {n}: at most {MAX_SUBJECTS} subjects per simulated experiment"
+        )));
+    }
+    if options.sizes.len() > MAX_SIZES || options.runs > MAX_RUNS {
+        return Err(SimError::Invalid(format!(
+            "{} sizes of {} runs: at most {MAX_SIZES} sizes and {MAX_RUNS} runs each",
+            options.sizes.len(),
+            options.runs
         )));
     }
     if !(options.alpha > 0.0 && options.alpha < 1.0) {
