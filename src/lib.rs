@@ -22,6 +22,7 @@
 pub mod analysis;
 pub mod assets;
 pub mod atomic;
+pub mod bounded;
 pub mod condition;
 pub mod experiment;
 pub mod imageio;
