@@ -1,5 +1,6 @@
-//! Benchmarks of stimulus-set generation: the whole default set (20 layouts
-//! × 5 conditions with PNG encoding; target ≤ 8 s wall on 2 cores, measure
+//! Benchmarks of stimulus-set generation: the whole default set (20 scenes
+//! and 2 practice scenes × 5 conditions with PNG encoding; target ≤ 8 s
+//! wall on 2 cores, measure
 //! peak memory with `/usr/bin/time -v texsearch generate --out /tmp/set
 //! --force`), and one user layout from a 4000×3000 JPEG against the same
 //! layout from a 1024×768 PNG (the decoding and fitting of a camera-sized
@@ -29,7 +30,7 @@ fn whole_set(c: &mut Criterion) {
     let dir = tempfile::tempdir().unwrap();
     let mut group = c.benchmark_group("default set");
     group.sample_size(10);
-    group.bench_function("20 layouts × 5 conditions, PNGs, manifest, sheets", |b| {
+    group.bench_function("22 layouts × 5 conditions, PNGs, manifest, sheets", |b| {
         b.iter(|| {
             let mut options = GenerateOptions::new(dir.path().join("set"));
             options.force = true;

@@ -52,6 +52,7 @@ fn write_study(dir: &std::path::Path) -> std::path::PathBuf {
         seed: 1,
         layouts: vec![],
         images: vec![],
+        layouts_file: None,
     };
     for i in 0..LAYOUTS {
         let id = format!("L{:02}", i + 1);
@@ -69,6 +70,10 @@ fn write_study(dir: &std::path::Path) -> std::path::PathBuf {
             parameters: Default::default(),
             texture_contrast: Default::default(),
             target_preview: None,
+            source_sha256: None,
+            photo_area: None,
+            practice: false,
+            contact_sheet: None,
         });
         for condition in Condition::ALL {
             let file = format!("{id}_{condition}.png");
@@ -82,6 +87,7 @@ fn write_study(dir: &std::path::Path) -> std::path::PathBuf {
                 file,
                 sha256: texsearch::provenance::sha256_hex(&bytes),
                 target: target(i),
+                clipped: None,
             });
         }
     }

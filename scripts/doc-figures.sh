@@ -50,7 +50,7 @@ machine() {
   echo "# machine: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2- | sed 's/^ //'), $(nproc) cores"
   echo "# load average before: $(cut -d' ' -f1-3 /proc/loadavg)"
   echo "# date: $(date -u +%Y-%m-%dT%H:%MZ)"
-  echo "# binary: $TEXSEARCH ($("$TEXSEARCH" --version)); sources at commit $(git -C "$root" rev-parse --short HEAD)$(git -C "$root" diff --quiet HEAD -- src Cargo.toml Cargo.lock || echo ', src/ changed since')"
+  echo "# binary: ${TEXSEARCH#"$root"/} ($("$TEXSEARCH" --version)); sources at commit $(git -C "$root" rev-parse --short HEAD)$(git -C "$root" diff --quiet HEAD -- src Cargo.toml Cargo.lock || echo ', src/ changed since')"
 }
 
 # `seeded NAME ARGS...`: the output of `texsearch ARGS` (progress lines and

@@ -125,12 +125,29 @@ const LUMA_709: [f32; 3] = [0.2126, 0.7152, 0.0722];
 /// [`ImageIoError::TooLarge`] when the header declares more than `limits`
 /// admit; [`ImageIoError::Read`] naming the file for anything else.
 pub fn read_luma(path: &Path, limits: &ReadLimits) -> Result<Plane, ImageIoError> {
+    Ok(read_luma_hashed(path, limits)?.0)
+}
+
+/// Largest image file read, bytes: room for an uncompressed 16-bit RGBA
+/// image at the largest pixel limit the side limit allows in practice.
+pub const MAX_IMAGE_FILE_BYTES: u64 = 1 << 30;
+
+/// As [`read_luma`], also returning the SHA-256 (lower-case hex) of the
+/// file's bytes: the bytes are read once, at most
+/// [`MAX_IMAGE_FILE_BYTES`] of them and only from a regular file, then
+/// hashed and decoded, so the hash is that of the image decoded.
+///
+/// # Errors
+/// As [`read_luma`]; also a path that is not a regular file (a device, a
+/// FIFO) or a file larger than the bound.
+pub fn read_luma_hashed(path: &Path, limits: &ReadLimits) -> Result<(Plane, String), ImageIoError> {
     let read_error = |message: String| ImageIoError::Read {
         path: path.to_path_buf(),
         message,
     };
-    let mut reader = ImageReader::open(path)
-        .map_err(|e| read_error(e.to_string()))?
+    let bytes = crate::bounded::read_file(path, MAX_IMAGE_FILE_BYTES).map_err(read_error)?;
+    let sha256 = crate::provenance::sha256_hex(&bytes);
+    let mut reader = ImageReader::new(std::io::Cursor::new(bytes.as_slice()))
         .with_guessed_format()
         .map_err(|e| read_error(e.to_string()))?;
     reader.limits(limits.decoder_limits());
@@ -155,7 +172,7 @@ pub fn read_luma(path: &Path, limits: &ReadLimits) -> Result<Plane, ImageIoError
         .map_err(|e| read_error(format!("reading its orientation: {e}")))?;
     let mut image = DynamicImage::from_decoder(decoder).map_err(|e| read_error(e.to_string()))?;
     image.apply_orientation(orientation);
-    Ok(luma(&image))
+    Ok((luma(&image), sha256))
 }
 
 /// Luma of a decoded image, grey levels 0–255.

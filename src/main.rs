@@ -297,6 +297,10 @@ struct GenerateArgs {
     /// Largest photograph or mask read, in megapixels.
     #[arg(long, value_name = "MP", default_value_t = imageio::DEFAULT_MAX_MEGAPIXELS, value_parser = MEGAPIXELS.parser())]
     max_megapixels: f64,
+    /// Refuse the set if, in any condition, more than this fraction (0–1)
+    /// of a layout's target pixels are clipped to 0 or 255.
+    #[arg(long, value_name = "F", value_parser = FRACTION.parser())]
+    max_clipped_fraction: Option<f64>,
 }
 
 #[derive(Args)]
@@ -428,6 +432,8 @@ const SIGMA_PX: InRange<f32> = InRange::at_least(0.0, "a σ in pixels");
 const CLAMP: InRange<f32> = InRange::above(0.0, "a clamp factor");
 /// `--max-megapixels`.
 const MEGAPIXELS: InRange<f64> = InRange::from_to(0.01, 1000.0, "megapixels");
+/// `--max-clipped-fraction`.
+const FRACTION: InRange<f64> = InRange::from_to(0.0, 1.0, "a fraction");
 /// `--refresh-hz`.
 const REFRESH_HZ: InRange<f64> = InRange::above(0.0, "a refresh rate in Hz");
 /// `--max-rt`.
@@ -634,10 +640,13 @@ fn analyze(args: AnalyzeArgs) -> Result<()> {
 }
 
 /// The experiment's stimulus set, generated from the built-in scenes first
-/// if it does not exist yet.
+/// if it does not exist yet and the experiment uses them
+/// ([`Experiment::uses_builtin_stimuli`]).
 fn ensure_stimuli(experiment: &Experiment) -> Result<StimulusSet> {
     match experiment.load_stimuli() {
-        Err(DefinitionError::StimulusSetMissing { dir }) => {
+        Err(DefinitionError::StimulusSetMissing { dir, .. })
+            if experiment.uses_builtin_stimuli() =>
+        {
             eprintln!(
                 "stimulus set {} not found: generating it from the built-in scenes",
                 dir.display()
@@ -790,6 +799,7 @@ fn run_generate(args: GenerateArgs) -> Result<()> {
         seed,
         allow_flat,
         max_megapixels,
+        max_clipped_fraction,
     } = args;
     let source = match layouts {
         None => LayoutSource::Builtin { seed },
@@ -802,6 +812,7 @@ fn run_generate(args: GenerateArgs) -> Result<()> {
         force,
         allow_flat,
         read_limits: imageio::ReadLimits::from_megapixels(max_megapixels),
+        max_clipped_fraction,
     };
     let started = std::time::Instant::now();
     let manifest = generate_set(&source, &options)?;
@@ -813,6 +824,19 @@ fn run_generate(args: GenerateArgs) -> Result<()> {
         started.elapsed().as_secs_f64()
     );
     print!("{}", generate::contrast_table(&manifest));
+    let clipped = generate::clipped_layouts(&manifest, generate::CLIPPED_WARNING_FRACTION);
+    if !clipped.is_empty() {
+        let named: Vec<String> = clipped
+            .iter()
+            .map(|(layout, condition, f)| format!("{layout} ({condition} {:.1} %)", f * 100.0))
+            .collect();
+        eprintln!(
+            "warning: more than {:.0} % of the target's pixels are clipped to 0 or 255 in: {} \
+             (refuse such layouts with --max-clipped-fraction)",
+            generate::CLIPPED_WARNING_FRACTION * 100.0,
+            named.join(", ")
+        );
+    }
     Ok(())
 }
 

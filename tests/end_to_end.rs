@@ -54,8 +54,16 @@ fn generate_pilot_and_analyze_chain_together_on_the_shipped_experiment() {
     assert!(pilot.contains("ANOVA"), "{pilot}");
     let manifest = dir.path().join("stimuli/sets/default/manifest.json");
     let manifest = texsearch::stimuli::manifest::Manifest::read(&manifest).unwrap();
-    assert_eq!(manifest.layouts.len(), 20);
-    assert_eq!(manifest.images.len(), 100);
+    // The 20 scenes of the thesis design and the 2 practice scenes.
+    assert_eq!(manifest.layouts.len(), 22);
+    assert_eq!(manifest.images.len(), 110);
+    let practice: Vec<&str> = manifest
+        .layouts
+        .iter()
+        .filter(|l| l.practice)
+        .map(|l| l.id.as_str())
+        .collect();
+    assert_eq!(practice, ["practice01", "practice02"]);
 
     let data = experiments.join("texture-search/pilot/thesis-seed-20050520/data");
     let mut csvs: Vec<_> = std::fs::read_dir(&data)
@@ -82,7 +90,18 @@ fn generate_pilot_and_analyze_chain_together_on_the_shipped_experiment() {
         let practice: Vec<&str> = rows.iter().map(|r| &r[col("practice")]).collect();
         assert_eq!(practice[..2], ["1", "1"]);
         assert!(practice[2..].iter().all(|p| *p == "0"));
-        assert_eq!(rows.len(), 20);
+        assert_eq!(rows.len(), 22);
+        // Practice on the practice scenes only; the main trials on all 20
+        // scenes, each once.
+        let layouts: Vec<&str> = rows.iter().map(|r| &r[col("layout")]).collect();
+        assert!(
+            layouts[..2].iter().all(|l| l.starts_with("practice")),
+            "{layouts:?}"
+        );
+        let mut main: Vec<&str> = layouts[2..].to_vec();
+        main.sort();
+        let scenes: Vec<String> = (1..=20).map(|i| format!("scene{i:02}")).collect();
+        assert_eq!(main, scenes);
         // The simulated cursor moved towards the target on every trial.
         for r in &rows {
             let efficiency: f64 = r[col("path_efficiency")].parse().unwrap();
@@ -97,11 +116,11 @@ fn generate_pilot_and_analyze_chain_together_on_the_shipped_experiment() {
                 .count()
         };
         assert_eq!(onsets("consent"), 1);
-        assert_eq!(onsets("preview"), 20, "every trial's target is previewed");
+        assert_eq!(onsets("preview"), 22, "every trial's target is previewed");
         assert_eq!(onsets("feedback"), 2);
-        // Breaks after main trials 6 and 12 of 18 (not after the last).
-        assert_eq!(onsets("break"), 2);
-        assert_eq!(log.iter().filter(|e| e["event"] == "break_end").count(), 2);
+        // Breaks after main trials 6, 12 and 18 of 20 (not after the last).
+        assert_eq!(onsets("break"), 3);
+        assert_eq!(log.iter().filter(|e| e["event"] == "break_end").count(), 3);
         assert_eq!(onsets("end"), 1);
         assert!(data.join(format!("{stem}_cursor.tsv.gz")).is_file());
     }
@@ -123,8 +142,8 @@ fn generate_pilot_and_analyze_chain_together_on_the_shipped_experiment() {
     );
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
-    // Practice trials are not data: 5 subjects × 18 main layouts.
-    assert_eq!(report["n_trials"], 90);
+    // Practice trials are not data: 5 subjects × 20 main layouts.
+    assert_eq!(report["n_trials"], 100);
     let terms: Vec<&str> = report["anova"]["terms"]
         .as_array()
         .unwrap()
@@ -132,8 +151,8 @@ fn generate_pilot_and_analyze_chain_together_on_the_shipped_experiment() {
         .map(|t| t["term"].as_str().unwrap())
         .collect();
     assert_eq!(terms, ["subject", "layout", "condition"]);
-    // Latin square over 18 layouts: 5 subjects see each condition 18 times.
+    // Latin square over 20 layouts: 5 subjects see each condition 20 times.
     for c in report["conditions"].as_array().unwrap() {
-        assert_eq!(c["n"], 18, "{c}");
+        assert_eq!(c["n"], 20, "{c}");
     }
 }

@@ -110,8 +110,9 @@ fn consent_preview_practice_feedback_breaks_and_the_end_in_one_session() {
     (_, seen) = wait_event(&log, &mut child, seen, |e| onset(e, "instructions", None));
     display.key("space");
 
-    // The preview: the first trial's (the practice layout L04) target cut
-    // out of its Original, centred at 40% of the height.
+    // The preview: the set's preview of the first trial's (the practice
+    // layout L04) target, cut out of its Original, centred at 40% of the
+    // height.
     (_, seen) = wait_event(&log, &mut child, seen, |e| {
         onset(e, "preview", None) && e["layout"] == "L04"
     });
@@ -121,11 +122,12 @@ fn consent_preview_practice_feedback_breaks_and_the_end_in_one_session() {
     let original = image::open(lab.dir.path().join("set/L04_Original.png"))
         .unwrap()
         .into_luma8();
-    // Layout 4's target is the square x 30..70, y 140..180; with a 12 px
-    // margin the cut-out is 64 × 64 px, at x (800 − 64)/2 = 368, y 240 − 32 = 208.
-    for dy in 0..64u32 {
-        for dx in 0..64u32 {
-            let (sx, sy) = (18 + dx, 128 + dy);
+    // Layout 4's target is the square x 30..70, y 140..180; with an 8 px
+    // margin the cut-out is 56 × 56 px, at x (800 − 56)/2 = 372, y 240 − 28 = 212.
+    assert_eq!(PREVIEW_MARGIN_PX, 8);
+    for dy in 0..56u32 {
+        for dx in 0..56u32 {
+            let (sx, sy) = (22 + dx, 132 + dy);
             let inside = (30..70).contains(&sx) && (140..180).contains(&sy);
             let g = if inside {
                 original.get_pixel(sx, sy).0[0]
@@ -133,7 +135,7 @@ fn consent_preview_practice_feedback_breaks_and_the_end_in_one_session() {
                 128
             };
             assert_eq!(
-                shot.get_pixel(368 + dx, 208 + dy).0,
+                shot.get_pixel(372 + dx, 212 + dy).0,
                 [g, g, g],
                 "preview pixel ({dx}, {dy})"
             );

@@ -255,3 +255,107 @@ fn a_set_whose_conditions_do_not_differ_is_refused_unless_allowed() {
     );
     assert!(allowed.status.success(), "{}", stderr_of(&allowed));
 }
+
+/// An experiment file naming `stimulus_set`, in a folder of its own.
+fn experiment_naming(dir: &Path, stimulus_set: &str) -> std::path::PathBuf {
+    let path = dir.join("exp.toml");
+    std::fs::write(
+        &path,
+        format!("name = \"typo\"\nstimulus_set = \"{stimulus_set}\"\nseed = 1\n"),
+    )
+    .unwrap();
+    path
+}
+
+#[test]
+fn a_missing_stimulus_set_other_than_the_built_in_one_is_an_error_not_a_substitute() {
+    let dir = tempfile::tempdir().unwrap();
+    let exp = experiment_naming(dir.path(), "../sets/my-photos");
+    for command in ["pilot", "power"] {
+        let out = texsearch(&[command, exp.to_str().unwrap()], dir.path());
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{command}: {stderr}");
+        assert!(
+            stderr.contains("sets/my-photos")
+                && stderr.contains("texsearch generate LAYOUTS --out")
+                && stderr.contains("exp.toml"),
+            "{command}: {stderr}"
+        );
+        assert!(!stderr.contains("built-in scenes:"), "{stderr}");
+        // Nothing was generated in its place.
+        assert!(!dir.path().join("../sets/my-photos").exists());
+        assert!(!dir.path().join("typo").exists(), "{command}");
+    }
+}
+
+#[test]
+fn clipping_is_tabled_warned_about_and_refused_on_request() {
+    // Real photographs, whose Sharper targets clip (tests/fixtures/photos).
+    let layouts = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/photos/layouts.toml");
+    let layouts = layouts.to_str().unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let out = texsearch(&["generate", layouts, "--out", "set"], dir.path());
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    let manifest =
+        texsearch::stimuli::manifest::Manifest::read(&dir.path().join("set/manifest.json"))
+            .unwrap();
+    // The table's rows are aligned: every row as long as its header, the
+    // longest id included.
+    let table: Vec<&str> = stdout
+        .lines()
+        .skip_while(|l| !l.starts_with("clipped pixels"))
+        .skip(1)
+        .take(1 + manifest.layouts.len())
+        .collect();
+    assert_eq!(table.len(), 1 + manifest.layouts.len(), "{stdout}");
+    assert!(table.iter().all(|l| l.len() == table[0].len()), "{stdout}");
+    assert!(
+        table.iter().any(|l| l.starts_with("astronaut-16bit ")),
+        "{stdout}"
+    );
+    let clipped = texsearch::stimuli::generate::clipped_layouts(&manifest, 0.01);
+    assert!(!clipped.is_empty(), "{stdout}");
+    let warning = stderr
+        .lines()
+        .find(|l| l.starts_with("warning: more than 1 %"))
+        .unwrap_or_else(|| panic!("no warning: {stderr}"));
+    for (layout, condition, fraction) in &clipped {
+        assert!(
+            warning.contains(&format!("{layout} ({condition} {:.1} %)", fraction * 100.0)),
+            "{layout} not warned about: {warning}"
+        );
+    }
+    for layout in &manifest.layouts {
+        if !clipped.iter().any(|(l, _, _)| *l == layout.id) {
+            assert!(!warning.contains(&format!("{} (", layout.id)), "{warning}");
+        }
+    }
+    // A limit below the worst layout's refuses the set, naming the layout,
+    // and writes nothing.
+    let out = texsearch(
+        &[
+            "generate",
+            layouts,
+            "--out",
+            "refused",
+            "--max-clipped-fraction",
+            "0.05",
+        ],
+        dir.path(),
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("clipped to 0 or 255") && stderr.contains("--max-clipped-fraction 0.05"),
+        "{stderr}"
+    );
+    assert!(!dir.path().join("refused").exists());
+    // Out of range: a usage error.
+    let out = texsearch(
+        &["generate", layouts, "--max-clipped-fraction", "1.5"],
+        dir.path(),
+    );
+    assert_eq!(out.status.code(), Some(2));
+}

@@ -28,7 +28,7 @@ fn default_set() -> &'static (tempfile::TempDir, Manifest) {
 #[test]
 fn texture_contrast_rises_strictly_from_blurrier_to_sharper_on_every_builtin_layout() {
     let (_, manifest) = default_set();
-    assert_eq!(manifest.layouts.len(), 20);
+    assert_eq!(manifest.layouts.len(), 22);
     for layout in &manifest.layouts {
         let c: Vec<f64> = Condition::EMPHASIS_ORDER
             .iter()
@@ -51,7 +51,7 @@ fn the_default_set_holds_five_grey_images_per_layout_with_their_hashes() {
     );
     assert_eq!((manifest.width_px, manifest.height_px), (1024, 768));
     assert_eq!(manifest.seed, DEFAULT_SEED);
-    assert_eq!(manifest.images.len(), 100);
+    assert_eq!(manifest.images.len(), 110);
     for layout in &manifest.layouts {
         for c in Condition::ALL {
             let entry = manifest.image(&layout.id, c).expect("every condition");
@@ -263,4 +263,30 @@ fn a_pipeline_height_the_stimulus_cannot_hold_is_refused_up_front() {
     .unwrap_err();
     assert!(err.to_string().contains("height = 9"), "{err}");
     assert!(!out.exists());
+}
+
+#[test]
+fn a_layouts_own_pipeline_settings_and_practice_mark_reach_its_manifest_entry() {
+    let (dir, path) = user_layouts("pipeline = { clamp = 0.25 }\npractice = true\n");
+    let source = LayoutSource::File(path);
+    let set = generate(&source, &options(dir.path().join("set"), false), &|_| {}).unwrap();
+    let (a, b) = (&set.layouts[0], &set.layouts[1]);
+    assert_eq!(a.parameters["clamp"], 0.5, "the thesis's default for a");
+    assert_eq!(b.parameters["clamp"], 0.25, "b's own");
+    assert_eq!(a.parameters["sigma_high_px"], b.parameters["sigma_high_px"]);
+    assert!(b.practice && !a.practice);
+    // A layout's own setting is checked like the set's, naming the layout.
+    let (dir, path) = user_layouts("pipeline = { clamp = -1.0 }\n");
+    let err = generate(
+        &LayoutSource::File(path),
+        &options(dir.path().join("set"), false),
+        &|_| {},
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        err.contains("layout \"b\"") && err.contains("clamp"),
+        "{err}"
+    );
+    assert!(!dir.path().join("set").exists());
 }

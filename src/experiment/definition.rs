@@ -466,21 +466,11 @@ fn preview_image_expectation() -> String {
 
 /// The bytes of `path`, at most [`MAX_PREVIEW_IMAGE_BYTES`] of them.
 fn read_preview_bytes(path: &Path) -> Result<Vec<u8>, PreviewImageError> {
-    use std::io::Read;
     let read_error = |message: String| PreviewImageError::Read {
         path: path.to_path_buf(),
         message: format!("{message}; {}", preview_image_expectation()),
     };
-    let mut bytes = Vec::new();
-    std::fs::File::open(path)
-        .and_then(|f| f.take(MAX_PREVIEW_IMAGE_BYTES + 1).read_to_end(&mut bytes))
-        .map_err(|e| read_error(e.to_string()))?;
-    if bytes.len() as u64 > MAX_PREVIEW_IMAGE_BYTES {
-        return Err(read_error(format!(
-            "larger than {MAX_PREVIEW_IMAGE_BYTES} bytes"
-        )));
-    }
-    Ok(bytes)
+    crate::bounded::read_file(path, MAX_PREVIEW_IMAGE_BYTES).map_err(read_error)
 }
 
 impl PreviewImage {
@@ -616,8 +606,15 @@ pub enum DefinitionError {
         message: String,
     },
     /// The stimulus set folder has no manifest: it has not been generated yet.
-    #[error("stimulus set {} has no {MANIFEST_FILE}: generate it first (texsearch generate)", dir.display())]
+    #[error(
+        "{}: stimulus_set: {} has no {MANIFEST_FILE} (no stimulus set there); make one with \
+         `texsearch generate LAYOUTS --out {}`, or write stimulus_set = \"{BUILTIN_STIMULUS_SET}\" \
+         for the built-in scenes",
+        experiment.display(), dir.display(), dir.display()
+    )]
     StimulusSetMissing {
+        /// The experiment file.
+        experiment: PathBuf,
         /// The stimulus set folder.
         dir: PathBuf,
     },
@@ -740,33 +737,44 @@ impl Experiment {
                 ));
             }
         }
-        let positive = |v: f64| v.is_finite() && v > 0.0;
-        let non_negative = |v: f64| v.is_finite() && v >= 0.0;
-        if !positive(d.trial.timeout_s) {
+        // Finite ranges: a huge value would pass every comparison and turn
+        // into inf or NaN in the data.
+        let positive = |v: f64, max: f64| v > 0.0 && v <= max;
+        let non_negative = |v: f64, max: f64| (0.0..=max).contains(&v);
+        if !positive(d.trial.timeout_s, MAX_TIMEOUT_S) {
             return Err(invalid(
                 "trial.timeout_s",
                 format!(
-                    "{}: expected a positive number of seconds",
+                    "{}: expected a number of seconds above 0 and at most {MAX_TIMEOUT_S}",
                     d.trial.timeout_s
                 ),
             ));
         }
-        if !non_negative(d.trial.hit_margin_px) {
+        if !non_negative(d.trial.hit_margin_px, MAX_GEOMETRY_PX) {
             return Err(invalid(
                 "trial.hit_margin_px",
-                format!("{}: expected pixels ≥ 0", d.trial.hit_margin_px),
+                format!(
+                    "{}: expected pixels from 0 to {MAX_GEOMETRY_PX}",
+                    d.trial.hit_margin_px
+                ),
             ));
         }
-        if !positive(d.calibration.dot_radius_px) {
+        if !positive(d.calibration.dot_radius_px, MAX_GEOMETRY_PX) {
             return Err(invalid(
                 "calibration.dot_radius_px",
-                format!("{}: expected pixels > 0", d.calibration.dot_radius_px),
+                format!(
+                    "{}: expected pixels above 0 and at most {MAX_GEOMETRY_PX}",
+                    d.calibration.dot_radius_px
+                ),
             ));
         }
-        if !non_negative(d.calibration.click_tolerance_px) {
+        if !non_negative(d.calibration.click_tolerance_px, MAX_GEOMETRY_PX) {
             return Err(invalid(
                 "calibration.click_tolerance_px",
-                format!("{}: expected pixels ≥ 0", d.calibration.click_tolerance_px),
+                format!(
+                    "{}: expected pixels from 0 to {MAX_GEOMETRY_PX}",
+                    d.calibration.click_tolerance_px
+                ),
             ));
         }
         let o = &d.online;
@@ -884,10 +892,29 @@ impl Experiment {
         self.path.parent().unwrap_or(Path::new(""))
     }
 
-    /// The stimulus set folder.
+    /// The stimulus set folder: `stimulus_set` relative to the experiment
+    /// file, or for `stimulus_set = "builtin"` the experiment's own
+    /// `<name>/stimuli` beside its data folder.
     #[must_use]
     pub fn stimulus_dir(&self) -> PathBuf {
-        self.base_dir().join(&self.definition.stimulus_set)
+        if self.definition.stimulus_set == Path::new(BUILTIN_STIMULUS_SET) {
+            self.base_dir().join(&self.definition.name).join("stimuli")
+        } else {
+            self.base_dir().join(&self.definition.stimulus_set)
+        }
+    }
+
+    /// Whether a missing stimulus set is to be made from the built-in
+    /// scenes: only when the experiment asks for them (`stimulus_set =
+    /// "builtin"`) or names the shipped default set's folder
+    /// (`…/stimuli/sets/default`, so the quick start works on a fresh
+    /// checkout). Any other missing folder is an error, never a silent
+    /// substitute: a mistyped path must not run subjects on other pictures.
+    #[must_use]
+    pub fn uses_builtin_stimuli(&self) -> bool {
+        let set = &self.definition.stimulus_set;
+        set == Path::new(BUILTIN_STIMULUS_SET)
+            || set.ends_with(crate::stimuli::generate::DEFAULT_SET_DIR)
     }
 
     /// The stimulus set's `manifest.json`.
@@ -912,7 +939,10 @@ impl Experiment {
     pub fn load_stimuli(&self) -> Result<StimulusSet, DefinitionError> {
         let mut set = StimulusSet::open(&self.stimulus_dir(), self.definition.layouts.as_deref())
             .map_err(|e| match e {
-            SetError::Missing { dir } => DefinitionError::StimulusSetMissing { dir },
+            SetError::Missing { dir } => DefinitionError::StimulusSetMissing {
+                experiment: self.path.clone(),
+                dir,
+            },
             SetError::Manifest(e) => DefinitionError::Manifest(e),
             SetError::Incomplete { message, .. } => DefinitionError::StimulusSetMismatch {
                 path: self.path.clone(),
@@ -934,55 +964,78 @@ impl Experiment {
     }
 }
 
+/// The largest value of a geometry key (pixels): the largest stimulus side.
+pub const MAX_GEOMETRY_PX: f64 = 16_384.0;
+/// The longest trial timeout, seconds.
+pub const MAX_TIMEOUT_S: f64 = 3_600.0;
+
+/// The `stimulus_set` that names the built-in scenes.
+pub const BUILTIN_STIMULUS_SET: &str = "builtin";
+
 /// At most this many practice trials.
 pub const MAX_PRACTICE_TRIALS: usize = 50;
 /// The consent text may be at most this long.
 pub const MAX_CONSENT_BYTES: u64 = 256 * 1024;
 
-/// Reads a UTF-8 text file of at most `max_bytes`.
+/// Reads a UTF-8 text file of at most `max_bytes`: a regular file only,
+/// the bound applied to what is read (a `/proc` file reports no length).
 fn read_bounded_text(path: &Path, max_bytes: u64) -> Result<String, String> {
-    let len = std::fs::metadata(path).map_err(|e| e.to_string())?.len();
-    if len > max_bytes {
-        return Err(format!("{len} bytes; at most {max_bytes} are allowed"));
-    }
-    let bytes = std::fs::read(path).map_err(|e| e.to_string())?;
-    String::from_utf8(bytes).map_err(|e| format!("not UTF-8 text: {e}"))
+    crate::bounded::read_text(path, max_bytes)
 }
 
 impl Experiment {
     /// The main-trial layouts and the practice layouts of this experiment
-    /// in the set `manifest` describes. Main: `layouts` if given, else every
-    /// layout of the set not used for practice. Practice: `practice.layouts`,
-    /// or `practice.count` layouts drawn with the experiment seed from the
-    /// layouts the main trials do not use (from the whole set when
-    /// `layouts` is absent; the main trials then use the rest).
+    /// in the set `manifest` describes.
+    ///
+    /// Main: `layouts` if given, else every layout of the set that is not
+    /// reserved for practice (the manifest's `practice` mark) nor drawn
+    /// for it. Practice: `practice.layouts`, or `practice.count` layouts
+    /// drawn with the experiment seed: from the set's practice layouts when
+    /// it has any (the built-in set has two), else from the layouts the
+    /// main trials do not use (from the whole set when `layouts` is absent;
+    /// the main trials then use the rest).
     ///
     /// # Errors
-    /// A practice layout the set lacks, or too few unused layouts.
+    /// A practice layout the set lacks, or too few layouts to draw from.
     pub fn split_layouts(
         &self,
         manifest: &crate::stimuli::manifest::Manifest,
     ) -> Result<(Vec<String>, Vec<String>), DefinitionError> {
         let d = &self.definition;
         let all: Vec<String> = manifest.layout_ids().map(str::to_string).collect();
+        let reserved: Vec<String> = manifest
+            .layouts
+            .iter()
+            .filter(|l| l.practice)
+            .map(|l| l.id.clone())
+            .collect();
         let mismatch = |message: String| DefinitionError::StimulusSetMismatch {
             path: self.path.clone(),
             message,
         };
-        let free: Vec<String> = match &d.layouts {
-            Some(main) => all.iter().filter(|l| !main.contains(l)).cloned().collect(),
-            None => all.clone(),
-        };
         let practice = if d.practice.layouts.is_empty() {
-            if free.len() < d.practice.count {
+            let unused = |ids: &[String]| -> Vec<String> {
+                match &d.layouts {
+                    Some(main) => ids.iter().filter(|l| !main.contains(l)).cloned().collect(),
+                    None => ids.to_vec(),
+                }
+            };
+            let (pool, what) = if reserved.is_empty() {
+                (unused(&all), "layouts the main trials do not use")
+            } else {
+                (unused(&reserved), "layouts reserved for practice")
+            };
+            if pool.len() < d.practice.count {
                 return Err(mismatch(format!(
-                    "practice.count = {} but the stimulus set has only {} layouts the main trials do not use; no subject may see a layout twice (list fewer main layouts, or generate more)",
+                    "practice.count = {} but the stimulus set has only {} {what}; no subject may \
+                     see a layout twice (ask for fewer, list them in practice.layouts, or \
+                     generate more)",
                     d.practice.count,
-                    free.len()
+                    pool.len()
                 )));
             }
-            // A seeded draw: the free layouts ordered by a hash of seed and id.
-            let mut keyed: Vec<(String, String)> = free
+            // A seeded draw: the pool ordered by a hash of seed and id.
+            let mut keyed: Vec<(String, String)> = pool
                 .iter()
                 .map(|l| {
                     let key = format!("texsearch/practice/v1|{}|{l}", d.seed);
@@ -1005,7 +1058,10 @@ impl Experiment {
         };
         let main = match &d.layouts {
             Some(main) => main.clone(),
-            None => all.into_iter().filter(|l| !practice.contains(l)).collect(),
+            None => all
+                .into_iter()
+                .filter(|l| !practice.contains(l) && !reserved.contains(l))
+                .collect(),
         };
         Ok((main, practice))
     }
@@ -1043,6 +1099,72 @@ mod tests {
         assert_eq!(e.sha256.len(), 64);
     }
 
+    /// A manifest of `ids`, those in `practice` marked as practice layouts.
+    fn manifest_of(ids: &[&str], practice: &[&str]) -> crate::stimuli::manifest::Manifest {
+        let layouts: Vec<String> = ids
+            .iter()
+            .map(|id| {
+                format!(
+                    r#"{{"id":"{id}","source":"builtin:{id}","seed":0,
+                    "target":{{"polygon":[[1,1],[5,1],[5,5]],"bbox":{{"x0":1,"y0":1,"x1":5,"y1":5}}}},
+                    "distractors":[],"transform":{{"scale":1,"offset_x_px":0,"offset_y_px":0}},
+                    "parameters":{{}},"texture_contrast":{{}},"practice":{}}}"#,
+                    practice.contains(id)
+                )
+            })
+            .collect();
+        let json = format!(
+            r#"{{"generator":"t","width_px":64,"height_px":48,"seed":1,"layouts":[{}],"images":[]}}"#,
+            layouts.join(",")
+        );
+        crate::stimuli::manifest::Manifest::parse(Path::new("m.json"), json.as_bytes()).unwrap()
+    }
+
+    #[test]
+    fn practice_comes_from_the_sets_practice_layouts_which_are_never_main_trials() {
+        let set = manifest_of(&["a", "b", "c", "p1", "p2"], &["p1", "p2"]);
+        let head = "name = \"x\"\nstimulus_set = \"s\"\nseed = 3\n";
+        let e = parse(&format!("{head}[practice]\ncount = 2\n")).unwrap();
+        let (main, practice) = e.split_layouts(&set).unwrap();
+        assert_eq!(main, ["a", "b", "c"]);
+        let mut drawn = practice.clone();
+        drawn.sort();
+        assert_eq!(drawn, ["p1", "p2"]);
+        // Without practice trials the reserved layouts are still not main.
+        let e = parse(head).unwrap();
+        assert_eq!(
+            e.split_layouts(&set).unwrap(),
+            (vec!["a".into(), "b".into(), "c".into()], vec![])
+        );
+        // More practice than the set reserves: refused, saying so.
+        let e = parse(&format!("{head}[practice]\ncount = 3\n")).unwrap();
+        let err = e.split_layouts(&set).unwrap_err().to_string();
+        assert!(
+            err.contains("only 2 layouts reserved for practice"),
+            "{err}"
+        );
+        // A set without reserved layouts draws practice from the others.
+        let plain = manifest_of(&["a", "b", "c"], &[]);
+        let e = parse(&format!("{head}[practice]\ncount = 1\n")).unwrap();
+        let (main, practice) = e.split_layouts(&plain).unwrap();
+        assert_eq!((main.len(), practice.len()), (2, 1));
+        assert!(!main.contains(&practice[0]));
+    }
+
+    #[test]
+    fn only_the_built_in_set_is_made_when_missing() {
+        let head = "name = \"x\"\nseed = 3\n";
+        let with = |set: &str| parse(&format!("{head}stimulus_set = \"{set}\"\n")).unwrap();
+        assert!(with("../stimuli/sets/default").uses_builtin_stimuli());
+        assert!(with("builtin").uses_builtin_stimuli());
+        assert_eq!(
+            with("builtin").stimulus_dir(),
+            Path::new("experiments/x/stimuli")
+        );
+        assert!(!with("../stimuli/sets/my-photos").uses_builtin_stimuli());
+        assert!(!with("../stimuli/sets/default-2").uses_builtin_stimuli());
+    }
+
     #[test]
     fn unknown_keys_are_rejected_with_their_line() {
         let text = "name = \"x\"\nstimulus_set = \"s\"\nseed = 3\n\n[trial]\ntimeout_s = 5\nhit_margn_px = 3\n";
@@ -1075,6 +1197,56 @@ mod tests {
         assert!(parse(text).unwrap_err().to_string().contains("name"));
         let text = "name = \"x\"\nstimulus_set = \"s\"\nseed = 3\nlayouts = [\"a\", \"a\"]\n";
         assert!(parse(text).unwrap_err().to_string().contains("twice"));
+    }
+
+    #[test]
+    fn geometry_and_timeout_keys_have_finite_ranges() {
+        let head = "name = \"x\"\nstimulus_set = \"s\"\nseed = 3\n";
+        for (table, key, value) in [
+            ("calibration", "click_tolerance_px", "1e308"),
+            ("calibration", "dot_radius_px", "16385"),
+            ("trial", "hit_margin_px", "1e9"),
+            ("trial", "timeout_s", "1e300"),
+            ("trial", "timeout_s", "nan"),
+        ] {
+            let text = format!("{head}[{table}]\n{key} = {value}\n");
+            match parse(&text).unwrap_err() {
+                DefinitionError::Invalid {
+                    key: k, message, ..
+                } => {
+                    assert_eq!(k, format!("{table}.{key}"));
+                    assert!(
+                        message.contains("at most") || message.contains(" to "),
+                        "{message}"
+                    );
+                }
+                other => panic!("{key} = {value}: {other}"),
+            }
+        }
+        let ok = format!("{head}[calibration]\nclick_tolerance_px = 16384\n");
+        assert!(parse(&ok).is_ok());
+    }
+
+    #[test]
+    fn a_consent_file_that_is_not_a_regular_file_is_refused() {
+        // /proc/self/environ reports a length of 0 and would show the
+        // server's environment; /dev/zero never ends.
+        for file in ["/proc/self/environ", "/dev/zero"] {
+            let text = format!(
+                "name = \"x\"\nstimulus_set = \"s\"\nseed = 3\n[consent]\ntext_file = \"{file}\"\n"
+            );
+            match parse(&text).unwrap_err() {
+                DefinitionError::Invalid { key, message, .. } => {
+                    assert_eq!(key, "consent.text_file");
+                    assert!(
+                        message.contains("not a regular file")
+                            || message.contains("not a file on disk"),
+                        "{message}"
+                    );
+                }
+                other => panic!("{file}: {other}"),
+            }
+        }
     }
 
     #[test]

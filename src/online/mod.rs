@@ -76,11 +76,6 @@ pub enum OnlineError {
     #[error("target preview image: {0}")]
     PreviewImage(#[from] crate::experiment::definition::PreviewImageError),
     /// The experiment shows target previews but the set has none for a layout.
-    #[error("stimulus set {}: layout {layout:?} has no target preview in its manifest, and the experiment shows previews; regenerate the set (texsearch generate) or set [preview] show = \"none\"", dir.display())]
-    MissingPreview {
-        /// The layout.
-        layout: String,
-        /// The set's folder.
-        dir: PathBuf,
-    },
+    #[error(transparent)]
+    MissingPreview(#[from] crate::stimuli::set::MissingPreview),
 }

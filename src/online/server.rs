@@ -248,17 +248,12 @@ fn servable_images(
     let needs_targets = experiment.definition.preview.show != PreviewShow::None
         && experiment.preview_image.is_none();
     for layout in &m.layouts {
-        match &layout.target_preview {
-            Some(p) => {
+        match stimuli.target_preview(&layout.id) {
+            Ok(p) => {
                 images.insert(p.file.clone(), p.sha256.clone());
             }
-            None if needs_targets => {
-                return Err(OnlineError::MissingPreview {
-                    layout: layout.id.clone(),
-                    dir: stimuli.dir.clone(),
-                })
-            }
-            None => {}
+            Err(missing) if needs_targets => return Err(missing.into()),
+            Err(_) => {}
         }
     }
     for (file, sha256) in &images {

@@ -45,9 +45,6 @@ pub fn load_images(
         .collect()
 }
 
-/// Margin around the target's bounding box in a preview cut-out, pixels.
-pub const PREVIEW_MARGIN_PX: u32 = 12;
-
 /// The key under which `layout`'s target preview is uploaded and drawn.
 #[must_use]
 pub fn preview_key(layout: &str) -> String {
@@ -86,95 +83,26 @@ pub fn named_preview_image(
     })
 }
 
-/// The target preview of `layout`: the set's `{layout}_target.png` when the
-/// manifest lists it (checked against its SHA-256), else cut out of the
-/// Original: the target's bounding box plus [`PREVIEW_MARGIN_PX`], pixels
-/// outside the target outline set to `background_grey` (as the thesis
-/// shows the search target, Figure 5-1a).
-pub fn preview_image(
-    stimuli: &StimulusSet,
-    layout: &str,
-    background_grey: u8,
-) -> Result<StimulusImage, PresentError> {
-    let m = &stimuli.manifest;
-    let listed = m
-        .layouts
-        .iter()
-        .find(|l| l.id == layout)
-        .and_then(|l| l.target_preview.as_ref());
-    if let Some(entry) = listed {
-        let path = stimuli.dir.join(&entry.file);
-        let bytes = verify_file(&stimuli.dir, &entry.file, &entry.sha256).map_err(verify_error)?;
-        let decoded = image::load_from_memory_with_format(&bytes, image::ImageFormat::Png)
-            .map_err(|e| PresentError::ImageFormat {
-                path: path.clone(),
-                message: format!("not a readable PNG: {e}"),
-            })?
-            .into_luma8();
-        return Ok(StimulusImage {
-            file: preview_key(layout),
-            width_px: decoded.width(),
-            height_px: decoded.height(),
-            pixels: decoded.into_raw(),
-        });
-    }
-    let entry = m
-        .image(layout, crate::condition::Condition::Original)
-        .ok_or_else(|| PresentError::ImageFormat {
-            path: stimuli.dir.clone(),
-            message: format!(
-                "no Original image of layout {layout:?} to cut the target preview from"
-            ),
-        })?;
+/// The target preview of `layout`: the set's `{layout}_target.png`, which
+/// the manifest lists (checked against its SHA-256). A set without one is
+/// refused ([`crate::stimuli::set::MissingPreview`]), as the online server
+/// refuses it: the preview has one source, `texsearch generate`.
+pub fn preview_image(stimuli: &StimulusSet, layout: &str) -> Result<StimulusImage, PresentError> {
+    let entry = stimuli.target_preview(layout)?;
     let path = stimuli.dir.join(&entry.file);
-    let bytes = stimuli.verify(entry).map_err(verify_error)?;
-    let pixels = decode_grey(&path, &bytes, m.width_px, m.height_px)?;
-    Ok(cut_out(
-        &pixels,
-        m.width_px,
-        m.height_px,
-        &entry.target,
-        background_grey,
-        layout,
-    ))
-}
-
-/// The target cut out of a `width_px × height_px` grey image.
-#[must_use]
-pub fn cut_out(
-    pixels: &[u8],
-    width_px: u32,
-    height_px: u32,
-    target: &crate::stimuli::manifest::Region,
-    background_grey: u8,
-    layout: &str,
-) -> StimulusImage {
-    let b = &target.bbox;
-    let clampx = |v: f64| (v.max(0.0) as u32).min(width_px);
-    let clampy = |v: f64| (v.max(0.0) as u32).min(height_px);
-    let m = f64::from(PREVIEW_MARGIN_PX);
-    let (x0, x1) = (clampx((b.x0 - m).floor()), clampx((b.x1 + m).ceil()));
-    let (y0, y1) = (clampy((b.y0 - m).floor()), clampy((b.y1 + m).ceil()));
-    let (w, h) = ((x1 - x0).max(1), (y1 - y0).max(1));
-    let mut out = Vec::with_capacity((w * h) as usize);
-    for y in y0..y0 + h {
-        for x in x0..x0 + w {
-            let inside = x < width_px
-                && y < height_px
-                && target.contains(f64::from(x) + 0.5, f64::from(y) + 0.5, 0.0);
-            out.push(if inside {
-                pixels[(y * width_px + x) as usize]
-            } else {
-                background_grey
-            });
-        }
-    }
-    StimulusImage {
+    let bytes = verify_file(&stimuli.dir, &entry.file, &entry.sha256).map_err(verify_error)?;
+    let decoded = image::load_from_memory_with_format(&bytes, image::ImageFormat::Png)
+        .map_err(|e| PresentError::ImageFormat {
+            path: path.clone(),
+            message: format!("not a readable PNG: {e}"),
+        })?
+        .into_luma8();
+    Ok(StimulusImage {
         file: preview_key(layout),
-        width_px: w,
-        height_px: h,
-        pixels: out,
-    }
+        width_px: decoded.width(),
+        height_px: decoded.height(),
+        pixels: decoded.into_raw(),
+    })
 }
 
 /// The presenter's error for an image that is not the one the manifest lists.
@@ -241,28 +169,6 @@ mod tests {
         let bytes = png(&image::DynamicImage::ImageLuma8(img.clone()));
         let pixels = decode_grey(Path::new("a.png"), &bytes, 3, 2).unwrap();
         assert_eq!(pixels, img.into_raw());
-    }
-
-    #[test]
-    fn a_cut_out_keeps_the_target_and_greys_the_rest() {
-        let (w, h) = (60u32, 60u32);
-        let pixels: Vec<u8> = (0..w * h).map(|i| (i % 251) as u8).collect();
-        // A triangle: (20,15) (40,15) (20,35).
-        let target = crate::stimuli::manifest::Region::from_polygon(vec![
-            [20.0, 15.0],
-            [40.0, 15.0],
-            [20.0, 35.0],
-        ]);
-        let img = cut_out(&pixels, w, h, &target, 128, "L1");
-        let m = PREVIEW_MARGIN_PX;
-        assert_eq!((img.width_px, img.height_px), (20 + 2 * m, 20 + 2 * m));
-        let at = |x: u32, y: u32| img.pixels[(y * img.width_px + x) as usize];
-        // Inside the triangle near its right angle: the image's pixel.
-        assert_eq!(at(m + 2, m + 2), pixels[((15 + 2) * w + 22) as usize]);
-        // Beyond the hypotenuse and in the margin: background.
-        assert_eq!(at(m + 18, m + 18), 128);
-        assert_eq!(at(0, 0), 128);
-        assert_eq!(img.file, "preview:L1");
     }
 
     #[test]

@@ -93,6 +93,9 @@ pub enum PresentError {
         /// What was wrong.
         message: String,
     },
+    /// The experiment shows target previews and the set lacks one.
+    #[error(transparent)]
+    MissingPreview(#[from] crate::stimuli::set::MissingPreview),
     /// The experiment's `[preview] image` cannot be read, or changed since
     /// the experiment was read.
     #[error("target preview image: {0}")]

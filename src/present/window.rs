@@ -203,7 +203,6 @@ fn load_previews(
     layouts: &[String],
 ) -> Result<Vec<StimulusImage>, PresentError> {
     let p = &experiment.definition.preview;
-    let grey = experiment.definition.display.background_grey;
     if let (PreviewShow::Once, Some(image)) = (p.show, &experiment.preview_image) {
         // Read again now and checked against the hash taken when the
         // experiment was read.
@@ -217,7 +216,7 @@ fn load_previews(
     };
     wanted
         .into_iter()
-        .map(|layout| preview_image(stimuli, layout, grey))
+        .map(|layout| preview_image(stimuli, layout))
         .collect()
 }
 

@@ -450,6 +450,7 @@ mod tests {
             seed: 0,
             layouts: vec![],
             images: vec![],
+            layouts_file: None,
         }
     }
 

@@ -75,6 +75,7 @@ pub fn builtin_layout(
         layout: PreparedLayout {
             id: scene::layout_id(index),
             source: format!("builtin:{}", scene::layout_id(index)),
+            source_sha256: None,
             seed,
             image,
             transform: Transform {
@@ -82,6 +83,9 @@ pub fn builtin_layout(
                 offset_x_px: 0.0,
                 offset_y_px: 0.0,
             },
+            photo_area: None,
+            practice: scene::is_practice(index),
+            pipeline: super::layouts::PipelineSettings::default(),
             target,
             distractors,
         },

@@ -36,11 +36,15 @@ use crate::texture::{
 use super::builtin::builtin_layout;
 use super::contrast::{ContrastProbe, CONTRAST_LEVELS, RING_INNER_PX, RING_OUTER_PX};
 use super::layouts::{
-    self, LayoutError, LayoutsFile, PreparedLayout, CANVAS_GREY, DEFAULT_FEATHER_PX,
+    self, LayoutError, LayoutsFile, PipelineSettings, PreparedLayout, CANVAS_GREY,
+    DEFAULT_FEATHER_PX,
 };
-use super::manifest::{FileEntry, ImageEntry, LayoutEntry, Manifest, MANIFEST_FILE};
+use super::manifest::{
+    ClippedCount, ClippedPixels, FileEntry, ImageEntry, LayoutEntry, Manifest, PhotoArea,
+    MANIFEST_FILE,
+};
 use super::region::{feather, SoftMask};
-use super::scene::{self, DEFAULT_LAYOUT_COUNT, DEFAULT_SEED};
+use super::scene::{self, DEFAULT_LAYOUT_COUNT, DEFAULT_SEED, PRACTICE_LAYOUT_COUNT};
 use super::sheet::contact_sheet;
 use super::staging::{check_destination, StagingError};
 
@@ -50,7 +54,8 @@ pub const DEFAULT_SET_DIR: &str = "stimuli/sets/default";
 /// Where a set's layouts come from.
 #[derive(Debug, Clone, PartialEq)]
 pub enum LayoutSource {
-    /// The 20 built-in scenes, drawn from `seed`.
+    /// The 20 built-in scenes and the 2 built-in practice scenes, drawn
+    /// from `seed`.
     Builtin {
         /// The set's seed.
         seed: u64,
@@ -97,6 +102,10 @@ pub struct GenerateOptions {
     pub allow_flat: bool,
     /// Bounds on the photographs and masks read.
     pub read_limits: ReadLimits,
+    /// Refuse a layout when, in any condition, more than this fraction of
+    /// its target's pixels are clipped (`None`: only warn, see
+    /// [`CLIPPED_WARNING_FRACTION`]).
+    pub max_clipped_fraction: Option<f64>,
 }
 
 impl GenerateOptions {
@@ -110,6 +119,7 @@ impl GenerateOptions {
             force: false,
             allow_flat: false,
             read_limits: ReadLimits::default(),
+            max_clipped_fraction: None,
         }
     }
 }
@@ -159,6 +169,22 @@ pub enum GenerateError {
         /// What is flat, with the numbers.
         message: String,
     },
+    /// Too much of a layout's target is clipped in some condition.
+    #[error(
+        "layout {layout:?}: {percent:.1} % of the target's pixels are clipped to 0 or 255 in \
+         {condition}, more than --max-clipped-fraction {limit} allows; try a smaller clamp or \
+         larger sigma_high_px for the set, or a target region of less extreme contrast"
+    , percent = fraction * 100.0)]
+    Clipped {
+        /// The layout.
+        layout: String,
+        /// The condition with the most clipping.
+        condition: Condition,
+        /// Fraction of the target's pixels clipped there.
+        fraction: f64,
+        /// The limit given.
+        limit: f64,
+    },
     /// The texture pipeline refused a layout.
     #[error("layout {layout:?}: {source}")]
     Texture {
@@ -188,8 +214,33 @@ pub enum GenerateError {
 /// The pipeline and region settings of a set.
 #[derive(Debug, Clone)]
 struct Settings {
+    /// The set's parameters, every default resolved.
     params: EmphasisParams,
     feather_px: f64,
+}
+
+/// The pipeline parameters of `settings` (thesis defaults where not given)
+/// for a stimulus of `size`, checked.
+fn pipeline_params(
+    settings: PipelineSettings,
+    size: (usize, usize),
+) -> Result<EmphasisParams, String> {
+    let mut params = EmphasisParams::default();
+    params.sigma_low_px = settings.sigma_low_px.unwrap_or(params.sigma_low_px);
+    params.sigma_high_px = settings.sigma_high_px.unwrap_or(params.sigma_high_px);
+    params.clamp = settings.clamp.unwrap_or(params.clamp);
+    params.height = settings.height.or(params.height);
+    params.validate().map_err(|e| e.to_string())?;
+    if let Some(levels) = params.height {
+        let max = max_height(size.0, size.1);
+        if levels > max {
+            return Err(format!(
+                "height = {levels}, but a {}×{} stimulus allows at most {max}",
+                size.0, size.1
+            ));
+        }
+    }
+    Ok(params)
 }
 
 /// File name of a layout's image in a condition.
@@ -221,55 +272,47 @@ pub fn generate(
     progress: &(dyn Fn(Progress<'_>) + Sync),
 ) -> Result<Manifest, GenerateError> {
     check_destination(&options.out, options.force)?;
-    let (tasks, settings, seed, (width, height)) = match source {
+    let (tasks, settings, seed, (width, height), layouts_file) = match source {
         LayoutSource::Builtin { seed } => {
-            let tasks: Vec<Task> = (0..DEFAULT_LAYOUT_COUNT).map(Task::Builtin).collect();
+            let tasks: Vec<Task> = (0..DEFAULT_LAYOUT_COUNT + PRACTICE_LAYOUT_COUNT)
+                .map(Task::Builtin)
+                .collect();
             let settings = Settings {
                 params: EmphasisParams::default(),
                 feather_px: DEFAULT_FEATHER_PX,
             };
             let size = (scene::SCENE_WIDTH_PX, scene::SCENE_HEIGHT_PX);
-            (tasks, settings, *seed, size)
+            (tasks, settings, *seed, size, None)
         }
         LayoutSource::File(path) => {
             let file = LayoutsFile::load(path)?;
             let prepared = layouts::prepare(&file, &options.read_limits)?;
-            let mut params = EmphasisParams::default();
-            let p = file.pipeline;
-            params.sigma_low_px = p.sigma_low_px.unwrap_or(params.sigma_low_px);
-            params.sigma_high_px = p.sigma_high_px.unwrap_or(params.sigma_high_px);
-            params.clamp = p.clamp.unwrap_or(params.clamp);
-            params.height = p.height.or(params.height);
             let size = (file.width_px as usize, file.height_px as usize);
-            let pipeline_error = |message: String| LayoutError {
+            let params = pipeline_params(file.pipeline, size).map_err(|message| LayoutError {
                 file: path.clone(),
                 line: None,
                 layout: None,
                 message: format!("[pipeline]: {message}"),
-            };
-            params
-                .validate()
-                .map_err(|e| pipeline_error(e.to_string()))?;
-            if let Some(levels) = params.height {
-                let max = max_height(size.0, size.1);
-                if levels > max {
-                    return Err(pipeline_error(format!(
-                        "height = {levels}, but a {}×{} stimulus allows at most {max}",
-                        size.0, size.1
-                    ))
-                    .into());
-                }
-            }
+            })?;
+            let tasks = prepared
+                .into_iter()
+                .map(|layout| {
+                    let own = pipeline_params(layout.pipeline.over(file.pipeline), size).map_err(
+                        |message| LayoutError {
+                            file: path.clone(),
+                            line: None,
+                            layout: Some(layout.id.clone()),
+                            message: format!("pipeline: {message}"),
+                        },
+                    )?;
+                    Ok(Task::Prepared(Box::new(layout), own))
+                })
+                .collect::<Result<Vec<Task>, LayoutError>>()?;
             let settings = Settings {
                 params,
                 feather_px: file.feather_px,
             };
-            let tasks = prepared
-                .into_iter()
-                .map(|l| Task::Prepared(Box::new(l)))
-                .collect();
-            let size = (file.width_px as usize, file.height_px as usize);
-            (tasks, settings, file.seed, size)
+            (tasks, settings, file.seed, size, Some(file.source_file()))
         }
     };
     let (stage, removed) = StagedDir::begin(&options.out)?;
@@ -299,7 +342,7 @@ pub fn generate(
             .into_par_iter()
             .with_max_len(1)
             .map(|task| {
-                let (layout, analysis) = match task {
+                let (layout, params, analysis) = match task {
                     Task::Builtin(index) => {
                         let (built, analysis) =
                             builtin_layout(index, seed, &settings.params, settings.feather_px)
@@ -307,12 +350,11 @@ pub fn generate(
                                     layout: scene::layout_id(index),
                                     source,
                                 })?;
-                        (built.layout, Some(analysis))
+                        (built.layout, settings.params.clone(), Some(analysis))
                     }
-                    Task::Prepared(layout) => (*layout, None),
+                    Task::Prepared(layout, params) => (*layout, params, None),
                 };
-                let result =
-                    generate_layout(&layout, analysis, &settings, &dir, options.allow_flat)?;
+                let result = generate_layout(&layout, &params, analysis, &settings, &dir, options)?;
                 let n = done.fetch_add(1, Ordering::SeqCst) + 1;
                 progress(Progress::LayoutDone {
                     id: &layout.id,
@@ -330,6 +372,7 @@ pub fn generate(
         seed,
         layouts: Vec::with_capacity(results.len()),
         images: Vec::with_capacity(results.len() * Condition::ALL.len()),
+        layouts_file,
     };
     for (layout, images) in results {
         manifest.layouts.push(layout);
@@ -349,7 +392,8 @@ pub fn generate(
 
 enum Task {
     Builtin(usize),
-    Prepared(Box<PreparedLayout>),
+    /// A layout of a layouts file, with its own parameters resolved.
+    Prepared(Box<PreparedLayout>, EmphasisParams),
 }
 
 /// The per-pixel ks map of `scales`: `rest` everywhere, blended towards
@@ -383,14 +427,16 @@ pub fn ks_map(
 
 /// Writes one layout's five images, contact sheet and target preview into
 /// `dir`, with `analysis` of its image if it was already made. Unless
-/// `allow_flat`, refuses a layout whose conditions do not differ as they
-/// must ([`check_not_flat`]).
+/// `options.allow_flat`, refuses a layout whose conditions do not differ as
+/// they must ([`check_not_flat`]); refuses one clipped beyond
+/// `options.max_clipped_fraction`.
 fn generate_layout(
     layout: &PreparedLayout,
+    layout_params: &EmphasisParams,
     analysis: Option<PowerMapAnalysis>,
     settings: &Settings,
     dir: &Path,
-    allow_flat: bool,
+    options: &GenerateOptions,
 ) -> Result<(LayoutEntry, Vec<ImageEntry>), GenerateError> {
     let (w, h) = layout.image.size();
     let texture_err = |source| GenerateError::Texture {
@@ -402,9 +448,11 @@ fn generate_layout(
         message,
     };
     let image = &layout.image;
+    let frame = AnalysisFrame::of(layout);
+    let params = frame.params(layout_params, (w, h));
     let analysis = match analysis {
         Some(a) => a,
-        None => PowerMapAnalysis::new(image, &settings.params).map_err(texture_err)?,
+        None => PowerMapAnalysis::new(&frame.input(image), &params).map_err(texture_err)?,
     };
     let feather_px = settings.feather_px as f32;
     let target_mask = feather(&layout.target.mask, feather_px);
@@ -414,9 +462,10 @@ fn generate_layout(
         .map(|d| feather(&d.mask, feather_px))
         .collect();
     let probe = ContrastProbe::new(&layout.target.region.polygon);
+    let parts = ClippingParts::new(layout);
     // The conditions are independent; made in parallel they also keep both
     // workers busy while the last layouts of a set finish.
-    let made: Vec<(Condition, Vec<u8>, f64)> = Condition::ALL
+    let made: Vec<(Condition, Vec<u8>, f64, ClippedPixels)> = Condition::ALL
         .into_par_iter()
         .map(|condition| {
             let output = if condition == Condition::Original {
@@ -429,31 +478,44 @@ fn generate_layout(
                     &distractor_masks,
                     condition.region_scales(),
                 );
-                analysis.synthesize(&ks).map_err(texture_err)?
+                let synthesized = analysis
+                    .synthesize(&frame.input(&ks))
+                    .map_err(texture_err)?;
+                frame.composite(image, synthesized)
             };
             let quantized = quantize_u8(&output);
+            let clipped = parts.count(&output, quantized.clipped);
             let shown = Plane::new(
                 w,
                 h,
                 quantized.pixels.iter().map(|&v| f32::from(v)).collect(),
             );
             let c = probe
-                .measure(
-                    &shown,
-                    settings.params.sigma_low_px,
-                    settings.params.power_floor_rel,
-                )
+                .measure(&shown, params.sigma_low_px, params.power_floor_rel)
                 .map_err(texture_err)?;
-            Ok((condition, quantized.pixels, c))
+            Ok((condition, quantized.pixels, c, clipped))
         })
         .collect::<Result<_, GenerateError>>()?;
-    let contrast: BTreeMap<Condition, f64> = made.iter().map(|&(c, _, v)| (c, v)).collect();
-    let pixels: Vec<(Condition, Vec<u8>)> = made.into_iter().map(|(c, p, _)| (c, p)).collect();
-    if !allow_flat {
+    let contrast: BTreeMap<Condition, f64> = made.iter().map(|&(c, _, v, _)| (c, v)).collect();
+    let clipped: BTreeMap<Condition, ClippedPixels> =
+        made.iter().map(|&(c, _, _, k)| (c, k)).collect();
+    let pixels: Vec<(Condition, Vec<u8>)> = made.into_iter().map(|(c, p, _, _)| (c, p)).collect();
+    if !options.allow_flat {
         check_not_flat(&pixels, &contrast).map_err(|message| GenerateError::Flat {
             layout: layout.id.clone(),
             message,
         })?;
+    }
+    if let Some(limit) = options.max_clipped_fraction {
+        let (condition, worst) = most_clipped_target(&clipped);
+        if worst > limit {
+            return Err(GenerateError::Clipped {
+                layout: layout.id.clone(),
+                condition,
+                fraction: worst,
+                limit,
+            });
+        }
     }
     let distractor_regions: Vec<_> = layout
         .distractors
@@ -477,6 +539,7 @@ fn generate_layout(
             file: file.clone(),
             sha256: sha256_hex(bytes),
             target: layout.target.region.clone(),
+            clipped: clipped.get(condition).copied(),
         })
         .collect();
     let mut files = encoded;
@@ -484,6 +547,10 @@ fn generate_layout(
     let (sw, sh, sheet) = contact_sheet(&views, w, h, &layout.target.region, &distractor_regions);
     let sheet_file = contact_sheet_file_name(&layout.id);
     let sheet_bytes = encode_gray_png(sw, sh, &sheet).map_err(|m| write_err(&sheet_file, m))?;
+    let sheet_entry = FileEntry {
+        file: sheet_file.clone(),
+        sha256: sha256_hex(&sheet_bytes),
+    };
     files.push((sheet_file, sheet_bytes));
     let (pw, ph, preview) = target_preview(image, layout, PREVIEW_MARGIN_PX, CANVAS_GREY);
     let preview_file = target_preview_file_name(&layout.id);
@@ -499,7 +566,7 @@ fn generate_layout(
         .map(|(n, b)| (n.as_str(), b.as_slice()))
         .collect();
     atomic::write_files(dir, &named)?;
-    let p = &settings.params;
+    let p = &params;
     let mut parameters = BTreeMap::new();
     parameters.insert("sigma_low_px".to_string(), f64::from(p.sigma_low_px));
     parameters.insert("sigma_high_px".to_string(), f64::from(p.sigma_high_px));
@@ -507,7 +574,7 @@ fn generate_layout(
     parameters.insert("power_floor_rel".to_string(), f64::from(p.power_floor_rel));
     parameters.insert(
         "pyramid_height".to_string(),
-        analysis_height(p, w, h) as f64,
+        analysis.pyramid().levels() as f64,
     );
     parameters.insert("feather_px".to_string(), settings.feather_px);
     parameters.insert("contrast_levels".to_string(), CONTRAST_LEVELS as f64);
@@ -516,6 +583,9 @@ fn generate_layout(
     let entry = LayoutEntry {
         id: layout.id.clone(),
         source: layout.source.clone(),
+        source_sha256: layout.source_sha256.clone(),
+        photo_area: layout.photo_area,
+        practice: layout.practice,
         seed: layout.seed,
         target: layout.target.region.clone(),
         distractors: distractor_regions,
@@ -523,6 +593,7 @@ fn generate_layout(
         parameters,
         texture_contrast: contrast,
         target_preview: Some(preview_entry),
+        contact_sheet: Some(sheet_entry),
     };
     Ok((entry, images))
 }
@@ -557,7 +628,10 @@ fn check_not_flat(
             .map(|(c, v)| format!("{c} {v:.3}"))
             .collect();
         return Err(format!(
-            "the target's texture contrast does not rise strictly from Blurrier to Sharper: {}",
+            "the target's texture contrast does not rise strictly from Blurrier to Sharper: {}; \
+             to make it rise, try a larger target region (the contrast compares the target with \
+             a ring around it), or other clamp, sigma_low_px or sigma_high_px values for this \
+             layout (its pipeline = {{ ... }} in the layouts file)",
             listed.join(", ")
         ));
     }
@@ -600,19 +674,31 @@ pub fn target_preview(
     (pw, ph, out)
 }
 
+/// Narrowest layout column of [`contrast_table`], characters.
+const ID_COLUMN: usize = 12;
+
 /// The table `texsearch generate` prints: per layout, the target's texture
-/// contrast in each condition, in [`Condition::EMPHASIS_ORDER`].
+/// contrast in each condition, in [`Condition::EMPHASIS_ORDER`]; then the
+/// share of the target's pixels clipped in each condition, with the most
+/// clipped share of the distractors and of the whole image. Columns stay
+/// aligned whatever the length of the layout ids.
 #[must_use]
 pub fn contrast_table(manifest: &Manifest) -> String {
     use std::fmt::Write;
+    let id_width = manifest
+        .layouts
+        .iter()
+        .map(|l| l.id.chars().count())
+        .max()
+        .map_or(ID_COLUMN, |longest| (longest + 2).max(ID_COLUMN));
     let mut out = String::from("target texture contrast (nepers, target minus ring):\n");
-    let _ = write!(out, "{:<12}", "layout");
+    let _ = write!(out, "{:<id_width$}", "layout");
     for c in Condition::EMPHASIS_ORDER {
         let _ = write!(out, "{:>10}", c.name());
     }
     out.push('\n');
     for layout in &manifest.layouts {
-        let _ = write!(out, "{:<12}", layout.id);
+        let _ = write!(out, "{:<id_width$}", layout.id);
         for c in Condition::EMPHASIS_ORDER {
             let v = layout.texture_contrast.get(&c);
             let _ = write!(
@@ -623,13 +709,226 @@ pub fn contrast_table(manifest: &Manifest) -> String {
         }
         out.push('\n');
     }
+    out.push_str("\nclipped pixels (% of the target's pixels; distractors and image: the most over conditions):\n");
+    let _ = write!(out, "{:<id_width$}", "layout");
+    for c in Condition::EMPHASIS_ORDER {
+        let _ = write!(out, "{:>10}", c.name());
+    }
+    let _ = writeln!(out, "{:>13}{:>8}", "distractors", "image");
+    let percent = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{:.2}", v * 100.0));
+    for layout in &manifest.layouts {
+        let images: Vec<_> = manifest
+            .images
+            .iter()
+            .filter(|i| i.layout == layout.id)
+            .collect();
+        let clipped = |c: Condition| {
+            images
+                .iter()
+                .find(|i| i.condition == c)
+                .and_then(|i| i.clipped)
+        };
+        let most = |part: fn(&ClippedPixels) -> f64| {
+            images
+                .iter()
+                .filter_map(|i| i.clipped.as_ref().map(part))
+                .reduce(f64::max)
+        };
+        let _ = write!(out, "{:<id_width$}", layout.id);
+        for c in Condition::EMPHASIS_ORDER {
+            let _ = write!(
+                out,
+                "{:>10}",
+                percent(clipped(c).map(|k| k.target.fraction))
+            );
+        }
+        let _ = writeln!(
+            out,
+            "{:>13}{:>8}",
+            percent(most(|k| k.distractors.fraction)),
+            percent(most(|k| k.image.fraction))
+        );
+    }
     out
 }
 
-/// The pyramid height the analysis uses: the set's, or the largest the
-/// image allows.
-fn analysis_height(params: &EmphasisParams, w: usize, h: usize) -> usize {
-    params.height.unwrap_or_else(|| max_height(w, h))
+/// How a layout's image meets the steerable pyramid, whose filters are
+/// periodic (they are masks on the image's Fourier transform).
+///
+/// A built-in scene fills the stimulus and is analysed as it is. A
+/// photograph is analysed alone: its rectangle is cut out of the stimulus
+/// (leaving the letterbox bars of a photograph of another aspect ratio
+/// behind) and extended by its mirror images to twice its width and height
+/// ([`Plane::mirrored_twice`]), so that every edge of the photograph meets
+/// its own reflection, never the canvas grey or the opposite edge. The ks
+/// maps take the same path, and the synthesised photograph is put back on
+/// the canvas, which stays [`CANVAS_GREY`] in every condition.
+enum AnalysisFrame {
+    /// The whole stimulus, as it is.
+    Whole,
+    /// The photograph's rectangle, mirrored.
+    Photo(PhotoArea),
+}
+
+impl AnalysisFrame {
+    fn of(layout: &PreparedLayout) -> AnalysisFrame {
+        layout
+            .photo_area
+            .map_or(AnalysisFrame::Whole, AnalysisFrame::Photo)
+    }
+
+    /// The plane the pyramid analyses (or the ks map it synthesises with)
+    /// for a stimulus-sized `plane`.
+    fn input<'a>(&self, plane: &'a Plane) -> std::borrow::Cow<'a, Plane> {
+        match self {
+            AnalysisFrame::Whole => std::borrow::Cow::Borrowed(plane),
+            AnalysisFrame::Photo(a) => std::borrow::Cow::Owned(
+                plane
+                    .crop(a.x_px, a.y_px, a.width_px, a.height_px)
+                    .mirrored_twice(),
+            ),
+        }
+    }
+
+    /// The stimulus-sized image of a synthesis: the synthesised photograph
+    /// on `original`'s canvas.
+    fn composite(&self, original: &Plane, synthesized: Plane) -> Plane {
+        match self {
+            AnalysisFrame::Whole => synthesized,
+            AnalysisFrame::Photo(a) => {
+                let mut out = original.clone();
+                out.paste(
+                    &synthesized.crop(0, 0, a.width_px, a.height_px),
+                    a.x_px,
+                    a.y_px,
+                );
+                out
+            }
+        }
+    }
+
+    /// The pipeline parameters for a `(w, h)` stimulus: the set's, with
+    /// the pyramid height the stimulus frame allows (so that a band has
+    /// the same size in stimulus pixels whatever the photograph's shape),
+    /// or the mirrored photograph's largest if that is less.
+    fn params(&self, params: &EmphasisParams, (w, h): (usize, usize)) -> EmphasisParams {
+        let frame_height = params.height.unwrap_or_else(|| max_height(w, h));
+        let height = match self {
+            AnalysisFrame::Whole => frame_height,
+            AnalysisFrame::Photo(a) => {
+                frame_height.min(max_height(2 * a.width_px, 2 * a.height_px))
+            }
+        };
+        EmphasisParams {
+            height: Some(height),
+            ..params.clone()
+        }
+    }
+}
+
+/// The parts of a layout's stimulus whose clipped pixels the manifest
+/// counts: the target (its unfeathered mask at one half or more) and the
+/// distractors (any of theirs, outside the target), as pixel indices.
+struct ClippingParts {
+    target: Vec<usize>,
+    distractors: Vec<usize>,
+    image_px: usize,
+}
+
+impl ClippingParts {
+    fn new(layout: &PreparedLayout) -> ClippingParts {
+        let (w, h) = layout.image.size();
+        let mut target = Vec::new();
+        layout.target.mask.for_each(|x, y, v| {
+            if v >= 0.5 {
+                target.push(y * w + x);
+            }
+        });
+        target.sort_unstable();
+        let mut distractors = Vec::new();
+        for d in &layout.distractors {
+            d.mask.for_each(|x, y, v| {
+                if v >= 0.5 {
+                    distractors.push(y * w + x);
+                }
+            });
+        }
+        distractors.sort_unstable();
+        distractors.dedup();
+        distractors.retain(|i| target.binary_search(i).is_err());
+        ClippingParts {
+            target,
+            distractors,
+            image_px: w * h,
+        }
+    }
+
+    /// The clipped pixels of `output` (before rounding to 8 bits) by part:
+    /// those that round outside 0–255, or are not finite, as
+    /// [`quantize_u8`] counts them; `image_clipped` is its count for the
+    /// whole image.
+    fn count(&self, output: &Plane, image_clipped: usize) -> ClippedPixels {
+        let values = output.data();
+        let clipped_in = |part: &[usize]| {
+            part.iter()
+                .filter(|&&i| !(0.0..=255.0).contains(&values[i].round()))
+                .count()
+        };
+        // Nine decimals: a fraction then reads back from manifest.json as
+        // the very number written.
+        let count = |pixels: usize, of: usize| ClippedCount {
+            pixels,
+            fraction: if of == 0 {
+                0.0
+            } else {
+                (pixels as f64 / of as f64 * 1e9).round() / 1e9
+            },
+        };
+        ClippedPixels {
+            target: count(clipped_in(&self.target), self.target.len()),
+            distractors: count(clipped_in(&self.distractors), self.distractors.len()),
+            image: count(image_clipped, self.image_px),
+        }
+    }
+}
+
+/// The condition whose target is clipped most, and that fraction.
+fn most_clipped_target(clipped: &BTreeMap<Condition, ClippedPixels>) -> (Condition, f64) {
+    clipped.iter().map(|(&c, k)| (c, k.target.fraction)).fold(
+        (Condition::Original, 0.0),
+        |best, next| {
+            if next.1 > best.1 {
+                next
+            } else {
+                best
+            }
+        },
+    )
+}
+
+/// The share of a target's pixels clipped in some condition above which
+/// `texsearch generate` names the layout in a warning.
+pub const CLIPPED_WARNING_FRACTION: f64 = 0.01;
+
+/// The layouts of `manifest` whose target is clipped in some condition by
+/// more than `threshold` of its pixels: `(layout, condition, fraction)`,
+/// the condition with the most clipping, in manifest order.
+#[must_use]
+pub fn clipped_layouts(manifest: &Manifest, threshold: f64) -> Vec<(String, Condition, f64)> {
+    manifest
+        .layouts
+        .iter()
+        .filter_map(|layout| {
+            let by_condition: BTreeMap<Condition, ClippedPixels> = manifest
+                .images
+                .iter()
+                .filter(|i| i.layout == layout.id)
+                .filter_map(|i| Some((i.condition, i.clipped?)))
+                .collect();
+            let (condition, worst) = most_clipped_target(&by_condition);
+            (worst > threshold).then(|| (layout.id.clone(), condition, worst))
+        })
+        .collect()
 }
 
 #[cfg(test)]

@@ -30,6 +30,12 @@
 //! [[layout]]
 //! id = "desk"
 //! labelme = "photos/desk.json"   # the photo is the one its imagePath names
+//! pipeline = { clamp = 0.3 }     # optional; this layout's own settings
+//!
+//! [[layout]]
+//! id = "hall"
+//! labelme = "photos/hall.json"
+//! practice = true                # only for practice trials, never a main trial
 //! ```
 //!
 //! A LabelMe file can also be given on its own instead of a layouts file: it
@@ -49,7 +55,7 @@ use serde::Deserialize;
 use crate::imageio::{self, ImageIoError, ReadLimits};
 use crate::texture::{resample, Plane, Resampling};
 
-use super::manifest::{Region, Transform};
+use super::manifest::{PhotoArea, Region, SourceFile, Transform};
 use super::region::{self, SoftMask};
 
 /// Stimulus width of the thesis's display (§5.1.1).
@@ -172,6 +178,10 @@ struct RawLayout {
     target: Option<RegionSpec>,
     #[serde(default)]
     distractors: Vec<RegionSpec>,
+    #[serde(default)]
+    pipeline: PipelineSettings,
+    #[serde(default)]
+    practice: bool,
 }
 
 /// A parsed layouts file with paths resolved against its folder.
@@ -179,6 +189,8 @@ struct RawLayout {
 pub struct LayoutsFile {
     /// The file it was read from.
     pub path: PathBuf,
+    /// SHA-256 of the file's bytes, lower-case hex.
+    pub sha256: String,
     /// Seed of the set (0 when not given; user layouts draw nothing at
     /// random, but the manifest records it).
     pub seed: u64,
@@ -209,6 +221,10 @@ pub struct LayoutSpec {
     pub target: RegionSpec,
     /// The distractor regions.
     pub distractors: Vec<RegionSpec>,
+    /// This layout's texture-pipeline settings, over the file's.
+    pub pipeline: PipelineSettings,
+    /// Reserved for practice trials (`practice = true`).
+    pub practice: bool,
 }
 
 fn line_of(text: &str, offset: usize) -> usize {
@@ -227,8 +243,12 @@ impl LayoutsFile {
         };
         let text = read_bounded(path)
             .map_err(|e| error(None, None, format!("cannot read the layouts file: {e}")))?;
+        let sha256 = crate::provenance::sha256_hex(text.as_bytes());
         if is_json(path, &text) {
-            return LayoutsFile::from_labelme(path);
+            return Ok(LayoutsFile {
+                sha256,
+                ..LayoutsFile::from_labelme(path)?
+            });
         }
         let raw: RawFile = toml::from_str(&text).map_err(|e| {
             let line = e.span().map(|s| line_of(&text, s.start));
@@ -290,6 +310,8 @@ impl LayoutsFile {
                             .into_iter()
                             .map(|d| resolve(d, base))
                             .collect(),
+                        pipeline: raw_layout.pipeline,
+                        practice: raw_layout.practice,
                     }
                 }
                 (Some(_), None) if raw_layout.photo.is_some() => {
@@ -302,12 +324,17 @@ impl LayoutsFile {
                             .into(),
                     ));
                 }
-                (Some(labelme), None) => labelme_layout(&base.join(labelme), &id, line)?,
+                (Some(labelme), None) => LayoutSpec {
+                    pipeline: raw_layout.pipeline,
+                    practice: raw_layout.practice,
+                    ..labelme_layout(&base.join(labelme), &id, line)?
+                },
             };
             layouts.push(spec);
         }
         Ok(LayoutsFile {
             path: path.to_path_buf(),
+            sha256,
             seed: raw.seed.unwrap_or(0),
             width_px,
             height_px,
@@ -324,13 +351,7 @@ pub const MAX_LAYOUTS_FILE_BYTES: u64 = 64 << 20;
 
 /// Reads a text file of at most [`MAX_LAYOUTS_FILE_BYTES`].
 fn read_bounded(path: &Path) -> Result<String, String> {
-    let size = std::fs::metadata(path).map_err(|e| e.to_string())?.len();
-    if size > MAX_LAYOUTS_FILE_BYTES {
-        return Err(format!(
-            "{size} bytes; expected at most {MAX_LAYOUTS_FILE_BYTES}"
-        ));
-    }
-    std::fs::read_to_string(path).map_err(|e| e.to_string())
+    crate::bounded::read_text(path, MAX_LAYOUTS_FILE_BYTES)
 }
 
 /// Whether a layouts argument is a LabelMe JSON file rather than TOML: by
@@ -358,6 +379,8 @@ fn labelme_layout(labelme: &Path, id: &str, line: usize) -> Result<LayoutSpec, L
         labelme: Some(labelme.to_path_buf()),
         target: parsed.target,
         distractors: parsed.distractors,
+        pipeline: PipelineSettings::default(),
+        practice: false,
     })
 }
 
@@ -394,6 +417,7 @@ impl LayoutsFile {
         let layout = labelme_layout(path, &id, 1)?;
         Ok(LayoutsFile {
             path: path.to_path_buf(),
+            sha256: String::new(),
             seed: 0,
             width_px: DEFAULT_WIDTH_PX,
             height_px: DEFAULT_HEIGHT_PX,
@@ -537,20 +561,54 @@ pub struct StimulusRegion {
     pub mask: SoftMask,
 }
 
+impl PipelineSettings {
+    /// `self`'s settings where given, `base`'s elsewhere.
+    #[must_use]
+    pub fn over(self, base: PipelineSettings) -> PipelineSettings {
+        PipelineSettings {
+            sigma_low_px: self.sigma_low_px.or(base.sigma_low_px),
+            sigma_high_px: self.sigma_high_px.or(base.sigma_high_px),
+            clamp: self.clamp.or(base.clamp),
+            height: self.height.or(base.height),
+        }
+    }
+}
+
+impl LayoutsFile {
+    /// The file as the manifest records it: its path as given and its hash.
+    #[must_use]
+    pub fn source_file(&self) -> SourceFile {
+        SourceFile {
+            path: self.path.display().to_string(),
+            sha256: self.sha256.clone(),
+        }
+    }
+}
+
 /// A layout ready for the pipeline: the stimulus-sized image and its
 /// regions in stimulus pixels.
 #[derive(Debug, Clone)]
 pub struct PreparedLayout {
     /// Unique id.
     pub id: String,
-    /// Where it came from (a photograph's path or `builtin:<name>`).
+    /// Where it came from: a photograph's path relative to the layouts
+    /// file, or `builtin:<name>`.
     pub source: String,
+    /// SHA-256 of the photograph's bytes (none for a built-in scene).
+    pub source_sha256: Option<String>,
     /// The layout's seed.
     pub seed: u64,
     /// The image at the stimulus size, grey levels 0..255.
     pub image: Plane,
     /// How source pixels map to stimulus pixels.
     pub transform: Transform,
+    /// Where the fitted photograph lies in the image; the rest is
+    /// [`CANVAS_GREY`]. None for a built-in scene, which fills the image.
+    pub photo_area: Option<PhotoArea>,
+    /// The layout's own texture-pipeline settings, over the set's.
+    pub pipeline: PipelineSettings,
+    /// Reserved for practice trials: never a main-trial layout.
+    pub practice: bool,
     /// The search target.
     pub target: StimulusRegion,
     /// The distractors.
@@ -607,10 +665,28 @@ fn fit_image(
 
 /// Reads an image as grey levels; the error says why, not which file.
 fn read_grey(path: &Path, limits: &ReadLimits) -> Result<Plane, String> {
-    imageio::read_luma(path, limits).map_err(|e| match e {
+    imageio::read_luma(path, limits).map_err(read_message)
+}
+
+/// What went wrong reading an image, without the file's name (the caller
+/// names it).
+fn read_message(e: ImageIoError) -> String {
+    match e {
         ImageIoError::Read { message, .. } => message,
         other => other.to_string(),
-    })
+    }
+}
+
+/// `photo` relative to the folder of the layouts file `layouts` (the path
+/// the file gives, or its LabelMe annotation's `imagePath` below it), or
+/// as it is when it lies elsewhere.
+fn relative_to_layouts_file(photo: &Path, layouts: &Path) -> String {
+    let base = layouts.parent().unwrap_or(Path::new(""));
+    photo
+        .strip_prefix(base)
+        .unwrap_or(photo)
+        .display()
+        .to_string()
 }
 
 /// Reads every photograph and mask of `file`, fits them to the stimulus
@@ -644,10 +720,16 @@ fn prepare_one(
     };
     // Region problems are the layouts file's (or the LabelMe file's).
     let regions_file = spec.labelme.clone().unwrap_or_else(|| file.path.clone());
-    let photo =
-        read_grey(&spec.photo, limits).map_err(|m| err(&spec.photo, format!("photo: {m}")))?;
+    let (photo, photo_sha256) = imageio::read_luma_hashed(&spec.photo, limits)
+        .map_err(|e| err(&spec.photo, format!("photo: {}", read_message(e))))?;
     let (dst_w, dst_h) = (file.width_px as usize, file.height_px as usize);
     let (transform, w, h) = fit_transform(photo.width(), photo.height(), dst_w, dst_h);
+    let photo_area = PhotoArea {
+        x_px: transform.offset_x_px as usize,
+        y_px: transform.offset_y_px as usize,
+        width_px: w,
+        height_px: h,
+    };
     let image = fit_image(
         &photo,
         &transform,
@@ -757,7 +839,9 @@ fn prepare_one(
                 ),
             ));
         }
-        if source_polygon.len() < 3 || region::signed_area(&source_polygon).abs() < 1.0 {
+        // A crossing polygon is named as such before its area is judged:
+        // the lobes of a bow tie cancel to no area.
+        if source_polygon.len() < 3 {
             return Err(err(
                 &regions_file,
                 format!("{what} is empty (a polygon needs at least 3 vertices and some area)"),
@@ -774,6 +858,12 @@ fn prepare_one(
                     j + 1,
                     j + 1
                 ),
+            ));
+        }
+        if region::signed_area(&source_polygon).abs() < 1.0 {
+            return Err(err(
+                &regions_file,
+                format!("{what} is empty (a polygon needs at least 3 vertices and some area)"),
             ));
         }
         let polygon = to_stimulus(&source_polygon);
@@ -846,10 +936,14 @@ fn prepare_one(
     }
     Ok(PreparedLayout {
         id: spec.id.clone(),
-        source: spec.photo.display().to_string(),
+        source: relative_to_layouts_file(&spec.photo, &file.path),
+        source_sha256: Some(photo_sha256),
         seed: file.seed,
         image,
         transform,
+        photo_area: Some(photo_area),
+        pipeline: spec.pipeline,
+        practice: spec.practice,
         target,
         distractors,
     })
@@ -999,6 +1093,13 @@ distractors = [{ ellipse = { cx = 150, cy = 50, rx = 20, ry = 10 } }]
         );
         assert!(e.message.contains("crosses itself"), "{e}");
         assert_eq!(e.line, Some(2), "{e}");
+        // A symmetric bow tie: its lobes cancel to no signed area, yet it is
+        // refused for crossing itself, not as empty.
+        let e = prepare_err(
+            &format!("{head}target = {{ polygon = [[5, 5], [25, 25], [25, 5], [5, 25]] }}\n"),
+            |_| {},
+        );
+        assert!(e.message.contains("crosses itself"), "{e}");
         // The 100×80 photo fills 960×768 at scale 9.6 from x = 32: the
         // stimulus centre (512, 384) is photo pixel (50, 40).
         let e = prepare_err(

@@ -40,6 +40,68 @@ pub struct Manifest {
     pub layouts: Vec<LayoutEntry>,
     /// One entry per image file (layouts × conditions).
     pub images: Vec<ImageEntry>,
+    /// The layouts file the set was made from (absent for the built-in
+    /// scenes and in sets written before it was recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub layouts_file: Option<SourceFile>,
+}
+
+/// An input file of the set, traced by its content.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SourceFile {
+    /// The path as it was given to `generate`.
+    pub path: String,
+    /// SHA-256 of the file's bytes, lower-case hex.
+    pub sha256: String,
+}
+
+/// Where a fitted photograph lies in the stimulus, in whole pixels; the
+/// rest of the stimulus is the canvas grey in every condition.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PhotoArea {
+    /// Left column.
+    pub x_px: usize,
+    /// Top row.
+    pub y_px: usize,
+    /// Width.
+    pub width_px: usize,
+    /// Height.
+    pub height_px: usize,
+}
+
+impl PhotoArea {
+    /// Whether pixel `(x, y)` lies in the photograph.
+    #[must_use]
+    pub fn contains(&self, x: usize, y: usize) -> bool {
+        (self.x_px..self.x_px + self.width_px).contains(&x)
+            && (self.y_px..self.y_px + self.height_px).contains(&y)
+    }
+}
+
+/// Pixels of an image that the pipeline pushed outside 0–255 and that were
+/// clipped to 0 or 255 when the image was rounded to 8 bits.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClippedPixels {
+    /// Inside the target (its mask at one half or more).
+    pub target: ClippedCount,
+    /// Inside any distractor and not in the target.
+    pub distractors: ClippedCount,
+    /// Anywhere in the image.
+    pub image: ClippedCount,
+}
+
+/// Clipped pixels of one part of an image.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClippedCount {
+    /// Pixels clipped.
+    pub pixels: usize,
+    /// Pixels clipped over the pixels of that part, to nine decimals (0
+    /// when it has none).
+    pub fraction: f64,
 }
 
 /// One layout of a stimulus set.
@@ -48,8 +110,20 @@ pub struct Manifest {
 pub struct LayoutEntry {
     /// Layout id, unique within the set.
     pub id: String,
-    /// Where the layout came from: a photograph's path or `builtin:<name>`.
+    /// Where the layout came from: a photograph's path relative to the
+    /// layouts file (as the file gives it), or `builtin:<name>`.
     pub source: String,
+    /// SHA-256 of the photograph's bytes (absent for built-in scenes).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub source_sha256: Option<String>,
+    /// Where the fitted photograph lies in the stimulus (absent for
+    /// built-in scenes, which fill it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub photo_area: Option<PhotoArea>,
+    /// Reserved for practice trials: an experiment never makes it a
+    /// main-trial layout unless it lists it in `layouts`.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub practice: bool,
     /// The seed of this layout's random choices.
     pub seed: u64,
     /// The search target, in stimulus pixels.
@@ -67,6 +141,11 @@ pub struct LayoutEntry {
     /// subject what to look for. Absent in sets written before previews.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub target_preview: Option<FileEntry>,
+    /// The contact sheet (`{layout}_contact.png`), so that `--force` can
+    /// tell it is this program's (absent in sets written before it was
+    /// recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub contact_sheet: Option<FileEntry>,
 }
 
 /// A file of the set other than a condition's image.
@@ -106,6 +185,10 @@ pub struct ImageEntry {
     pub sha256: String,
     /// The search target, in stimulus pixels.
     pub target: Region,
+    /// Pixels clipped to 0 or 255 (absent in sets written before it was
+    /// recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clipped: Option<ClippedPixels>,
 }
 
 /// A region of a stimulus: a simple polygon and its bounding box, in pixels.
@@ -211,6 +294,9 @@ impl Manifest {
             if !seen.insert(layout.id.as_str()) {
                 return Err(format!("layout id {:?} appears twice", layout.id));
             }
+            for file in layout.target_preview.iter().chain(&layout.contact_sheet) {
+                check_file_name(&file.file)?;
+            }
         }
         let mut pairs = std::collections::BTreeSet::new();
         for image in &self.images {
@@ -220,6 +306,7 @@ impl Manifest {
                     image.file, image.layout
                 ));
             }
+            check_file_name(&image.file)?;
             if !pairs.insert((image.layout.as_str(), image.condition)) {
                 return Err(format!(
                     "layout {:?} has two images for condition {}",
@@ -235,6 +322,25 @@ impl Manifest {
             }
         }
         Ok(())
+    }
+}
+
+/// Refuses a file name that is not a plain PNG file name inside the set's
+/// folder: no folder part, no `..`, nothing hidden, ending in `.png`.
+fn check_file_name(file: &str) -> Result<(), String> {
+    let plain = !file.is_empty()
+        && !file.starts_with('.')
+        && file
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
+        && file.ends_with(".png");
+    if plain {
+        Ok(())
+    } else {
+        Err(format!(
+            "file name {file:?} is not a plain PNG file name inside the set's folder \
+             (letters, digits, '-', '_' and '.', ending in .png)"
+        ))
     }
 }
 
@@ -317,6 +423,7 @@ pub(crate) fn empty_manifest() -> Manifest {
         seed: 1,
         layouts: vec![],
         images: vec![],
+        layouts_file: None,
     }
 }
 
@@ -358,6 +465,7 @@ mod tests {
                 file: "ghost_Original.png".into(),
                 sha256: String::new(),
                 target: square(),
+                clipped: None,
             }],
             ..empty_manifest()
         };

@@ -33,6 +33,11 @@ pub const SCENE_WIDTH_PX: usize = 1024;
 pub const SCENE_HEIGHT_PX: usize = 768;
 /// Number of built-in layouts (thesis §5.1.1: 20 photographs).
 pub const DEFAULT_LAYOUT_COUNT: usize = 20;
+/// Built-in practice scenes, drawn after the main ones (layout indices
+/// [`DEFAULT_LAYOUT_COUNT`] on): a set's practice trials use them, so the
+/// main trials keep all 20 layouts of the thesis design (§5.1.2: 21
+/// subjects × 20 layouts, 4 per condition).
+pub const PRACTICE_LAYOUT_COUNT: usize = 2;
 /// The seed of the built-in set, in honour of the thesis's year.
 pub const DEFAULT_SEED: u64 = 2005;
 /// The target never comes closer than this to the screen centre, where the
@@ -93,10 +98,21 @@ pub fn layout_seed(set_seed: u64, index: usize) -> u64 {
     splitmix64(set_seed ^ splitmix64(index as u64 + 1))
 }
 
-/// The id of built-in layout `index`: `scene01` … `scene20`.
+/// The id of built-in layout `index`: `scene01` … `scene20`, then the
+/// practice scenes `practice01`, `practice02`.
 #[must_use]
 pub fn layout_id(index: usize) -> String {
-    format!("scene{:02}", index + 1)
+    if is_practice(index) {
+        format!("practice{:02}", index - DEFAULT_LAYOUT_COUNT + 1)
+    } else {
+        format!("scene{:02}", index + 1)
+    }
+}
+
+/// Whether built-in layout `index` is a practice scene.
+#[must_use]
+pub fn is_practice(index: usize) -> bool {
+    index >= DEFAULT_LAYOUT_COUNT
 }
 
 fn splitmix64(mut z: u64) -> u64 {

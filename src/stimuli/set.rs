@@ -21,7 +21,7 @@ use std::path::{Path, PathBuf};
 use crate::condition::Condition;
 use crate::provenance::sha256_hex;
 
-use super::manifest::{ImageEntry, Manifest, ManifestError, MANIFEST_FILE};
+use super::manifest::{FileEntry, ImageEntry, Manifest, ManifestError, MANIFEST_FILE};
 
 /// Largest image file [`verify_file`] reads, bytes: far above any 8-bit
 /// grey PNG of the largest stimulus size (16384² px).
@@ -62,6 +62,24 @@ pub enum SetError {
     },
 }
 
+/// The set has no target preview for a layout whose preview is to be
+/// shown. Previews are made by `texsearch generate` (the manifest's
+/// `target_preview`) and nowhere else, so the lab and the browser show the
+/// same one or refuse alike.
+#[derive(Debug, thiserror::Error)]
+#[error(
+    "stimulus set {}: layout {layout:?} has no target preview in its manifest, and the \
+     experiment shows previews; regenerate the set (texsearch generate --force) or set \
+     [preview] show = \"none\"",
+    dir.display()
+)]
+pub struct MissingPreview {
+    /// The layout.
+    pub layout: String,
+    /// The set's folder.
+    pub dir: PathBuf,
+}
+
 /// Why an image file is not the one listed.
 #[derive(Debug, thiserror::Error)]
 pub enum VerifyError {
@@ -86,6 +104,22 @@ pub enum VerifyError {
 }
 
 impl StimulusSet {
+    /// The target preview file of `layout`, as the manifest lists it.
+    ///
+    /// # Errors
+    /// [`MissingPreview`] when the manifest lists none for it.
+    pub fn target_preview(&self, layout: &str) -> Result<&FileEntry, MissingPreview> {
+        self.manifest
+            .layouts
+            .iter()
+            .find(|l| l.id == layout)
+            .and_then(|l| l.target_preview.as_ref())
+            .ok_or_else(|| MissingPreview {
+                layout: layout.to_string(),
+                dir: self.dir.clone(),
+            })
+    }
+
     /// Reads the manifest of the set in `dir` and checks that it has every
     /// image of `layouts` (all its layouts when `None`) in every condition.
     ///

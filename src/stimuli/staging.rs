@@ -5,11 +5,13 @@
 //! whether an existing folder may be replaced, so that `--force` never
 //! deletes a user's file. A folder is replaced only when `--force` is given
 //! and it is empty, or it is a set this program wrote: its `manifest.json`
-//! parses as a texsearch manifest and every entry of the folder is a file
-//! the manifest lists (an image or a target preview), a layout's contact
-//! sheet, or the manifest itself.
+//! parses as a texsearch manifest and every entry of the folder is the
+//! manifest itself or a file the manifest lists (an image, a target preview
+//! or a contact sheet) whose content is still the one recorded (its
+//! SHA-256). A name alone proves nothing: a crafted manifest can list any
+//! name, so a file whose hash is not on record is never deleted.
 
-use std::collections::BTreeSet;
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use super::generate::contact_sheet_file_name;
@@ -39,6 +41,22 @@ pub enum StagingError {
         path: PathBuf,
         /// The first entry (in name order) that is not the set's.
         unknown: PathBuf,
+    },
+    /// A file the manifest lists holds other content than it records.
+    #[error(
+        "{path} holds {file}, whose content is not the one its {MANIFEST_FILE} records \
+         (SHA-256 {found}, recorded {expected}); not replacing the folder (move that file \
+         away, or choose another --out)"
+    )]
+    ChangedFile {
+        /// The destination.
+        path: PathBuf,
+        /// The file.
+        file: PathBuf,
+        /// SHA-256 recorded (empty when none is).
+        expected: String,
+        /// SHA-256 of the file.
+        found: String,
     },
     /// The destination could not be inspected.
     #[error("{path}: {error}")]
@@ -94,24 +112,44 @@ pub fn check_destination(out: &Path, force: bool) -> Result<(), StagingError> {
         path: out.to_path_buf(),
         reason: format!("its {MANIFEST_FILE} is not a texsearch manifest: {e}"),
     })?;
-    let mut known: BTreeSet<String> = manifest.images.iter().map(|i| i.file.clone()).collect();
-    known.insert(MANIFEST_FILE.to_string());
+    // Every file the manifest records, with its hash (none for the
+    // contact sheets of sets written before their hashes were recorded).
+    let mut known: BTreeMap<String, Option<String>> = manifest
+        .images
+        .iter()
+        .map(|i| (i.file.clone(), Some(i.sha256.clone())))
+        .collect();
     for layout in &manifest.layouts {
-        known.insert(contact_sheet_file_name(&layout.id));
+        let sheet = layout.contact_sheet.as_ref();
+        known.insert(
+            contact_sheet_file_name(&layout.id),
+            sheet.map(|s| s.sha256.clone()),
+        );
         if let Some(preview) = &layout.target_preview {
-            known.insert(preview.file.clone());
+            known.insert(preview.file.clone(), Some(preview.sha256.clone()));
         }
     }
     for entry in entries {
-        let is_known = entry
-            .file_name()
-            .and_then(|n| n.to_str())
-            .is_some_and(|n| known.contains(n))
-            && std::fs::symlink_metadata(&entry).is_ok_and(|m| m.is_file());
-        if !is_known {
+        let name = entry.file_name().and_then(|n| n.to_str()).unwrap_or("");
+        let is_file = std::fs::symlink_metadata(&entry).is_ok_and(|m| m.is_file());
+        if name == MANIFEST_FILE && is_file {
+            continue;
+        }
+        let Some(recorded) = known.get(name).filter(|_| is_file) else {
             return Err(StagingError::ForeignFile {
                 path: out.to_path_buf(),
                 unknown: entry,
+            });
+        };
+        let found = crate::bounded::read_file(&entry, super::set::MAX_IMAGE_FILE_BYTES)
+            .map(|bytes| crate::provenance::sha256_hex(&bytes))
+            .map_err(|message| io(&entry)(std::io::Error::other(message)))?;
+        if recorded.as_deref() != Some(found.as_str()) {
+            return Err(StagingError::ChangedFile {
+                path: out.to_path_buf(),
+                file: entry,
+                expected: recorded.clone().unwrap_or_default(),
+                found,
             });
         }
     }
@@ -166,5 +204,71 @@ mod tests {
         std::fs::create_dir(dir.path().join("extra")).unwrap();
         let err = check_destination(dir.path(), true).unwrap_err();
         assert!(err.to_string().contains("extra"), "{err}");
+    }
+
+    /// A folder whose manifest lists `file` with the hash of `recorded`.
+    fn set_listing(dir: &Path, file: &str, recorded: &[u8]) {
+        use crate::stimuli::manifest::{ImageEntry, Region};
+        let manifest = Manifest {
+            images: vec![ImageEntry {
+                layout: "L1".into(),
+                condition: crate::condition::Condition::Original,
+                file: file.into(),
+                sha256: crate::provenance::sha256_hex(recorded),
+                target: Region::from_polygon(vec![[1.0, 1.0], [5.0, 1.0], [5.0, 5.0]]),
+                clipped: None,
+            }],
+            ..crate::stimuli::manifest::empty_manifest()
+        };
+        let mut manifest = manifest;
+        let layout = serde_json::json!({
+            "id": "L1", "source": "builtin:L1", "seed": 0,
+            "target": manifest.images[0].target, "distractors": [],
+            "transform": {"scale": 1.0, "offset_x_px": 0.0, "offset_y_px": 0.0},
+            "parameters": {}, "texture_contrast": {}
+        });
+        manifest
+            .layouts
+            .push(serde_json::from_value(layout).unwrap());
+        std::fs::write(
+            dir.join(MANIFEST_FILE),
+            serde_json::to_string(&manifest).unwrap(),
+        )
+        .unwrap();
+    }
+
+    #[test]
+    fn a_listed_file_is_replaced_only_while_it_holds_what_the_manifest_records() {
+        let dir = tempfile::tempdir().unwrap();
+        set_listing(dir.path(), "L1_Original.png", b"the image");
+        std::fs::write(dir.path().join("L1_Original.png"), b"the image").unwrap();
+        assert!(check_destination(dir.path(), true).is_ok());
+        // The user's own file under a listed name is not this program's.
+        std::fs::write(dir.path().join("L1_Original.png"), b"my own work").unwrap();
+        let err = check_destination(dir.path(), true).unwrap_err();
+        assert!(
+            matches!(err, StagingError::ChangedFile { .. })
+                && err.to_string().contains("L1_Original.png"),
+            "{err}"
+        );
+        // A contact sheet without a recorded hash is not deleted either.
+        std::fs::write(dir.path().join("L1_Original.png"), b"the image").unwrap();
+        std::fs::write(dir.path().join("L1_contact.png"), b"a sheet").unwrap();
+        let err = check_destination(dir.path(), true).unwrap_err();
+        assert!(err.to_string().contains("L1_contact.png"), "{err}");
+    }
+
+    #[test]
+    fn a_manifest_naming_a_file_outside_the_set_or_not_a_png_is_not_a_set() {
+        for name in ["my_model.R", "../../etc/passwd", "sub/L1_Original.png"] {
+            let dir = tempfile::tempdir().unwrap();
+            set_listing(dir.path(), name, b"x");
+            let err = check_destination(dir.path(), true).unwrap_err();
+            assert!(
+                matches!(err, StagingError::NotASet { .. })
+                    && err.to_string().contains("plain PNG file name"),
+                "{name}: {err}"
+            );
+        }
     }
 }

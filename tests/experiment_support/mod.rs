@@ -41,6 +41,7 @@ pub fn write_stimulus_set(dir: &Path, layouts: usize) -> Manifest {
         seed: 1,
         layouts: vec![],
         images: vec![],
+        layouts_file: None,
     };
     for i in 0..layouts {
         let id = format!("L{:02}", i + 1);
@@ -58,6 +59,10 @@ pub fn write_stimulus_set(dir: &Path, layouts: usize) -> Manifest {
             parameters: Default::default(),
             texture_contrast: Default::default(),
             target_preview: None,
+            source_sha256: None,
+            photo_area: None,
+            practice: false,
+            contact_sheet: None,
         });
         for (k, condition) in Condition::ALL.into_iter().enumerate() {
             let file = format!("{id}_{condition}.png");
@@ -71,6 +76,7 @@ pub fn write_stimulus_set(dir: &Path, layouts: usize) -> Manifest {
                 file,
                 sha256: sha256(&bytes),
                 target: target(i),
+                clipped: None,
             });
         }
     }

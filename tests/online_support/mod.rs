@@ -107,6 +107,7 @@ impl Study {
             seed: 1,
             layouts: vec![],
             images: vec![],
+            layouts_file: None,
         };
         for i in 0..layouts {
             let id = format!("L{:02}", i + 1);
@@ -124,6 +125,10 @@ impl Study {
                 parameters: Default::default(),
                 texture_contrast: Default::default(),
                 target_preview: Some(preview_file(&set, &id, i)),
+                source_sha256: None,
+                photo_area: None,
+                practice: false,
+                contact_sheet: None,
             });
             for (k, condition) in Condition::ALL.into_iter().enumerate() {
                 let file = format!("{id}_{condition}.png");
@@ -138,6 +143,7 @@ impl Study {
                     file,
                     sha256: texsearch::provenance::sha256_hex(&bytes),
                     target: target(i),
+                    clipped: None,
                 });
             }
         }

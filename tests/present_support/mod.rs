@@ -55,6 +55,7 @@ pub fn write_stimulus_set(dir: &Path, layouts: usize) -> Manifest {
         seed: 1,
         layouts: vec![],
         images: vec![],
+        layouts_file: None,
     };
     for i in 0..layouts {
         let id = format!("L{:02}", i + 1);
@@ -71,7 +72,11 @@ pub fn write_stimulus_set(dir: &Path, layouts: usize) -> Manifest {
             },
             parameters: Default::default(),
             texture_contrast: Default::default(),
-            target_preview: None,
+            target_preview: Some(write_preview(dir, &id, i)),
+            source_sha256: None,
+            photo_area: None,
+            practice: false,
+            contact_sheet: None,
         });
         for (k, condition) in Condition::ALL.into_iter().enumerate() {
             let file = format!("{id}_{condition}.png");
@@ -85,6 +90,7 @@ pub fn write_stimulus_set(dir: &Path, layouts: usize) -> Manifest {
                 file,
                 sha256: sha256(&bytes),
                 target: target(i),
+                clipped: None,
             });
         }
     }
@@ -94,6 +100,44 @@ pub fn write_stimulus_set(dir: &Path, layouts: usize) -> Manifest {
     )
     .unwrap();
     manifest
+}
+
+/// Margin of a target preview around the target, as `texsearch generate`
+/// cuts it.
+pub const PREVIEW_MARGIN_PX: u32 = texsearch::stimuli::generate::PREVIEW_MARGIN_PX as u32;
+
+/// Writes layout `i`'s target preview as `texsearch generate` makes it:
+/// the target's box plus [`PREVIEW_MARGIN_PX`] cut out of the Original,
+/// grey 128 outside the (square) target.
+fn write_preview(dir: &Path, id: &str, i: usize) -> texsearch::stimuli::manifest::FileEntry {
+    let k = Condition::ALL
+        .iter()
+        .position(|&c| c == Condition::Original)
+        .unwrap();
+    let original = pattern(WIDTH_PX, HEIGHT_PX, (i * 5 + k) as u32);
+    let b = target(i).bbox;
+    let m = PREVIEW_MARGIN_PX;
+    let (x0, y0) = (b.x0 as u32 - m, b.y0 as u32 - m);
+    let side = (b.x1 - b.x0) as u32 + 2 * m;
+    let preview = image::GrayImage::from_fn(side, side, |x, y| {
+        let (sx, sy) = (x0 + x, y0 + y);
+        let inside = f64::from(sx) >= b.x0
+            && f64::from(sx) < b.x1
+            && f64::from(sy) >= b.y0
+            && f64::from(sy) < b.y1;
+        if inside {
+            *original.get_pixel(sx, sy)
+        } else {
+            image::Luma([128])
+        }
+    });
+    let file = format!("{id}_target.png");
+    preview.save(dir.join(&file)).unwrap();
+    let bytes = std::fs::read(dir.join(&file)).unwrap();
+    texsearch::stimuli::manifest::FileEntry {
+        file,
+        sha256: sha256(&bytes),
+    }
 }
 
 /// SHA-256 hex, computed independently of the library.
