@@ -499,3 +499,175 @@ async fn a_failing_browser_test_leaves_no_chromium_or_chromedriver_behind() {
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
 }
+
+/// WCAG relative luminance of an sRGB pixel.
+fn luminance(p: &image::Rgb<u8>) -> f64 {
+    let lin = |c: u8| {
+        let c = f64::from(c) / 255.0;
+        if c <= 0.04045 {
+            c / 12.92
+        } else {
+            ((c + 0.055) / 1.055).powf(2.4)
+        }
+    };
+    0.2126 * lin(p[0]) + 0.7152 * lin(p[1]) + 0.0722 * lin(p[2])
+}
+
+/// The contrast of the text in `rect` (viewport pixels) of `shot`, as a
+/// reader meets it: the ratio between the rectangle's most common colour
+/// (its background) and its 0.5 % of pixels farthest from it (the cores
+/// of the glyphs), with the number of pixels that differ from the
+/// background by a ratio of 3 or more (so that a blank rectangle cannot
+/// pass for legible text).
+fn text_contrast(shot: &image::RgbImage, rect: (u32, u32, u32, u32)) -> (f64, usize) {
+    let (x0, y0, w, h) = rect;
+    let mut counts = std::collections::HashMap::new();
+    let mut pixels = Vec::new();
+    for y in y0..(y0 + h).min(shot.height()) {
+        for x in x0..(x0 + w).min(shot.width()) {
+            let p = *shot.get_pixel(x, y);
+            *counts.entry(p.0).or_insert(0usize) += 1;
+            pixels.push(p);
+        }
+    }
+    let background = counts.into_iter().max_by_key(|&(_, n)| n).unwrap().0;
+    let lb = luminance(&image::Rgb(background));
+    let ratio = |l: f64| (l.max(lb) + 0.05) / (l.min(lb) + 0.05);
+    let mut ratios: Vec<f64> = pixels.iter().map(|p| ratio(luminance(p))).collect();
+    ratios.sort_by(f64::total_cmp);
+    let inked = ratios.iter().filter(|&&r| r >= 3.0).count();
+    let core = ratios[ratios.len() - 1 - ratios.len() / 200];
+    (core, inked)
+}
+
+/// Screenshots the page and checks every visible text block on it.
+async fn check_legible(browser: &Browser, page: &str, shots: &Path) {
+    let rects = browser
+        .js("return [...document.querySelectorAll('#page > *')]
+                .filter(e => !e.hidden && getComputedStyle(e).display !== 'none'
+                             && e.textContent.trim() !== '')
+                .map(e => { const r = e.getBoundingClientRect();
+                            return [r.left, r.top, r.width, r.height]; });")
+        .await;
+    let rects = rects.as_array().expect("rectangles").clone();
+    assert!(!rects.is_empty(), "{page}: no text on the page");
+    let png = browser.client.screenshot().await.unwrap();
+    std::fs::write(shots.join(format!("{page}.png")), &png).unwrap();
+    let shot = image::load_from_memory(&png).unwrap().to_rgb8();
+    for r in rects {
+        let v: Vec<u32> = r
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|n| n.as_f64().unwrap().max(0.0) as u32)
+            .collect();
+        // A page taller than the window starts at its top, where its
+        // scrolling starts: no text begins out of reach above it.
+        let top = r[1].as_f64().unwrap();
+        assert!(top >= 0.0, "{page}: text starts {top} px above the window");
+        let (contrast, inked) = text_contrast(&shot, (v[0], v[1], v[2], v[3]));
+        assert!(
+            contrast >= 7.0 && inked >= 30,
+            "{page}: text at {v:?} reads at {contrast:.2}:1 ({inked} inked pixels); \
+             expected at least 7:1 (screenshot {}/{page}.png)",
+            shots.display()
+        );
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn every_text_page_a_participant_meets_reads_at_seven_to_one_or_more() {
+    let _one = BROWSER_LOCK.lock().await;
+    let study = Study::shipped(9);
+    let server = Server::start(&study, 0, 1);
+    let browser = Browser::launch().await;
+    // TEXSEARCH_SHOTS_DIR keeps the screenshots, to look at them.
+    let shots = std::env::var_os("TEXSEARCH_SHOTS_DIR")
+        .map_or_else(|| study.dir.path().join("shots"), std::path::PathBuf::from);
+    std::fs::create_dir_all(&shots).unwrap();
+    let (_, token) = server.invitations[0].clone();
+    browser
+        .client
+        .goto(&server.url(&format!("/s/{token}")))
+        .await
+        .unwrap();
+    browser
+        .wait_until(
+            "document.body.dataset.state === 'start'",
+            "the start page",
+            Duration::from_secs(15),
+        )
+        .await;
+    check_legible(&browser, "start", &shots).await;
+    browser.click_element("#start-button").await;
+    browser
+        .wait_until(
+            "!!document.querySelector('#page input, #page select')",
+            "the participant form",
+            Duration::from_secs(15),
+        )
+        .await;
+    check_legible(&browser, "form", &shots).await;
+    browser
+        .fill_fields(&[("age", "12"), ("sex", "F"), ("handedness", "right")])
+        .await;
+    browser
+        .wait_until(
+            "!!document.getElementById('fields-error')",
+            "the refusal of age 12",
+            Duration::from_secs(15),
+        )
+        .await;
+    check_legible(&browser, "form-error", &shots).await;
+    browser
+        .fill_fields(&[("age", "23"), ("sex", "F"), ("handedness", "right")])
+        .await;
+    // Then every kind of screen of the session once: consent, the
+    // instructions, a target preview, practice feedback, a break, the end.
+    let mut seen = std::collections::BTreeSet::new();
+    let deadline = std::time::Instant::now() + Duration::from_secs(240);
+    loop {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the session never ended"
+        );
+        browser
+            .wait_until(
+                "window.texsearch.framesOfScreen > 2",
+                "frames of the screen",
+                Duration::from_secs(15),
+            )
+            .await;
+        let screen = browser.screen().await;
+        let kind = screen.split('-').next().unwrap_or("").to_string();
+        if [
+            "consent",
+            "instructions",
+            "preview",
+            "feedback",
+            "break",
+            "end",
+        ]
+        .contains(&kind.as_str())
+            && seen.insert(kind.clone())
+        {
+            check_legible(&browser, &kind, &shots).await;
+        }
+        if kind == "end" {
+            break;
+        }
+        let before = browser.js("return window.texsearch.screen.n;").await;
+        browser.answer().await;
+        browser
+            .wait_until(
+                &format!(
+                    "window.texsearch.screen.n !== {before} && window.texsearch.framesOfScreen > 0"
+                ),
+                "the next screen",
+                Duration::from_secs(15),
+            )
+            .await;
+    }
+    assert_eq!(seen.len(), 6, "{seen:?}");
+    browser.close().await;
+}
