@@ -896,3 +896,34 @@ fn a_device_given_as_data_is_a_one_line_error_not_an_abort() {
         "{stderr}"
     );
 }
+
+#[test]
+fn a_model_that_fits_every_trial_exactly_is_refused_not_tested() {
+    // Search times that are exactly subject + layout + condition effects
+    // (binary fractions, so the sums are exact): no error variance is left.
+    let conds = ["Original", "Blurry", "Blurrier", "Sharp", "Sharper"];
+    let mut rows = Vec::new();
+    for s in 0..6u32 {
+        for l in 0..5u32 {
+            let c = (s + l) % 5;
+            let rt = 2.0 + 0.25 * f64::from(s) + 0.125 * f64::from(l) + 0.5 * f64::from(c);
+            rows.push(format!("S{s},{l},L{l},{},{rt},1", conds[c as usize]));
+        }
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let data = write_csv(dir.path(), "exact.csv", &rows);
+    for model in [None, Some("lmm")] {
+        let mut args = vec!["analyze", data.to_str().unwrap(), "--out", "report"];
+        if let Some(m) = model {
+            args.extend(["--model", m]);
+        }
+        let out = texsearch(dir.path(), &args);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        // A one-line error, never a panic (exit 101) or F = inf.
+        assert_eq!(out.status.code(), Some(1), "{model:?}: {stderr}");
+        assert!(
+            stderr.contains("residual sum of squares is 0"),
+            "{model:?}: {stderr}"
+        );
+    }
+}

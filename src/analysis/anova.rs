@@ -86,6 +86,21 @@ pub enum ModelError {
         /// The condition of the example.
         condition: String,
     },
+    /// The model fits every trial exactly (e.g. every search time equal,
+    /// or equal within each subject and condition): there is no error
+    /// variance to test against.
+    #[error(
+        "the residual sum of squares is 0 (within rounding error: {residual_ss:.3e} of a total \
+         {total_ss:.3e}): the model fits every trial exactly, so no F test is defined; check \
+         that the search times were recorded (identical values are often a unit or export \
+         error)"
+    )]
+    NoResidualVariance {
+        /// Residual sum of squares.
+        residual_ss: f64,
+        /// Total sum of squares about the mean.
+        total_ss: f64,
+    },
     /// As many parameters as trials: nothing is left to estimate the error.
     #[error("no residual degrees of freedom: {n} trials and {rank} model parameters{hint}")]
     NoResidualDf {
@@ -97,6 +112,10 @@ pub enum ModelError {
         hint: &'static str,
     },
 }
+
+/// Below this share of the data's total sum of squares the residual sum of
+/// squares is taken as zero (rounding error of an exact fit).
+pub const RESIDUAL_SS_REL_TOLERANCE: f64 = 1e-10;
 
 fn earlier_names(terms: &[Term]) -> String {
     match terms {
@@ -192,6 +211,11 @@ pub fn f_upper_tail(f: f64, df1: f64, df2: f64) -> f64 {
     }
     if f.is_infinite() {
         return 0.0;
+    }
+    // statrs panics outside its domain; a degenerate fit's NaN or zero df
+    // gives NaN here, never an abort.
+    if !(df1 > 0.0 && df2 > 0.0 && df1.is_finite() && df2.is_finite()) {
+        return f64::NAN;
     }
     beta_reg(df2 / 2.0, df1 / 2.0, df2 / (df2 + df1 * f))
 }
@@ -298,6 +322,17 @@ pub fn anova(
     }
     let residual_ss = full.residual_ss(ds);
     let residual_df = n - rank;
+    // A model that fits every trial exactly leaves no error to test
+    // against: F would be infinite and p undefined (R's car::Anova refuses
+    // too). Within rounding error of the data's own spread counts as exact.
+    let mean = ds.y.iter().sum::<f64>() / n as f64;
+    let total_ss: f64 = ds.y.iter().map(|y| (y - mean) * (y - mean)).sum();
+    if !(residual_ss > RESIDUAL_SS_REL_TOLERANCE * total_ss) {
+        return Err(ModelError::NoResidualVariance {
+            residual_ss,
+            total_ss,
+        });
+    }
 
     // The sum of squares of a term as the last block of a fit in which it
     // follows exactly the terms it is adjusted for.

@@ -103,7 +103,8 @@ impl Emmeans {
 /// small values keep their precision.
 #[must_use]
 pub fn t_two_sided(t: f64, df: f64) -> f64 {
-    if t.is_nan() {
+    // statrs panics outside its domain: NaN for a degenerate fit instead.
+    if t.is_nan() || !(df > 0.0 && df.is_finite()) {
         return f64::NAN;
     }
     beta_reg(df / 2.0, 0.5, df / (df + t * t))

@@ -488,8 +488,13 @@ pub fn condition_hypothesis(xx: &[f64], p: usize) -> DMatrix<f64> {
 /// Upper tail of χ²(df) at x.
 #[must_use]
 pub fn chisq_upper_tail(x: f64, df: f64) -> f64 {
-    if x <= 0.0 {
+    if x.is_nan() || !(df > 0.0 && df.is_finite()) {
+        // statrs panics outside its domain: NaN for a degenerate fit.
+        f64::NAN
+    } else if x <= 0.0 {
         1.0
+    } else if x.is_infinite() {
+        0.0
     } else {
         gamma_ur(df / 2.0, x / 2.0)
     }
