@@ -112,6 +112,66 @@ pub fn sync_folder(folder: &Path) -> Result<(), AtomicError> {
         .map_err(AtomicError::new("syncing folder", folder))
 }
 
+/// Length of the random part tempfile puts in a temporary's name.
+const TEMPORARY_RANDOM_CHARS: usize = 6;
+
+/// Whether `file_name` is a temporary that [`write_file`] or
+/// [`write_files`] makes for `name`: `.<name>.<6 letters or digits>.tmp`.
+fn is_temporary_of(file_name: &str, name: &str) -> bool {
+    file_name
+        .strip_prefix(&format!(".{name}."))
+        .and_then(|rest| rest.strip_suffix(".tmp"))
+        .is_some_and(|random| {
+            random.len() == TEMPORARY_RANDOM_CHARS
+                && random.chars().all(|c| c.is_ascii_alphanumeric())
+        })
+}
+
+/// Removes the temporaries of `path` that a write killed between creating
+/// and renaming one left behind (a SIGKILL, a power cut): the files beside
+/// it named as [`write_file`] names its temporaries, last modified more
+/// than `older_than` ago (a live write holds its temporary for
+/// milliseconds). Nothing else is touched. Returns the files removed.
+///
+/// # Errors
+/// The folder cannot be listed, or a stale temporary cannot be removed.
+pub fn remove_stale_temporaries(
+    path: &Path,
+    older_than: std::time::Duration,
+) -> Result<Vec<PathBuf>, AtomicError> {
+    let folder = folder_of(path);
+    let name = file_name_of(path);
+    let entries = match std::fs::read_dir(folder) {
+        Ok(entries) => entries,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(e) => return Err(AtomicError::new("listing", folder)(e)),
+    };
+    let mut removed = Vec::new();
+    for entry in entries {
+        let entry = entry.map_err(AtomicError::new("listing", folder))?;
+        let file_name = entry.file_name();
+        if !file_name
+            .to_str()
+            .is_some_and(|f| is_temporary_of(f, &name))
+        {
+            continue;
+        }
+        let stale = entry
+            .metadata()
+            .ok()
+            .filter(std::fs::Metadata::is_file)
+            .and_then(|m| m.modified().ok())
+            .and_then(|t| t.elapsed().ok())
+            .is_some_and(|age| age > older_than);
+        if stale {
+            let temp = entry.path();
+            std::fs::remove_file(&temp).map_err(AtomicError::new("removing", &temp))?;
+            removed.push(temp);
+        }
+    }
+    Ok(removed)
+}
+
 /// Replaces `path` with `bytes` atomically (creating its folder).
 ///
 /// # Errors
@@ -371,6 +431,45 @@ fn remove_stale_siblings(destination: &Path) -> Result<Vec<PathBuf>, AtomicError
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn only_stale_temporaries_of_the_file_are_removed() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("participants.tsv");
+        let old = std::time::SystemTime::now() - std::time::Duration::from_secs(3600);
+        let make = |name: &str, modified: std::time::SystemTime| {
+            let f = File::create(dir.path().join(name)).unwrap();
+            f.set_modified(modified).unwrap();
+        };
+        make(".participants.tsv.Ab3xYz.tmp", old); // killed mid-write: stale
+        make(".participants.tsv.Qw8rTy.tmp", std::time::SystemTime::now()); // live
+        make(".participants.tsv.notes.tmp", old); // not a name we make
+        make(".other.tsv.Ab3xYz.tmp", old); // another file's
+        make("participants.tsv.bak", old);
+        let removed = remove_stale_temporaries(&path, std::time::Duration::from_secs(60)).unwrap();
+        assert_eq!(removed, [dir.path().join(".participants.tsv.Ab3xYz.tmp")]);
+        let mut left: Vec<String> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().into_string().unwrap())
+            .collect();
+        left.sort();
+        assert_eq!(
+            left,
+            [
+                ".other.tsv.Ab3xYz.tmp",
+                ".participants.tsv.Qw8rTy.tmp",
+                ".participants.tsv.notes.tmp",
+                "participants.tsv.bak"
+            ]
+        );
+        // A folder that does not exist yet holds nothing to remove.
+        let nowhere = dir.path().join("no/such/file");
+        assert!(
+            remove_stale_temporaries(&nowhere, std::time::Duration::ZERO)
+                .unwrap()
+                .is_empty()
+        );
+    }
 
     fn names(dir: &Path) -> Vec<String> {
         let mut v: Vec<String> = std::fs::read_dir(dir)

@@ -673,3 +673,22 @@ async fn the_data_zip_needs_the_admin_token_and_holds_the_session_files() {
         "the admin token's hash stays out"
     );
 }
+
+#[tokio::test]
+async fn the_temporaries_of_an_enrolment_killed_half_way_are_removed_at_start() {
+    let study = Study::new(3, "");
+    let online = study.data_dir().join("online");
+    std::fs::create_dir_all(&online).unwrap();
+    let old = std::time::SystemTime::now() - std::time::Duration::from_secs(600);
+    for name in [".participants.tsv.Zq81kP.tmp", ".participants.tsv.mine"] {
+        let f = std::fs::File::create(online.join(name)).unwrap();
+        f.set_modified(old).unwrap();
+    }
+    let server = Server::start(&study, 0, 1);
+    // The server enrolled its invitation (the registry is written) and
+    // removed the killed write's temporary, and nothing else.
+    assert!(online.join("participants.tsv").is_file());
+    assert!(!online.join(".participants.tsv.Zq81kP.tmp").exists());
+    assert!(online.join(".participants.tsv.mine").exists());
+    drop(server);
+}

@@ -327,7 +327,7 @@ pub fn anova(
     // too). Within rounding error of the data's own spread counts as exact.
     let mean = ds.y.iter().sum::<f64>() / n as f64;
     let total_ss: f64 = ds.y.iter().map(|y| (y - mean) * (y - mean)).sum();
-    if !(residual_ss > RESIDUAL_SS_REL_TOLERANCE * total_ss) {
+    if residual_ss.is_nan() || residual_ss <= RESIDUAL_SS_REL_TOLERANCE * total_ss {
         return Err(ModelError::NoResidualVariance {
             residual_ss,
             total_ss,

@@ -10,7 +10,8 @@
 //! participants fill the latin square's rotation in turn.
 //!
 //! The file is rewritten atomically ([`crate::atomic::write_file`]) on every
-//! enrolment, before the token is handed out.
+//! enrolment, before the token is handed out; the temporaries of writes
+//! killed half-way are removed when the registry is opened.
 
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
@@ -25,6 +26,8 @@ pub const DEFAULT_ID_PARAMS: [&str; 3] = ["PROLIFIC_PID", "STUDY_ID", "SESSION_I
 pub const REGISTRY_FILE: &str = "online/participants.tsv";
 /// Longest recruitment value accepted, bytes.
 pub const MAX_PARAM_BYTES: usize = 128;
+/// Age after which a temporary of the registry file is a killed write's.
+const STALE_TEMPORARY_AGE: std::time::Duration = std::time::Duration::from_secs(60);
 /// Most participants one registry holds.
 pub const MAX_PARTICIPANTS: usize = 100_000;
 
@@ -126,6 +129,10 @@ impl Registry {
         hash_params: bool,
     ) -> Result<Registry, RegistryError> {
         let path = data_dir.join(REGISTRY_FILE);
+        // A server killed mid-enrolment leaves its temporary behind; a live
+        // write holds its temporary for milliseconds, so one older than a
+        // minute is a killed write's.
+        atomic::remove_stale_temporaries(&path, STALE_TEMPORARY_AGE)?;
         let mut id_params: Vec<String> = DEFAULT_ID_PARAMS.iter().map(|s| s.to_string()).collect();
         for p in extra_params {
             if !id_params.contains(p) {
