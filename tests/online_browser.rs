@@ -29,6 +29,37 @@ fn trials(study: &Study, subject: &str) -> Vec<String> {
     column(&study.csv(subject), "trial")
 }
 
+/// Opens the participant's link and waits for the start page.
+async fn open_start_page(browser: &Browser, server: &Server, token: &str) {
+    browser
+        .client
+        .goto(&server.url(&format!("/s/{token}")))
+        .await
+        .unwrap();
+    browser
+        .wait_until(
+            "document.body.dataset.state === 'start'",
+            "the start page",
+            Duration::from_secs(15),
+        )
+        .await;
+}
+
+/// Fills the participant form with an age out of range and waits for the
+/// refusal naming the field.
+async fn give_age_12(browser: &Browser) {
+    browser
+        .fill_fields(&[("age", "12"), ("sex", "F"), ("handedness", "right")])
+        .await;
+    browser
+        .wait_until(
+            "!!document.getElementById('fields-error')",
+            "the refusal of age 12",
+            Duration::from_secs(15),
+        )
+        .await;
+}
+
 fn validator() -> std::path::PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("tools/bids-validator/node_modules/.bin/bids-validator")
@@ -42,30 +73,10 @@ async fn the_shipped_experiment_clicked_through_is_recorded_analysed_and_exports
     let server = Server::start(&study, 0, 1);
     let browser = Browser::launch().await;
     let (subject, token) = server.invitations[0].clone();
-    browser
-        .client
-        .goto(&server.url(&format!("/s/{token}")))
-        .await
-        .unwrap();
-    browser
-        .wait_until(
-            "document.body.dataset.state === 'start'",
-            "the start page",
-            Duration::from_secs(15),
-        )
-        .await;
+    open_start_page(&browser, &server, &token).await;
     browser.click_element("#start-button").await;
     // A wrong value is refused with the field named; then the form again.
-    browser
-        .fill_fields(&[("age", "12"), ("sex", "F"), ("handedness", "right")])
-        .await;
-    browser
-        .wait_until(
-            "!!document.getElementById('fields-error')",
-            "the refusal of age 12",
-            Duration::from_secs(15),
-        )
-        .await;
+    give_age_12(&browser).await;
     let error = browser
         .js("return document.getElementById('fields-error').textContent;")
         .await;
@@ -586,18 +597,7 @@ async fn every_text_page_a_participant_meets_reads_at_seven_to_one_or_more() {
         .map_or_else(|| study.dir.path().join("shots"), std::path::PathBuf::from);
     std::fs::create_dir_all(&shots).unwrap();
     let (_, token) = server.invitations[0].clone();
-    browser
-        .client
-        .goto(&server.url(&format!("/s/{token}")))
-        .await
-        .unwrap();
-    browser
-        .wait_until(
-            "document.body.dataset.state === 'start'",
-            "the start page",
-            Duration::from_secs(15),
-        )
-        .await;
+    open_start_page(&browser, &server, &token).await;
     check_legible(&browser, "start", &shots).await;
     browser.click_element("#start-button").await;
     browser
@@ -608,16 +608,7 @@ async fn every_text_page_a_participant_meets_reads_at_seven_to_one_or_more() {
         )
         .await;
     check_legible(&browser, "form", &shots).await;
-    browser
-        .fill_fields(&[("age", "12"), ("sex", "F"), ("handedness", "right")])
-        .await;
-    browser
-        .wait_until(
-            "!!document.getElementById('fields-error')",
-            "the refusal of age 12",
-            Duration::from_secs(15),
-        )
-        .await;
+    give_age_12(&browser).await;
     check_legible(&browser, "form-error", &shots).await;
     browser
         .fill_fields(&[("age", "23"), ("sex", "F"), ("handedness", "right")])

@@ -682,7 +682,7 @@ impl Experiment {
         }
         if let Some(consent) = &experiment.definition.consent {
             let file = experiment.base_dir().join(&consent.text_file);
-            let text = read_bounded_text(&file, MAX_CONSENT_BYTES).map_err(|message| {
+            let text = crate::bounded::read_text(&file, MAX_CONSENT_BYTES).map_err(|message| {
                 DefinitionError::Invalid {
                     path: experiment.path.clone(),
                     key: "consent.text_file",
@@ -976,12 +976,6 @@ pub const BUILTIN_STIMULUS_SET: &str = "builtin";
 pub const MAX_PRACTICE_TRIALS: usize = 50;
 /// The consent text may be at most this long.
 pub const MAX_CONSENT_BYTES: u64 = 256 * 1024;
-
-/// Reads a UTF-8 text file of at most `max_bytes`: a regular file only,
-/// the bound applied to what is read (a `/proc` file reports no length).
-fn read_bounded_text(path: &Path, max_bytes: u64) -> Result<String, String> {
-    crate::bounded::read_text(path, max_bytes)
-}
 
 impl Experiment {
     /// The main-trial layouts and the practice layouts of this experiment
