@@ -5,13 +5,10 @@
 
 use std::path::{Path, PathBuf};
 
-use texsearch::condition::Condition;
 use texsearch::experiment::definition::{Experiment, StimulusSet};
 use texsearch::experiment::trial::{Action, Event, Geometry, Key, Rect, Screen};
 use texsearch::experiment::Session;
-use texsearch::stimuli::manifest::{
-    ImageEntry, LayoutEntry, Manifest, Region, Transform, MANIFEST_FILE,
-};
+use texsearch::stimuli::manifest::{Manifest, Region};
 
 /// Stimulus width of the fixture set.
 pub const WIDTH_PX: u32 = 64;
@@ -30,71 +27,24 @@ pub fn target(i: usize) -> Region {
     ])
 }
 
+#[path = "../fake_set/mod.rs"]
+mod fake_set;
+#[allow(unused_imports)]
+pub use fake_set::sha256;
+
 /// Writes a stimulus set of `layouts` layouts (ids `L01`, `L02`, ...) with
-/// tiny grey PNGs and a manifest into `dir`.
+/// tiny uniformly grey PNGs (a grey of its own per image) and a manifest
+/// into `dir`.
 pub fn write_stimulus_set(dir: &Path, layouts: usize) -> Manifest {
-    std::fs::create_dir_all(dir).unwrap();
-    let mut manifest = Manifest {
-        generator: "texsearch tests".into(),
+    fake_set::FakeSet {
         width_px: WIDTH_PX,
         height_px: HEIGHT_PX,
-        seed: 1,
-        layouts: vec![],
-        images: vec![],
-        layouts_file: None,
-    };
-    for i in 0..layouts {
-        let id = format!("L{:02}", i + 1);
-        manifest.layouts.push(LayoutEntry {
-            id: id.clone(),
-            source: format!("builtin:test{i}"),
-            seed: i as u64,
-            target: target(i),
-            distractors: vec![],
-            transform: Transform {
-                scale: 1.0,
-                offset_x_px: 0.0,
-                offset_y_px: 0.0,
-            },
-            parameters: Default::default(),
-            texture_contrast: Default::default(),
-            target_preview: None,
-            source_sha256: None,
-            photo_area: None,
-            practice: false,
-            contact_sheet: None,
-        });
-        for (k, condition) in Condition::ALL.into_iter().enumerate() {
-            let file = format!("{id}_{condition}.png");
-            let grey = (i * 5 + k) as u8;
-            let img = image::GrayImage::from_pixel(WIDTH_PX, HEIGHT_PX, image::Luma([grey]));
-            img.save(dir.join(&file)).unwrap();
-            let bytes = std::fs::read(dir.join(&file)).unwrap();
-            manifest.images.push(ImageEntry {
-                layout: id.clone(),
-                condition,
-                file,
-                sha256: sha256(&bytes),
-                target: target(i),
-                clipped: None,
-            });
-        }
+        generator: "texsearch tests",
+        target,
+        grey: |i, k, _, _| (i * 5 + k) as u8,
+        preview_margin_px: None,
     }
-    std::fs::write(
-        dir.join(MANIFEST_FILE),
-        serde_json::to_string_pretty(&manifest).unwrap(),
-    )
-    .unwrap();
-    manifest
-}
-
-/// SHA-256 hex, computed independently of the library.
-pub fn sha256(bytes: &[u8]) -> String {
-    use sha2::Digest;
-    sha2::Sha256::digest(bytes)
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect()
+    .write(dir, layouts)
 }
 
 /// A temporary lab: a stimulus set and an experiment file beside it.

@@ -7,10 +7,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use texsearch::condition::Condition;
-use texsearch::stimuli::manifest::{
-    ImageEntry, LayoutEntry, Manifest, Region, Transform, MANIFEST_FILE,
-};
+use texsearch::stimuli::manifest::{Manifest, Region};
 
 /// Stimulus size of the fixture set.
 pub const WIDTH_PX: u32 = 320;
@@ -40,113 +37,39 @@ pub fn centre(region: &Region) -> (f64, f64) {
 /// layout and condition has its own pattern.
 pub fn pattern(width_px: u32, height_px: u32, seed: u32) -> image::GrayImage {
     image::GrayImage::from_fn(width_px, height_px, |x, y| {
-        let v = (x.wrapping_mul(37) ^ y.wrapping_mul(101)).wrapping_add(seed.wrapping_mul(53));
-        image::Luma([(v % 256) as u8])
+        image::Luma([pattern_grey(x, y, seed)])
     })
 }
 
-/// Writes a stimulus set of `layouts` layouts (`L01`, ...) into `dir`.
-pub fn write_stimulus_set(dir: &Path, layouts: usize) -> Manifest {
-    std::fs::create_dir_all(dir).unwrap();
-    let mut manifest = Manifest {
-        generator: "texsearch present tests".into(),
-        width_px: WIDTH_PX,
-        height_px: HEIGHT_PX,
-        seed: 1,
-        layouts: vec![],
-        images: vec![],
-        layouts_file: None,
-    };
-    for i in 0..layouts {
-        let id = format!("L{:02}", i + 1);
-        manifest.layouts.push(LayoutEntry {
-            id: id.clone(),
-            source: format!("builtin:test{i}"),
-            seed: i as u64,
-            target: target(i),
-            distractors: vec![],
-            transform: Transform {
-                scale: 1.0,
-                offset_x_px: 0.0,
-                offset_y_px: 0.0,
-            },
-            parameters: Default::default(),
-            texture_contrast: Default::default(),
-            target_preview: Some(write_preview(dir, &id, i)),
-            source_sha256: None,
-            photo_area: None,
-            practice: false,
-            contact_sheet: None,
-        });
-        for (k, condition) in Condition::ALL.into_iter().enumerate() {
-            let file = format!("{id}_{condition}.png");
-            pattern(WIDTH_PX, HEIGHT_PX, (i * 5 + k) as u32)
-                .save(dir.join(&file))
-                .unwrap();
-            let bytes = std::fs::read(dir.join(&file)).unwrap();
-            manifest.images.push(ImageEntry {
-                layout: id.clone(),
-                condition,
-                file,
-                sha256: sha256(&bytes),
-                target: target(i),
-                clipped: None,
-            });
-        }
-    }
-    std::fs::write(
-        dir.join(MANIFEST_FILE),
-        serde_json::to_string_pretty(&manifest).unwrap(),
-    )
-    .unwrap();
-    manifest
+/// [`pattern`]'s grey level at `(x, y)`.
+pub fn pattern_grey(x: u32, y: u32, seed: u32) -> u8 {
+    let v = (x.wrapping_mul(37) ^ y.wrapping_mul(101)).wrapping_add(seed.wrapping_mul(53));
+    (v % 256) as u8
 }
+
+#[path = "../fake_set/mod.rs"]
+mod fake_set;
+#[allow(unused_imports)]
+pub use fake_set::sha256;
 
 /// Margin of a target preview around the target, as `texsearch generate`
 /// cuts it.
 pub const PREVIEW_MARGIN_PX: u32 = texsearch::stimuli::generate::PREVIEW_MARGIN_PX as u32;
 
-/// Writes layout `i`'s target preview as `texsearch generate` makes it:
-/// the target's box plus [`PREVIEW_MARGIN_PX`] cut out of the Original,
-/// grey 128 outside the (square) target.
-fn write_preview(dir: &Path, id: &str, i: usize) -> texsearch::stimuli::manifest::FileEntry {
-    let k = Condition::ALL
-        .iter()
-        .position(|&c| c == Condition::Original)
-        .unwrap();
-    let original = pattern(WIDTH_PX, HEIGHT_PX, (i * 5 + k) as u32);
-    let b = target(i).bbox;
-    let m = PREVIEW_MARGIN_PX;
-    let (x0, y0) = (b.x0 as u32 - m, b.y0 as u32 - m);
-    let side = (b.x1 - b.x0) as u32 + 2 * m;
-    let preview = image::GrayImage::from_fn(side, side, |x, y| {
-        let (sx, sy) = (x0 + x, y0 + y);
-        let inside = f64::from(sx) >= b.x0
-            && f64::from(sx) < b.x1
-            && f64::from(sy) >= b.y0
-            && f64::from(sy) < b.y1;
-        if inside {
-            *original.get_pixel(sx, sy)
-        } else {
-            image::Luma([128])
-        }
-    });
-    let file = format!("{id}_target.png");
-    preview.save(dir.join(&file)).unwrap();
-    let bytes = std::fs::read(dir.join(&file)).unwrap();
-    texsearch::stimuli::manifest::FileEntry {
-        file,
-        sha256: sha256(&bytes),
+/// Writes a stimulus set of `layouts` layouts (`L01`, ...) into `dir`,
+/// with the target previews `texsearch generate` makes: the target's box
+/// plus [`PREVIEW_MARGIN_PX`] cut out of the Original, grey 128 outside the
+/// (square) target.
+pub fn write_stimulus_set(dir: &Path, layouts: usize) -> Manifest {
+    fake_set::FakeSet {
+        width_px: WIDTH_PX,
+        height_px: HEIGHT_PX,
+        generator: "texsearch present tests",
+        target,
+        grey: |i, k, x, y| pattern_grey(x, y, (i * 5 + k) as u32),
+        preview_margin_px: Some(PREVIEW_MARGIN_PX),
     }
-}
-
-/// SHA-256 hex, computed independently of the library.
-pub fn sha256(bytes: &[u8]) -> String {
-    use sha2::Digest;
-    sha2::Sha256::digest(bytes)
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect()
+    .write(dir, layouts)
 }
 
 /// A temporary lab: a stimulus set and an experiment file beside it.
