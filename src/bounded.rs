@@ -1,6 +1,7 @@
-//! Bounded reads of the files a user names (photographs, layouts files,
-//! consent texts, preview images, stimulus images): only regular files,
-//! and never more than a stated number of bytes.
+//! Bounded reads of the files a user names or hands over (photographs,
+//! layouts files, experiment files, consent texts, preview images,
+//! manifests, stimulus images): only regular files, and never more than a
+//! stated number of bytes. The one reader of such files.
 //!
 //! A length taken from the file system is not a bound: `/proc` files report
 //! 0 bytes, `/dev/zero` never ends and a FIFO blocks the reader until
@@ -29,34 +30,42 @@ use std::path::Path;
 /// file cannot be opened or read, is not a regular file, or holds more than
 /// `max_bytes`.
 pub fn read_file(path: &Path, max_bytes: u64) -> Result<Vec<u8>, String> {
-    let not_regular = || "not a regular file".to_string();
-    if !std::fs::metadata(path)
-        .map_err(|e| e.to_string())?
-        .is_file()
-    {
+    read(path, max_bytes).map_err(|e| e.to_string())
+}
+
+/// [`read_file`] for callers whose errors carry an [`std::io::Error`]: a
+/// missing file stays [`std::io::ErrorKind::NotFound`]; the refusals of
+/// this module are [`std::io::ErrorKind::InvalidData`] with the words of
+/// [`read_file`].
+///
+/// # Errors
+/// As [`read_file`].
+pub fn read(path: &Path, max_bytes: u64) -> std::io::Result<Vec<u8>> {
+    let refuse = |message: String| std::io::Error::new(std::io::ErrorKind::InvalidData, message);
+    let not_regular = || refuse("not a regular file".to_string());
+    if !std::fs::metadata(path)?.is_file() {
         return Err(not_regular());
     }
-    let file = std::fs::File::open(path).map_err(|e| e.to_string())?;
-    let meta = file.metadata().map_err(|e| e.to_string())?;
+    let file = std::fs::File::open(path)?;
+    let meta = file.metadata()?;
     if !meta.is_file() {
         return Err(not_regular());
     }
     let mut bytes = Vec::new();
     file.take(max_bytes.saturating_add(1))
-        .read_to_end(&mut bytes)
-        .map_err(|e| e.to_string())?;
+        .read_to_end(&mut bytes)?;
     if bytes.len() as u64 > max_bytes {
-        return Err(format!("larger than {max_bytes} bytes"));
+        return Err(refuse(format!("larger than {max_bytes} bytes")));
     }
     // A file on disk holds the bytes its size says; a /proc or /sys file
     // reports 0 (or a page) and holds whatever the kernel makes of it.
     if bytes.len() as u64 != meta.len() {
-        return Err(format!(
+        return Err(refuse(format!(
             "not a file on disk (its size is given as {} bytes but {} were read: a /proc or \
              /sys file, or one written to while it was read)",
             meta.len(),
             bytes.len()
-        ));
+        )));
     }
     Ok(bytes)
 }
@@ -85,6 +94,14 @@ mod tests {
         std::fs::write(&path, [0u8; 10]).unwrap();
         assert_eq!(read_file(&path, 10).unwrap().len(), 10);
         assert_eq!(read_file(&path, 9).unwrap_err(), "larger than 9 bytes");
+        assert_eq!(
+            read(&dir.path().join("gone"), 9).unwrap_err().kind(),
+            std::io::ErrorKind::NotFound
+        );
+        assert_eq!(
+            read(Path::new("/dev/zero"), 9).unwrap_err().kind(),
+            std::io::ErrorKind::InvalidData
+        );
         std::fs::write(&path, [0xff, 0xfe]).unwrap();
         assert!(read_text(&path, 10).unwrap_err().contains("not UTF-8"));
     }

@@ -1,7 +1,10 @@
 //! Reading images as grey levels and writing 8-bit grey PNGs.
 //!
-//! Every image the program reads (photographs, masks, `emphasize`'s input)
-//! goes through [`read_luma`], which applies [`ReadLimits`] before any pixel
+//! Every image the program reads goes through here: photographs, masks
+//! and `emphasize`'s input through [`read_luma`]; the stimulus set's own
+//! 8-bit grey PNGs (stimuli, target previews), read and hash-checked by
+//! [`crate::stimuli::set::verify_file`], through [`decode_grey8_png`].
+//! [`read_luma`] applies [`ReadLimits`] before any pixel
 //! is decoded (so a tiny file that claims 20000×20000 pixels is a one-line
 //! error, not an allocation abort) and honours the EXIF orientation of
 //! JPEGs (phone photographs are mostly stored rotated, with a tag).
@@ -173,6 +176,49 @@ pub fn read_luma_hashed(path: &Path, limits: &ReadLimits) -> Result<(Plane, Stri
     let mut image = DynamicImage::from_decoder(decoder).map_err(|e| read_error(e.to_string()))?;
     image.apply_orientation(orientation);
     Ok((luma(&image), sha256))
+}
+
+/// An 8-bit grey image: `width_px × height_px` grey levels, row-major, no
+/// padding.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct GreyImage {
+    /// Width in pixels.
+    pub width_px: u32,
+    /// Height in pixels.
+    pub height_px: u32,
+    /// The grey levels.
+    pub pixels: Vec<u8>,
+}
+
+/// Decodes `bytes`, the content of `path`, as an 8-bit grey PNG — what
+/// every image of a stimulus set is ([`write_gray_png`] wrote it) — within
+/// the default [`ReadLimits`]. The caller read the bytes (bounded) and
+/// checked their hash; any other kind of image is refused, not converted.
+///
+/// # Errors
+/// [`ImageIoError::Read`] naming the file: not a PNG, not 8-bit grey, or
+/// larger than the limits.
+pub fn decode_grey8_png(path: &Path, bytes: &[u8]) -> Result<GreyImage, ImageIoError> {
+    let read_error = |message: String| ImageIoError::Read {
+        path: path.to_path_buf(),
+        message,
+    };
+    let mut reader = ImageReader::with_format(std::io::Cursor::new(bytes), image::ImageFormat::Png);
+    reader.limits(ReadLimits::default().decoder_limits());
+    let decoded = reader
+        .decode()
+        .map_err(|e| read_error(format!("not a readable PNG: {e}")))?;
+    let DynamicImage::ImageLuma8(grey) = decoded else {
+        return Err(read_error(format!(
+            "{:?} pixels; the images of a stimulus set are 8-bit greyscale",
+            decoded.color()
+        )));
+    };
+    Ok(GreyImage {
+        width_px: grey.width(),
+        height_px: grey.height(),
+        pixels: grey.into_raw(),
+    })
 }
 
 /// Luma of a decoded image, grey levels 0–255.

@@ -676,17 +676,18 @@ fn scanpaths(
         let image = crate::stimuli::set::verify_file(&dir, &entry.file, &entry.sha256)
             .map_err(|e| e.to_string())
             .and_then(|bytes| {
-                image::load_from_memory_with_format(&bytes, image::ImageFormat::Png)
-                    .map_err(|e| format!("{}: {e}", dir.join(&entry.file).display()))
+                crate::imageio::decode_grey8_png(&dir.join(&entry.file), &bytes)
+                    .map_err(|e| e.to_string())
             });
         let gray = match image {
-            Ok(img) if img.width() == width && img.height() == height => img.to_luma8(),
+            Ok(img) if img.width_px == width && img.height_px == height => {
+                image::GrayImage::from_raw(width, height, img.pixels)
+                    .expect("a decoded image holds its pixels")
+            }
             Ok(img) => {
                 skipped.push(format!(
                     "{layout} ({} is {}×{}, the sessions' stimuli {width}×{height})",
-                    entry.file,
-                    img.width(),
-                    img.height()
+                    entry.file, img.width_px, img.height_px
                 ));
                 continue;
             }

@@ -7,6 +7,7 @@ use std::path::Path;
 
 use super::PresentError;
 use crate::experiment::definition::StimulusSet;
+use crate::imageio::{decode_grey8_png, ImageIoError};
 use crate::stimuli::set::{verify_file, VerifyError};
 
 /// One decoded stimulus: 8-bit grey pixels, row-major, no padding.
@@ -91,17 +92,12 @@ pub fn preview_image(stimuli: &StimulusSet, layout: &str) -> Result<StimulusImag
     let entry = stimuli.target_preview(layout)?;
     let path = stimuli.dir.join(&entry.file);
     let bytes = verify_file(&stimuli.dir, &entry.file, &entry.sha256).map_err(verify_error)?;
-    let decoded = image::load_from_memory_with_format(&bytes, image::ImageFormat::Png)
-        .map_err(|e| PresentError::ImageFormat {
-            path: path.clone(),
-            message: format!("not a readable PNG: {e}"),
-        })?
-        .into_luma8();
+    let decoded = decode_grey8_png(&path, &bytes).map_err(format_error)?;
     Ok(StimulusImage {
         file: preview_key(layout),
-        width_px: decoded.width(),
-        height_px: decoded.height(),
-        pixels: decoded.into_raw(),
+        width_px: decoded.width_px,
+        height_px: decoded.height_px,
+        pixels: decoded.pixels,
     })
 }
 
@@ -124,6 +120,20 @@ fn verify_error(e: VerifyError) -> PresentError {
     }
 }
 
+/// The presenter's error for an image that is not an 8-bit grey PNG.
+fn format_error(e: ImageIoError) -> PresentError {
+    let whole = e.to_string();
+    match e {
+        ImageIoError::Read { path, message } | ImageIoError::Write { path, message } => {
+            PresentError::ImageFormat { path, message }
+        }
+        ImageIoError::TooLarge { path, .. } => PresentError::ImageFormat {
+            path,
+            message: whole,
+        },
+    }
+}
+
 /// Decodes `bytes` as an 8-bit grey PNG of exactly `width_px × height_px`.
 fn decode_grey(
     path: &Path,
@@ -131,26 +141,17 @@ fn decode_grey(
     width_px: u32,
     height_px: u32,
 ) -> Result<Vec<u8>, PresentError> {
-    let format_error = |message: String| PresentError::ImageFormat {
-        path: path.to_path_buf(),
-        message,
-    };
-    let decoded = image::load_from_memory_with_format(bytes, image::ImageFormat::Png)
-        .map_err(|e| format_error(format!("not a readable PNG: {e}")))?;
-    let image::DynamicImage::ImageLuma8(grey) = decoded else {
-        return Err(format_error(format!(
-            "{:?} pixels; stimuli must be 8-bit greyscale",
-            decoded.color()
-        )));
-    };
-    if grey.dimensions() != (width_px, height_px) {
-        return Err(format_error(format!(
-            "{}×{} px, the manifest says {width_px}×{height_px}",
-            grey.width(),
-            grey.height()
-        )));
+    let grey = decode_grey8_png(path, bytes).map_err(format_error)?;
+    if (grey.width_px, grey.height_px) != (width_px, height_px) {
+        return Err(PresentError::ImageFormat {
+            path: path.to_path_buf(),
+            message: format!(
+                "{}×{} px, the manifest says {width_px}×{height_px}",
+                grey.width_px, grey.height_px
+            ),
+        });
     }
-    Ok(grey.into_raw())
+    Ok(grey.pixels)
 }
 
 #[cfg(test)]

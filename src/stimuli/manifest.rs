@@ -248,13 +248,17 @@ pub enum ManifestError {
     },
 }
 
+/// Largest `manifest.json` read, bytes: some 100,000 layouts' entries.
+pub const MAX_MANIFEST_BYTES: u64 = 256 << 20;
+
 impl Manifest {
     /// Reads and checks `manifest.json` at `path`.
     pub fn read(path: &Path) -> Result<Manifest, ManifestError> {
-        let bytes = std::fs::read(path).map_err(|source| ManifestError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        let bytes =
+            crate::bounded::read(path, MAX_MANIFEST_BYTES).map_err(|source| ManifestError::Io {
+                path: path.to_path_buf(),
+                source,
+            })?;
         Manifest::parse(path, &bytes)
     }
 

@@ -15,7 +15,6 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
-use std::io::Read;
 use std::path::{Path, PathBuf};
 
 use crate::condition::Condition;
@@ -129,7 +128,8 @@ impl StimulusSet {
     /// manifest; [`SetError::Incomplete`] naming what is missing.
     pub fn open(dir: &Path, layouts: Option<&[String]>) -> Result<StimulusSet, SetError> {
         let manifest_path = dir.join(MANIFEST_FILE);
-        let bytes = match std::fs::read(&manifest_path) {
+        let bytes = match crate::bounded::read(&manifest_path, super::manifest::MAX_MANIFEST_BYTES)
+        {
             Ok(bytes) => bytes,
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
                 return Err(SetError::Missing {
@@ -200,15 +200,7 @@ pub fn verify_file(dir: &Path, file: &str, sha256: &str) -> Result<Vec<u8>, Veri
         path: path.clone(),
         error,
     };
-    let mut bytes = Vec::new();
-    std::fs::File::open(&path)
-        .and_then(|f| f.take(MAX_IMAGE_FILE_BYTES + 1).read_to_end(&mut bytes))
-        .map_err(read_error)?;
-    if bytes.len() as u64 > MAX_IMAGE_FILE_BYTES {
-        return Err(read_error(std::io::Error::other(format!(
-            "larger than {MAX_IMAGE_FILE_BYTES} bytes"
-        ))));
-    }
+    let bytes = crate::bounded::read(&path, MAX_IMAGE_FILE_BYTES).map_err(read_error)?;
     let found = sha256_hex(&bytes);
     if found != sha256 {
         return Err(VerifyError::Changed {
