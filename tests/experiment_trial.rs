@@ -405,3 +405,156 @@ fn clicks_map_through_a_scaled_stimulus_rectangle() {
     // Native on a smaller screen is refused.
     assert!(Rect::for_stimulus(&native, 800, 600, 1024, 768).is_err());
 }
+
+/// Every screen of a session with every optional page, with the machine as
+/// it stands when that screen is up and drawn.
+fn every_screen_of_a_full_session() -> Vec<(Screen, TrialMachine, u64)> {
+    use texsearch::experiment::definition::PreviewShow;
+    use texsearch::experiment::flow::FlowPlan;
+    let mut planned = trials(4);
+    planned[0].practice = true;
+    let flow = FlowPlan {
+        consent_paragraphs: 3,
+        preview: PreviewShow::EveryTrial,
+        feedback: true,
+        break_every_trials: 2,
+        break_min_ns: 1_000 * MS,
+        ..FlowPlan::default()
+    };
+    let mut m = TrialMachine::new(
+        CalibrationSettings {
+            dot_radius_px: 5.0,
+            click_tolerance_px: 10.0,
+            warp_cursor: false,
+        },
+        settings(ResponsePolicy::UntilHit),
+        geometry(),
+        planned.clone(),
+        0,
+    )
+    .with_flow(flow, true);
+    let (cx, cy) = geometry().centre();
+    let mut seen = Vec::new();
+    let mut t_ms = 0;
+    let mut screen = shows(&m.start()).pop().unwrap();
+    let mut paused = false;
+    while screen != Screen::End {
+        t_ms += 2_000;
+        frame(&mut m, t_ms);
+        seen.push((screen.clone(), m.clone(), t_ms * MS));
+        t_ms += 2_000;
+        let out = match &screen {
+            Screen::Consent { paragraph } if *paragraph < 2 => key(&mut m, Key::ScrollDown, t_ms),
+            Screen::Consent { .. } => key(&mut m, Key::Agree, t_ms),
+            // One pause, from the first stimulus.
+            Screen::Stimulus { .. } if !paused => {
+                paused = true;
+                key(&mut m, Key::Escape, t_ms)
+            }
+            Screen::Stimulus { trial, .. } => {
+                let b = &planned[trial - 1].target.bbox;
+                let (x, y) = geometry().to_screen((b.x0 + b.x1) / 2.0, (b.y0 + b.y1) / 2.0);
+                click(&mut m, x, y, t_ms)
+            }
+            Screen::Pause => key(&mut m, Key::Continue, t_ms),
+            _ => click(&mut m, cx, cy, t_ms),
+        };
+        screen = shows(&out).pop().expect("every answer brings a new screen");
+    }
+    seen
+}
+
+/// Whether `actions` changed anything a subject sees or the data holds.
+fn moved(actions: &[Action]) -> bool {
+    actions
+        .iter()
+        .any(|a| matches!(a, Action::Show(_) | Action::Record(_) | Action::Finish(_)))
+}
+
+#[test]
+fn the_input_a_screen_declares_is_the_input_the_machine_takes() {
+    let all = [
+        Key::Escape,
+        Key::Continue,
+        Key::Quit,
+        Key::Agree,
+        Key::Decline,
+        Key::ScrollUp,
+        Key::ScrollDown,
+        Key::Other,
+    ];
+    let screens = every_screen_of_a_full_session();
+    let names: std::collections::BTreeSet<&str> =
+        screens.iter().map(|(s, _, _)| s.name()).collect();
+    assert_eq!(names.len(), 8, "every screen but the end is met: {names:?}");
+    for (screen, machine, t_ns) in &screens {
+        let input = screen.input();
+        for key in all {
+            let mut m = machine.clone();
+            let out = m.handle(Event::KeyPressed {
+                key,
+                t_ns: t_ns + 1_500 * MS,
+            });
+            // Scrolling past either end of the consent text stays put.
+            let at_edge = matches!(
+                (screen, key),
+                (Screen::Consent { paragraph: 0 }, Key::ScrollUp)
+                    | (Screen::Consent { paragraph: 2 }, Key::ScrollDown)
+            );
+            let expected = input.keys.contains(&key) && !at_edge;
+            assert_eq!(moved(&out), expected, "{key:?} on {screen:?}: {out:?}");
+        }
+        let (cx, cy) = geometry().centre();
+        let mut m = machine.clone();
+        let out = m.handle(Event::MouseClicked {
+            x_px: cx,
+            y_px: cy,
+            t_ns: t_ns + 1_500 * MS,
+        });
+        match input.click {
+            ClickMeaning::Nothing => assert!(!moved(&out), "click on {screen:?}: {out:?}"),
+            ClickMeaning::Continue => assert!(moved(&out), "click on {screen:?}: {out:?}"),
+            // Off the dot and off every target (a misclick, until a hit),
+            // nothing moves; where it lands decides.
+            ClickMeaning::Position => {
+                let mut m = machine.clone();
+                let off = m.handle(Event::MouseClicked {
+                    x_px: 1.0,
+                    y_px: 1.0,
+                    t_ns: t_ns + 1_500 * MS,
+                });
+                assert!(!moved(&off), "click off on {screen:?}: {off:?}");
+                if matches!(screen, Screen::Calibration { .. }) {
+                    assert!(moved(&out), "click on the dot: {out:?}");
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn a_click_ends_a_break_only_once_its_shortest_length_has_passed() {
+    let (_, machine, onset_ns) = every_screen_of_a_full_session()
+        .into_iter()
+        .find(|(s, _, _)| matches!(s, Screen::Break { .. }))
+        .expect("the session has a break");
+    let (cx, cy) = geometry().centre();
+    let mut m = machine.clone();
+    let early = m.handle(Event::MouseClicked {
+        x_px: cx,
+        y_px: cy,
+        t_ns: onset_ns + 999 * MS,
+    });
+    assert!(!moved(&early));
+    assert_eq!(click_kinds(&early), [ClickKind::Early]);
+    let late = m.handle(Event::MouseClicked {
+        x_px: cx,
+        y_px: cy,
+        t_ns: onset_ns + 1_000 * MS,
+    });
+    assert_eq!(click_kinds(&late), [ClickKind::Continue]);
+    assert!(late
+        .iter()
+        .any(|a| matches!(a, Action::Log(LogEntry::BreakEnd { .. }))));
+    assert!(moved(&late));
+}

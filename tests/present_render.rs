@@ -6,7 +6,9 @@
 
 mod present_support;
 
+use texsearch::experiment::definition::Experiment;
 use texsearch::experiment::definition::{CalibrationSettings, DisplaySettings, Scaling};
+use texsearch::experiment::texts::{Medium, ScreenTexts};
 use texsearch::experiment::trial::{Rect, Screen};
 use texsearch::present::gpu::Gpu;
 use texsearch::present::images::StimulusImage;
@@ -58,13 +60,25 @@ fn renderer(
         gpu,
         format,
         look,
-        "Find the target object in each picture and click on it.\n\nClick or press space to start.",
+        texts(),
         images,
         SCREEN_W,
         SCREEN_H,
         rect,
         (f64::from(SCREEN_W) / 2.0, f64::from(SCREEN_H) / 2.0),
     )
+}
+
+/// The lab's texts of the shipped experiment, with these instructions.
+fn texts() -> ScreenTexts {
+    let shipped =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments/texture-search.toml");
+    ScreenTexts {
+        instructions:
+            "Find the target object in each picture and click on it.\n\nClick or press space to start."
+                .into(),
+        ..ScreenTexts::new(&Experiment::read(&shipped).unwrap(), Medium::Lab)
+    }
 }
 
 fn native_rect(w: u32, h: u32) -> Rect {

@@ -500,13 +500,14 @@
 
   function onPointerDown(e) {
     if (!state.run || !state.screen || state.finished || e.button !== 0) return;
-    const view = state.screen.view;
     const p = devicePoint(e);
-    if ((view.kind === "text" || view.kind === "image") && view.advance === "key") {
-      continueFromPause(e.timeStamp);
+    const event = { k: "d", t: e.timeStamp, x: p.x, y: p.y };
+    if (state.screen.input.click === "continue" && outsideFullscreen()) {
+      goOnInFullscreen(event);
       return;
     }
-    push({ k: "d", t: e.timeStamp, x: p.x, y: p.y });
+    push(event);
+    const view = state.screen.view;
     if (view.kind === "calibration" && state.screen.on_accept && state.framesOfScreen > 0) {
       const c = state.config;
       const dx = p.x - canvas.width / 2;
@@ -518,15 +519,19 @@
     flush();
   }
 
-  async function continueFromPause(t) {
-    if (!document.fullscreenElement && document.documentElement.requestFullscreen) {
-      try {
-        await document.documentElement.requestFullscreen();
-        state.wasFullscreen = true;
-        await waitFrames(3);
-      } catch (e) {
-        // Fullscreen refused: go on in the window.
-      }
+  // Whether the page ran in fullscreen and has left it (leaving it paused
+  // the session): an input that goes on enters it again first.
+  function outsideFullscreen() {
+    return state.wasFullscreen && !document.fullscreenElement && !!document.documentElement.requestFullscreen;
+  }
+
+  async function goOnInFullscreen(event) {
+    try {
+      await document.documentElement.requestFullscreen();
+      state.wasFullscreen = true;
+      await waitFrames(3);
+    } catch (e) {
+      // Fullscreen refused: go on in the window.
     }
     const size = canvasSize();
     if (size.w !== state.runSize.w || size.h !== state.runSize.h) {
@@ -536,13 +541,14 @@
       await reopen();
       return;
     }
-    push({ k: "k", t, key: "continue" });
+    push(event);
     flush();
   }
 
-  // The lab's keys (src/present/input.rs): space and Enter go on, Escape
-  // pauses, Q quits from the pause, A and D agree and decline on the
-  // consent page, the arrows and Page Up/Down scroll it.
+  // The keys as the lab window reads them (key_of in src/present/window.rs):
+  // space and Enter go on, Escape pauses, Q quits from the pause, A and D
+  // agree and decline on the consent page, the arrows and Page Up/Down
+  // scroll it. What each does on a screen is the screen's `input`.
   function keyName(e) {
     if (e.key === " " || e.key === "Enter") return "continue";
     if (e.key === "Escape") return "escape";
@@ -554,10 +560,16 @@
     return "other";
   }
 
-  // A key sent by a page's button (consent: agree, decline, scroll).
+  // A key, pressed or sent by a page's button (consent: agree, decline,
+  // scroll; the pause: go on, stop).
   function sendKey(name, t) {
     if (!state.run || !state.screen || state.finished) return;
-    push({ k: "k", t, key: name });
+    const event = { k: "k", t, key: name };
+    if (name === "continue" && state.screen.input.keys.includes("continue") && outsideFullscreen()) {
+      goOnInFullscreen(event);
+      return;
+    }
+    push(event);
     flush();
   }
 
@@ -565,17 +577,7 @@
     if (!state.run || !state.screen || state.finished || e.repeat) return;
     const name = keyName(e);
     if (name !== "other") e.preventDefault();
-    const view = state.screen.view;
-    if (name === "continue" && (view.kind === "text" || view.kind === "image") && view.advance === "key") {
-      continueFromPause(e.timeStamp);
-      return;
-    }
-    if (name === "quit" && !(view.kind === "text" && view.quit_key)) {
-      push({ k: "k", t: e.timeStamp, key: "other" });
-    } else {
-      push({ k: "k", t: e.timeStamp, key: name });
-    }
-    flush();
+    sendKey(name, e.timeStamp);
   }
 
   function onPointerMove(e) {

@@ -127,6 +127,10 @@ pub struct PreviewSettings {
     pub text: Option<String>,
 }
 
+/// Largest experiment file read, bytes (a long consent text belongs in its
+/// own file).
+pub const MAX_EXPERIMENT_FILE_BYTES: u64 = 1 << 20;
+
 /// The preview screen's text when the experiment gives none.
 pub const DEFAULT_PREVIEW_TEXT: &str =
     "This is the target. Find it in the picture and click on it.\n\nClick or press space to go on.";
@@ -280,6 +284,19 @@ pub struct DisplaySettings {
     pub background_grey: u8,
     /// Native 1:1 pixels, or scaled to fit a smaller screen.
     pub scaling: Scaling,
+}
+
+impl DisplaySettings {
+    /// The grey of text and of the calibration dot: black on a light
+    /// background, white on a dark one.
+    #[must_use]
+    pub fn ink_grey(&self) -> u8 {
+        if self.background_grey >= 128 {
+            0
+        } else {
+            255
+        }
+    }
 }
 
 impl Default for DisplaySettings {
@@ -635,9 +652,11 @@ pub enum DefinitionError {
 impl Experiment {
     /// Reads and checks the experiment file at `path`.
     pub fn read(path: &Path) -> Result<Experiment, DefinitionError> {
-        let bytes = std::fs::read(path).map_err(|source| DefinitionError::Io {
-            path: path.to_path_buf(),
-            source,
+        let bytes = crate::bounded::read(path, MAX_EXPERIMENT_FILE_BYTES).map_err(|source| {
+            DefinitionError::Io {
+                path: path.to_path_buf(),
+                source,
+            }
         })?;
         let text = String::from_utf8(bytes).map_err(|e| DefinitionError::Parse {
             path: path.to_path_buf(),

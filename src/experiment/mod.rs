@@ -10,6 +10,10 @@
 //! - [`flow`]: the session around the trials (consent, preview, practice,
 //!   feedback, breaks) and the cursor-path measures.
 //! - [`participant`]: the participant fields and their validation.
+//! - [`texts`]: the words of every page around the trials, for the lab
+//!   and the browser.
+//! - [`open`]: opening a run — start, resume or already over — for every
+//!   driver, and the one place its display geometry is built.
 //! - [`session`]: a session's CSV, JSON sidecar, event log and cursor
 //!   file; appended and fsync'ed trial by trial; refusing to overwrite;
 //!   one process per session (a file lock); resuming.
@@ -19,20 +23,17 @@
 //!
 //! ```no_run
 //! use texsearch::experiment::definition::Experiment;
-//! use texsearch::experiment::session::{RunSetup, Session};
-//! use texsearch::experiment::trial::{Action, Event, Geometry, Rect};
+//! use texsearch::experiment::open::{Display, OpenError, OpenMode, Opened, RunRequest};
+//! use texsearch::experiment::participant::ParticipantInfo;
+//! use texsearch::experiment::trial::{Action, Event};
 //! # fn main() -> Result<(), Box<dyn std::error::Error>> {
 //! let experiment = Experiment::read("experiments/texture-search.toml".as_ref())?;
 //! let stimuli = experiment.load_stimuli()?;
-//! let m = &stimuli.manifest;
-//! let rect = Rect::for_stimulus(&experiment.definition.display, 1920, 1080, m.width_px, m.height_px)?;
-//! let geometry = Geometry {
-//!     screen_width_px: 1920.0, screen_height_px: 1080.0, stimulus_rect: rect,
-//!     stimulus_width_px: f64::from(m.width_px), stimulus_height_px: f64::from(m.height_px),
-//!     refresh_hz: 60.0,
+//! let request = RunRequest::new(&experiment, &stimuli, "01".parse()?, 1, OpenMode::Start);
+//! let display = Display { width_px: 1920, height_px: 1080, refresh_hz: 60.0, facts: serde_json::Value::Null };
+//! let Opened::Running(mut session) = request.open::<OpenError>(display, || Ok(ParticipantInfo::new()))? else {
+//!     return Ok(()); // only OpenMode::Continue finds a session over
 //! };
-//! let setup = RunSetup::new(experiment.data_dir(), geometry);
-//! let mut session = Session::start(&experiment, &stimuli, &"01".parse()?, 1, setup)?;
 //! let mut actions = session.begin()?;
 //! loop {
 //!     for action in &actions {
@@ -52,9 +53,11 @@
 pub mod bids;
 pub mod definition;
 pub mod flow;
+pub mod open;
 pub mod participant;
 pub mod schedule;
 pub mod session;
+pub mod texts;
 pub mod trial;
 
 pub use definition::{Assignment, Experiment, ResponsePolicy};

@@ -349,6 +349,54 @@ impl Screen {
             Screen::End => "end",
         }
     }
+
+    /// What input does on this screen, as [`TrialMachine`] handles it.
+    /// Every driver takes input by it: the browser's page gets it with each
+    /// view, so a click or key means the same online as in the lab.
+    #[must_use]
+    pub fn input(&self) -> ScreenInput {
+        use ClickMeaning::{Continue, Nothing, Position};
+        let (click, keys): (ClickMeaning, &[Key]) = match self {
+            Screen::Consent { .. } => (
+                Nothing,
+                &[Key::ScrollUp, Key::ScrollDown, Key::Agree, Key::Decline],
+            ),
+            Screen::Instructions
+            | Screen::Preview { .. }
+            | Screen::Feedback { .. }
+            | Screen::Break { .. } => (Continue, &[Key::Continue, Key::Escape]),
+            Screen::Calibration { .. } | Screen::Stimulus { .. } => (Position, &[Key::Escape]),
+            Screen::Pause => (Nothing, &[Key::Continue, Key::Quit]),
+            Screen::End => (Nothing, &[]),
+        };
+        ScreenInput {
+            click,
+            keys: keys.to_vec(),
+        }
+    }
+}
+
+/// What input does on a screen ([`Screen::input`]). Input not named here
+/// is logged and changes nothing.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ScreenInput {
+    /// What a click does.
+    pub click: ClickMeaning,
+    /// The keys that do something.
+    pub keys: Vec<Key>,
+}
+
+/// What a click does on a screen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ClickMeaning {
+    /// Nothing (it is logged as ignored).
+    Nothing,
+    /// The same as [`Key::Continue`] (once the screen was drawn, and for a
+    /// break once its `min_s` has passed).
+    Continue,
+    /// Where it lands matters: the calibration dot, the target.
+    Position,
 }
 
 /// How a session (or one run of it) ended, or that it has not.
@@ -496,7 +544,7 @@ impl TrialRecord {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ClickKind {
-    /// Left the instructions, preview or feedback.
+    /// Left the instructions, preview, feedback or break.
     Continue,
     /// On the calibration dot: the stimulus follows.
     CalibrationHit,
@@ -506,7 +554,7 @@ pub enum ClickKind {
     Hit,
     /// Off the target.
     Misclick,
-    /// Before the screen's onset: ignored.
+    /// Before the screen's onset (or a break's `min_s`): ignored.
     Early,
     /// On a screen that takes no clicks.
     Ignored,
@@ -1003,10 +1051,18 @@ impl TrialMachine {
                 let record = self.record(outcome, onset, t_ns, Some(stimulus));
                 self.end_trial(record, out);
             }
-            State::Consent { .. }
-            | State::Break { .. }
-            | State::Paused { .. }
-            | State::Finished => out.push(log(ClickKind::Ignored, None, trial_number)),
+            State::Break { .. } => {
+                let kind = if self.break_can_end(t_ns) {
+                    ClickKind::Continue
+                } else {
+                    ClickKind::Early
+                };
+                out.push(log(kind, None, None));
+                self.end_break(t_ns, out);
+            }
+            State::Consent { .. } | State::Paused { .. } | State::Finished => {
+                out.push(log(ClickKind::Ignored, None, trial_number));
+            }
         }
     }
 
@@ -1051,19 +1107,7 @@ impl TrialMachine {
             (State::Feedback { onset_ns: Some(o) }, Key::Continue) if t_ns >= *o => {
                 self.after_feedback(out);
             }
-            (
-                State::Break {
-                    onset_ns: Some(o),
-                    after_trial,
-                },
-                Key::Continue,
-            ) if t_ns >= *o + self.flow.break_min_ns => {
-                out.push(Action::Log(LogEntry::BreakEnd {
-                    after_trial: *after_trial,
-                    t_ns,
-                }));
-                self.begin_next_trial(out);
-            }
+            (State::Break { .. }, Key::Continue) => self.end_break(t_ns, out),
             (
                 State::Instructions
                 | State::Preview { .. }
@@ -1118,6 +1162,22 @@ impl TrialMachine {
                 self.finish(SessionStatus::Aborted, out);
             }
             _ => {}
+        }
+    }
+
+    /// Whether the break under way may end at `t_ns`: it was drawn and
+    /// its `min_s` has passed.
+    fn break_can_end(&self, t_ns: u64) -> bool {
+        matches!(self.state, State::Break { onset_ns: Some(o), .. } if t_ns >= o + self.flow.break_min_ns)
+    }
+
+    /// Ends the break under way (a click or Continue), if it may end.
+    fn end_break(&mut self, t_ns: u64, out: &mut Vec<Action>) {
+        if let State::Break { after_trial, .. } = self.state {
+            if self.break_can_end(t_ns) {
+                out.push(Action::Log(LogEntry::BreakEnd { after_trial, t_ns }));
+                self.begin_next_trial(out);
+            }
         }
     }
 

@@ -30,6 +30,7 @@
 //! # Ok::<(), texsearch::online::OnlineError>(())
 //! ```
 
+pub mod errors;
 pub mod protocol;
 pub mod registry;
 pub mod replay;

@@ -19,7 +19,7 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-use crate::experiment::trial::Rect;
+use crate::experiment::trial::{Key, Rect, ScreenInput};
 
 /// Largest request body accepted, bytes.
 pub const MAX_BODY_BYTES: usize = 256 * 1024;
@@ -122,14 +122,8 @@ pub enum View {
         title: Option<String>,
         /// Paragraphs.
         paragraphs: Vec<String>,
-        /// `click`: a click or the space bar is sent as it is; `key`: a click
-        /// or the space bar is sent as the Continue key (and fullscreen is
-        /// entered again).
-        advance: Advance,
-        /// Whether Q ends the session from this page.
-        quit_key: bool,
         /// Buttons under the text, each sending a key (consent: agree,
-        /// decline, scroll).
+        /// decline, scroll; the pause: go on, stop).
         #[serde(default, skip_serializing_if = "Vec::is_empty")]
         buttons: Vec<Button>,
     },
@@ -140,8 +134,6 @@ pub enum View {
         image: String,
         /// Paragraphs under it.
         paragraphs: Vec<String>,
-        /// As for text pages.
-        advance: Advance,
     },
     /// The calibration dot at the centre.
     Calibration {
@@ -168,17 +160,7 @@ pub struct Button {
     /// Its label.
     pub label: String,
     /// The key it sends.
-    pub key: KeyName,
-}
-
-/// How a page is left.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Advance {
-    /// Clicks and keys are sent as they are.
-    Click,
-    /// A click or space is sent as the Continue key.
-    Key,
+    pub key: Key,
 }
 
 /// A screen as the server asks for it: number, id and view, and the screen
@@ -192,6 +174,11 @@ pub struct ScreenMessage {
     pub id: String,
     /// What to draw.
     pub view: View,
+    /// What a click and each key do on it (the trial machine's
+    /// [`Screen::input`](crate::experiment::trial::Screen::input)): the page
+    /// sends every input as it is, and enters fullscreen again first when
+    /// an input that goes on arrives outside it.
+    pub input: ScreenInput,
     /// Shown from the next frame on after a calibration click within the
     /// tolerance of the centre, made after the calibration's first frame.
     pub on_accept: Option<Box<ScreenMessage>>,
@@ -218,28 +205,6 @@ pub struct OpenResponse {
     pub finished: bool,
     /// Where to send the participant once finished.
     pub completion_url: Option<String>,
-}
-
-/// A key, as the client names it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum KeyName {
-    /// Escape, or leaving fullscreen.
-    Escape,
-    /// Space or Enter.
-    Continue,
-    /// Q.
-    Quit,
-    /// A (consent: agree).
-    Agree,
-    /// D (consent: decline).
-    Decline,
-    /// Up or Page Up (scroll a long text back).
-    ScrollUp,
-    /// Down or Page Down (scroll a long text on).
-    ScrollDown,
-    /// Any other key.
-    Other,
 }
 
 /// One event of the stream.
@@ -281,8 +246,8 @@ pub enum ClientEvent {
     Key {
         /// Event time, ms.
         t: f64,
-        /// Which key.
-        key: KeyName,
+        /// Which key, in the trial machine's words.
+        key: Key,
     },
 }
 
@@ -551,7 +516,7 @@ mod tests {
             frame(116.7),
             ClientEvent::Key {
                 t: 120.0,
-                key: KeyName::Continue,
+                key: Key::Continue,
             },
         ];
         let s = validate_batch(state(), 0, &events).unwrap();
@@ -656,7 +621,7 @@ mod tests {
         assert!(matches!(
             events[2],
             ClientEvent::Key {
-                key: KeyName::Escape,
+                key: Key::Escape,
                 ..
             }
         ));

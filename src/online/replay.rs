@@ -33,13 +33,13 @@ use std::collections::BTreeMap;
 use serde_json::json;
 
 use super::protocol::{
-    ms_to_ns, Advance, Button, ClientEvent, ClientInfo, InvalidRequest, KeyName, ScreenMessage,
-    StreamState, View,
+    ms_to_ns, Button, ClientEvent, ClientInfo, InvalidRequest, ScreenMessage, StreamState, View,
 };
+use crate::experiment::definition::Experiment;
 use crate::experiment::definition::StimulusSet;
-use crate::experiment::definition::{Experiment, DEFAULT_PREVIEW_TEXT};
 use crate::experiment::flow::paragraphs;
 use crate::experiment::session::SessionError;
+use crate::experiment::texts::{Medium, ScreenTexts};
 use crate::experiment::trial::{Action, Event, Key, Screen, SessionStatus};
 use crate::experiment::Session;
 
@@ -52,6 +52,8 @@ pub struct Pages {
     consent: Vec<String>,
     preview_text: Vec<String>,
     break_text: Vec<String>,
+    pause: Vec<String>,
+    texts: ScreenTexts,
     /// The target preview image file of each layout the manifest gives one.
     previews: BTreeMap<String, String>,
     /// Where the experiment's own preview image is fetched, when it names one.
@@ -62,16 +64,14 @@ impl Pages {
     /// The pages of `experiment` shown with `stimuli`.
     #[must_use]
     pub fn new(experiment: &Experiment, stimuli: &StimulusSet) -> Pages {
-        let d = &experiment.definition;
+        let texts = ScreenTexts::new(experiment, Medium::Online);
         Pages {
-            instructions: paragraphs(&d.instructions.text),
-            consent: experiment
-                .consent_text
-                .as_deref()
-                .map(paragraphs)
-                .unwrap_or_default(),
-            preview_text: paragraphs(d.preview.text.as_deref().unwrap_or(DEFAULT_PREVIEW_TEXT)),
-            break_text: paragraphs(&crate::present::screens::break_text(d.breaks.min_s)),
+            instructions: paragraphs(&texts.instructions),
+            consent: texts.consent.clone(),
+            preview_text: paragraphs(&texts.preview),
+            break_text: paragraphs(&texts.break_text),
+            pause: paragraphs(&texts.pause),
+            texts,
             previews: stimuli
                 .manifest
                 .layouts
@@ -262,16 +262,7 @@ impl Replay {
                 t_ns: ms_to_ns(t),
             },
             ClientEvent::Key { t, key } => Event::KeyPressed {
-                key: match key {
-                    KeyName::Escape => Key::Escape,
-                    KeyName::Continue => Key::Continue,
-                    KeyName::Quit => Key::Quit,
-                    KeyName::Agree => Key::Agree,
-                    KeyName::Decline => Key::Decline,
-                    KeyName::ScrollUp => Key::ScrollUp,
-                    KeyName::ScrollDown => Key::ScrollDown,
-                    KeyName::Other => Key::Other,
-                },
+                key,
                 t_ns: ms_to_ns(t),
             },
         };
@@ -341,10 +332,8 @@ impl Replay {
             _ => None,
         };
         ScreenMessage {
-            n,
-            id: screen_id(screen),
-            view: view_of(screen, &self.pages, self.finished),
             on_accept,
+            ..screen_message(n, screen, &self.pages, self.finished)
         }
     }
 
@@ -360,12 +349,12 @@ impl Replay {
             trial,
             image: planned.image.clone(),
         };
-        Some(Box::new(ScreenMessage {
-            n: n + 1,
-            id: screen_id(&stimulus),
-            view: view_of(&stimulus, &self.pages, None),
-            on_accept: None,
-        }))
+        Some(Box::new(screen_message(
+            n + 1,
+            &stimulus,
+            &self.pages,
+            None,
+        )))
     }
 }
 
@@ -389,7 +378,25 @@ pub fn screen_id(screen: &Screen) -> String {
     }
 }
 
-fn button(label: &str, key: KeyName) -> Button {
+/// Screen number `n` of a run, `screen`, as the page is asked to show it
+/// (with nothing to show by itself after it).
+#[must_use]
+pub fn screen_message(
+    n: u32,
+    screen: &Screen,
+    pages: &Pages,
+    finished: Option<SessionStatus>,
+) -> ScreenMessage {
+    ScreenMessage {
+        n,
+        id: screen_id(screen),
+        view: view_of(screen, pages, finished),
+        input: screen.input(),
+        on_accept: None,
+    }
+}
+
+fn button(label: &str, key: Key) -> Button {
     Button {
         label: label.into(),
         key,
@@ -399,11 +406,9 @@ fn button(label: &str, key: KeyName) -> Button {
 /// The generic view of one of the machine's screens.
 #[must_use]
 pub fn view_of(screen: &Screen, pages: &Pages, finished: Option<SessionStatus>) -> View {
-    let text = |title: Option<&str>, paragraphs: Vec<String>, advance| View::Text {
+    let text = |title: Option<&str>, paragraphs: Vec<String>| View::Text {
         title: title.map(str::to_string),
         paragraphs,
-        advance,
-        quit_key: false,
         buttons: Vec::new(),
     };
     match screen {
@@ -411,22 +416,20 @@ pub fn view_of(screen: &Screen, pages: &Pages, finished: Option<SessionStatus>) 
             let last = pages.consent.len().saturating_sub(1);
             let mut buttons = Vec::new();
             if *paragraph > 0 {
-                buttons.push(button("Back (Up)", KeyName::ScrollUp));
+                buttons.push(button("Back (Up)", Key::ScrollUp));
             }
             if *paragraph < last {
-                buttons.push(button("More (Down)", KeyName::ScrollDown));
+                buttons.push(button("More (Down)", Key::ScrollDown));
             }
-            buttons.push(button("I agree and take part (A)", KeyName::Agree));
-            buttons.push(button("I do not agree (D)", KeyName::Decline));
+            buttons.push(button("I agree and take part (A)", Key::Agree));
+            buttons.push(button("I do not agree (D)", Key::Decline));
             View::Text {
                 title: Some("Consent".into()),
                 paragraphs: pages.consent.get(*paragraph..).unwrap_or(&[]).to_vec(),
-                advance: Advance::Click,
-                quit_key: false,
                 buttons,
             }
         }
-        Screen::Instructions => text(None, pages.instructions.clone(), Advance::Click),
+        Screen::Instructions => text(None, pages.instructions.clone()),
         Screen::Preview { layout, image, .. } => View::Image {
             image: match (image, layout) {
                 (Some(_), _) => pages.preview_image().unwrap_or_default().to_string(),
@@ -434,34 +437,24 @@ pub fn view_of(screen: &Screen, pages: &Pages, finished: Option<SessionStatus>) 
                 (None, None) => String::new(),
             },
             paragraphs: pages.preview_text.clone(),
-            advance: Advance::Click,
         },
         Screen::Calibration { trial } => View::Calibration { trial: *trial },
         Screen::Stimulus { trial, image } => View::Stimulus {
             trial: *trial,
             image: image.clone(),
         },
-        Screen::Feedback { text: t, .. } => text(Some("Practice"), paragraphs(t), Advance::Click),
-        Screen::Break { .. } => text(Some("Break"), pages.break_text.clone(), Advance::Key),
+        Screen::Feedback { text: t, .. } => text(Some("Practice"), paragraphs(t)),
+        Screen::Break { .. } => text(Some("Break"), pages.break_text.clone()),
         Screen::Pause => View::Text {
             title: Some("Paused".into()),
-            paragraphs: vec![
-                "The study is paused: the page left fullscreen.".into(),
-                "Click or press the space bar to return to fullscreen and go on with the picture you were on. Press Q to stop the study here.".into(),
+            paragraphs: pages.pause.clone(),
+            buttons: vec![
+                button("Go on (space)", Key::Continue),
+                button("Stop the study (Q)", Key::Quit),
             ],
-            advance: Advance::Key,
-            quit_key: true,
-            buttons: Vec::new(),
         },
         Screen::End => View::End {
-            paragraphs: match finished {
-                Some(SessionStatus::Aborted) => vec!["You stopped the study. Thank you for your time.".into()],
-                Some(SessionStatus::Declined) => vec![
-                    "You did not agree to take part, so the study ends here and nothing was recorded.".into(),
-                    "Thank you for your time; you may close this page.".into(),
-                ],
-                _ => vec!["The study is complete. Thank you!".into()],
-            },
+            paragraphs: paragraphs(&pages.texts.end(finished)),
         },
     }
 }

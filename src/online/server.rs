@@ -27,23 +27,25 @@ use std::time::{Duration, Instant};
 
 use axum::body::Bytes;
 use axum::extract::{DefaultBodyLimit, Path as UrlPath, State};
-use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
+use axum::http::{header, HeaderMap, HeaderValue};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
 use axum::{Json, Router};
 use serde::de::DeserializeOwned;
 
+use super::errors::ApiError;
 use super::protocol::{
-    check_id, ClientConfig, EnrolRequest, EnrolResponse, ErrorBody, EventsRequest, EventsResponse,
-    InvalidRequest, OpenRequest, OpenResponse, ScreenMessage, MAX_BODY_BYTES, MAX_EVENTS_PER_BATCH,
+    check_id, ClientConfig, EnrolRequest, EnrolResponse, EventsRequest, EventsResponse,
+    OpenRequest, OpenResponse, MAX_BODY_BYTES, MAX_EVENTS_PER_BATCH,
 };
 use super::registry::{new_token, Participant, Registry};
-use super::replay::{screen_id, view_of, Pages, Replay, ReplayError};
+use super::replay::{screen_message, Pages, Replay, ReplayError};
 use super::OnlineError;
 use crate::experiment::definition::{Experiment, PreviewShow, StimulusSet};
+use crate::experiment::open::{Display, OpenError, OpenMode, Opened, RunRequest};
 use crate::experiment::participant::{check_complete, parse_pairs, InfoError, ParticipantInfo};
-use crate::experiment::session::{RunSetup, Session, SessionPaths, Sidecar};
-use crate::experiment::trial::{Geometry, Rect, Screen, SessionStatus};
+use crate::experiment::session::Sidecar;
+use crate::experiment::trial::Screen;
 use crate::provenance::sha256_hex;
 use crate::stimuli::set::verify_file;
 
@@ -222,9 +224,7 @@ impl App {
             .route("/admin/data", get(admin_list))
             .route("/admin/data.zip", get(admin_zip))
             .route("/admin/data/{file}", get(admin_file))
-            .fallback(|| async {
-                api_error(StatusCode::NOT_FOUND, "not_found", "no such page".into())
-            })
+            .fallback(|| async { ApiError::NotFound("no such page") })
             .layer(DefaultBodyLimit::max(MAX_BODY_BYTES))
             .layer(axum::middleware::map_response(security_headers))
             .with_state(self)
@@ -411,103 +411,71 @@ async fn home() -> Response {
     )
 }
 
-async fn page(UrlPath(token): UrlPath<String>) -> Response {
-    if check_id("token", &token).is_err() {
-        return api_error(StatusCode::NOT_FOUND, "not_found", "no such page".into());
-    }
-    asset("text/html; charset=utf-8", PAGE_HTML)
+async fn page(UrlPath(token): UrlPath<String>) -> Result<Response, ApiError> {
+    check_id("token", &token).map_err(|_| ApiError::NotFound("no such page"))?;
+    Ok(asset("text/html; charset=utf-8", PAGE_HTML))
 }
 
-async fn join(State(app): State<Arc<App>>) -> Response {
+async fn join(State(app): State<Arc<App>>) -> Result<Response, ApiError> {
     if !app.experiment.definition.online.open_enrolment {
-        return api_error(
-            StatusCode::NOT_FOUND,
-            "closed",
-            "this study takes participants by invitation only".into(),
-        );
+        return Err(ApiError::Closed);
     }
-    asset("text/html; charset=utf-8", PAGE_HTML)
+    Ok(asset("text/html; charset=utf-8", PAGE_HTML))
 }
 
-async fn stimulus(State(app): State<Arc<App>>, UrlPath(file): UrlPath<String>) -> Response {
-    let Some(sha256) = app.images.get(&file).cloned() else {
-        return api_error(
-            StatusCode::NOT_FOUND,
-            "not_found",
-            "no such image in the stimulus set".into(),
-        );
-    };
+/// A PNG the page may keep for a day.
+fn png(bytes: Vec<u8>) -> Response {
+    (
+        [
+            (header::CONTENT_TYPE, "image/png"),
+            (header::CACHE_CONTROL, "private, max-age=86400"),
+        ],
+        bytes,
+    )
+        .into_response()
+}
+
+async fn stimulus(
+    State(app): State<Arc<App>>,
+    UrlPath(file): UrlPath<String>,
+) -> Result<Response, ApiError> {
+    let sha256 = app
+        .images
+        .get(&file)
+        .cloned()
+        .ok_or(ApiError::NotFound("no such image in the stimulus set"))?;
     let dir = app.stimuli.dir.clone();
-    match tokio::task::spawn_blocking(move || verify_file(&dir, &file, &sha256)).await {
-        Ok(Ok(bytes)) => (
-            [
-                (header::CONTENT_TYPE, "image/png"),
-                (header::CACHE_CONTROL, "private, max-age=86400"),
-            ],
-            bytes,
-        )
-            .into_response(),
-        Ok(Err(e)) => server_error("serving an image", &e),
-        Err(e) => server_error("serving an image", &e),
-    }
+    let bytes = tokio::task::spawn_blocking(move || verify_file(&dir, &file, &sha256))
+        .await?
+        .map_err(|e| ApiError::server("serving an image", &e))?;
+    Ok(png(bytes))
 }
 
-async fn preview_image(State(app): State<Arc<App>>) -> Response {
-    let (Some(png), Some(image)) = (
+async fn preview_image(State(app): State<Arc<App>>) -> Result<Response, ApiError> {
+    let (Some(bytes), Some(image)) = (
         app.preview_png.clone(),
         app.experiment.preview_image.clone(),
     ) else {
-        return api_error(
-            StatusCode::NOT_FOUND,
-            "not_found",
-            "this experiment names no preview image".into(),
-        );
+        return Err(ApiError::NotFound("this experiment names no preview image"));
     };
     // Refused, not served, when the file changed since the server started.
-    match tokio::task::spawn_blocking(move || image.verify()).await {
-        Ok(Ok(_)) => (
-            [
-                (header::CONTENT_TYPE, "image/png"),
-                (header::CACHE_CONTROL, "private, max-age=86400"),
-            ],
-            png,
-        )
-            .into_response(),
-        Ok(Err(e)) => server_error("serving the preview image", &e),
-        Err(e) => server_error("serving the preview image", &e),
-    }
-}
-
-fn api_error(status: StatusCode, code: &str, message: String) -> Response {
-    error_response(
-        status,
-        ErrorBody {
-            error: code.into(),
-            message,
-            next_seq: None,
-            fields: Vec::new(),
-        },
-    )
+    tokio::task::spawn_blocking(move || image.verify())
+        .await?
+        .map_err(|e| ApiError::server("serving the preview image", &e))?;
+    Ok(png(bytes))
 }
 
 /// The participant values of a new session, validated as `--info` values
 /// are: `None` with the answer asking for them when they are missing or
 /// wrong.
-fn participant_values(app: &App, request: &OpenRequest) -> Result<ParticipantInfo, Response> {
+fn participant_values(app: &App, request: &OpenRequest) -> Result<ParticipantInfo, ApiError> {
     let fields = &app.experiment.definition.participant.fields;
     if fields.is_empty() {
         return Ok(ParticipantInfo::new());
     }
-    let ask = |message: String| {
-        error_response(
-            StatusCode::UNPROCESSABLE_ENTITY,
-            ErrorBody {
-                error: "participant_fields".into(),
-                message,
-                next_seq: None,
-                fields: fields.clone(),
-            },
-        )
+    let ask = |message: String| ApiError::ParticipantFields {
+        message,
+        fields: fields.clone(),
     };
     let Some(values) = &request.participant else {
         return Err(ask(String::new()));
@@ -532,53 +500,21 @@ fn info_message(e: &InfoError) -> String {
     }
 }
 
-fn error_response(status: StatusCode, body: ErrorBody) -> Response {
-    (status, Json(body)).into_response()
+fn parse_body<T: DeserializeOwned>(body: &Bytes) -> Result<T, ApiError> {
+    serde_json::from_slice(body).map_err(|e| ApiError::BadRequest(format!("request body: {e}")))
 }
 
-fn parse_body<T: DeserializeOwned>(body: &Bytes) -> Result<T, Response> {
-    serde_json::from_slice(body).map_err(|e| {
-        api_error(
-            StatusCode::BAD_REQUEST,
-            "bad_request",
-            format!("request body: {e}"),
-        )
-    })
-}
-
-fn invalid(e: &InvalidRequest) -> Response {
-    api_error(StatusCode::BAD_REQUEST, "bad_request", e.to_string())
-}
-
-fn server_error(context: &str, e: &dyn std::fmt::Display) -> Response {
-    eprintln!("texsearch serve: {context}: {e}");
-    api_error(
-        StatusCode::INTERNAL_SERVER_ERROR,
-        "server",
-        format!("{context} failed on the server; try again"),
-    )
-}
-
-async fn enrol(State(app): State<Arc<App>>, body: Bytes) -> Response {
+async fn enrol(State(app): State<Arc<App>>, body: Bytes) -> Result<Response, ApiError> {
     if !app.experiment.definition.online.open_enrolment {
-        return api_error(
-            StatusCode::NOT_FOUND,
-            "closed",
-            "this study takes participants by invitation only".into(),
-        );
+        return Err(ApiError::Closed);
     }
-    let request: EnrolRequest = match parse_body(&body) {
-        Ok(r) => r,
-        Err(response) => return response,
-    };
+    let request: EnrolRequest = parse_body(&body)?;
     if request.params.len() > super::protocol::MAX_ID_PARAMS * 2
         || request.params.keys().any(|k| k.len() > 64)
     {
-        return api_error(
-            StatusCode::BAD_REQUEST,
-            "bad_request",
+        return Err(ApiError::BadRequest(
             "too many or too long link parameters".into(),
-        );
+        ));
     }
     if !app
         .enrol_bucket
@@ -586,48 +522,39 @@ async fn enrol(State(app): State<Arc<App>>, body: Bytes) -> Response {
         .expect("no panics under the lock")
         .take()
     {
-        return api_error(
-            StatusCode::TOO_MANY_REQUESTS,
-            "rate",
-            "too many enrolments at once; try again in a second".into(),
-        );
+        return Err(ApiError::RateLimited(
+            "too many enrolments at once; try again in a second",
+        ));
     }
     let app2 = app.clone();
-    let result = tokio::task::spawn_blocking(move || {
+    let enrolled = tokio::task::spawn_blocking(move || {
         app2.registry
             .lock()
             .expect("no panics under the lock")
             .enrol("link", &request.params)
     })
-    .await;
-    match result {
-        Ok(Ok((_, token))) => Json(EnrolResponse { token }).into_response(),
-        Ok(Err(e @ super::registry::RegistryError::Duplicate { .. })) => {
-            api_error(StatusCode::CONFLICT, "duplicate", e.to_string())
+    .await?;
+    match enrolled {
+        Ok((_, token)) => Ok(Json(EnrolResponse { token }).into_response()),
+        Err(e @ super::registry::RegistryError::Duplicate { .. }) => {
+            Err(ApiError::Duplicate(e.to_string()))
         }
-        Ok(Err(e @ super::registry::RegistryError::BadParam { .. })) => {
-            api_error(StatusCode::BAD_REQUEST, "bad_request", e.to_string())
+        Err(e @ super::registry::RegistryError::BadParam { .. }) => {
+            Err(ApiError::BadRequest(e.to_string()))
         }
-        Ok(Err(e)) => server_error("enrolment", &e),
-        Err(e) => server_error("enrolment", &e),
+        Err(e) => Err(ApiError::server("enrolment", &e)),
     }
 }
 
 /// The participant's live state, created on first sight.
-fn live(app: &App, token: &str) -> Result<Arc<Mutex<Live>>, Response> {
+fn live(app: &App, token: &str) -> Result<Arc<Mutex<Live>>, ApiError> {
     let participant = app
         .registry
         .lock()
         .expect("no panics under the lock")
         .find(token)
         .cloned()
-        .ok_or_else(|| {
-            api_error(
-                StatusCode::NOT_FOUND,
-                "unknown_token",
-                "this link is not valid for this study".into(),
-            )
-        })?;
+        .ok_or(ApiError::UnknownToken)?;
     let mut live = app.live.lock().expect("no panics under the lock");
     Ok(live
         .entry(participant.token_sha256.clone())
@@ -642,20 +569,11 @@ fn live(app: &App, token: &str) -> Result<Arc<Mutex<Live>>, Response> {
         .clone())
 }
 
-fn rate_limited() -> Response {
-    api_error(
-        StatusCode::TOO_MANY_REQUESTS,
-        "rate",
-        "too many requests; slow down".into(),
-    )
-}
+const RATE_LIMITED: ApiError = ApiError::RateLimited("too many requests; slow down");
 
-async fn open(State(app): State<Arc<App>>, body: Bytes) -> Response {
-    let request: OpenRequest = match parse_body(&body) {
-        Ok(r) => r,
-        Err(response) => return response,
-    };
-    if let Err(e) = check_id("token", &request.token)
+async fn open(State(app): State<Arc<App>>, body: Bytes) -> Result<Response, ApiError> {
+    let request: OpenRequest = parse_body(&body)?;
+    check_id("token", &request.token)
         .and_then(|()| check_id("tab", &request.tab))
         .and_then(|()| request.client.check())
         .and_then(|()| {
@@ -663,26 +581,21 @@ async fn open(State(app): State<Arc<App>>, body: Bytes) -> Response {
                 .participant
                 .as_ref()
                 .map_or(Ok(()), super::protocol::check_participant)
-        })
-    {
-        return invalid(&e);
-    }
-    let live = match live(&app, &request.token) {
-        Ok(live) => live,
-        Err(response) => return response,
-    };
-    match tokio::task::spawn_blocking(move || open_blocking(&app, &live, &request)).await {
-        Ok(response) => response,
-        Err(e) => server_error("opening the session", &e),
-    }
+        })?;
+    let live = live(&app, &request.token)?;
+    tokio::task::spawn_blocking(move || open_blocking(&app, &live, &request)).await?
 }
 
-fn open_blocking(app: &App, live: &Mutex<Live>, request: &OpenRequest) -> Response {
+fn open_blocking(
+    app: &App,
+    live: &Mutex<Live>,
+    request: &OpenRequest,
+) -> Result<Response, ApiError> {
     let mut live = live
         .lock()
         .unwrap_or_else(std::sync::PoisonError::into_inner);
     if !live.bucket.take() {
-        return rate_limited();
+        return Err(RATE_LIMITED);
     }
     if let Some((tab, seen)) = &live.tab {
         let running = live
@@ -690,46 +603,34 @@ fn open_blocking(app: &App, live: &Mutex<Live>, request: &OpenRequest) -> Respon
             .as_ref()
             .is_some_and(|r| r.replay.finished().is_none());
         if *tab != request.tab && seen.elapsed() < TAB_HOLD && running {
-            return api_error(
-                StatusCode::CONFLICT,
-                "other_tab",
-                "this study is open in another tab or window; go on there (or close it, wait ten seconds and reload)".into(),
-            );
+            return Err(ApiError::OtherTab(
+                "this study is open in another tab or window; go on there (or close it, wait ten seconds and reload)",
+            ));
         }
     }
-    let m = &app.stimuli.manifest;
     let c = &request.client;
     let d = &app.experiment.definition;
-    let rect = match Rect::for_stimulus(
-        &d.display,
-        c.canvas_width_px,
-        c.canvas_height_px,
-        m.width_px,
-        m.height_px,
-    ) {
-        Ok(rect) => rect,
-        Err(e) => {
-            return api_error(
-                StatusCode::UNPROCESSABLE_ENTITY,
-                "too_small",
-                format!("{e}. Use a larger screen, or a fullscreen window."),
-            )
-        }
+    let subject = live.participant.subject.clone();
+    let run = RunRequest {
+        data_dir: app.data_dir.clone(),
+        ..RunRequest::new(
+            &app.experiment,
+            &app.stimuli,
+            subject.clone(),
+            app.session,
+            OpenMode::Continue,
+        )
     };
-    let geometry = Geometry {
-        screen_width_px: f64::from(c.canvas_width_px),
-        screen_height_px: f64::from(c.canvas_height_px),
-        stimulus_rect: rect,
-        stimulus_width_px: f64::from(m.width_px),
-        stimulus_height_px: f64::from(m.height_px),
-        refresh_hz: c.refresh_hz,
-    };
+    let geometry = run
+        .geometry(c.canvas_width_px, c.canvas_height_px, c.refresh_hz)
+        .map_err(OpenError::from)?;
+    let m = &app.stimuli.manifest;
     let config = ClientConfig {
         background_grey: d.display.background_grey,
-        ink_grey: crate::present::screens::Look::new(&d.display, &d.calibration).ink_grey,
+        ink_grey: d.display.ink_grey(),
         dot_radius_px: d.calibration.dot_radius_px,
         click_tolerance_px: d.calibration.click_tolerance_px,
-        stimulus_rect: rect,
+        stimulus_rect: geometry.stimulus_rect,
         stimulus_width_px: m.width_px,
         stimulus_height_px: m.height_px,
     };
@@ -737,62 +638,34 @@ fn open_blocking(app: &App, live: &Mutex<Live>, request: &OpenRequest) -> Respon
     // window ends a lab run, and the session resumes in a new run.
     live.run = None;
     live.tab = Some((request.tab.clone(), Instant::now()));
-    let subject = live.participant.subject.clone();
-    let paths = SessionPaths::new(&app.data_dir, &subject, app.session);
     let recruitment = serde_json::to_value(&live.participant.params).expect("strings serialise");
-    let finished = |config, status| {
-        let end = Screen::End;
-        Json(OpenResponse {
-            run: String::new(),
-            run_number: 0,
-            subject: subject.to_string(),
-            config,
-            screen: ScreenMessage {
-                n: 1,
-                id: screen_id(&end),
-                view: view_of(&end, &app.pages, Some(status)),
-                on_accept: None,
-            },
-            images: Vec::new(),
-            next_seq: 0,
-            finished: true,
-            completion_url: d.online.completion_url.clone(),
-        })
-        .into_response()
+    let display = Display {
+        width_px: c.canvas_width_px,
+        height_px: c.canvas_height_px,
+        refresh_hz: c.refresh_hz,
+        facts: Replay::display_record(c, &recruitment),
     };
-    let mut setup = RunSetup {
-        data_dir: app.data_dir.clone(),
-        pilot: false,
-        geometry,
-        display: Replay::display_record(c, &recruitment),
-        participant: ParticipantInfo::new(),
-    };
-    let session = if paths.sidecar.exists() {
-        match Sidecar::read(&paths.sidecar) {
-            Ok(s) if matches!(s.status, SessionStatus::Complete | SessionStatus::Declined) => {
-                return finished(config, s.status)
-            }
-            Ok(_) => Session::resume(&app.experiment, &app.stimuli, &subject, app.session, setup),
-            Err(e) => return server_error("reading the session", &e),
+    let session = match run.open(display, || participant_values(app, request))? {
+        Opened::Running(session) => *session,
+        Opened::Over(status) => {
+            return Ok(Json(OpenResponse {
+                run: String::new(),
+                run_number: 0,
+                subject: subject.to_string(),
+                config,
+                screen: screen_message(1, &Screen::End, &app.pages, Some(status)),
+                images: Vec::new(),
+                next_seq: 0,
+                finished: true,
+                completion_url: d.online.completion_url.clone(),
+            })
+            .into_response())
         }
-    } else {
-        setup.participant = match participant_values(app, request) {
-            Ok(info) => info,
-            Err(response) => return response,
-        };
-        Session::start(&app.experiment, &app.stimuli, &subject, app.session, setup)
     };
-    let replay = match session
-        .map_err(ReplayError::from)
-        .and_then(|s| Replay::begin(s, &app.pages))
-    {
-        Ok(replay) => replay,
-        Err(e) => return server_error("opening the session", &e),
-    };
-    let key = match new_token() {
-        Ok(t) => t[..32].to_string(),
-        Err(e) => return server_error("opening the session", &e),
-    };
+    let replay = Replay::begin(session, &app.pages)
+        .map_err(|e| ApiError::server("opening the session", &e))?;
+    let key =
+        new_token().map_err(|e| ApiError::server("opening the session", &e))?[..32].to_string();
     let response = OpenResponse {
         run: key.clone(),
         run_number: replay.session().run(),
@@ -805,7 +678,7 @@ fn open_blocking(app: &App, live: &Mutex<Live>, request: &OpenRequest) -> Respon
         completion_url: d.online.completion_url.clone(),
     };
     live.run = Some(ActiveRun { key, replay });
-    Json(response).into_response()
+    Ok(Json(response).into_response())
 }
 
 /// Every image the session can show: its stimuli and, when the
@@ -828,60 +701,46 @@ fn preload_images(app: &App, sidecar: &Sidecar) -> Vec<String> {
     images
 }
 
-async fn events(State(app): State<Arc<App>>, body: Bytes) -> Response {
-    let request: EventsRequest = match parse_body(&body) {
-        Ok(r) => r,
-        Err(response) => return response,
-    };
-    if let Err(e) = check_id("token", &request.token)
+async fn events(State(app): State<Arc<App>>, body: Bytes) -> Result<Response, ApiError> {
+    let request: EventsRequest = parse_body(&body)?;
+    check_id("token", &request.token)
         .and_then(|()| check_id("tab", &request.tab))
-        .and_then(|()| check_id("run", &request.run))
-    {
-        return invalid(&e);
-    }
+        .and_then(|()| check_id("run", &request.run))?;
     if request.events.len() > MAX_EVENTS_PER_BATCH {
-        return api_error(
-            StatusCode::BAD_REQUEST,
-            "bad_request",
-            format!("at most {MAX_EVENTS_PER_BATCH} events per batch"),
-        );
+        return Err(ApiError::BadRequest(format!(
+            "at most {MAX_EVENTS_PER_BATCH} events per batch"
+        )));
     }
-    let live = match live(&app, &request.token) {
-        Ok(live) => live,
-        Err(response) => return response,
-    };
-    match tokio::task::spawn_blocking(move || events_blocking(&app, &live, &request)).await {
-        Ok(response) => response,
-        Err(e) => server_error("recording events", &e),
-    }
+    let live = live(&app, &request.token)?;
+    tokio::task::spawn_blocking(move || events_blocking(&app, &live, &request)).await?
 }
 
-fn events_blocking(app: &App, live: &Mutex<Live>, request: &EventsRequest) -> Response {
+fn events_blocking(
+    app: &App,
+    live: &Mutex<Live>,
+    request: &EventsRequest,
+) -> Result<Response, ApiError> {
     let mut live = live
         .lock()
         .unwrap_or_else(std::sync::PoisonError::into_inner);
     if !live.bucket.take() {
-        return rate_limited();
+        return Err(RATE_LIMITED);
     }
     match &live.tab {
         Some((tab, _)) if *tab == request.tab => {}
         None => {
-            return api_error(
-                StatusCode::CONFLICT,
-                "run_gone",
-                "the server restarted; reopen the session".into(),
-            )
+            return Err(ApiError::RunGone(
+                "the server restarted; reopen the session",
+            ))
         }
         Some(_) => {
-            return api_error(
-                StatusCode::CONFLICT,
-                "other_tab",
-                "this study went on in another tab or window".into(),
-            )
+            return Err(ApiError::OtherTab(
+                "this study went on in another tab or window",
+            ))
         }
     }
     let Some(run) = live.run.as_mut().filter(|r| r.key == request.run) else {
-        return api_error(StatusCode::CONFLICT, "run_gone", "this run has ended (the page was reopened or the server restarted); reopen the session".into());
+        return Err(ApiError::RunGone("this run has ended (the page was reopened or the server restarted); reopen the session"));
     };
     match run.replay.apply(request.first, &request.events) {
         Ok(acked) => {
@@ -892,19 +751,16 @@ fn events_blocking(app: &App, live: &Mutex<Live>, request: &EventsRequest) -> Re
                 completion_url: app.experiment.definition.online.completion_url.clone(),
             };
             live.tab = Some((request.tab.clone(), Instant::now()));
-            Json(response).into_response()
+            Ok(Json(response).into_response())
         }
-        Err(ReplayError::Invalid(e)) if request.first > run.replay.next_seq() => error_response(
-            StatusCode::CONFLICT,
-            ErrorBody {
-                error: "gap".into(),
+        Err(ReplayError::Invalid(e)) if request.first > run.replay.next_seq() => {
+            Err(ApiError::Gap {
                 message: e.to_string(),
-                next_seq: Some(run.replay.next_seq()),
-                fields: Vec::new(),
-            },
-        ),
-        Err(ReplayError::Invalid(e)) => invalid(&e),
-        Err(e @ ReplayError::Session(_)) => server_error("recording events", &e),
+                next_seq: run.replay.next_seq(),
+            })
+        }
+        Err(ReplayError::Invalid(e)) => Err(e.into()),
+        Err(e @ ReplayError::Session(_)) => Err(ApiError::server("recording events", &e)),
     }
 }
 
@@ -916,12 +772,13 @@ fn admin_allowed(app: &App, headers: &HeaderMap) -> bool {
         .is_some_and(|token| sha256_hex(token.trim().as_bytes()) == app.admin_sha256)
 }
 
-fn unauthorised() -> Response {
-    api_error(
-        StatusCode::UNAUTHORIZED,
-        "unauthorised",
-        "the data needs the admin token (Authorization: Bearer …)".into(),
-    )
+/// Refuses a request to the data without the admin token.
+fn check_admin(app: &App, headers: &HeaderMap) -> Result<(), ApiError> {
+    if admin_allowed(app, headers) {
+        Ok(())
+    } else {
+        Err(ApiError::Unauthorised)
+    }
 }
 
 /// Session files of the data folder: `sub-…` plain files but lock files, by name.
@@ -950,52 +807,40 @@ fn check_file_name(name: &str) -> bool {
         && !name.starts_with('.')
 }
 
-async fn admin_list(State(app): State<Arc<App>>, headers: HeaderMap) -> Response {
-    if !admin_allowed(&app, &headers) {
-        return unauthorised();
-    }
+async fn admin_list(State(app): State<Arc<App>>, headers: HeaderMap) -> Result<Response, ApiError> {
+    check_admin(&app, &headers)?;
     let mut files = data_files(&app.data_dir);
     files.push(super::registry::REGISTRY_FILE.replace('/', "_"));
-    Json(files).into_response()
+    Ok(Json(files).into_response())
 }
 
 async fn admin_file(
     State(app): State<Arc<App>>,
     headers: HeaderMap,
     UrlPath(file): UrlPath<String>,
-) -> Response {
-    if !admin_allowed(&app, &headers) {
-        return unauthorised();
-    }
+) -> Result<Response, ApiError> {
+    check_admin(&app, &headers)?;
     let path = if file == super::registry::REGISTRY_FILE.replace('/', "_") {
         app.data_dir.join(super::registry::REGISTRY_FILE)
     } else if data_files(&app.data_dir).contains(&file) {
         app.data_dir.join(&file)
     } else {
-        return api_error(
-            StatusCode::NOT_FOUND,
-            "not_found",
-            "no such session file".into(),
-        );
+        return Err(ApiError::NotFound("no such session file"));
     };
-    match tokio::task::spawn_blocking(move || std::fs::read(path)).await {
-        Ok(Ok(bytes)) => (
-            [
-                (header::CONTENT_TYPE, "application/octet-stream".to_string()),
-                (
-                    header::CONTENT_DISPOSITION,
-                    format!("attachment; filename=\"{file}\""),
-                ),
-            ],
-            bytes,
-        )
-            .into_response(),
-        _ => api_error(
-            StatusCode::NOT_FOUND,
-            "not_found",
-            "the file could not be read".into(),
-        ),
-    }
+    let bytes = tokio::task::spawn_blocking(move || std::fs::read(path))
+        .await?
+        .map_err(|_| ApiError::NotFound("the file could not be read"))?;
+    Ok((
+        [
+            (header::CONTENT_TYPE, "application/octet-stream".to_string()),
+            (
+                header::CONTENT_DISPOSITION,
+                format!("attachment; filename=\"{file}\""),
+            ),
+        ],
+        bytes,
+    )
+        .into_response())
 }
 
 /// Most bytes the data download packs (far above any study's CSVs, logs
@@ -1032,24 +877,21 @@ fn data_zip(dir: &Path) -> Result<Vec<u8>, String> {
         .map_err(|e| format!("packing the zip: {e}"))
 }
 
-async fn admin_zip(State(app): State<Arc<App>>, headers: HeaderMap) -> Response {
-    if !admin_allowed(&app, &headers) {
-        return unauthorised();
-    }
+async fn admin_zip(State(app): State<Arc<App>>, headers: HeaderMap) -> Result<Response, ApiError> {
+    check_admin(&app, &headers)?;
     let dir = app.data_dir.clone();
-    match tokio::task::spawn_blocking(move || data_zip(&dir)).await {
-        Ok(Ok(bytes)) => (
-            [
-                (header::CONTENT_TYPE, "application/zip".to_string()),
-                (
-                    header::CONTENT_DISPOSITION,
-                    "attachment; filename=\"data.zip\"".to_string(),
-                ),
-            ],
-            bytes,
-        )
-            .into_response(),
-        Ok(Err(e)) => server_error("packing the data", &e),
-        Err(e) => server_error("packing the data", &e),
-    }
+    let bytes = tokio::task::spawn_blocking(move || data_zip(&dir))
+        .await?
+        .map_err(|e| ApiError::server("packing the data", &e))?;
+    Ok((
+        [
+            (header::CONTENT_TYPE, "application/zip".to_string()),
+            (
+                header::CONTENT_DISPOSITION,
+                "attachment; filename=\"data.zip\"".to_string(),
+            ),
+        ],
+        bytes,
+    )
+        .into_response())
 }

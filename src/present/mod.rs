@@ -127,3 +127,13 @@ pub enum PresentError {
     #[error(transparent)]
     Session(#[from] SessionError),
 }
+
+impl From<crate::experiment::open::OpenError> for PresentError {
+    fn from(e: crate::experiment::open::OpenError) -> PresentError {
+        use crate::experiment::open::OpenError;
+        match e {
+            OpenError::Screen(e) => PresentError::ScreenTooSmall(e),
+            OpenError::Session(e) => PresentError::Session(e),
+        }
+    }
+}

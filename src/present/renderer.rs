@@ -15,6 +15,7 @@ use super::images::StimulusImage;
 use super::screens::{self, Look, TextScreen};
 use super::text::{TextBlock, Typesetter};
 use super::PresentError;
+use crate::experiment::texts::{ScreenTexts, CONSENT_KEYS_TEXT};
 use crate::experiment::trial::{Rect, Screen};
 
 /// What `quad.wgsl` does with a rectangle (its `mode`).
@@ -44,11 +45,7 @@ pub struct Renderer {
     sampler: wgpu::Sampler,
     look: Look,
     typesetter: Typesetter,
-    instructions: String,
-    /// The consent paragraphs, the preview's line, the break text.
-    consent: Vec<String>,
-    preview_text: String,
-    break_text: String,
+    words: ScreenTexts,
     /// Texts typeset for the screen now up (consent, feedback, break,
     /// preview), by text; cleared on resize.
     dynamic: HashMap<String, (Drawable, Rect)>,
@@ -72,7 +69,7 @@ impl Renderer {
         gpu: &Gpu,
         format: wgpu::TextureFormat,
         look: Look,
-        instructions: &str,
+        texts: ScreenTexts,
         images: &[StimulusImage],
         width_px: u32,
         height_px: u32,
@@ -160,10 +157,7 @@ impl Renderer {
             sampler,
             look,
             typesetter: Typesetter::new(),
-            instructions: instructions.to_string(),
-            consent: Vec::new(),
-            preview_text: String::new(),
-            break_text: String::new(),
+            words: texts,
             dynamic: HashMap::new(),
             width_px,
             height_px,
@@ -219,11 +213,11 @@ impl Renderer {
         let max_width_px = screens::text_max_width_px(width_px, size_px);
         for kind in [TextScreen::Instructions, TextScreen::Pause, TextScreen::End] {
             let text = match kind {
-                TextScreen::Instructions => self.instructions.as_str(),
-                TextScreen::Pause => screens::PAUSE_TEXT,
-                TextScreen::End => screens::END_TEXT,
+                TextScreen::Instructions => self.words.instructions.clone(),
+                TextScreen::Pause => self.words.pause.clone(),
+                TextScreen::End => self.words.end(None),
             };
-            let block = self.typesetter.set(text, size_px, max_width_px);
+            let block = self.typesetter.set(&text, size_px, max_width_px);
             let rect = screens::text_rect(width_px, height_px, block.width_px, block.height_px);
             let d = self.text_drawable(&block);
             self.texts.insert(kind, (d, block, rect));
@@ -273,14 +267,6 @@ impl Renderer {
         ];
         let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
         self.gpu.queue.write_buffer(&d.uniform, 0, &bytes);
-    }
-
-    /// Sets the texts of the consent page (its paragraphs), the preview's
-    /// line and the break screen.
-    pub fn set_flow_texts(&mut self, consent: Vec<String>, preview_text: &str, break_text: &str) {
-        self.consent = consent;
-        self.preview_text = preview_text.to_string();
-        self.break_text = break_text.to_string();
     }
 
     /// Uploads more images (target previews) after creation.
@@ -369,7 +355,7 @@ impl Renderer {
         let max_width_px = screens::text_max_width_px(self.width_px, size_px);
         let room = f64::from(self.height_px) * 0.78;
         let mut text = String::new();
-        for p in self.consent.iter().skip(first) {
+        for p in self.words.consent.iter().skip(first) {
             let candidate = if text.is_empty() {
                 p.clone()
             } else {
@@ -402,10 +388,10 @@ impl Renderer {
         match screen {
             Screen::Consent { paragraph } => vec![
                 (self.consent_text(*paragraph), Some(h * 0.05)),
-                (screens::CONSENT_KEYS_TEXT.to_string(), Some(h * 0.88)),
+                (CONSENT_KEYS_TEXT.to_string(), Some(h * 0.88)),
             ],
             Screen::Feedback { text, .. } => vec![(text.clone(), None)],
-            Screen::Break { .. } => vec![(self.break_text.clone(), None)],
+            Screen::Break { .. } => vec![(self.words.break_text.clone(), None)],
             Screen::Preview { layout, image, .. } => {
                 let below = self
                     .stimuli
@@ -417,7 +403,7 @@ impl Renderer {
                         let r = self.preview_rect(d);
                         r.y_px + r.height_px + screens::text_size_px(self.height_px) as f64
                     });
-                vec![(self.preview_text.clone(), Some(below))]
+                vec![(self.words.preview.clone(), Some(below))]
             }
             _ => Vec::new(),
         }

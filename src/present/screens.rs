@@ -1,13 +1,16 @@
-//! What each screen looks like, independent of the GPU: the greys, the
-//! texts of the pause and end screens, where text blocks and the
-//! calibration dot go. [`super::renderer`] draws what this module describes.
+//! What each screen looks like, independent of the GPU: the greys, where
+//! text blocks and the calibration dot go (the words are
+//! [`crate::experiment::texts`]'s). [`super::renderer`] draws what this
+//! module describes.
 //!
 //! - Instructions, pause, end, feedback, break: a block of text (ink on the
 //!   background grey), centred on the screen.
 //! - Consent: the consent text from the scrolled-to paragraph on, top
-//!   aligned, as many paragraphs as fit, with [`CONSENT_KEYS_TEXT`] at the
-//!   bottom.
-//! - Preview: the target cut-out, or the experiment's own preview image,
+//!   aligned, as many paragraphs as fit, with
+//!   [`CONSENT_KEYS_TEXT`](crate::experiment::texts::CONSENT_KEYS_TEXT) at
+//!   the bottom.
+//! - Preview: the stimulus set's target preview, or the experiment's own
+//!   preview image,
 //!   centred above the middle ([`preview_rect`]: native size, scaled down
 //!   with its aspect ratio kept when larger than the preview area), its
 //!   line of text below it.
@@ -18,29 +21,6 @@
 
 use crate::experiment::definition::{CalibrationSettings, DisplaySettings};
 use crate::experiment::trial::Rect;
-
-/// The pause screen's text (the experimenter reads it).
-pub const PAUSE_TEXT: &str = "Paused.\n\n\
-    Space: continue (the interrupted trial starts again at its dot).\n\n\
-    Q: quit (texsearch run --resume continues the session later).";
-
-/// The end screen's text.
-pub const END_TEXT: &str = "The session is over. Thank you!\n\nPress any key to close.";
-
-/// The line under the consent text.
-pub const CONSENT_KEYS_TEXT: &str =
-    "A: I agree and take part.   D: I do not agree.   Up/Down: scroll.";
-
-/// The break screen's text, `min_s` the shortest break.
-#[must_use]
-pub fn break_text(min_s: f64) -> String {
-    let wait = if min_s > 0.0 {
-        format!(" (after at least {min_s:.0} s)")
-    } else {
-        String::new()
-    };
-    format!("Take a short break.\n\nWhen you are ready, press space to go on{wait}.")
-}
 
 /// The text screens.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -70,11 +50,7 @@ impl Look {
     pub fn new(display: &DisplaySettings, calibration: &CalibrationSettings) -> Look {
         Look {
             background_grey: display.background_grey,
-            ink_grey: if display.background_grey >= 128 {
-                0
-            } else {
-                255
-            },
+            ink_grey: display.ink_grey(),
             dot_radius_px: calibration.dot_radius_px,
         }
     }

@@ -42,15 +42,13 @@ use super::images::{load_images, named_preview_image, preview_image, StimulusIma
 use super::renderer::Renderer;
 use super::screens::Look;
 use super::PresentError;
-use crate::experiment::definition::{Experiment, PreviewShow, StimulusSet, DEFAULT_PREVIEW_TEXT};
+use crate::experiment::definition::{Experiment, PreviewShow, StimulusSet};
+use crate::experiment::open::{Display, OpenMode, Opened, RunRequest};
 use crate::experiment::participant::ParticipantInfo;
 use crate::experiment::schedule::SubjectId;
-use crate::experiment::session::{
-    RunSetup, SessionError, SessionLock, SessionPaths, TimingSummary,
-};
-use crate::experiment::trial::{
-    Action, Event, Geometry, Key, Outcome, Rect, SessionStatus, TrialRecord,
-};
+use crate::experiment::session::{SessionError, SessionPaths, TimingSummary};
+use crate::experiment::texts::{Medium, ScreenTexts};
+use crate::experiment::trial::{Action, Event, Geometry, Key, Outcome, SessionStatus, TrialRecord};
 use crate::experiment::Session;
 
 /// What `texsearch run` was asked to do.
@@ -156,11 +154,11 @@ pub fn run_with_progress(
     let layouts: Vec<String> = main.iter().chain(&practice).cloned().collect();
     let images = load_images(stimuli, &layouts)?;
     let previews = load_previews(experiment, stimuli, &layouts)?;
-    let paths = SessionPaths::new(&experiment.data_dir(), &options.subject, options.session);
-    check_session_files(&paths, options)?;
-    // Refused at once, before a window opens, when another process runs
-    // the session; the session takes the lock for good when it starts.
-    SessionLock::check(&paths)?;
+    let request = run_request(experiment, stimuli, options);
+    // Refused at once, before a window opens: what opening the session
+    // would refuse (its files, another process running it).
+    request.plan()?;
+    let paths = request.paths();
     let frame_log = match &options.frame_log {
         Some(path) => Some(BufWriter::new(File::create(path).map_err(|source| {
             PresentError::Session(SessionError::Io {
@@ -251,31 +249,24 @@ fn ensure_runtime_dir() -> Option<tempfile::TempDir> {
     None
 }
 
-/// Refuses early (before a window opens) what `Session::start`/`resume`
-/// would refuse anyway for the session files' existence.
-fn check_session_files(paths: &SessionPaths, options: &RunOptions) -> Result<(), PresentError> {
-    if options.resume {
-        if !paths.sidecar.exists() {
-            return Err(SessionError::NothingToResume {
-                path: paths.sidecar.clone(),
-            }
-            .into());
-        }
-        let path = paths.sidecar.clone();
-        match crate::experiment::session::Sidecar::read(&paths.sidecar)?.status {
-            SessionStatus::Complete => return Err(SessionError::AlreadyComplete { path }.into()),
-            SessionStatus::Declined => return Err(SessionError::Declined { path }.into()),
-            _ => {}
-        }
-    } else if let Some(path) = paths.data_files().into_iter().find(|p| p.exists()) {
-        return Err(SessionError::Exists {
-            path: path.clone(),
-            subject: options.subject.clone(),
-            session: options.session,
-        }
-        .into());
-    }
-    Ok(())
+/// The session `options` name, to start or to resume.
+fn run_request<'a>(
+    experiment: &'a Experiment,
+    stimuli: &'a StimulusSet,
+    options: &RunOptions,
+) -> RunRequest<'a> {
+    let mode = if options.resume {
+        OpenMode::Resume
+    } else {
+        OpenMode::Start
+    };
+    RunRequest::new(
+        experiment,
+        stimuli,
+        options.subject.clone(),
+        options.session,
+        mode,
+    )
 }
 
 /// The window and GPU before the session starts (waiting for the size).
@@ -294,7 +285,6 @@ struct Running {
     window: Arc<Window>,
     session: Session,
     clock: Clock,
-    stimulus_size: (u32, u32),
     /// Bumped for every `Show`; frames of older generations are not reported.
     generation: u64,
     screen_name: &'static str,
@@ -374,13 +364,8 @@ impl App<'_> {
             // Refused now, before a window flashes up, if the stimulus
             // cannot be shown at native size on this monitor.
             let screen = monitor.size();
-            Rect::for_stimulus(
-                &self.experiment.definition.display,
-                screen.width,
-                screen.height,
-                m.width_px,
-                m.height_px,
-            )?;
+            self.request()
+                .geometry(screen.width, screen.height, ASSUMED_REFRESH_HZ)?;
         }
         let mut attributes = Window::default_attributes()
             .with_title("texsearch")
@@ -502,25 +487,23 @@ impl App<'_> {
         })
     }
 
+    /// The session this run opens.
+    fn request(&self) -> RunRequest<'_> {
+        run_request(&self.experiment, &self.stimuli, &self.options)
+    }
+
     /// Starts or resumes the session (this is when its files are touched).
-    fn open_session(
-        &self,
-        geometry: Geometry,
-        display: serde_json::Value,
-    ) -> Result<Session, PresentError> {
-        let setup = RunSetup {
-            data_dir: self.experiment.data_dir(),
-            pilot: false,
-            geometry,
-            display,
-            participant: self.options.participant.clone(),
-        };
-        let (e, s, o) = (&self.experiment, &self.stimuli, &self.options);
-        Ok(if o.resume {
-            Session::resume(e, s, &o.subject, o.session, setup)?
-        } else {
-            Session::start(e, s, &o.subject, o.session, setup)?
-        })
+    fn open_session(&self, display: Display) -> Result<Session, PresentError> {
+        match self
+            .request()
+            .open::<PresentError>(display, || Ok(self.options.participant.clone()))?
+        {
+            Opened::Running(session) => Ok(*session),
+            // Only `OpenMode::Continue` finds a session over.
+            Opened::Over(status) => Err(PresentError::Window(format!(
+                "the session is already {status:?}"
+            ))),
+        }
     }
 
     /// The renderer with every stimulus, preview and text of the session.
@@ -536,7 +519,7 @@ impl App<'_> {
             gpu,
             view_format,
             Look::new(&d.display, &d.calibration),
-            &d.instructions.text,
+            ScreenTexts::new(&self.experiment, Medium::Lab),
             &self.images,
             size.width,
             size.height,
@@ -544,18 +527,6 @@ impl App<'_> {
             geometry.centre(),
         );
         renderer.add_images(&self.previews);
-        let consent = self
-            .experiment
-            .consent_text
-            .as_deref()
-            .map(crate::experiment::flow::paragraphs)
-            .unwrap_or_default();
-        let preview_text = d.preview.text.as_deref().unwrap_or(DEFAULT_PREVIEW_TEXT);
-        renderer.set_flow_texts(
-            consent,
-            preview_text,
-            &super::screens::break_text(d.breaks.min_s),
-        );
         renderer
     }
 
@@ -570,9 +541,10 @@ impl App<'_> {
             ..
         } = opening;
         let size = window.inner_size();
-        let m = &self.stimuli.manifest;
         let refresh = self.refresh_rate(&monitor);
-        let geometry = geometry_for(&self.experiment, (m.width_px, m.height_px), size, refresh.0)?;
+        let geometry = self
+            .request()
+            .geometry(size.width, size.height, refresh.0)?;
         let (config, view_format) = gpu::surface_config(&gpu, &surface, size.width, size.height)?;
         surface.configure(&gpu.device, &config);
         let renderer = self.renderer(&gpu, view_format, size, &geometry);
@@ -586,7 +558,12 @@ impl App<'_> {
             &pacer,
             refresh,
         );
-        let mut session = self.open_session(geometry, display)?;
+        let mut session = self.open_session(Display {
+            width_px: size.width,
+            height_px: size.height,
+            refresh_hz: refresh.0,
+            facts: display,
+        })?;
         let proxy = self.proxy.clone();
         gpu.device.set_device_lost_callback(move |reason, message| {
             let _ = proxy.send_event(UserEvent::RenderFailed(format!(
@@ -604,12 +581,10 @@ impl App<'_> {
         let (commands, presented, thread) = frames::spawn(target, clock, pacer, self.proxy.clone())
             .map_err(|e| PresentError::Gpu(format!("starting the render thread: {e}")))?;
         let actions = session.begin()?;
-        let stimulus_size = (m.width_px, m.height_px);
         self.running = Some(Running {
             window,
             session,
             clock,
-            stimulus_size,
             generation: 0,
             screen_name: "",
             commands: Some(commands),
@@ -684,7 +659,8 @@ impl App<'_> {
             return;
         };
         let refresh_hz = running.session.machine().geometry().refresh_hz;
-        match geometry_for(&self.experiment, running.stimulus_size, size, refresh_hz) {
+        let request = run_request(&self.experiment, &self.stimuli, &self.options);
+        match request.geometry(size.width, size.height, refresh_hz) {
             Ok(geometry) => {
                 running.session.set_geometry(geometry);
                 if let Some(commands) = &running.commands {
@@ -696,7 +672,7 @@ impl App<'_> {
                     });
                 }
             }
-            Err(e) => self.fail(event_loop, e),
+            Err(e) => self.fail(event_loop, e.into()),
         }
     }
 
@@ -873,21 +849,6 @@ impl ApplicationHandler<UserEvent> for App<'_> {
         }
         self.schedule_timeout(event_loop);
     }
-}
-
-/// The trial machine's geometry for a window of `size`.
-fn geometry_for(
-    experiment: &Experiment,
-    stimulus_size: (u32, u32),
-    size: PhysicalSize<u32>,
-    refresh_hz: f64,
-) -> Result<Geometry, PresentError> {
-    Ok(Geometry::for_screen(
-        &experiment.definition.display,
-        (size.width, size.height),
-        stimulus_size,
-        refresh_hz,
-    )?)
 }
 
 /// What a key means to the experiment: Escape pauses, Space or Enter

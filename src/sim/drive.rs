@@ -18,7 +18,8 @@ use super::observer::{Observer, SimSubject};
 use super::random::Stream;
 use super::SimError;
 use crate::experiment::definition::{Experiment, StimulusSet};
-use crate::experiment::trial::{Action, Event, Geometry, Key, Screen, SessionStatus};
+use crate::experiment::open::Display;
+use crate::experiment::trial::{Action, Event, Key, Screen, SessionStatus};
 use crate::experiment::Session;
 use crate::stimuli::manifest::Region;
 
@@ -27,22 +28,17 @@ pub const REFRESH_HZ: f64 = 60.0;
 /// Smallest simulated screen; larger stimuli get a screen of their size.
 pub const SCREEN_PX: (u32, u32) = (1024, 768);
 
-/// The simulated display: at least [`SCREEN_PX`], the stimulus placed as
-/// the experiment's `display.scaling` says ([`Geometry::for_screen`]).
-///
-/// # Errors
-/// [`SimError::Display`] if the screen is refused (it cannot be, as the
-/// simulated screen is never smaller than the stimulus).
-pub fn geometry(experiment: &Experiment, stimuli: &StimulusSet) -> Result<Geometry, SimError> {
+/// The simulated display: at least [`SCREEN_PX`], larger for larger
+/// stimuli, refreshing at [`REFRESH_HZ`], with `facts` for the sidecar.
+#[must_use]
+pub fn display(stimuli: &StimulusSet, facts: serde_json::Value) -> Display {
     let m = &stimuli.manifest;
-    let screen = (SCREEN_PX.0.max(m.width_px), SCREEN_PX.1.max(m.height_px));
-    Geometry::for_screen(
-        &experiment.definition.display,
-        screen,
-        (m.width_px, m.height_px),
-        REFRESH_HZ,
-    )
-    .map_err(|e| SimError::Display(e.to_string()))
+    Display {
+        width_px: SCREEN_PX.0.max(m.width_px),
+        height_px: SCREEN_PX.1.max(m.height_px),
+        refresh_hz: REFRESH_HZ,
+        facts,
+    }
 }
 
 /// A point drawn uniformly inside `region` (rejection sampling in its

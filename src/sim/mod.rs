@@ -49,6 +49,17 @@ use crate::condition::Condition;
 use crate::experiment::schedule::{InvalidSubjectId, ScheduleError};
 use crate::experiment::session::SessionError;
 
+impl From<crate::experiment::open::OpenError> for SimError {
+    fn from(e: crate::experiment::open::OpenError) -> SimError {
+        use crate::experiment::open::OpenError;
+        match e {
+            // The simulated display is never smaller than the stimulus.
+            OpenError::Screen(e) => SimError::Invalid(format!("simulated display: {e}")),
+            OpenError::Session(e) => SimError::Session(e),
+        }
+    }
+}
+
 /// Why a simulation could not be run.
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
@@ -74,9 +85,6 @@ pub enum SimError {
     /// A bad number of subjects or runs.
     #[error("{0}")]
     Invalid(String),
-    /// The simulated display cannot show the stimulus.
-    #[error("simulated display: {0}")]
-    Display(String),
     /// A session could not be written.
     #[error(transparent)]
     Session(#[from] SessionError),

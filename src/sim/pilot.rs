@@ -4,7 +4,7 @@
 //! A pilot run folder, `<pilot dir>/<observer>-seed-<S>/`, holds
 //! `pilot.json` (what was simulated: observer and its parameters, seed,
 //! subjects, the random-stream derivation) and `data/` (one session per
-//! simulated subject, written by [`Session`] exactly as for a subject in the
+//! simulated subject, written by [`Session`](crate::experiment::Session) exactly as for a subject in the
 //! lab, with `pilot: true` in each sidecar, consent, preview, practice and
 //! breaks included, participant fields filled by
 //! [`simulated_values`]). The pilot dir is `pilot` beside the experiment's
@@ -26,16 +26,15 @@ use std::path::{Path, PathBuf};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::drive::{geometry, run_session};
+use super::drive::{display, run_session};
 use super::observer::{Observer, ObserverParams};
 use super::{random, subject_ids, SimError};
 use crate::analysis::{self, Analysis};
 use crate::atomic::StagedDir;
 use crate::experiment::definition::{Experiment, StimulusSet};
+use crate::experiment::open::{OpenMode, Opened, RunRequest};
 use crate::experiment::participant::simulated_values;
-use crate::experiment::session::RunSetup;
 use crate::experiment::trial::SessionStatus;
-use crate::experiment::{Session, SubjectId};
 use crate::provenance::software_version;
 
 /// The most subjects a pilot simulates: each is a complete session
@@ -256,25 +255,28 @@ pub fn run_pilot(
     let json = serde_json::to_string_pretty(&record).expect("serialisable") + "\n";
     crate::atomic::write_file(&stage.path().join(PILOT_FILE), json.as_bytes())?;
 
-    let geometry = geometry(experiment, stimuli)?;
-    let display = serde_json::json!({
-        "simulated": true,
-        "observer": kind.name(),
-        "simulation_seed": seed,
-        "pilot_record": PILOT_FILE,
-    });
+    let display = display(
+        stimuli,
+        serde_json::json!({
+            "simulated": true,
+            "observer": kind.name(),
+            "simulation_seed": seed,
+            "pilot_record": PILOT_FILE,
+        }),
+    );
     let participant = simulated_values(&experiment.definition.participant.fields);
     ids.par_iter()
         .map(|id| -> Result<(), SimError> {
-            let subject_id: SubjectId = id.parse()?;
-            let setup = RunSetup {
+            let request = RunRequest {
                 data_dir: stage_data.clone(),
                 pilot: true,
-                geometry,
-                display: display.clone(),
-                participant: participant.clone(),
+                ..RunRequest::new(experiment, stimuli, id.parse()?, 1, OpenMode::Start)
             };
-            let mut session = Session::start(experiment, stimuli, &subject_id, 1, setup)?;
+            let Opened::Running(mut session) =
+                request.open::<SimError>(display.clone(), || Ok(participant.clone()))?
+            else {
+                unreachable!("only OpenMode::Continue finds a session over")
+            };
             let mut subject = observer.subject(id);
             match run_session(&mut session, experiment, &observer, &mut subject)? {
                 SessionStatus::Complete => Ok(()),

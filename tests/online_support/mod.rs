@@ -10,10 +10,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use texsearch::condition::Condition;
-use texsearch::stimuli::manifest::{
-    FileEntry, ImageEntry, LayoutEntry, Manifest, Region, Transform, MANIFEST_FILE,
-};
+use texsearch::stimuli::manifest::Region;
+
+#[path = "../fake_set/mod.rs"]
+mod fake_set;
 
 /// Stimulus size of the fixture set.
 pub const WIDTH_PX: u32 = 320;
@@ -99,59 +99,15 @@ impl Study {
     fn set_only(layouts: usize) -> Study {
         let dir = tempfile::tempdir().unwrap();
         let set = dir.path().join("set");
-        std::fs::create_dir_all(&set).unwrap();
-        let mut manifest = Manifest {
-            generator: "texsearch online tests".into(),
+        fake_set::FakeSet {
             width_px: WIDTH_PX,
             height_px: HEIGHT_PX,
-            seed: 1,
-            layouts: vec![],
-            images: vec![],
-            layouts_file: None,
-        };
-        for i in 0..layouts {
-            let id = format!("L{:02}", i + 1);
-            manifest.layouts.push(LayoutEntry {
-                id: id.clone(),
-                source: format!("builtin:online{i}"),
-                seed: i as u64,
-                target: target(i),
-                distractors: vec![],
-                transform: Transform {
-                    scale: 1.0,
-                    offset_x_px: 0.0,
-                    offset_y_px: 0.0,
-                },
-                parameters: Default::default(),
-                texture_contrast: Default::default(),
-                target_preview: Some(preview_file(&set, &id, i)),
-                source_sha256: None,
-                photo_area: None,
-                practice: false,
-                contact_sheet: None,
-            });
-            for (k, condition) in Condition::ALL.into_iter().enumerate() {
-                let file = format!("{id}_{condition}.png");
-                let img = image::GrayImage::from_fn(WIDTH_PX, HEIGHT_PX, |x, y| {
-                    image::Luma([texture(i, k, x, y)])
-                });
-                img.save(set.join(&file)).unwrap();
-                let bytes = std::fs::read(set.join(&file)).unwrap();
-                manifest.images.push(ImageEntry {
-                    layout: id.clone(),
-                    condition,
-                    file,
-                    sha256: texsearch::provenance::sha256_hex(&bytes),
-                    target: target(i),
-                    clipped: None,
-                });
-            }
+            generator: "texsearch online tests",
+            target,
+            grey: texture,
+            preview_margin_px: Some(0),
         }
-        std::fs::write(
-            set.join(MANIFEST_FILE),
-            serde_json::to_string_pretty(&manifest).unwrap(),
-        )
-        .unwrap();
+        .write(&set, layouts);
         // A secret file beside the set that no request may reach.
         std::fs::write(dir.path().join("secret.txt"), "not for participants").unwrap();
         let experiment = dir.path().join("exp.toml");
@@ -179,22 +135,6 @@ impl Study {
     pub fn target_of(file: &str) -> Region {
         let i: usize = file[1..3].parse().unwrap();
         target(i - 1)
-    }
-}
-
-/// Writes layout `i`'s target preview (the target's box of its Original)
-/// into the set and returns its manifest entry.
-fn preview_file(set: &Path, id: &str, i: usize) -> FileEntry {
-    let b = target(i).bbox;
-    let (x0, y0) = (b.x0 as u32, b.y0 as u32);
-    let (w, h) = ((b.x1 - b.x0) as u32, (b.y1 - b.y0) as u32);
-    let img = image::GrayImage::from_fn(w, h, |x, y| image::Luma([texture(i, 0, x0 + x, y0 + y)]));
-    let file = format!("{id}_target.png");
-    img.save(set.join(&file)).unwrap();
-    let bytes = std::fs::read(set.join(&file)).unwrap();
-    FileEntry {
-        file,
-        sha256: texsearch::provenance::sha256_hex(&bytes),
     }
 }
 
@@ -543,6 +483,9 @@ impl Browser {
         let centre = (f64::from(w) / 2.0, f64::from(h) / 2.0);
         if screen.starts_with("consent-") {
             self.click_element("button[data-key='agree']").await;
+        } else if screen == "pause" {
+            // A click on the page does nothing here, as in the lab.
+            self.click_element("button[data-key='continue']").await;
         } else if screen.starts_with("break-") {
             // Continue is ignored until the break's min_s is over.
             let n = self.js("return window.texsearch.screen.n;").await;
@@ -553,7 +496,6 @@ impl Browser {
                 tokio::time::sleep(Duration::from_millis(500)).await;
             }
         } else if screen == "instructions"
-            || screen == "pause"
             || screen == "preview"
             || screen.starts_with("preview-")
             || screen.starts_with("feedback-")
