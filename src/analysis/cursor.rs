@@ -41,7 +41,8 @@ use super::figures::{condition_colour, CursorTrial};
 use super::plot::{plot_error, register_font, FONT};
 use super::{Analysis, AnalysisError};
 use crate::condition::Condition;
-use crate::experiment::session::{cursor_members, StimulusSetRecord, CURSOR_COLUMNS};
+use crate::experiment::session::format::{SessionFile, SessionFileName};
+use crate::experiment::session::{cursor_members, SessionPaths, StimulusSetRecord, CURSOR_COLUMNS};
 use crate::stimuli::manifest::{Manifest, MANIFEST_FILE};
 use crate::texture::Plane;
 
@@ -482,14 +483,12 @@ pub fn heatmap_png(map: &Plane, cell_px: usize, caption: &str) -> Result<Vec<u8>
 /// `sub-<id>_ses-<n>_cursor.tsv.gz` (and the sidecar `.json`); `None` for
 /// a file not named like a session.
 pub(crate) fn session_files(csv: &Path) -> Option<(PathBuf, PathBuf)> {
-    let name = csv.file_name()?.to_str()?;
-    let stem = name.strip_suffix(".csv")?;
-    (stem.starts_with("sub-") && stem.contains("_ses-")).then(|| {
-        (
-            csv.with_file_name(format!("{stem}_cursor.tsv.gz")),
-            csv.with_file_name(format!("{stem}.json")),
-        )
-    })
+    let name = SessionFileName::parse(csv.file_name()?.to_str()?)?;
+    if name.file != SessionFile::Csv || name.torn.is_some() {
+        return None;
+    }
+    let paths = SessionPaths::new(csv.parent()?, &name.subject, name.session);
+    Some((paths.cursor, paths.sidecar))
 }
 
 /// The cursor figures and the report lines about them.

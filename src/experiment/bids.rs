@@ -36,6 +36,7 @@ use std::path::{Path, PathBuf};
 use serde_json::{json, Map, Value};
 
 use super::definition::{bids_label, FieldKind, ParticipantField};
+use super::session::format::{SessionFile, SessionFileName};
 use super::session::{SessionError, SessionPaths, Sidecar, COLUMNS};
 use crate::atomic::{AtomicError, StagedDir};
 use crate::provenance::software_version;
@@ -260,7 +261,8 @@ fn read_sessions(data_dir: &Path) -> Result<Vec<SessionData>, BidsError> {
         .map(|e| e.path())
         .filter(|p| {
             let name = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
-            name.starts_with("sub-") && name.contains("_ses-") && name.ends_with(".json")
+            SessionFileName::parse(name)
+                .is_some_and(|n| n.file == SessionFile::Sidecar && n.torn.is_none())
         })
         .collect();
     sidecars.sort();

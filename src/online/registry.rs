@@ -18,6 +18,7 @@ use std::path::{Path, PathBuf};
 
 use crate::atomic::{self, AtomicError};
 use crate::experiment::schedule::SubjectId;
+use crate::experiment::session::format::SessionFileName;
 use crate::provenance::{hex, sha256_hex, utc_now};
 
 /// Recruitment parameters always recorded when a link carries them.
@@ -319,8 +320,9 @@ impl Registry {
     }
 }
 
-/// The highest subject number among `sub-<id>_ses-<n>.json` in `data_dir`
-/// (0 when none), so online subjects never take a lab subject's id.
+/// The highest subject number among the session files (`sub-<id>_ses-<n>…`)
+/// in `data_dir` (0 when none), so online subjects never take a lab
+/// subject's id.
 fn highest_session_subject(data_dir: &Path) -> u64 {
     let Ok(entries) = std::fs::read_dir(data_dir) else {
         return 0;
@@ -329,12 +331,7 @@ fn highest_session_subject(data_dir: &Path) -> u64 {
         .filter_map(Result::ok)
         .filter_map(|e| {
             let name = e.file_name().to_string_lossy().into_owned();
-            let id = name
-                .strip_prefix("sub-")?
-                .split("_ses-")
-                .next()?
-                .to_string();
-            id.parse::<SubjectId>().ok()?.number()
+            SessionFileName::parse(&name)?.subject.number()
         })
         .max()
         .unwrap_or(0)

@@ -42,6 +42,7 @@ use super::replay::{screen_id, view_of, Pages, Replay, ReplayError};
 use super::OnlineError;
 use crate::experiment::definition::{Experiment, PreviewShow, StimulusSet};
 use crate::experiment::participant::{check_complete, parse_pairs, InfoError, ParticipantInfo};
+use crate::experiment::session::format::{SessionFile, SessionFileName};
 use crate::experiment::session::{RunSetup, Session, SessionPaths, Sidecar};
 use crate::experiment::trial::{Geometry, Rect, Screen, SessionStatus};
 use crate::provenance::sha256_hex;
@@ -924,7 +925,8 @@ fn unauthorised() -> Response {
     )
 }
 
-/// Session files of the data folder: `sub-…` plain files but lock files, by name.
+/// Session files of the data folder (and the side files a resume moved
+/// torn lines into): plain files but lock files, by name.
 fn data_files(dir: &Path) -> Vec<String> {
     let mut names: Vec<String> = std::fs::read_dir(dir)
         .map(|entries| {
@@ -933,7 +935,10 @@ fn data_files(dir: &Path) -> Vec<String> {
                 .filter(|e| e.file_type().is_ok_and(|t| t.is_file()))
                 .map(|e| e.file_name().to_string_lossy().into_owned())
                 // The lock file is not data (and is held by a live run).
-                .filter(|n| n.starts_with("sub-") && !n.ends_with(".lock") && check_file_name(n))
+                .filter(|n| {
+                    SessionFileName::parse(n).is_some_and(|n| n.file != SessionFile::Lock)
+                        && check_file_name(n)
+                })
                 .collect()
         })
         .unwrap_or_default();

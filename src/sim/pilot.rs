@@ -33,6 +33,7 @@ use crate::analysis::{self, Analysis};
 use crate::atomic::StagedDir;
 use crate::experiment::definition::{Experiment, StimulusSet};
 use crate::experiment::participant::simulated_values;
+use crate::experiment::session::format::SessionFileName;
 use crate::experiment::session::RunSetup;
 use crate::experiment::trial::SessionStatus;
 use crate::experiment::{Session, SubjectId};
@@ -142,11 +143,7 @@ struct RecordShape {
 /// files (`sub-<id>_ses-<n>` + `.csv`, `.json`, `_events.jsonl`,
 /// `_cursor.tsv.gz`, `.lock`).
 fn is_session_file(name: &str) -> bool {
-    name.starts_with("sub-")
-        && name.contains("_ses-")
-        && [".csv", ".json", "_events.jsonl", "_cursor.tsv.gz", ".lock"]
-            .iter()
-            .any(|ext| name.ends_with(ext))
+    SessionFileName::parse(name).is_some_and(|n| n.torn.is_none())
 }
 
 /// Checks that `dir` may be replaced by a new pilot run: absent, or its

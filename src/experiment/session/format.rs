@@ -67,13 +67,19 @@ impl SessionPaths {
     /// The files of `subject`'s session `session` in `data_dir`.
     #[must_use]
     pub fn new(data_dir: &Path, subject: &SubjectId, session: u32) -> SessionPaths {
-        let stem = format!("sub-{subject}_ses-{session}");
+        let path = |file: SessionFile| {
+            data_dir.join(format!(
+                "{}{}",
+                SessionFileName::stem(subject, session),
+                file.suffix()
+            ))
+        };
         SessionPaths {
-            csv: data_dir.join(format!("{stem}.csv")),
-            sidecar: data_dir.join(format!("{stem}.json")),
-            events: data_dir.join(format!("{stem}_events.jsonl")),
-            cursor: data_dir.join(format!("{stem}_cursor.tsv.gz")),
-            lock: data_dir.join(format!("{stem}.lock")),
+            csv: path(SessionFile::Csv),
+            sidecar: path(SessionFile::Sidecar),
+            events: path(SessionFile::Events),
+            cursor: path(SessionFile::Cursor),
+            lock: path(SessionFile::Lock),
         }
     }
 
@@ -81,6 +87,117 @@ impl SessionPaths {
     #[must_use]
     pub fn data_files(&self) -> [&PathBuf; 4] {
         [&self.csv, &self.sidecar, &self.events, &self.cursor]
+    }
+}
+
+/// Which of a session's files a name is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SessionFile {
+    /// `.csv`, the trial rows.
+    Csv,
+    /// `.json`, the sidecar.
+    Sidecar,
+    /// `_events.jsonl`, the event log.
+    Events,
+    /// `_cursor.tsv.gz`, the cursor file.
+    Cursor,
+    /// `.lock`, the lock file.
+    Lock,
+}
+
+impl SessionFile {
+    /// Every kind, in the order [`SessionPaths`] lists them.
+    pub const ALL: [SessionFile; 5] = [
+        SessionFile::Csv,
+        SessionFile::Sidecar,
+        SessionFile::Events,
+        SessionFile::Cursor,
+        SessionFile::Lock,
+    ];
+
+    /// What follows `sub-<id>_ses-<n>` in the file's name.
+    #[must_use]
+    pub fn suffix(self) -> &'static str {
+        match self {
+            SessionFile::Csv => ".csv",
+            SessionFile::Sidecar => ".json",
+            SessionFile::Events => "_events.jsonl",
+            SessionFile::Cursor => "_cursor.tsv.gz",
+            SessionFile::Lock => ".lock",
+        }
+    }
+}
+
+/// A session file's name taken apart: `sub-<id>_ses-<n>` and the file's
+/// suffix ([`SessionFile::suffix`]), then `.torn-<k>` for a side file a
+/// resume moved a torn tail into. Only names [`SessionPaths`] and the
+/// repair write parse, so a parsed name printed again is the same name.
+///
+/// ```
+/// use texsearch::experiment::session::format::{SessionFile, SessionFileName};
+/// let name = SessionFileName::parse("sub-P07_ses-2_cursor.tsv.gz").unwrap();
+/// assert_eq!((name.subject.as_str(), name.session), ("P07", 2));
+/// assert_eq!((name.file, name.torn), (SessionFile::Cursor, None));
+/// assert!(SessionFileName::parse("sub-P07_ses-02.csv").is_none());
+/// ```
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SessionFileName {
+    /// The subject.
+    pub subject: SubjectId,
+    /// The session number.
+    pub session: u32,
+    /// Which file.
+    pub file: SessionFile,
+    /// `k` of a side file `<name>.torn-<k>`.
+    pub torn: Option<u32>,
+}
+
+impl SessionFileName {
+    /// `sub-<id>_ses-<n>`, the start of every file name of a session.
+    #[must_use]
+    pub fn stem(subject: &SubjectId, session: u32) -> String {
+        format!("sub-{subject}_ses-{session}")
+    }
+
+    /// `name` (a file name, not a path) taken apart, or `None` when it is
+    /// not the name of a session file or of a side file of one.
+    #[must_use]
+    pub fn parse(name: &str) -> Option<SessionFileName> {
+        let (id, rest) = name.strip_prefix("sub-")?.split_once("_ses-")?;
+        let subject = id.parse::<SubjectId>().ok()?;
+        let digits = rest.len() - rest.trim_start_matches(|c: char| c.is_ascii_digit()).len();
+        let (session, rest) = (canonical_number(&rest[..digits])?, &rest[digits..]);
+        SessionFile::ALL.into_iter().find_map(|file| {
+            let tail = rest.strip_prefix(file.suffix())?;
+            let torn = match tail {
+                "" => None,
+                _ => Some(canonical_number(tail.strip_prefix(".torn-")?).filter(|&k| k > 0)?),
+            };
+            Some(SessionFileName {
+                subject: subject.clone(),
+                session,
+                file,
+                torn,
+            })
+        })
+    }
+}
+
+/// `digits` as a number, when they are written as texsearch writes numbers
+/// (no sign, no leading zero).
+fn canonical_number(digits: &str) -> Option<u32> {
+    let n: u32 = digits.parse().ok()?;
+    (n.to_string() == digits).then_some(n)
+}
+
+impl std::fmt::Display for SessionFileName {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let stem = SessionFileName::stem(&self.subject, self.session);
+        write!(f, "{stem}{}", self.file.suffix())?;
+        match self.torn {
+            Some(k) => write!(f, ".torn-{k}"),
+            None => Ok(()),
+        }
     }
 }
 
@@ -254,4 +371,75 @@ pub fn cursor_members(bytes: &[u8]) -> Vec<(String, usize)> {
         members.push((text, bytes.len() - rest.len()));
     }
     members
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn session_file_names_parse_and_print_back_the_same() {
+        for name in [
+            "sub-01_ses-1.csv",
+            "sub-01_ses-1.json",
+            "sub-P7_ses-12_events.jsonl",
+            "sub-007_ses-3_cursor.tsv.gz",
+            "sub-1_ses-1.lock",
+            "sub-1_ses-1.csv.torn-2",
+            "sub-1_ses-1_cursor.tsv.gz.torn-10",
+        ] {
+            let parsed = SessionFileName::parse(name).unwrap_or_else(|| panic!("{name}"));
+            assert_eq!(parsed.to_string(), name);
+        }
+        let p = SessionFileName::parse("sub-P7_ses-12_events.jsonl").unwrap();
+        assert_eq!(
+            (p.subject.as_str(), p.session, p.file, p.torn),
+            ("P7", 12, SessionFile::Events, None)
+        );
+        let p = SessionFileName::parse("sub-1_ses-1.csv.torn-2").unwrap();
+        assert_eq!((p.file, p.torn), (SessionFile::Csv, Some(2)));
+    }
+
+    #[test]
+    fn names_texsearch_does_not_write_are_not_session_files() {
+        for name in [
+            "sub-01_ses-01.csv",
+            "sub-01_ses-+1.csv",
+            "sub-01_ses-.csv",
+            "sub-_ses-1.csv",
+            "sub-0_1_ses-1.csv",
+            "sub-01_ses-1.jsonl",
+            "sub-01_ses-1.txt",
+            "sub-01_ses-1.csv.tmp",
+            "sub-01_ses-1.csv.torn-0",
+            "sub-01_ses-1.csv.torn-",
+            "sub-01-ses-1.csv",
+            "sub-01_ses-99999999999.csv",
+            "participants.tsv",
+            "ses-1_sub-01.csv",
+        ] {
+            assert_eq!(SessionFileName::parse(name), None, "{name}");
+        }
+    }
+
+    #[test]
+    fn session_paths_are_the_names_the_parser_reads() {
+        let subject: SubjectId = "S3".parse().unwrap();
+        let paths = SessionPaths::new(Path::new("data"), &subject, 4);
+        let all = [
+            &paths.csv,
+            &paths.sidecar,
+            &paths.events,
+            &paths.cursor,
+            &paths.lock,
+        ];
+        for (path, file) in all.into_iter().zip(SessionFile::ALL) {
+            assert_eq!(path.parent(), Some(Path::new("data")));
+            let name = path.file_name().unwrap().to_str().unwrap();
+            let parsed = SessionFileName::parse(name).unwrap();
+            assert_eq!((parsed.subject.as_str(), parsed.session), ("S3", 4));
+            assert_eq!((parsed.file, parsed.torn), (file, None));
+        }
+        assert_eq!(paths.csv, Path::new("data/sub-S3_ses-4.csv"));
+    }
 }
