@@ -5,9 +5,9 @@
 //! A texsearch session folder holds `sub-<id>_ses-<n>_cursor.tsv.gz` beside
 //! the trial CSV `sub-<id>_ses-<n>.csv` and its sidecar `sub-<id>_ses-<n>.json`
 //! (docs/experiment.md): one gzip member for the header
-//! ([`CURSOR_COLUMNS`]) and one per trial, read with
-//! [`crate::experiment::session::cursor_members`]. Only the stimulus
-//! screen's positions are drawn.
+//! ([`crate::experiment::session::CURSOR_COLUMNS`]) and one per trial, read
+//! with [`read_cursor_rows`], the reader the BIDS export shares. Only the
+//! stimulus screen's positions are drawn.
 //!
 //! - **Scan paths**, `scanpath-<layout>.png`: every analysed trial's cursor
 //!   path on that layout over the layout's *Original* image (the same
@@ -41,8 +41,11 @@ use super::figures::{condition_colour, CursorTrial};
 use super::plot::{plot_error, register_font, FONT};
 use super::{Analysis, AnalysisError};
 use crate::condition::Condition;
-use crate::experiment::session::format::{SessionFile, SessionFileName};
-use crate::experiment::session::{cursor_members, SessionPaths, StimulusSetRecord, CURSOR_COLUMNS};
+use crate::experiment::flow::CursorScreen;
+use crate::experiment::session::format::{
+    read_cursor_rows, CursorFormatError, SessionFile, SessionFileName,
+};
+use crate::experiment::session::{SessionPaths, StimulusSetRecord};
 use crate::stimuli::manifest::{Manifest, MANIFEST_FILE};
 use crate::texture::Plane;
 
@@ -106,82 +109,40 @@ pub enum CursorError {
     },
 }
 
-/// Parses a cursor file's `bytes` (`path` is for messages): the header
-/// member, then the trials' members. A torn last member is left out and
-/// counted, the rule `run --resume` applies.
+/// Parses a cursor file's `bytes` (`path` is for messages) with
+/// [`read_cursor_rows`], keeping the stimulus screens' positions. A torn
+/// last member is left out and counted, the rule `run --resume` applies.
 ///
 /// # Errors
 /// [`CursorError::File`] when no header member decodes (not a gzip file,
 /// or not a cursor file); [`CursorError::Row`] for a row without five
-/// fields or with a time or position that is not a finite number.
+/// fields, or with a trial, screen, time or position that is not one.
 pub fn parse_cursor_file(path: &Path, bytes: &[u8]) -> Result<CursorFile, CursorError> {
-    let members = cursor_members(bytes);
-    let header = CURSOR_COLUMNS.join("\t");
-    let file_error = |message: String| CursorError::File {
-        path: path.to_path_buf(),
-        message,
-    };
-    let Some((first, _)) = members.first() else {
-        return Err(file_error(format!(
-            "not a cursor file: no complete gzip member (expected a gzip header member `{}`)",
-            header.replace('\t', "\\t")
-        )));
-    };
-    if first.trim_end_matches('\n') != header {
-        return Err(file_error(format!(
-            "not a cursor file: the first line is {:?}, expected {:?}",
-            first.lines().next().unwrap_or(""),
-            header
-        )));
-    }
-    let mut out = CursorFile {
-        torn_bytes: bytes.len() - members.last().map_or(0, |m| m.1),
-        ..CursorFile::default()
-    };
-    let mut line = 1;
-    for (text, _) in &members[1..] {
-        for row in text.lines() {
-            line += 1;
-            let row_error = |message: String| CursorError::Row {
-                path: path.to_path_buf(),
-                line,
-                message,
-            };
-            let fields: Vec<&str> = row.split('\t').collect();
-            if fields.len() != CURSOR_COLUMNS.len() {
-                return Err(row_error(format!(
-                    "{} fields, expected {} ({})",
-                    fields.len(),
-                    CURSOR_COLUMNS.len(),
-                    CURSOR_COLUMNS.join(", ")
-                )));
-            }
-            if fields[1] != "stimulus" {
-                continue;
-            }
-            let number = |k: usize| {
-                fields[k]
-                    .parse::<f64>()
-                    .ok()
-                    .filter(|v| v.is_finite())
-                    .ok_or_else(|| {
-                        row_error(format!(
-                            "column {}: expected a finite number, got {:?}",
-                            CURSOR_COLUMNS[k], fields[k]
-                        ))
-                    })
-            };
-            let sample = Sample {
-                t_s: number(2)?,
-                x_px: number(3)?,
-                y_px: number(4)?,
-            };
+    let mut out = CursorFile::default();
+    let read = read_cursor_rows(bytes, |row, _| {
+        if row.sample.screen == CursorScreen::Stimulus {
             out.paths
-                .entry(fields[0].to_string())
+                .entry(row.trial.to_string())
                 .or_default()
-                .push(sample);
+                .push(Sample {
+                    t_s: row.sample.t_s,
+                    x_px: row.sample.x_px,
+                    y_px: row.sample.y_px,
+                });
         }
-    }
+    })
+    .map_err(|e| match e {
+        CursorFormatError::Row { line, message } => CursorError::Row {
+            path: path.to_path_buf(),
+            line,
+            message,
+        },
+        e @ CursorFormatError::NotCursorFile(_) => CursorError::File {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        },
+    })?;
+    out.torn_bytes = read.torn_bytes;
     Ok(out)
 }
 

@@ -25,6 +25,7 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 
 use crate::condition::Condition;
+use crate::experiment::session::format::{CsvLines, SessionFile, SessionFileName};
 
 /// The columns every trial file must have.
 pub const REQUIRED_COLUMNS: [&str; 5] = ["subject", "layout", "condition", "rt_s", "hit"];
@@ -344,6 +345,19 @@ pub struct Trials {
     /// Rows skipped because they have neither layout nor condition: the
     /// rows other tools write for instructions, fixation and the like.
     pub non_trial_rows: usize,
+    /// Torn last lines of session CSVs, left out.
+    pub torn_lines: Vec<TornLine>,
+}
+
+/// A session CSV's last line without a newline (a crash while the row was
+/// written), left out as `run --resume` moves it aside
+/// ([`crate::experiment::session::format::CsvLines`]).
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+pub struct TornLine {
+    /// The file.
+    pub path: PathBuf,
+    /// The bytes left out.
+    pub bytes: u64,
 }
 
 /// The index of a per-trial label that is absent (the file has no such
@@ -479,13 +493,30 @@ impl Trials {
                 _ => e.to_string(),
             },
         };
-        let file = std::fs::File::open(path).map_err(|error| ReadError::Io {
+        // A texsearch session CSV is written a row at a time, so a last
+        // line without a newline is a torn write; other tools' files often
+        // end without one.
+        let session_csv = path
+            .file_name()
+            .and_then(|n| n.to_str())
+            .and_then(SessionFileName::parse)
+            .is_some_and(|n| n.file == SessionFile::Csv && n.torn.is_none());
+        let mut lines = if session_csv {
+            CsvLines::open(path)
+        } else {
+            CsvLines::open_whole(path)
+        }
+        .map_err(|error| ReadError::Io {
             path: path.to_path_buf(),
             error,
         })?;
-        let mut reader = csv::ReaderBuilder::new()
-            .buffer_capacity(1 << 16)
-            .from_reader(std::io::BufReader::with_capacity(1 << 16, file));
+        if lines.torn_bytes() > 0 {
+            self.torn_lines.push(TornLine {
+                path: path.to_path_buf(),
+                bytes: lines.torn_bytes(),
+            });
+        }
+        let reader = lines.reader();
         let header = reader.byte_headers().map_err(csv_error)?.clone();
         let find = |ours: &str| {
             let name = options.column(ours);
@@ -863,6 +894,34 @@ mod tests {
         let t = Trials::read(&[p]).unwrap();
         assert_eq!(t.subject_ids, ["S 1"]);
         assert_eq!(t.rt_s, [2.5]);
+    }
+
+    #[test]
+    fn a_session_csvs_torn_last_line_is_left_out_but_other_files_keep_theirs() {
+        let dir = tempfile::tempdir().unwrap();
+        let h = "subject,layout,condition,rt_s,hit\n";
+        let session = write(
+            dir.path(),
+            "sub-1_ses-1.csv",
+            &format!("{h}S1,L1,Sharp,1,1\nS1,L2,Sharp,1.5,1"),
+        );
+        let t = Trials::read(std::slice::from_ref(&session)).unwrap();
+        assert_eq!(t.len(), 1);
+        assert_eq!(
+            t.torn_lines,
+            [TornLine {
+                path: session,
+                bytes: 17
+            }]
+        );
+        let other = write(
+            dir.path(),
+            "psychopy.csv",
+            &format!("{h}S1,L1,Sharp,1,1\r\nS1,L2,Sharp,1.5,1"),
+        );
+        let t = Trials::read(&[other]).unwrap();
+        assert_eq!((t.len(), t.rt_s[1]), (2, 1.5));
+        assert!(t.torn_lines.is_empty());
     }
 
     #[test]

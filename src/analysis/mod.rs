@@ -332,6 +332,9 @@ pub struct Analysis {
     /// Rows skipped as not trials (neither layout nor condition: other
     /// tools' instruction or fixation rows).
     pub non_trial_rows: usize,
+    /// Torn last lines of session CSVs (a crash mid-write), left out.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub torn_lines: Vec<data::TornLine>,
     /// Trials excluded, by reason.
     pub excluded: Excluded,
     /// Hits, hit rate and misclicks per condition over the main trials,
@@ -598,6 +601,7 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
         n_trials: trials.len(),
         n_analysed: kept.len(),
         non_trial_rows: trials.non_trial_rows,
+        torn_lines: trials.torn_lines.clone(),
         excluded,
         accuracy,
         n_subjects: ds.n_subjects,

@@ -305,6 +305,18 @@ pub fn markdown(a: &Analysis) -> String {
             if a.non_trial_rows == 1 { "was" } else { "were" }
         );
     }
+    if !a.torn_lines.is_empty() {
+        let torn: Vec<String> = a
+            .torn_lines
+            .iter()
+            .map(|t| format!("{} ({} bytes)", t.path.display(), t.bytes))
+            .collect();
+        let _ = writeln!(
+            s,
+            "A torn last line (a crash while writing) was left out, as `run --resume` would move it aside: {}.\n",
+            torn.join(", ")
+        );
+    }
     let _ = writeln!(s, "## Search time by condition\n");
     let published = a.conditions.iter().any(|r| r.published_mean_s.is_some());
     let geometric = a.options.log_rt;

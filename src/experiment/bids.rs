@@ -36,7 +36,9 @@ use std::path::{Path, PathBuf};
 use serde_json::{json, Map, Value};
 
 use super::definition::{bids_label, FieldKind, ParticipantField};
-use super::session::format::{SessionFile, SessionFileName};
+use super::session::format::{
+    read_cursor_rows, CsvLines, CursorFormatError, SessionFile, SessionFileName,
+};
 use super::session::{SessionError, SessionPaths, Sidecar, COLUMNS};
 use crate::atomic::{AtomicError, StagedDir};
 use crate::provenance::software_version;
@@ -121,8 +123,8 @@ struct SessionData {
     sidecar: Sidecar,
     csv: PathBuf,
     rows: Vec<BTreeMap<String, String>>,
-    /// The cursor file's rows (trial, screen, t_s, x_px, y_px).
-    cursor: Vec<Vec<String>>,
+    /// The cursor file's rows: the trial and the line as the file has it.
+    cursor: Vec<(usize, String)>,
 }
 
 /// Exports every session in `data_dir` as a BIDS dataset in `out` (created;
@@ -151,7 +153,8 @@ pub fn export_bids(
                 .iter()
                 .filter_map(|r| r.get("trial").map(String::as_str))
                 .collect();
-            s.cursor.retain(|c| kept.contains(c[0].as_str()));
+            s.cursor
+                .retain(|(trial, _)| kept.contains(trial.to_string().as_str()));
         }
     }
     let (stage, _stale) = StagedDir::begin(out)?;
@@ -270,13 +273,13 @@ fn read_sessions(data_dir: &Path) -> Result<Vec<SessionData>, BidsError> {
         .into_iter()
         .map(|path| {
             let sidecar = Sidecar::read(&path)?;
-            let csv = path.with_extension("csv");
-            let rows = read_rows(&csv)?;
             let paths = SessionPaths::new(
                 path.parent().unwrap_or(Path::new("")),
                 &sidecar.subject,
                 sidecar.session,
             );
+            let csv = path.with_extension("csv");
+            let rows = read_rows(&csv)?;
             let cursor = read_cursor(&paths.cursor)?;
             Ok(SessionData {
                 sidecar,
@@ -289,11 +292,11 @@ fn read_sessions(data_dir: &Path) -> Result<Vec<SessionData>, BidsError> {
 }
 
 /// The complete rows of a session CSV as column → value. A torn last line
-/// (a crash mid-write, not yet repaired by a resume) is left out.
+/// (a crash mid-write, not yet repaired by a resume) is left out
+/// ([`CsvLines`]).
 fn read_rows(path: &Path) -> Result<Vec<BTreeMap<String, String>>, BidsError> {
-    let bytes = std::fs::read(path).map_err(io(path))?;
-    let complete = bytes.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
-    let mut reader = csv::ReaderBuilder::new().from_reader(&bytes[..complete]);
+    let mut csv = CsvLines::open(path).map_err(io(path))?;
+    let reader = csv.reader();
     let parse = |line: usize, message: String| BidsError::Parse {
         path: path.to_path_buf(),
         line,
@@ -601,39 +604,39 @@ fn beh_sidecar(sidecar: &Sidecar) -> Value {
     Value::Object(v)
 }
 
-/// The cursor file of a session, decompressed, as rows (without the
-/// header). A torn last gzip member (a crash, not yet repaired by a resume)
-/// is left out; a missing file (sessions of older versions) has no rows.
-fn read_cursor(path: &Path) -> Result<Vec<Vec<String>>, BidsError> {
+/// The cursor file of a session ([`read_cursor_rows`]): each row's trial
+/// and its line as written. A torn last gzip member (a crash, not yet
+/// repaired by a resume) is left out; a missing file (sessions of older
+/// versions) has no rows.
+fn read_cursor(path: &Path) -> Result<Vec<(usize, String)>, BidsError> {
     let bytes = match std::fs::read(path) {
         Ok(b) => b,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
         Err(e) => return Err(io(path)(e)),
     };
     let mut rows = Vec::new();
-    for (text, _) in super::session::cursor_members(&bytes) {
-        for line in text.lines().filter(|l| !l.starts_with("trial\t")) {
-            let fields: Vec<String> = line.split('\t').map(str::to_string).collect();
-            if fields.len() != 5 {
-                return Err(BidsError::Parse {
-                    path: path.to_path_buf(),
-                    line: rows.len() + 2,
-                    message: format!(
-                        "{} fields, expected 5 (trial, screen, t_s, x_px, y_px)",
-                        fields.len()
-                    ),
-                });
-            }
-            rows.push(fields);
-        }
-    }
+    read_cursor_rows(&bytes, |row, line| rows.push((row.trial, line.to_string()))).map_err(
+        |e| BidsError::Parse {
+            path: path.to_path_buf(),
+            line: match e {
+                CursorFormatError::Row { line, .. } => line,
+                CursorFormatError::NotCursorFile(_) => 1,
+            },
+            message: match e {
+                CursorFormatError::Row { message, .. } => message,
+                e @ CursorFormatError::NotCursorFile(_) => e.to_string(),
+            },
+        },
+    )?;
     Ok(rows)
 }
 
-fn cursor_tsv(rows: &[Vec<String>]) -> String {
+/// The cursor rows as the BIDS file: the session's lines under BIDS
+/// column names (the same columns, times in s and positions in pixels).
+fn cursor_tsv(rows: &[(usize, String)]) -> String {
     let mut tsv = String::from("trial\tscreen\tt\tx\ty\n");
-    for r in rows {
-        tsv.push_str(&r.join("\t"));
+    for (_, line) in rows {
+        tsv.push_str(line);
         tsv.push('\n');
     }
     tsv

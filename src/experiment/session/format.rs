@@ -4,6 +4,8 @@
 //! records it holds) and the gzip-member reader of the cursor file
 //! ([`cursor_members`]).
 
+use std::fs::File;
+use std::io::{BufReader, Read, Seek, SeekFrom, Take};
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -12,6 +14,7 @@ use super::timing::TimingSummary;
 use super::{io_error, SessionError};
 use crate::condition::Condition;
 use crate::experiment::definition::{Assignment, Definition};
+use crate::experiment::flow::{CursorSample, CursorScreen};
 use crate::experiment::participant::ParticipantInfo;
 use crate::experiment::schedule::{RngRecord, SubjectId};
 use crate::experiment::trial::{Geometry, SessionStatus};
@@ -352,13 +355,99 @@ impl Sidecar {
     }
 }
 
+/// A CSV file opened at its complete lines: a line is complete when it
+/// ends in `\n`, so a last line without one is a torn write (a crash in
+/// the middle of appending a row) and is not read. The one rule for
+/// session CSVs, which texsearch writes a whole row at a time: the resume
+/// moves such a line aside ([`super::repair_torn_line`]), the BIDS export
+/// and the analysis leave it out. `csv` positions (line numbers) are those
+/// of the file.
+#[derive(Debug)]
+pub struct CsvLines {
+    reader: csv::Reader<BufReader<Take<File>>>,
+    torn_bytes: u64,
+}
+
+impl CsvLines {
+    /// Opens the session CSV at `path`, leaving out a torn last line.
+    ///
+    /// # Errors
+    /// The file cannot be opened or read.
+    pub fn open(path: &Path) -> std::io::Result<CsvLines> {
+        CsvLines::open_with(path, true)
+    }
+
+    /// Opens `path` whole, a last line without `\n` included: for CSVs
+    /// other tools wrote, many of which end without one.
+    ///
+    /// # Errors
+    /// The file cannot be opened or read.
+    pub fn open_whole(path: &Path) -> std::io::Result<CsvLines> {
+        CsvLines::open_with(path, false)
+    }
+
+    fn open_with(path: &Path, torn_rule: bool) -> std::io::Result<CsvLines> {
+        let mut file = File::open(path)?;
+        let len = file.seek(SeekFrom::End(0))?;
+        let complete = if torn_rule {
+            complete_len_of_file(&mut file, len)?
+        } else {
+            len
+        };
+        file.rewind()?;
+        let reader = csv::ReaderBuilder::new()
+            .buffer_capacity(1 << 16)
+            .from_reader(BufReader::with_capacity(1 << 16, file.take(complete)));
+        Ok(CsvLines {
+            reader,
+            torn_bytes: len - complete,
+        })
+    }
+
+    /// The CSV reader over the complete lines (the header first).
+    pub fn reader(&mut self) -> &mut csv::Reader<BufReader<Take<File>>> {
+        &mut self.reader
+    }
+
+    /// The bytes of the torn last line left out (0 when none).
+    #[must_use]
+    pub fn torn_bytes(&self) -> u64 {
+        self.torn_bytes
+    }
+}
+
+/// The length of the complete lines at the start of `bytes` (up to and
+/// including the last `\n`); what follows is a torn write.
+#[must_use]
+pub fn complete_len(bytes: &[u8]) -> usize {
+    bytes.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1)
+}
+
+/// [`complete_len`] of a file of `len` bytes, read backwards from its end
+/// so a large file is not read twice.
+fn complete_len_of_file(file: &mut File, len: u64) -> std::io::Result<u64> {
+    let mut buf = vec![0u8; 1 << 16];
+    let mut end = len;
+    while end > 0 {
+        let start = end.saturating_sub(buf.len() as u64);
+        let chunk = &mut buf[..(end - start) as usize];
+        file.seek(SeekFrom::Start(start))?;
+        file.read_exact(chunk)?;
+        let k = complete_len(chunk);
+        if k > 0 {
+            return Ok(start + k as u64);
+        }
+        end = start;
+    }
+    Ok(0)
+}
+
 /// The complete gzip members at the start of a cursor file's `bytes`,
 /// each as its text and the byte offset just past it; stops at the first
-/// torn or undecodable member. The one reader of the member-per-trial
-/// format, for resume's repair and for the BIDS export.
+/// torn or undecodable member. The gzip layer under [`read_cursor_rows`]
+/// and the resume's [`super::repair_cursor_file`].
 #[must_use]
 pub fn cursor_members(bytes: &[u8]) -> Vec<(String, usize)> {
-    use std::io::Read;
     let mut members = Vec::new();
     let mut rest = bytes;
     while !rest.is_empty() {
@@ -371,6 +460,163 @@ pub fn cursor_members(bytes: &[u8]) -> Vec<(String, usize)> {
         members.push((text, bytes.len() - rest.len()));
     }
     members
+}
+
+/// What a gzip member of a cursor file holds, by its first field.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CursorMember {
+    /// The header ([`CURSOR_COLUMNS`]).
+    Header,
+    /// The rows of this trial.
+    Trial(usize),
+    /// Neither.
+    Unknown,
+}
+
+impl CursorMember {
+    /// What the member whose text is `text` holds.
+    #[must_use]
+    pub fn of(text: &str) -> CursorMember {
+        let first = text.split(['\t', '\n']).next().unwrap_or("");
+        if first == CURSOR_COLUMNS[0] {
+            CursorMember::Header
+        } else {
+            first
+                .parse::<usize>()
+                .map_or(CursorMember::Unknown, CursorMember::Trial)
+        }
+    }
+}
+
+/// One row of a cursor file: a cursor position during a trial.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CursorRow {
+    /// The trial (as in the CSV's `trial` column).
+    pub trial: usize,
+    /// The screen, time since its onset and position.
+    pub sample: CursorSample,
+}
+
+/// Why a cursor file's contents are not what texsearch writes; the file's
+/// path is the caller's to add.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum CursorFormatError {
+    /// No header member, or a first member that is not the header.
+    #[error("not a cursor file: {0}")]
+    NotCursorFile(String),
+    /// A row is malformed.
+    #[error("line {line} (of the decompressed file): {message}")]
+    Row {
+        /// 1-based line in the decompressed text (1 is the header).
+        line: usize,
+        /// What was expected.
+        message: String,
+    },
+}
+
+/// What [`read_cursor_rows`] read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct CursorRead {
+    /// Rows passed on.
+    pub rows: usize,
+    /// Bytes after the last complete gzip member (a torn member a crash
+    /// left, which a resume moves aside), left out.
+    pub torn_bytes: usize,
+}
+
+/// Reads a cursor file's `bytes`: the header member, then each row of the
+/// trials' members, passed to `each` typed and as the line it was read
+/// from. The rules every reader of cursor files shares: a torn last
+/// member is left out and its bytes counted; an empty file, or one whose
+/// only bytes are a torn gzip member (a crash before the header was on
+/// disk), has no rows; every row has the five [`CURSOR_COLUMNS`], a trial
+/// number, a screen name and finite numbers.
+///
+/// # Errors
+/// [`CursorFormatError`] at the first thing that is not what texsearch writes.
+pub fn read_cursor_rows(
+    bytes: &[u8],
+    mut each: impl FnMut(CursorRow, &str),
+) -> Result<CursorRead, CursorFormatError> {
+    let members = cursor_members(bytes);
+    let header = CURSOR_COLUMNS.join("\t");
+    let Some((first, _)) = members.first() else {
+        if bytes.is_empty() || bytes.starts_with(&GZIP_MAGIC) {
+            return Ok(CursorRead {
+                rows: 0,
+                torn_bytes: bytes.len(),
+            });
+        }
+        return Err(CursorFormatError::NotCursorFile(format!(
+            "no complete gzip member (expected a gzip header member `{}`)",
+            header.replace('\t', "\\t")
+        )));
+    };
+    if first.trim_end_matches('\n') != header {
+        return Err(CursorFormatError::NotCursorFile(format!(
+            "the first line is {:?}, expected {:?}",
+            first.lines().next().unwrap_or(""),
+            header
+        )));
+    }
+    let mut read = CursorRead {
+        rows: 0,
+        torn_bytes: bytes.len() - members.last().map_or(0, |m| m.1),
+    };
+    let mut line = 1;
+    for (text, _) in &members[1..] {
+        for row in text.lines() {
+            line += 1;
+            each(parse_cursor_row(row, line)?, row);
+            read.rows += 1;
+        }
+    }
+    Ok(read)
+}
+
+/// The first bytes of every gzip member (RFC 1952).
+const GZIP_MAGIC: [u8; 2] = [0x1f, 0x8b];
+
+fn parse_cursor_row(row: &str, line: usize) -> Result<CursorRow, CursorFormatError> {
+    let error = |message: String| CursorFormatError::Row { line, message };
+    let fields: Vec<&str> = row.split('\t').collect();
+    if fields.len() != CURSOR_COLUMNS.len() {
+        return Err(error(format!(
+            "{} fields, expected {} ({})",
+            fields.len(),
+            CURSOR_COLUMNS.len(),
+            CURSOR_COLUMNS.join(", ")
+        )));
+    }
+    let expected = |k: usize, what: &str| {
+        error(format!(
+            "column {}: expected {what}, got {:?}",
+            CURSOR_COLUMNS[k], fields[k]
+        ))
+    };
+    let trial = fields[0]
+        .parse::<usize>()
+        .map_err(|_| expected(0, "a trial number"))?;
+    let screen = [CursorScreen::Calibration, CursorScreen::Stimulus]
+        .into_iter()
+        .find(|s| s.name() == fields[1])
+        .ok_or_else(|| expected(1, "calibration or stimulus"))?;
+    let number = |k: usize| {
+        fields[k]
+            .parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| expected(k, "a finite number"))
+    };
+    Ok(CursorRow {
+        trial,
+        sample: CursorSample {
+            screen,
+            t_s: number(2)?,
+            x_px: number(3)?,
+            y_px: number(4)?,
+        },
+    })
 }
 
 #[cfg(test)]
@@ -441,5 +687,154 @@ mod tests {
             assert_eq!((parsed.file, parsed.torn), (file, None));
         }
         assert_eq!(paths.csv, Path::new("data/sub-S3_ses-4.csv"));
+    }
+
+    fn rows(csv: &mut CsvLines) -> Vec<Vec<String>> {
+        csv.reader()
+            .records()
+            .map(|r| r.unwrap().iter().map(str::to_string).collect())
+            .collect()
+    }
+
+    #[test]
+    fn a_torn_last_csv_line_is_left_out_and_counted() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("sub-1_ses-1.csv");
+        std::fs::write(&p, "trial,layout\n1,L0\n2,L1\n3,L").unwrap();
+        let mut csv = CsvLines::open(&p).unwrap();
+        assert_eq!(csv.torn_bytes(), 3);
+        assert_eq!(csv.reader().headers().unwrap(), vec!["trial", "layout"]);
+        assert_eq!(rows(&mut csv), [["1", "L0"], ["2", "L1"]]);
+        // Another tool's file ending without a newline keeps its last row.
+        let mut whole = CsvLines::open_whole(&p).unwrap();
+        assert_eq!(whole.torn_bytes(), 0);
+        assert_eq!(rows(&mut whole).last().unwrap(), &["3", "L"]);
+        // A tear right before the newline leaves every field whole; the
+        // row is still not on disk as written.
+        std::fs::write(&p, "trial,layout\n1,L0\n2,L1").unwrap();
+        let mut csv = CsvLines::open(&p).unwrap();
+        assert_eq!((csv.torn_bytes(), rows(&mut csv).len()), (4, 1));
+    }
+
+    #[test]
+    fn crlf_lines_are_complete_and_a_torn_header_leaves_nothing() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("a.csv");
+        std::fs::write(&p, "trial,layout\r\n1,L0\r\n2,L1\r\n").unwrap();
+        let mut csv = CsvLines::open(&p).unwrap();
+        assert_eq!(csv.torn_bytes(), 0);
+        assert_eq!(rows(&mut csv), [["1", "L0"], ["2", "L1"]]);
+        std::fs::write(&p, "trial,lay").unwrap();
+        let mut csv = CsvLines::open(&p).unwrap();
+        assert_eq!(csv.torn_bytes(), 9);
+        assert!(csv.reader().headers().unwrap().is_empty());
+        assert!(rows(&mut csv).is_empty());
+    }
+
+    #[test]
+    fn the_last_newline_is_found_however_long_the_torn_line() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("a.csv");
+        // The torn tail spans several of the backward reads.
+        let tail = "x".repeat(200_000);
+        let head = format!("a\n{}\n", "1\n".repeat(50_000));
+        std::fs::write(&p, format!("{head}{tail}")).unwrap();
+        let mut csv = CsvLines::open(&p).unwrap();
+        assert_eq!(csv.torn_bytes(), 200_000);
+        assert_eq!(rows(&mut csv).len(), 50_000);
+        assert_eq!(complete_len(b"a\nb"), 2);
+        assert_eq!(complete_len(b"ab"), 0);
+        assert_eq!(complete_len(b""), 0);
+    }
+
+    fn gz(text: &str) -> Vec<u8> {
+        use std::io::Write as _;
+        let mut e = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
+        e.write_all(text.as_bytes()).unwrap();
+        e.finish().unwrap()
+    }
+
+    fn read(bytes: &[u8]) -> Result<(Vec<(CursorRow, String)>, CursorRead), CursorFormatError> {
+        let mut rows = Vec::new();
+        let read = read_cursor_rows(bytes, |row, line| rows.push((row, line.to_string())))?;
+        Ok((rows, read))
+    }
+
+    #[test]
+    fn cursor_rows_are_typed_and_a_torn_member_is_left_out() {
+        let mut bytes = gz("trial\tscreen\tt_s\tx_px\ty_px\n");
+        bytes.extend(gz(
+            "1\tcalibration\t0.016667\t512.00\t384.00\n1\tstimulus\t0.000000\t-3.50\t20.25\n",
+        ));
+        let torn = gz("2\tstimulus\t0.1\t1\t1\n");
+        bytes.extend(&torn[..torn.len() - 4]);
+        let (rows, read) = read(&bytes).unwrap();
+        assert_eq!(
+            read,
+            CursorRead {
+                rows: 2,
+                torn_bytes: torn.len() - 4
+            }
+        );
+        assert_eq!(rows[1].1, "1\tstimulus\t0.000000\t-3.50\t20.25");
+        let (r0, r1) = (rows[0].0, rows[1].0);
+        assert_eq!((r0.trial, r0.sample.screen), (1, CursorScreen::Calibration));
+        assert_eq!(
+            (
+                r1.sample.screen,
+                r1.sample.t_s,
+                r1.sample.x_px,
+                r1.sample.y_px
+            ),
+            (CursorScreen::Stimulus, 0.0, -3.5, 20.25)
+        );
+        let members = cursor_members(&bytes);
+        assert_eq!(members.len(), 2);
+        assert_eq!(CursorMember::of(&members[0].0), CursorMember::Header);
+        assert_eq!(CursorMember::of(&members[1].0), CursorMember::Trial(1));
+        assert_eq!(CursorMember::of("x\t1\n"), CursorMember::Unknown);
+    }
+
+    #[test]
+    fn empty_and_header_torn_cursor_files_have_no_rows_but_garbage_is_refused() {
+        assert_eq!(read(b"").unwrap().1, CursorRead::default());
+        let header = gz("trial\tscreen\tt_s\tx_px\ty_px\n");
+        let (rows, r) = read(&header[..header.len() - 3]).unwrap();
+        assert!(rows.is_empty());
+        assert_eq!(r.torn_bytes, header.len() - 3);
+        let e = read(b"trial\tscreen\n").unwrap_err();
+        assert!(matches!(e, CursorFormatError::NotCursorFile(_)), "{e}");
+        let e = read(&gz("1\tstimulus\t0\t0\t0\n")).unwrap_err().to_string();
+        assert!(e.starts_with("not a cursor file: the first line is"), "{e}");
+    }
+
+    #[test]
+    fn malformed_cursor_rows_name_their_line_and_column() {
+        let header = gz("trial\tscreen\tt_s\tx_px\ty_px\n");
+        let cases = [
+            (
+                "1\tstimulus\t0\t0\n",
+                "line 3 (of the decompressed file): 4 fields, expected 5",
+            ),
+            (
+                "x\tstimulus\t0\t0\t0\n",
+                "line 3 (of the decompressed file): column trial",
+            ),
+            (
+                "1\tpreview\t0\t0\t0\n",
+                "line 3 (of the decompressed file): column screen",
+            ),
+            (
+                "1\tcalibration\tNaN\t0\t0\n",
+                "column t_s: expected a finite number, got \"NaN\"",
+            ),
+            ("1\tstimulus\t0\t0\tinf\n", "column y_px"),
+        ];
+        for (row, want) in cases {
+            let mut bytes = header.clone();
+            bytes.extend(gz(&format!("1\tstimulus\t0\t0\t0\n{row}")));
+            let e = read(&bytes).unwrap_err().to_string();
+            assert!(e.contains(want), "{e:?} should contain {want:?}");
+        }
     }
 }

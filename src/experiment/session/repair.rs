@@ -7,7 +7,7 @@ use std::fs::{File, OpenOptions};
 use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
-use super::format::{cursor_members, ScheduleEntry, COLUMNS};
+use super::format::{complete_len, cursor_members, CsvLines, CursorMember, ScheduleEntry, COLUMNS};
 use super::writer::sync_dir;
 use super::{io_error, SessionError};
 
@@ -54,14 +54,15 @@ fn read_for_repair(path: &Path) -> Result<(File, Vec<u8>), SessionError> {
 }
 
 /// If `path` does not end with a newline, moves the bytes after its last
-/// newline into a new side file `<path>.torn-<k>` (fsync'ed) and truncates
-/// `path` to its last complete line. Returns the side file, if any.
+/// newline (a torn line, [`complete_len`]) into a new side file
+/// `<path>.torn-<k>` (fsync'ed) and truncates `path` to its last complete
+/// line. Returns the side file, if any.
 pub fn repair_torn_line(path: &Path) -> Result<Option<PathBuf>, SessionError> {
     let (mut file, bytes) = read_for_repair(path)?;
-    if bytes.is_empty() || bytes.ends_with(b"\n") {
+    let keep = complete_len(&bytes);
+    if keep == bytes.len() {
         return Ok(None);
     }
-    let keep = bytes.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
     move_tail_aside(path, &mut file, &bytes, keep).map(Some)
 }
 
@@ -92,8 +93,11 @@ pub fn repair_cursor_file(path: &Path, recorded: usize) -> Result<Option<PathBuf
     let (mut file, bytes) = read_for_repair(path)?;
     let mut keep = 0;
     for (text, end) in cursor_members(&bytes) {
-        let first = text.split(['\t', '\n']).next().unwrap_or("");
-        let belongs = first == "trial" || first.parse::<usize>().is_ok_and(|t| t <= recorded);
+        let belongs = match CursorMember::of(&text) {
+            CursorMember::Header => true,
+            CursorMember::Trial(t) => t <= recorded,
+            CursorMember::Unknown => false,
+        };
         if !belongs {
             break;
         }
@@ -105,17 +109,16 @@ pub fn repair_cursor_file(path: &Path, recorded: usize) -> Result<Option<PathBuf
     move_tail_aside(path, &mut file, &bytes, keep).map(Some)
 }
 
-/// The trials recorded in a session CSV, checked against the schedule:
+/// The trials recorded in a session CSV (its complete lines, [`CsvLines`];
+/// a resume repairs a torn line first), checked against the schedule:
 /// rows must be trials 1, 2, ... in order with the scheduled layout and
 /// condition. Returns how many there are.
 pub(super) fn recorded_trials(
     path: &Path,
     schedule: &[ScheduleEntry],
 ) -> Result<usize, SessionError> {
-    let file = File::open(path).map_err(|e| io_error(path, e))?;
-    let mut reader = csv::ReaderBuilder::new()
-        .has_headers(true)
-        .from_reader(file);
+    let mut csv = CsvLines::open(path).map_err(|e| io_error(path, e))?;
+    let reader = csv.reader();
     let parse_error = |line: usize, message: String| SessionError::Parse {
         path: path.to_path_buf(),
         line,
