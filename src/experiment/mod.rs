@@ -12,7 +12,8 @@
 //! - [`participant`]: the participant fields and their validation.
 //! - [`session`]: a session's CSV, JSON sidecar, event log and cursor
 //!   file; appended and fsync'ed trial by trial; refusing to overwrite;
-//!   one process per session (a file lock); resuming.
+//!   one process per session (a file lock); resuming. Its [`session::format`]
+//!   is what other modules read session files with.
 //! - [`bids`]: `texsearch export bids`.
 //!
 //! A presenter's whole loop, in outline:

@@ -1,8 +1,37 @@
-//! The session files' format: what is written, not how. The file names
-//! ([`SessionPaths`]), the CSV and cursor-file columns ([`COLUMNS`],
-//! [`CURSOR_COLUMNS`]), the JSON sidecar's records ([`Sidecar`] and the
-//! records it holds) and the gzip-member reader of the cursor file
-//! ([`cursor_members`]).
+//! The session files' format, the one place every writer and reader of
+//! them takes it from (`src/experiment/session/format.rs`; the session
+//! writes through `writer`, the resume repairs through `repair`, and the
+//! BIDS export, the analysis, the online server and the pilot read and
+//! recognise files through this module).
+//!
+//! - Names: [`SessionPaths`] builds them, [`SessionFileName::parse`]
+//!   recognises them (`sub-<id>_ses-<n>` + [`SessionFile::suffix`], and
+//!   the `.torn-<k>` side files of a resume).
+//! - Columns: [`COLUMNS`] of the trial CSV, [`CURSOR_COLUMNS`] of the
+//!   cursor file.
+//! - The JSON sidecar: [`Sidecar`] and the records it holds.
+//! - Readers, with one rule for a crash mid-write: a CSV's last line
+//!   without a newline is torn and left out ([`CsvLines`], [`complete_len`]);
+//!   a cursor file's last gzip member that does not decode is torn and left
+//!   out ([`cursor_members`], [`read_cursor_rows`]). Both report the bytes
+//!   they left out; the resume moves them into a side file instead.
+//!
+//! ```
+//! use texsearch::experiment::session::format::{read_cursor_rows, CsvLines};
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! # let dir = tempfile::tempdir()?;
+//! # let csv_path = dir.path().join("sub-1_ses-1.csv");
+//! # std::fs::write(&csv_path, "subject,trial\n1,1\n1,2\n1,")?;
+//! let mut csv = CsvLines::open(&csv_path)?;
+//! let trials = csv.reader().records().count();
+//! assert_eq!((trials, csv.torn_bytes()), (2, 2));
+//!
+//! let cursor_bytes = std::fs::read(dir.path().join("no-such-file")).unwrap_or_default();
+//! let read = read_cursor_rows(&cursor_bytes, |row, _line| println!("{}", row.trial))?;
+//! assert_eq!(read.rows, 0);
+//! # Ok(())
+//! # }
+//! ```
 
 use std::fs::File;
 use std::io::{BufReader, Read, Seek, SeekFrom, Take};

@@ -36,12 +36,12 @@
 //! Each start or resume is a *run*; times in the CSV and event log are on
 //! that run's clock.
 //!
-//! The parts: [`format`] (names, columns, sidecar records and the readers
-//! every consumer of session files uses), `writer` (appending and
-//! fsync'ing while a session runs), `repair` (what a resume does to a
-//! crashed session's files), `lock` ([`SessionLock`]) and `timing`
-//! ([`TimingSummary`]). This file holds [`Session`], which keeps the trial
-//! machine and the files in step.
+//! The parts: [`format`](mod@format) (names, columns, sidecar records and
+//! the readers every consumer of session files uses), `writer`
+//! (appending and fsync'ing while a session runs), `repair` (what a
+//! resume does to a crashed session's files), `lock` ([`SessionLock`])
+//! and `timing` ([`TimingSummary`]). This file holds [`Session`], which
+//! keeps the trial machine and the files in step.
 
 pub mod format;
 mod lock;
