@@ -63,6 +63,9 @@ pub struct ReadLimits {
 
 /// Default pixel limit: 64 megapixels, which admits any 50-megapixel camera.
 pub const DEFAULT_MAX_MEGAPIXELS: f64 = 64.0;
+/// The pixel limit a user may set, megapixels.
+pub const MEGAPIXELS_RANGE: crate::range::InRange<f64> =
+    crate::range::InRange::from_to(0.01, 1000.0, "megapixels");
 /// Default side limit: wide enough for a 64-megapixel 3:1 panorama.
 pub const DEFAULT_MAX_SIDE_PX: u32 = 16_384;
 /// Largest width or height the pixel limit can be raised to (the pyramid's

@@ -18,17 +18,22 @@
 //! - [`present`]: `texsearch run`, the fullscreen presenter (winit + wgpu).
 //! - [`sim`]: simulated observers, pilot runs and power analysis.
 //! - [`online`]: `texsearch serve`, the experiment in a web browser.
+//! - [`range`]: the allowed range of a number a user gives.
+//! - [`commands`]: one entry point per `texsearch` command, each resolving
+//!   the user's request into a plan first; the binary parses and prints.
 
 pub mod analysis;
 pub mod assets;
 pub mod atomic;
 pub mod bounded;
+pub mod commands;
 pub mod condition;
 pub mod experiment;
 pub mod imageio;
 pub mod online;
 pub mod present;
 pub mod provenance;
+pub mod range;
 pub mod sim;
 pub mod stimuli;
 pub mod texture;

@@ -1,29 +1,21 @@
-//! The `texsearch` command line: a thin layer over the library.
+//! The `texsearch` command line: clap's argument structs, turned into the
+//! library's requests ([`texsearch::commands`]), whose results are printed.
+//! Every default and bound is the library's.
 
-use std::fmt::Display;
-use std::io::IsTerminal;
-use std::ops::{Bound, RangeBounds};
-use std::path::{Path, PathBuf};
-use std::str::FromStr;
+use std::{io::IsTerminal, path::PathBuf};
 
-use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand};
 
+use texsearch::analysis::exclusions::{HIT_RATE_RANGE, RT_S_RANGE, TRIM_SD_RANGE};
 use texsearch::analysis::{self, anova::SsType};
-use texsearch::experiment::bids::export_bids;
-use texsearch::experiment::definition::{
-    DefinitionError, Experiment, StimulusSet, DEFAULT_EXPERIMENT,
-};
-use texsearch::experiment::trial::SessionStatus;
-use texsearch::experiment::SubjectId;
-use texsearch::imageio;
-use texsearch::present::{self, RunOptions};
-use texsearch::sim::observer::{ObserverKind, ObserverParams};
-use texsearch::sim::{pilot, power};
-use texsearch::stimuli::generate::{self, GenerateOptions, LayoutSource, Progress};
-use texsearch::stimuli::manifest::Manifest;
+use texsearch::commands::{self, run::DEFAULT_LISTEN, run::SESSION_RANGE, terminal::Terminal};
+use texsearch::experiment::{definition::DEFAULT_EXPERIMENT, SubjectId};
+use texsearch::imageio::{self, MEGAPIXELS_RANGE};
+use texsearch::present::REFRESH_HZ_RANGE;
+use texsearch::sim::{observer::ObserverKind, pilot, power};
+use texsearch::stimuli::generate::CLIPPED_FRACTION_RANGE;
 use texsearch::stimuli::scene::DEFAULT_SEED;
-use texsearch::texture::{self, EmphasisParams, Plane, PowerMapAnalysis};
+use texsearch::texture::{self, CLAMP_RANGE, KS_RANGE, SIGMA_PX_RANGE};
 
 /// Visual-search experiments on texture-power-map emphasis (Su 2005).
 #[derive(Parser)]
@@ -68,10 +60,10 @@ struct ServeArgs {
     experiment: PathBuf,
     /// Address and port to listen on (put a TLS reverse proxy in front for
     /// anything but a local test).
-    #[arg(long, default_value = "127.0.0.1:8080")]
+    #[arg(long, default_value = DEFAULT_LISTEN)]
     listen: std::net::SocketAddr,
     /// Session number every participant runs.
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    #[arg(long, default_value_t = 1, value_parser = SESSION_RANGE.parser())]
     session: u32,
     /// Invite N participants: make their links, print them, then serve.
     #[arg(long, value_name = "N", default_value_t = 0)]
@@ -92,7 +84,7 @@ struct ObserverArgs {
     seed: Option<u64>,
     /// Observer model: thesis (Su 2005 Table 5.1 means) or saliency (search
     /// time falls with the target's texture contrast in the manifest)
-    #[arg(long, default_value = "thesis", value_parser = parse_observer)]
+    #[arg(long, default_value = "thesis")]
     observer: ObserverKind,
     /// Set an observer parameter, e.g. --param trial_sd_log=0.4 (repeatable;
     /// see docs/pilot.md)
@@ -117,10 +109,10 @@ struct PowerArgs {
     #[command(flatten)]
     observer: ObserverArgs,
     /// Numbers of subjects to try, comma-separated
-    #[arg(long, value_delimiter = ',', default_value = "10,21,40")]
-    subjects: Vec<usize>,
+    #[arg(long, default_value_t)]
+    subjects: power::SubjectCounts,
     /// Simulated experiments per number of subjects
-    #[arg(long, default_value_t = 1000)]
+    #[arg(long, default_value_t = power::DEFAULT_RUNS)]
     runs: usize,
     /// Significance level
     #[arg(long, default_value_t = power::ALPHA)]
@@ -130,13 +122,8 @@ struct PowerArgs {
     out: Option<PathBuf>,
     /// The test whose power is estimated: anova (the three-way ANOVA's F)
     /// or lmm (the mixed model's Satterthwaite F of condition)
-    #[arg(long, value_name = "anova|lmm", default_value = "anova", value_parser = parse_model)]
+    #[arg(long, value_name = "anova|lmm", default_value = "anova")]
     model: analysis::ModelKind,
-}
-
-fn parse_observer(s: &str) -> Result<ObserverKind, String> {
-    s.parse()
-        .map_err(|e: texsearch::sim::SimError| e.to_string())
 }
 
 #[derive(Args)]
@@ -148,7 +135,7 @@ struct RunArgs {
     #[arg(long)]
     subject: SubjectId,
     /// Session number.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = SESSION_RANGE.parser())]
     session: u32,
     /// Continue an unfinished session at its first unfinished trial.
     #[arg(long)]
@@ -160,7 +147,7 @@ struct RunArgs {
     #[arg(long)]
     monitor: Option<usize>,
     /// The display's refresh rate in Hz, when the monitor does not report it.
-    #[arg(long, value_name = "HZ", value_parser = REFRESH_HZ.parser())]
+    #[arg(long, value_name = "HZ", value_parser = REFRESH_HZ_RANGE.parser())]
     refresh_hz: Option<f64>,
     /// Write every presented frame's time to this file (timing checks).
     #[arg(long, value_name = "FILE")]
@@ -180,25 +167,25 @@ struct AnalyzeArgs {
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
     /// Sums of squares: 1 (sequential), 2, or 3 (sum-to-zero contrasts)
-    #[arg(long, value_name = "1|2|3", default_value = "3", value_parser = parse_ss_type)]
+    #[arg(long, value_name = "1|2|3", default_value = "3")]
     ss_type: SsType,
     /// Analyse misses too (by default only hits)
     #[arg(long)]
     include_misses: bool,
     /// Drop trials whose search time exceeds S seconds
-    #[arg(long, value_name = "S", value_parser = RT_S.parser())]
+    #[arg(long, value_name = "S", value_parser = RT_S_RANGE.parser())]
     max_rt: Option<f64>,
     /// Drop trials whose search time is below S seconds (anticipations)
-    #[arg(long, value_name = "S", value_parser = RT_S.parser())]
+    #[arg(long, value_name = "S", value_parser = RT_S_RANGE.parser())]
     min_rt: Option<f64>,
     /// Drop trials more than K SDs from their subject's mean, per subject,
     /// after the other exclusions, on the analysed scale (ln s with
     /// --log-rt); 1 to 10
-    #[arg(long, value_name = "K", value_parser = TRIM_SD.parser())]
+    #[arg(long, value_name = "K", value_parser = TRIM_SD_RANGE.parser())]
     trim_sd: Option<f64>,
     /// Drop every trial of subjects whose hit rate over their main trials
     /// (misses included) is below A; 0 to 1
-    #[arg(long, value_name = "A", value_parser = HIT_RATE.parser())]
+    #[arg(long, value_name = "A", value_parser = HIT_RATE_RANGE.parser())]
     min_accuracy: Option<f64>,
     /// Analyse ln(rt_s) (the per-condition table stays in seconds, with
     /// geometric means beside it)
@@ -209,12 +196,12 @@ struct AnalyzeArgs {
     interaction: bool,
     /// Also fit a model: lmm (linear mixed model, subjects and layouts
     /// crossed random effects; see docs/analysis.md)
-    #[arg(long, value_name = "anova|lmm", default_value = "anova", value_parser = parse_model)]
+    #[arg(long, value_name = "anova|lmm", default_value = "anova")]
     model: analysis::ModelKind,
     /// The mixed model's random part: intercepts ((1|subject) + (1|layout)),
     /// slopes ((1 + condition|subject) + (1|layout)) or subject-condition
     /// ((1|subject) + (1|subject:condition) + (1|layout))
-    #[arg(long, value_name = "STRUCTURE", default_value = "intercepts", value_parser = parse_random)]
+    #[arg(long, value_name = "STRUCTURE", default_value = "intercepts")]
     random: analysis::lmm::Structure,
     /// Fit the mixed model by maximum likelihood instead of REML
     #[arg(long)]
@@ -236,25 +223,6 @@ struct AnalyzeArgs {
     /// within-subject intervals)
     #[arg(long, value_name = "between|within", default_value = "between")]
     ci: analysis::figures::CiKind,
-}
-
-fn parse_ss_type(s: &str) -> Result<SsType, String> {
-    s.parse::<u8>()
-        .ok()
-        .and_then(SsType::from_number)
-        .ok_or_else(|| format!("expected 1, 2 or 3, got {s:?}"))
-}
-
-fn parse_model(s: &str) -> Result<analysis::ModelKind, String> {
-    match s {
-        "anova" => Ok(analysis::ModelKind::Anova),
-        "lmm" => Ok(analysis::ModelKind::Lmm),
-        _ => Err(format!("expected anova or lmm, got {s:?}")),
-    }
-}
-
-fn parse_random(s: &str) -> Result<analysis::lmm::Structure, String> {
-    s.parse()
 }
 
 #[derive(Subcommand)]
@@ -295,11 +263,11 @@ struct GenerateArgs {
     #[arg(long)]
     allow_flat: bool,
     /// Largest photograph or mask read, in megapixels.
-    #[arg(long, value_name = "MP", default_value_t = imageio::DEFAULT_MAX_MEGAPIXELS, value_parser = MEGAPIXELS.parser())]
+    #[arg(long, value_name = "MP", default_value_t = imageio::DEFAULT_MAX_MEGAPIXELS, value_parser = MEGAPIXELS_RANGE.parser())]
     max_megapixels: f64,
     /// Refuse the set if, in any condition, more than this fraction (0–1)
     /// of a layout's target pixels are clipped to 0 or 255.
-    #[arg(long, value_name = "F", value_parser = FRACTION.parser())]
+    #[arg(long, value_name = "F", value_parser = CLIPPED_FRACTION_RANGE.parser())]
     max_clipped_fraction: Option<f64>,
 }
 
@@ -311,20 +279,20 @@ struct EmphasizeArgs {
     paths: Vec<PathBuf>,
     /// Texture scale factor: +1/+2 increase texture variation ("sharpen"),
     /// −1/−2 decrease it ("blur").
-    #[arg(long, allow_negative_numbers = true, value_parser = KS.parser())]
+    #[arg(long, allow_negative_numbers = true, value_parser = KS_RANGE.parser())]
     ks: f32,
     /// 8-bit grey PNG of the input's size: 255 applies ks fully, 0 not at
     /// all. Without a mask ks applies to the whole image.
     #[arg(long, value_name = "MASK")]
     mask: Option<PathBuf>,
     /// σ of the power-map low-pass, in subband pixels.
-    #[arg(long, default_value_t = texture::SIGMA_LOW_PX, allow_negative_numbers = true, value_parser = SIGMA_PX.parser())]
+    #[arg(long, default_value_t = texture::SIGMA_LOW_PX, allow_negative_numbers = true, value_parser = SIGMA_PX_RANGE.parser())]
     sigma_low: f32,
     /// σ of the log-power high-pass at the finest level, in pixels.
-    #[arg(long, default_value_t = texture::SIGMA_HIGH_PX, allow_negative_numbers = true, value_parser = SIGMA_PX.parser())]
+    #[arg(long, default_value_t = texture::SIGMA_HIGH_PX, allow_negative_numbers = true, value_parser = SIGMA_PX_RANGE.parser())]
     sigma_high: f32,
     /// Clamp factor c of kh = c · max(phigh).
-    #[arg(long, default_value_t = texture::CLAMP, allow_negative_numbers = true, value_parser = CLAMP.parser())]
+    #[arg(long, default_value_t = texture::CLAMP, allow_negative_numbers = true, value_parser = CLAMP_RANGE.parser())]
     clamp: f32,
     /// Pyramid height [default: floor(log2(min side)) − 2].
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
@@ -334,681 +302,97 @@ struct EmphasizeArgs {
     #[arg(long, conflicts_with = "mask")]
     example: bool,
     /// Largest input or mask read, in megapixels.
-    #[arg(long, value_name = "MP", default_value_t = imageio::DEFAULT_MAX_MEGAPIXELS, value_parser = MEGAPIXELS.parser())]
+    #[arg(long, value_name = "MP", default_value_t = imageio::DEFAULT_MAX_MEGAPIXELS, value_parser = MEGAPIXELS_RANGE.parser())]
     max_megapixels: f64,
 }
 
-/// A number from the command line checked against a range; its error
-/// names the quantity (with its unit) and the range, e.g. "expected a
-/// refresh rate in Hz > 0, got \"0\"". The one parser of every bounded
-/// floating-point option.
-#[derive(Debug, Clone, Copy)]
-struct InRange<T> {
-    low: Bound<T>,
-    high: Bound<T>,
-    /// What the number is, with its unit ("σ in pixels").
-    quantity: &'static str,
+/// The library's request `$request { field, …; local, … }` from the
+/// fields of the same names of the parsed arguments `$args` (and from
+/// locals): the binary renames nothing and fills in nothing.
+macro_rules! request {
+    ($args:ident => $($request:ident)::+ { $($field:ident),* $(; $($local:ident),*)? }) => {
+        $($request)::+ { $($field: $args.$field,)* $($($local,)*)? }
+    };
 }
-
-/// The floating-point types an [`InRange`] reads.
-trait Finite: FromStr + PartialOrd + Copy + Display + std::fmt::Debug + Send + Sync + 'static {
-    fn is_finite(self) -> bool;
-}
-
-impl Finite for f32 {
-    fn is_finite(self) -> bool {
-        f32::is_finite(self)
-    }
-}
-
-impl Finite for f64 {
-    fn is_finite(self) -> bool {
-        f64::is_finite(self)
-    }
-}
-
-impl<T: Finite> InRange<T> {
-    /// `low` or more.
-    const fn at_least(low: T, quantity: &'static str) -> Self {
-        InRange {
-            low: Bound::Included(low),
-            high: Bound::Unbounded,
-            quantity,
-        }
-    }
-
-    /// More than `low`.
-    const fn above(low: T, quantity: &'static str) -> Self {
-        InRange {
-            low: Bound::Excluded(low),
-            high: Bound::Unbounded,
-            quantity,
-        }
-    }
-
-    /// From `low` to `high`, both included.
-    const fn from_to(low: T, high: T, quantity: &'static str) -> Self {
-        InRange {
-            low: Bound::Included(low),
-            high: Bound::Included(high),
-            quantity,
-        }
-    }
-
-    /// The range in words: "≥ 0", "> 0", "from 0.01 to 1000".
-    fn describe(&self) -> String {
-        match (self.low, self.high) {
-            (Bound::Included(l), Bound::Included(h)) => format!("from {l} to {h}"),
-            (Bound::Included(l), Bound::Unbounded) => format!("≥ {l}"),
-            (Bound::Excluded(l), Bound::Unbounded) => format!("> {l}"),
-            (low, high) => format!("in {low:?}..{high:?}"),
-        }
-    }
-
-    /// `text` as a finite number in the range.
-    fn parse(&self, text: &str) -> Result<T, String> {
-        match text.parse::<T>() {
-            Ok(v) if v.is_finite() && (self.low, self.high).contains(&v) => Ok(v),
-            _ => Err(format!(
-                "expected {} {}, got {text:?}",
-                self.quantity,
-                self.describe()
-            )),
-        }
-    }
-
-    /// The parser clap calls.
-    fn parser(self) -> impl Fn(&str) -> Result<T, String> + Clone + Send + Sync + 'static {
-        move |text| self.parse(text)
-    }
-}
-
-/// `--ks`: exp(8 · kh) already scales band amplitudes by orders of
-/// magnitude; the thesis uses |ks| ≤ 2.
-const KS: InRange<f32> = InRange::from_to(-8.0, 8.0, "ks");
-/// `--sigma-low`, `--sigma-high`.
-const SIGMA_PX: InRange<f32> = InRange::at_least(0.0, "a σ in pixels");
-/// `--clamp`.
-const CLAMP: InRange<f32> = InRange::above(0.0, "a clamp factor");
-/// `--max-megapixels`.
-const MEGAPIXELS: InRange<f64> = InRange::from_to(0.01, 1000.0, "megapixels");
-/// `--max-clipped-fraction`.
-const FRACTION: InRange<f64> = InRange::from_to(0.0, 1.0, "a fraction");
-/// `--refresh-hz`.
-const REFRESH_HZ: InRange<f64> = InRange::above(0.0, "a refresh rate in Hz");
-/// `--max-rt`.
-const RT_S: InRange<f64> = InRange::above(0.0, "a search time in seconds");
-/// `--trim-sd`: the range of `analysis::exclusions::TRIM_SD_RANGE`.
-const TRIM_SD: InRange<f64> = InRange::from_to(1.0, 10.0, "a number of SDs");
-/// `--min-accuracy`.
-const HIT_RATE: InRange<f64> = InRange::from_to(0.0, 1.0, "a hit rate");
 
 fn main() {
-    let cli = Cli::parse();
-    let result = match cli.command {
-        Command::Emphasize(args) => emphasize(&args),
-        Command::Generate(args) => run_generate(args),
-        Command::Analyze(args) => analyze(args),
-        Command::Run(args) => run(args),
-        Command::Export(Export::Bids {
-            data,
-            out,
-            include_practice,
-        }) => export(&data, &out, include_practice),
-        Command::Pilot(args) => run_pilot(&args),
-        Command::Power(args) => run_power(&args),
-        Command::Serve(args) => serve(args),
-    };
-    if let Err(err) = result {
+    let terminal = Terminal::stderr();
+    if let Err(err) = execute(Cli::parse().command, &|event| terminal.report(event)) {
         eprintln!("texsearch: {err:#}");
         std::process::exit(1);
     }
 }
 
-/// The run's options; the participant information, which needs the
-/// experiment's fields, is filled in by [`run`].
-impl From<RunArgs> for RunOptions {
-    fn from(args: RunArgs) -> RunOptions {
-        RunOptions {
-            subject: args.subject,
-            session: args.session,
-            resume: args.resume,
-            windowed: args.windowed,
-            monitor: args.monitor,
-            refresh_hz: args.refresh_hz,
-            frame_log: args.frame_log,
-            participant: Default::default(),
+fn execute(command: Command, report: commands::Report<'_>) -> anyhow::Result<()> {
+    use commands::{analyze, emphasize, generate, run, simulate};
+    match command {
+        Command::Emphasize(a) => {
+            let request = request!(a => emphasize::EmphasizeRequest {
+                paths, ks, mask, sigma_low, sigma_high, clamp, height, example, max_megapixels });
+            print!("{}", emphasize::emphasize(&request.plan()?)?);
         }
-    }
-}
-
-fn run(args: RunArgs) -> Result<()> {
-    let experiment_path = args.experiment.clone();
-    let experiment = Experiment::read(&experiment_path)?;
-    let stimuli = ensure_stimuli(&experiment)?;
-    let participant = if args.resume {
-        // Stored when the session started; a resume asks nothing.
-        if !args.info.is_empty() {
-            bail!("--info is given when a session starts; the resumed session keeps its participant information");
-        }
-        Default::default()
-    } else {
-        participant_info(&experiment, &args.info)?
-    };
-    let options = RunOptions {
-        participant,
-        ..RunOptions::from(args)
-    };
-    let mut progress = |p: present::RunProgress| match p {
-        present::RunProgress::Trial {
-            trial,
-            practice,
-            layout,
-            condition,
-            outcome,
-            rt_s,
-        } => eprintln!(
-            "trial {trial}{}: {layout} {condition} {}{}",
-            if practice { " (practice)" } else { "" },
-            outcome.name(),
-            rt_s.map_or(String::new(), |rt| format!(" {rt:.3} s"))
-        ),
-    };
-    let outcome = present::run_with_progress(&experiment, &stimuli, &options, &mut progress)
-        .with_context(|| {
-            format!(
-                "running subject {} session {} of {}",
-                options.subject,
-                options.session,
-                experiment_path.display()
-            )
-        })?;
-    let csv = outcome.paths.csv.display();
-    match outcome.status {
-        _ if !outcome.started => {
-            println!("window closed before the session started; no session files written")
-        }
-        Some(SessionStatus::Complete) => println!("session complete: {csv}"),
-        Some(SessionStatus::Aborted) => println!("session aborted (quit): {csv}"),
-        Some(SessionStatus::Declined) => println!(
-            "consent declined: no trial was shown or recorded ({})",
-            outcome.paths.sidecar.display()
-        ),
-        Some(SessionStatus::Running | SessionStatus::Interrupted) | None => println!(
-            "window closed mid-session after {} trials: {csv}; continue with --resume",
-            outcome.trials_recorded
-        ),
-    }
-    if let Some(timing) = outcome.timing.filter(|_| outcome.started) {
-        println!("timing of this run:");
-        for line in timing.lines() {
-            println!("  {line}");
-        }
-    }
-    Ok(())
-}
-
-fn serve(args: ServeArgs) -> Result<()> {
-    ensure_stimuli(&Experiment::read(&args.experiment)?)?;
-    let options = texsearch::online::ServeOptions {
-        experiment: args.experiment,
-        listen: args.listen,
-        session: args.session,
-        invite: args.invite,
-        public_url: args.public_url,
-    };
-    texsearch::online::serve(&options)
-        .with_context(|| format!("serving {}", options.experiment.display()))
-}
-
-/// The participant fields: those given with `--info`, the rest asked at
-/// the terminal (required ones until valid), validated.
-fn participant_info(
-    experiment: &Experiment,
-    pairs: &[String],
-) -> Result<texsearch::experiment::participant::ParticipantInfo> {
-    use std::io::BufRead;
-    use texsearch::experiment::participant::{check_complete, parse_pairs, parse_value, prompt};
-    let fields = &experiment.definition.participant.fields;
-    let mut info = parse_pairs(fields, pairs)?;
-    let missing: Vec<_> = fields
-        .iter()
-        .filter(|f| !info.contains_key(&f.name))
-        .collect();
-    if !missing.is_empty() && !std::io::stdin().is_terminal() {
-        // Nobody to ask: only optional fields may be missing.
-        check_complete(fields, &info)?;
-        return Ok(info);
-    }
-    let stdin = std::io::stdin();
-    let mut lines = stdin.lock().lines();
-    for field in missing {
-        loop {
-            eprint!("{}", prompt(field));
-            let line = match lines.next() {
-                Some(line) => line.context("reading the participant information")?,
-                None => bail!("participant field {}: no answer (end of input)", field.name),
-            };
-            if line.trim().is_empty() && !field.required {
-                break;
-            }
-            match parse_value(field, &line) {
-                Ok(value) => {
-                    info.insert(field.name.clone(), value);
-                    break;
-                }
-                Err(message) => eprintln!("  {message}"),
+        Command::Generate(a) => {
+            let request = request!(a => generate::GenerateRequest {
+                layouts, out, jobs, force, seed, allow_flat, max_megapixels, max_clipped_fraction });
+            let generated = generate::generate(&request.plan()?, report)?;
+            print!("{generated}");
+            if let Some(warning) = generated.warning {
+                eprintln!("warning: {warning}");
             }
         }
-    }
-    check_complete(fields, &info)?;
-    Ok(info)
-}
-
-fn analyze(args: AnalyzeArgs) -> Result<()> {
-    let data = if args.data.is_empty() {
-        vec![Experiment::read(Path::new(DEFAULT_EXPERIMENT))?.data_dir()]
-    } else {
-        args.data
-    };
-    let out = args.out.unwrap_or_else(|| analysis::default_out_dir(&data));
-    let options = analysis::Options {
-        ss_type: args.ss_type,
-        include_misses: args.include_misses,
-        max_rt_s: args.max_rt,
-        min_rt_s: args.min_rt,
-        trim_sd: args.trim_sd,
-        min_accuracy: args.min_accuracy,
-        log_rt: args.log_rt,
-        interaction: args.interaction,
-        published: analysis::options_for_data(&data).published,
-        model: args.model,
-        random: args.random,
-        reml: !args.ml,
-        read: analysis::data::ReadOptions {
-            columns: args.columns,
-            rt_unit: args.rt_unit,
-            conditions: args.condition_map.unwrap_or_default(),
-        },
-        ci: args.ci,
-    };
-    // The library's errors already name file and line; no extra context.
-    let result = analysis::run(&data, &options, &out)?;
-    print!("{}", analysis::report::terminal(&result));
-    println!("\nwrote {}", out.display());
-    Ok(())
-}
-
-/// The experiment's stimulus set, generated from the built-in scenes first
-/// if it does not exist yet and the experiment uses them
-/// ([`Experiment::uses_builtin_stimuli`]).
-fn ensure_stimuli(experiment: &Experiment) -> Result<StimulusSet> {
-    match experiment.load_stimuli() {
-        Err(DefinitionError::StimulusSetMissing { dir, .. })
-            if experiment.uses_builtin_stimuli() =>
-        {
-            eprintln!(
-                "stimulus set {} not found: generating it from the built-in scenes",
-                dir.display()
-            );
-            let options = GenerateOptions::new(dir);
-            generate_set(&LayoutSource::Builtin { seed: DEFAULT_SEED }, &options)?;
-            Ok(experiment.load_stimuli()?)
+        Command::Analyze(a) => {
+            let plan = request!(a => analyze::AnalyzeRequest { data, out, ss_type, include_misses,
+                max_rt, min_rt, trim_sd, min_accuracy, log_rt, interaction, model, random, ml,
+                columns, rt_unit, condition_map, ci })
+            .plan()?;
+            print!("{}", analysis::report::terminal(&analyze::analyze(&plan)?));
+            println!("\nwrote {}", plan.out.display());
         }
-        other => Ok(other?),
-    }
-}
-
-fn read_observer(args: &ObserverArgs) -> Result<(Experiment, StimulusSet, ObserverParams)> {
-    let experiment = Experiment::read(&args.experiment)?;
-    let stimuli = ensure_stimuli(&experiment)?;
-    let mut params = ObserverParams::new(args.observer);
-    params.apply(&args.params)?;
-    Ok((experiment, stimuli, params))
-}
-
-fn run_pilot(args: &PilotArgs) -> Result<()> {
-    let (experiment, stimuli, params) = read_observer(&args.observer)?;
-    let options = pilot::PilotOptions {
-        params,
-        subjects: args.subjects,
-        seed: args.observer.seed,
-        analysis: analysis::options_for(&experiment.definition.name, args.observer.log_rt),
-        report_dir: None,
-    };
-    let started = std::time::Instant::now();
-    let result = pilot::run_pilot(&experiment, &stimuli, &options)?;
-    print!("{}", analysis::report::terminal(&result.analysis));
-    println!(
-        "\n{} simulated subjects ({} observer, seed {}) in {:.1} s\nsessions: {}\nreport:   {}",
-        args.subjects,
-        args.observer.observer,
-        result.seed,
-        started.elapsed().as_secs_f64(),
-        result.data_dir.display(),
-        result.analysis_dir.display()
-    );
-    Ok(())
-}
-
-fn run_power(args: &PowerArgs) -> Result<()> {
-    let (experiment, stimuli, params) = read_observer(&args.observer)?;
-    let options = power::PowerOptions {
-        params,
-        sizes: args.subjects.clone(),
-        runs: args.runs,
-        seed: args.observer.seed.unwrap_or(experiment.definition.seed),
-        alpha: args.alpha,
-        analysis: analysis::Options {
-            model: args.model,
-            ..analysis::options_for(&experiment.definition.name, args.observer.log_rt)
-        },
-    };
-    let total = (options.sizes.len() * options.runs) as u64;
-    let bar = if std::io::stderr().is_terminal() {
-        indicatif::ProgressBar::new(total).with_style(
-            indicatif::ProgressStyle::with_template(
-                "{bar:40} {pos}/{len} experiments, {elapsed} elapsed, ETA {eta}",
-            )
-            .expect("a valid template"),
-        )
-    } else {
-        indicatif::ProgressBar::hidden()
-    };
-    let started = std::time::Instant::now();
-    let result = power::power(&experiment, &stimuli, &options, &|| bar.inc(1))?;
-    bar.finish_and_clear();
-    let elapsed_s = started.elapsed().as_secs_f64();
-    let out = args
-        .out
-        .clone()
-        .unwrap_or_else(|| power::default_out_dir(&experiment, &options));
-    power::write_all(&result, &out)?;
-    print!("{}", power::terminal(&result));
-    println!(
-        "\n{total} simulated experiments in {elapsed_s:.1} s\nwrote {}",
-        out.display()
-    );
-    Ok(())
-}
-
-fn export(data: &Path, out: &Path, include_practice: bool) -> Result<()> {
-    let options = texsearch::experiment::bids::ExportOptions { include_practice };
-    let summary = export_bids(data, out, &options).with_context(|| {
-        format!(
-            "exporting {} as BIDS into {}",
-            data.display(),
-            out.display()
-        )
-    })?;
-    println!(
-        "wrote {}: {} subjects, {} sessions, {} trials",
-        summary.out.display(),
-        summary.subjects,
-        summary.sessions,
-        summary.trials
-    );
-    Ok(())
-}
-
-/// Generates a stimulus set with a progress bar on a terminal, plain lines
-/// otherwise.
-fn generate_set(source: &LayoutSource, options: &GenerateOptions) -> Result<Manifest> {
-    let out = &options.out;
-    let bar = std::io::stderr().is_terminal().then(|| {
-        let bar = indicatif::ProgressBar::new(0);
-        bar.set_style(
-            indicatif::ProgressStyle::with_template(
-                "{bar:40} {pos}/{len} layouts {msg} [{elapsed}]",
-            )
-            .expect("a valid template"),
-        );
-        bar
-    });
-    let report = |p: Progress<'_>| match (&bar, p) {
-        (_, Progress::RemovedStale { path }) => {
-            eprintln!(
-                "removed stale staging folder {} (left by a run that was stopped)",
-                path.display()
-            );
+        Command::Run(a) => {
+            let plan = request!(a => run::RunRequest {
+                experiment, subject, session, resume, windowed, monitor, refresh_hz, frame_log, info })
+            .plan()?;
+            let (stdin, mut stderr) = (std::io::stdin(), std::io::stderr());
+            let (prompt, mut input) = (stdin.is_terminal(), stdin.lock());
+            let terminal = prompt.then_some((&mut input as _, &mut stderr as _));
+            print!("{}", run::RunSummary(&run::run(plan, terminal, report)?));
         }
-        (Some(bar), Progress::Started { layouts }) => bar.set_length(layouts as u64),
-        (Some(bar), Progress::LayoutDone { id, done, .. }) => {
-            bar.set_position(done as u64);
-            bar.set_message(id.to_string());
+        Command::Export(export) => {
+            let Export::Bids {
+                data,
+                out,
+                include_practice,
+            } = export;
+            let options = texsearch::experiment::bids::ExportOptions { include_practice };
+            print!("{}", commands::export::bids(&data, &out, &options)?);
         }
-        (None, Progress::Started { layouts }) => eprintln!("generating {layouts} layouts"),
-        (None, Progress::LayoutDone { id, done, total }) => {
-            eprintln!("layout {done}/{total} {id} done");
+        Command::Pilot(a) => {
+            let observer = observer(a.observer);
+            let request = request!(a => simulate::PilotRequest { subjects; observer });
+            print!("{}", simulate::pilot(&request, report)?);
         }
-    };
-    let manifest = generate::generate(source, options, &report)
-        .with_context(|| format!("generating the stimulus set {}", out.display()))?;
-    if let Some(bar) = &bar {
-        bar.finish_and_clear();
-    }
-    Ok(manifest)
-}
-
-fn run_generate(args: GenerateArgs) -> Result<()> {
-    let GenerateArgs {
-        layouts,
-        out,
-        jobs,
-        force,
-        seed,
-        allow_flat,
-        max_megapixels,
-        max_clipped_fraction,
-    } = args;
-    let source = match layouts {
-        None => LayoutSource::Builtin { seed },
-        Some(path) => LayoutSource::File(path),
-    };
-    let out = out.unwrap_or_else(|| source.default_out_dir());
-    let options = GenerateOptions {
-        out: out.clone(),
-        jobs: jobs.map_or(0, usize::from),
-        force,
-        allow_flat,
-        read_limits: imageio::ReadLimits::from_megapixels(max_megapixels),
-        max_clipped_fraction,
-    };
-    let started = std::time::Instant::now();
-    let manifest = generate_set(&source, &options)?;
-    println!(
-        "wrote {} images of {} layouts to {} in {:.1} s",
-        manifest.images.len(),
-        manifest.layouts.len(),
-        out.display(),
-        started.elapsed().as_secs_f64()
-    );
-    print!("{}", generate::contrast_table(&manifest));
-    let clipped = generate::clipped_layouts(&manifest, generate::CLIPPED_WARNING_FRACTION);
-    if !clipped.is_empty() {
-        let named: Vec<String> = clipped
-            .iter()
-            .map(|(layout, condition, f)| format!("{layout} ({condition} {:.1} %)", f * 100.0))
-            .collect();
-        eprintln!(
-            "warning: more than {:.0} % of the target's pixels are clipped to 0 or 255 in: {} \
-             (refuse such layouts with --max-clipped-fraction)",
-            generate::CLIPPED_WARNING_FRACTION * 100.0,
-            named.join(", ")
-        );
+        Command::Power(a) => {
+            let observer = observer(a.observer);
+            let plan = request!(a => simulate::PowerRequest { subjects, runs, alpha, out, model;
+                observer })
+            .plan(report)?;
+            print!("{}", simulate::power(&plan, report)?);
+        }
+        Command::Serve(a) => {
+            let options = request!(a => texsearch::online::ServeOptions {
+                experiment, listen, session, invite, public_url });
+            run::serve(&options, report)?;
+        }
     }
     Ok(())
 }
 
-/// Reads the mask at `path` as a ks weight map (0–1) of the given size.
-fn read_mask(path: &Path, size: (usize, usize), limits: &imageio::ReadLimits) -> Result<Plane> {
-    let mut mask = imageio::read_luma(path, limits)?;
-    if mask.size() != size {
-        bail!(
-            "--mask {}: the mask is {}×{}, expected the input's size {}×{}",
-            path.display(),
-            mask.width(),
-            mask.height(),
-            size.0,
-            size.1
-        );
-    }
-    mask.data_mut().iter_mut().for_each(|v| *v /= 255.0);
-    Ok(mask)
+fn observer(a: ObserverArgs) -> commands::simulate::ObserverRequest {
+    request!(a => commands::simulate::ObserverRequest { experiment, seed, observer, params, log_rt })
 }
 
-/// Whether `a` and `b` name the same file (`b` need not exist yet).
-fn same_file(a: &Path, b: &Path) -> bool {
-    let canonical = |p: &Path| {
-        p.canonicalize().ok().or_else(|| {
-            let parent = p.parent().filter(|d| !d.as_os_str().is_empty());
-            let dir = parent.unwrap_or(Path::new(".")).canonicalize().ok()?;
-            Some(dir.join(p.file_name()?))
-        })
-    };
-    match (canonical(a), canonical(b)) {
-        (Some(a), Some(b)) => a == b,
-        _ => a == b,
-    }
-}
-
-fn emphasize(args: &EmphasizeArgs) -> Result<()> {
-    let (image, weights, input_name, output) = match (args.example, args.paths.as_slice()) {
-        (true, [output]) => {
-            let (image, mask) = texture::example::two_textures(1024, 768);
-            (
-                image,
-                Some(mask),
-                "the built-in example".to_string(),
-                output,
-            )
-        }
-        (true, _) => bail!("with --example give only OUT (the example is the input)"),
-        (false, [input, output]) => {
-            if same_file(input, output) {
-                bail!(
-                    "OUT {} is the input: write the result to another file",
-                    output.display()
-                );
-            }
-            if let Some(folder) = output.parent().filter(|p| !p.as_os_str().is_empty()) {
-                if !folder.is_dir() {
-                    bail!(
-                        "OUT {}: the folder {} does not exist",
-                        output.display(),
-                        folder.display()
-                    );
-                }
-            }
-            let limits = imageio::ReadLimits::from_megapixels(args.max_megapixels);
-            let image = imageio::read_luma(input, &limits)?;
-            let weights = args
-                .mask
-                .as_deref()
-                .map(|m| read_mask(m, image.size(), &limits))
-                .transpose()?;
-            (image, weights, input.display().to_string(), output)
-        }
-        (false, _) => bail!("expected IN and OUT (or --example OUT)"),
-    };
-    let params = EmphasisParams {
-        sigma_low_px: args.sigma_low,
-        sigma_high_px: args.sigma_high,
-        clamp: args.clamp,
-        height: args.height.map(|h| h as usize),
-        ..EmphasisParams::default()
-    };
-    let (w, h) = image.size();
-    let analysis = PowerMapAnalysis::new(&image, &params)
-        .with_context(|| format!("analysing {input_name} ({w}×{h})"))?;
-    let ks = match weights {
-        Some(mut weights) => {
-            weights.data_mut().iter_mut().for_each(|v| *v *= args.ks);
-            weights
-        }
-        None => Plane::filled(w, h, args.ks),
-    };
-    let out = texture::quantize_u8(&analysis.synthesize(&ks)?);
-    imageio::write_gray_png(output, w, h, &out.pixels)?;
-    let percent = 100.0 * out.clipped as f64 / (w * h) as f64;
-    println!(
-        "{}: {w}×{h}, ks {}, {} pixels clipped to 0–255 ({percent:.2}%)",
-        output.display(),
-        args.ks,
-        out.clipped
-    );
-    Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn bounded_numbers_name_the_quantity_and_the_range() {
-        assert_eq!(KS.parse("-2"), Ok(-2.0));
-        assert_eq!(KS.parse("8"), Ok(8.0));
-        assert_eq!(
-            KS.parse("8.5").unwrap_err(),
-            "expected ks from -8 to 8, got \"8.5\""
-        );
-        assert_eq!(SIGMA_PX.parse("0"), Ok(0.0));
-        assert_eq!(
-            SIGMA_PX.parse("-1").unwrap_err(),
-            "expected a σ in pixels ≥ 0, got \"-1\""
-        );
-        assert!(CLAMP.parse("0").is_err());
-        assert_eq!(CLAMP.parse("0.25"), Ok(0.25));
-        assert_eq!(
-            REFRESH_HZ.parse("0").unwrap_err(),
-            "expected a refresh rate in Hz > 0, got \"0\""
-        );
-        assert_eq!(MEGAPIXELS.parse("0.01"), Ok(0.01));
-        assert!(MEGAPIXELS.parse("1000.5").is_err());
-        for bad in ["inf", "NaN", "", "1e400", "x"] {
-            let err = RT_S.parse(bad).unwrap_err();
-            assert!(
-                err.starts_with("expected a search time in seconds > 0"),
-                "{bad}: {err}"
-            );
-        }
-    }
-
-    #[test]
-    fn the_command_line_is_consistent() {
-        use clap::CommandFactory;
-        Cli::command().debug_assert();
-    }
-
-    #[test]
-    fn run_options_carry_every_run_argument() {
-        let Command::Run(args) = Cli::parse_from([
-            "texsearch",
-            "run",
-            "--subject",
-            "07",
-            "--session",
-            "2",
-            "--resume",
-            "--windowed",
-            "--monitor",
-            "1",
-            "--refresh-hz",
-            "59.94",
-            "--frame-log",
-            "f.log",
-        ])
-        .command
-        else {
-            panic!("not the run command");
-        };
-        let options = RunOptions::from(args);
-        assert_eq!(options.subject.to_string(), "07");
-        assert_eq!(options.session, 2);
-        assert!(options.resume && options.windowed);
-        assert_eq!(options.monitor, Some(1));
-        assert_eq!(options.refresh_hz, Some(59.94));
-        assert_eq!(options.frame_log.as_deref(), Some(Path::new("f.log")));
-        assert!(options.participant.is_empty());
-    }
+#[test]
+fn the_command_line_is_consistent() {
+    use clap::CommandFactory;
+    Cli::command().debug_assert();
 }

@@ -112,7 +112,7 @@ fn writes_every_output_file_with_the_documented_json_shape() {
 }
 
 #[test]
-fn defaults_read_the_default_experiment_and_show_published_means() {
+fn defaults_read_the_default_experiment_and_its_sidecars_decide_the_published_means() {
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("experiments/texture-search/data");
     std::fs::create_dir_all(&data).unwrap();
@@ -130,23 +130,36 @@ fn defaults_read_the_default_experiment_and_show_published_means() {
             .unwrap();
         }
     }
-    let run = texsearch(dir.path(), &["analyze"]);
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
     let out = dir.path().join("analysis/texture-search");
-    let table = std::fs::read_to_string(out.join("conditions.csv")).unwrap();
-    let column = table
-        .lines()
-        .next()
-        .unwrap()
-        .split(',')
-        .position(|c| c == "published_mean_s")
-        .unwrap();
-    let sharper = table.lines().find(|l| l.starts_with("Sharper,")).unwrap();
-    assert_eq!(sharper.split(',').nth(column), Some("2.12"), "{sharper}");
+    let sharper_published = || {
+        let run = texsearch(dir.path(), &["analyze"]);
+        assert!(
+            run.status.success(),
+            "{}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        let table = std::fs::read_to_string(out.join("conditions.csv")).unwrap();
+        let column = table
+            .lines()
+            .next()
+            .unwrap()
+            .split(',')
+            .position(|c| c == "published_mean_s")
+            .unwrap();
+        let sharper = table.lines().find(|l| l.starts_with("Sharper,")).unwrap();
+        sharper.split(',').nth(column).unwrap().to_string()
+    };
+    // Where the file lies does not make it Su's experiment: without a
+    // sidecar recording it, her means are not shown.
+    assert_eq!(sharper_published(), "");
+    // The session's sidecar records the experiment it ran.
+    let record = serde_json::json!({ "experiment": {
+        "path": "experiments/texture-search.toml",
+        "sha256": "0".repeat(64),
+        "definition": { "name": "texture-search", "stimulus_set": "stimuli/sets/default", "seed": 1 },
+    }});
+    std::fs::write(data.join("sub-01_ses-1.json"), record.to_string()).unwrap();
+    assert_eq!(sharper_published(), "2.12");
     let json = std::fs::read_to_string(out.join("report.json")).unwrap();
     assert!(
         json.contains("\"misses\": 5"),

@@ -27,6 +27,18 @@ pub enum SsType {
     III,
 }
 
+impl std::str::FromStr for SsType {
+    type Err = String;
+
+    /// `1`, `2` or `3` (`--ss-type`).
+    fn from_str(s: &str) -> Result<SsType, String> {
+        s.parse::<u8>()
+            .ok()
+            .and_then(SsType::from_number)
+            .ok_or_else(|| format!("expected 1, 2 or 3, got {s:?}"))
+    }
+}
+
 impl SsType {
     /// 1, 2 or 3.
     #[must_use]

@@ -605,18 +605,23 @@ const MAX_SIDECAR_BYTES: u64 = 64 << 20;
 
 /// Reads the stimulus set's record from the sidecar at `path`.
 fn read_session_stimuli(path: &Path) -> Result<SessionStimuli, CursorError> {
-    let file_error = |message: String| CursorError::File {
+    read_sidecar(path).map_err(|message| CursorError::File {
         path: path.to_path_buf(),
         message: format!("the session's sidecar (needed for the stimulus set and size): {message}"),
-    };
+    })
+}
+
+/// Reads the part `T` of the session sidecar at `path` (at most
+/// [`MAX_SIDECAR_BYTES`]); the error in words, without the path.
+pub(crate) fn read_sidecar<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, String> {
     let mut bytes = Vec::new();
     std::fs::File::open(path)
         .and_then(|f| f.take(MAX_SIDECAR_BYTES + 1).read_to_end(&mut bytes))
-        .map_err(|e| file_error(e.to_string()))?;
+        .map_err(|e| e.to_string())?;
     if bytes.len() as u64 > MAX_SIDECAR_BYTES {
-        return Err(file_error(format!("larger than {MAX_SIDECAR_BYTES} bytes")));
+        return Err(format!("larger than {MAX_SIDECAR_BYTES} bytes"));
     }
-    serde_json::from_slice(&bytes).map_err(|e| file_error(e.to_string()))
+    serde_json::from_slice(&bytes).map_err(|e| e.to_string())
 }
 
 /// The stimulus set the sessions share, checked: its manifest must be the

@@ -21,6 +21,8 @@
 //! assert_eq!(trim.untrimmed, [1]);
 //! ```
 
+use crate::range::InRange;
+
 /// The fewest trials a subject must have left for the SD trim to apply:
 /// with two, both lie exactly 0.71 SDs from their mean whatever the data,
 /// so a trim could never exclude one and would only pretend to.
@@ -28,7 +30,13 @@ pub const MIN_TRIALS_TO_TRIM: usize = 3;
 
 /// The range `--trim-sd K` accepts: below one SD a trim removes a third of
 /// normal data; beyond ten it removes nothing a real experiment records.
-pub const TRIM_SD_RANGE: std::ops::RangeInclusive<f64> = 1.0..=10.0;
+pub const TRIM_SD_RANGE: InRange<f64> = InRange::from_to(1.0, 10.0, "a number of SDs");
+
+/// The range `--min-accuracy A` accepts: a hit rate.
+pub const HIT_RATE_RANGE: InRange<f64> = InRange::from_to(0.0, 1.0, "a hit rate");
+
+/// The range of `--max-rt` and `--min-rt`: a search time.
+pub const RT_S_RANGE: InRange<f64> = InRange::above(0.0, "a search time in seconds");
 
 /// One subject's accuracy over its main trials.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]

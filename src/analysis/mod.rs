@@ -65,12 +65,23 @@ pub fn options_for(experiment: &str, log_rt: bool) -> Options {
     }
 }
 
-/// The analysis options for data at `paths`: the published means where
-/// the first path lies in the default experiment's data folder.
+/// Whether Su (2005)'s published means apply to the trial files `files`:
+/// when every one is a texsearch session whose sidecar
+/// (`sub-<id>_ses-<n>.json` beside it) records the default experiment. Data
+/// without a sidecar (another tool's, or a file renamed) is not known to
+/// come from her design, so the means are left out, wherever it lies.
 #[must_use]
-pub fn options_for_data(paths: &[PathBuf]) -> Options {
-    let experiment = paths.first().and_then(|p| experiment_of(p));
-    options_for(experiment.as_deref().unwrap_or(""), false)
+pub fn published_means_apply_to(files: &[PathBuf]) -> bool {
+    #[derive(serde::Deserialize)]
+    struct Recorded {
+        experiment: crate::experiment::session::ExperimentRecord,
+    }
+    !files.is_empty()
+        && files.iter().all(|file| {
+            cursor::session_files(file)
+                .and_then(|(_, sidecar)| cursor::read_sidecar::<Recorded>(&sidecar).ok())
+                .is_some_and(|r| published_means_apply(&r.experiment.definition.name))
+        })
 }
 
 /// What enters the analysis and how it is modelled.
@@ -120,6 +131,19 @@ pub enum ModelKind {
     Anova,
     /// The ANOVA and the linear mixed model.
     Lmm,
+}
+
+impl std::str::FromStr for ModelKind {
+    type Err = String;
+
+    /// `anova` or `lmm` (`--model`).
+    fn from_str(s: &str) -> Result<ModelKind, String> {
+        match s {
+            "anova" => Ok(ModelKind::Anova),
+            "lmm" => Ok(ModelKind::Lmm),
+            _ => Err(format!("expected anova or lmm, got {s:?}")),
+        }
+    }
 }
 
 fn ser_ss_type<S: serde::Serializer>(t: &SsType, s: S) -> Result<S::Ok, S::Error> {
@@ -258,15 +282,8 @@ pub enum AnalysisError {
         reasons: String,
     },
     /// An option is outside its range.
-    #[error("{option} {value}: expected {expected}")]
-    OptionRange {
-        /// The option, as the command line spells it.
-        option: &'static str,
-        /// The value given.
-        value: f64,
-        /// The range, in words.
-        expected: &'static str,
-    },
+    #[error(transparent)]
+    OptionRange(#[from] crate::range::OutOfRange),
     /// A factor has a single level among the analysed trials, so it has no
     /// effect to test.
     #[error("{files}: only one {factor} ({level}) among the {n} analysed trials; the ANOVA needs at least two")]
@@ -613,25 +630,21 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
     })
 }
 
-/// Refuses a `--trim-sd` or `--min-accuracy` outside its range (the
-/// command line's parser already does; this guards other callers).
+/// Refuses a search-time limit, `--trim-sd` or `--min-accuracy` outside
+/// its range (the command line's parser reads the same ranges, so it
+/// refuses them first with the same words).
 fn check_ranges(options: &Options) -> Result<(), AnalysisError> {
-    if let Some(k) = options
-        .trim_sd
-        .filter(|k| !exclusions::TRIM_SD_RANGE.contains(k))
-    {
-        return Err(AnalysisError::OptionRange {
-            option: "--trim-sd",
-            value: k,
-            expected: "a number of SDs from 1 to 10",
-        });
-    }
-    if let Some(a) = options.min_accuracy.filter(|a| !(0.0..=1.0).contains(a)) {
-        return Err(AnalysisError::OptionRange {
-            option: "--min-accuracy",
-            value: a,
-            expected: "a hit rate from 0 to 1",
-        });
+    use exclusions::{HIT_RATE_RANGE, RT_S_RANGE, TRIM_SD_RANGE};
+    let checks = [
+        (&RT_S_RANGE, "--max-rt", options.max_rt_s),
+        (&RT_S_RANGE, "--min-rt", options.min_rt_s),
+        (&TRIM_SD_RANGE, "--trim-sd", options.trim_sd),
+        (&HIT_RATE_RANGE, "--min-accuracy", options.min_accuracy),
+    ];
+    for (range, option, value) in checks {
+        if let Some(value) = value {
+            range.check(option, value)?;
+        }
     }
     Ok(())
 }

@@ -19,6 +19,7 @@
 //! ```
 
 use std::collections::BTreeMap;
+use std::io::{BufRead, Write};
 
 use serde::{Deserialize, Serialize};
 
@@ -205,6 +206,12 @@ pub enum InfoError {
     /// A required field without a value.
     #[error("participant field {0} is required (give --info {0}=...)")]
     Missing(String),
+    /// The prompt's input ended before the field was answered.
+    #[error("participant field {0}: no answer (end of input)")]
+    NoAnswer(String),
+    /// The prompt's input or output failed.
+    #[error("reading the participant information: {0}")]
+    Terminal(String),
 }
 
 /// Parses `name=value` pairs (from `--info`) against `fields`. Fields not
@@ -258,6 +265,54 @@ pub fn check_complete(
         Some(f) => Err(InfoError::Missing(f.name.clone())),
         None => Ok(()),
     }
+}
+
+/// One participant's values: those in `pairs` (`--info name=value`), and
+/// the fields not given asked for on `terminal` (answers read from its
+/// reader, prompts and refusals written to its writer), a required field
+/// until its answer is valid, an optional one skipped with an empty line.
+/// Without a terminal only optional fields may be missing.
+///
+/// # Errors
+/// A bad pair ([`parse_pairs`]), a required field left without a value,
+/// [`InfoError::NoAnswer`] when the input ends first and
+/// [`InfoError::Terminal`] when it cannot be read or written.
+pub fn gather(
+    fields: &[ParticipantField],
+    pairs: &[String],
+    terminal: Option<(&mut dyn BufRead, &mut dyn Write)>,
+) -> Result<ParticipantInfo, InfoError> {
+    let mut info = parse_pairs(fields, pairs)?;
+    if let Some((input, output)) = terminal {
+        let failed = |e: std::io::Error| InfoError::Terminal(e.to_string());
+        let missing: Vec<_> = fields
+            .iter()
+            .filter(|f| !info.contains_key(&f.name))
+            .collect();
+        for field in missing {
+            loop {
+                write!(output, "{}", prompt(field)).map_err(failed)?;
+                output.flush().map_err(failed)?;
+                let mut line = String::new();
+                if input.read_line(&mut line).map_err(failed)? == 0 {
+                    return Err(InfoError::NoAnswer(field.name.clone()));
+                }
+                let line = line.trim_end_matches(['\n', '\r']);
+                if line.trim().is_empty() && !field.required {
+                    break;
+                }
+                match parse_value(field, line) {
+                    Ok(value) => {
+                        info.insert(field.name.clone(), value);
+                        break;
+                    }
+                    Err(message) => writeln!(output, "  {message}").map_err(failed)?,
+                }
+            }
+        }
+    }
+    check_complete(fields, &info)?;
+    Ok(info)
 }
 
 /// The prompt line for `field`: its name, description and what it takes.
@@ -324,6 +379,46 @@ mod tests {
             description: None,
             units: None,
         }
+    }
+
+    #[test]
+    fn the_prompt_asks_again_until_valid_and_skips_optional_fields() {
+        let mut age = field("age", FieldKind::Integer);
+        (age.min, age.max) = (Some(18.0), Some(99.0));
+        let mut note = field("note", FieldKind::Text);
+        note.required = false;
+        let hand = field("hand", FieldKind::Text);
+        let fields = [age, note, hand];
+        let mut input: &[u8] = b"150\r\n23\n\n";
+        let mut output = Vec::new();
+        let info = gather(
+            &fields,
+            &["hand=left".into()],
+            Some((&mut input, &mut output)),
+        )
+        .unwrap();
+        assert_eq!(info.len(), 2);
+        assert_eq!(info["age"], ParticipantValue::Integer(23));
+        assert_eq!(info["hand"], ParticipantValue::Text("left".into()));
+        let shown = String::from_utf8(output).unwrap();
+        assert_eq!(shown.matches("age [whole number]: ").count(), 2, "{shown}");
+        assert!(shown.contains("  \"150\": expected a whole number from 18 to 99\n"));
+        assert_eq!(shown.matches("note [text, Enter to skip]: ").count(), 1);
+        assert!(!shown.contains("hand"), "a field given is not asked");
+    }
+
+    #[test]
+    fn without_answers_a_required_field_is_refused() {
+        let fields = [field("age", FieldKind::Integer)];
+        let mut input: &[u8] = b"";
+        let mut output = Vec::new();
+        let ended = gather(&fields, &[], Some((&mut input, &mut output)));
+        assert_eq!(ended, Err(InfoError::NoAnswer("age".into())));
+        assert_eq!(
+            gather(&fields, &[], None),
+            Err(InfoError::Missing("age".into()))
+        );
+        assert!(gather(&fields, &["age=30".into()], None).is_ok());
     }
 
     #[test]

@@ -55,6 +55,11 @@ pub mod window;
 
 pub use window::{run, run_with_progress, RunOptions, RunOutcome, RunProgress};
 
+/// The refresh rates a user may give for a monitor that reports none
+/// (`--refresh-hz`).
+pub const REFRESH_HZ_RANGE: crate::range::InRange<f64> =
+    crate::range::InRange::above(0.0, "a refresh rate in Hz");
+
 use std::path::PathBuf;
 
 use crate::experiment::definition::DefinitionError;

@@ -82,6 +82,39 @@ pub const MAX_SUBJECTS: usize = 10_000;
 pub const MAX_SIZES: usize = 100;
 /// The most simulated experiments per number of subjects.
 pub const MAX_RUNS: usize = 1_000_000;
+/// Simulated experiments per number of subjects unless told: enough for a
+/// power's 95% interval to be within about ±3 percentage points.
+pub const DEFAULT_RUNS: usize = 1000;
+
+/// The numbers of subjects tried (`--subjects 10,21,40`): by default about
+/// half, once and twice the 21 subjects of Su (2005).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SubjectCounts(pub Vec<usize>);
+
+impl Default for SubjectCounts {
+    fn default() -> Self {
+        SubjectCounts(vec![10, 21, 40])
+    }
+}
+
+impl std::fmt::Display for SubjectCounts {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let counts: Vec<String> = self.0.iter().map(usize::to_string).collect();
+        f.write_str(&counts.join(","))
+    }
+}
+
+impl std::str::FromStr for SubjectCounts {
+    type Err = std::num::ParseIntError;
+
+    /// Comma-separated whole numbers.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        s.split(',')
+            .map(|n| n.trim().parse())
+            .collect::<Result<_, _>>()
+            .map(SubjectCounts)
+    }
+}
 
 /// Simulates and analyses `options.runs` experiments for every size in
 /// `options.sizes`, in parallel; `progress` is called once per finished

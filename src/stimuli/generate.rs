@@ -910,6 +910,10 @@ fn most_clipped_target(clipped: &BTreeMap<Condition, ClippedPixels>) -> (Conditi
 /// `texsearch generate` names the layout in a warning.
 pub const CLIPPED_WARNING_FRACTION: f64 = 0.01;
 
+/// The `max_clipped_fraction` a user may set (`--max-clipped-fraction`).
+pub const CLIPPED_FRACTION_RANGE: crate::range::InRange<f64> =
+    crate::range::InRange::from_to(0.0, 1.0, "a fraction");
+
 /// The layouts of `manifest` whose target is clipped in some condition by
 /// more than `threshold` of its pixels: `(layout, condition, fraction)`,
 /// the condition with the most clipping, in manifest order.

@@ -37,6 +37,7 @@ use super::blur::GaussianBlur;
 use super::fastmath;
 use super::pyramid::{SteerablePyramid, ORIENTATIONS};
 use super::{Plane, TextureError};
+use crate::range::InRange;
 
 /// σ of the power-map low-pass, in band pixels (thesis §3.1: "σ = 5 pixels
 /// worked consistently well").
@@ -49,6 +50,14 @@ pub const CLAMP: f32 = 0.5;
 /// Floor of the power map relative to the band's mean power, so that flat
 /// regions give a finite logarithm.
 pub const POWER_FLOOR_REL: f32 = 1e-3;
+
+/// The `ks` a user may ask for: exp(8 · kh) already scales band amplitudes
+/// by orders of magnitude; the thesis uses |ks| ≤ 2.
+pub const KS_RANGE: InRange<f32> = InRange::from_to(-8.0, 8.0, "ks");
+/// σ of either filter, pixels (0 turns the filter off).
+pub const SIGMA_PX_RANGE: InRange<f32> = InRange::at_least(0.0, "a σ in pixels");
+/// The clamp factor `c`.
+pub const CLAMP_RANGE: InRange<f32> = InRange::above(0.0, "a clamp factor");
 
 /// Parameters of the power-map pipeline.
 #[derive(Debug, Clone, PartialEq)]
@@ -97,16 +106,21 @@ impl EmphasisParams {
         check(
             "sigma_low_px",
             self.sigma_low_px,
-            self.sigma_low_px >= 0.0,
+            SIGMA_PX_RANGE.contains(self.sigma_low_px),
             "a finite σ ≥ 0",
         )?;
         check(
             "sigma_high_px",
             self.sigma_high_px,
-            self.sigma_high_px >= 0.0,
+            SIGMA_PX_RANGE.contains(self.sigma_high_px),
             "a finite σ ≥ 0",
         )?;
-        check("clamp", self.clamp, self.clamp > 0.0, "a finite factor > 0")?;
+        check(
+            "clamp",
+            self.clamp,
+            CLAMP_RANGE.contains(self.clamp),
+            "a finite factor > 0",
+        )?;
         check(
             "power_floor_rel",
             self.power_floor_rel,

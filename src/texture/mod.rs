@@ -30,7 +30,8 @@ mod resample;
 pub use blur::{gaussian_blur, GaussianBlur};
 pub use emphasis::{
     clamped_high_pass, downsample_area, log_power_map, quantize_u8, soft_clamp, EmphasisParams,
-    PowerMapAnalysis, Quantized, CLAMP, POWER_FLOOR_REL, SIGMA_HIGH_PX, SIGMA_LOW_PX,
+    PowerMapAnalysis, Quantized, CLAMP, CLAMP_RANGE, KS_RANGE, POWER_FLOOR_REL, SIGMA_HIGH_PX,
+    SIGMA_LOW_PX, SIGMA_PX_RANGE,
 };
 pub use plane::Plane;
 pub use pyramid::{max_height, SteerablePyramid, ORIENTATIONS};

@@ -1,0 +1,265 @@
+//! `texsearch run` (a subject's session in a window) and `texsearch serve`
+//! (sessions in web browsers): both present the experiment, and both take
+//! a session number with the same bound.
+
+use std::io::{BufRead, Write};
+use std::path::PathBuf;
+
+use super::{ensure_stimuli, CommandError, Event, Report};
+use crate::experiment::participant;
+use crate::experiment::trial::SessionStatus;
+use crate::experiment::{Experiment, SubjectId};
+use crate::online::ServeOptions;
+use crate::present::{self, RunOptions, RunOutcome, REFRESH_HZ_RANGE};
+use crate::range::InRange;
+
+/// The session numbers `--session` takes.
+pub const SESSION_RANGE: InRange<u32> = InRange::at_least(1, "a session number");
+
+/// The address `texsearch serve` listens on unless told.
+pub const DEFAULT_LISTEN: &str = "127.0.0.1:8080";
+
+/// What `texsearch run` was asked.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunRequest {
+    /// The experiment file.
+    pub experiment: PathBuf,
+    /// The subject.
+    pub subject: SubjectId,
+    /// The session number ([`SESSION_RANGE`]).
+    pub session: u32,
+    /// Continue an unfinished session.
+    pub resume: bool,
+    /// A window instead of borderless fullscreen.
+    pub windowed: bool,
+    /// The monitor by index; the primary one when absent.
+    pub monitor: Option<usize>,
+    /// The refresh rate when the monitor does not report it
+    /// ([`REFRESH_HZ_RANGE`]).
+    pub refresh_hz: Option<f64>,
+    /// Where every presented frame's time is written.
+    pub frame_log: Option<PathBuf>,
+    /// Participant fields as `name=value` (`--info`).
+    pub info: Vec<String>,
+}
+
+/// A resolved `run`: the presenter's options, the participant information
+/// still to be gathered (it needs the experiment's fields).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunPlan {
+    /// The experiment file.
+    pub experiment: PathBuf,
+    /// The presenter's options (participant information empty).
+    pub options: RunOptions,
+    /// The `--info` pairs; none on a resume, which keeps the stored ones.
+    pub info: Vec<String>,
+}
+
+impl RunRequest {
+    /// Checks the bounds and that the arguments go together.
+    ///
+    /// # Errors
+    /// [`CommandError::Range`] for `--session` or `--refresh-hz` outside
+    /// its range; [`CommandError::Usage`] for `--info` with `--resume`.
+    pub fn plan(self) -> Result<RunPlan, CommandError> {
+        SESSION_RANGE.check("--session", self.session)?;
+        if let Some(hz) = self.refresh_hz {
+            REFRESH_HZ_RANGE.check("--refresh-hz", hz)?;
+        }
+        if self.resume && !self.info.is_empty() {
+            return Err(CommandError::Usage(
+                "--info is given when a session starts; the resumed session keeps its participant information".into(),
+            ));
+        }
+        Ok(RunPlan {
+            experiment: self.experiment,
+            options: RunOptions {
+                subject: self.subject,
+                session: self.session,
+                resume: self.resume,
+                windowed: self.windowed,
+                monitor: self.monitor,
+                refresh_hz: self.refresh_hz,
+                frame_log: self.frame_log,
+                participant: Default::default(),
+            },
+            info: self.info,
+        })
+    }
+}
+
+/// Runs the planned session: reads the experiment, makes a missing
+/// built-in stimulus set, gathers the participant information (the fields
+/// not given asked on `terminal`, when there is one; none on a resume) and
+/// presents the session.
+///
+/// # Errors
+/// The experiment, its stimuli or the participant information cannot be
+/// had, or the presenter failed ([`CommandError::Run`]).
+pub fn run(
+    plan: RunPlan,
+    terminal: Option<(&mut dyn BufRead, &mut dyn Write)>,
+    report: Report<'_>,
+) -> Result<RunOutcome, CommandError> {
+    let experiment = Experiment::read(&plan.experiment)?;
+    let stimuli = ensure_stimuli(&experiment, report)?;
+    let mut options = plan.options;
+    if !options.resume {
+        let fields = &experiment.definition.participant.fields;
+        options.participant = participant::gather(fields, &plan.info, terminal)?;
+    }
+    present::run_with_progress(&experiment, &stimuli, &options, &mut |p| {
+        report(Event::Trial(p));
+    })
+    .map_err(|source| CommandError::Run {
+        subject: options.subject.clone(),
+        session: options.session,
+        experiment: plan.experiment.clone(),
+        source: Box::new(source),
+    })
+}
+
+/// What to print after a run: how it ended and its timing.
+#[derive(Debug)]
+pub struct RunSummary<'a>(pub &'a RunOutcome);
+
+impl std::fmt::Display for RunSummary<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let outcome = self.0;
+        let csv = outcome.paths.csv.display();
+        match outcome.status {
+            _ if !outcome.started => writeln!(
+                f,
+                "window closed before the session started; no session files written"
+            )?,
+            Some(SessionStatus::Complete) => writeln!(f, "session complete: {csv}")?,
+            Some(SessionStatus::Aborted) => writeln!(f, "session aborted (quit): {csv}")?,
+            Some(SessionStatus::Declined) => writeln!(
+                f,
+                "consent declined: no trial was shown or recorded ({})",
+                outcome.paths.sidecar.display()
+            )?,
+            Some(SessionStatus::Running | SessionStatus::Interrupted) | None => writeln!(
+                f,
+                "window closed mid-session after {} trials: {csv}; continue with --resume",
+                outcome.trials_recorded
+            )?,
+        }
+        if let Some(timing) = outcome.timing.as_ref().filter(|_| outcome.started) {
+            writeln!(f, "timing of this run:")?;
+            for line in timing.lines() {
+                writeln!(f, "  {line}")?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Serves the experiment: checks the session number, makes a missing
+/// built-in stimulus set, then serves until stopped.
+///
+/// # Errors
+/// [`CommandError::Range`] for a session number outside its range; the
+/// experiment or its stimuli cannot be had; the server failed
+/// ([`CommandError::Serve`]).
+pub fn serve(options: &ServeOptions, report: Report<'_>) -> Result<(), CommandError> {
+    SESSION_RANGE.check("--session", options.session)?;
+    ensure_stimuli(&Experiment::read(&options.experiment)?, report)?;
+    crate::online::serve(options).map_err(|source| CommandError::Serve {
+        experiment: options.experiment.clone(),
+        source,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn request() -> RunRequest {
+        RunRequest {
+            experiment: "experiments/texture-search.toml".into(),
+            subject: "07".parse().unwrap(),
+            session: 2,
+            resume: true,
+            windowed: true,
+            monitor: Some(1),
+            refresh_hz: Some(59.94),
+            frame_log: Some("f.log".into()),
+            info: vec![],
+        }
+    }
+
+    #[test]
+    fn the_plan_carries_every_run_argument() {
+        let plan = request().plan().unwrap();
+        let o = &plan.options;
+        assert_eq!(o.subject.to_string(), "07");
+        assert_eq!(o.session, 2);
+        assert!(o.resume && o.windowed);
+        assert_eq!(o.monitor, Some(1));
+        assert_eq!(o.refresh_hz, Some(59.94));
+        assert_eq!(o.frame_log.as_deref(), Some(std::path::Path::new("f.log")));
+        assert!(o.participant.is_empty());
+    }
+
+    #[test]
+    fn session_0_and_a_refresh_rate_of_0_are_refused_naming_the_flag() {
+        let err = RunRequest {
+            session: 0,
+            ..request()
+        }
+        .plan()
+        .unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "--session 0: expected a session number ≥ 1"
+        );
+        let err = RunRequest {
+            refresh_hz: Some(0.0),
+            ..request()
+        }
+        .plan()
+        .unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "--refresh-hz 0: expected a refresh rate in Hz > 0"
+        );
+    }
+
+    #[test]
+    fn a_resume_takes_no_participant_information() {
+        let err = RunRequest {
+            info: vec!["age=30".into()],
+            ..request()
+        }
+        .plan()
+        .unwrap_err();
+        assert!(err
+            .to_string()
+            .starts_with("--info is given when a session starts"));
+        let plan = RunRequest {
+            resume: false,
+            info: vec!["age=30".into()],
+            ..request()
+        }
+        .plan()
+        .unwrap();
+        assert_eq!(plan.info, ["age=30"]);
+    }
+
+    #[test]
+    fn serve_refuses_session_0_before_reading_anything() {
+        let options = ServeOptions {
+            experiment: "no-such.toml".into(),
+            listen: DEFAULT_LISTEN.parse().unwrap(),
+            session: 0,
+            invite: 0,
+            public_url: None,
+        };
+        let err = serve(&options, &|_| {}).unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "--session 0: expected a session number ≥ 1"
+        );
+    }
+}
