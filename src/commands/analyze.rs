@@ -87,7 +87,8 @@ pub struct AnalyzePlan {
     pub data: Vec<PathBuf>,
     /// The report's folder.
     pub out: PathBuf,
-    /// The analysis options.
+    /// The analysis options; `published` is left false here and decided
+    /// by [`analyze`] once the files, and so their sidecars, are known.
     pub options: Options,
 }
 
