@@ -5,6 +5,7 @@ use std::io::IsTerminal;
 use std::ops::{Bound, RangeBounds};
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
+use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand};
@@ -80,6 +81,24 @@ struct ServeArgs {
     /// the printed links [default: http://LISTEN].
     #[arg(long, value_name = "URL")]
     public_url: Option<String>,
+    /// Close a connection whose request head is not complete within S
+    /// seconds of its opening or of its previous response.
+    #[arg(long, value_name = "S", default_value_t = texsearch::online::listener::HEADER_TIMEOUT.as_secs_f64(), value_parser = TIMEOUT_S.parser())]
+    header_timeout_s: f64,
+    /// Refuse a request whose body has not arrived S seconds after its head.
+    #[arg(long, value_name = "S", default_value_t = texsearch::online::listener::BODY_TIMEOUT.as_secs_f64(), value_parser = TIMEOUT_S.parser())]
+    body_timeout_s: f64,
+    /// Connections open at once, over all clients; more are closed at once.
+    #[arg(long, value_name = "N", default_value_t = texsearch::online::listener::MAX_CONNECTIONS, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
+    max_connections: usize,
+    /// Connections open at once from one client address (an IPv6 /64);
+    /// more are closed at once. Behind a reverse proxy every connection
+    /// comes from the proxy: set it to --max-connections.
+    #[arg(long, value_name = "N", default_value_t = texsearch::online::listener::MAX_CONNECTIONS_PER_ADDRESS, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
+    max_connections_per_address: usize,
+    /// On Ctrl-C or SIGTERM, wait at most S seconds for requests in flight.
+    #[arg(long, value_name = "S", default_value_t = texsearch::online::listener::SHUTDOWN_TIMEOUT.as_secs_f64(), value_parser = TIMEOUT_S.parser())]
+    shutdown_timeout_s: f64,
 }
 
 #[derive(Args)]
@@ -436,6 +455,8 @@ const MEGAPIXELS: InRange<f64> = InRange::from_to(0.01, 1000.0, "megapixels");
 const FRACTION: InRange<f64> = InRange::from_to(0.0, 1.0, "a fraction");
 /// `--refresh-hz`.
 const REFRESH_HZ: InRange<f64> = InRange::above(0.0, "a refresh rate in Hz");
+/// `--header-timeout-s`, `--body-timeout-s`, `--shutdown-timeout-s`.
+const TIMEOUT_S: InRange<f64> = InRange::from_to(0.001, 86_400.0, "a time in seconds");
 /// `--max-rt`.
 const RT_S: InRange<f64> = InRange::above(0.0, "a search time in seconds");
 /// `--trim-sd`: the range of `analysis::exclusions::TRIM_SD_RANGE`.
@@ -556,6 +577,13 @@ fn serve(args: ServeArgs) -> Result<()> {
         session: args.session,
         invite: args.invite,
         public_url: args.public_url,
+        limits: texsearch::online::Limits {
+            header_timeout: Duration::from_secs_f64(args.header_timeout_s),
+            body_timeout: Duration::from_secs_f64(args.body_timeout_s),
+            max_connections: args.max_connections,
+            max_connections_per_address: args.max_connections_per_address,
+            shutdown_timeout: Duration::from_secs_f64(args.shutdown_timeout_s),
+        },
     };
     texsearch::online::serve(&options)
         .with_context(|| format!("serving {}", options.experiment.display()))

@@ -11,6 +11,8 @@
 //! - [`server`]: the HTTP server (axum on tokio): the embedded client
 //!   (`web/`), the stimulus images named in the manifest and nothing else,
 //!   the session API, the admin download.
+//! - [`listener`]: the connections it is served on (hyper): the bounds on
+//!   connections, the timeouts, the shutdown with a deadline.
 //!
 //! What the server writes into the experiment's data folder is what
 //! `texsearch run` writes (`sub-<id>_ses-<n>.csv`, `.json`,
@@ -26,10 +28,12 @@
 //!     session: 1,
 //!     invite: 3,
 //!     public_url: None,
+//!     limits: Default::default(),
 //! })?;
 //! # Ok::<(), texsearch::online::OnlineError>(())
 //! ```
 
+pub mod listener;
 pub mod protocol;
 pub mod registry;
 pub mod replay;
@@ -38,6 +42,7 @@ pub mod server;
 use std::net::SocketAddr;
 use std::path::PathBuf;
 
+pub use listener::Limits;
 pub use server::{serve, ServeOptions};
 
 /// Why the server could not start.

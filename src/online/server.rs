@@ -33,6 +33,7 @@ use axum::routing::{get, post};
 use axum::{Json, Router};
 use serde::de::DeserializeOwned;
 
+use super::listener::{serve_connections, stop_signal, Limits, RUNTIME_SHUTDOWN};
 use super::protocol::{
     check_id, ClientConfig, EnrolRequest, EnrolResponse, ErrorBody, EventsRequest, EventsResponse,
     InvalidRequest, OpenRequest, OpenResponse, ScreenMessage, MAX_BODY_BYTES, MAX_EVENTS_PER_BATCH,
@@ -79,6 +80,8 @@ pub struct ServeOptions {
     /// The address participants reach, for the printed links
     /// (`https://study.example.org`); the listen address when absent.
     pub public_url: Option<String>,
+    /// Timeouts and connection bounds ([`Limits::default`] unless told).
+    pub limits: Limits,
 }
 
 /// A token bucket.
@@ -339,7 +342,13 @@ pub fn serve(options: &ServeOptions) -> Result<(), OnlineError> {
             addr: options.listen,
             source,
         })?;
-    runtime.block_on(async {
+    let served = runtime.block_on(async {
+        // Before the address is printed, so that whoever reads it may stop
+        // the server at once.
+        let stop = stop_signal().map_err(|source| OnlineError::Listen {
+            addr: options.listen,
+            source,
+        })?;
         let listener = tokio::net::TcpListener::bind(options.listen)
             .await
             .map_err(|source| OnlineError::Listen {
@@ -368,16 +377,28 @@ pub fn serve(options: &ServeOptions) -> Result<(), OnlineError> {
         use std::io::Write;
         let _ = std::io::stdout().flush();
         let router = Arc::new(app).router();
-        axum::serve(listener, router.into_make_service())
-            .with_graceful_shutdown(async {
-                let _ = tokio::signal::ctrl_c().await;
-            })
-            .await
-            .map_err(|source| OnlineError::Listen {
-                addr: options.listen,
-                source,
-            })
-    })
+        let limits = options.limits;
+        let stop = async move {
+            stop.await;
+            eprintln!(
+                "stopping: no new connections; waiting up to {:?} for requests in flight",
+                limits.shutdown_timeout
+            );
+        };
+        let report = serve_connections(listener, router, &limits, stop).await;
+        if report.dropped > 0 {
+            eprintln!(
+                "stopped: {} of {} open connections dropped at the deadline",
+                report.dropped,
+                report.drained + report.dropped
+            );
+        }
+        Ok(())
+    });
+    // A request dropped at the deadline may leave its replay running on a
+    // blocking thread; give it a moment to finish its write.
+    runtime.shutdown_timeout(RUNTIME_SHUTDOWN);
+    served
 }
 
 async fn security_headers(mut response: Response) -> Response {
