@@ -4,7 +4,12 @@
 
 mod online_support;
 
-use online_support::{column, http, Server, Study, ADMIN_TOKEN, HEIGHT_PX, WIDTH_PX};
+use std::time::{Duration, Instant};
+
+use online_support::{
+    column, connect_from, http, read_until_closed, send_raw, signal, wait_exit, Server, Study,
+    ADMIN_TOKEN, HEIGHT_PX, WIDTH_PX,
+};
 
 use serde_json::{json, Value};
 
@@ -691,4 +696,197 @@ async fn the_temporaries_of_an_enrolment_killed_half_way_are_removed_at_start() 
     assert!(!online.join(".participants.tsv.Zq81kP.tmp").exists());
     assert!(online.join(".participants.tsv.mine").exists());
     drop(server);
+}
+
+/// A request line and one header, then nothing: the slowloris request.
+const HALF_SENT: &[u8] = b"GET / HTTP/1.1\r\nHost: 127.0.0.1\r\n";
+
+#[tokio::test]
+async fn an_address_holding_its_maximum_of_stalled_requests_leaves_a_participant_served() {
+    let study = Study::new(2, "");
+    let header_timeout = Duration::from_secs(2);
+    let server = Server::start_with(
+        &study,
+        0,
+        0,
+        &[
+            "--max-connections-per-address",
+            "20",
+            "--header-timeout-s",
+            "2",
+            "--body-timeout-s",
+            "1",
+        ],
+    );
+    // A body that stops short of its length, from a fourth address.
+    let slow_body = connect_from("127.0.0.4", server.port).await;
+    send_raw(
+        &slow_body,
+        b"POST /api/events HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\nContent-Length: 100\r\n\r\n{\"token\":",
+    )
+    .await;
+    let slow_since = Instant::now();
+    let slow_body = tokio::spawn(async move {
+        let (got, closed) = read_until_closed(&slow_body, Duration::from_secs(5)).await;
+        (got, closed, slow_since.elapsed())
+    });
+    // An idle keep-alive connection from a third address, after one answer.
+    let idle = connect_from("127.0.0.3", server.port).await;
+    send_raw(&idle, b"GET / HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n").await;
+    let idle_since = Instant::now();
+    let idle = tokio::spawn(async move {
+        let (got, closed) = read_until_closed(&idle, Duration::from_secs(5)).await;
+        (got, closed, idle_since.elapsed())
+    });
+    // The attacker: its maximum of half-sent requests from 127.0.0.1.
+    let mut stalled = Vec::new();
+    for _ in 0..20 {
+        let stream = connect_from("127.0.0.1", server.port).await;
+        send_raw(&stream, HALF_SENT).await;
+        let opened = Instant::now();
+        stalled.push(tokio::spawn(async move {
+            let (_, closed) = read_until_closed(&stream, Duration::from_secs(5)).await;
+            (closed, opened.elapsed())
+        }));
+    }
+    // One more from the same address is over its bound: closed at once.
+    let over = connect_from("127.0.0.1", server.port).await;
+    let over_since = Instant::now();
+    let (got, closed) = read_until_closed(&over, Duration::from_secs(1)).await;
+    let over_s = over_since.elapsed();
+    assert!(
+        closed && got.is_empty(),
+        "the 21st connection was not closed"
+    );
+    assert!(over_s < header_timeout / 2, "closed after {over_s:?}");
+    // A participant from another address is served, promptly.
+    let asked = Instant::now();
+    let participant = connect_from("127.0.0.2", server.port).await;
+    send_raw(
+        &participant,
+        b"GET /client.css HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n",
+    )
+    .await;
+    let (got, closed) = read_until_closed(&participant, Duration::from_secs(1)).await;
+    let answered = asked.elapsed();
+    let text = String::from_utf8_lossy(&got);
+    assert!(closed && text.starts_with("HTTP/1.1 200"), "{text}");
+    assert!(
+        answered < Duration::from_millis(500),
+        "answered after {answered:?}"
+    );
+    // The stalled requests are closed at the header timeout, not before.
+    let mut stalled_s = (f64::INFINITY, 0.0_f64);
+    for task in stalled {
+        let (closed, after) = task.await.unwrap();
+        stalled_s = (
+            stalled_s.0.min(after.as_secs_f64()),
+            stalled_s.1.max(after.as_secs_f64()),
+        );
+        assert!(closed, "a stalled request was still open after {after:?}");
+        assert!(
+            after > header_timeout - Duration::from_millis(100)
+                && after < header_timeout + Duration::from_secs(1),
+            "a stalled request closed after {after:?}"
+        );
+    }
+    let (got, closed, after) = idle.await.unwrap();
+    assert!(String::from_utf8_lossy(&got).starts_with("HTTP/1.1 200"));
+    assert!(
+        closed && after < header_timeout + Duration::from_secs(1),
+        "the idle connection was closed: {closed}, after {after:?}"
+    );
+    let (got, closed, body_after) = slow_body.await.unwrap();
+    let text = String::from_utf8_lossy(&got);
+    assert!(closed && text.starts_with("HTTP/1.1 400"), "{text}");
+    assert!(
+        body_after > Duration::from_millis(900) && body_after < Duration::from_secs(2),
+        "the slow body was refused after {body_after:?}"
+    );
+    // Their slots are given back: the attacker's address is served again.
+    let (status, _) = http("GET", &server.url("/"), &[], "").await;
+    assert_eq!(status, 200);
+    eprintln!(
+        "over the bound closed after {over_s:?}; participant answered in {answered:?}; stalled closed after {:.3} to {:.3} s; idle closed after {after:?}; slow body refused after {body_after:?}",
+        stalled_s.0, stalled_s.1
+    );
+}
+
+#[tokio::test]
+async fn ctrl_c_stops_the_server_within_5_s_while_connections_stay_open_and_keeps_acknowledged_trials(
+) {
+    let study = Study::new(2, "");
+    let mut server = Server::start(&study, 0, 1);
+    let (subject, token) = server.invitations[0].clone();
+    let mut s = Script::open(&server, &token).await;
+    let t = 1000.0;
+    s.send(vec![s.frame(t), down(t + 500.0, 10.0, 10.0)]).await;
+    let t = t + 1000.0;
+    let stimulus = s.screen["on_accept"].clone();
+    let onset = t + 316.0 + 16.7;
+    let b = Study::target_of(stimulus["view"]["image"].as_str().unwrap()).bbox;
+    let (rx, ry) = rect();
+    let events = vec![
+        s.frame(t),
+        down(t + 316.0, 400.0, 300.0),
+        json!({"k": "f", "t": onset, "n": stimulus["n"], "s": stimulus["id"]}),
+        down(
+            onset + 400.0,
+            rx + (b.x0 + b.x1) / 2.0,
+            ry + (b.y0 + b.y1) / 2.0,
+        ),
+    ];
+    let (status, r) = s.send(events).await;
+    assert_eq!((status, s.id()), (200, "calibration-2".to_string()), "{r}");
+    // A keep-alive connection left idle after its answer, and a request
+    // half sent.
+    let idle = connect_from("127.0.0.1", server.port).await;
+    send_raw(&idle, b"GET / HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n").await;
+    let (got, closed) = read_until_closed(&idle, Duration::from_millis(300)).await;
+    assert!(!closed && String::from_utf8_lossy(&got).starts_with("HTTP/1.1 200"));
+    let half = connect_from("127.0.0.1", server.port).await;
+    send_raw(&half, HALF_SENT).await;
+    tokio::time::sleep(Duration::from_millis(100)).await;
+
+    let signalled = Instant::now();
+    signal(server.child.id(), "INT");
+    let idle = tokio::spawn(async move {
+        let (_, closed) = read_until_closed(&idle, Duration::from_secs(6)).await;
+        (closed, signalled.elapsed())
+    });
+    let exit = wait_exit(&mut server.child, Duration::from_secs(5)).await;
+    let stopped = signalled.elapsed();
+    let status = exit.unwrap_or_else(|| panic!("still running {stopped:?} after SIGINT"));
+    assert!(status.success(), "{status}");
+    let (closed, idle_after) = idle.await.unwrap();
+    assert!(
+        closed && idle_after < Duration::from_secs(1),
+        "idle connection closed after {idle_after:?}"
+    );
+    let (_, closed) = read_until_closed(&half, Duration::from_millis(100)).await;
+    assert!(
+        closed,
+        "the half-sent request's connection outlived the server"
+    );
+    eprintln!("stopped {stopped:?} after SIGINT; the idle connection closed after {idle_after:?}");
+
+    let csv = study.csv(&subject);
+    assert_eq!(column(&csv, "hit"), ["1"]);
+    let sidecar: Value =
+        serde_json::from_slice(&std::fs::read(csv.with_extension("json")).unwrap()).unwrap();
+    assert_eq!(sidecar["runs"].as_array().unwrap().len(), 1, "{sidecar}");
+    let log = std::fs::read_to_string(
+        study
+            .data_dir()
+            .join(format!("sub-{subject}_ses-1_events.jsonl")),
+    )
+    .unwrap();
+    assert!(log.ends_with('\n'));
+    for line in log.lines() {
+        serde_json::from_str::<Value>(line).unwrap_or_else(|e| panic!("{e}: {line}"));
+    }
+    // And the session opens again after a restart.
+    let server = Server::start(&study, 0, 0);
+    let (status, r) = open(&server, &token, "tab2").await;
+    assert_eq!(status, 200, "{r}");
 }

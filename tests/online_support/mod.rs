@@ -209,8 +209,14 @@ pub struct Server {
 impl Server {
     /// Starts the server on `port` (0: any free port), inviting `invite`.
     pub fn start(study: &Study, port: u16, invite: usize) -> Server {
+        Server::start_with(study, port, invite, &[])
+    }
+
+    /// [`Server::start`] with more options of `texsearch serve`.
+    pub fn start_with(study: &Study, port: u16, invite: usize, options: &[&str]) -> Server {
         let mut child = Command::new(env!("CARGO_BIN_EXE_texsearch"))
             .arg("serve")
+            .args(options)
             .arg(&study.experiment)
             .arg("--listen")
             .arg(format!("127.0.0.1:{port}"))
@@ -726,3 +732,75 @@ pub fn column(path: &Path, column: &str) -> Vec<String> {
 
 /// Browser tests run one at a time: each starts a browser, and the machine has two cores.
 pub static BROWSER_LOCK: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
+
+/// A raw TCP connection to `port` on 127.0.0.1 from the loopback address
+/// `from` (any of 127.0.0.0/8 on Linux), for requests the HTTP client
+/// would not send: half-sent, stalled, kept open.
+pub async fn connect_from(from: &str, port: u16) -> tokio::net::TcpStream {
+    let socket = tokio::net::TcpSocket::new_v4().unwrap();
+    socket.bind(format!("{from}:0").parse().unwrap()).unwrap();
+    socket
+        .connect(format!("127.0.0.1:{port}").parse().unwrap())
+        .await
+        .unwrap()
+}
+
+/// Writes all of `bytes` to `stream`.
+pub async fn send_raw(stream: &tokio::net::TcpStream, mut bytes: &[u8]) {
+    while !bytes.is_empty() {
+        stream.writable().await.unwrap();
+        match stream.try_write(bytes) {
+            Ok(n) => bytes = &bytes[n..],
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {}
+            Err(e) => panic!("writing to the server: {e}"),
+        }
+    }
+}
+
+/// Reads from `stream` until the server closes it (EOF or reset) or
+/// `timeout` passes; returns what was read and whether it was closed.
+pub async fn read_until_closed(
+    stream: &tokio::net::TcpStream,
+    timeout: Duration,
+) -> (Vec<u8>, bool) {
+    let mut got = Vec::new();
+    let mut buf = [0u8; 4096];
+    let deadline = tokio::time::Instant::now() + timeout;
+    loop {
+        if tokio::time::timeout_at(deadline, stream.readable())
+            .await
+            .is_err()
+        {
+            return (got, false);
+        }
+        match stream.try_read(&mut buf) {
+            Ok(0) => return (got, true),
+            Ok(n) => got.extend_from_slice(&buf[..n]),
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {}
+            Err(_) => return (got, true),
+        }
+    }
+}
+
+/// Waits up to `timeout` for the child to exit; its status, if it did.
+pub async fn wait_exit(child: &mut Child, timeout: Duration) -> Option<std::process::ExitStatus> {
+    let deadline = Instant::now() + timeout;
+    loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            return Some(status);
+        }
+        if Instant::now() > deadline {
+            return None;
+        }
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+}
+/// Sends `signal` (`"INT"`, `"TERM"`) to the process with `kill`.
+pub fn signal(pid: u32, signal: &str) {
+    let status = Command::new("kill")
+        .arg(format!("-{signal}"))
+        .arg(pid.to_string())
+        .status()
+        .unwrap();
+    assert!(status.success(), "kill -{signal} {pid}");
+}
