@@ -255,6 +255,7 @@ mod tests {
             session: 0,
             invite: 0,
             public_url: None,
+            limits: Default::default(),
         };
         let err = serve(&options, &|_| {}).unwrap_err();
         assert_eq!(
