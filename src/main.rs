@@ -11,7 +11,6 @@ use texsearch::analysis::{self, anova::SsType};
 use texsearch::commands::{self, run::DEFAULT_LISTEN, run::SESSION_RANGE, terminal::Terminal};
 use texsearch::experiment::{definition::DEFAULT_EXPERIMENT, SubjectId};
 use texsearch::imageio::{self, MEGAPIXELS_RANGE};
-use texsearch::online::listener;
 use texsearch::present::REFRESH_HZ_RANGE;
 use texsearch::sim::{observer::ObserverKind, pilot, power};
 use texsearch::stimuli::generate::CLIPPED_FRACTION_RANGE;
@@ -73,24 +72,8 @@ struct ServeArgs {
     /// the printed links [default: http://LISTEN].
     #[arg(long, value_name = "URL")]
     public_url: Option<String>,
-    /// Close a connection whose request head is not complete within S
-    /// seconds of its opening or of its previous response.
-    #[arg(long, value_name = "S", default_value_t = listener::HEADER_TIMEOUT.as_secs_f64(), value_parser = listener::TIMEOUT_S_RANGE.parser())]
-    header_timeout_s: f64,
-    /// Refuse a request whose body has not arrived S seconds after its head.
-    #[arg(long, value_name = "S", default_value_t = listener::BODY_TIMEOUT.as_secs_f64(), value_parser = listener::TIMEOUT_S_RANGE.parser())]
-    body_timeout_s: f64,
-    /// Connections open at once, over all clients; more are closed at once.
-    #[arg(long, value_name = "N", default_value_t = listener::MAX_CONNECTIONS, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
-    max_connections: usize,
-    /// Connections open at once from one client address (an IPv6 /64);
-    /// more are closed at once. Behind a reverse proxy every connection
-    /// comes from the proxy: set it to --max-connections.
-    #[arg(long, value_name = "N", default_value_t = listener::MAX_CONNECTIONS_PER_ADDRESS, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
-    max_connections_per_address: usize,
-    /// On Ctrl-C or SIGTERM, wait at most S seconds for requests in flight.
-    #[arg(long, value_name = "S", default_value_t = listener::SHUTDOWN_TIMEOUT.as_secs_f64(), value_parser = listener::TIMEOUT_S_RANGE.parser())]
-    shutdown_timeout_s: f64,
+    #[command(flatten)]
+    limits: commands::run::ServeLimitArgs,
 }
 
 #[derive(Args)]
@@ -325,9 +308,8 @@ struct EmphasizeArgs {
     max_megapixels: f64,
 }
 
-/// The library's request `$request { field, …; local, … }` from the
-/// fields of the same names of the parsed arguments `$args` (and from
-/// locals): the binary renames nothing and fills in nothing.
+/// The library's request `$request { field, …; local, … }` from the same-named
+/// fields of `$args` (and locals): the binary renames and fills in nothing.
 macro_rules! request {
     ($args:ident => $($request:ident)::+ { $($field:ident),* $(; $($local:ident),*)? }) => {
         $($request)::+ { $($field: $args.$field,)* $($($local,)*)? }
@@ -398,14 +380,7 @@ fn execute(command: Command, report: commands::Report<'_>) -> anyhow::Result<()>
             print!("{}", simulate::power(&plan, report)?);
         }
         Command::Serve(a) => {
-            let secs = std::time::Duration::from_secs_f64;
-            let limits = listener::Limits {
-                header_timeout: secs(a.header_timeout_s),
-                body_timeout: secs(a.body_timeout_s),
-                max_connections: a.max_connections,
-                max_connections_per_address: a.max_connections_per_address,
-                shutdown_timeout: secs(a.shutdown_timeout_s),
-            };
+            let limits = a.limits.limits();
             let options = request!(a => texsearch::online::ServeOptions {
                 experiment, listen, session, invite, public_url; limits });
             run::serve(&options, report)?;

@@ -9,6 +9,7 @@ use super::{ensure_stimuli, CommandError, Event, Report};
 use crate::experiment::participant;
 use crate::experiment::trial::SessionStatus;
 use crate::experiment::{Experiment, SubjectId};
+use crate::online::listener::Limits;
 use crate::online::ServeOptions;
 use crate::present::{self, RunOptions, RunOutcome, REFRESH_HZ_RANGE};
 use crate::range::InRange;
@@ -18,6 +19,45 @@ pub const SESSION_RANGE: InRange<u32> = InRange::at_least(1, "a session number")
 
 /// The address `texsearch serve` listens on unless told.
 pub const DEFAULT_LISTEN: &str = "127.0.0.1:8080";
+
+/// `texsearch serve`'s connection limits as the command line gives them
+/// (docs/online.md, "Limits").
+#[derive(Debug, Clone, Copy, PartialEq, clap::Args)]
+pub struct ServeLimitArgs {
+    /// Close a connection whose request head is not complete within S
+    /// seconds of its opening or of its previous response.
+    #[arg(long, value_name = "S", default_value_t = crate::online::listener::HEADER_TIMEOUT.as_secs_f64(), value_parser = crate::online::listener::TIMEOUT_S_RANGE.parser())]
+    pub header_timeout_s: f64,
+    /// Refuse a request whose body has not arrived S seconds after its head.
+    #[arg(long, value_name = "S", default_value_t = crate::online::listener::BODY_TIMEOUT.as_secs_f64(), value_parser = crate::online::listener::TIMEOUT_S_RANGE.parser())]
+    pub body_timeout_s: f64,
+    /// Connections open at once, over all clients; more are closed at once.
+    #[arg(long, value_name = "N", default_value_t = crate::online::listener::MAX_CONNECTIONS, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
+    pub max_connections: usize,
+    /// Connections open at once from one client address (an IPv6 /64);
+    /// more are closed at once. Behind a reverse proxy every connection
+    /// comes from the proxy: set it to --max-connections.
+    #[arg(long, value_name = "N", default_value_t = crate::online::listener::MAX_CONNECTIONS_PER_ADDRESS, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
+    pub max_connections_per_address: usize,
+    /// On Ctrl-C or SIGTERM, wait at most S seconds for requests in flight.
+    #[arg(long, value_name = "S", default_value_t = crate::online::listener::SHUTDOWN_TIMEOUT.as_secs_f64(), value_parser = crate::online::listener::TIMEOUT_S_RANGE.parser())]
+    pub shutdown_timeout_s: f64,
+}
+
+impl ServeLimitArgs {
+    /// The limits the server holds connections to.
+    #[must_use]
+    pub fn limits(&self) -> Limits {
+        let secs = std::time::Duration::from_secs_f64;
+        Limits {
+            header_timeout: secs(self.header_timeout_s),
+            body_timeout: secs(self.body_timeout_s),
+            max_connections: self.max_connections,
+            max_connections_per_address: self.max_connections_per_address,
+            shutdown_timeout: secs(self.shutdown_timeout_s),
+        }
+    }
+}
 
 /// What `texsearch run` was asked.
 #[derive(Debug, Clone, PartialEq)]
