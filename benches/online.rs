@@ -18,12 +18,12 @@ use std::time::{Duration, Instant};
 
 use http_body_util::BodyExt;
 use serde_json::{json, Value};
-use texsearch::condition::Condition;
 use texsearch::experiment::definition::Experiment;
 use texsearch::online::server::App;
-use texsearch::stimuli::manifest::{
-    ImageEntry, LayoutEntry, Manifest, Region, Transform, MANIFEST_FILE,
-};
+use texsearch::stimuli::manifest::Region;
+
+#[path = "../tests/fake_set/mod.rs"]
+mod fake_set;
 
 const LAYOUTS: usize = 20;
 const W: u32 = 64;
@@ -43,59 +43,15 @@ fn target(i: usize) -> Region {
 }
 
 fn write_study(dir: &std::path::Path) -> std::path::PathBuf {
-    let set = dir.join("set");
-    std::fs::create_dir_all(&set).unwrap();
-    let mut manifest = Manifest {
-        generator: "texsearch online bench".into(),
+    fake_set::FakeSet {
         width_px: W,
         height_px: H,
-        seed: 1,
-        layouts: vec![],
-        images: vec![],
-        layouts_file: None,
-    };
-    for i in 0..LAYOUTS {
-        let id = format!("L{:02}", i + 1);
-        manifest.layouts.push(LayoutEntry {
-            id: id.clone(),
-            source: "bench".into(),
-            seed: i as u64,
-            target: target(i),
-            distractors: vec![],
-            transform: Transform {
-                scale: 1.0,
-                offset_x_px: 0.0,
-                offset_y_px: 0.0,
-            },
-            parameters: Default::default(),
-            texture_contrast: Default::default(),
-            target_preview: None,
-            source_sha256: None,
-            photo_area: None,
-            practice: false,
-            contact_sheet: None,
-        });
-        for condition in Condition::ALL {
-            let file = format!("{id}_{condition}.png");
-            image::GrayImage::from_pixel(W, H, image::Luma([i as u8 * 9]))
-                .save(set.join(&file))
-                .unwrap();
-            let bytes = std::fs::read(set.join(&file)).unwrap();
-            manifest.images.push(ImageEntry {
-                layout: id.clone(),
-                condition,
-                file,
-                sha256: texsearch::provenance::sha256_hex(&bytes),
-                target: target(i),
-                clipped: None,
-            });
-        }
+        generator: "texsearch online bench",
+        target,
+        grey: |i, _, _, _| i as u8 * 9,
+        preview_margin_px: None,
     }
-    std::fs::write(
-        set.join(MANIFEST_FILE),
-        serde_json::to_string(&manifest).unwrap(),
-    )
-    .unwrap();
+    .write(&dir.join("set"), LAYOUTS);
     let exp = dir.join("exp.toml");
     std::fs::write(
         &exp,

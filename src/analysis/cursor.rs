@@ -31,7 +31,6 @@
 
 use std::collections::{BTreeMap, HashMap};
 use std::fmt::Write as _;
-use std::io::Read as _;
 use std::path::{Path, PathBuf};
 
 use plotters::prelude::*;
@@ -156,15 +155,7 @@ pub fn read_cursor_file(path: &Path) -> Result<CursorFile, CursorError> {
         path: path.to_path_buf(),
         message,
     };
-    let mut bytes = Vec::new();
-    std::fs::File::open(path)
-        .and_then(|f| f.take(MAX_CURSOR_FILE_BYTES + 1).read_to_end(&mut bytes))
-        .map_err(|e| file_error(e.to_string()))?;
-    if bytes.len() as u64 > MAX_CURSOR_FILE_BYTES {
-        return Err(file_error(format!(
-            "larger than {MAX_CURSOR_FILE_BYTES} bytes"
-        )));
-    }
+    let bytes = crate::bounded::read_file(path, MAX_CURSOR_FILE_BYTES).map_err(file_error)?;
     parse_cursor_file(path, &bytes)
 }
 
@@ -574,13 +565,7 @@ fn read_session_stimuli(path: &Path) -> Result<SessionStimuli, CursorError> {
 /// Reads the part `T` of the session sidecar at `path` (at most
 /// [`MAX_SIDECAR_BYTES`]); the error in words, without the path.
 pub(crate) fn read_sidecar<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, String> {
-    let mut bytes = Vec::new();
-    std::fs::File::open(path)
-        .and_then(|f| f.take(MAX_SIDECAR_BYTES + 1).read_to_end(&mut bytes))
-        .map_err(|e| e.to_string())?;
-    if bytes.len() as u64 > MAX_SIDECAR_BYTES {
-        return Err(format!("larger than {MAX_SIDECAR_BYTES} bytes"));
-    }
+    let bytes = crate::bounded::read_file(path, MAX_SIDECAR_BYTES)?;
     serde_json::from_slice(&bytes).map_err(|e| e.to_string())
 }
 
