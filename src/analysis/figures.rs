@@ -26,7 +26,7 @@ use plotters::prelude::*;
 
 use super::data::Trials;
 use super::emmeans::t_975;
-use super::plot::{draw_legend, plot_error, render_png, render_svg, FONT};
+use super::plot::{draw_legend, plot_error, render_png, render_svg};
 use super::{cursor, Analysis, AnalysisError, Options};
 use crate::condition::Condition;
 
@@ -363,16 +363,17 @@ fn draw_distribution<DB: DrawingBackend>(
         .y_label_area_size(px(64.0))
         .build_cartesian_2d(0.0..x_hi, 0.0..1.0)
         .map_err(plot_error)?;
+    let frame = super::plot::frame_style(scale);
     chart
         .configure_mesh()
         .light_line_style(TRANSPARENT)
-        .bold_line_style(RGBColor(225, 225, 225).stroke_width(px(1.0)))
-        .axis_style(BLACK.stroke_width(px(1.0).max(1)))
+        .bold_line_style(frame.grid)
+        .axis_style(frame.axis)
         .x_labels(8)
         .y_labels(6)
         .y_label_formatter(&|v| format!("{v:.1}"))
-        .label_style((FONT, px(17.0)).into_font().color(&BLACK))
-        .axis_desc_style((FONT, px(19.0)).into_font().color(&BLACK))
+        .label_style(frame.label)
+        .axis_desc_style(frame.axis_desc)
         .x_desc(x_desc)
         .y_desc("Proportion of trials at or below")
         .draw()

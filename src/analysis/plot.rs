@@ -61,6 +61,31 @@ pub(crate) fn draw_legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
         .map_err(plot_error)
 }
 
+/// The frame every chart shares — the conditions plot, the
+/// distributions, the power curves: a light grid, black axes and the
+/// bundled font, sized for `scale` (1 for SVG, 2 for PNG).
+pub(crate) struct FrameStyle {
+    /// The grid lines at the labelled values.
+    pub grid: ShapeStyle,
+    /// The axes.
+    pub axis: ShapeStyle,
+    /// The tick labels.
+    pub label: TextStyle<'static>,
+    /// The axis titles.
+    pub axis_desc: TextStyle<'static>,
+}
+
+/// The [`FrameStyle`] at `scale`.
+pub(crate) fn frame_style(scale: f64) -> FrameStyle {
+    let px = |v: f64| (v * scale).round() as u32;
+    FrameStyle {
+        grid: RGBColor(225, 225, 225).stroke_width(px(1.0)),
+        axis: BLACK.stroke_width(px(1.0).max(1)),
+        label: (FONT, px(17.0)).into_font().color(&BLACK),
+        axis_desc: (FONT, px(19.0)).into_font().color(&BLACK),
+    }
+}
+
 pub(crate) fn plot_error<E: std::fmt::Debug>(e: E) -> AnalysisError {
     AnalysisError::Plot(format!("{e:?}"))
 }
@@ -114,17 +139,18 @@ fn draw<DB: DrawingBackend>(
         .map_err(plot_error)?;
     // The x axis is categorical: no numeric labels; the condition names and
     // their ticks are drawn below at the integer positions.
+    let frame = frame_style(scale);
     chart
         .configure_mesh()
         .disable_x_mesh()
         .x_labels(0)
         .light_line_style(TRANSPARENT)
-        .bold_line_style(RGBColor(225, 225, 225).stroke_width(px(1.0)))
-        .axis_style(BLACK.stroke_width(px(1.0).max(1)))
+        .bold_line_style(frame.grid)
+        .axis_style(frame.axis)
         .y_labels(8)
         .y_label_formatter(&|v| format!("{v:.1}"))
-        .label_style((FONT, px(17.0)).into_font().color(&BLACK))
-        .axis_desc_style((FONT, px(19.0)).into_font().color(&BLACK))
+        .label_style(frame.label)
+        .axis_desc_style(frame.axis_desc)
         .x_desc("Condition")
         .y_desc("Search time (s)")
         .draw()

@@ -19,7 +19,7 @@ use super::memory::{schedules, simulate};
 use super::observer::{Observer, ObserverParams};
 use super::{random, subject_ids, SimError};
 use crate::analysis::model::Term;
-use crate::analysis::plot::{draw_legend, plot_error, render_png, render_svg, FONT};
+use crate::analysis::plot::{draw_legend, frame_style, plot_error, render_png, render_svg};
 use crate::analysis::{self, AnalysisError};
 use crate::experiment::definition::{Experiment, StimulusSet};
 use crate::provenance::software_version;
@@ -292,16 +292,17 @@ fn draw<DB: DrawingBackend>(
         .y_label_area_size(px(72.0))
         .build_cartesian_2d((lo - pad)..(hi + pad), 0.0..1.0)
         .map_err(plot_error)?;
+    let frame = frame_style(scale);
     chart
         .configure_mesh()
         .light_line_style(TRANSPARENT)
-        .bold_line_style(RGBColor(225, 225, 225).stroke_width(px(1.0)))
-        .axis_style(BLACK.stroke_width(px(1.0).max(1)))
+        .bold_line_style(frame.grid)
+        .axis_style(frame.axis)
         .y_labels(6)
         .y_label_formatter(&|v| format!("{v:.1}"))
         .x_label_formatter(&|v| format!("{v:.0}"))
-        .label_style((FONT, px(17.0)).into_font().color(&BLACK))
-        .axis_desc_style((FONT, px(19.0)).into_font().color(&BLACK))
+        .label_style(frame.label)
+        .axis_desc_style(frame.axis_desc)
         .x_desc("Subjects")
         .y_desc(format!("Power (p < {})", result.options.alpha))
         .draw()
