@@ -1,7 +1,9 @@
 //! Reading images as grey levels and writing 8-bit grey PNGs.
 //!
 //! Every image the program reads goes through here: photographs, masks
-//! and `emphasize`'s input through [`read_luma`]; the stimulus set's own
+//! and `emphasize`'s input through [`read_luma`] (or [`decode_luma`], for
+//! bytes already read and hashed, such as the experiment's `[preview]
+//! image`); the stimulus set's own
 //! 8-bit grey PNGs (stimuli, target previews), read and hash-checked by
 //! [`crate::stimuli::set::verify_file`], through [`decode_grey8_png`].
 //! [`read_luma`] applies [`ReadLimits`] before any pixel
@@ -147,13 +149,28 @@ pub const MAX_IMAGE_FILE_BYTES: u64 = 1 << 30;
 /// As [`read_luma`]; also a path that is not a regular file (a device, a
 /// FIFO) or a file larger than the bound.
 pub fn read_luma_hashed(path: &Path, limits: &ReadLimits) -> Result<(Plane, String), ImageIoError> {
+    let bytes = crate::bounded::read_file(path, MAX_IMAGE_FILE_BYTES).map_err(|message| {
+        ImageIoError::Read {
+            path: path.to_path_buf(),
+            message,
+        }
+    })?;
+    let sha256 = crate::provenance::sha256_hex(&bytes);
+    Ok((decode_luma(path, &bytes, limits)?, sha256))
+}
+
+/// Decodes `bytes`, the content of `path` read by the caller, as
+/// [`read_luma`] does: `limits` checked on the header before any pixel is
+/// decoded, turned upright by the EXIF orientation, Rec. 709 luma.
+///
+/// # Errors
+/// As [`read_luma`].
+pub fn decode_luma(path: &Path, bytes: &[u8], limits: &ReadLimits) -> Result<Plane, ImageIoError> {
     let read_error = |message: String| ImageIoError::Read {
         path: path.to_path_buf(),
         message,
     };
-    let bytes = crate::bounded::read_file(path, MAX_IMAGE_FILE_BYTES).map_err(read_error)?;
-    let sha256 = crate::provenance::sha256_hex(&bytes);
-    let mut reader = ImageReader::new(std::io::Cursor::new(bytes.as_slice()))
+    let mut reader = ImageReader::new(std::io::Cursor::new(bytes))
         .with_guessed_format()
         .map_err(|e| read_error(e.to_string()))?;
     reader.limits(limits.decoder_limits());
@@ -178,7 +195,7 @@ pub fn read_luma_hashed(path: &Path, limits: &ReadLimits) -> Result<(Plane, Stri
         .map_err(|e| read_error(format!("reading its orientation: {e}")))?;
     let mut image = DynamicImage::from_decoder(decoder).map_err(|e| read_error(e.to_string()))?;
     image.apply_orientation(orientation);
-    Ok((luma(&image), sha256))
+    Ok(luma(&image))
 }
 
 /// An 8-bit grey image: `width_px × height_px` grey levels, row-major, no

@@ -204,10 +204,13 @@ impl std::fmt::Display for RunSummary<'_> {
 /// ([`CommandError::Serve`]).
 pub fn serve(options: &ServeOptions, report: Report<'_>) -> Result<(), CommandError> {
     SESSION_RANGE.check("--session", options.session)?;
-    ensure_stimuli(&Experiment::read(&options.experiment)?, report)?;
-    crate::online::serve(options).map_err(|source| CommandError::Serve {
-        experiment: options.experiment.clone(),
-        source,
+    let experiment = Experiment::read(&options.experiment)?;
+    let stimuli = ensure_stimuli(&experiment, report)?;
+    crate::online::serve_loaded(options, experiment, stimuli).map_err(|source| {
+        CommandError::Serve {
+            experiment: options.experiment.clone(),
+            source,
+        }
     })
 }
 

@@ -490,53 +490,19 @@ fn read_preview_bytes(path: &Path) -> Result<Vec<u8>, PreviewImageError> {
     crate::bounded::read_file(path, MAX_PREVIEW_IMAGE_BYTES).map_err(read_error)
 }
 
-impl PreviewImage {
-    /// Reads, hashes and decodes the image `file` names (relative to
-    /// `base_dir`), with the bounds [`crate::imageio::read_luma`] applies
-    /// to photographs.
-    ///
-    /// # Errors
-    /// [`PreviewImageError::Read`] for a missing, too large or undecodable
-    /// file.
-    pub fn load(base_dir: &Path, file: &Path) -> Result<PreviewImage, PreviewImageError> {
-        let path = base_dir.join(file);
-        let sha256 = crate::provenance::sha256_hex(&read_preview_bytes(&path)?);
-        let mut image = PreviewImage {
-            file: file.to_path_buf(),
-            path,
-            sha256,
-            width_px: 0,
-            height_px: 0,
-        };
-        let plane = image.read_grey()?;
-        let (w, h) = plane.size();
-        // read_luma admits at most MAX_MAX_SIDE_PX a side, so these fit.
-        image.width_px = u32::try_from(w).unwrap_or(u32::MAX);
-        image.height_px = u32::try_from(h).unwrap_or(u32::MAX);
-        Ok(image)
-    }
-
-    /// The image's grey levels (Rec. 709 luma, 0–255, upright), read now
-    /// and checked to be the file hashed when the experiment was read:
-    /// hashed before and after decoding, so a file replaced meanwhile is
-    /// refused, not shown.
-    ///
-    /// # Errors
-    /// [`PreviewImageError::Changed`] if the file's bytes differ;
-    /// [`PreviewImageError::Read`] if it can no longer be read.
-    pub fn read_grey(&self) -> Result<crate::texture::Plane, PreviewImageError> {
-        self.verify()?;
-        let plane = crate::imageio::read_luma(&self.path, &crate::imageio::ReadLimits::default())
-            .map_err(|e| PreviewImageError::Read {
-            path: self.path.clone(),
+/// `bytes`, the content of the preview image `path`, decoded as
+/// [`crate::imageio::read_luma`] decodes photographs.
+fn decode_preview(path: &Path, bytes: &[u8]) -> Result<crate::texture::Plane, PreviewImageError> {
+    use crate::imageio::ImageIoError;
+    crate::imageio::decode_luma(path, bytes, &crate::imageio::ReadLimits::default()).map_err(|e| {
+        PreviewImageError::Read {
+            path: path.to_path_buf(),
             message: match e {
-                crate::imageio::ImageIoError::Read { message, .. } => {
-                    format!(
-                        "not a readable image ({message}); {}",
-                        preview_image_expectation()
-                    )
-                }
-                crate::imageio::ImageIoError::TooLarge {
+                ImageIoError::Read { message, .. } => format!(
+                    "not a readable image ({message}); {}",
+                    preview_image_expectation()
+                ),
+                ImageIoError::TooLarge {
                     width_px,
                     height_px,
                     ..
@@ -546,9 +512,45 @@ impl PreviewImage {
                 ),
                 other => other.to_string(),
             },
-        })?;
-        self.verify()?;
-        Ok(plane)
+        }
+    })
+}
+
+impl PreviewImage {
+    /// Reads the image `file` names (relative to `base_dir`) once, at most
+    /// [`MAX_PREVIEW_IMAGE_BYTES`] of it, then hashes and decodes those
+    /// bytes with the bounds [`crate::imageio::read_luma`] applies to
+    /// photographs.
+    ///
+    /// # Errors
+    /// [`PreviewImageError::Read`] for a missing, too large or undecodable
+    /// file.
+    pub fn load(base_dir: &Path, file: &Path) -> Result<PreviewImage, PreviewImageError> {
+        let path = base_dir.join(file);
+        let bytes = read_preview_bytes(&path)?;
+        let plane = decode_preview(&path, &bytes)?;
+        let (w, h) = plane.size();
+        Ok(PreviewImage {
+            file: file.to_path_buf(),
+            sha256: crate::provenance::sha256_hex(&bytes),
+            path,
+            // read_luma admits at most MAX_MAX_SIDE_PX a side, so these fit.
+            width_px: u32::try_from(w).unwrap_or(u32::MAX),
+            height_px: u32::try_from(h).unwrap_or(u32::MAX),
+        })
+    }
+
+    /// The image's grey levels (Rec. 709 luma, 0–255, upright), read now
+    /// and checked to be the file hashed when the experiment was read: the
+    /// bytes decoded are the bytes hashed, so a file replaced meanwhile is
+    /// refused, not shown.
+    ///
+    /// # Errors
+    /// [`PreviewImageError::Changed`] if the file's bytes differ;
+    /// [`PreviewImageError::Read`] if it can no longer be read.
+    pub fn read_grey(&self) -> Result<crate::texture::Plane, PreviewImageError> {
+        let bytes = self.verify()?;
+        decode_preview(&self.path, &bytes)
     }
 
     /// The image as 8-bit grey pixels (row-major): [`PreviewImage::read_grey`] rounded.

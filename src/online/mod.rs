@@ -44,7 +44,7 @@ use std::net::SocketAddr;
 use std::path::PathBuf;
 
 pub use listener::Limits;
-pub use server::{serve, ServeOptions};
+pub use server::{serve, serve_loaded, ServeOptions};
 
 /// Why the server could not start.
 #[derive(Debug, thiserror::Error)]

@@ -326,11 +326,22 @@ fn admin_hash(
     }
 }
 
-/// Runs `texsearch serve`: prepares the app, prints the address, the
-/// invitations and a new admin token, and serves until interrupted.
+/// Runs `texsearch serve`: reads the experiment `options` names and its
+/// stimulus set, then serves them ([`serve_loaded`]).
 pub fn serve(options: &ServeOptions) -> Result<(), OnlineError> {
     let experiment = Experiment::read(&options.experiment)?;
     let stimuli = experiment.load_stimuli()?;
+    serve_loaded(options, experiment, stimuli)
+}
+
+/// Serves `experiment` (read from `options.experiment`) and its `stimuli`:
+/// prepares the app, prints the address, the invitations and a new admin
+/// token, and serves until interrupted.
+pub fn serve_loaded(
+    options: &ServeOptions,
+    experiment: Experiment,
+    stimuli: StimulusSet,
+) -> Result<(), OnlineError> {
     let admin = std::env::var(ADMIN_TOKEN_ENV)
         .ok()
         .filter(|t| !t.is_empty());
