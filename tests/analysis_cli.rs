@@ -458,6 +458,65 @@ fn model_lmm_adds_the_mixed_model_to_report_json_and_md() {
 }
 
 #[test]
+fn the_trend_names_the_conditions_and_weights_it_used_when_one_is_absent() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/lmm/random.csv");
+    let text = std::fs::read_to_string(data).unwrap();
+    let kept: Vec<&str> = text.lines().filter(|l| !l.contains(",Sharper,")).collect();
+    let csv = dir.path().join("no-sharper.csv");
+    std::fs::write(&csv, kept.join("\n") + "\n").unwrap();
+    let run = texsearch(
+        dir.path(),
+        &[
+            "analyze",
+            csv.to_str().unwrap(),
+            "--model",
+            "lmm",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    );
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    let line = md
+        .lines()
+        .find(|l| l.starts_with("Planned linear trend"))
+        .unwrap_or_else(|| panic!("no trend line in\n{md}"));
+    assert!(
+        line.contains("order Blurrier < Blurry < Original < Sharp (weights −1.5, −0.5, 0.5, 1.5)"),
+        "{line}"
+    );
+    assert!(!line.contains("Sharper") && !line.contains("−2"), "{line}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let weights: Vec<(String, f64)> = json["lmm"]["trend"]["weights"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|w| {
+            (
+                w["condition"].as_str().unwrap().to_string(),
+                w["weight"].as_f64().unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(
+        weights,
+        [
+            ("Blurrier".to_string(), -1.5),
+            ("Blurry".to_string(), -0.5),
+            ("Original".to_string(), 0.5),
+            ("Sharp".to_string(), 1.5)
+        ]
+    );
+}
+
+#[test]
 fn an_absurd_search_time_is_excluded_and_counted_not_a_hang() {
     let dir = tempfile::tempdir().unwrap();
     let mut rows = good_rows();

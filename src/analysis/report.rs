@@ -627,10 +627,15 @@ fn lmm_markdown(s: &mut String, m: &super::lmm::LmmReport, log_rt: bool) {
     }
     let _ = writeln!(
         s,
-        "Likelihood-ratio test against the model without condition (ML fits): χ²({}) = {:.2}, {}.\n",
+        "Likelihood-ratio test against the model without condition (ML fits): χ²({}) = {:.2}, {}{}.\n",
         m.lrt.df,
         m.lrt.chisq,
-        apa_p(m.lrt.p)
+        apa_p(m.lrt.p),
+        if m.lrt.fits_converged {
+            ""
+        } else {
+            " (provisional: an ML fit did not converge)"
+        }
     );
     let back = if log_rt {
         " Geometric mean (s) | 95% CI (s) |"
@@ -697,19 +702,23 @@ fn lmm_markdown(s: &mut String, m: &super::lmm::LmmReport, log_rt: bool) {
     let tr = &m.trend;
     // Σw·μ of a line with slope b is b·Σw², so the per-step change of the
     // least-squares line is the estimate over Σw².
-    let w2: f64 =
-        super::lmm::trend_weights(&m.emmeans.iter().map(|e| e.condition).collect::<Vec<_>>())
-            .iter()
-            .map(|w| w * w)
-            .sum();
+    let w2: f64 = tr.weights.iter().map(|w| w.weight * w.weight).sum();
     let per_step = if log_rt {
         format!(" (a factor of {:.3} per step)", (tr.estimate / w2).exp())
     } else {
         format!(" ({:.4} s per step)", tr.estimate / w2)
     };
+    let order: Vec<String> = tr.weights.iter().map(|w| w.condition.to_string()).collect();
+    let weights: Vec<String> = tr
+        .weights
+        .iter()
+        .map(|w| format!("{}", w.weight).replace('-', "−"))
+        .collect();
     let _ = writeln!(
         s,
-        "\nPlanned linear trend over the emphasis order Blurrier < Blurry < Original < Sharp < Sharper (weights −2 … 2): estimate {:.4} {u}{per_step}, t({:.1}) = {:.2}, {}.",
+        "\nPlanned linear trend over the emphasis order {} (weights {}): estimate {:.4} {u}{per_step}, t({:.1}) = {:.2}, {}.",
+        order.join(" < "),
+        weights.join(", "),
         tr.estimate,
         tr.df,
         tr.t,

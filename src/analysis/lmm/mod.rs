@@ -23,12 +23,15 @@
 //! lmerTest also uses for type III when the model has a single term). For
 //! a multi-df test the Satterthwaite ddf depends on that basis.
 //!
-//! The fit itself is [`pls`] (the deviance) minimised by [`optimize`].
+//! The fit itself is [`pls`] (the deviance) minimised by [`optimize`] and
+//! finished and judged by [`convergence`].
 
 // Index loops here and in the submodules mirror the matrix formulas they
 // implement; iterator chains over several matrices would hide them.
 #![allow(clippy::needless_range_loop)]
 
+pub mod convergence;
+pub mod derivatives;
 pub mod kenward_roger;
 pub mod optimize;
 pub mod pls;
@@ -40,16 +43,14 @@ use super::anova::f_upper_tail;
 use super::emmeans::{holm, t_975, t_two_sided};
 use super::model::Dataset;
 use crate::condition::Condition;
+pub use convergence::GRADIENT_TOLERANCE;
+use derivatives::{base_step, hessian, richardson_vec};
 pub use pls::Structure;
 use pls::{Design, Eval};
 
 /// A variance parameter below this (relative to σ) makes the fit singular,
 /// as lme4's `isSingular(tol = 1e-4)`.
 pub const SINGULAR_TOLERANCE: f64 = 1e-4;
-
-/// The largest |gradient| of the deviance (free directions) at which a fit
-/// counts as converged, lme4's default `check.conv.grad` tolerance.
-pub const GRADIENT_TOLERANCE: f64 = 2e-3;
 
 /// Why a mixed model could not be fitted.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -84,9 +85,12 @@ pub struct Fitted {
     pub eval: Eval,
     /// The REML criterion or the ML deviance at θ̂.
     pub deviance: f64,
-    /// Whether the optimiser met its tolerances and the gradient is small.
+    /// Whether the scaled gradient is below [`GRADIENT_TOLERANCE`]
+    /// (lme4's rule, [`convergence`]).
     pub converged: bool,
-    /// Deviance evaluations used by the optimiser.
+    /// The largest scaled gradient at θ̂ (see [`convergence::Finish`]).
+    pub max_gradient: f64,
+    /// Deviance evaluations used by the optimiser and the Newton steps.
     pub evaluations: usize,
     /// Whether a variance parameter is (near) zero.
     pub singular: bool,
@@ -145,17 +149,11 @@ pub fn fit_design(design: Design, reml: bool) -> Result<Fitted, LmmError> {
         0.25,
         optimize::Tolerances::default(),
     );
-    let eval = design.evaluate(&min.x).ok_or(LmmError::Singular)?;
+    let end = convergence::finish(&mut f, &min.x, &lower);
+    let eval = design.evaluate(&end.x).ok_or(LmmError::Singular)?;
     let dfree = if reml { design.n - design.p } else { design.n };
     let sigma = (eval.pwrss / dfree as f64).sqrt();
-    let gradient_ok = {
-        let g = gradient(&mut f, &min.x);
-        g.iter()
-            .zip(&min.x)
-            .zip(&lower)
-            .all(|((g, x), lo)| (*x <= *lo && *g >= 0.0) || g.abs() < GRADIENT_TOLERANCE)
-    };
-    let singular = min
+    let singular = end
         .x
         .iter()
         .zip(&lower)
@@ -164,102 +162,14 @@ pub fn fit_design(design: Design, reml: bool) -> Result<Fitted, LmmError> {
         deviance: design.deviance_of(&eval, reml),
         design,
         reml,
-        theta: min.x,
+        converged: end.converged(),
+        max_gradient: end.max_gradient,
+        evaluations: min.evaluations + end.evaluations,
+        theta: end.x,
         sigma,
         eval,
-        converged: min.converged && gradient_ok,
-        evaluations: min.evaluations,
         singular,
     })
-}
-
-/// Central-difference gradient (one-sided at a bound is not needed: the
-/// deviance is defined and smooth for negative θ too).
-fn gradient(f: &mut dyn FnMut(&[f64]) -> f64, x: &[f64]) -> Vec<f64> {
-    (0..x.len())
-        .map(|i| {
-            let h = 1e-5 * x[i].abs().max(1e-2);
-            let (mut a, mut b) = (x.to_vec(), x.to_vec());
-            a[i] += h;
-            b[i] -= h;
-            (f(&a) - f(&b)) / (2.0 * h)
-        })
-        .collect()
-}
-
-/// Richardson extrapolation of an estimate with an error series in even
-/// powers of the step: `estimate(h)` at h, h/2, h/4, h/8 (numDeriv's
-/// `r = 4, v = 2`).
-fn richardson(estimate: &mut dyn FnMut(f64) -> f64) -> f64 {
-    const LEVELS: usize = 4;
-    let mut t: Vec<f64> = (0..LEVELS)
-        .map(|m| estimate(0.5f64.powi(m as i32)))
-        .collect();
-    for k in 1..LEVELS {
-        let f = 4f64.powi(k as i32);
-        for m in 0..LEVELS - k {
-            t[m] = (f * t[m + 1] - t[m]) / (f - 1.0);
-        }
-    }
-    t[0]
-}
-
-/// [`richardson`] for a vector-valued estimate of length `n`.
-fn richardson_vec(n: usize, estimate: &mut dyn FnMut(f64) -> Vec<f64>) -> Vec<f64> {
-    const LEVELS: usize = 4;
-    let levels: Vec<Vec<f64>> = (0..LEVELS)
-        .map(|m| estimate(0.5f64.powi(m as i32)))
-        .collect();
-    (0..n)
-        .map(|e| {
-            let mut k = 0;
-            richardson(&mut |_| {
-                k += 1;
-                levels[k - 1][e]
-            })
-        })
-        .collect()
-}
-
-/// numDeriv's first step: `d·|x|`, or `eps` where x is (near) zero.
-fn base_step(x: f64, d: f64) -> f64 {
-    const ZERO_TOL: f64 = 1.781_111_161_631_3e-5; // sqrt(.Machine$double.eps / 7e-7)
-    (d * x).abs() + if x.abs() < ZERO_TOL { 1e-4 } else { 0.0 }
-}
-
-/// The Hessian of `f` at `x` by Richardson-extrapolated central
-/// differences with initial relative step 0.1 (numDeriv's `hessian`).
-fn hessian(f: &mut dyn FnMut(&[f64]) -> f64, x: &[f64]) -> DMatrix<f64> {
-    let n = x.len();
-    let h0: Vec<f64> = x.iter().map(|&v| base_step(v, 0.1)).collect();
-    let f0 = f(x);
-    let mut h = DMatrix::<f64>::zeros(n, n);
-    for i in 0..n {
-        let v = richardson(&mut |s| {
-            let hi = h0[i] * s;
-            let (mut a, mut b) = (x.to_vec(), x.to_vec());
-            a[i] += hi;
-            b[i] -= hi;
-            (f(&a) - 2.0 * f0 + f(&b)) / (hi * hi)
-        });
-        h[(i, i)] = v;
-        for j in 0..i {
-            let v = richardson(&mut |s| {
-                let (hi, hj) = (h0[i] * s, h0[j] * s);
-                let at = |di: f64, dj: f64| {
-                    let mut p = x.to_vec();
-                    p[i] += di;
-                    p[j] += dj;
-                    p
-                };
-                (f(&at(hi, hj)) - f(&at(hi, -hj)) - f(&at(-hi, hj)) + f(&at(-hi, -hj)))
-                    / (4.0 * hi * hj)
-            });
-            h[(i, j)] = v;
-            h[(j, i)] = v;
-        }
-    }
-    h
 }
 
 /// What lmerTest's Satterthwaite method needs: the asymptotic covariance
@@ -312,20 +222,9 @@ impl Fitted {
         let mut dev = |vp: &[f64]| -> f64 {
             eval_at(&vp[..nt]).map_or(f64::INFINITY, |e| d.deviance_at_sigma(&e, vp[nt], reml))
         };
-        let h = hessian(&mut dev, &varpar);
-        let eig = SymmetricEigen::new(h);
-        let tol = 1e-8;
-        let hessian_not_positive = eig.eigenvalues.iter().any(|&v| v <= tol);
-        let n = varpar.len();
-        let mut inv = DMatrix::<f64>::zeros(n, n);
-        for (m, &v) in eig.eigenvalues.iter().enumerate() {
-            if v > tol {
-                let u = eig.eigenvectors.column(m);
-                inv += (u * u.transpose()) / v;
-            }
-        }
+        let (inv, hessian_not_positive) = pseudo_inverse(&hessian(&mut dev, &varpar));
         let p = self.p();
-        let mut jacobian = Vec::with_capacity(n);
+        let mut jacobian = Vec::with_capacity(varpar.len());
         for j in 0..nt {
             let h0 = base_step(self.theta[j], 1e-4);
             let entries = richardson_vec(p * p, &mut |s| {
@@ -355,6 +254,42 @@ impl Fitted {
             hessian_not_positive,
         }
     }
+}
+
+/// The (Moore–Penrose) inverse of a symmetric Hessian and whether it had
+/// an eigenvalue ≤ 1e-8 (those are left out), after equilibration: with σ
+/// of order 1e-4 the σσ entry is 1e11 times the θθ ones, and an eigen
+/// decomposition of the raw matrix then mixes up the θ directions. Scaled
+/// to a unit diagonal, `D H D`, the eigenvalues are those of a correlation-
+/// like matrix, so the threshold means the same at every scale of the
+/// response; `H⁺ = D (D H D)⁺ D`.
+fn pseudo_inverse(h: &DMatrix<f64>) -> (DMatrix<f64>, bool) {
+    const TOLERANCE: f64 = 1e-8;
+    let n = h.nrows();
+    let d: Vec<f64> = (0..n)
+        .map(|i| {
+            let v = h[(i, i)];
+            if v > 0.0 && v.is_finite() {
+                1.0 / v.sqrt()
+            } else {
+                1.0
+            }
+        })
+        .collect();
+    let scaled = DMatrix::from_fn(n, n, |i, j| h[(i, j)] * d[i] * d[j]);
+    let eig = SymmetricEigen::new(scaled);
+    let not_positive = eig.eigenvalues.iter().any(|&v| v <= TOLERANCE);
+    let mut inv = DMatrix::<f64>::zeros(n, n);
+    for (m, &v) in eig.eigenvalues.iter().enumerate() {
+        if v > TOLERANCE {
+            let u = eig.eigenvectors.column(m);
+            inv += (u * u.transpose()) / v;
+        }
+    }
+    (
+        DMatrix::from_fn(n, n, |i, j| inv[(i, j)] * d[i] * d[j]),
+        not_positive,
+    )
 }
 
 /// A one-df contrast: estimate, SE and Satterthwaite df.
@@ -571,6 +506,9 @@ pub struct Lrt {
     pub df: usize,
     /// Upper-tail χ² p.
     pub p: f64,
+    /// Whether both ML fits converged; when not, the χ² is not the
+    /// deviance difference at the two optima and a note says so.
+    pub fits_converged: bool,
 }
 
 /// An estimated marginal mean.
@@ -610,9 +548,10 @@ pub struct Pairwise {
 /// The planned linear trend over the emphasis order.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Trend {
-    /// Σ w_c · emmean_c with w = −2, −1, 0, 1, 2 along
-    /// [`Condition::EMPHASIS_ORDER`] (centred integer weights over the
-    /// conditions present).
+    /// The weight of each condition present, in
+    /// [`Condition::EMPHASIS_ORDER`] (see [`trend_weights`]).
+    pub weights: Vec<TrendWeight>,
+    /// Σ w_c · emmean_c.
     pub estimate: f64,
     /// Its SE.
     pub se: f64,
@@ -622,6 +561,15 @@ pub struct Trend {
     pub t: f64,
     /// Two-sided p.
     pub p: f64,
+}
+
+/// One condition's weight in the planned trend.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct TrendWeight {
+    /// The condition.
+    pub condition: Condition,
+    /// Its weight.
+    pub weight: f64,
 }
 
 /// The mixed model's section of `report.json`.
@@ -795,7 +743,16 @@ pub fn analyse(
         chisq,
         df: nc - 1,
         p: chisq_upper_tail(chisq, (nc - 1) as f64),
+        fits_converged: ml1.converged && ml0.converged,
     };
+    for (fit, which) in [(&ml1, "with"), (&ml0, "without")] {
+        if !fit.converged {
+            notes.push(format!(
+                "the likelihood-ratio test's ML fit {which} condition did not converge (largest scaled gradient {:.2e}): its χ² and p are provisional",
+                fit.max_gradient
+            ));
+        }
+    }
 
     let mut x = Vec::new();
     let rows: Vec<Vec<f64>> = (0..nc)
@@ -848,7 +805,14 @@ pub fn analyse(
     }
     let k = sat.contrast(&l, beta);
     let t = k.estimate / k.se;
+    let mut in_order: Vec<TrendWeight> = conditions
+        .iter()
+        .zip(&weights)
+        .map(|(&condition, &weight)| TrendWeight { condition, weight })
+        .collect();
+    in_order.sort_by(|a, b| a.weight.total_cmp(&b.weight));
     let trend = Trend {
+        weights: in_order,
         estimate: k.estimate,
         se: k.se,
         df: k.df,
@@ -858,7 +822,8 @@ pub fn analyse(
 
     if !fitted.converged {
         notes.push(format!(
-            "the optimiser did not converge ({} deviance evaluations): treat every number as provisional",
+            "the optimiser did not converge (largest scaled gradient {:.2e}, tolerance {GRADIENT_TOLERANCE}; {} deviance evaluations): treat every number as provisional",
+            fitted.max_gradient,
             fitted.evaluations
         ));
     }

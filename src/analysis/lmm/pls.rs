@@ -20,6 +20,12 @@
 //! the penalised residual sum of squares r² as its last pivot. A
 //! million trials cost one pass to accumulate and then only
 //! O(subjects · (layouts + p)²) per deviance evaluation.
+//!
+//! The response is centred and scaled before it is accumulated: with times
+//! near 3000 s and an SD of 1e-4 s, yᵀy would hold the residual sum of
+//! squares only in its 16th digit. The intercept absorbs the centre (it is
+//! the first column of X), so [`Design::evaluate`] gives β̂ and r² back in
+//! the response's units and every quantity downstream is unchanged.
 
 use crate::analysis::model::Dataset;
 
@@ -72,6 +78,22 @@ pub struct Design {
     pub xx: Vec<f64>,
     xy: Vec<f64>,
     yy: f64,
+    /// The response's mean, subtracted before accumulating.
+    y_centre: f64,
+    /// The response's SD (1 when it is 0), divided out before accumulating.
+    y_scale: f64,
+}
+
+/// The mean and SD of `y` (SD 1 when it is zero or not finite), by two
+/// passes so that a large mean does not swamp a small spread.
+fn centre_and_scale(y: &[f64]) -> (f64, f64) {
+    if y.is_empty() {
+        return (0.0, 1.0);
+    }
+    let n = y.len() as f64;
+    let mean = y.iter().sum::<f64>() / n;
+    let sd = (y.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / n).sqrt();
+    (mean, if sd > 0.0 && sd.is_finite() { sd } else { 1.0 })
 }
 
 /// The fixed-effect row of condition level `c`: intercept and, when
@@ -271,6 +293,7 @@ impl Design {
         let p = if with_condition { nc } else { 1 };
         let k = structure.block_size(nc);
         let (s, nl) = (ds.n_subjects, ds.n_layouts);
+        let (y_centre, y_scale) = centre_and_scale(&ds.y);
         let mut d = Design {
             n: ds.len(),
             p,
@@ -289,6 +312,8 @@ impl Design {
             xx: vec![0.0; p * p],
             xy: vec![0.0; p],
             yy: 0.0,
+            y_centre,
+            y_scale,
         };
         // Rows of X and Z depend only on the condition: built once each.
         let rows: Vec<(Vec<f64>, Vec<f64>)> = (0..nc)
@@ -304,7 +329,7 @@ impl Design {
                 ds.subject[i] as usize,
                 ds.layout[i] as usize,
                 ds.condition[i] as usize,
-                ds.y[i],
+                (ds.y[i] - y_centre) / y_scale,
             );
             let (x, z) = &rows[c];
             for (a, &za) in z.iter().enumerate() {
@@ -458,12 +483,18 @@ impl Design {
             .map(|i| big[(nl + i / p) * m + nl + i % p])
             .collect();
         let cy: Vec<f64> = (0..p).map(|a| big[(m - 1) * m + nl + a]).collect();
-        let beta = solve_upper_from_lower(&rx_t, p, &cy);
+        // Back to the response's units: β̂ and r² scale with it, and the
+        // intercept takes the centre back.
+        let mut beta: Vec<f64> = solve_upper_from_lower(&rx_t, p, &cy)
+            .iter()
+            .map(|b| b * self.y_scale)
+            .collect();
+        beta[0] += self.y_centre;
         let rx_inv = inverse_from_lower(&rx_t, p);
         Some(Eval {
             ld_l2,
             ld_rx2,
-            pwrss: r * r,
+            pwrss: r * r * self.y_scale * self.y_scale,
             beta,
             rx_inv,
         })
