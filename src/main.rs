@@ -380,9 +380,9 @@ fn execute(command: Command, report: commands::Report<'_>) -> anyhow::Result<()>
             print!("{}", simulate::power(&plan, report)?);
         }
         Command::Serve(a) => {
-            let limits = a.limits.limits();
+            let (limits, runs) = (a.limits.limits(), a.limits.runs());
             let options = request!(a => texsearch::online::ServeOptions {
-                experiment, listen, session, invite, public_url; limits });
+                experiment, listen, session, invite, public_url; limits, runs });
             run::serve(&options, report)?;
         }
     }

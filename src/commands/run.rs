@@ -10,6 +10,7 @@ use crate::experiment::participant;
 use crate::experiment::trial::SessionStatus;
 use crate::experiment::{Experiment, SubjectId};
 use crate::online::listener::Limits;
+use crate::online::server::{self as online_server, RunLimits};
 use crate::online::ServeOptions;
 use crate::present::{self, RunOptions, RunOutcome, REFRESH_HZ_RANGE};
 use crate::range::InRange;
@@ -42,7 +43,27 @@ pub struct ServeLimitArgs {
     /// On Ctrl-C or SIGTERM, wait at most S seconds for requests in flight.
     #[arg(long, value_name = "S", default_value_t = crate::online::listener::SHUTDOWN_TIMEOUT.as_secs_f64(), value_parser = crate::online::listener::TIMEOUT_S_RANGE.parser())]
     pub shutdown_timeout_s: f64,
+    /// Close the session files of a run whose page sent nothing for S
+    /// seconds; its next request opens the session again.
+    #[arg(long, value_name = "S", default_value_t = online_server::RUN_IDLE_TIMEOUT.as_secs_f64(), value_parser = crate::online::listener::TIMEOUT_S_RANGE.parser())]
+    pub run_idle_timeout_s: f64,
+    /// Runs whose session files (four each) are open at once; opening one
+    /// more closes those of the run idle longest.
+    #[arg(long, value_name = "N", default_value_t = online_server::MAX_OPEN_RUNS, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=1_000_000))]
+    pub max_open_runs: usize,
+    /// MiB one participant's session files may hold, over all their runs;
+    /// then their requests are refused (HTTP 413).
+    #[arg(long, value_name = "MIB", default_value_t = online_server::PARTICIPANT_BUDGET_MIB, value_parser = PARTICIPANT_MIB_RANGE.parser())]
+    pub participant_budget_mib: f64,
+    /// Events one participant may send, over all their runs; then their
+    /// requests are refused (HTTP 413).
+    #[arg(long, value_name = "N", default_value_t = online_server::PARTICIPANT_BUDGET_EVENTS, value_parser = clap::builder::RangedU64ValueParser::<u64>::new().range(1..=10_000_000_000))]
+    pub participant_budget_events: u64,
 }
+
+/// The sizes `serve --participant-budget-mib` takes.
+pub const PARTICIPANT_MIB_RANGE: InRange<f64> =
+    InRange::from_to(0.001, 1_048_576.0, "a size in MiB");
 
 impl ServeLimitArgs {
     /// The limits the server holds connections to.
@@ -55,6 +76,17 @@ impl ServeLimitArgs {
             max_connections: self.max_connections,
             max_connections_per_address: self.max_connections_per_address,
             shutdown_timeout: secs(self.shutdown_timeout_s),
+        }
+    }
+
+    /// The bounds on open runs and on what one participant may write.
+    #[must_use]
+    pub fn runs(&self) -> RunLimits {
+        RunLimits {
+            idle_timeout: std::time::Duration::from_secs_f64(self.run_idle_timeout_s),
+            max_open_runs: self.max_open_runs,
+            participant_bytes: online_server::mib_to_bytes(self.participant_budget_mib),
+            participant_events: self.participant_budget_events,
         }
     }
 }
@@ -296,6 +328,7 @@ mod tests {
             invite: 0,
             public_url: None,
             limits: Default::default(),
+            runs: Default::default(),
         };
         let err = serve(&options, &|_| {}).unwrap_err();
         assert_eq!(

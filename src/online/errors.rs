@@ -57,6 +57,11 @@ pub enum ApiError {
         /// The experiment's fields.
         fields: Vec<ParticipantField>,
     },
+    /// 413 `budget`: the participant sent or wrote all the study records
+    /// of one participant (`serve --participant-budget-mib`,
+    /// `--participant-budget-events`); the page stops with the message.
+    #[error("{0}")]
+    OverBudget(String),
     /// 401 `unauthorised`: the admin routes need the admin token.
     #[error("the data needs the admin token (Authorization: Bearer …)")]
     Unauthorised,
@@ -95,6 +100,7 @@ impl ApiError {
             ApiError::ParticipantFields { .. } => {
                 (StatusCode::UNPROCESSABLE_ENTITY, "participant_fields")
             }
+            ApiError::OverBudget(_) => (StatusCode::PAYLOAD_TOO_LARGE, "budget"),
             ApiError::Unauthorised => (StatusCode::UNAUTHORIZED, "unauthorised"),
             ApiError::Server { .. } => (StatusCode::INTERNAL_SERVER_ERROR, "server"),
         }
@@ -181,6 +187,7 @@ mod tests {
             ),
             (ApiError::TooSmall("x".into()), 422, "too_small"),
             (ApiError::Unauthorised, 401, "unauthorised"),
+            (ApiError::OverBudget("x".into()), 413, "budget"),
         ];
         for (e, status, code) in cases {
             let (s, c) = e.status_and_code();

@@ -29,6 +29,7 @@
 //!     invite: 3,
 //!     public_url: None,
 //!     limits: Default::default(),
+//!     runs: Default::default(),
 //! })?;
 //! # Ok::<(), texsearch::online::OnlineError>(())
 //! ```

@@ -22,7 +22,7 @@
 use std::collections::{BTreeMap, HashMap};
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, PoisonError, TryLockError};
 use std::time::{Duration, Instant};
 
 use axum::body::Bytes;
@@ -36,8 +36,8 @@ use serde::de::DeserializeOwned;
 use super::errors::ApiError;
 use super::listener::{serve_connections, stop_signal, Limits, RUNTIME_SHUTDOWN};
 use super::protocol::{
-    check_id, ClientConfig, EnrolRequest, EnrolResponse, EventsRequest, EventsResponse,
-    OpenRequest, OpenResponse, MAX_BODY_BYTES, MAX_EVENTS_PER_BATCH,
+    check_id, ClientConfig, ClientEvent, EnrolRequest, EnrolResponse, EventsRequest,
+    EventsResponse, OpenRequest, OpenResponse, ScreenMessage, MAX_BODY_BYTES, MAX_EVENTS_PER_BATCH,
 };
 use super::registry::{new_token, Participant, Registry};
 use super::replay::{screen_message, Pages, Replay, ReplayError};
@@ -45,7 +45,7 @@ use super::OnlineError;
 use crate::experiment::definition::{Experiment, PreviewShow, StimulusSet};
 use crate::experiment::open::{Display, OpenError, OpenMode, Opened, RunRequest};
 use crate::experiment::participant::{check_complete, parse_pairs, InfoError, ParticipantInfo};
-use crate::experiment::session::format::{SessionFile, SessionFileName};
+use crate::experiment::session::format::{SessionFile, SessionFileName, SessionPaths};
 use crate::experiment::session::Sidecar;
 use crate::experiment::trial::Screen;
 use crate::provenance::sha256_hex;
@@ -85,6 +85,66 @@ pub struct ServeOptions {
     pub public_url: Option<String>,
     /// Timeouts and connection bounds ([`Limits::default`] unless told).
     pub limits: Limits,
+    /// Bounds on the runs held open and on what one participant may write
+    /// ([`RunLimits::default`] unless told).
+    pub runs: RunLimits,
+}
+
+/// Default of [`RunLimits::idle_timeout`].
+pub const RUN_IDLE_TIMEOUT: Duration = Duration::from_secs(300);
+/// Default of [`RunLimits::max_open_runs`]: four files each, 400 of the
+/// usual 1024 open files a process may have, beside the
+/// [`listener::MAX_CONNECTIONS`](super::listener::MAX_CONNECTIONS).
+pub const MAX_OPEN_RUNS: usize = 100;
+/// Default of [`RunLimits::participant_bytes`], in MiB: some ten times
+/// what a long session with its cursor paths writes.
+pub const PARTICIPANT_BUDGET_MIB: f64 = 64.0;
+/// Default of [`RunLimits::participant_events`]: frames and pointer moves
+/// of some five hours at 60 Hz.
+pub const PARTICIPANT_BUDGET_EVENTS: u64 = 2_000_000;
+/// The most often the runs are looked through for idle ones while only
+/// events arrive (opening a run always looks).
+const SWEEP_EVERY: Duration = Duration::from_secs(1);
+
+/// The bounds on the runs whose files the server holds open and on what
+/// one participant may write (docs/online.md, "Limits").
+///
+/// A run's four files (lock, CSV, event log, cursor file) are open while
+/// the run goes on; they are closed when the run's end screen was shown,
+/// when it is idle for [`RunLimits::idle_timeout`], when opening another
+/// run would hold more than [`RunLimits::max_open_runs`] open (the one
+/// idle longest is closed), and when writing to them failed. A request of
+/// a closed run is answered `run_gone` and the page opens the session
+/// again: a new run from what is on disk, at its first unrecorded trial.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RunLimits {
+    /// A run whose page sent nothing for this long has its files closed.
+    pub idle_timeout: Duration,
+    /// Runs whose files are open at once.
+    pub max_open_runs: usize,
+    /// Bytes one participant's session files may hold, over all their
+    /// runs (counted on disk, so a restart does not reset it).
+    pub participant_bytes: u64,
+    /// Events one participant may send, over all their runs since the
+    /// server started.
+    pub participant_events: u64,
+}
+
+impl Default for RunLimits {
+    fn default() -> RunLimits {
+        RunLimits {
+            idle_timeout: RUN_IDLE_TIMEOUT,
+            max_open_runs: MAX_OPEN_RUNS,
+            participant_bytes: mib_to_bytes(PARTICIPANT_BUDGET_MIB),
+            participant_events: PARTICIPANT_BUDGET_EVENTS,
+        }
+    }
+}
+
+/// `mib` MiB in bytes (rounded down).
+#[must_use]
+pub fn mib_to_bytes(mib: f64) -> u64 {
+    (mib * 1024.0 * 1024.0) as u64
 }
 
 /// A token bucket.
@@ -120,11 +180,40 @@ impl Bucket {
     }
 }
 
-/// A run in progress.
+/// A run of the server's: under way with its session's files open, or
+/// ended (its end screen shown) with them closed.
 #[derive(Debug)]
 struct ActiveRun {
     key: String,
-    replay: Replay,
+    files: RunFiles,
+}
+
+#[derive(Debug)]
+enum RunFiles {
+    Open(Box<Replay>),
+    /// What a late batch of the ended run is answered.
+    Ended {
+        screen: ScreenMessage,
+        next_seq: u64,
+    },
+}
+
+impl ActiveRun {
+    fn new(key: String, replay: Replay) -> ActiveRun {
+        ActiveRun {
+            key,
+            files: RunFiles::Open(Box::new(replay)),
+        }
+    }
+
+    /// Whether the session goes on in this run.
+    fn running(&self) -> bool {
+        matches!(&self.files, RunFiles::Open(r) if r.finished().is_none())
+    }
+
+    fn has_open_files(&self) -> bool {
+        matches!(self.files, RunFiles::Open(_))
+    }
 }
 
 /// A participant the server has seen since it started.
@@ -134,6 +223,11 @@ struct Live {
     tab: Option<(String, Instant)>,
     run: Option<ActiveRun>,
     bucket: Bucket,
+    /// When the run's page last sent anything.
+    used: Instant,
+    /// Events applied in all of this participant's runs since the server
+    /// started.
+    events_applied: u64,
 }
 
 /// Everything the handlers share.
@@ -153,6 +247,11 @@ pub struct App {
     live: Mutex<HashMap<String, Arc<Mutex<Live>>>>,
     admin_sha256: String,
     enrol_bucket: Mutex<Bucket>,
+    runs: RunLimits,
+    /// The participants who may have a run with open files, by the address
+    /// of their live state.
+    open_runs: Mutex<HashMap<usize, Arc<Mutex<Live>>>>,
+    last_sweep: Mutex<Instant>,
 }
 
 /// An invitation made at start: the subject and their link token.
@@ -202,8 +301,28 @@ impl App {
             live: Mutex::new(HashMap::new()),
             admin_sha256,
             enrol_bucket: Mutex::new(Bucket::new(ENROL_RATE_PER_S, 2.0 * ENROL_RATE_PER_S)),
+            runs: RunLimits::default(),
+            open_runs: Mutex::new(HashMap::new()),
+            last_sweep: Mutex::new(Instant::now()),
         };
         Ok((app, invitations, new_admin))
+    }
+
+    /// This app with `runs` as its bounds on runs and participants.
+    #[must_use]
+    pub fn with_run_limits(mut self, runs: RunLimits) -> App {
+        self.runs = runs;
+        self
+    }
+
+    /// Runs whose session files are open now.
+    #[must_use]
+    pub fn open_runs(&self) -> usize {
+        close_idle_runs(self, 0);
+        self.open_runs
+            .lock()
+            .expect("no panics under the lock")
+            .len()
     }
 
     /// The axum router of this app.
@@ -336,6 +455,7 @@ pub fn serve(options: &ServeOptions) -> Result<(), OnlineError> {
         .filter(|t| !t.is_empty());
     let (app, invitations, new_admin) =
         App::prepare(experiment, stimuli, options.session, options.invite, admin)?;
+    let app = app.with_run_limits(options.runs);
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()
@@ -586,6 +706,8 @@ fn live(app: &App, token: &str) -> Result<Arc<Mutex<Live>>, ApiError> {
                 tab: None,
                 run: None,
                 bucket: Bucket::new(PARTICIPANT_RATE_PER_S, PARTICIPANT_BURST),
+                used: Instant::now(),
+                events_applied: 0,
             }))
         })
         .clone())
@@ -605,7 +727,16 @@ async fn open(State(app): State<Arc<App>>, body: Bytes) -> Result<Response, ApiE
                 .map_or(Ok(()), super::protocol::check_participant)
         })?;
     let live = live(&app, &request.token)?;
-    tokio::task::spawn_blocking(move || open_blocking(&app, &live, &request)).await?
+    let (app2, live2) = (app.clone(), live.clone());
+    let answer =
+        tokio::task::spawn_blocking(move || open_blocking(&app2, &live2, &request)).await?;
+    // Looked through (and dropped when it has no open files) by the next
+    // sweep.
+    app.open_runs
+        .lock()
+        .expect("no panics under the lock")
+        .insert(Arc::as_ptr(&live) as usize, live);
+    answer
 }
 
 fn open_blocking(
@@ -620,10 +751,7 @@ fn open_blocking(
         return Err(RATE_LIMITED);
     }
     if let Some((tab, seen)) = &live.tab {
-        let running = live
-            .run
-            .as_ref()
-            .is_some_and(|r| r.replay.finished().is_none());
+        let running = live.run.as_ref().is_some_and(ActiveRun::running);
         if *tab != request.tab && seen.elapsed() < TAB_HOLD && running {
             return Err(ApiError::OtherTab(
                 "this study is open in another tab or window; go on there (or close it, wait ten seconds and reload)",
@@ -643,6 +771,8 @@ fn open_blocking(
             OpenMode::Continue,
         )
     };
+    // A new run must have room for one event at least.
+    check_budget(app, live.events_applied + 1, &run.paths())?;
     let geometry = run
         .geometry(c.canvas_width_px, c.canvas_height_px, c.refresh_hz)
         .map_err(OpenError::from)?;
@@ -660,6 +790,8 @@ fn open_blocking(
     // window ends a lab run, and the session resumes in a new run.
     live.run = None;
     live.tab = Some((request.tab.clone(), Instant::now()));
+    live.used = Instant::now();
+    close_idle_runs(app, 1);
     let recruitment = serde_json::to_value(&live.participant.params).expect("strings serialise");
     let display = Display {
         width_px: c.canvas_width_px,
@@ -699,7 +831,7 @@ fn open_blocking(
         finished: replay.finished().is_some(),
         completion_url: d.online.completion_url.clone(),
     };
-    live.run = Some(ActiveRun { key, replay });
+    live.run = Some(ActiveRun::new(key, replay));
     Ok(Json(response).into_response())
 }
 
@@ -742,9 +874,9 @@ fn events_blocking(
     live: &Mutex<Live>,
     request: &EventsRequest,
 ) -> Result<Response, ApiError> {
-    let mut live = live
-        .lock()
-        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    sweep_now_and_then(app);
+    let mut guard = live.lock().unwrap_or_else(PoisonError::into_inner);
+    let live = &mut *guard;
     if !live.bucket.take() {
         return Err(RATE_LIMITED);
     }
@@ -762,27 +894,170 @@ fn events_blocking(
         }
     }
     let Some(run) = live.run.as_mut().filter(|r| r.key == request.run) else {
-        return Err(ApiError::RunGone("this run has ended (the page was reopened or the server restarted); reopen the session"));
+        return Err(ApiError::RunGone("this run has ended (the page was reopened, the server restarted or the page was away too long); reopen the session"));
     };
-    match run.replay.apply(request.first, &request.events) {
+    let completion_url = app.experiment.definition.online.completion_url.clone();
+    let replay = match &mut run.files {
+        RunFiles::Open(replay) => replay,
+        RunFiles::Ended { screen, next_seq } => {
+            let acked = ended_batch(*next_seq, request)?;
+            *next_seq = acked;
+            live.tab = Some((request.tab.clone(), Instant::now()));
+            return Ok(Json(EventsResponse {
+                acked,
+                screen: screen.clone(),
+                finished: true,
+                completion_url,
+            })
+            .into_response());
+        }
+    };
+    let before = replay.next_seq();
+    let fresh = (request.events.len() as u64)
+        .saturating_sub(before.saturating_sub(request.first))
+        .min(request.events.len() as u64);
+    if let Err(e) = check_budget(app, live.events_applied + fresh, replay.session().paths()) {
+        // Nothing more of this participant is recorded: free the files.
+        live.run = None;
+        return Err(e);
+    }
+    match replay.apply(request.first, &request.events) {
         Ok(acked) => {
+            live.events_applied += acked.saturating_sub(before);
             let response = EventsResponse {
                 acked,
-                screen: run.replay.screen().clone(),
-                finished: run.replay.finished().is_some(),
-                completion_url: app.experiment.definition.online.completion_url.clone(),
+                screen: replay.screen().clone(),
+                finished: replay.finished().is_some(),
+                completion_url,
             };
+            if end_screen_drawn(replay, &request.events) {
+                // Its onset is logged: nothing more is written in this run.
+                run.files = RunFiles::Ended {
+                    screen: replay.screen().clone(),
+                    next_seq: acked,
+                };
+            }
             live.tab = Some((request.tab.clone(), Instant::now()));
+            live.used = Instant::now();
             Ok(Json(response).into_response())
         }
-        Err(ReplayError::Invalid(e)) if request.first > run.replay.next_seq() => {
-            Err(ApiError::Gap {
-                message: e.to_string(),
-                next_seq: run.replay.next_seq(),
-            })
-        }
+        Err(ReplayError::Invalid(e)) if request.first > replay.next_seq() => Err(ApiError::Gap {
+            message: e.to_string(),
+            next_seq: replay.next_seq(),
+        }),
         Err(ReplayError::Invalid(e)) => Err(e.into()),
-        Err(e @ ReplayError::Session(_)) => Err(ApiError::server("recording events", &e)),
+        Err(e @ ReplayError::Session(_)) => {
+            // The replay is ahead of what reached the disk (a full disk,
+            // say): close the files, so that the page's resend finds the
+            // run gone and the session opens again from what is on disk.
+            live.run = None;
+            Err(ApiError::server("recording events", &e))
+        }
+    }
+}
+
+/// The acknowledgement of a batch sent to a run that ended: everything,
+/// as the replay takes only the end screen's first frame after the end.
+fn ended_batch(next_seq: u64, request: &EventsRequest) -> Result<u64, ApiError> {
+    if request.first > next_seq {
+        return Err(ApiError::Gap {
+            message: format!("the next event expected is {next_seq}"),
+            next_seq,
+        });
+    }
+    Ok(next_seq.max(request.first + request.events.len() as u64))
+}
+
+/// Whether the session is over and `events` hold a frame that drew its end
+/// screen (whose onset the replay then logged).
+fn end_screen_drawn(replay: &Replay, events: &[ClientEvent]) -> bool {
+    let end = replay.screen();
+    replay.finished().is_some()
+        && events
+            .iter()
+            .any(|e| matches!(e, ClientEvent::Frame { n, s, .. } if *n == end.n && *s == end.id))
+}
+
+/// Refuses a participant who sent more than `events` or whose session
+/// files at `paths` hold the byte budget already.
+fn check_budget(app: &App, events: u64, paths: &SessionPaths) -> Result<(), ApiError> {
+    let limits = &app.runs;
+    if events > limits.participant_events {
+        return Err(ApiError::OverBudget(format!(
+            "this study records at most {} events of one participant, and yours are there; nothing more can be recorded",
+            limits.participant_events
+        )));
+    }
+    if session_bytes(paths) >= limits.participant_bytes {
+        let mib = format!("{:.3}", limits.participant_bytes as f64 / (1024.0 * 1024.0));
+        return Err(ApiError::OverBudget(format!(
+            "this study records at most {} MiB of one participant, and yours are there; nothing more can be recorded",
+            mib.trim_end_matches('0').trim_end_matches('.')
+        )));
+    }
+    Ok(())
+}
+
+/// Bytes of a session's files on disk (those missing count 0).
+fn session_bytes(paths: &SessionPaths) -> u64 {
+    [&paths.csv, &paths.events, &paths.cursor, &paths.sidecar]
+        .into_iter()
+        .filter_map(|p| std::fs::metadata(p).ok())
+        .map(|m| m.len())
+        .sum()
+}
+
+/// [`close_idle_runs`], at most every [`SWEEP_EVERY`].
+fn sweep_now_and_then(app: &App) {
+    {
+        let mut last = app.last_sweep.lock().expect("no panics under the lock");
+        if last.elapsed() < SWEEP_EVERY {
+            return;
+        }
+        *last = Instant::now();
+    }
+    close_idle_runs(app, 0);
+}
+
+/// Closes the files of the runs idle for the idle timeout, then of those
+/// idle longest while more than the bound less `room` are open. A
+/// participant whose request is under way (its live state locked, the
+/// caller's own among them) is left alone, and counts as open.
+fn close_idle_runs(app: &App, room: usize) {
+    let mut index = app.open_runs.lock().expect("no panics under the lock");
+    let mut idle = Vec::new();
+    index.retain(|&at, live| {
+        let mut live = match live.try_lock() {
+            Ok(live) => live,
+            Err(TryLockError::Poisoned(p)) => p.into_inner(),
+            Err(TryLockError::WouldBlock) => return true,
+        };
+        if !live.run.as_ref().is_some_and(ActiveRun::has_open_files) {
+            return false;
+        }
+        let for_s = live.used.elapsed();
+        if for_s >= app.runs.idle_timeout {
+            live.run = None;
+            return false;
+        }
+        idle.push((for_s, at));
+        true
+    });
+    let over = (index.len() + room).saturating_sub(app.runs.max_open_runs);
+    idle.sort_by(|a, b| b.0.cmp(&a.0));
+    for (_, at) in idle.into_iter().take(over) {
+        let closed = index.get(&at).is_some_and(|live| {
+            let mut live = match live.try_lock() {
+                Ok(live) => live,
+                Err(TryLockError::Poisoned(p)) => p.into_inner(),
+                Err(TryLockError::WouldBlock) => return false,
+            };
+            live.run = None;
+            true
+        });
+        if closed {
+            index.remove(&at);
+        }
     }
 }
 
