@@ -260,6 +260,34 @@ fn a_pilot_repeats_from_its_seed_and_replaces_only_its_own_folder() {
     assert!(err.to_string().contains("notes.txt"), "{err}");
     assert!(notes.is_file());
     std::fs::remove_file(&notes).unwrap();
+    // A name proves nothing: a real session's CSV placed among the pilot's,
+    // a script in a folder of its own, or a pilot's file edited since.
+    let real = first.data_dir.join("sub-77_ses-1.csv");
+    std::fs::write(&real, "a real subject's trials\n").unwrap();
+    let err = run_pilot(&experiment, &stimuli, &options).unwrap_err();
+    assert!(matches!(err, SimError::UnknownFile { .. }), "{err}");
+    assert!(err.to_string().contains("sub-77_ses-1.csv"), "{err}");
+    assert!(real.is_file());
+    std::fs::remove_file(&real).unwrap();
+    let script = first.dir.join("analysis/my_model.R");
+    std::fs::create_dir_all(script.parent().unwrap()).unwrap();
+    std::fs::write(&script, "lmer(rt ~ condition + (1 | subject))\n").unwrap();
+    let err = run_pilot(&experiment, &stimuli, &options).unwrap_err();
+    assert!(err.to_string().contains("my_model.R"), "{err}");
+    assert!(script.is_file());
+    std::fs::remove_dir_all(script.parent().unwrap()).unwrap();
+    let csv = csv_files(&first.data_dir).remove(0);
+    let original = std::fs::read(&csv).unwrap();
+    std::fs::write(&csv, [&original[..], b"an edited row\n"].concat()).unwrap();
+    let err = run_pilot(&experiment, &stimuli, &options).unwrap_err();
+    assert!(
+        err.to_string()
+            .contains(&*csv.file_name().unwrap().to_string_lossy()),
+        "{err}"
+    );
+    std::fs::write(&csv, &original).unwrap();
+    // Put back as written, the folder is the pilot's again.
+    run_pilot(&experiment, &stimuli, &options).unwrap();
     // So does a pilot.json that does not parse, or none at all.
     std::fs::write(first.dir.join(PILOT_FILE), "{ not json").unwrap();
     let err = run_pilot(&experiment, &stimuli, &options).unwrap_err();

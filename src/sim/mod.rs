@@ -100,12 +100,13 @@ pub enum SimError {
     /// The pilot folder holds something that is not pilot data.
     #[error("{}: exists and is not a pilot run folder of texsearch (no pilot.json); move it away", .0.display())]
     NotPilotFolder(PathBuf),
-    /// A pilot folder holds a file no pilot writes.
-    #[error("{}: holds {}, which texsearch pilot did not write; move it away before running this pilot again", dir.display(), file.display())]
+    /// A pilot folder holds a file whose content its `pilot.json` does
+    /// not record.
+    #[error("{}: holds {}, which texsearch pilot did not write (its pilot.json records no such file with that content); move it away before running this pilot again", dir.display(), file.display())]
     UnknownFile {
         /// The pilot run folder.
         dir: PathBuf,
-        /// The first unknown file.
+        /// The first such file, in name order.
         file: PathBuf,
     },
     /// A folder could not be staged or put in place.

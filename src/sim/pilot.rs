@@ -16,11 +16,12 @@
 //! under `analysis/`: `analysis/<experiment>/pilot-<observer>-seed-<S>/`.
 //!
 //! Running the same pilot again replaces its run folder, but only when its
-//! `pilot.json` parses and every file in it is one a pilot writes
-//! (`pilot.json`, session files in `data/`, and the `analysis/` report
-//! folder older versions wrote there); otherwise it refuses, naming the
-//! first file it does not know.
+//! `pilot.json` parses and every other file in it is one that `pilot.json`
+//! records with its SHA-256 (a name alone proves nothing: a real session
+//! placed in `data/` has a session file's name); otherwise it refuses,
+//! naming the first file whose content is not on record.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
@@ -34,9 +35,8 @@ use crate::atomic::StagedDir;
 use crate::experiment::definition::{Experiment, StimulusSet};
 use crate::experiment::open::{OpenMode, Opened, RunRequest};
 use crate::experiment::participant::simulated_values;
-use crate::experiment::session::format::SessionFileName;
 use crate::experiment::trial::SessionStatus;
-use crate::provenance::software_version;
+use crate::provenance::{sha256_hex, software_version};
 
 /// The most subjects a pilot simulates: each is a complete session
 /// written to disk, and the ids have at most 5 digits.
@@ -94,6 +94,10 @@ pub struct PilotRecord {
     pub observer: ObserverParams,
     /// Subject ids.
     pub subjects: Vec<String>,
+    /// Every other file of the run folder, by its path inside it
+    /// (`/`-separated), and its SHA-256: what a later run of the same
+    /// pilot may delete.
+    pub files: BTreeMap<String, String>,
 }
 
 /// A finished pilot run.
@@ -136,53 +140,80 @@ struct RecordShape {
     derivation: String,
     observer: serde_json::Map<String, serde_json::Value>,
     subjects: Vec<String>,
+    /// Absent in the records of older versions, whose folders are then
+    /// never replaced.
+    #[serde(default)]
+    files: BTreeMap<String, String>,
 }
 
-/// Whether `name` is a file a pilot writes into `data/`: a session's
-/// files (`sub-<id>_ses-<n>` + `.csv`, `.json`, `_events.jsonl`,
-/// `_cursor.tsv.gz`, `.lock`).
-fn is_session_file(name: &str) -> bool {
-    SessionFileName::parse(name).is_some_and(|n| n.torn.is_none())
+/// Everything under `dir` but its folders, by `/`-separated path inside
+/// it: files, links, FIFOs, and each empty folder (its path ending in
+/// `/`).
+fn files_under(dir: &Path) -> Result<BTreeMap<String, PathBuf>, SimError> {
+    let mut files = BTreeMap::new();
+    let mut folders = vec![(String::new(), dir.to_path_buf())];
+    while let Some((prefix, folder)) = folders.pop() {
+        let mut entries = std::fs::read_dir(&folder).map_err(io(&folder))?.peekable();
+        if entries.peek().is_none() && !prefix.is_empty() {
+            files.insert(prefix, folder);
+            continue;
+        }
+        for entry in entries {
+            let entry = entry.map_err(io(&folder))?;
+            let path = entry.path();
+            let name = format!("{prefix}{}", entry.file_name().to_string_lossy());
+            let kind = entry.file_type().map_err(io(&path))?;
+            if kind.is_dir() {
+                folders.push((format!("{name}/"), path));
+            } else {
+                files.insert(name, path);
+            }
+        }
+    }
+    Ok(files)
+}
+
+/// The SHA-256 of every file of the staged run folder `dir` but
+/// `pilot.json`.
+fn record_files(dir: &Path) -> Result<BTreeMap<String, String>, SimError> {
+    files_under(dir)?
+        .into_iter()
+        .filter(|(name, _)| name != PILOT_FILE)
+        .map(|(name, path)| {
+            let bytes = std::fs::read(&path).map_err(io(&path))?;
+            Ok((name, sha256_hex(&bytes)))
+        })
+        .collect()
 }
 
 /// Checks that `dir` may be replaced by a new pilot run: absent, or its
-/// `pilot.json` parses and every file in it is one a pilot writes.
+/// `pilot.json` parses and every other file in it is a regular file whose
+/// path and SHA-256 it records.
 fn check_replaceable(dir: &Path) -> Result<(), SimError> {
     if !dir.exists() {
         return Ok(());
     }
-    let record = dir.join(PILOT_FILE);
-    let parses = std::fs::read(&record)
+    let record = std::fs::read(dir.join(PILOT_FILE))
         .ok()
         .and_then(|b| serde_json::from_slice::<RecordShape>(&b).ok())
-        .is_some();
-    if !parses {
-        return Err(SimError::NotPilotFolder(dir.to_path_buf()));
-    }
-    let unknown = |path: PathBuf| SimError::UnknownFile {
-        dir: dir.to_path_buf(),
-        file: path,
-    };
-    for entry in std::fs::read_dir(dir).map_err(io(dir))? {
-        let entry = entry.map_err(io(dir))?;
-        let name = entry.file_name().to_string_lossy().into_owned();
-        let path = entry.path();
-        let kind = entry.file_type().map_err(io(&path))?;
-        match name.as_str() {
-            PILOT_FILE if kind.is_file() => {}
-            "data" if kind.is_dir() => {
-                for e in std::fs::read_dir(&path).map_err(io(&path))? {
-                    let e = e.map_err(io(&path))?;
-                    let n = e.file_name().to_string_lossy().into_owned();
-                    let is_file = e.file_type().map_err(io(&e.path()))?.is_file();
-                    if !(is_file && is_session_file(&n)) {
-                        return Err(unknown(e.path()));
-                    }
-                }
+        .ok_or_else(|| SimError::NotPilotFolder(dir.to_path_buf()))?;
+    for (name, path) in files_under(dir)? {
+        if name == PILOT_FILE && path.is_file() {
+            continue;
+        }
+        // Only a regular file on record is read (a FIFO would block).
+        let is_file = std::fs::symlink_metadata(&path).is_ok_and(|m| m.is_file());
+        let same = match record.files.get(&name) {
+            Some(sha256) if is_file => {
+                sha256_hex(&std::fs::read(&path).map_err(io(&path))?) == *sha256
             }
-            // Older versions wrote the report here.
-            "analysis" if kind.is_dir() => {}
-            _ => return Err(unknown(path)),
+            _ => false,
+        };
+        if !same {
+            return Err(SimError::UnknownFile {
+                dir: dir.to_path_buf(),
+                file: path,
+            });
         }
     }
     Ok(())
@@ -248,9 +279,8 @@ pub fn run_pilot(
         derivation: random::DERIVATION.to_string(),
         observer: options.params.clone(),
         subjects: ids.clone(),
+        files: BTreeMap::new(),
     };
-    let json = serde_json::to_string_pretty(&record).expect("serialisable") + "\n";
-    crate::atomic::write_file(&stage.path().join(PILOT_FILE), json.as_bytes())?;
 
     let display = display(
         stimuli,
@@ -281,6 +311,12 @@ pub fn run_pilot(
             }
         })
         .collect::<Result<Vec<()>, SimError>>()?;
+    let record = PilotRecord {
+        files: record_files(stage.path())?,
+        ..record
+    };
+    let json = serde_json::to_string_pretty(&record).expect("serialisable") + "\n";
+    crate::atomic::write_file(&stage.path().join(PILOT_FILE), json.as_bytes())?;
     stage.commit()?;
 
     let analysis = analysis::run(
