@@ -1,36 +1,40 @@
-//! Load benchmark of `texsearch serve`: N simulated participants (200 by
-//! default, `TEXSEARCH_LOAD_PARTICIPANTS`) at once on 127.0.0.1, each a
-//! whole 20-trial session as the browser client runs it in real time: a
-//! frame event every 16.7 ms, clicks on the instructions, the calibration
-//! dot and the target, the stimulus anticipated after the calibration click,
-//! a batch every 200 ms and right after each click, one request in flight.
-//! The server runs in this process on a 2-thread tokio runtime (the
-//! simulated clients on another 2).
+//! Load benchmark of `texsearch serve`: N simulated participants (1,000 by
+//! default, `TEXSEARCH_LOAD_PARTICIPANTS`) at once on 127.0.0.1, each the
+//! whole flow of the shipped experiment in real time, as the browser
+//! client runs it: the participant fields, consent, instructions, target
+//! previews, practice with feedback, breaks (10 s each), the trials and
+//! the end; a frame event every 16.7 ms, a batch every 200 ms and right
+//! after each input, one request in flight (`tests/online_flow`). The
+//! server is the one `texsearch serve` runs: the app behind its own
+//! listener ([`serve_connections`]), on a 2-thread tokio runtime (the
+//! simulated clients on another 2), with the connection and open-run
+//! bounds raised to the participants' number.
 //!
-//! Prints events per second, acknowledgement latency (p50, p99, max),
-//! the process's peak memory (server and clients together) and the number
-//! of lost and duplicated trials found in the session files afterwards.
+//! Prints events per second, acknowledgement latency (p50, p99, max), the
+//! process's peak memory (server and clients together) and what the
+//! session files lack: trials missing or twice in a CSV, acknowledged
+//! clicks and keys missing or twice in an event log.
 //!
 //! `cargo bench --bench online`
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use http_body_util::BodyExt;
-use serde_json::{json, Value};
 use texsearch::experiment::definition::Experiment;
-use texsearch::online::server::App;
+use texsearch::online::listener::{serve_connections, Limits};
+use texsearch::online::server::{App, RunLimits};
 use texsearch::stimuli::manifest::Region;
 
 #[path = "../tests/fake_set/mod.rs"]
 mod fake_set;
+#[path = "../tests/online_flow/mod.rs"]
+mod online_flow;
 
-const LAYOUTS: usize = 20;
+use online_flow::{check_on_disk, participant, quantile, Pace};
+
+const LAYOUTS: usize = 9;
 const W: u32 = 64;
 const H: u32 = 48;
-const CANVAS: (f64, f64) = (800.0, 600.0);
-const FRAME_MS: f64 = 1000.0 / 60.0;
-const FLUSH_MS: f64 = 200.0;
 
 fn target(i: usize) -> Region {
     let (x0, y0) = (5.0 + (i % 4) as f64 * 12.0, 5.0 + (i % 3) as f64 * 10.0);
@@ -42,136 +46,36 @@ fn target(i: usize) -> Region {
     ])
 }
 
+fn target_of(file: &str) -> Region {
+    target(file[1..3].parse::<usize>().unwrap() - 1)
+}
+
+/// The shipped experiment (consent, fields, previews, practice, breaks)
+/// on a small fake set.
 fn write_study(dir: &std::path::Path) -> std::path::PathBuf {
     fake_set::FakeSet {
         width_px: W,
         height_px: H,
         generator: "texsearch online bench",
         target,
-        grey: |i, _, _, _| i as u8 * 9,
-        preview_margin_px: None,
+        grey: |i, k, x, y| ((x * 3 + y * 5) as usize + i * 9 + k * 31) as u8,
+        preview_margin_px: Some(0),
     }
     .write(&dir.join("set"), LAYOUTS);
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments");
+    let toml = std::fs::read_to_string(root.join("texture-search.toml")).unwrap();
+    let line = toml
+        .lines()
+        .find(|l| l.starts_with("stimulus_set"))
+        .unwrap();
     let exp = dir.join("exp.toml");
-    std::fs::write(
-        &exp,
-        "name = \"load\"\nstimulus_set = \"set\"\nseed = 5\n\n[preview]\nshow = \"none\"\n",
+    std::fs::write(&exp, toml.replace(line, "stimulus_set = \"set\"")).unwrap();
+    std::fs::copy(
+        root.join("texture-search-consent.md"),
+        dir.join("texture-search-consent.md"),
     )
     .unwrap();
     exp
-}
-
-type Client = hyper_util::client::legacy::Client<
-    hyper_util::client::legacy::connect::HttpConnector,
-    http_body_util::Full<hyper::body::Bytes>,
->;
-
-async fn post(client: &Client, url: &str, body: &Value) -> (u16, Value) {
-    let request = hyper::Request::post(url)
-        .header("content-type", "application/json")
-        .body(http_body_util::Full::new(hyper::body::Bytes::from(
-            body.to_string(),
-        )))
-        .unwrap();
-    let response = client.request(request).await.unwrap();
-    let status = response.status().as_u16();
-    let bytes = response.into_body().collect().await.unwrap().to_bytes();
-    (
-        status,
-        serde_json::from_slice(&bytes).unwrap_or(Value::Null),
-    )
-}
-
-/// One participant's whole session; returns (acknowledgement latencies ms, events sent).
-async fn participant(
-    client: Client,
-    base: String,
-    token: String,
-    targets: Arc<Vec<Region>>,
-) -> (Vec<f64>, u64) {
-    let info = json!({"user_agent": "load", "screen_width_css": 800.0, "screen_height_css": 600.0,
-        "device_pixel_ratio": 1.0, "canvas_width_px": 800, "canvas_height_px": 600, "refresh_hz": 60.0, "fullscreen": true});
-    let (status, open) = post(
-        &client,
-        &format!("{base}/api/open"),
-        &json!({"token": token, "tab": "t", "client": info}),
-    )
-    .await;
-    assert_eq!(status, 200, "{open}");
-    let run = open["run"].as_str().unwrap().to_string();
-    let rect = (
-        open["config"]["stimulus_rect"]["x_px"].as_f64().unwrap(),
-        open["config"]["stimulus_rect"]["y_px"].as_f64().unwrap(),
-    );
-    let mut screen = open["screen"].clone();
-    let page = Instant::now();
-    let now_ms = || page.elapsed().as_secs_f64() * 1000.0 + 1000.0;
-    let mut events: Vec<Value> = Vec::new();
-    let (mut first, mut sent) = (0u64, 0u64);
-    let mut latencies = Vec::new();
-    let mut onset_ms = now_ms();
-    let mut last_flush = now_ms();
-    let mut next_frame = now_ms();
-    let mut frames_of_screen = 0u32;
-    loop {
-        tokio::time::sleep_until(tokio::time::Instant::from_std(
-            page + Duration::from_secs_f64((next_frame - 1000.0).max(0.0) / 1000.0),
-        ))
-        .await;
-        let t = now_ms();
-        next_frame += FRAME_MS;
-        events.push(json!({"k": "f", "t": t, "n": screen["n"], "s": screen["id"]}));
-        frames_of_screen += 1;
-        if frames_of_screen == 1 {
-            onset_ms = t;
-        }
-        let id = screen["id"].as_str().unwrap().to_string();
-        let wait_ms = if id.starts_with("stimulus") {
-            600.0
-        } else {
-            300.0
-        };
-        let mut urgent = false;
-        if id != "end" && t - onset_ms >= wait_ms && frames_of_screen >= 2 {
-            let (x, y) = if id.starts_with("stimulus") {
-                let image = screen["view"]["image"].as_str().unwrap();
-                let i: usize = image[1..3].parse().unwrap();
-                let b = &targets[i - 1].bbox;
-                (rect.0 + (b.x0 + b.x1) / 2.0, rect.1 + (b.y0 + b.y1) / 2.0)
-            } else {
-                (CANVAS.0 / 2.0, CANVAS.1 / 2.0)
-            };
-            events.push(json!({"k": "d", "t": t + 1.0, "x": x, "y": y}));
-            if let Some(next) = screen.get("on_accept").filter(|v| !v.is_null()) {
-                screen = next.clone();
-                frames_of_screen = 0;
-            }
-            onset_ms = f64::INFINITY;
-            urgent = true;
-        }
-        if (urgent || t - last_flush >= FLUSH_MS) && !events.is_empty() {
-            last_flush = t;
-            let n = events.len() as u64;
-            let body =
-                json!({"token": token, "tab": "t", "run": run, "first": first, "events": events});
-            let started = Instant::now();
-            let (status, ack) = post(&client, &format!("{base}/api/events"), &body).await;
-            latencies.push(started.elapsed().as_secs_f64() * 1000.0);
-            assert_eq!(status, 200, "{ack}");
-            assert_eq!(ack["acked"].as_u64(), Some(first + n));
-            first += n;
-            sent += n;
-            events.clear();
-            let server = &ack["screen"];
-            if server["n"].as_u64() > screen["n"].as_u64() {
-                screen = server.clone();
-                frames_of_screen = 0;
-            }
-            if ack["finished"] == true {
-                return (latencies, sent);
-            }
-        }
-    }
 }
 
 fn peak_memory_kib() -> Option<u64> {
@@ -185,14 +89,22 @@ fn main() {
     let n: usize = std::env::var("TEXSEARCH_LOAD_PARTICIPANTS")
         .ok()
         .and_then(|v| v.parse().ok())
-        .unwrap_or(200);
+        .unwrap_or(1000);
     let dir = tempfile::tempdir().unwrap();
     let experiment = Experiment::read(&write_study(dir.path())).unwrap();
     let stimuli = experiment.load_stimuli().unwrap();
-    let targets: Arc<Vec<Region>> = Arc::new((0..LAYOUTS).map(target).collect());
     let data_dir = experiment.data_dir();
     let (app, invitations, _) =
         App::prepare(experiment, stimuli, 1, n, Some("bench-admin".into())).unwrap();
+    let app = app.with_run_limits(RunLimits {
+        max_open_runs: 2 * n,
+        ..RunLimits::default()
+    });
+    let limits = Limits {
+        max_connections: 4 * n,
+        max_connections_per_address: 4 * n,
+        ..Limits::default()
+    };
     let server_rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
@@ -202,11 +114,13 @@ fn main() {
         .block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))
         .unwrap();
     let base = format!("http://{}", listener.local_addr().unwrap());
+    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
     let router = Arc::new(app).router();
-    server_rt.spawn(async move {
-        axum::serve(listener, router.into_make_service())
-            .await
-            .unwrap()
+    let served = server_rt.spawn(async move {
+        serve_connections(listener, router, &limits, async {
+            let _ = stopped.await;
+        })
+        .await
     });
     let client_rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
@@ -214,11 +128,8 @@ fn main() {
         .build()
         .unwrap();
     let started = Instant::now();
-    let results = client_rt.block_on(async {
-        let client: Client =
-            hyper_util::client::legacy::Client::builder(hyper_util::rt::TokioExecutor::new())
-                .pool_max_idle_per_host(n)
-                .build_http();
+    let outcomes = client_rt.block_on(async {
+        let client = online_flow::client(n);
         let tasks: Vec<_> = invitations
             .iter()
             .map(|inv| {
@@ -226,7 +137,8 @@ fn main() {
                     client.clone(),
                     base.clone(),
                     inv.token.clone(),
-                    targets.clone(),
+                    Pace::default(),
+                    target_of,
                 ))
             })
             .collect();
@@ -237,52 +149,63 @@ fn main() {
         out
     });
     let wall_s = started.elapsed().as_secs_f64();
-    let mut latencies: Vec<f64> = results
-        .iter()
-        .flat_map(|(l, _)| l.iter().copied())
-        .collect();
-    latencies.sort_by(f64::total_cmp);
-    let events: u64 = results.iter().map(|(_, e)| e).sum();
-    let pct = |p: f64| latencies[((latencies.len() - 1) as f64 * p).round() as usize];
-    let (mut lost, mut duplicated) = (0usize, 0usize);
-    for inv in &invitations {
-        let csv = data_dir.join(format!("sub-{}_ses-1.csv", inv.subject));
-        let mut reader = csv::Reader::from_path(&csv).unwrap();
-        let mut seen = [0u32; LAYOUTS + 1];
-        for row in reader.records() {
-            let trial: usize = row.unwrap()[3].parse().unwrap();
-            seen[trial] += 1;
+    let _ = stop.send(());
+    let _ =
+        server_rt.block_on(async { tokio::time::timeout(Duration::from_secs(10), served).await });
+    let mut failed = 0usize;
+    let mut wrong = 0usize;
+    let mut latencies = Vec::new();
+    let (mut events, mut retries) = (0u64, 0u32);
+    for (inv, outcome) in invitations.iter().zip(&outcomes) {
+        match outcome {
+            Ok(o) => {
+                latencies.extend(o.latencies_ms.iter().copied());
+                events += o.events;
+                retries += o.retries;
+                if let Err(e) = check_on_disk(&data_dir, &inv.subject, o) {
+                    eprintln!("  {e}");
+                    wrong += 1;
+                }
+            }
+            Err(e) => {
+                eprintln!("  {}: {e}", inv.subject);
+                failed += 1;
+            }
         }
-        lost += seen[1..].iter().filter(|&&c| c == 0).count();
-        duplicated += seen[1..]
-            .iter()
-            .map(|&c| c.saturating_sub(1) as usize)
-            .sum::<usize>();
     }
-    println!("online load: {n} participants × {LAYOUTS} trials on 127.0.0.1, server on 2 tokio worker threads");
-    println!("  wall time          {wall_s:.1} s");
+    latencies.sort_by(f64::total_cmp);
     println!(
-        "  events             {events} ({:.0} events/s)",
+        "online load: {n} participants × the shipped flow ({LAYOUTS} layouts) on 127.0.0.1, through the server's listener on 2 tokio worker threads"
+    );
+    println!("  wall time              {wall_s:.1} s");
+    println!(
+        "  events                 {events} ({:.0} events/s)",
         events as f64 / wall_s
     );
     println!(
-        "  requests           {} ({:.0} requests/s)",
+        "  requests               {} ({:.0} requests/s), {retries} retried (429)",
         latencies.len(),
         latencies.len() as f64 / wall_s
     );
-    println!(
-        "  ack latency        p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms",
-        pct(0.5),
-        pct(0.99),
-        latencies[latencies.len() - 1]
-    );
+    if !latencies.is_empty() {
+        println!(
+            "  ack latency            p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms",
+            quantile(&latencies, 0.5),
+            quantile(&latencies, 0.99),
+            latencies[latencies.len() - 1]
+        );
+    }
     if let Some(kib) = peak_memory_kib() {
         println!(
-            "  peak memory        {:.1} MiB (VmHWM: server and simulated clients in one process)",
+            "  peak memory            {:.1} MiB (VmHWM: server and simulated clients in one process)",
             kib as f64 / 1024.0
         );
     }
-    println!("  trials lost        {lost}");
-    println!("  trials duplicated  {duplicated}");
-    assert_eq!((lost, duplicated), (0, 0), "every trial exactly once");
+    println!("  participants failed    {failed}");
+    println!("  session files wrong    {wrong} (a trial missing or twice, an acknowledged click or key not logged once)");
+    assert_eq!(
+        (failed, wrong),
+        (0, 0),
+        "every participant, everything once"
+    );
 }
