@@ -152,7 +152,7 @@ impl Run {
     }
 
     /// From the instructions to the stimulus of the trial under way.
-    async fn to_stimulus(&mut self, server: &Server) -> Value {
+    async fn reach_stimulus(&mut self, server: &Server) -> Value {
         if self.id() == "instructions" {
             let events = vec![self.frame(16.7), self.frame(300.0), self.down(400.0, 300.0)];
             let (status, r) = self.send(server, events).await;
@@ -180,7 +180,7 @@ impl Run {
     /// A whole one-trial session from its first screen to its end screen's
     /// onset acknowledged.
     async fn complete(&mut self, server: &Server) {
-        let stimulus = self.to_stimulus(server).await;
+        let stimulus = self.reach_stimulus(server).await;
         let events = self.hit(&stimulus);
         let (status, r) = self.send(server, events).await;
         assert_eq!((status, r["finished"].as_bool()), (200, Some(true)), "{r}");
@@ -333,7 +333,7 @@ async fn batches_of_misclicks_stop_at_the_participant_byte_budget_across_runs() 
     let (status, r, run) = Run::open(&server, &token).await;
     assert_eq!(status, 200, "{r}");
     let mut run = run.unwrap();
-    let stimulus = run.to_stimulus(&server).await;
+    let stimulus = run.reach_stimulus(&server).await;
     let (rx, ry) = rect();
     let mut refused = None;
     for batch in 0..20 {
@@ -442,7 +442,7 @@ async fn a_batch_refused_on_a_full_disk_goes_on_in_a_new_run_once_space_returns(
     let (subject, token) = server.invitations[0].clone();
     let (_, _, run) = Run::open(&server, &token).await;
     let mut run = run.unwrap();
-    let stimulus = run.to_stimulus(&server).await;
+    let stimulus = run.reach_stimulus(&server).await;
     let filler = disk.fill();
     // Misclicks enough to need new blocks of the event log, then the hit.
     let (rx, ry) = rect();
@@ -503,7 +503,7 @@ impl Run {
     /// `trials` trials from the first screen of a run to the end.
     async fn complete_trials(&mut self, server: &Server, trials: usize) {
         for trial in 1..=trials {
-            let stimulus = self.to_stimulus(server).await;
+            let stimulus = self.reach_stimulus(server).await;
             let events = self.hit(&stimulus);
             let (status, r) = self.send(server, events).await;
             assert_eq!(status, 200, "trial {trial}: {r}");

@@ -1044,7 +1044,7 @@ fn close_idle_runs(app: &App, room: usize) {
         true
     });
     let over = (index.len() + room).saturating_sub(app.runs.max_open_runs);
-    idle.sort_by(|a, b| b.0.cmp(&a.0));
+    idle.sort_by_key(|&(for_s, _)| std::cmp::Reverse(for_s));
     for (_, at) in idle.into_iter().take(over) {
         let closed = index.get(&at).is_some_and(|live| {
             let mut live = match live.try_lock() {

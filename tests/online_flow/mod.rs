@@ -280,9 +280,8 @@ pub async fn participant(
         outcome.keys_ms.append(&mut keys);
         let server = &ack["screen"];
         let (sn, mn) = (server["n"].as_u64(), screen["n"].as_u64());
-        if sn > mn || (sn == mn && server["id"] != screen["id"]) {
-            screen = server.clone();
-        } else if sn < mn && !screen_was_anticipated(server, &screen) {
+        let ahead = sn > mn || (sn == mn && server["id"] != screen["id"]);
+        if ahead || (sn < mn && !screen_was_anticipated(server, &screen)) {
             screen = server.clone();
         }
         let end_acked = end_seq.is_some_and(|e| first > e);
