@@ -7,6 +7,7 @@ use std::path::PathBuf;
 
 use super::{ensure_stimuli, CommandError, Event, Report};
 use crate::experiment::participant;
+use crate::experiment::subjects::{Holder, Ledger};
 use crate::experiment::trial::SessionStatus;
 use crate::experiment::{Experiment, SubjectId};
 use crate::online::listener::Limits;
@@ -144,6 +145,19 @@ pub fn run(
     let experiment = Experiment::read(&plan.experiment)?;
     let stimuli = ensure_stimuli(&experiment, report)?;
     let mut options = plan.options;
+    // Refused before anyone is asked anything: the id or its number is
+    // another subject's (an online participant's, say).
+    Ledger::check(
+        &experiment.data_dir(),
+        &options.subject,
+        &Holder::lab(&options.subject),
+    )
+    .map_err(|source| CommandError::Run {
+        subject: options.subject.clone(),
+        session: options.session,
+        experiment: plan.experiment.clone(),
+        source: Box::new(source.into()),
+    })?;
     if !options.resume {
         let fields = &experiment.definition.participant.fields;
         options.participant = participant::gather(fields, &plan.info, terminal)?;

@@ -18,6 +18,9 @@
 //!   file; appended and fsync'ed trial by trial; refusing to overwrite;
 //!   one process per session (a file lock); resuming. Its [`session::format`]
 //!   is what other modules read session files with.
+//! - [`subjects`]: who holds each subject id and number of a data folder
+//!   (lab, online or pilot), under one lock: the one authority that gives
+//!   out and checks subject numbers.
 //! - [`bids`]: `texsearch export bids`.
 //!
 //! A presenter's whole loop, in outline:
@@ -58,6 +61,7 @@ pub mod open;
 pub mod participant;
 pub mod schedule;
 pub mod session;
+pub mod subjects;
 pub mod texts;
 pub mod trial;
 

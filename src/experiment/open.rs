@@ -6,8 +6,10 @@
 //! opened ([`OpenMode`]) and what its display is ([`Display`]); it gets a
 //! running [`Session`] back, or the status of a session that is over. What
 //! is refused — a session's files exist already, there is nothing to
-//! resume, it is complete or declined, another process holds it, the
-//! screen is too small — is decided here and in [`Session::start`] and
+//! resume, it is complete or declined, another process holds it, its
+//! subject id or number is another subject's (a lab subject's session is
+//! never continued online, nor an online one in the lab:
+//! [`super::subjects`]), the screen is too small — is decided here and in [`Session::start`] and
 //! [`Session::resume`], which this calls; a driver can ask before any
 //! window or file exists ([`RunRequest::plan`], [`RunRequest::geometry`]).
 //!
@@ -33,6 +35,7 @@ use super::definition::{Experiment, StimulusSet};
 use super::participant::ParticipantInfo;
 use super::schedule::SubjectId;
 use super::session::{RunSetup, Session, SessionError, SessionLock, SessionPaths, Sidecar};
+use super::subjects::{Holder, HolderKind, Ledger, SubjectsError};
 use super::trial::{Geometry, ScreenTooSmall, SessionStatus};
 
 /// How a driver wants a session opened.
@@ -93,6 +96,10 @@ pub enum OpenError {
     /// The session refused, or its files could not be read or written.
     #[error(transparent)]
     Session(#[from] SessionError),
+    /// The subject id or its number is another subject's, or the data
+    /// folder's ledger of subjects could not be read or written.
+    #[error(transparent)]
+    Subject(#[from] SubjectsError),
 }
 
 /// A session to open: whose, which, where its files go, and how.
@@ -110,13 +117,16 @@ pub struct RunRequest<'a> {
     pub session: u32,
     /// Whether a simulated observer runs it (recorded in the sidecar).
     pub pilot: bool,
+    /// Who runs it: only its holder may start, resume or continue a
+    /// subject's session ([`super::subjects`]).
+    pub holder: Holder,
     /// How to open it.
     pub mode: OpenMode,
 }
 
 impl<'a> RunRequest<'a> {
     /// Session `session` of `subject` in the experiment's own data folder,
-    /// run by a person.
+    /// run by a person in the lab.
     #[must_use]
     pub fn new(
         experiment: &'a Experiment,
@@ -129,6 +139,7 @@ impl<'a> RunRequest<'a> {
             experiment,
             stimuli,
             data_dir: experiment.data_dir(),
+            holder: Holder::lab(&subject),
             subject,
             session,
             pilot: false,
@@ -164,14 +175,23 @@ impl<'a> RunRequest<'a> {
     }
 
     /// What [`RunRequest::open`] would do now, without writing anything:
-    /// the refusals of the session's files and lock, ahead of a window.
+    /// the refusals of the subject's holder, the session's files and its
+    /// lock, ahead of a window.
     ///
     /// # Errors
+    /// [`SubjectsError::Taken`] (the id or its number is another
+    /// subject's: a lab subject's, an online participant's, a pilot's),
     /// [`SessionError::Exists`] (starting over existing files),
     /// [`SessionError::NothingToResume`], [`SessionError::AlreadyComplete`]
     /// and [`SessionError::Declined`] (resuming), [`SessionError::Locked`]
     /// (another process runs it), or reading its sidecar failed.
-    pub fn plan(&self) -> Result<Plan, SessionError> {
+    pub fn plan(&self) -> Result<Plan, OpenError> {
+        Ledger::check(&self.data_dir, &self.subject, &self.holder)?;
+        Ok(self.plan_files()?)
+    }
+
+    /// [`RunRequest::plan`] of the session's own files and lock.
+    fn plan_files(&self) -> Result<Plan, SessionError> {
         let paths = self.paths();
         let plan = match self.mode {
             OpenMode::Start => Plan::Start,
@@ -230,7 +250,15 @@ impl<'a> RunRequest<'a> {
         let geometry = self
             .geometry(display.width_px, display.height_px, display.refresh_hz)
             .map_err(OpenError::from)?;
-        let plan = self.plan().map_err(OpenError::from)?;
+        let plan = self.plan()?;
+        // An online participant's id was given out when they enrolled, a
+        // pilot's ids before its subjects run; a lab subject takes theirs
+        // now, under the ledger's lock (a check is not a claim).
+        if plan == Plan::Start && self.holder.kind == HolderKind::Lab {
+            Ledger::open(&self.data_dir)
+                .and_then(|mut ledger| ledger.claim(&self.subject, &self.holder))
+                .map_err(OpenError::from)?;
+        }
         let setup = |participant| RunSetup {
             data_dir: self.data_dir.clone(),
             pilot: self.pilot,

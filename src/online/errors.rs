@@ -112,6 +112,9 @@ impl From<OpenError> for ApiError {
         match e {
             OpenError::Screen(e) => ApiError::TooSmall(e.to_string()),
             OpenError::Session(e) => ApiError::server("opening the session", &e),
+            // The data folder gave this participant's id to someone else
+            // too: the experimenter must look (the log says who).
+            OpenError::Subject(e) => ApiError::server("opening the session", &e),
         }
     }
 }

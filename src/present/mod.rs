@@ -131,6 +131,9 @@ pub enum PresentError {
     /// The session files could not be created or written.
     #[error(transparent)]
     Session(#[from] SessionError),
+    /// The subject id or its number is another subject's.
+    #[error(transparent)]
+    Subject(#[from] crate::experiment::subjects::SubjectsError),
 }
 
 impl From<crate::experiment::open::OpenError> for PresentError {
@@ -139,6 +142,7 @@ impl From<crate::experiment::open::OpenError> for PresentError {
         match e {
             OpenError::Screen(e) => PresentError::ScreenTooSmall(e),
             OpenError::Session(e) => PresentError::Session(e),
+            OpenError::Subject(e) => PresentError::Subject(e),
         }
     }
 }

@@ -56,6 +56,7 @@ impl From<crate::experiment::open::OpenError> for SimError {
             // The simulated display is never smaller than the stimulus.
             OpenError::Screen(e) => SimError::Invalid(format!("simulated display: {e}")),
             OpenError::Session(e) => SimError::Session(e),
+            OpenError::Subject(e) => SimError::Invalid(e.to_string()),
         }
     }
 }

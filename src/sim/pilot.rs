@@ -7,7 +7,8 @@
 //! simulated subject, written by [`Session`](crate::experiment::Session) exactly as for a subject in the
 //! lab, with `pilot: true` in each sidecar, consent, preview, practice and
 //! breaks included, participant fields filled by
-//! [`simulated_values`]). The pilot dir is `pilot` beside the experiment's
+//! [`simulated_values`]; the subject ids taken for pilot subjects in the
+//! folder's ledger, [`crate::experiment::subjects`], before any runs). The pilot dir is `pilot` beside the experiment's
 //! data folder (`experiments/<name>/pilot/` by default), so simulated and
 //! real data never mix. The folder is built in a staging sibling
 //! ([`StagedDir`]) and appears whole or not at all.
@@ -17,7 +18,8 @@
 //!
 //! Running the same pilot again replaces its run folder, but only when its
 //! `pilot.json` parses and every file in it is one a pilot writes
-//! (`pilot.json`, session files in `data/`, and the `analysis/` report
+//! (`pilot.json`, session files and the subject ledger with its lock in
+//! `data/`, and the `analysis/` report
 //! folder older versions wrote there); otherwise it refuses, naming the
 //! first file it does not know.
 
@@ -35,6 +37,7 @@ use crate::experiment::definition::{Experiment, StimulusSet};
 use crate::experiment::open::{OpenMode, Opened, RunRequest};
 use crate::experiment::participant::simulated_values;
 use crate::experiment::session::format::SessionFileName;
+use crate::experiment::subjects::{self, Holder, Ledger};
 use crate::experiment::trial::SessionStatus;
 use crate::provenance::software_version;
 
@@ -140,9 +143,11 @@ struct RecordShape {
 
 /// Whether `name` is a file a pilot writes into `data/`: a session's
 /// files (`sub-<id>_ses-<n>` + `.csv`, `.json`, `_events.jsonl`,
-/// `_cursor.tsv.gz`, `.lock`).
+/// `_cursor.tsv.gz`, `.lock`) or the subject ledger and its lock.
 fn is_session_file(name: &str) -> bool {
     SessionFileName::parse(name).is_some_and(|n| n.torn.is_none())
+        || name == subjects::LEDGER_FILE
+        || name == subjects::LOCK_FILE
 }
 
 /// Checks that `dir` may be replaced by a new pilot run: absent, or its
@@ -262,12 +267,26 @@ pub fn run_pilot(
         }),
     );
     let participant = simulated_values(&experiment.definition.participant.fields);
-    ids.par_iter()
-        .map(|id| -> Result<(), SimError> {
+    let claims = ids
+        .iter()
+        .map(|id| {
+            let subject = id.parse()?;
+            let holder = Holder::pilot(&subject);
+            Ok((subject, holder))
+        })
+        .collect::<Result<Vec<_>, SimError>>()?;
+    Ledger::open(&stage_data)
+        .and_then(|mut ledger| ledger.claim_all(&claims))
+        .map_err(|e| SimError::Invalid(e.to_string()))?;
+    claims
+        .par_iter()
+        .map(|(subject, holder)| -> Result<(), SimError> {
+            let id = subject.as_str();
             let request = RunRequest {
                 data_dir: stage_data.clone(),
                 pilot: true,
-                ..RunRequest::new(experiment, stimuli, id.parse()?, 1, OpenMode::Start)
+                holder: holder.clone(),
+                ..RunRequest::new(experiment, stimuli, subject.clone(), 1, OpenMode::Start)
             };
             let Opened::Running(mut session) =
                 request.open::<SimError>(display.clone(), || Ok(participant.clone()))?
