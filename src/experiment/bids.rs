@@ -718,7 +718,7 @@ fn participants(sessions: &[SessionData]) -> (String, Value) {
     }
     for (name, hashed) in recruited {
         let how = if hashed {
-            "the SHA-256 (hex) of the value, as [online] hash_id_params asks"
+            "its SHA-256 (sha256:<hex>), as texsearch serve records every recruitment id"
         } else {
             "as given"
         };
@@ -735,7 +735,8 @@ fn participants(sessions: &[SessionData]) -> (String, Value) {
 fn recruitment_params(sessions: &[SessionData]) -> Vec<(String, bool)> {
     let mut names: BTreeMap<String, bool> = BTreeMap::new();
     for s in sessions {
-        let hashed = s.sidecar.experiment.definition.online.hash_id_params;
+        // Older versions stored values in clear unless told to hash them.
+        let hashed = s.sidecar.experiment.definition.online.hash_id_params != Some(false);
         for run in &s.sidecar.runs {
             if let Some(params) = run.display.get("recruitment").and_then(Value::as_object) {
                 for name in params.keys() {

@@ -240,8 +240,10 @@ pub struct OnlineSettings {
     /// Query parameters of the study link recorded for each participant, in
     /// addition to `PROLIFIC_PID`, `STUDY_ID` and `SESSION_ID`.
     pub id_params: Vec<String>,
-    /// Record the recruitment parameters as SHA-256 hashes instead of as given.
-    pub hash_id_params: bool,
+    /// Recruitment parameters are always recorded as SHA-256 hashes; `true`
+    /// says so again, `false` (values in clear) is refused. Sessions of
+    /// older versions record what they were run with.
+    pub hash_id_params: Option<bool>,
     /// Where a participant is sent after the last trial (e.g. Prolific's
     /// completion link); none: the end screen stays.
     pub completion_url: Option<String>,
@@ -805,6 +807,13 @@ impl Experiment {
             return Err(invalid(
                 "online.id_params",
                 format!("{bad:?}: expected 1 to 64 letters, digits or '_'"),
+            ));
+        }
+        if o.hash_id_params == Some(false) {
+            return Err(invalid(
+                "online.hash_id_params",
+                "false: recruitment ids are only ever stored as SHA-256 hashes; remove the key"
+                    .into(),
             ));
         }
         if let Some(url) = &o.completion_url {

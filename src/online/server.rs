@@ -47,6 +47,7 @@ use crate::experiment::open::{Display, OpenError, OpenMode, Opened, RunRequest};
 use crate::experiment::participant::{check_complete, parse_pairs, InfoError, ParticipantInfo};
 use crate::experiment::session::format::{SessionFile, SessionFileName};
 use crate::experiment::session::Sidecar;
+use crate::experiment::subjects::{FileLock, Holder};
 use crate::experiment::trial::Screen;
 use crate::provenance::sha256_hex;
 use crate::stimuli::set::verify_file;
@@ -63,6 +64,9 @@ pub const ENROL_RATE_PER_S: f64 = 20.0;
 pub const ADMIN_TOKEN_ENV: &str = "TEXSEARCH_ADMIN_TOKEN";
 /// Where the admin token's SHA-256 is kept, relative to the data folder.
 pub const ADMIN_HASH_FILE: &str = "online/admin-token.sha256";
+/// The lock a server holds on its data folder while it runs, relative to
+/// the data folder: one server per data folder.
+pub const SERVER_LOCK_FILE: &str = "online/server.lock";
 
 const PAGE_HTML: &str = include_str!("../../web/index.html");
 const CLIENT_JS: &str = include_str!("../../web/client.js");
@@ -180,7 +184,7 @@ impl App {
         let preview_png = servable_preview(&experiment)?;
         let pages = Pages::new(&experiment, &stimuli);
         let o = &experiment.definition.online;
-        let mut registry = Registry::open(&data_dir, &o.id_params, o.hash_id_params)?;
+        let mut registry = Registry::open(&data_dir, &o.id_params)?;
         let mut invitations = Vec::new();
         for _ in 0..invite {
             let (p, token) = registry.enrol("invite", &BTreeMap::new())?;
@@ -331,6 +335,11 @@ fn admin_hash(
 pub fn serve(options: &ServeOptions) -> Result<(), OnlineError> {
     let experiment = Experiment::read(&options.experiment)?;
     let stimuli = experiment.load_stimuli()?;
+    // Held until the server stops (or dies): a second server on this data
+    // folder is refused before it reads or writes anything of it.
+    let data_dir = experiment.data_dir();
+    let _server_lock = FileLock::hold(&data_dir, &data_dir.join(SERVER_LOCK_FILE))
+        .map_err(super::registry::RegistryError::from)?;
     let admin = std::env::var(ADMIN_TOKEN_ENV)
         .ok()
         .filter(|t| !t.is_empty());
@@ -557,7 +566,25 @@ async fn enrol(State(app): State<Arc<App>>, body: Bytes) -> Result<Response, Api
     })
     .await?;
     match enrolled {
-        Ok((_, token)) => Ok(Json(EnrolResponse { token }).into_response()),
+        Ok((participant, token)) => {
+            if participant.via == "retry" {
+                // The subject's old link is replaced: its run (and the
+                // session's lock) goes, so the new link can resume it.
+                app.live
+                    .lock()
+                    .expect("no panics under the lock")
+                    .retain(|sha, live| {
+                        *sha == participant.token_sha256
+                            || live
+                                .lock()
+                                .unwrap_or_else(std::sync::PoisonError::into_inner)
+                                .participant
+                                .subject
+                                != participant.subject
+                    });
+            }
+            Ok(Json(EnrolResponse { token }).into_response())
+        }
         Err(e @ super::registry::RegistryError::Duplicate { .. }) => {
             Err(ApiError::Duplicate(e.to_string()))
         }
@@ -635,6 +662,7 @@ fn open_blocking(
     let subject = live.participant.subject.clone();
     let run = RunRequest {
         data_dir: app.data_dir.clone(),
+        holder: Holder::online(&live.participant.token_sha256),
         ..RunRequest::new(
             &app.experiment,
             &app.stimuli,
@@ -643,9 +671,27 @@ fn open_blocking(
             OpenMode::Continue,
         )
     };
-    let geometry = run
-        .geometry(c.canvas_width_px, c.canvas_height_px, c.refresh_hz)
-        .map_err(OpenError::from)?;
+    let geometry = match run.geometry(c.canvas_width_px, c.canvas_height_px, c.refresh_hz) {
+        Ok(geometry) => geometry,
+        Err(small) => {
+            // Recorded, so the experimenter sees who was turned away; the
+            // link and the recruitment id may try again on a larger screen.
+            let recorded = app
+                .registry
+                .lock()
+                .expect("no panics under the lock")
+                .screen_out(
+                    &live.participant.token_sha256,
+                    &small.to_string(),
+                    c.canvas_width_px,
+                    c.canvas_height_px,
+                );
+            if let Err(e) = recorded {
+                eprintln!("texsearch serve: recording a screen-out: {e}");
+            }
+            return Err(OpenError::from(small).into());
+        }
+    };
     let m = &app.stimuli.manifest;
     let config = ClientConfig {
         background_grey: d.display.background_grey,
