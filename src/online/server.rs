@@ -330,11 +330,22 @@ fn admin_hash(
     }
 }
 
-/// Runs `texsearch serve`: prepares the app, prints the address, the
-/// invitations and a new admin token, and serves until interrupted.
+/// Runs `texsearch serve`: reads the experiment `options` names and its
+/// stimulus set, then serves them ([`serve_loaded`]).
 pub fn serve(options: &ServeOptions) -> Result<(), OnlineError> {
     let experiment = Experiment::read(&options.experiment)?;
     let stimuli = experiment.load_stimuli()?;
+    serve_loaded(options, experiment, stimuli)
+}
+
+/// Serves `experiment` (read from `options.experiment`) and its `stimuli`:
+/// prepares the app, prints the address, the invitations and a new admin
+/// token, and serves until interrupted.
+pub fn serve_loaded(
+    options: &ServeOptions,
+    experiment: Experiment,
+    stimuli: StimulusSet,
+) -> Result<(), OnlineError> {
     // Held until the server stops (or dies): a second server on this data
     // folder is refused before it reads or writes anything of it.
     let data_dir = experiment.data_dir();
