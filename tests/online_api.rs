@@ -494,16 +494,19 @@ async fn recruitment_ids_go_into_the_bids_participants_table_and_are_described()
             .unwrap_or_else(|| panic!("no {name}: {tsv}"))
     };
     assert_eq!(rows[1][0], "sub-001");
-    assert_eq!(rows[1][at("PROLIFIC_PID")], "pp1");
-    assert_eq!(rows[1][at("STUDY_ID")], "st9");
-    assert_eq!(rows[1][at("SESSION_ID")], "se3");
-    assert_eq!(rows[1][at("SONA_ID")], "77");
+    // Recruitment ids are only ever kept hashed, in the export too.
+    let hashed = texsearch::online::registry::hash_param;
+    assert_eq!(rows[1][at("PROLIFIC_PID")], hashed("pp1"));
+    assert_eq!(rows[1][at("STUDY_ID")], hashed("st9"));
+    assert_eq!(rows[1][at("SESSION_ID")], hashed("se3"));
+    assert_eq!(rows[1][at("SONA_ID")], hashed("77"));
+    assert!(!tsv.contains("pp1"), "{tsv}");
     let described: Value =
         serde_json::from_slice(&std::fs::read(bids.join("participants.json")).unwrap()).unwrap();
     for name in ["PROLIFIC_PID", "STUDY_ID", "SESSION_ID", "SONA_ID"] {
         let d = described[name]["Description"].as_str().unwrap_or_default();
         assert!(
-            d.contains(name) && d.contains("as given"),
+            d.contains(name) && d.contains("SHA-256"),
             "{name}: {described}"
         );
     }

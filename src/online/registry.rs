@@ -725,7 +725,7 @@ mod tests {
         std::fs::write(dir.path().join("sub-002_ses-1.json"), "{}").unwrap();
         let mut r = Registry::open(dir.path(), &["SONA".into()]).unwrap();
         let params: BTreeMap<String, String> =
-            [("PROLIFIC_PID", "abc"), ("SONA", "7"), ("evil", "x")]
+            [("PROLIFIC_PID", "pid-q"), ("SONA", "7"), ("evil", "x")]
                 .into_iter()
                 .map(|(k, v)| (k.to_string(), v.to_string()))
                 .collect();
@@ -740,14 +740,17 @@ mod tests {
         assert!(matches!(dup, RegistryError::Duplicate { .. }), "{dup}");
         let text = std::fs::read_to_string(dir.path().join(REGISTRY_FILE)).unwrap();
         assert!(!text.contains(&t1), "the token itself is never stored");
-        assert!(!text.contains("abc") && !text.contains("\t7\t"), "{text}");
+        assert!(
+            !text.contains("pid-q") && !text.lines().any(|l| l.split('\t').any(|f| f == "7")),
+            "{text}"
+        );
         assert_eq!(text.lines().count(), 3, "one line appended per enrolment");
         drop(r);
         let r = Registry::open(dir.path(), &[]).unwrap();
         assert_eq!(r.find(&t2).unwrap().subject.as_str(), "003");
         assert_eq!(
             r.find(&t1).unwrap().params["PROLIFIC_PID"],
-            hash_param("abc")
+            hash_param("pid-q")
         );
         assert!(r.find("0".repeat(64).as_str()).is_none());
     }
