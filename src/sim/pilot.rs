@@ -7,7 +7,8 @@
 //! simulated subject, written by [`Session`](crate::experiment::Session) exactly as for a subject in the
 //! lab, with `pilot: true` in each sidecar, consent, preview, practice and
 //! breaks included, participant fields filled by
-//! [`simulated_values`]). The pilot dir is `pilot` beside the experiment's
+//! [`simulated_values`]; the subject ids taken for pilot subjects in the
+//! folder's ledger, [`crate::experiment::subjects`], before any runs). The pilot dir is `pilot` beside the experiment's
 //! data folder (`experiments/<name>/pilot/` by default), so simulated and
 //! real data never mix. The folder is built in a staging sibling
 //! ([`StagedDir`]) and appears whole or not at all.
@@ -35,6 +36,7 @@ use crate::atomic::StagedDir;
 use crate::experiment::definition::{Experiment, StimulusSet};
 use crate::experiment::open::{OpenMode, Opened, RunRequest};
 use crate::experiment::participant::simulated_values;
+use crate::experiment::subjects::{Holder, Ledger};
 use crate::experiment::trial::SessionStatus;
 use crate::provenance::{sha256_hex, software_version};
 
@@ -292,12 +294,26 @@ pub fn run_pilot(
         }),
     );
     let participant = simulated_values(&experiment.definition.participant.fields);
-    ids.par_iter()
-        .map(|id| -> Result<(), SimError> {
+    let claims = ids
+        .iter()
+        .map(|id| {
+            let subject = id.parse()?;
+            let holder = Holder::pilot(&subject);
+            Ok((subject, holder))
+        })
+        .collect::<Result<Vec<_>, SimError>>()?;
+    Ledger::open(&stage_data)
+        .and_then(|mut ledger| ledger.claim_all(&claims))
+        .map_err(|e| SimError::Invalid(e.to_string()))?;
+    claims
+        .par_iter()
+        .map(|(subject, holder)| -> Result<(), SimError> {
+            let id = subject.as_str();
             let request = RunRequest {
                 data_dir: stage_data.clone(),
                 pilot: true,
-                ..RunRequest::new(experiment, stimuli, id.parse()?, 1, OpenMode::Start)
+                holder: holder.clone(),
+                ..RunRequest::new(experiment, stimuli, subject.clone(), 1, OpenMode::Start)
             };
             let Opened::Running(mut session) =
                 request.open::<SimError>(display.clone(), || Ok(participant.clone()))?
