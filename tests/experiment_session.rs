@@ -541,3 +541,253 @@ fn a_resumed_session_knows_practice_was_finished_and_skips_consent_once_given() 
     assert_eq!(start["practice_done"], true);
     assert_eq!(start["first_trial"], 4);
 }
+
+const CONSENT_AND_FIELDS: &str = "[consent]\ntext_file = \"consent.txt\"\n\
+    [participant]\nfields = [\n\
+    { name = \"age\", kind = \"integer\", min = 18, max = 99, required = true },\n\
+    { name = \"handedness\", kind = \"choice\", levels = [\"right\", \"left\"], required = true },\n\
+    ]\n";
+
+fn lab_with_consent_and_fields() -> Lab {
+    let lab = Lab::new(3, CONSENT_AND_FIELDS);
+    std::fs::write(
+        lab.dir.path().join("consent.txt"),
+        "You may stop at any time.\n",
+    )
+    .unwrap();
+    lab
+}
+
+fn values(age: i64, hand: &str) -> texsearch::experiment::participant::ParticipantInfo {
+    use texsearch::experiment::participant::ParticipantValue;
+    [
+        ("age".to_string(), ParticipantValue::Integer(age)),
+        (
+            "handedness".to_string(),
+            ParticipantValue::Text(hand.to_string()),
+        ),
+    ]
+    .into_iter()
+    .collect()
+}
+
+/// Every file in `dir` with its bytes, by name.
+fn folder(dir: &Path) -> std::collections::BTreeMap<String, Vec<u8>> {
+    std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| {
+            let e = e.unwrap();
+            (
+                e.file_name().to_string_lossy().into_owned(),
+                std::fs::read(e.path()).unwrap(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn the_participant_fields_are_asked_after_consent_and_stored_only_then() {
+    let lab = lab_with_consent_and_fields();
+    let mut session = start(&lab, "31");
+    let paths = session.paths().clone();
+    let first = session.begin().unwrap();
+    assert!(first.contains(&Action::Show(Screen::Consent { paragraph: 0 })));
+    // Nothing personal on disk before consent: the sidecar has no values.
+    assert!(Sidecar::read(&paths.sidecar)
+        .unwrap()
+        .participant
+        .is_empty());
+    session
+        .handle(Event::FramePresented { t_ns: 1_000 })
+        .unwrap();
+    // Values handed over before the fields screen are not taken.
+    assert!(session
+        .give_participant(values(30, "left"), 2_000)
+        .unwrap()
+        .is_empty());
+    let agreed = session
+        .handle(Event::KeyPressed {
+            key: texsearch::experiment::trial::Key::Agree,
+            t_ns: 3_000,
+        })
+        .unwrap();
+    assert!(
+        agreed.contains(&Action::Show(Screen::ParticipantFields)),
+        "{agreed:?}"
+    );
+    assert!(session.awaits_participant());
+    let sidecar = Sidecar::read(&paths.sidecar).unwrap();
+    assert!(sidecar.consent.as_ref().unwrap().agreed);
+    assert!(sidecar.participant.is_empty() && sidecar.participant_given.is_none());
+
+    // A value out of range is refused, naming the field; nothing is stored.
+    let err = session
+        .give_participant(values(12, "left"), 4_000)
+        .unwrap_err();
+    assert!(err.to_string().contains("age"), "{err}");
+    assert!(Sidecar::read(&paths.sidecar)
+        .unwrap()
+        .participant
+        .is_empty());
+    assert!(session.awaits_participant());
+
+    let given = session.give_participant(values(30, "left"), 5_000).unwrap();
+    assert!(
+        given.contains(&Action::Show(Screen::Instructions)),
+        "{given:?}"
+    );
+    let sidecar = Sidecar::read(&paths.sidecar).unwrap();
+    assert_eq!(sidecar.participant, values(30, "left"));
+    assert!(sidecar.participant_given.is_some());
+    // The sidecar was replaced whole: no temporary file beside it.
+    let names: Vec<String> = folder(paths.sidecar.parent().unwrap())
+        .into_keys()
+        .collect();
+    assert!(names.iter().all(|n| !n.starts_with('.')), "{names:?}");
+    // The log says when, never what.
+    let log = std::fs::read_to_string(&paths.events).unwrap();
+    let entry = log
+        .lines()
+        .find(|l| l.contains("\"participant_fields\"") && l.contains("\"event\""))
+        .unwrap();
+    assert!(entry.contains("5000") && !log.contains("left"), "{log}");
+}
+
+#[test]
+fn a_resumed_session_asks_the_fields_only_when_they_were_never_given() {
+    let lab = lab_with_consent_and_fields();
+    let mut session = start(&lab, "32");
+    let first = session.begin().unwrap();
+    assert!(first.contains(&Action::Show(Screen::Consent { paragraph: 0 })));
+    session
+        .handle(Event::FramePresented { t_ns: 1_000 })
+        .unwrap();
+    session
+        .handle(Event::KeyPressed {
+            key: texsearch::experiment::trial::Key::Agree,
+            t_ns: 2_000,
+        })
+        .unwrap();
+    // The program dies while the fields are asked.
+    drop(session);
+    let mut session = resume(&lab, "32").unwrap();
+    let first = session.begin().unwrap();
+    assert_eq!(
+        experiment_support::shows(&first),
+        [Screen::ParticipantFields],
+        "consent is not asked again, the fields are"
+    );
+    session
+        .give_participant(values(40, "right"), 1_000)
+        .unwrap();
+    drop(session);
+    let mut session = resume(&lab, "32").unwrap();
+    let first = session.begin().unwrap();
+    assert_eq!(experiment_support::shows(&first), [Screen::Instructions]);
+    let paths = session.paths().clone();
+    drop(session);
+    assert_eq!(
+        Sidecar::read(&paths.sidecar).unwrap().participant,
+        values(40, "right")
+    );
+}
+
+#[test]
+fn without_a_consent_page_the_fields_come_first() {
+    let lab = Lab::new(
+        3,
+        "[participant]\nfields = [{ name = \"age\", kind = \"integer\", required = true }]\n",
+    );
+    let mut session = start(&lab, "33");
+    let first = session.begin().unwrap();
+    assert_eq!(
+        experiment_support::shows(&first),
+        [Screen::ParticipantFields]
+    );
+    let mut s = Subject::new();
+    s.participant = [(
+        "age".to_string(),
+        texsearch::experiment::participant::ParticipantValue::Integer(50),
+    )]
+    .into_iter()
+    .collect();
+    let actions = s.run(&mut session, first, |_| false);
+    assert!(actions.contains(&Action::Finish(SessionStatus::Complete)));
+    let sidecar = Sidecar::read(&session.paths().sidecar).unwrap();
+    assert_eq!(sidecar.participant["age"].to_string(), "50");
+}
+
+#[test]
+fn a_declined_session_leaves_only_that_it_was_declined() {
+    let lab = lab_with_consent_and_fields();
+    let data_dir = lab.data_dir();
+    let mut session = start(&lab, "34");
+    let paths = session.paths().clone();
+    session.begin().unwrap();
+    for (t_ns, event) in [
+        (1_000, Event::FramePresented { t_ns: 1_000 }),
+        (
+            2_000,
+            Event::MouseMoved {
+                x_px: 5.0,
+                y_px: 5.0,
+                t_ns: 2_000,
+            },
+        ),
+        (
+            3_000,
+            Event::MouseClicked {
+                x_px: 5.0,
+                y_px: 5.0,
+                t_ns: 3_000,
+            },
+        ),
+    ] {
+        assert_eq!(event.t_ns(), t_ns);
+        session.handle(event).unwrap();
+    }
+    let out = session
+        .handle(Event::KeyPressed {
+            key: texsearch::experiment::trial::Key::Decline,
+            t_ns: 4_000,
+        })
+        .unwrap();
+    assert!(out.contains(&Action::Finish(SessionStatus::Declined)));
+    assert!(!out.contains(&Action::Show(Screen::ParticipantFields)));
+    // The end screen's frame is not recorded anywhere either.
+    session
+        .handle(Event::FramePresented { t_ns: 5_000 })
+        .unwrap();
+    drop(session);
+
+    let files = folder(&data_dir);
+    let names: Vec<&str> = files.keys().map(String::as_str).collect();
+    assert_eq!(
+        names,
+        ["sub-34_ses-1.json", "sub-34_ses-1.lock"],
+        "only the sidecar and the lock file are left"
+    );
+    let lock = String::from_utf8(files["sub-34_ses-1.lock"].clone()).unwrap();
+    assert!(lock.starts_with("pid="), "{lock}");
+    let sidecar: serde_json::Value = serde_json::from_slice(&files["sub-34_ses-1.json"]).unwrap();
+    assert_eq!(sidecar["status"], "declined");
+    assert_eq!(sidecar["consent"]["agreed"], false);
+    assert!(sidecar["ended"].is_string() && sidecar["started"].is_string());
+    for emptied in ["schedule", "runs", "repaired"] {
+        assert_eq!(sidecar[emptied], serde_json::json!([]), "{emptied}");
+    }
+    assert_eq!(sidecar["participant"], serde_json::json!({}));
+    assert!(sidecar.get("participant_given").is_none());
+    let text = String::from_utf8(files["sub-34_ses-1.json"].clone()).unwrap();
+    // No run, so no geometry or display facts of the participant's screen.
+    assert!(
+        !text.contains("screen_width_px") && !text.contains("first_trial"),
+        "{text}"
+    );
+    // Still known as declined: it cannot be resumed, nor started again.
+    assert!(matches!(
+        resume(&lab, "34"),
+        Err(SessionError::Declined { .. })
+    ));
+    assert!(paths.sidecar.exists() && !paths.csv.exists() && !paths.events.exists());
+}

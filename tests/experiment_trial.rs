@@ -415,6 +415,7 @@ fn every_screen_of_a_full_session() -> Vec<(Screen, TrialMachine, u64)> {
     planned[0].practice = true;
     let flow = FlowPlan {
         consent_paragraphs: 3,
+        participant_fields: true,
         preview: PreviewShow::EveryTrial,
         feedback: true,
         break_every_trials: 2,
@@ -457,6 +458,7 @@ fn every_screen_of_a_full_session() -> Vec<(Screen, TrialMachine, u64)> {
                 click(&mut m, x, y, t_ms)
             }
             Screen::Pause => key(&mut m, Key::Continue, t_ms),
+            Screen::ParticipantFields => m.participant_given(t_ms * MS),
             _ => click(&mut m, cx, cy, t_ms),
         };
         screen = shows(&out).pop().expect("every answer brings a new screen");
@@ -486,7 +488,7 @@ fn the_input_a_screen_declares_is_the_input_the_machine_takes() {
     let screens = every_screen_of_a_full_session();
     let names: std::collections::BTreeSet<&str> =
         screens.iter().map(|(s, _, _)| s.name()).collect();
-    assert_eq!(names.len(), 8, "every screen but the end is met: {names:?}");
+    assert_eq!(names.len(), 9, "every screen but the end is met: {names:?}");
     for (screen, machine, t_ns) in &screens {
         let input = screen.input();
         for key in all {
@@ -557,4 +559,75 @@ fn a_click_ends_a_break_only_once_its_shortest_length_has_passed() {
         .iter()
         .any(|a| matches!(a, Action::Log(LogEntry::BreakEnd { .. }))));
     assert!(moved(&late));
+}
+
+/// A machine with a consent page of `consent_paragraphs` paragraphs and
+/// participant fields.
+fn consenting_machine(consent_paragraphs: usize) -> TrialMachine {
+    use texsearch::experiment::flow::FlowPlan;
+    machine(ResponsePolicy::UntilHit, 2).with_flow(
+        FlowPlan {
+            consent_paragraphs,
+            participant_fields: true,
+            preview: texsearch::experiment::definition::PreviewShow::None,
+            ..FlowPlan::default()
+        },
+        true,
+    )
+}
+
+#[test]
+fn consent_comes_first_then_the_participant_fields_then_the_instructions() {
+    let mut m = consenting_machine(2);
+    assert_eq!(shows(&m.start()), [Screen::Consent { paragraph: 0 }]);
+    assert!(!m.awaits_fields());
+    // Fields handed over while consent is up change nothing.
+    assert!(m.participant_given(500 * MS).is_empty());
+    frame(&mut m, 1_000);
+    let agreed = key(&mut m, Key::Agree, 2_000);
+    assert_eq!(shows(&agreed), [Screen::ParticipantFields]);
+    assert!(m.awaits_fields());
+    // No input leaves the fields screen: only the fields do.
+    frame(&mut m, 2_100);
+    for k in [
+        Key::Continue,
+        Key::Escape,
+        Key::Agree,
+        Key::Decline,
+        Key::Quit,
+    ] {
+        assert!(shows(&key(&mut m, k, 2_200)).is_empty(), "{k:?}");
+    }
+    assert!(shows(&click(&mut m, 100.0, 50.0, 2_300)).is_empty());
+    assert_eq!(Screen::ParticipantFields.input().keys, []);
+    let given = m.participant_given(9_000 * MS);
+    assert_eq!(shows(&given), [Screen::Instructions]);
+    assert!(given.contains(&Action::Log(LogEntry::ParticipantFields {
+        t_ns: 9_000 * MS
+    })));
+    assert!(!m.awaits_fields());
+    // Given once: a second answer is not taken.
+    assert!(m.participant_given(9_500 * MS).is_empty());
+}
+
+#[test]
+fn declining_ends_the_session_before_any_field_is_asked() {
+    let mut m = consenting_machine(1);
+    m.start();
+    frame(&mut m, 1_000);
+    let out = key(&mut m, Key::Decline, 2_000);
+    assert_eq!(shows(&out), [Screen::End]);
+    assert!(out.contains(&Action::Finish(SessionStatus::Declined)));
+    assert!(m.participant_given(3_000 * MS).is_empty());
+}
+
+#[test]
+fn without_consent_the_fields_come_first_and_once_given_they_are_skipped() {
+    let mut m = consenting_machine(0);
+    assert_eq!(shows(&m.start()), [Screen::ParticipantFields]);
+    let mut resumed = consenting_machine(0).with_fields_given(true);
+    assert_eq!(shows(&resumed.start()), [Screen::Instructions]);
+    let mut agreed_before =
+        consenting_machine(3).with_flow(consenting_machine(3).flow().clone(), false);
+    assert_eq!(shows(&agreed_before.start()), [Screen::ParticipantFields]);
 }

@@ -10,7 +10,9 @@
 //! twice. The order of screens:
 //!
 //! ```text
-//! consent (A agrees, D declines → status declined, nothing recorded)
+//! consent (A agrees, D declines → status declined, nothing kept but that)
+//!   → participant fields (asked by the driver; skipped without fields,
+//!     or once given in an earlier run)
 //!   → instructions
 //!   → preview (show = "once": the experiment's image, or a layout's target)
 //!   → per trial, practice trials first:
@@ -20,7 +22,8 @@
 //!   → end
 //! ```
 //!
-//! Escape pauses from any screen but consent and end; continuing restarts
+//! Escape pauses from any screen but consent, the participant fields and
+//! end; continuing restarts
 //! an interrupted trial at its calibration dot and re-shows any other
 //! screen. A resumed session skips consent once given and practice once
 //! finished.
@@ -42,6 +45,9 @@ pub const MOVEMENT_THRESHOLD_PX: f64 = 2.0;
 pub struct FlowPlan {
     /// Paragraphs of the consent text; empty: no consent page.
     pub consent_paragraphs: usize,
+    /// Whether the session waits for the participant fields (after consent,
+    /// or first without one): the experiment has `[participant] fields`.
+    pub participant_fields: bool,
     /// When the target preview is shown.
     pub preview: PreviewShow,
     /// With `once`: the layout whose target is shown (the first trial's if `None`).
@@ -64,6 +70,7 @@ impl FlowPlan {
     pub fn from_definition(d: &Definition, consent_text: Option<&str>) -> FlowPlan {
         FlowPlan {
             consent_paragraphs: consent_text.map_or(0, |t| paragraphs(t).len()),
+            participant_fields: !d.participant.fields.is_empty(),
             preview: d.preview.show,
             preview_layout: d.preview.layout.clone(),
             preview_image: d

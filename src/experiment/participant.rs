@@ -2,10 +2,12 @@
 //! (`[participant] fields`), checked when the experiment is read, and the
 //! values given for one participant, validated against them.
 //!
-//! The values are gathered before the window opens (typed by the
-//! experimenter at a terminal prompt, or given as `--info name=value`),
-//! stored in the session sidecar and exported to BIDS `participants.tsv`.
-//! A simulated observer supplies them with [`simulated_values`].
+//! The values are asked after consent (the session's participant fields
+//! screen): in the lab typed by the experimenter at a terminal prompt
+//! ([`gather`], or given as `--info name=value`), online in the page's form
+//! ([`parse_form`]). They are stored in the session sidecar and exported to
+//! BIDS `participants.tsv`. A simulated observer supplies them with
+//! [`simulated_values`].
 //!
 //! ```
 //! use texsearch::experiment::definition::{FieldKind, ParticipantField};
@@ -137,16 +139,22 @@ pub fn check_fields(fields: &[ParticipantField]) -> Result<(), (&'static str, St
     Ok(())
 }
 
-/// Parses and validates `text` as a value of `field`; the error says what
-/// was expected.
-pub fn parse_value(field: &ParticipantField, text: &str) -> Result<ParticipantValue, String> {
-    let text = text.trim();
-    let range = || match (field.min, field.max) {
+/// The range of a numeric field in words (` from 18 to 99`, ` of at
+/// least 0`), empty without bounds.
+fn range_words(field: &ParticipantField) -> String {
+    match (field.min, field.max) {
         (Some(lo), Some(hi)) => format!(" from {lo} to {hi}"),
         (Some(lo), None) => format!(" of at least {lo}"),
         (None, Some(hi)) => format!(" of at most {hi}"),
         (None, None) => String::new(),
-    };
+    }
+}
+
+/// Parses and validates `text` as a value of `field`; the error says what
+/// was expected.
+pub fn parse_value(field: &ParticipantField, text: &str) -> Result<ParticipantValue, String> {
+    let text = text.trim();
+    let range = || range_words(field);
     let in_range =
         |v: f64| field.min.is_none_or(|lo| v >= lo) && field.max.is_none_or(|hi| v <= hi);
     match field.kind {
@@ -315,14 +323,19 @@ pub fn gather(
     Ok(info)
 }
 
-/// The prompt line for `field`: its name, description and what it takes.
+/// The prompt line for `field`: its name, description and what it takes
+/// (the levels of a choice, the range and units of a number).
 #[must_use]
 pub fn prompt(field: &ParticipantField) -> String {
+    let units = field
+        .units
+        .as_deref()
+        .map_or(String::new(), |u| format!(", {u}"));
     let what = match field.kind {
-        FieldKind::Choice => field.levels.join("/"),
-        FieldKind::Integer => "whole number".into(),
-        FieldKind::Number => "number".into(),
-        FieldKind::Text => "text".into(),
+        FieldKind::Choice => format!("one of {}", field.levels.join("/")),
+        FieldKind::Integer => format!("whole number{}{units}", range_words(field)),
+        FieldKind::Number => format!("number{}{units}", range_words(field)),
+        FieldKind::Text => format!("text, at most {MAX_TEXT_CHARS} characters"),
     };
     let description = field
         .description
@@ -334,6 +347,37 @@ pub fn prompt(field: &ParticipantField) -> String {
         ", Enter to skip"
     };
     format!("{}{description} [{what}{optional}]: ", field.name)
+}
+
+/// The values typed into the browser's form (by field name; an empty or
+/// blank value is not given), validated as `--info` values are.
+///
+/// # Errors
+/// A name that is no field, a value that does not fit its field, or a
+/// required field left empty ([`form_message`] words it for the form).
+pub fn parse_form(
+    fields: &[ParticipantField],
+    values: &BTreeMap<String, String>,
+) -> Result<ParticipantInfo, InfoError> {
+    let pairs: Vec<String> = values
+        .iter()
+        .filter(|(_, v)| !v.trim().is_empty())
+        .map(|(k, v)| format!("{k}={}", v.trim()))
+        .collect();
+    let info = parse_pairs(fields, &pairs)?;
+    check_complete(fields, &info)?;
+    Ok(info)
+}
+
+/// An [`InfoError`] worded for the form rather than the command line.
+#[must_use]
+pub fn form_message(e: &InfoError) -> String {
+    match e {
+        InfoError::Missing(name) => format!("{name}: please give a value"),
+        InfoError::UnknownField { name, .. } => format!("{name}: not a field of this study"),
+        InfoError::Invalid { name, message } => format!("{name}: {message}"),
+        other => other.to_string(),
+    }
 }
 
 /// Values a simulated observer gives: the midpoint of a numeric range
@@ -401,10 +445,59 @@ mod tests {
         assert_eq!(info["age"], ParticipantValue::Integer(23));
         assert_eq!(info["hand"], ParticipantValue::Text("left".into()));
         let shown = String::from_utf8(output).unwrap();
-        assert_eq!(shown.matches("age [whole number]: ").count(), 2, "{shown}");
+        assert_eq!(
+            shown.matches("age [whole number from 18 to 99]: ").count(),
+            2,
+            "{shown}"
+        );
         assert!(shown.contains("  \"150\": expected a whole number from 18 to 99\n"));
-        assert_eq!(shown.matches("note [text, Enter to skip]: ").count(), 1);
+        assert_eq!(
+            shown
+                .matches("note [text, at most 200 characters, Enter to skip]: ")
+                .count(),
+            1
+        );
         assert!(!shown.contains("hand"), "a field given is not asked");
+    }
+
+    #[test]
+    fn the_prompt_names_the_levels_the_range_and_the_units() {
+        let mut age = field("age", FieldKind::Integer);
+        (age.min, age.max, age.units) = (Some(18.0), Some(99.0), Some("year".into()));
+        age.description = Some("Age in years".into());
+        assert_eq!(
+            prompt(&age),
+            "age — Age in years [whole number from 18 to 99, year]: "
+        );
+        let mut hand = field("handedness", FieldKind::Choice);
+        hand.levels = vec!["right".into(), "left".into()];
+        assert_eq!(prompt(&hand), "handedness [one of right/left]: ");
+        let mut height = field("height", FieldKind::Number);
+        height.min = Some(0.5);
+        height.required = false;
+        assert_eq!(
+            prompt(&height),
+            "height [number of at least 0.5, Enter to skip]: "
+        );
+    }
+
+    #[test]
+    fn form_values_are_validated_and_worded_for_the_form() {
+        let mut age = field("age", FieldKind::Integer);
+        (age.min, age.max) = (Some(18.0), Some(99.0));
+        let fields = [age];
+        let form = |v: &str| BTreeMap::from([("age".to_string(), v.to_string())]);
+        assert_eq!(
+            parse_form(&fields, &form(" 30 ")).unwrap()["age"],
+            ParticipantValue::Integer(30)
+        );
+        let e = parse_form(&fields, &form("")).unwrap_err();
+        assert_eq!(form_message(&e), "age: please give a value");
+        let e = parse_form(&fields, &form("7")).unwrap_err();
+        assert_eq!(
+            form_message(&e),
+            "age: \"7\": expected a whole number from 18 to 99"
+        );
     }
 
     #[test]

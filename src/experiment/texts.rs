@@ -1,5 +1,5 @@
 //! The words of every page around the trials — instructions, consent,
-//! target preview, break, pause and end — built once from the experiment,
+//! participant fields, target preview, break, pause and end — built once from the experiment,
 //! so the lab window and the browser say the same thing.
 //!
 //! The experiment file gives the instructions, the consent text and the
@@ -45,6 +45,14 @@ const ONLINE_PAUSE_TEXT: &str = "The study is paused: the page left fullscreen.\
     Press the space bar to return to fullscreen and go on with the picture you were on. \
     Press Q to stop the study here.";
 
+/// The lab's participant fields page: the experimenter asks them at the
+/// terminal meanwhile.
+const LAB_FIELDS_TEXT: &str = "Thank you.\n\n\
+    The experimenter will now ask you a few questions; the experiment goes on after them.";
+
+/// The online participant fields page's heading (the form follows).
+const ONLINE_FIELDS_TEXT: &str = "About you";
+
 /// The lab's end text, whatever the status: the window closes next.
 const LAB_END_TEXT: &str = "The session is over. Thank you!\n\nPress any key to close.";
 
@@ -72,6 +80,9 @@ pub struct ScreenTexts {
     pub break_text: String,
     /// The pause page.
     pub pause: String,
+    /// The participant fields page (lab: while the experimenter asks them;
+    /// online: the form's heading).
+    pub participant_fields: String,
     /// Where they are shown (the end page's words depend on it).
     pub medium: Medium,
 }
@@ -97,6 +108,11 @@ impl ScreenTexts {
             pause: match medium {
                 Medium::Lab => LAB_PAUSE_TEXT,
                 Medium::Online => ONLINE_PAUSE_TEXT,
+            }
+            .to_string(),
+            participant_fields: match medium {
+                Medium::Lab => LAB_FIELDS_TEXT,
+                Medium::Online => ONLINE_FIELDS_TEXT,
             }
             .to_string(),
             medium,

@@ -1,5 +1,5 @@
-//! The session's state machine: consent, instructions, target preview,
-//! then per trial a calibration dot and a stimulus (practice trials first,
+//! The session's state machine: consent, the participant fields,
+//! instructions, target preview, then per trial a calibration dot and a stimulus (practice trials first,
 //! with feedback; breaks between main trials), with pause, resume and quit.
 //! No window lives here; [`super::flow`] describes the order of screens.
 //!
@@ -288,6 +288,11 @@ pub enum Screen {
         /// The first paragraph shown (scrolling moves it).
         paragraph: usize,
     },
+    /// Waiting for the participant fields (after consent): the driver asks
+    /// for them (the lab's terminal prompt, the browser's form) and gives
+    /// the validated values to the session
+    /// ([`TrialMachine::participant_given`]).
+    ParticipantFields,
     /// The instruction text.
     Instructions,
     /// The target of `layout`, or the experiment's own preview image, with
@@ -339,6 +344,7 @@ impl Screen {
     pub fn name(&self) -> &'static str {
         match self {
             Screen::Consent { .. } => "consent",
+            Screen::ParticipantFields => "participant_fields",
             Screen::Instructions => "instructions",
             Screen::Preview { .. } => "preview",
             Screen::Calibration { .. } => "calibration",
@@ -367,7 +373,7 @@ impl Screen {
             | Screen::Break { .. } => (Continue, &[Key::Continue, Key::Escape]),
             Screen::Calibration { .. } | Screen::Stimulus { .. } => (Position, &[Key::Escape]),
             Screen::Pause => (Nothing, &[Key::Continue, Key::Quit]),
-            Screen::End => (Nothing, &[]),
+            Screen::ParticipantFields | Screen::End => (Nothing, &[]),
         };
         ScreenInput {
             click,
@@ -603,6 +609,12 @@ pub enum LogEntry {
         /// Whether they agreed.
         agreed: bool,
     },
+    /// The participant fields were given (their values go to the sidecar
+    /// only, never to the event log).
+    ParticipantFields {
+        /// When the driver handed them over.
+        t_ns: u64,
+    },
     /// A break was ended by the subject.
     BreakEnd {
         /// The last trial before the break.
@@ -671,6 +683,7 @@ enum State {
     Consent {
         paragraph: usize,
     },
+    ParticipantFields,
     Instructions,
     Preview {
         onset_ns: Option<u64>,
@@ -731,6 +744,9 @@ pub struct TrialMachine {
     next: usize,
     /// Ask for consent at the start (not when it was given in an earlier run).
     ask_consent: bool,
+    /// Wait for the participant fields after consent (not when they were
+    /// given in an earlier run, nor when the experiment has none).
+    ask_fields: bool,
     state: State,
     /// A screen asked for whose first frame has not been reported yet.
     awaiting_onset: Option<Screen>,
@@ -765,6 +781,7 @@ impl TrialMachine {
             next: first.min(trials.len()),
             trials,
             ask_consent: false,
+            ask_fields: false,
             state: State::Instructions,
             awaiting_onset: None,
             shown: None,
@@ -773,16 +790,27 @@ impl TrialMachine {
     }
 
     /// The machine with the session flow `flow`; `ask_consent` false skips
-    /// the consent page (given in an earlier run).
+    /// the consent page (given in an earlier run). The participant fields
+    /// are waited for when `flow.participant_fields` says so; see
+    /// [`TrialMachine::with_fields_given`].
     #[must_use]
     pub fn with_flow(mut self, flow: FlowPlan, ask_consent: bool) -> TrialMachine {
         self.ask_consent = ask_consent && flow.consent_paragraphs > 0;
+        self.ask_fields = flow.participant_fields;
         self.flow = flow;
         self
     }
 
-    /// The first actions: the consent page, or the instructions (or finish
-    /// at once when no trial is left).
+    /// The machine that does not wait for the participant fields, when
+    /// `given` (an earlier run of the session stored them).
+    #[must_use]
+    pub fn with_fields_given(mut self, given: bool) -> TrialMachine {
+        self.ask_fields &= !given;
+        self
+    }
+
+    /// The first actions: the consent page, the participant fields or the
+    /// instructions (or finish at once when no trial is left).
     pub fn start(&mut self) -> Vec<Action> {
         let mut out = Vec::new();
         if self.next >= self.trials.len() {
@@ -791,6 +819,37 @@ impl TrialMachine {
             self.state = State::Consent { paragraph: 0 };
             self.show(Screen::Consent { paragraph: 0 }, &mut out);
         } else {
+            self.after_consent(&mut out);
+        }
+        out
+    }
+
+    /// What follows consent (or the start, without a consent page): the
+    /// participant fields when they are asked, else the instructions.
+    fn after_consent(&mut self, out: &mut Vec<Action>) {
+        if self.ask_fields {
+            self.state = State::ParticipantFields;
+            self.show(Screen::ParticipantFields, out);
+        } else {
+            self.state = State::Instructions;
+            self.show(Screen::Instructions, out);
+        }
+    }
+
+    /// Whether the machine waits for the participant fields now.
+    #[must_use]
+    pub fn awaits_fields(&self) -> bool {
+        self.state == State::ParticipantFields
+    }
+
+    /// The participant fields were given at `t_ns` (the values themselves
+    /// are the session's, validated by the driver): the instructions
+    /// follow. Does nothing on any other screen.
+    pub fn participant_given(&mut self, t_ns: u64) -> Vec<Action> {
+        let mut out = Vec::new();
+        if self.state == State::ParticipantFields {
+            self.ask_fields = false;
+            out.push(Action::Log(LogEntry::ParticipantFields { t_ns }));
             self.state = State::Instructions;
             self.show(Screen::Instructions, &mut out);
         }
@@ -1060,7 +1119,10 @@ impl TrialMachine {
                 out.push(log(kind, None, None));
                 self.end_break(t_ns, out);
             }
-            State::Consent { .. } | State::Paused { .. } | State::Finished => {
+            State::Consent { .. }
+            | State::ParticipantFields
+            | State::Paused { .. }
+            | State::Finished => {
                 out.push(log(ClickKind::Ignored, None, trial_number));
             }
         }
@@ -1083,8 +1145,7 @@ impl TrialMachine {
             }
             (State::Consent { .. }, Key::Agree) => {
                 out.push(Action::Log(LogEntry::Consent { t_ns, agreed: true }));
-                self.state = State::Instructions;
-                self.show(Screen::Instructions, out);
+                self.after_consent(out);
             }
             (State::Consent { .. }, Key::Decline) => {
                 out.push(Action::Log(LogEntry::Consent {

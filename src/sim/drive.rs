@@ -19,6 +19,7 @@ use super::random::Stream;
 use super::SimError;
 use crate::experiment::definition::{Experiment, StimulusSet};
 use crate::experiment::open::Display;
+use crate::experiment::participant::{simulated_values, ParticipantInfo};
 use crate::experiment::trial::{Action, Event, Key, Screen, SessionStatus};
 use crate::experiment::Session;
 use crate::stimuli::manifest::Region;
@@ -129,6 +130,13 @@ pub fn run_session(
         let mut script: Vec<(f64, Input)> = Vec::new();
         match (&screen, trial) {
             (Screen::Consent { .. }, _) => script.push((p.instructions_s, Input::Key(Key::Agree))),
+            (Screen::ParticipantFields, _) => {
+                // Answered as a person fills in the form: after a while,
+                // with the observer's values.
+                let values = simulated_values(&d.participant.fields);
+                driver.give_fields(values, p.instructions_s)?;
+                continue;
+            }
             (Screen::Instructions | Screen::Preview { .. } | Screen::Feedback { .. }, _) => {
                 script.push((p.instructions_s, Input::Click(cx, cy)));
             }
@@ -213,6 +221,21 @@ impl Driver<'_> {
                 _ => {}
             }
         }
+    }
+
+    /// Shows the participant fields screen (its first frame now) and gives
+    /// `values` `after_s` seconds later.
+    fn give_fields(&mut self, values: ParticipantInfo, after_s: f64) -> Result<(), SimError> {
+        let period_ns = (1e9 / REFRESH_HZ).round() as u64;
+        self.send(Event::FramePresented { t_ns: self.t_ns })?;
+        let t_ns = self.t_ns + (after_s * 1e9).round() as u64;
+        let actions = self.session.give_participant(values, t_ns)?;
+        self.take(actions);
+        if self.shown.is_none() && self.finished.is_none() {
+            return Err(SimError::Stuck);
+        }
+        self.t_ns = t_ns + period_ns;
+        Ok(())
     }
 
     fn send(&mut self, event: Event) -> Result<bool, SimError> {

@@ -116,6 +116,8 @@ pub struct Subject {
     pub t_ns: u64,
     /// Search time before clicking the target, nanoseconds.
     pub search_ns: u64,
+    /// The participant fields' values, given at their screen.
+    pub participant: texsearch::experiment::participant::ParticipantInfo,
 }
 
 impl Subject {
@@ -123,6 +125,7 @@ impl Subject {
         Subject {
             t_ns: 1_000_000_000,
             search_ns: 700_000_000,
+            participant: Default::default(),
         }
     }
 
@@ -162,6 +165,16 @@ impl Subject {
             _ => None,
         };
         let (x_px, y_px, delay_ns) = match screen {
+            Screen::ParticipantFields => {
+                // Typed in a while after the screen came up.
+                self.t_ns += 4_000_000_000;
+                let given = session
+                    .give_participant(self.participant.clone(), self.t_ns)
+                    .unwrap();
+                out.extend(given);
+                self.t_ns += 50_000_000;
+                return out;
+            }
             Screen::Instructions => (10.0, 10.0, 2_000_000_000),
             Screen::Preview { .. } | Screen::Feedback { .. } => (10.0, 10.0, 1_000_000_000),
             // Longer than any break's min_s the tests set.

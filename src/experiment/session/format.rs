@@ -343,15 +343,19 @@ pub struct Sidecar {
     pub started: String,
     /// Wall-clock end of the last run, once the session is complete or aborted.
     pub ended: Option<String>,
-    /// `running`, `complete` or `aborted`.
+    /// `running`, `complete`, `aborted` or `declined`.
     pub status: SessionStatus,
     /// Every start and resume.
     pub runs: Vec<RunRecord>,
     /// Torn last lines moved aside on resume, as side-file paths.
     pub repaired: Vec<PathBuf>,
-    /// The participant information given before the first run.
+    /// The participant information, given after consent (empty until
+    /// then, and in a declined session).
     #[serde(default)]
     pub participant: ParticipantInfo,
+    /// When the participant information was given (absent until then).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub participant_given: Option<String>,
     /// The consent answer, when the experiment asks for consent.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub consent: Option<ConsentRecord>,
@@ -373,6 +377,23 @@ pub struct PreviewImageRecord {
 }
 
 impl Sidecar {
+    /// What a declined session keeps: the study it belonged to, who was
+    /// asked (the subject number), when, and the declined consent — no
+    /// schedule, runs, display or participant information.
+    #[must_use]
+    pub fn declined(&self) -> Sidecar {
+        Sidecar {
+            schedule: Vec::new(),
+            runs: Vec::new(),
+            repaired: Vec::new(),
+            participant: ParticipantInfo::new(),
+            participant_given: None,
+            practice_trials: 0,
+            status: SessionStatus::Declined,
+            ..self.clone()
+        }
+    }
+
     /// Reads a sidecar.
     pub fn read(path: &Path) -> Result<Sidecar, SessionError> {
         let text = std::fs::read_to_string(path).map_err(|e| io_error(path, e))?;

@@ -8,7 +8,8 @@
 //!   appended, flushed and fsync'ed the moment the trial ends.
 //! - `sub-<id>_ses-<n>.json`: the [`Sidecar`]: experiment and manifest
 //!   SHA-256, seed and random stream, the full schedule (practice trials
-//!   first), participant information, consent, software version, display,
+//!   first), consent, participant information (only once given, after
+//!   consent: [`Session::give_participant`]), software version, display,
 //!   every run with its timing summary, start and end times and status.
 //!   Replaced atomically ([`crate::atomic::write_file`]) whenever it changes.
 //! - `sub-<id>_ses-<n>_events.jsonl`: the event log, one JSON object a line:
@@ -23,6 +24,12 @@
 //!   holds an exclusive OS lock (`flock`) on it; a second process is refused
 //!   at once with the holder's pid. The OS drops the lock when its holder
 //!   dies, however it dies, so a killed run's lock is simply taken over.
+//!
+//! A participant who declines consent leaves only the sidecar, reduced to
+//! the study, the subject number, the times and the declined consent
+//! ([`Sidecar::declined`]); the CSV, the event log and the cursor file are
+//! removed (the lock file, which names the process that ran the session,
+//! stays).
 //!
 //! [`Session::start`] refuses when any data file exists.
 //! [`Session::resume`] continues a session that is not complete: it checks
@@ -59,9 +66,10 @@ pub use lock::SessionLock;
 pub use repair::{repair_cursor_file, repair_garbage_line, repair_torn_line};
 pub use timing::TimingSummary;
 
+use super::definition::ParticipantField;
 use super::definition::{Experiment, StimulusSet};
 use super::flow::FlowPlan;
-use super::participant::ParticipantInfo;
+use super::participant::{check_complete, parse_value, InfoError, ParticipantInfo};
 use super::schedule::{Schedule, ScheduleError, SubjectId};
 use super::trial::{Action, Event, Geometry, LogEntry, PlannedTrial, SessionStatus, TrialMachine};
 use crate::atomic::{self, AtomicError};
@@ -86,7 +94,10 @@ pub struct RunSetup {
     pub geometry: Geometry,
     /// Free-form display facts for the sidecar.
     pub display: serde_json::Value,
-    /// The participant information (validated by the caller; stored on start).
+    /// Participant values known before the session starts (a simulated
+    /// observer's): held in memory, never written before consent, and
+    /// stored with the values given at the participant fields screen
+    /// ([`Session::give_participant`]).
     pub participant: ParticipantInfo,
 }
 
@@ -183,6 +194,10 @@ pub enum SessionError {
     /// The practice layouts could not be chosen.
     #[error("{0}")]
     Practice(String),
+    /// The participant information given does not fit the experiment's
+    /// fields.
+    #[error(transparent)]
+    Participant(#[from] InfoError),
     /// An atomic write failed (the old file is intact).
     #[error(transparent)]
     Atomic(#[from] AtomicError),
@@ -214,6 +229,10 @@ pub struct Session {
     /// A screen was asked for since the last frame.
     new_screen: bool,
     consent: Option<(PathBuf, String)>,
+    /// The experiment's participant fields.
+    fields: Vec<ParticipantField>,
+    /// Values known before the session started ([`RunSetup::participant`]).
+    known: ParticipantInfo,
 }
 
 impl Session {
@@ -277,7 +296,9 @@ impl Session {
                 took_over_lock_of_pid: lock.took_over_pid,
             }],
             repaired: Vec::new(),
-            participant: setup.participant,
+            // Nothing personal before consent: given at the fields screen.
+            participant: ParticipantInfo::new(),
+            participant_given: None,
             consent: None,
             practice_trials,
             preview_image: experiment
@@ -315,6 +336,7 @@ impl Session {
             sidecar,
             run: 1,
             flags: Default::default(),
+            declined: false,
             _lock: lock,
         };
         Ok(Session::assemble(
@@ -323,6 +345,7 @@ impl Session {
             planned,
             0,
             writer,
+            setup.participant,
         ))
     }
 
@@ -464,6 +487,7 @@ impl Session {
             sidecar,
             run,
             flags: Default::default(),
+            declined: false,
             _lock: lock,
         };
         Ok(Session::assemble(
@@ -472,6 +496,7 @@ impl Session {
             planned,
             done,
             writer,
+            setup.participant,
         ))
     }
 
@@ -481,10 +506,15 @@ impl Session {
         planned: Vec<PlannedTrial>,
         first: usize,
         writer: SessionWriter,
+        known: ParticipantInfo,
     ) -> Session {
         let d = &experiment.definition;
         let flow = FlowPlan::from_definition(d, experiment.consent_text.as_deref());
         let ask_consent = writer.sidecar.consent.as_ref().is_none_or(|c| !c.agreed);
+        // Sessions written before the fields followed consent stored them
+        // at the start, with no time.
+        let fields_given =
+            writer.sidecar.participant_given.is_some() || !writer.sidecar.participant.is_empty();
         let machine = TrialMachine::new(
             d.calibration.clone(),
             d.trial.clone(),
@@ -492,7 +522,8 @@ impl Session {
             planned,
             first,
         )
-        .with_flow(flow, ask_consent);
+        .with_flow(flow, ask_consent)
+        .with_fields_given(fields_given);
         let consent = match (&d.consent, &experiment.consent_text) {
             (Some(c), Some(text)) => Some((c.text_file.clone(), text.clone())),
             _ => None,
@@ -503,7 +534,69 @@ impl Session {
             timing: TimingStats::default(),
             new_screen: true,
             consent,
+            fields: d.participant.fields.clone(),
+            known,
         }
+    }
+
+    /// Whether the session waits for the participant fields
+    /// ([`Screen::ParticipantFields`](super::trial::Screen::ParticipantFields)
+    /// is up).
+    #[must_use]
+    pub fn awaits_participant(&self) -> bool {
+        self.machine.awaits_fields()
+    }
+
+    /// The experiment's participant fields.
+    #[must_use]
+    pub fn participant_fields(&self) -> &[ParticipantField] {
+        &self.fields
+    }
+
+    /// The participant fields were given at `t_ns`: `info` (with any values
+    /// known before the start, [`RunSetup::participant`]) is checked against
+    /// the experiment's fields, stored in the sidecar (atomically: this is
+    /// the first time it holds anything personal, after consent), and the
+    /// session goes on to the instructions. Does nothing unless the fields
+    /// screen is up.
+    ///
+    /// # Errors
+    /// [`SessionError::Participant`] when a value does not fit its field or
+    /// a required one is missing (nothing is written; the screen stays);
+    /// the sidecar or the event log could not be written.
+    pub fn give_participant(
+        &mut self,
+        info: ParticipantInfo,
+        t_ns: u64,
+    ) -> Result<Vec<Action>, SessionError> {
+        if !self.machine.awaits_fields() {
+            return Ok(Vec::new());
+        }
+        let mut all = self.known.clone();
+        all.extend(info);
+        for (name, value) in &all {
+            let field = self
+                .fields
+                .iter()
+                .find(|f| &f.name == name)
+                .ok_or_else(|| InfoError::UnknownField {
+                    name: name.clone(),
+                    fields: self
+                        .fields
+                        .iter()
+                        .map(|f| f.name.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", "),
+                })?;
+            parse_value(field, &value.to_string()).map_err(|message| InfoError::Invalid {
+                name: name.clone(),
+                message,
+            })?;
+        }
+        check_complete(&self.fields, &all)?;
+        self.writer.participant(all)?;
+        let actions = self.machine.participant_given(t_ns);
+        self.carry_out(actions)
     }
 
     /// Logs the run's start and returns the first actions (the consent

@@ -15,6 +15,7 @@ use super::lock::SessionLock;
 use super::timing::TimingSummary;
 use super::{io_error, SessionError};
 use crate::atomic;
+use crate::experiment::participant::ParticipantInfo;
 use crate::experiment::schedule::SubjectId;
 use crate::experiment::trial::{SessionStatus, TrialRecord};
 use crate::provenance::{sha256_hex, utc_now};
@@ -74,6 +75,9 @@ pub(super) struct SessionWriter {
     pub(super) run: u32,
     /// Words for the `flags` column of trials not yet recorded, by trial.
     pub(super) flags: BTreeMap<usize, BTreeSet<String>>,
+    /// The participant declined: the session's files are gone but the
+    /// sidecar, and nothing more is written.
+    pub(super) declined: bool,
     pub(super) _lock: SessionLock,
 }
 
@@ -82,6 +86,9 @@ impl SessionWriter {
     /// recorded trial fsyncs it). `entry` must serialise to a JSON object;
     /// `run` is added to it.
     pub(super) fn log(&mut self, entry: &impl Serialize) -> Result<(), SessionError> {
+        if self.declined {
+            return Ok(());
+        }
         let mut value = serde_json::to_value(entry).expect("log entries serialise");
         if let serde_json::Value::Object(map) = &mut value {
             map.insert("run".into(), self.run.into());
@@ -127,12 +134,23 @@ impl SessionWriter {
         write_sidecar(&self.paths.sidecar, &self.sidecar)
     }
 
-    /// Marks the session `status` in the sidecar and fsyncs everything.
+    /// Stores the participant information in the sidecar (atomically).
+    pub(super) fn participant(&mut self, info: ParticipantInfo) -> Result<(), SessionError> {
+        self.sidecar.participant = info;
+        self.sidecar.participant_given = Some(utc_now());
+        write_sidecar(&self.paths.sidecar, &self.sidecar)
+    }
+
+    /// Marks the session `status` in the sidecar and fsyncs everything; a
+    /// declined session keeps only that ([`SessionWriter::decline`]).
     pub(super) fn finish(
         &mut self,
         status: SessionStatus,
         timing: TimingSummary,
     ) -> Result<(), SessionError> {
+        if status == SessionStatus::Declined {
+            return self.decline();
+        }
         let now = utc_now();
         self.log(&serde_json::json!({"event": "run_end", "status": status, "wall_time": now, "timing": timing}))?;
         self.events.sync()?;
@@ -145,6 +163,34 @@ impl SessionWriter {
             run.timing = Some(timing);
         }
         write_sidecar(&self.paths.sidecar, &self.sidecar)
+    }
+}
+
+impl SessionWriter {
+    /// A declined session keeps only that it was declined: the sidecar is
+    /// replaced by [`Sidecar::declined`] (the consent answer and times), and
+    /// the CSV, the event log, the cursor file and any side file a resume
+    /// made are removed — files this session created, holding nothing a
+    /// declined participant agreed to give.
+    fn decline(&mut self) -> Result<(), SessionError> {
+        let mut kept = self.sidecar.declined();
+        kept.ended = Some(utc_now());
+        write_sidecar(&self.paths.sidecar, &kept)?;
+        let removed: Vec<PathBuf> = [&self.paths.csv, &self.paths.events, &self.paths.cursor]
+            .into_iter()
+            .cloned()
+            .chain(self.sidecar.repaired.iter().cloned())
+            .collect();
+        self.sidecar = kept;
+        self.declined = true;
+        for path in &removed {
+            match std::fs::remove_file(path) {
+                Ok(()) => {}
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                Err(e) => return Err(io_error(path, e)),
+            }
+        }
+        sync_dir(&self.paths.sidecar)
     }
 }
 
