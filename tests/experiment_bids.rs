@@ -160,7 +160,10 @@ fn the_export_has_the_bids_layout_and_every_trial() {
         );
     }
     assert_eq!(sidecar["TaskName"], "texturesearch");
-    assert_eq!(sidecar["StimulusPresentation"]["ScreenRefreshRate"], 60.0);
+    // The sessions' display says nothing of a measured refresh rate.
+    assert!(sidecar["StimulusPresentation"]
+        .get("ScreenRefreshRate")
+        .is_none());
     // The aborted subject's one trial is exported too.
     assert_eq!(
         read_tsv(&out.join("sub-03/beh/sub-03_task-texturesearch_beh.tsv")).len(),
@@ -278,4 +281,126 @@ fn the_export_command_writes_the_dataset_and_fails_clearly_on_an_empty_folder() 
     let failed = run(&empty, &lab.dir.path().join("bids2"));
     assert!(!failed.status.success());
     assert!(String::from_utf8_lossy(&failed.stderr).contains("no session sidecars"));
+}
+
+/// One session of subject `id` with `display` as its display facts; a
+/// participant with age `age` who declines when `decline`.
+fn one_session(lab: &Lab, id: &str, display: serde_json::Value, age: i64, decline: bool) {
+    let mut setup = RunSetup::new(lab.data_dir(), experiment_support::geometry());
+    setup.display = display;
+    let mut s = Session::start(
+        &lab.experiment(),
+        &lab.stimuli(),
+        &id.parse().unwrap(),
+        1,
+        setup,
+    )
+    .unwrap();
+    let first = s.begin().unwrap();
+    if decline {
+        s.handle(Event::FramePresented { t_ns: 1_000 }).unwrap();
+        s.handle(Event::KeyPressed {
+            key: Key::Decline,
+            t_ns: 2_000,
+        })
+        .unwrap();
+        return;
+    }
+    let mut subject = Subject::new();
+    subject.search_ns = 300_000_000 + 10_000_000 * age as u64;
+    subject.participant = [(
+        "age".to_string(),
+        texsearch::experiment::participant::ParticipantValue::Integer(age),
+    )]
+    .into_iter()
+    .collect();
+    subject.run(&mut s, first, |_| false);
+}
+
+#[test]
+fn declined_sessions_are_left_out_and_the_refresh_rate_is_written_only_when_measured() {
+    let lab = Lab::new(
+        3,
+        "[consent]\ntext_file = \"consent.txt\"\n\
+         [participant]\nfields = [{ name = \"age\", kind = \"integer\", required = true }]\n",
+    );
+    std::fs::write(lab.dir.path().join("consent.txt"), "Agree?\n").unwrap();
+    let monitor = serde_json::json!({"refresh_hz_source": "monitor", "refresh_hz": 60.0});
+    let assumed = serde_json::json!({"refresh_hz_source": "assumed: the monitor reports none", "refresh_hz": 60.0});
+    one_session(&lab, "01", monitor, 31, false);
+    one_session(&lab, "02", assumed, 32, false);
+    one_session(
+        &lab,
+        "03",
+        serde_json::json!({"refresh_hz_source": "monitor"}),
+        77,
+        true,
+    );
+    let out = lab.dir.path().join("bids");
+    let summary = export_bids(&lab.data_dir(), &out, &Default::default()).unwrap();
+    assert_eq!((summary.subjects, summary.declined), (2, 1));
+    let participants = read_tsv(&out.join("participants.tsv"));
+    assert_eq!(
+        participants,
+        [
+            ["participant_id", "age"],
+            ["sub-01", "31"],
+            ["sub-02", "32"]
+        ],
+        "the decliner is no participant"
+    );
+    assert!(!out.join("sub-03").exists());
+    let presentation = |id: &str| -> serde_json::Value {
+        let path = out.join(format!("sub-{id}/beh/sub-{id}_task-texturesearch_beh.json"));
+        serde_json::from_slice::<serde_json::Value>(&std::fs::read(path).unwrap()).unwrap()
+            ["StimulusPresentation"]
+            .clone()
+    };
+    assert_eq!(
+        presentation("01")["ScreenRefreshRate"],
+        60.0,
+        "the monitor's"
+    );
+    assert!(
+        presentation("02").get("ScreenRefreshRate").is_none(),
+        "an assumed 60 Hz is not written"
+    );
+
+    // The command says how many it left out; so does analyze.
+    let export = Command::new(env!("CARGO_BIN_EXE_texsearch"))
+        .args(["export", "bids"])
+        .arg(lab.data_dir())
+        .arg(lab.dir.path().join("bids2"))
+        .output()
+        .unwrap();
+    assert!(export.status.success());
+    let said = String::from_utf8_lossy(&export.stdout);
+    assert!(said.contains("1 declined sessions left out"), "{said}");
+    // analyze: a folder of analysable trials (the ANOVA fixture) with the
+    // declined session's sidecar beside them.
+    let folder = lab.dir.path().join("to-analyze");
+    std::fs::create_dir(&folder).unwrap();
+    std::fs::copy(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/anova/replicated.csv"),
+        folder.join("replicated.csv"),
+    )
+    .unwrap();
+    std::fs::copy(
+        lab.data_dir().join("sub-03_ses-1.json"),
+        folder.join("sub-03_ses-1.json"),
+    )
+    .unwrap();
+    let analyze = Command::new(env!("CARGO_BIN_EXE_texsearch"))
+        .arg("analyze")
+        .arg(&folder)
+        .arg("--out")
+        .arg(lab.dir.path().join("analysis"))
+        .output()
+        .unwrap();
+    let said = String::from_utf8_lossy(&analyze.stdout).into_owned()
+        + &String::from_utf8_lossy(&analyze.stderr);
+    assert!(said.contains("1 declined session left out"), "{said}");
+    assert!(analyze.status.success(), "{said}");
+    let report = std::fs::read_to_string(lab.dir.path().join("analysis/report.md")).unwrap();
+    assert!(report.contains("1 declined session left out"), "{report}");
 }

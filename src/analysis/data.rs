@@ -347,6 +347,9 @@ pub struct Trials {
     pub non_trial_rows: usize,
     /// Torn last lines of session CSVs, left out.
     pub torn_lines: Vec<TornLine>,
+    /// Declined sessions in the folders read, left out (their sidecar says
+    /// `declined`; they hold no trials).
+    pub declined_sessions: usize,
 }
 
 /// A session CSV's last line without a newline (a crash while the row was
@@ -422,7 +425,9 @@ impl Trials {
         let mut layouts = Interner::new();
         let mut sessions = Interner::new();
         let mut trial_labels = Interner::new();
-        for file in csv_files(paths)? {
+        let (files, declined) = csv_files(paths)?;
+        trials.declined_sessions = declined;
+        for file in files {
             let mut interners = Interners {
                 subjects: &mut subjects,
                 layouts: &mut layouts,
@@ -815,9 +820,11 @@ impl fmt::Display for Location<'_> {
 }
 
 /// The CSV files named by `paths`: files as given, folders expanded to
-/// their `.csv` files in name order.
-fn csv_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>, ReadError> {
+/// their `.csv` files in name order, less those of declined sessions; and
+/// how many declined sessions the folders hold.
+fn csv_files(paths: &[PathBuf]) -> Result<(Vec<PathBuf>, usize), ReadError> {
     let mut files = Vec::new();
+    let mut declined_total = 0;
     for path in paths {
         let io = |error| ReadError::Io {
             path: path.clone(),
@@ -836,10 +843,18 @@ fn csv_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>, ReadError> {
                 .map(|e| e.map(|e| e.path()))
                 .collect::<Result<_, _>>()
                 .map_err(io)?;
+            let declined: Vec<PathBuf> = found
+                .iter()
+                .filter(|p| is_declined_sidecar(p))
+                .cloned()
+                .collect();
+            declined_total += declined.len();
             found.retain(|p| {
-                p.extension().is_some_and(|e| e.eq_ignore_ascii_case("csv")) && p.is_file()
+                p.extension().is_some_and(|e| e.eq_ignore_ascii_case("csv"))
+                    && p.is_file()
+                    && !declined.contains(&p.with_extension("json"))
             });
-            if found.is_empty() {
+            if found.is_empty() && declined.is_empty() {
                 return Err(ReadError::NoCsvFiles { path: path.clone() });
             }
             found.sort();
@@ -848,7 +863,25 @@ fn csv_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>, ReadError> {
             files.push(path.clone());
         }
     }
-    Ok(files)
+    Ok((files, declined_total))
+}
+
+/// Whether `path` is a session sidecar (`sub-<id>_ses-<n>.json`) whose
+/// status is `declined`.
+fn is_declined_sidecar(path: &Path) -> bool {
+    use crate::experiment::session::format::{SessionFile, SessionFileName};
+    #[derive(serde::Deserialize)]
+    struct Status {
+        status: crate::experiment::trial::SessionStatus,
+    }
+    let is_sidecar = path
+        .file_name()
+        .and_then(|n| n.to_str())
+        .and_then(SessionFileName::parse)
+        .is_some_and(|n| n.file == SessionFile::Sidecar && n.torn.is_none());
+    is_sidecar
+        && super::cursor::read_sidecar::<Status>(path)
+            .is_ok_and(|s| s.status == crate::experiment::trial::SessionStatus::Declined)
 }
 
 #[cfg(test)]

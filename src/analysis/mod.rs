@@ -352,6 +352,8 @@ pub struct Analysis {
     /// Torn last lines of session CSVs (a crash mid-write), left out.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub torn_lines: Vec<data::TornLine>,
+    /// Declined sessions in the data folders, left out.
+    pub declined_sessions: usize,
     /// Trials excluded, by reason.
     pub excluded: Excluded,
     /// Hits, hit rate and misclicks per condition over the main trials,
@@ -619,6 +621,7 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
         n_analysed: kept.len(),
         non_trial_rows: trials.non_trial_rows,
         torn_lines: trials.torn_lines.clone(),
+        declined_sessions: trials.declined_sessions,
         excluded,
         accuracy,
         n_subjects: ds.n_subjects,

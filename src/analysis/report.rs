@@ -317,6 +317,9 @@ pub fn markdown(a: &Analysis) -> String {
             torn.join(", ")
         );
     }
+    if let Some(note) = declined_note(a) {
+        let _ = writeln!(s, "{note}\n");
+    }
     let _ = writeln!(s, "## Search time by condition\n");
     let published = a.conditions.iter().any(|r| r.published_mean_s.is_some());
     let geometric = a.options.log_rt;
@@ -840,10 +843,24 @@ pub fn json(a: &Analysis) -> String {
     serde_json::to_string_pretty(a).expect("an Analysis serialises") + "\n"
 }
 
+/// `N declined sessions left out`, when the data folders hold any.
+fn declined_note(a: &Analysis) -> Option<String> {
+    (a.declined_sessions > 0).then(|| {
+        format!(
+            "{} declined session{} left out",
+            a.declined_sessions,
+            if a.declined_sessions == 1 { "" } else { "s" }
+        )
+    })
+}
+
 /// The tables as aligned plain text, for the terminal.
 #[must_use]
 pub fn terminal(a: &Analysis) -> String {
     let mut s = String::new();
+    if let Some(note) = declined_note(a) {
+        let _ = writeln!(s, "{note}");
+    }
     let _ = write!(
         s,
         "{} trials, {} analysed ({} subjects, {} layouts, {}); excluded {} misses, {} over --max-rt, {} under --min-rt, {} implausible",

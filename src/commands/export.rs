@@ -33,6 +33,10 @@ impl std::fmt::Display for Exported {
             s.subjects,
             s.sessions,
             s.trials
-        )
+        )?;
+        if s.declined > 0 {
+            writeln!(f, "{} declined sessions left out", s.declined)?;
+        }
+        Ok(())
     }
 }

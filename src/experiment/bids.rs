@@ -40,6 +40,7 @@ use super::session::format::{
     read_cursor_rows, CsvLines, CursorFormatError, SessionFile, SessionFileName,
 };
 use super::session::{SessionError, SessionPaths, Sidecar, COLUMNS};
+use super::trial::SessionStatus;
 use crate::atomic::{AtomicError, StagedDir};
 use crate::provenance::software_version;
 
@@ -66,6 +67,8 @@ pub struct ExportSummary {
     pub sessions: usize,
     /// Trial rows written.
     pub trials: usize,
+    /// Declined sessions left out (they keep no data to export).
+    pub declined: usize,
 }
 
 /// Why an export failed.
@@ -134,7 +137,7 @@ pub fn export_bids(
     out: &Path,
     options: &ExportOptions,
 ) -> Result<ExportSummary, BidsError> {
-    let mut sessions = read_sessions(data_dir)?;
+    let (mut sessions, declined) = read_sessions(data_dir)?;
     if sessions.is_empty() {
         return Err(BidsError::NoSessions(data_dir.to_path_buf()));
     }
@@ -162,6 +165,7 @@ pub fn export_bids(
     stage.commit()?;
     Ok(ExportSummary {
         out: out.to_path_buf(),
+        declined,
         ..summary
     })
 }
@@ -253,11 +257,14 @@ fn write_dataset(
         subjects: subjects.len(),
         sessions: sessions.len(),
         trials,
+        declined: 0,
     })
 }
 
-/// Every session sidecar in `data_dir` (sorted by file name) with its CSV rows.
-fn read_sessions(data_dir: &Path) -> Result<Vec<SessionData>, BidsError> {
+/// Every session sidecar in `data_dir` (sorted by file name) with its CSV
+/// rows, and how many declined sessions were left out (a decliner is no
+/// participant of the dataset).
+fn read_sessions(data_dir: &Path) -> Result<(Vec<SessionData>, usize), BidsError> {
     let mut sidecars: Vec<PathBuf> = std::fs::read_dir(data_dir)
         .map_err(io(data_dir))?
         .filter_map(Result::ok)
@@ -269,10 +276,20 @@ fn read_sessions(data_dir: &Path) -> Result<Vec<SessionData>, BidsError> {
         })
         .collect();
     sidecars.sort();
-    sidecars
+    let mut declined = 0;
+    let sessions = sidecars
         .into_iter()
-        .map(|path| {
-            let sidecar = Sidecar::read(&path)?;
+        .filter_map(|path| match Sidecar::read(&path) {
+            Ok(s) if s.status == SessionStatus::Declined => {
+                declined += 1;
+                None
+            }
+            read => Some((path, read)),
+        })
+        .collect::<Vec<_>>()
+        .into_iter()
+        .map(|(path, sidecar)| {
+            let sidecar = sidecar?;
             let paths = SessionPaths::new(
                 path.parent().unwrap_or(Path::new("")),
                 &sidecar.subject,
@@ -288,7 +305,22 @@ fn read_sessions(data_dir: &Path) -> Result<Vec<SessionData>, BidsError> {
                 cursor,
             })
         })
-        .collect()
+        .collect::<Result<Vec<_>, BidsError>>()?;
+    Ok((sessions, declined))
+}
+
+/// Whether a run's refresh rate was measured or reported rather than
+/// assumed: the monitor's (or the experimenter's `--refresh-hz`) in the
+/// lab, the page's measurement online; not the 60 Hz assumed when the
+/// monitor reports none, nor a simulated observer's display.
+fn refresh_measured(pilot: bool, display: &Value) -> bool {
+    if pilot {
+        return false;
+    }
+    match display.get("refresh_hz_source").and_then(Value::as_str) {
+        Some(source) => !source.starts_with("assumed"),
+        None => display.get("refresh_hz_estimate").is_some(),
+    }
 }
 
 /// The complete rows of a session CSV as column → value. A torn last line
@@ -481,7 +513,9 @@ fn beh_sidecar(sidecar: &Sidecar) -> Value {
     );
     if let Some(run) = sidecar.runs.first() {
         let g = &run.geometry;
-        presentation.insert("ScreenRefreshRate".into(), json!(g.refresh_hz));
+        if refresh_measured(sidecar.pilot, &run.display) {
+            presentation.insert("ScreenRefreshRate".into(), json!(g.refresh_hz));
+        }
         presentation.insert(
             "ScreenResolution".into(),
             json!([
