@@ -353,9 +353,9 @@ fn execute(command: Command, report: commands::Report<'_>) -> anyhow::Result<()>
             let plan = request!(a => run::RunRequest {
                 experiment, subject, session, resume, windowed, monitor, refresh_hz, frame_log, info })
             .plan()?;
-            let (stdin, mut stderr) = (std::io::stdin(), std::io::stderr());
-            let (prompt, mut input) = (stdin.is_terminal(), stdin.lock());
-            let terminal = prompt.then_some((&mut input as _, &mut stderr as _));
+            let terminal = std::io::stdin()
+                .is_terminal()
+                .then(run::PromptTerminal::stdio);
             print!("{}", run::RunSummary(&run::run(plan, terminal, report)?));
         }
         Command::Export(export) => {

@@ -1,6 +1,8 @@
 //! The participant fields asked at the terminal: `texsearch run` without
 //! `--info`, its stdin a terminal (a pseudo-terminal from util-linux
 //! `script`), on a virtual display (Xvfb + openbox, keys from xdotool).
+//! The fields are asked once consent is given, while the window shows the
+//! fields screen; each prompt names the levels, range and units it takes.
 //! A value out of range and one not among the levels are refused with a
 //! message naming what was expected and asked again; an optional field is
 //! skipped with Enter; the values given end up in the session's sidecar.
@@ -43,20 +45,29 @@ fn the_terminal_prompt_refuses_bad_values_asks_again_and_stores_the_good_ones() 
         .stderr(Stdio::piped())
         .spawn()
         .expect("script (util-linux) runs");
+    let mut keyboard = child.stdin.take().unwrap();
+    let log = lab.file("05", 1, "_events.jsonl");
+    // Consent comes first: nothing is asked, nothing personal stored.
+    let (_, seen) = wait_event(&log, &mut child, 0, |e| onset(e, "consent", None));
+    assert_eq!(sidecar(&lab, "05")["participant"], serde_json::json!({}));
+    let (_, seen) = press_until(&mut display, "a", &log, &mut child, seen, |e| {
+        onset(e, "participant_fields", None)
+    });
+    // The window waits for the terminal (and keeps presenting meanwhile).
+    std::thread::sleep(Duration::from_millis(500));
+    assert!(child.try_wait().unwrap().is_none(), "the run waits");
+    assert_eq!(sidecar(&lab, "05")["participant"], serde_json::json!({}));
     // The experimenter's answers, typed into the terminal: an age out of
     // range, then a valid one; a hand that is not a level, then a level;
-    // Enter for the optional note. The terminal's line discipline holds
-    // them until the program reads each line.
-    let mut keyboard = child.stdin.take().unwrap();
+    // Enter for the optional note.
     keyboard.write_all(b"150\n23\nsideways\nleft\n\n").unwrap();
     keyboard.flush().unwrap();
-
-    let log = lab.file("05", 1, "_events.jsonl");
-    let (_, seen) = wait_event(&log, &mut child, 0, |e| onset(e, "consent", None));
-    // The window is up: the answers were taken. D declines, which ends the
-    // session (status declined) with the participant values stored. A
-    // repeated D finds the session over and does nothing.
-    press_until(&mut display, "d", &log, &mut child, seen, |e| {
+    let (_, seen) = wait_event(&log, &mut child, seen, |e| onset(e, "instructions", None));
+    // Escape, then Q: the session ends as aborted, the values kept.
+    let (_, seen) = press_until(&mut display, "Escape", &log, &mut child, seen, |e| {
+        onset(e, "pause", None)
+    });
+    press_until(&mut display, "q", &log, &mut child, seen, |e| {
         e["event"] == "run_end"
     });
     let start = Instant::now();
@@ -80,12 +91,14 @@ fn the_terminal_prompt_refuses_bad_values_asks_again_and_stores_the_good_ones() 
 
     // What the terminal showed: each prompt, the refusals with what was
     // expected, and the prompt again after each refusal.
-    let age_prompt = "age — Age in years [whole number]: ";
-    let hand_prompt = "handedness [right/left]: ";
+    let age_prompt = "age — Age in years [whole number from 18 to 99, year]: ";
+    let hand_prompt = "handedness [one of right/left]: ";
     assert_eq!(terminal.matches(age_prompt).count(), 2, "{terminal}");
     assert_eq!(terminal.matches(hand_prompt).count(), 2, "{terminal}");
     assert_eq!(
-        terminal.matches("note [text, Enter to skip]: ").count(),
+        terminal
+            .matches("note [text, at most 200 characters, Enter to skip]: ")
+            .count(),
         1,
         "{terminal}"
     );
@@ -102,7 +115,7 @@ fn the_terminal_prompt_refuses_bad_values_asks_again_and_stores_the_good_ones() 
     let side: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(lab.file("05", 1, ".json")).unwrap())
             .unwrap();
-    assert_eq!(side["status"], "declined");
+    assert_eq!(side["status"], "aborted");
     assert_eq!(
         side["participant"],
         serde_json::json!({ "age": 23, "handedness": "left" }),

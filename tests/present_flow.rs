@@ -98,16 +98,26 @@ fn consent_preview_practice_feedback_breaks_and_the_end_in_one_session() {
     let log = lab.file("01", 1, "_events.jsonl");
     let mut child = start(&display, &lab, "01", &["--info", "age=34"]);
 
-    // Consent: scrolled one paragraph on, then agreed.
+    // Consent: scrolled one paragraph on, then agreed. Nothing personal is
+    // on disk before it.
     let (_, mut seen) = wait_event(&log, &mut child, 0, |e| {
         onset(e, "consent", None) && e["paragraph"] == 0
     });
+    assert_eq!(sidecar(&lab, "01")["participant"], serde_json::json!({}));
     display.key("Down");
     (_, seen) = wait_event(&log, &mut child, seen, |e| {
         onset(e, "consent", None) && e["paragraph"] == 1
     });
     display.key("a");
+    // Then the participant fields (from --info here, so given at once),
+    // then the instructions.
+    (_, seen) = wait_event(&log, &mut child, seen, |e| {
+        e["event"] == "participant_fields"
+    });
     (_, seen) = wait_event(&log, &mut child, seen, |e| onset(e, "instructions", None));
+    let side = sidecar(&lab, "01");
+    assert_eq!(side["participant"]["age"], 34);
+    assert!(side["participant_given"].as_str().unwrap() >= side["consent"]["at"].as_str().unwrap());
     display.key("space");
 
     // The preview: the set's preview of the first trial's (the practice
@@ -297,23 +307,32 @@ fn declining_consent_ends_the_session_declined_with_no_trial() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let (_, seen) = wait_event(&log, &mut child, 0, |e| onset(e, "consent", None));
+    wait_event(&log, &mut child, 0, |e| onset(e, "consent", None));
     // A click does nothing on the consent page; D declines.
     display.click(400.0, 300.0);
     display.key("d");
-    wait_event(&log, &mut child, seen, |e| e["event"] == "run_end");
     let (ok, stdout, stderr) = finish(child);
     assert!(ok, "{stdout}\n{stderr}");
     assert!(stdout.contains("consent declined"), "{stdout}");
     assert!(!stderr.contains("XDG_RUNTIME_DIR"), "{stderr}");
+    // Nothing is left but that it was declined: the sidecar (status, times,
+    // the declined consent) and the lock file; no field value, although
+    // --info gave one, no display, no event log, no trial file.
+    let mut left: Vec<String> = std::fs::read_dir(lab.data_dir())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    left.sort();
+    assert_eq!(left, ["sub-01_ses-1.json", "sub-01_ses-1.lock"]);
+    let text = std::fs::read_to_string(lab.file("01", 1, ".json")).unwrap();
     let side = sidecar(&lab, "01");
     assert_eq!(side["status"], "declined");
     assert_eq!(side["consent"]["agreed"], false);
-    assert!(csv_rows(&lab.file("01", 1, ".csv")).is_empty());
-    let log = events(&log);
-    assert!(log.iter().all(|e| !onset(e, "calibration", None)
-        && !onset(e, "stimulus", None)
-        && !onset(e, "instructions", None)));
+    assert!(side["ended"].is_string());
+    assert_eq!(side["participant"], serde_json::json!({}));
+    for personal in ["\"age\": 50", "adapter", "refresh_hz_source"] {
+        assert!(!text.contains(personal), "{personal} in {text}");
+    }
     // A declined session cannot be resumed.
     let out = display
         .texsearch()

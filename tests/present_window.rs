@@ -273,9 +273,18 @@ fn closing_the_window_mid_trial_keeps_the_session_resumable() {
     // Alt+F4: openbox asks the window to close (WM_DELETE_WINDOW).
     display.key("alt+F4");
     let output = finish(child);
-    let stdout = String::from_utf8_lossy(&output.stdout);
-    assert!(output.status.success(), "{stdout}");
-    assert!(stdout.contains("continue with --resume"), "{stdout}");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    // A session cut short is no success: the exit status says so, and the
+    // message how to go on.
+    assert!(!output.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("the window was closed mid-session after 1 trials"),
+        "{stderr}"
+    );
+    assert!(
+        stderr.contains("--subject 03 --session 1 --resume"),
+        "{stderr}"
+    );
     assert_eq!(sidecar(&lab, "03")["status"], "running");
     assert_eq!(csv_rows(&lab.file("03", 1, ".csv")).len(), 1);
 }

@@ -11,7 +11,7 @@ use crate::experiment::trial::SessionStatus;
 use crate::experiment::{Experiment, SubjectId};
 use crate::online::listener::Limits;
 use crate::online::ServeOptions;
-use crate::present::{self, RunOptions, RunOutcome, REFRESH_HZ_RANGE};
+use crate::present::{self, FieldsPrompt, PresentError, RunOptions, RunOutcome, REFRESH_HZ_RANGE};
 use crate::range::InRange;
 
 /// The session numbers `--session` takes.
@@ -89,10 +89,38 @@ pub struct RunRequest {
 pub struct RunPlan {
     /// The experiment file.
     pub experiment: PathBuf,
-    /// The presenter's options (participant information empty).
+    /// The presenter's options.
     pub options: RunOptions,
     /// The `--info` pairs; none on a resume, which keeps the stored ones.
     pub info: Vec<String>,
+}
+
+/// The terminal the participant fields are asked on: the experimenter's
+/// answers read from `input`, prompts and refusals written to `output`.
+/// Owned, because the prompt runs on a thread of its own while the window
+/// shows the session.
+pub struct PromptTerminal {
+    /// Where the answers are read.
+    pub input: Box<dyn BufRead + Send>,
+    /// Where the prompts go.
+    pub output: Box<dyn Write + Send>,
+}
+
+impl PromptTerminal {
+    /// The standard input and the standard error.
+    #[must_use]
+    pub fn stdio() -> PromptTerminal {
+        PromptTerminal {
+            input: Box::new(std::io::BufReader::new(std::io::stdin())),
+            output: Box::new(std::io::stderr()),
+        }
+    }
+}
+
+impl std::fmt::Debug for PromptTerminal {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("PromptTerminal")
+    }
 }
 
 impl RunRequest {
@@ -121,7 +149,6 @@ impl RunRequest {
                 monitor: self.monitor,
                 refresh_hz: self.refresh_hz,
                 frame_log: self.frame_log,
-                participant: Default::default(),
             },
             info: self.info,
         })
@@ -129,34 +156,75 @@ impl RunRequest {
 }
 
 /// Runs the planned session: reads the experiment, makes a missing
-/// built-in stimulus set, gathers the participant information (the fields
-/// not given asked on `terminal`, when there is one; none on a resume) and
-/// presents the session.
+/// built-in stimulus set and presents the session. The participant
+/// information is gathered after consent, when the window reaches the
+/// participant fields (the `--info` pairs, and the fields not given asked
+/// on `terminal`, when there is one); `--info` pairs are checked before
+/// the window opens, and without a terminal so is that every required
+/// field has one.
 ///
 /// # Errors
 /// The experiment, its stimuli or the participant information cannot be
-/// had, or the presenter failed ([`CommandError::Run`]).
+/// had, the presenter failed, or the window was closed mid-session
+/// ([`CommandError::Run`] with [`PresentError::ClosedMidSession`], which
+/// says how to resume).
 pub fn run(
     plan: RunPlan,
-    terminal: Option<(&mut dyn BufRead, &mut dyn Write)>,
+    terminal: Option<PromptTerminal>,
     report: Report<'_>,
 ) -> Result<RunOutcome, CommandError> {
     let experiment = Experiment::read(&plan.experiment)?;
     let stimuli = ensure_stimuli(&experiment, report)?;
-    let mut options = plan.options;
-    if !options.resume {
-        let fields = &experiment.definition.participant.fields;
-        options.participant = participant::gather(fields, &plan.info, terminal)?;
+    let options = plan.options;
+    let fields = experiment.definition.participant.fields.clone();
+    let given = participant::parse_pairs(&fields, &plan.info)?;
+    if terminal.is_none() && !options.resume {
+        participant::check_complete(&fields, &given)?;
     }
-    present::run_with_progress(&experiment, &stimuli, &options, &mut |p| {
-        report(Event::Trial(p));
-    })
-    .map_err(|source| CommandError::Run {
+    let pairs = plan.info.clone();
+    let prompt: FieldsPrompt = Box::new(move || {
+        let mut terminal = terminal;
+        let io = terminal.as_mut().map(|t| {
+            (
+                &mut *t.input as &mut dyn BufRead,
+                &mut *t.output as &mut dyn Write,
+            )
+        });
+        participant::gather(&fields, &pairs, io).map_err(|e| e.to_string())
+    });
+    let failed = |source| CommandError::Run {
         subject: options.subject.clone(),
         session: options.session,
         experiment: plan.experiment.clone(),
         source: Box::new(source),
-    })
+    };
+    let outcome =
+        present::run_with_progress(&experiment, &stimuli, &options, Some(prompt), &mut |p| {
+            report(Event::Trial(p));
+        })
+        .map_err(failed)?;
+    let mid_session = matches!(
+        outcome.status,
+        None | Some(SessionStatus::Running | SessionStatus::Interrupted)
+    );
+    if outcome.started && mid_session {
+        return Err(failed(PresentError::ClosedMidSession {
+            trials: outcome.trials_recorded,
+            csv: outcome.paths.csv.clone(),
+            resume: resume_command(&plan.experiment, &options),
+        }));
+    }
+    Ok(outcome)
+}
+
+/// The command line that resumes the session of `options`.
+fn resume_command(experiment: &std::path::Path, options: &RunOptions) -> String {
+    format!(
+        "texsearch run {} --subject {} --session {} --resume",
+        experiment.display(),
+        options.subject,
+        options.session
+    )
 }
 
 /// What to print after a run: how it ended and its timing.
@@ -239,7 +307,6 @@ mod tests {
         assert_eq!(o.monitor, Some(1));
         assert_eq!(o.refresh_hz, Some(59.94));
         assert_eq!(o.frame_log.as_deref(), Some(std::path::Path::new("f.log")));
-        assert!(o.participant.is_empty());
     }
 
     #[test]

@@ -24,6 +24,8 @@ pub(super) enum UserEvent {
     Presented,
     /// Drawing failed or the device was lost.
     RenderFailed(String),
+    /// The participant fields were answered (or why not).
+    Participant(Result<crate::experiment::participant::ParticipantInfo, String>),
 }
 
 /// Frames presented and not yet fed to the trial machine, in presentation

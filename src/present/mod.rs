@@ -37,7 +37,6 @@
 //!     monitor: None,
 //!     refresh_hz: None,
 //!     frame_log: None,
-//!     participant: Default::default(),
 //! };
 //! let outcome = run(&experiment, &stimuli, &options)?;
 //! println!("{:?}: {}", outcome.status, outcome.paths.csv.display());
@@ -53,7 +52,7 @@ pub mod screens;
 pub mod text;
 pub mod window;
 
-pub use window::{run, run_with_progress, RunOptions, RunOutcome, RunProgress};
+pub use window::{run, run_with_progress, FieldsPrompt, RunOptions, RunOutcome, RunProgress};
 
 /// The refresh rates a user may give for a monitor that reports none
 /// (`--refresh-hz`).
@@ -131,6 +130,20 @@ pub enum PresentError {
     /// The session files could not be created or written.
     #[error(transparent)]
     Session(#[from] SessionError),
+    /// The participant fields could not be had (the session stays
+    /// resumable; the fields are asked again).
+    #[error("participant information: {0}")]
+    Participant(String),
+    /// The window was closed before the session ended; it can be resumed.
+    #[error("the window was closed mid-session after {trials} trials of this run (recorded in {}); the session can be resumed with: {resume}", csv.display())]
+    ClosedMidSession {
+        /// Trials recorded in this run.
+        trials: usize,
+        /// The session's trial CSV.
+        csv: PathBuf,
+        /// The command that resumes it.
+        resume: String,
+    },
 }
 
 impl From<crate::experiment::open::OpenError> for PresentError {

@@ -392,6 +392,7 @@ impl Renderer {
             ],
             Screen::Feedback { text, .. } => vec![(text.clone(), None)],
             Screen::Break { .. } => vec![(self.words.break_text.clone(), None)],
+            Screen::ParticipantFields => vec![(self.words.participant_fields.clone(), None)],
             Screen::Preview { layout, image, .. } => {
                 let below = self
                     .stimuli
@@ -454,7 +455,10 @@ impl Renderer {
                         }
                     })
                 })?],
-            Screen::Consent { .. } | Screen::Feedback { .. } | Screen::Break { .. } => Vec::new(),
+            Screen::Consent { .. }
+            | Screen::ParticipantFields
+            | Screen::Feedback { .. }
+            | Screen::Break { .. } => Vec::new(),
         };
         for (text, top) in self.screen_texts(screen) {
             let key = format!("{top:?}|{text}");

@@ -48,7 +48,9 @@ use crate::experiment::participant::ParticipantInfo;
 use crate::experiment::schedule::SubjectId;
 use crate::experiment::session::{SessionError, SessionPaths, TimingSummary};
 use crate::experiment::texts::{Medium, ScreenTexts};
-use crate::experiment::trial::{Action, Event, Geometry, Key, Outcome, SessionStatus, TrialRecord};
+use crate::experiment::trial::{
+    Action, Event, Geometry, Key, Outcome, Screen, SessionStatus, TrialRecord,
+};
 use crate::experiment::Session;
 
 /// What `texsearch run` was asked to do.
@@ -70,10 +72,13 @@ pub struct RunOptions {
     pub refresh_hz: Option<f64>,
     /// Where to write every presented frame's time (a timing diagnostic).
     pub frame_log: Option<PathBuf>,
-    /// The participant information (validated by the caller), stored when
-    /// the session starts.
-    pub participant: ParticipantInfo,
 }
+
+/// Asks the participant fields when the session reaches them (after
+/// consent): run on a thread of its own while the window says that the
+/// experimenter asks a few questions; returns the validated values, or why
+/// there are none (the run then ends with that error, resumable).
+pub type FieldsPrompt = Box<dyn FnOnce() -> Result<ParticipantInfo, String> + Send>;
 
 /// What a run reports as it goes (the caller prints it, or not).
 #[derive(Debug, Clone, PartialEq)]
@@ -134,20 +139,24 @@ const ASSUMED_REFRESH_HZ: f64 = 60.0;
 
 /// Runs one subject's session of `experiment` with the stimulus set
 /// `stimuli` (both loaded by the caller) in a window. See the module
-/// documentation.
+/// documentation. Participant fields, when the experiment has them, are
+/// given empty (which only optional fields allow); see
+/// [`run_with_progress`].
 pub fn run(
     experiment: &Experiment,
     stimuli: &StimulusSet,
     options: &RunOptions,
 ) -> Result<RunOutcome, PresentError> {
-    run_with_progress(experiment, stimuli, options, &mut |_| {})
+    run_with_progress(experiment, stimuli, options, None, &mut |_| {})
 }
 
-/// [`run`], telling `progress` about every recorded trial.
+/// [`run`], asking the participant fields with `prompt` when the session
+/// reaches them, and telling `progress` about every recorded trial.
 pub fn run_with_progress(
     experiment: &Experiment,
     stimuli: &StimulusSet,
     options: &RunOptions,
+    prompt: Option<FieldsPrompt>,
     progress: &mut dyn FnMut(RunProgress),
 ) -> Result<RunOutcome, PresentError> {
     let (main, practice) = experiment.split_layouts(&stimuli.manifest)?;
@@ -185,6 +194,7 @@ pub fn run_with_progress(
         running: None,
         error: None,
         trials_recorded: 0,
+        prompt,
         progress,
     };
     let result = event_loop.run_app(&mut app);
@@ -310,6 +320,8 @@ struct App<'p> {
     running: Option<Running>,
     error: Option<PresentError>,
     trials_recorded: usize,
+    /// Asks the participant fields (taken when they are asked).
+    prompt: Option<FieldsPrompt>,
     progress: &'p mut dyn FnMut(RunProgress),
 }
 
@@ -496,7 +508,7 @@ impl App<'_> {
     fn open_session(&self, display: Display) -> Result<Session, PresentError> {
         match self
             .request()
-            .open::<PresentError>(display, || Ok(self.options.participant.clone()))?
+            .open::<PresentError>(display, || Ok(ParticipantInfo::new()))?
         {
             Opened::Running(session) => Ok(*session),
             // Only `OpenMode::Continue` finds a session over.
@@ -617,9 +629,11 @@ impl App<'_> {
         let Some(running) = &mut self.running else {
             return;
         };
+        let mut ask_fields = false;
         for action in actions {
             match action {
                 Action::Show(screen) => {
+                    ask_fields |= screen == Screen::ParticipantFields;
                     running.generation += 1;
                     running.screen_name = screen.name();
                     if let Some(commands) = &running.commands {
@@ -651,6 +665,59 @@ impl App<'_> {
                 }
                 Action::Log(_) => {}
             }
+        }
+        if ask_fields {
+            self.ask_fields();
+        }
+    }
+
+    /// Asks the participant fields on a thread of its own (the terminal
+    /// prompt blocks); the answer comes back as a [`UserEvent::Participant`].
+    /// Without a prompt the fields are given empty.
+    fn ask_fields(&mut self) {
+        let proxy = self.proxy.clone();
+        match self.prompt.take() {
+            Some(prompt) => {
+                let spawned = std::thread::Builder::new()
+                    .name("participant fields".into())
+                    .spawn(move || {
+                        let _ = proxy.send_event(UserEvent::Participant(prompt()));
+                    });
+                if let Err(e) = spawned {
+                    let _ = self.proxy.send_event(UserEvent::Participant(Err(format!(
+                        "starting the prompt: {e}"
+                    ))));
+                }
+            }
+            None => {
+                let _ = proxy.send_event(UserEvent::Participant(Ok(ParticipantInfo::new())));
+            }
+        }
+    }
+
+    /// The participant fields were answered: the session stores them and
+    /// goes on, or the run ends with why there are none.
+    fn fields_answered(
+        &mut self,
+        event_loop: &ActiveEventLoop,
+        answer: Result<ParticipantInfo, String>,
+    ) {
+        let Some(running) = &self.running else {
+            return;
+        };
+        let t_ns = running.clock.now_ns();
+        match answer {
+            Ok(info) => {
+                self.feed_frames(event_loop, t_ns);
+                let Some(running) = &mut self.running else {
+                    return;
+                };
+                match running.session.give_participant(info, t_ns) {
+                    Ok(actions) => self.carry_out(actions),
+                    Err(e) => self.fail(event_loop, e.into()),
+                }
+            }
+            Err(message) => self.fail(event_loop, PresentError::Participant(message)),
         }
     }
 
@@ -833,6 +900,7 @@ impl ApplicationHandler<UserEvent> for App<'_> {
         match event {
             UserEvent::Presented => self.feed_frames(event_loop, u64::MAX),
             UserEvent::RenderFailed(message) => self.fail(event_loop, PresentError::Gpu(message)),
+            UserEvent::Participant(answer) => self.fields_answered(event_loop, answer),
         }
     }
 
