@@ -509,31 +509,71 @@ async fn recruitment_ids_go_into_the_bids_participants_table_and_are_described()
     }
 }
 
+/// The shipped experiment with its three outcome links.
+fn shipped_with_links(layouts: usize) -> Study {
+    let study = Study::shipped(layouts);
+    let mut toml = std::fs::read_to_string(&study.experiment).unwrap();
+    toml.push_str(
+        "\n[online]\n\
+         completion_url = \"https://app.prolific.com/submissions/complete?cc=C1COMPLT\"\n\
+         decline_url = \"https://app.prolific.com/submissions/complete?cc=C2NOCONS\"\n\
+         screen_out_url = \"https://app.prolific.com/submissions/complete?cc=C3SCREEN\"\n",
+    );
+    std::fs::write(&study.experiment, toml).unwrap();
+    study
+}
+
+/// Every file name in `dir` (not recursing), sorted.
+fn names_in(dir: &std::path::Path) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    names
+}
+
 #[tokio::test]
-async fn the_shipped_experiment_asks_for_the_fields_and_a_declined_consent_records_nothing() {
-    let study = Study::shipped(4);
+async fn the_shipped_experiment_asks_for_the_fields_after_consent_and_validates_them() {
+    let study = shipped_with_links(4);
     let server = Server::start(&study, 0, 1);
     let (subject, token) = server.invitations[0].clone();
-    let open_with = |participant: Value| json!({"token": token, "tab": "tab1", "client": client_info(), "participant": participant});
-    // No values: the fields are asked for, nothing is created.
-    let (status, r) = open(&server, &token, "tab1").await;
+    // Consent comes first: no field is asked before the session opens.
+    let mut s = Script::open(&server, &token).await;
+    assert_eq!(s.id(), "consent-0");
+    let side = study.data_dir().join(format!("sub-{subject}_ses-1.json"));
+    let stored = || -> Value { serde_json::from_slice(&std::fs::read(&side).unwrap()).unwrap() };
     assert_eq!(
-        (status, r["error"].as_str()),
-        (422, Some("participant_fields")),
-        "{r}"
+        stored()["participant"],
+        json!({}),
+        "nothing personal before consent"
     );
-    let names: Vec<&str> = r["fields"]
+    let buttons: Vec<&str> = s.screen["view"]["buttons"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|b| b["key"].as_str().unwrap())
+        .collect();
+    assert_eq!(buttons, ["scroll_down", "agree", "decline"]);
+    s.send(vec![
+        s.frame(10.0),
+        json!({"k": "k", "t": 20.0, "key": "agree"}),
+    ])
+    .await;
+    // Then the fields, as a form the state machine asks for.
+    assert_eq!(s.id(), "participant-fields");
+    assert_eq!(s.screen["view"]["kind"], "form");
+    let names: Vec<&str> = s.screen["view"]["fields"]
         .as_array()
         .unwrap()
         .iter()
         .map(|f| f["name"].as_str().unwrap())
         .collect();
     assert_eq!(names, ["age", "sex", "handedness"]);
-    assert!(!study
-        .data_dir()
-        .join(format!("sub-{subject}_ses-1.json"))
-        .exists());
-    // Wrong values: refused with the field named, as --info refuses them.
+    assert!(stored()["consent"]["agreed"].as_bool().unwrap());
+    // Wrong values: refused with the field named, as --info refuses them;
+    // nothing stored, the form again.
+    let mut t = 30.0;
     for (values, words) in [
         (
             json!({"age": "12", "sex": "F", "handedness": "right"}),
@@ -552,40 +592,50 @@ async fn the_shipped_experiment_asks_for_the_fields_and_a_declined_consent_recor
             "shoe",
         ),
     ] {
-        let (status, r) = post(&server, "/api/open", &open_with(values)).await;
-        assert_eq!(
-            (status, r["error"].as_str()),
-            (422, Some("participant_fields")),
-            "{r}"
-        );
-        assert!(
-            r["message"].as_str().unwrap().contains(words),
-            "{words}: {r}"
-        );
+        let (status, r) = s
+            .send(vec![
+                s.frame(t),
+                json!({"k": "p", "t": t + 5.0, "values": values}),
+            ])
+            .await;
+        t += 10.0;
+        assert_eq!(status, 200, "{r}");
+        assert_eq!(s.id(), "participant-fields", "{r}");
+        let message = s.screen["view"]["message"].as_str().unwrap();
+        assert!(message.contains(words), "{words}: {message}");
+        assert_eq!(stored()["participant"], json!({}));
     }
-    let (status, r) = post(
-        &server,
-        "/api/open",
-        &open_with(json!({"age": "30", "sex": "F", "handedness": "left"})),
-    )
+    s.send(vec![
+        s.frame(t),
+        json!({"k": "p", "t": t + 5.0, "values": {"age": "30", "sex": "F", "handedness": "left"}}),
+    ])
     .await;
-    assert_eq!(status, 200, "{r}");
-    let mut s = Script {
-        server: &server,
-        token: token.clone(),
-        tab: "tab1".into(),
-        run: r["run"].as_str().unwrap().into(),
-        next: 0,
-        screen: r["screen"].clone(),
-    };
+    assert_eq!(s.id(), "instructions");
+    let sidecar = stored();
+    assert_eq!(
+        sidecar["participant"],
+        json!({"age": 30, "sex": "F", "handedness": "left"}),
+        "stored as --info stores them"
+    );
+    assert!(sidecar["participant_given"].is_string());
+    // The event log says when, never what.
+    let log = std::fs::read_to_string(
+        study
+            .data_dir()
+            .join(format!("sub-{subject}_ses-1_events.jsonl")),
+    )
+    .unwrap();
+    assert!(log.contains("\"participant_fields\""), "{log}");
+    assert!(!log.contains("left") && !log.contains("\"age\""), "{log}");
+}
+
+#[tokio::test]
+async fn a_declined_consent_leaves_only_its_status_and_is_sent_to_the_decline_link() {
+    let study = shipped_with_links(4);
+    let server = Server::start(&study, 0, 1);
+    let (subject, token) = server.invitations[0].clone();
+    let mut s = Script::open(&server, &token).await;
     assert_eq!(s.id(), "consent-0");
-    let buttons: Vec<&str> = s.screen["view"]["buttons"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|b| b["key"].as_str().unwrap())
-        .collect();
-    assert_eq!(buttons, ["scroll_down", "agree", "decline"]);
     let paragraphs = s.screen["view"]["paragraphs"].as_array().unwrap().len();
     s.send(vec![
         s.frame(10.0),
@@ -600,36 +650,143 @@ async fn the_shipped_experiment_asks_for_the_fields_and_a_declined_consent_recor
     let (status, r) = s
         .send(vec![
             s.frame(30.0),
+            down(35.0, 400.0, 300.0),
             json!({"k": "k", "t": 40.0, "key": "decline"}),
         ])
         .await;
     assert_eq!(status, 200, "{r}");
     assert_eq!(r["finished"], true);
     assert_eq!(s.id(), "end");
+    assert_eq!(
+        r["outcome_url"], "https://app.prolific.com/submissions/complete?cc=C2NOCONS",
+        "the decline link, never the completion link"
+    );
     let end = s.screen["view"]["paragraphs"][0].as_str().unwrap();
     assert!(end.contains("nothing was recorded"), "{end}");
-    let sidecar: Value = serde_json::from_slice(
-        &std::fs::read(study.data_dir().join(format!("sub-{subject}_ses-1.json"))).unwrap(),
-    )
-    .unwrap();
+    // The end page's frame is acknowledged and recorded nowhere.
+    s.send(vec![s.frame(50.0)]).await;
+
+    // Nothing was recorded: the sidecar keeps the status and the times.
+    let sub = format!("sub-{subject}_ses-1");
+    let session_files: Vec<String> = names_in(&study.data_dir())
+        .into_iter()
+        .filter(|n| n.starts_with("sub-"))
+        .collect();
+    assert_eq!(
+        session_files,
+        [format!("{sub}.json"), format!("{sub}.lock")]
+    );
+    let text = std::fs::read_to_string(study.data_dir().join(format!("{sub}.json"))).unwrap();
+    let sidecar: Value = serde_json::from_str(&text).unwrap();
     assert_eq!(sidecar["status"], "declined");
     assert_eq!(sidecar["consent"]["agreed"], false);
-    assert_eq!(
-        sidecar["participant"],
-        json!({"age": 30, "sex": "F", "handedness": "left"}),
-        "stored as --info stores them"
-    );
-    assert!(
-        column(&study.csv(&subject), "trial").is_empty(),
-        "no trial recorded"
-    );
-    // Reopening shows the end again and starts nothing.
+    assert!(sidecar["started"].is_string() && sidecar["ended"].is_string());
+    assert_eq!(sidecar["participant"], json!({}));
+    assert_eq!(sidecar["runs"], json!([]));
+    for personal in [
+        "user_agent",
+        "scripted test client",
+        "device_pixel_ratio",
+        "recruitment",
+    ] {
+        assert!(!text.contains(personal), "{personal} in {text}");
+    }
+    // The zip download holds the same: the declined sidecar, no more.
+    let bearer = format!("Bearer {ADMIN_TOKEN}");
+    let bytes = online_support::http_bytes(
+        &server.url("/admin/data.zip"),
+        &[("authorization", &bearer)],
+    )
+    .await;
+    let mut zip = zip::ZipArchive::new(std::io::Cursor::new(bytes)).unwrap();
+    let names: Vec<String> = (0..zip.len())
+        .map(|i| zip.by_index(i).unwrap().name().to_string())
+        .filter(|n| n.starts_with("sub-"))
+        .collect();
+    assert_eq!(names, [format!("{sub}.json")]);
+    let mut inside = String::new();
+    std::io::Read::read_to_string(
+        &mut zip.by_name(&format!("{sub}.json")).unwrap(),
+        &mut inside,
+    )
+    .unwrap();
+    assert_eq!(inside, text);
+    // Reopening shows the end again, with the decline link, and starts nothing.
     let (status, r) = open(&server, &token, "tab1").await;
     assert_eq!((status, r["finished"].as_bool()), (200, Some(true)), "{r}");
+    assert_eq!(
+        r["outcome_url"],
+        "https://app.prolific.com/submissions/complete?cc=C2NOCONS"
+    );
     assert!(r["screen"]["view"]["paragraphs"][0]
         .as_str()
         .unwrap()
         .contains("did not agree"));
+    // export bids and analyze leave the declined session out and say so.
+    let bids = study.dir.path().join("bids");
+    let export = texsearch(&[
+        "export".as_ref(),
+        "bids".as_ref(),
+        study.data_dir().as_os_str(),
+        bids.as_os_str(),
+    ]);
+    let said = String::from_utf8_lossy(&export.stderr).into_owned()
+        + &String::from_utf8_lossy(&export.stdout);
+    assert!(
+        !export.status.success(),
+        "no session left to export: {said}"
+    );
+    assert!(!bids.join("participants.tsv").exists());
+}
+
+#[tokio::test]
+async fn a_screen_too_small_is_sent_to_the_screen_out_link_and_an_abort_to_the_decline_link() {
+    let study = Study::new(
+        2,
+        "[online]\n\
+         completion_url = \"https://example.org/done\"\n\
+         decline_url = \"https://example.org/declined\"\n\
+         screen_out_url = \"https://example.org/screened-out\"\n",
+    );
+    let server = Server::start(&study, 0, 2);
+    let (_, small) = server.invitations[0].clone();
+    let mut client = client_info();
+    client["canvas_width_px"] = json!(200);
+    client["canvas_height_px"] = json!(150);
+    let (status, r) = post(
+        &server,
+        "/api/open",
+        &json!({"token": small, "tab": "tab1", "client": client}),
+    )
+    .await;
+    assert_eq!(
+        (status, r["error"].as_str()),
+        (422, Some("too_small")),
+        "{r}"
+    );
+    assert_eq!(r["link"], "https://example.org/screened-out");
+    assert!(!r.to_string().contains("example.org/done"), "{r}");
+
+    // Stopped from the pause page: aborted, the decline link.
+    let (_, token) = server.invitations[1].clone();
+    let mut s = Script::open(&server, &token).await;
+    assert_eq!(s.id(), "instructions");
+    let (_, r) = s
+        .send(vec![
+            s.frame(10.0),
+            json!({"k": "k", "t": 20.0, "key": "escape"}),
+        ])
+        .await;
+    assert_eq!(s.id(), "pause", "{r}");
+    assert!(r["outcome_url"].is_null(), "no link while it runs: {r}");
+    let (_, r) = s
+        .send(vec![
+            s.frame(30.0),
+            json!({"k": "k", "t": 40.0, "key": "quit"}),
+        ])
+        .await;
+    assert_eq!(r["finished"], true, "{r}");
+    assert_eq!(r["outcome_url"], "https://example.org/declined");
 }
 
 #[tokio::test]

@@ -75,20 +75,32 @@ async fn the_shipped_experiment_clicked_through_is_recorded_analysed_and_exports
     let (subject, token) = server.invitations[0].clone();
     open_start_page(&browser, &server, &token).await;
     browser.click_element("#start-button").await;
-    // A wrong value is refused with the field named; then the form again.
+    // Consent first, scrolled and agreed; nothing personal stored before it.
+    browser.wait_screen("consent-0").await;
+    assert_eq!(
+        sidecar(&study, &subject)["participant"],
+        serde_json::json!({})
+    );
+    browser
+        .click_element("button[data-key='scroll_down']")
+        .await;
+    browser.wait_screen("consent-1").await;
+    browser.click_element("button[data-key='agree']").await;
+    // Then the fields: a wrong value is refused with the field named; then
+    // the form again.
     give_age_12(&browser).await;
     let error = browser
         .js("return document.getElementById('fields-error').textContent;")
         .await;
     assert!(error.as_str().unwrap().starts_with("age"), "{error}");
+    assert_eq!(
+        sidecar(&study, &subject)["participant"],
+        serde_json::json!({})
+    );
     browser
         .fill_fields(&[("age", "23"), ("sex", "F"), ("handedness", "right")])
         .await;
-    browser.wait_screen("consent-0").await;
-    browser
-        .click_element("button[data-key='scroll_down']")
-        .await;
-    browser.wait_screen("consent-1").await;
+    browser.wait_screen("instructions").await;
     browser.answer_until("end").await;
     browser
         .wait_until(
@@ -600,6 +612,19 @@ async fn every_text_page_a_participant_meets_reads_at_seven_to_one_or_more() {
     open_start_page(&browser, &server, &token).await;
     check_legible(&browser, "start", &shots).await;
     browser.click_element("#start-button").await;
+    // Consent comes first, then the participant form.
+    let mut seen = std::collections::BTreeSet::new();
+    browser.wait_screen("consent-0").await;
+    browser
+        .wait_until(
+            "window.texsearch.framesOfScreen > 2",
+            "frames of the consent",
+            Duration::from_secs(15),
+        )
+        .await;
+    check_legible(&browser, "consent", &shots).await;
+    seen.insert("consent".to_string());
+    browser.click_element("button[data-key='agree']").await;
     browser
         .wait_until(
             "!!document.querySelector('#page input, #page select')",
@@ -613,9 +638,9 @@ async fn every_text_page_a_participant_meets_reads_at_seven_to_one_or_more() {
     browser
         .fill_fields(&[("age", "23"), ("sex", "F"), ("handedness", "right")])
         .await;
-    // Then every kind of screen of the session once: consent, the
+    browser.wait_screen("instructions").await;
+    // Then every other kind of screen of the session once: the
     // instructions, a target preview, practice feedback, a break, the end.
-    let mut seen = std::collections::BTreeSet::new();
     let deadline = std::time::Instant::now() + Duration::from_secs(240);
     loop {
         assert!(
@@ -661,4 +686,72 @@ async fn every_text_page_a_participant_meets_reads_at_seven_to_one_or_more() {
     }
     assert_eq!(seen.len(), 6, "{seen:?}");
     browser.close().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn declining_in_the_browser_leaves_only_the_status_and_never_shows_the_completion_link() {
+    let _one = BROWSER_LOCK.lock().await;
+    let study = Study::shipped(4);
+    let mut toml = std::fs::read_to_string(&study.experiment).unwrap();
+    toml.push_str(
+        "\n[online]\n\
+         completion_url = \"https://app.prolific.com/submissions/complete?cc=C1COMPLT\"\n\
+         decline_url = \"https://app.prolific.com/submissions/complete?cc=C2NOCONS\"\n",
+    );
+    std::fs::write(&study.experiment, toml).unwrap();
+    let server = Server::start(&study, 0, 1);
+    let browser = Browser::launch().await;
+    let (subject, token) = server.invitations[0].clone();
+    open_start_page(&browser, &server, &token).await;
+    browser.click_element("#start-button").await;
+    browser.wait_screen("consent-0").await;
+    browser.click_element("button[data-key='decline']").await;
+    browser.wait_screen("end").await;
+    browser
+        .wait_until(
+            "!!document.querySelector('#page a')",
+            "the end page's link",
+            Duration::from_secs(15),
+        )
+        .await;
+    let text = browser.js("return document.body.innerText;").await;
+    assert!(
+        text.as_str().unwrap().contains("nothing was recorded"),
+        "{text}"
+    );
+    let href = browser
+        .js("return document.querySelector('#page a').getAttribute('href');")
+        .await;
+    assert_eq!(
+        href, "https://app.prolific.com/submissions/complete?cc=C2NOCONS",
+        "the decline link, never the completion link"
+    );
+    assert_eq!(browser.js("return document.body.innerText.includes('C1COMPLT') || document.documentElement.outerHTML.includes('C1COMPLT');").await, false);
+    browser.close().await;
+    drop(server);
+    // "Nothing was recorded" is true: the sidecar says declined, and no
+    // other file of the session is left (but its lock).
+    let mut left: Vec<String> = std::fs::read_dir(study.data_dir())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with("sub-"))
+        .collect();
+    left.sort();
+    assert_eq!(
+        left,
+        [
+            format!("sub-{subject}_ses-1.json"),
+            format!("sub-{subject}_ses-1.lock")
+        ]
+    );
+    let s = sidecar(&study, &subject);
+    assert_eq!(s["status"], "declined");
+    assert_eq!(s["participant"], serde_json::json!({}));
+    assert_eq!(s["runs"], serde_json::json!([]));
+    let raw = std::fs::read_to_string(study.data_dir().join(format!("sub-{subject}_ses-1.json")))
+        .unwrap();
+    assert!(
+        !raw.contains("Chrome") && !raw.contains("user_agent"),
+        "{raw}"
+    );
 }

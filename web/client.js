@@ -42,9 +42,8 @@
     refreshHz: 60,
     lastFlush: 0,
     retryMs: 250,
-    completionUrl: null,
+    outcomeUrl: null,
     mismatchResets: 0,
-    participant: null, // the participant fields' values, once typed
   };
   // For tests and for the curious: what the client is doing.
   window.texsearch = state;
@@ -197,7 +196,6 @@
       let r;
       try {
         const body = { token: state.token, tab: state.tab, client: clientInfo() };
-        if (state.participant) body.participant = state.participant;
         r = await post("/api/open", body);
       } catch (e) {
         notice("No connection to the study server; trying again…");
@@ -210,10 +208,15 @@
         stop(r.json.message, "refused");
         return null;
       }
-      if (r.json.error === "participant_fields") {
-        // A new session: the fields the lab asks at the terminal, in a form.
-        state.participant = await askFields(r.json.fields || [], r.json.message);
-        continue;
+      if (r.json.error === "too_small") {
+        // Screened out: their own link when the study names one, never the
+        // completion link.
+        stop(r.json.message, "screened-out");
+        if (r.json.link) {
+          showLink(r.json.link);
+          setTimeout(() => location.assign(r.json.link), 3000);
+        }
+        return null;
       }
       if (r.json.error === "rate" || r.status >= 500) {
         await new Promise((resolve) => setTimeout(resolve, 1000));
@@ -224,70 +227,80 @@
     }
   }
 
-  // Shows the participant fields as a form and resolves with the values
-  // typed (validated by the server, which answers again when one is wrong).
-  function askFields(fields, message) {
-    return new Promise((resolve) => {
-      setState("fields");
-      textEl.replaceChildren();
-      const h = document.createElement("h1");
-      h.textContent = "About you";
-      textEl.appendChild(h);
-      if (message) {
-        const m = document.createElement("p");
-        m.className = "notice";
-        m.id = "fields-error";
-        m.textContent = message;
-        textEl.appendChild(m);
-      }
-      const inputs = {};
-      for (const f of fields) {
-        const row = document.createElement("p");
-        const label = document.createElement("label");
-        label.textContent = (f.description || f.name) + (f.required ? "" : " (optional)") + " ";
-        let input;
-        if (f.kind === "choice") {
-          input = document.createElement("select");
-          const none = document.createElement("option");
-          none.value = "";
-          none.textContent = "—";
-          input.appendChild(none);
-          for (const level of f.levels || []) {
-            const o = document.createElement("option");
-            o.value = level;
-            o.textContent = level;
-            input.appendChild(o);
-          }
-        } else {
-          input = document.createElement("input");
-          input.type = f.kind === "text" ? "text" : "number";
-          if (f.kind === "integer") input.step = "1";
-          if (f.kind === "number") input.step = "any";
-          if (f.min !== undefined && f.min !== null) input.min = String(f.min);
-          if (f.max !== undefined && f.max !== null) input.max = String(f.max);
-          if (f.kind === "text") input.maxLength = 200;
+  // The participant fields (the server's form screen, after consent): the
+  // values typed are sent as one event; the server validates them and
+  // answers with the next screen, or with this form again saying what was
+  // wrong.
+  function renderForm(view) {
+    textEl.replaceChildren();
+    const h = document.createElement("h1");
+    h.textContent = view.title || "About you";
+    textEl.appendChild(h);
+    if (view.message) {
+      const m = document.createElement("p");
+      m.className = "notice";
+      m.id = "fields-error";
+      m.textContent = view.message;
+      textEl.appendChild(m);
+    }
+    const inputs = {};
+    for (const f of view.fields || []) {
+      const row = document.createElement("p");
+      const label = document.createElement("label");
+      label.textContent = (f.description || f.name) + (f.required ? "" : " (optional)") + " ";
+      let input;
+      if (f.kind === "choice") {
+        input = document.createElement("select");
+        const none = document.createElement("option");
+        none.value = "";
+        none.textContent = "—";
+        input.appendChild(none);
+        for (const level of f.levels || []) {
+          const o = document.createElement("option");
+          o.value = level;
+          o.textContent = level;
+          input.appendChild(o);
         }
-        input.name = f.name;
-        input.id = "field-" + f.name;
-        const kept = state.participant && state.participant[f.name];
-        if (kept) input.value = kept;
-        inputs[f.name] = input;
-        label.appendChild(input);
-        row.appendChild(label);
-        textEl.appendChild(row);
+      } else {
+        input = document.createElement("input");
+        input.type = f.kind === "text" ? "text" : "number";
+        if (f.kind === "integer") input.step = "1";
+        if (f.kind === "number") input.step = "any";
+        if (f.min !== undefined && f.min !== null) input.min = String(f.min);
+        if (f.max !== undefined && f.max !== null) input.max = String(f.max);
+        if (f.kind === "text") input.maxLength = 200;
       }
-      const go = document.createElement("button");
-      go.type = "button";
-      go.id = "fields-submit";
-      go.textContent = "Continue";
-      go.addEventListener("click", () => {
-        const values = {};
-        for (const [name, input] of Object.entries(inputs)) values[name] = input.value;
-        resolve(values);
-      }, { once: true });
-      textEl.appendChild(go);
-      show("text");
-    });
+      input.name = f.name;
+      input.id = "field-" + f.name;
+      const kept = state.typed && state.typed[f.name];
+      if (kept) input.value = kept;
+      inputs[f.name] = input;
+      label.appendChild(input);
+      row.appendChild(label);
+      textEl.appendChild(row);
+    }
+    const go = document.createElement("button");
+    go.type = "button";
+    go.id = "fields-submit";
+    go.textContent = "Continue";
+    go.addEventListener("click", (e) => {
+      const values = {};
+      for (const [name, input] of Object.entries(inputs)) values[name] = input.value;
+      // Kept in memory only, to fill the form again when a value is refused.
+      state.typed = values;
+      if (!state.run || state.finished) return;
+      push({ k: "p", t: e.timeStamp, values });
+      flush();
+    }, { once: true });
+    textEl.appendChild(go);
+  }
+
+  function showLink(url) {
+    const a = document.createElement("a");
+    a.href = url;
+    a.textContent = "Continue";
+    a.rel = "noreferrer";
+    textEl.appendChild(a);
   }
 
   function begin(open) {
@@ -296,7 +309,7 @@
     state.first = open.next_seq;
     state.nextSeq = open.next_seq;
     state.events = [];
-    state.completionUrl = open.completion_url;
+    state.outcomeUrl = open.outcome_url;
     state.finished = open.finished;
     state.endSeq = null;
     adopt(open.screen, open.next_seq);
@@ -402,13 +415,7 @@
       }
       textEl.appendChild(row);
     }
-    if (view.link) {
-      const a = document.createElement("a");
-      a.href = view.link;
-      a.textContent = "Continue";
-      a.rel = "noreferrer";
-      textEl.appendChild(a);
-    }
+    if (view.link) showLink(view.link);
   }
 
   function grey(v) {
@@ -433,9 +440,13 @@
       if (bitmap) ctx.drawImage(bitmap, r.x_px, r.y_px, r.width_px, r.height_px);
     }
     if (state.drawnKey !== message.n + ":" + message.id) {
-      if (view.kind === "text" || view.kind === "image" || view.kind === "end") {
+      if (view.kind === "form") {
+        renderForm(view);
+        show("text");
+        canvas.style.cursor = "default";
+      } else if (view.kind === "text" || view.kind === "image" || view.kind === "end") {
         const v = Object.assign({}, view);
-        if (view.kind === "end" && state.completionUrl) v.link = state.completionUrl;
+        if (view.kind === "end" && state.outcomeUrl) v.link = state.outcomeUrl;
         renderText(v);
         show("text");
         canvas.style.cursor = "default";
@@ -575,6 +586,8 @@
 
   function onKeyDown(e) {
     if (!state.run || !state.screen || state.finished || e.repeat) return;
+    // The form takes its own keys (typing a or d is no answer to consent).
+    if (state.screen.view.kind === "form") return;
     const name = keyName(e);
     if (name !== "other") e.preventDefault();
     sendKey(name, e.timeStamp);
@@ -635,6 +648,7 @@
       savePending();
       reconcile(r.json.screen, r.json.acked);
       const endAcked = state.endSeq !== null && r.json.acked > state.endSeq;
+      if (r.json.finished) state.outcomeUrl = r.json.outcome_url;
       if (r.json.finished && !state.finished && state.events.length === 0 && endAcked) finish(r.json);
       if (state.events.length > MAX_BATCH) flush();
       return;
@@ -675,7 +689,7 @@
     if (document.fullscreenElement && document.exitFullscreen) {
       document.exitFullscreen().catch(() => {});
     }
-    const url = answer.completion_url;
+    const url = answer.outcome_url;
     if (url) setTimeout(() => location.assign(url), 3000);
   }
 

@@ -243,11 +243,56 @@ pub struct OnlineSettings {
     /// Record the recruitment parameters as SHA-256 hashes instead of as given.
     pub hash_id_params: bool,
     /// Where a participant is sent after the last trial (e.g. Prolific's
-    /// completion link); none: the end screen stays.
+    /// completion link); none: the end screen stays. Only a complete
+    /// session is sent there.
     pub completion_url: Option<String>,
+    /// Where a participant who declines consent, or stops the study from
+    /// its pause page, is sent (e.g. a Prolific completion code for
+    /// returns); none: a page says what happened.
+    pub decline_url: Option<String>,
+    /// Where a participant whose screen is too small for the stimuli is
+    /// sent (e.g. a Prolific screen-out code); none: a page says what
+    /// happened.
+    pub screen_out_url: Option<String>,
     /// Whether the open enrolment link (`/join`) assigns subject numbers;
     /// without it only per-participant links work.
     pub open_enrolment: bool,
+}
+
+/// The longest outcome link accepted (`completion_url`, `decline_url`,
+/// `screen_out_url`).
+pub const MAX_URL_CHARS: usize = 2048;
+
+/// Whether `url` may be an outcome link: http(s), bounded, one line.
+fn is_outcome_url(url: &str) -> bool {
+    (url.starts_with("https://") || url.starts_with("http://"))
+        && url.chars().count() <= MAX_URL_CHARS
+        && !url.chars().any(|c| c.is_control() || c.is_whitespace())
+}
+
+/// How an online participant's visit ended, for the link they are sent to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OnlineOutcome {
+    /// Every trial recorded.
+    Complete,
+    /// Consent declined, or the study stopped from its pause page.
+    Declined,
+    /// The screen is too small for the stimuli.
+    ScreenedOut,
+}
+
+impl OnlineSettings {
+    /// The link a participant whose visit ended `outcome` is sent to: the
+    /// completion link only for a complete session, each other outcome its
+    /// own link, or none (the page then says what happened).
+    #[must_use]
+    pub fn outcome_url(&self, outcome: OnlineOutcome) -> Option<&str> {
+        match outcome {
+            OnlineOutcome::Complete => self.completion_url.as_deref(),
+            OnlineOutcome::Declined => self.decline_url.as_deref(),
+            OnlineOutcome::ScreenedOut => self.screen_out_url.as_deref(),
+        }
+    }
 }
 
 /// How conditions are assigned to a subject's layouts.
@@ -807,12 +852,16 @@ impl Experiment {
                 format!("{bad:?}: expected 1 to 64 letters, digits or '_'"),
             ));
         }
-        if let Some(url) = &o.completion_url {
-            if !(url.starts_with("https://") || url.starts_with("http://")) || url.len() > 2048 {
+        for (key, url) in [
+            ("online.completion_url", &o.completion_url),
+            ("online.decline_url", &o.decline_url),
+            ("online.screen_out_url", &o.screen_out_url),
+        ] {
+            if let Some(url) = url.as_deref().filter(|u| !is_outcome_url(u)) {
                 return Err(invalid(
-                    "online.completion_url",
+                    key,
                     format!(
-                        "{url:?}: expected an http:// or https:// URL of at most 2048 characters"
+                        "{url:?}: expected an http:// or https:// URL of at most {MAX_URL_CHARS} characters"
                     ),
                 ));
             }

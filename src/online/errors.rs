@@ -139,6 +139,7 @@ impl IntoResponse for ApiError {
             message,
             next_seq,
             fields,
+            link: None,
         };
         (status, Json(body)).into_response()
     }

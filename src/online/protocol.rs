@@ -86,10 +86,6 @@ pub struct OpenRequest {
     pub tab: String,
     /// The browser and display.
     pub client: ClientInfo,
-    /// The participant fields' values as typed into the form (by field
-    /// name; empty: not given), for a session not started yet.
-    #[serde(default)]
-    pub participant: Option<BTreeMap<String, String>>,
 }
 
 /// How the client draws things that are not pictures.
@@ -147,6 +143,18 @@ pub enum View {
         /// Image file of the stimulus set.
         image: String,
     },
+    /// The participant fields as a form (after consent): the page sends
+    /// the values typed as a [`ClientEvent::Fields`] event.
+    Form {
+        /// Its heading.
+        title: String,
+        /// The experiment's `[participant] fields`.
+        fields: Vec<crate::experiment::definition::ParticipantField>,
+        /// What was wrong with the values sent last (absent on the first
+        /// ask).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        message: Option<String>,
+    },
     /// The end of the session.
     End {
         /// Paragraphs.
@@ -203,8 +211,13 @@ pub struct OpenResponse {
     pub next_seq: u64,
     /// Whether the session is over.
     pub finished: bool,
-    /// Where to send the participant once finished.
-    pub completion_url: Option<String>,
+    /// Where to send the participant now that the session is over: the
+    /// completion link only when it is complete, the decline link when it
+    /// was declined or stopped ([`OnlineSettings::outcome_url`]); absent
+    /// while it runs or when the experiment names no such link.
+    ///
+    /// [`OnlineSettings::outcome_url`]: crate::experiment::definition::OnlineSettings::outcome_url
+    pub outcome_url: Option<String>,
 }
 
 /// One event of the stream.
@@ -249,6 +262,16 @@ pub enum ClientEvent {
         /// Which key, in the trial machine's words.
         key: Key,
     },
+    /// The participant fields' form was sent: the values as typed, by
+    /// field name (empty: not given). They go to the session sidecar only,
+    /// never to the event log.
+    #[serde(rename = "p")]
+    Fields {
+        /// Event time, ms.
+        t: f64,
+        /// The values.
+        values: BTreeMap<String, String>,
+    },
 }
 
 impl ClientEvent {
@@ -259,7 +282,8 @@ impl ClientEvent {
             ClientEvent::Frame { t, .. }
             | ClientEvent::Move { t, .. }
             | ClientEvent::Down { t, .. }
-            | ClientEvent::Key { t, .. } => t,
+            | ClientEvent::Key { t, .. }
+            | ClientEvent::Fields { t, .. } => t,
         }
     }
 }
@@ -289,8 +313,13 @@ pub struct EventsResponse {
     pub screen: ScreenMessage,
     /// Whether the session is over.
     pub finished: bool,
-    /// Where to send the participant once finished.
-    pub completion_url: Option<String>,
+    /// Where to send the participant now that the session is over: the
+    /// completion link only when it is complete, the decline link when it
+    /// was declined or stopped ([`OnlineSettings::outcome_url`]); absent
+    /// while it runs or when the experiment names no such link.
+    ///
+    /// [`OnlineSettings::outcome_url`]: crate::experiment::definition::OnlineSettings::outcome_url
+    pub outcome_url: Option<String>,
 }
 
 /// An error the server answers with (and its HTTP status).
@@ -298,17 +327,20 @@ pub struct EventsResponse {
 pub struct ErrorBody {
     /// A stable code the client acts on: `bad_request`, `unknown_token`,
     /// `other_tab`, `run_gone`, `gap`, `rate`, `too_small`, `closed`,
-    /// `participant_fields` (ask for them, then open again), `server`.
+    /// `server`.
     pub error: String,
     /// A sentence for people.
     pub message: String,
     /// For `gap`: the next event number expected.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub next_seq: Option<u64>,
-    /// For `participant_fields`: the fields to ask for before the session
-    /// starts (the experiment's `[participant] fields`).
+    /// For `participant_fields`: the experiment's `[participant] fields`.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub fields: Vec<crate::experiment::definition::ParticipantField>,
+    /// For `too_small`: where to send the participant (the experiment's
+    /// `screen_out_url`), when it names one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub link: Option<String>,
 }
 
 /// Why a request was refused before anything was applied.
@@ -348,8 +380,9 @@ pub fn check_id(field: &'static str, value: &str) -> Result<(), InvalidRequest> 
     Ok(())
 }
 
-/// Checks the participant values sent with `open`: at most as many as
-/// the experiment can have fields, names and values bounded.
+/// Checks the participant values of a [`ClientEvent::Fields`] event: at
+/// most as many as the experiment can have fields, names and values
+/// bounded.
 pub fn check_participant(values: &BTreeMap<String, String>) -> Result<(), InvalidRequest> {
     let field = |message: &str| InvalidRequest::Field {
         field: "participant",
@@ -462,6 +495,10 @@ pub fn validate_batch(
                 }
             }
             ClientEvent::Key { .. } => check_input_time(&mut s, t).map_err(bad)?,
+            ClientEvent::Fields { values, .. } => {
+                check_input_time(&mut s, t).map_err(bad)?;
+                check_participant(values).map_err(|e| bad(e.to_string()))?;
+            }
         }
     }
     Ok(s)

@@ -18,9 +18,16 @@
 //!   the client had to anticipate (the stimulus after an accepted
 //!   calibration click), flags the trial under way `client-mismatch`.
 //!
+//! - The participant fields' form sends the values typed as one event;
+//!   they are validated as the lab's `--info` values are
+//!   ([`parse_form`]) and given to the session
+//!   ([`Session::give_participant`]), or the form is asked again with what
+//!   was wrong.
+//!
 //! Every screen of [`crate::experiment::trial::Screen`] has its view here
 //! ([`view_of`]): consent (paragraphs from the scrolled-to one, agree,
-//! decline and scroll buttons sending the lab's keys), instructions, the
+//! decline and scroll buttons sending the lab's keys), the participant
+//! fields' form, instructions, the
 //! target preview (the manifest's `target_preview` image, or the
 //! experiment's own `[preview] image` from the server's
 //! `/preview-image`), calibration,
@@ -35,9 +42,11 @@ use serde_json::json;
 use super::protocol::{
     ms_to_ns, Button, ClientEvent, ClientInfo, InvalidRequest, ScreenMessage, StreamState, View,
 };
-use crate::experiment::definition::Experiment;
-use crate::experiment::definition::StimulusSet;
+use crate::experiment::definition::{
+    Experiment, OnlineOutcome, OnlineSettings, ParticipantField, StimulusSet,
+};
 use crate::experiment::flow::paragraphs;
+use crate::experiment::participant::{form_message, parse_form};
 use crate::experiment::session::SessionError;
 use crate::experiment::texts::{Medium, ScreenTexts};
 use crate::experiment::trial::{Action, Event, Key, Screen, SessionStatus};
@@ -54,6 +63,8 @@ pub struct Pages {
     break_text: Vec<String>,
     pause: Vec<String>,
     texts: ScreenTexts,
+    /// The experiment's participant fields, for the form.
+    fields: Vec<ParticipantField>,
     /// The target preview image file of each layout the manifest gives one.
     previews: BTreeMap<String, String>,
     /// Where the experiment's own preview image is fetched, when it names one.
@@ -72,6 +83,7 @@ impl Pages {
             break_text: paragraphs(&texts.break_text),
             pause: paragraphs(&texts.pause),
             texts,
+            fields: experiment.definition.participant.fields.clone(),
             previews: stimuli
                 .manifest
                 .layouts
@@ -130,6 +142,8 @@ pub struct Replay {
     applied: u64,
     finished: Option<SessionStatus>,
     mismatches: u32,
+    /// What was wrong with the participant values sent last.
+    form_error: Option<String>,
 }
 
 impl Replay {
@@ -151,6 +165,7 @@ impl Replay {
             applied: 0,
             finished: None,
             mismatches: 0,
+            form_error: None,
         };
         replay.take(actions, false);
         Ok(replay)
@@ -195,6 +210,14 @@ impl Replay {
     #[must_use]
     pub fn finished(&self) -> Option<SessionStatus> {
         self.finished
+    }
+
+    /// Where the participant is sent now: the link of how the session
+    /// ended ([`OnlineSettings::outcome_url`]; an aborted session as a
+    /// declined one), none while it runs.
+    #[must_use]
+    pub fn outcome_url(&self, online: &OnlineSettings) -> Option<String> {
+        outcome_url(online, self.finished)
     }
 
     /// Frames that disagreed with the replay so far in this run.
@@ -265,10 +288,40 @@ impl Replay {
                 key,
                 t_ns: ms_to_ns(t),
             },
+            ClientEvent::Fields { t, ref values } => return self.fields(t, values),
         };
         let is_click = matches!(event, ClientEvent::Down { .. });
         let actions = self.session.handle(machine_event)?;
         self.take(actions, is_click);
+        Ok(())
+    }
+
+    /// The participant fields' form was sent at `t_ms`: the values, when
+    /// they fit the fields, go to the session (which moves on); otherwise
+    /// the form is asked again saying what was wrong. Ignored on any other
+    /// screen (a resend after the session moved on).
+    fn fields(&mut self, t_ms: f64, values: &BTreeMap<String, String>) -> Result<(), ReplayError> {
+        if !self.session.awaits_participant() {
+            return Ok(());
+        }
+        let given =
+            parse_form(self.session.participant_fields(), values).and_then(|info| {
+                match self.session.give_participant(info, ms_to_ns(t_ms)) {
+                    Ok(actions) => Ok(Ok(actions)),
+                    Err(SessionError::Participant(e)) => Err(e),
+                    Err(e) => Ok(Err(e)),
+                }
+            });
+        match given {
+            Ok(actions) => {
+                self.form_error = None;
+                self.take(actions?, false);
+            }
+            Err(e) => {
+                self.form_error = Some(form_message(&e));
+                self.take(vec![Action::Show(Screen::ParticipantFields)], false);
+            }
+        }
         Ok(())
     }
 
@@ -331,10 +384,14 @@ impl Replay {
             Screen::Calibration { trial } => self.on_accept(n, *trial),
             _ => None,
         };
-        ScreenMessage {
+        let mut message = ScreenMessage {
             on_accept,
             ..screen_message(n, screen, &self.pages, self.finished)
+        };
+        if let View::Form { message: error, .. } = &mut message.view {
+            error.clone_from(&self.form_error);
         }
+        message
     }
 
     /// The stimulus an accepted click on calibration screen `n` of `trial`
@@ -358,12 +415,26 @@ impl Replay {
     }
 }
 
+/// The link for a session that ended `finished` (none while it runs): the
+/// completion link only for a complete session; a declined or stopped
+/// (aborted) one gets the decline link.
+#[must_use]
+pub fn outcome_url(online: &OnlineSettings, finished: Option<SessionStatus>) -> Option<String> {
+    let outcome = match finished? {
+        SessionStatus::Complete => OnlineOutcome::Complete,
+        SessionStatus::Declined | SessionStatus::Aborted => OnlineOutcome::Declined,
+        SessionStatus::Running | SessionStatus::Interrupted => return None,
+    };
+    online.outcome_url(outcome).map(str::to_string)
+}
+
 /// The id the client echoes for a screen: unique among the screens a run
 /// can ask for in a row, so a frame says which one it drew.
 #[must_use]
 pub fn screen_id(screen: &Screen) -> String {
     match screen {
         Screen::Consent { paragraph } => format!("consent-{paragraph}"),
+        Screen::ParticipantFields => "participant-fields".into(),
         Screen::Instructions => "instructions".into(),
         Screen::Preview {
             trial: Some(trial), ..
@@ -429,6 +500,11 @@ pub fn view_of(screen: &Screen, pages: &Pages, finished: Option<SessionStatus>) 
                 buttons,
             }
         }
+        Screen::ParticipantFields => View::Form {
+            title: pages.texts.participant_fields.clone(),
+            fields: pages.fields.clone(),
+            message: None,
+        },
         Screen::Instructions => text(None, pages.instructions.clone()),
         Screen::Preview { layout, image, .. } => View::Image {
             image: match (image, layout) {

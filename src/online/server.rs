@@ -40,11 +40,11 @@ use super::protocol::{
     OpenRequest, OpenResponse, MAX_BODY_BYTES, MAX_EVENTS_PER_BATCH,
 };
 use super::registry::{new_token, Participant, Registry};
-use super::replay::{screen_message, Pages, Replay, ReplayError};
+use super::replay::{outcome_url, screen_message, Pages, Replay, ReplayError};
 use super::OnlineError;
-use crate::experiment::definition::{Experiment, PreviewShow, StimulusSet};
+use crate::experiment::definition::{Experiment, OnlineOutcome, PreviewShow, StimulusSet};
 use crate::experiment::open::{Display, OpenError, OpenMode, Opened, RunRequest};
-use crate::experiment::participant::{check_complete, parse_pairs, InfoError, ParticipantInfo};
+use crate::experiment::participant::ParticipantInfo;
 use crate::experiment::session::format::{SessionFile, SessionFileName};
 use crate::experiment::session::Sidecar;
 use crate::experiment::trial::Screen;
@@ -487,41 +487,6 @@ async fn preview_image(State(app): State<Arc<App>>) -> Result<Response, ApiError
     Ok(png(bytes))
 }
 
-/// The participant values of a new session, validated as `--info` values
-/// are: `None` with the answer asking for them when they are missing or
-/// wrong.
-fn participant_values(app: &App, request: &OpenRequest) -> Result<ParticipantInfo, ApiError> {
-    let fields = &app.experiment.definition.participant.fields;
-    if fields.is_empty() {
-        return Ok(ParticipantInfo::new());
-    }
-    let ask = |message: String| ApiError::ParticipantFields {
-        message,
-        fields: fields.clone(),
-    };
-    let Some(values) = &request.participant else {
-        return Err(ask(String::new()));
-    };
-    let pairs: Vec<String> = values
-        .iter()
-        .filter(|(_, v)| !v.trim().is_empty())
-        .map(|(k, v)| format!("{k}={}", v.trim()))
-        .collect();
-    let info = parse_pairs(fields, &pairs).map_err(|e| ask(info_message(&e)))?;
-    check_complete(fields, &info).map_err(|e| ask(info_message(&e)))?;
-    Ok(info)
-}
-
-/// An [`InfoError`] worded for the form rather than the command line.
-fn info_message(e: &InfoError) -> String {
-    match e {
-        InfoError::Missing(name) => format!("{name}: please give a value"),
-        InfoError::UnknownField { name, .. } => format!("{name}: not a field of this study"),
-        InfoError::Invalid { name, message } => format!("{name}: {message}"),
-        other => other.to_string(),
-    }
-}
-
 fn parse_body<T: DeserializeOwned>(body: &Bytes) -> Result<T, ApiError> {
     serde_json::from_slice(body).map_err(|e| ApiError::BadRequest(format!("request body: {e}")))
 }
@@ -597,15 +562,32 @@ async fn open(State(app): State<Arc<App>>, body: Bytes) -> Result<Response, ApiE
     let request: OpenRequest = parse_body(&body)?;
     check_id("token", &request.token)
         .and_then(|()| check_id("tab", &request.tab))
-        .and_then(|()| request.client.check())
-        .and_then(|()| {
-            request
-                .participant
-                .as_ref()
-                .map_or(Ok(()), super::protocol::check_participant)
-        })?;
+        .and_then(|()| request.client.check())?;
     let live = live(&app, &request.token)?;
-    tokio::task::spawn_blocking(move || open_blocking(&app, &live, &request)).await?
+    let app2 = app.clone();
+    match tokio::task::spawn_blocking(move || open_blocking(&app2, &live, &request)).await? {
+        Err(e @ ApiError::TooSmall(_)) => Ok(screened_out(&app, &e)),
+        other => other,
+    }
+}
+
+/// The refusal of a screen too small for the stimuli, with the
+/// experiment's `screen_out_url` for the page to send the participant to
+/// (never the completion link).
+fn screened_out(app: &App, e: &ApiError) -> Response {
+    let body = super::protocol::ErrorBody {
+        error: "too_small".into(),
+        message: e.to_string(),
+        next_seq: None,
+        fields: Vec::new(),
+        link: app
+            .experiment
+            .definition
+            .online
+            .outcome_url(OnlineOutcome::ScreenedOut)
+            .map(str::to_string),
+    };
+    (axum::http::StatusCode::UNPROCESSABLE_ENTITY, Json(body)).into_response()
 }
 
 fn open_blocking(
@@ -667,7 +649,9 @@ fn open_blocking(
         refresh_hz: c.refresh_hz,
         facts: Replay::display_record(c, &recruitment),
     };
-    let session = match run.open(display, || participant_values(app, request))? {
+    // Nothing personal before consent: the participant fields are asked
+    // on their own screen after it, and sent as an event.
+    let session = match run.open(display, || Ok::<_, ApiError>(ParticipantInfo::new()))? {
         Opened::Running(session) => *session,
         Opened::Over(status) => {
             return Ok(Json(OpenResponse {
@@ -679,7 +663,7 @@ fn open_blocking(
                 images: Vec::new(),
                 next_seq: 0,
                 finished: true,
-                completion_url: d.online.completion_url.clone(),
+                outcome_url: outcome_url(&d.online, Some(status)),
             })
             .into_response())
         }
@@ -697,7 +681,7 @@ fn open_blocking(
         images: preload_images(app, replay.session().sidecar()),
         next_seq: replay.next_seq(),
         finished: replay.finished().is_some(),
-        completion_url: d.online.completion_url.clone(),
+        outcome_url: replay.outcome_url(&d.online),
     };
     live.run = Some(ActiveRun { key, replay });
     Ok(Json(response).into_response())
@@ -770,7 +754,7 @@ fn events_blocking(
                 acked,
                 screen: run.replay.screen().clone(),
                 finished: run.replay.finished().is_some(),
-                completion_url: app.experiment.definition.online.completion_url.clone(),
+                outcome_url: run.replay.outcome_url(&app.experiment.definition.online),
             };
             live.tab = Some((request.tab.clone(), Instant::now()));
             Ok(Json(response).into_response())

@@ -462,7 +462,7 @@ impl Browser {
     /// Fills the participant form (waits for it) and submits it.
     pub async fn fill_fields(&self, values: &[(&str, &str)]) {
         self.wait_until(
-            "document.body.dataset.state === 'fields' && !!document.getElementById('fields-submit')",
+            "!!window.texsearch.screen && window.texsearch.screen.view.kind === 'form' && !!document.getElementById('fields-submit')",
             "the participant form",
             Duration::from_secs(20),
         )
