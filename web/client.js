@@ -497,9 +497,14 @@
     // Once the end is acknowledged nothing more is recorded.
     if (state.finished) return;
     // The end screen's first frame is its onset; the session ends on this
-    // page once the server has that frame.
-    if (state.screen.view.kind === "end" && state.endSeq === null) state.endSeq = state.nextSeq;
-    push({ k: "f", t, n: state.screen.n, s: state.screen.id });
+    // page once the server has that frame. Later frames of the end screen
+    // are not recorded: on a slow connection they would arrive faster than
+    // they are acknowledged, and the page would never see an empty queue.
+    const endOnset = state.screen.view.kind === "end" && state.endSeq === null;
+    if (endOnset) state.endSeq = state.nextSeq;
+    if (state.screen.view.kind !== "end" || endOnset) {
+      push({ k: "f", t, n: state.screen.n, s: state.screen.id });
+    }
     if (performance.now() - state.lastFlush >= FLUSH_MS) flush();
   }
 
