@@ -316,14 +316,34 @@ fn declining_consent_ends_the_session_declined_with_no_trial() {
     assert!(stdout.contains("consent declined"), "{stdout}");
     assert!(!stderr.contains("XDG_RUNTIME_DIR"), "{stderr}");
     // Nothing is left but that it was declined: the sidecar (status, times,
-    // the declined consent) and the lock file; no field value, although
-    // --info gave one, no display, no event log, no trial file.
+    // the declined consent), the lock file and the subject number's line in
+    // the data folder's ledger; no field value, although --info gave one,
+    // no display, no event log, no trial file.
     let mut left: Vec<String> = std::fs::read_dir(lab.data_dir())
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
         .collect();
     left.sort();
-    assert_eq!(left, ["sub-01_ses-1.json", "sub-01_ses-1.lock"]);
+    assert_eq!(
+        left,
+        [
+            "sub-01_ses-1.json",
+            "sub-01_ses-1.lock",
+            "subjects.lock",
+            "subjects.tsv"
+        ]
+    );
+    // The ledger's line: the id, its number, that a lab subject holds it
+    // under that id, and when — no field value.
+    let ledger = std::fs::read_to_string(lab.data_dir().join("subjects.tsv")).unwrap();
+    let lines: Vec<Vec<&str>> = ledger
+        .lines()
+        .skip(1)
+        .map(|l| l.split('\t').collect())
+        .collect();
+    assert_eq!(lines.len(), 1, "{ledger}");
+    assert_eq!(lines[0][..4], ["01", "1", "lab", "01"], "{ledger}");
+    assert_eq!(lines[0].len(), 5, "{ledger}");
     let text = std::fs::read_to_string(lab.file("01", 1, ".json")).unwrap();
     let side = sidecar(&lab, "01");
     assert_eq!(side["status"], "declined");
@@ -453,7 +473,11 @@ fn one_process_per_session_a_killed_runs_lock_is_taken_over_and_its_run_marked_i
     let log = lab.file("01", 1, "_events.jsonl");
     let mut first = start(&display, &lab, "01", &[]);
     let (_, mut seen) = wait_event(&log, &mut first, 0, |e| onset(e, "instructions", None));
-    display.key("space");
+    // Space, again until the dot shows: a key sent while the window
+    // manager is still placing the new window is lost.
+    press_until(&mut display, "space", &log, &mut first, seen, |e| {
+        onset(e, "calibration", Some(1))
+    });
     seen = do_trial(&mut display, &lab, &mut first, seen, 1);
     wait_event(&log, &mut first, seen, |e| onset(e, "calibration", Some(2)));
 
@@ -486,7 +510,11 @@ fn one_process_per_session_a_killed_runs_lock_is_taken_over_and_its_run_marked_i
     let seen = events(&log).len();
     let mut again = start(&display, &lab, "01", &["--resume"]);
     let (_, mut seen) = wait_event(&log, &mut again, seen, |e| onset(e, "instructions", None));
-    display.key("space");
+    // Space, again until the dot shows: a key sent while the window
+    // manager is still placing the new window is lost.
+    press_until(&mut display, "space", &log, &mut again, seen, |e| {
+        onset(e, "calibration", Some(2))
+    });
     for trial in 2..=3 {
         seen = do_trial(&mut display, &lab, &mut again, seen, trial);
     }

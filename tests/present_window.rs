@@ -57,12 +57,18 @@ fn a_session_runs_end_to_end_with_injected_clicks() {
     let mut child = start(&display, &lab, "01", &["--frame-log", &frames_arg]);
     let log = lab.file("01", 1, "_events.jsonl");
     let (_, mut seen) = wait_event(&log, &mut child, 0, |e| onset(e, "instructions", None));
-    display.click(100.0, 100.0);
+    // Space, again until the dot shows: input sent while the window
+    // manager is still placing the new window is lost.
+    (_, seen) = press_until(&mut display, "space", &log, &mut child, seen, |e| {
+        onset(e, "calibration", Some(1))
+    });
     let mut waited = Vec::new();
     for trial in 1..=3u64 {
-        (_, seen) = wait_event(&log, &mut child, seen, |e| {
-            onset(e, "calibration", Some(trial))
-        });
+        if trial > 1 {
+            (_, seen) = wait_event(&log, &mut child, seen, |e| {
+                onset(e, "calibration", Some(trial))
+            });
+        }
         if trial == 1 {
             // Off the dot (60 px > the 16 px tolerance): counted, no stimulus.
             display.click(CENTRE.0 + 60.0, CENTRE.1);
@@ -263,8 +269,9 @@ fn closing_the_window_mid_trial_keeps_the_session_resumable() {
     let log = lab.file("03", 1, "_events.jsonl");
     let mut child = start(&display, &lab, "03", &[]);
     let (_, mut seen) = wait_event(&log, &mut child, 0, |e| onset(e, "instructions", None));
-    display.click(50.0, 50.0);
-    (_, seen) = wait_event(&log, &mut child, seen, |e| onset(e, "calibration", Some(1)));
+    (_, seen) = press_until(&mut display, "space", &log, &mut child, seen, |e| {
+        onset(e, "calibration", Some(1))
+    });
     display.click(CENTRE.0, CENTRE.1);
     (_, seen) = wait_event(&log, &mut child, seen, |e| onset(e, "stimulus", Some(1)));
     let (tx, ty) = target_on_screen(&lab, "03", 1);
@@ -352,7 +359,11 @@ fn timing_onset_frame_intervals_and_click_latency() {
     let mut child = start(&display, &lab, "04", &["--frame-log", &frames_arg]);
     let log = lab.file("04", 1, "_events.jsonl");
     let (_, mut seen) = wait_event(&log, &mut child, 0, |e| onset(e, "instructions", None));
-    display.key("space");
+    // Space, again until the dot shows: a key sent while the window
+    // manager is still placing the new window is lost.
+    press_until(&mut display, "space", &log, &mut child, seen, |e| {
+        onset(e, "calibration", Some(1))
+    });
     let mut click_to_log_s = Vec::new();
     for trial in 1..=10u64 {
         (_, seen) = wait_event(&log, &mut child, seen, |e| {
@@ -450,8 +461,9 @@ fn the_cursor_is_warped_to_the_dot_and_an_unanswered_trial_times_out() {
     let log = lab.file("05", 1, "_events.jsonl");
     let mut child = start(&display, &lab, "05", &[]);
     let (_, mut seen) = wait_event(&log, &mut child, 0, |e| onset(e, "instructions", None));
-    display.click(50.0, 50.0);
-    (_, seen) = wait_event(&log, &mut child, seen, |e| onset(e, "calibration", Some(1)));
+    (_, seen) = press_until(&mut display, "space", &log, &mut child, seen, |e| {
+        onset(e, "calibration", Some(1))
+    });
     wait_for(Duration::from_secs(5), "the cursor at the dot", || {
         let out = std::process::Command::new("xdotool")
             .arg("getmouselocation")

@@ -1,6 +1,6 @@
 //! A simulated participant of `texsearch serve`, driving the whole flow
-//! over HTTP as the browser client does: the participant fields asked for
-//! on open, consent (agree), instructions, target previews, calibration
+//! over HTTP as the browser client does: consent (agree), the participant
+//! fields, instructions, target previews, calibration
 //! (the stimulus anticipated after the click on the dot), the stimulus
 //! (a click on the target), practice feedback, breaks (clicked until
 //! their minimum is over) and the end, with a frame event every frame, a
@@ -73,7 +73,7 @@ pub struct Outcome {
     pub screens: BTreeMap<String, u32>,
     /// Answers other than 200 that the participant retried (429).
     pub retries: u32,
-    /// Whether opening asked for the participant fields.
+    /// Whether the participant fields were asked.
     pub asked_fields: bool,
 }
 
@@ -230,6 +230,12 @@ pub async fn participant(
             if id.starts_with("consent") {
                 events.push(json!({"k": "k", "t": at, "key": "agree"}));
                 keys.push(at);
+            } else if screen["view"]["kind"] == "form" {
+                // The participant fields, after consent: one event with
+                // every value, as the page's form sends them.
+                outcome.asked_fields = true;
+                let values = field_values(&screen["view"]["fields"]);
+                events.push(json!({"k": "p", "t": at, "values": values}));
             } else {
                 let (x, y) = if id.starts_with("stimulus") {
                     let image = screen["view"]["image"].as_str().unwrap_or_default();
