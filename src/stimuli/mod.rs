@@ -10,6 +10,7 @@ pub mod generate;
 pub mod layouts;
 pub mod manifest;
 pub mod region;
+pub mod saliency;
 pub mod scene;
 pub mod set;
 pub mod sheet;
