@@ -243,18 +243,15 @@ enum Export {
 
 #[derive(Args)]
 struct GenerateArgs {
-    /// Layouts file (TOML) or a LabelMe JSON annotation; without it, the 20
-    /// built-in scenes.
+    /// Layouts file (TOML) or LabelMe JSON annotation [default: the 20 built-in scenes].
     layouts: Option<PathBuf>,
-    /// Folder of the set [default: stimuli/sets/default, or
-    /// stimuli/sets/<name of the layouts file>].
+    /// Folder of the set [default: stimuli/sets/default, or stimuli/sets/<layouts file stem>].
     #[arg(long)]
     out: Option<PathBuf>,
     /// Layouts generated at once [default: one per CPU].
     #[arg(long, value_parser = clap::value_parser!(u16).range(1..))]
     jobs: Option<u16>,
-    /// Replace an existing set (only a folder this program wrote: its
-    /// manifest lists every file in it).
+    /// Replace an existing set this program wrote (its manifest lists every file in it).
     #[arg(long)]
     force: bool,
     /// Seed of the built-in scenes.
@@ -271,6 +268,9 @@ struct GenerateArgs {
     /// of a layout's target pixels are clipped to 0 or 255.
     #[arg(long, value_name = "F", value_parser = CLIPPED_FRACTION_RANGE.parser())]
     max_clipped_fraction: Option<f64>,
+    /// Also write saliency maps and the target's saliency (docs/stimuli.md).
+    #[arg(long)]
+    saliency: bool,
 }
 
 #[derive(Args)]
@@ -334,7 +334,7 @@ fn execute(command: Command, report: commands::Report<'_>) -> anyhow::Result<()>
         }
         Command::Generate(a) => {
             let request = request!(a => generate::GenerateRequest {
-                layouts, out, jobs, force, seed, allow_flat, max_megapixels, max_clipped_fraction });
+                layouts, out, jobs, force, seed, allow_flat, max_megapixels, max_clipped_fraction, saliency });
             let generated = generate::generate(&request.plan()?, report)?;
             print!("{generated}");
             if let Some(warning) = generated.warning {

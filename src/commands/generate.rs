@@ -32,6 +32,8 @@ pub struct GenerateRequest {
     /// Refuse a layout with more of its target clipped
     /// ([`CLIPPED_FRACTION_RANGE`]).
     pub max_clipped_fraction: Option<f64>,
+    /// Compute saliency maps and the target's saliency per image.
+    pub saliency: bool,
 }
 
 impl Default for GenerateRequest {
@@ -45,6 +47,7 @@ impl Default for GenerateRequest {
             allow_flat: false,
             max_megapixels: imageio::DEFAULT_MAX_MEGAPIXELS,
             max_clipped_fraction: None,
+            saliency: false,
         }
     }
 }
@@ -81,6 +84,7 @@ impl GenerateRequest {
             allow_flat: self.allow_flat,
             read_limits: ReadLimits::from_megapixels(megapixels),
             max_clipped_fraction: self.max_clipped_fraction,
+            saliency: self.saliency,
         };
         Ok(GeneratePlan { source, options })
     }
@@ -153,7 +157,8 @@ impl std::fmt::Display for Generated {
             self.out.display(),
             self.elapsed_s
         )?;
-        f.write_str(&generate::contrast_table(&self.manifest))
+        f.write_str(&generate::contrast_table(&self.manifest))?;
+        f.write_str(&generate::saliency_table(&self.manifest).unwrap_or_default())
     }
 }
 

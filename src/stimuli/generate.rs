@@ -41,9 +41,10 @@ use super::layouts::{
 };
 use super::manifest::{
     ClippedCount, ClippedPixels, FileEntry, ImageEntry, LayoutEntry, Manifest, PhotoArea,
-    MANIFEST_FILE,
+    MANIFEST_FILE, SALIENCY_DIR,
 };
 use super::region::{feather, SoftMask};
+use super::saliency::{rank_by_mean, region_saliency, saliency_map};
 use super::scene::{self, DEFAULT_LAYOUT_COUNT, DEFAULT_SEED, PRACTICE_LAYOUT_COUNT};
 use super::sheet::contact_sheet;
 use super::staging::{check_destination, StagingError};
@@ -106,6 +107,10 @@ pub struct GenerateOptions {
     /// its target's pixels are clipped (`None`: only warn, see
     /// [`CLIPPED_WARNING_FRACTION`]).
     pub max_clipped_fraction: Option<f64>,
+    /// Compute each image's saliency map ([`super::saliency`]): write it
+    /// as `saliency/{image}` and record the target's mean and peak
+    /// saliency and its rank among the layout's regions in the manifest.
+    pub saliency: bool,
 }
 
 impl GenerateOptions {
@@ -120,6 +125,7 @@ impl GenerateOptions {
             allow_flat: false,
             read_limits: ReadLimits::default(),
             max_clipped_fraction: None,
+            saliency: false,
         }
     }
 }
@@ -465,7 +471,14 @@ fn generate_layout(
     let parts = ClippingParts::new(layout);
     // The conditions are independent; made in parallel they also keep both
     // workers busy while the last layouts of a set finish.
-    let made: Vec<(Condition, Vec<u8>, f64, ClippedPixels)> = Condition::ALL
+    type Made = (
+        Condition,
+        Vec<u8>,
+        f64,
+        ClippedPixels,
+        Option<ImageSaliency>,
+    );
+    let made: Vec<Made> = Condition::ALL
         .into_par_iter()
         .map(|condition| {
             let output = if condition == Condition::Original {
@@ -493,13 +506,23 @@ fn generate_layout(
             let c = probe
                 .measure(&shown, params.sigma_low_px, params.power_floor_rel)
                 .map_err(texture_err)?;
-            Ok((condition, quantized.pixels, c, clipped))
+            let salience = options.saliency.then(|| ImageSaliency::of(&shown, layout));
+            Ok((condition, quantized.pixels, c, clipped, salience))
         })
         .collect::<Result<_, GenerateError>>()?;
-    let contrast: BTreeMap<Condition, f64> = made.iter().map(|&(c, _, v, _)| (c, v)).collect();
+    let contrast: BTreeMap<Condition, f64> = made.iter().map(|&(c, _, v, ..)| (c, v)).collect();
     let clipped: BTreeMap<Condition, ClippedPixels> =
-        made.iter().map(|&(c, _, _, k)| (c, k)).collect();
-    let pixels: Vec<(Condition, Vec<u8>)> = made.into_iter().map(|(c, p, _, _)| (c, p)).collect();
+        made.iter().map(|&(c, _, _, k, _)| (c, k)).collect();
+    let mut salience: BTreeMap<Condition, ImageSaliency> = BTreeMap::new();
+    let pixels: Vec<(Condition, Vec<u8>)> = made
+        .into_iter()
+        .map(|(c, p, _, _, sal)| {
+            if let Some(sal) = sal {
+                salience.insert(c, sal);
+            }
+            (c, p)
+        })
+        .collect();
     if !options.allow_flat {
         check_not_flat(&pixels, &contrast).map_err(|message| GenerateError::Flat {
             layout: layout.id.clone(),
@@ -530,16 +553,24 @@ fn generate_layout(
             Ok((file, bytes))
         })
         .collect::<Result<_, GenerateError>>()?;
+    let saliency_maps = write_saliency_maps(&salience, &layout.id, (w, h), dir)?;
     let images: Vec<ImageEntry> = pixels
         .iter()
         .zip(&encoded)
-        .map(|((condition, _), (file, bytes))| ImageEntry {
-            layout: layout.id.clone(),
-            condition: *condition,
-            file: file.clone(),
-            sha256: sha256_hex(bytes),
-            target: layout.target.region.clone(),
-            clipped: clipped.get(condition).copied(),
+        .map(|((condition, _), (file, bytes))| {
+            let sal = salience.get(condition);
+            ImageEntry {
+                layout: layout.id.clone(),
+                condition: *condition,
+                file: file.clone(),
+                sha256: sha256_hex(bytes),
+                target: layout.target.region.clone(),
+                clipped: clipped.get(condition).copied(),
+                saliency_map: saliency_maps.get(condition).cloned(),
+                target_saliency_mean: sal.map(|s| nine_decimals(s.target_mean)),
+                target_saliency_peak: sal.map(|s| nine_decimals(s.target_peak)),
+                target_saliency_rank: sal.map(|s| s.target_rank),
+            }
         })
         .collect();
     let mut files = encoded;
@@ -596,6 +627,93 @@ fn generate_layout(
         contact_sheet: Some(sheet_entry),
     };
     Ok((entry, images))
+}
+
+/// One image's saliency ([`super::saliency`]): its map at the stimulus
+/// size and the target's statistics.
+struct ImageSaliency {
+    /// The map as 8-bit grey, its largest value 255 (the model's values
+    /// are the manifest's; an image's largest `S` is often a tenth of `M`).
+    map_pixels: Vec<u8>,
+    target_mean: f64,
+    target_peak: f64,
+    /// By mean, among the target and the distractors.
+    target_rank: usize,
+}
+
+impl ImageSaliency {
+    /// The saliency of `shown` (an image of `layout` as the subject sees
+    /// it) and of the layout's target in it.
+    fn of(shown: &Plane, layout: &PreparedLayout) -> ImageSaliency {
+        let (w, h) = shown.size();
+        let map = saliency_map(shown).at_size(w, h);
+        let target = region_saliency(&map, &layout.target.mask);
+        let distractors: Vec<f64> = layout
+            .distractors
+            .iter()
+            .map(|d| region_saliency(&map, &d.mask).mean)
+            .collect();
+        let largest = map.data().iter().copied().fold(0.0, f32::max);
+        let gain = if largest > 0.0 { 255.0 / largest } else { 0.0 };
+        let map_pixels = map
+            .data()
+            .iter()
+            .map(|&v| (v * gain).round().clamp(0.0, 255.0) as u8)
+            .collect();
+        ImageSaliency {
+            map_pixels,
+            target_mean: target.mean,
+            target_peak: target.peak,
+            target_rank: rank_by_mean(target.mean, &distractors),
+        }
+    }
+}
+
+/// Writes the saliency maps of a layout's images into `dir/saliency/`
+/// (`saliency/{image file}`) and returns their manifest entries.
+fn write_saliency_maps(
+    salience: &BTreeMap<Condition, ImageSaliency>,
+    layout: &str,
+    (w, h): (usize, usize),
+    dir: &Path,
+) -> Result<BTreeMap<Condition, FileEntry>, GenerateError> {
+    if salience.is_empty() {
+        return Ok(BTreeMap::new());
+    }
+    let folder = dir.join(SALIENCY_DIR);
+    let encoded: Vec<(Condition, String, Vec<u8>)> = salience
+        .par_iter()
+        .map(|(&condition, sal)| {
+            let file = image_file_name(layout, condition);
+            let bytes =
+                encode_gray_png(w, h, &sal.map_pixels).map_err(|message| GenerateError::Write {
+                    path: folder.join(&file),
+                    message,
+                })?;
+            Ok((condition, file, bytes))
+        })
+        .collect::<Result<_, GenerateError>>()?;
+    let named: Vec<(&str, &[u8])> = encoded
+        .iter()
+        .map(|(_, n, b)| (n.as_str(), b.as_slice()))
+        .collect();
+    atomic::write_files(&folder, &named)?;
+    Ok(encoded
+        .iter()
+        .map(|(c, file, bytes)| {
+            let entry = FileEntry {
+                file: format!("{SALIENCY_DIR}/{file}"),
+                sha256: sha256_hex(bytes),
+            };
+            (*c, entry)
+        })
+        .collect())
+}
+
+/// `v` to nine decimals: it then reads back from manifest.json as the very
+/// number written.
+fn nine_decimals(v: f64) -> f64 {
+    (v * 1e9).round() / 1e9
 }
 
 /// Why a layout's conditions would make a useless experiment, if they
@@ -750,6 +868,46 @@ pub fn contrast_table(manifest: &Manifest) -> String {
         );
     }
     out
+}
+
+/// The table `texsearch generate --saliency` prints after the others: per
+/// layout, the target's rank by mean saliency among its annotated regions
+/// in each condition ([`Condition::EMPHASIS_ORDER`]) and how many regions
+/// it has; `None` when the set has no saliency.
+#[must_use]
+pub fn saliency_table(manifest: &Manifest) -> Option<String> {
+    use std::fmt::Write;
+    if manifest
+        .images
+        .iter()
+        .all(|i| i.target_saliency_rank.is_none())
+    {
+        return None;
+    }
+    let id_width = manifest
+        .layouts
+        .iter()
+        .map(|l| l.id.chars().count() + 2)
+        .fold(ID_COLUMN, usize::max);
+    let mut out = String::from(
+        "\ntarget saliency rank (by mean, 1 = most salient of the layout's regions):\n",
+    );
+    let _ = write!(out, "{:<id_width$}", "layout");
+    for c in Condition::EMPHASIS_ORDER {
+        let _ = write!(out, "{:>10}", c.name());
+    }
+    let _ = writeln!(out, "{:>9}", "regions");
+    for layout in &manifest.layouts {
+        let _ = write!(out, "{:<id_width$}", layout.id);
+        for c in Condition::EMPHASIS_ORDER {
+            let rank = manifest
+                .image(&layout.id, c)
+                .and_then(|i| i.target_saliency_rank);
+            let _ = write!(out, "{:>10}", rank.map_or("-".into(), |r| r.to_string()));
+        }
+        let _ = writeln!(out, "{:>9}", layout.distractors.len() + 1);
+    }
+    Some(out)
 }
 
 /// How a layout's image meets the steerable pyramid, whose filters are

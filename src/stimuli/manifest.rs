@@ -189,6 +189,23 @@ pub struct ImageEntry {
     /// recorded).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub clipped: Option<ClippedPixels>,
+    /// The image's saliency map (`saliency/{file}`), when the set was
+    /// generated with saliency ([`crate::stimuli::saliency`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub saliency_map: Option<FileEntry>,
+    /// The target's mean saliency, weighted by its mask's coverage (0–1),
+    /// when the set was generated with saliency.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target_saliency_mean: Option<f64>,
+    /// The target's largest saliency (0–1), when the set was generated with
+    /// saliency.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target_saliency_peak: Option<f64>,
+    /// The target's rank by mean saliency among the layout's annotated
+    /// regions (the target and its distractors; 1 = most salient, ties
+    /// share the better rank), when the set was generated with saliency.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target_saliency_rank: Option<usize>,
 }
 
 /// A region of a stimulus: a simple polygon and its bounding box, in pixels.
@@ -311,6 +328,9 @@ impl Manifest {
                 ));
             }
             check_file_name(&image.file)?;
+            if let Some(map) = &image.saliency_map {
+                check_saliency_map_name(&map.file)?;
+            }
             if !pairs.insert((image.layout.as_str(), image.condition)) {
                 return Err(format!(
                     "layout {:?} has two images for condition {}",
@@ -326,6 +346,23 @@ impl Manifest {
             }
         }
         Ok(())
+    }
+}
+
+/// Folder of a set's saliency maps, inside the set's folder.
+pub const SALIENCY_DIR: &str = "saliency";
+
+/// Refuses a saliency map's name that is not `saliency/` and a plain PNG
+/// file name.
+fn check_saliency_map_name(file: &str) -> Result<(), String> {
+    match file
+        .strip_prefix(SALIENCY_DIR)
+        .and_then(|f| f.strip_prefix('/'))
+    {
+        Some(name) => check_file_name(name),
+        None => Err(format!(
+            "saliency map {file:?} is not in the set's {SALIENCY_DIR}/ folder"
+        )),
     }
 }
 
@@ -470,6 +507,10 @@ mod tests {
                 sha256: String::new(),
                 target: square(),
                 clipped: None,
+                saliency_map: None,
+                target_saliency_mean: None,
+                target_saliency_peak: None,
+                target_saliency_rank: None,
             }],
             ..empty_manifest()
         };

@@ -6,16 +6,17 @@
 //! deletes a user's file. A folder is replaced only when `--force` is given
 //! and it is empty, or it is a set this program wrote: its `manifest.json`
 //! parses as a texsearch manifest and every entry of the folder is the
-//! manifest itself or a file the manifest lists (an image, a target preview
-//! or a contact sheet) whose content is still the one recorded (its
-//! SHA-256). A name alone proves nothing: a crafted manifest can list any
-//! name, so a file whose hash is not on record is never deleted.
+//! manifest itself or a file the manifest lists (an image, a target
+//! preview, a contact sheet, or a saliency map in its `saliency/` folder)
+//! whose content is still the one recorded (its SHA-256). A name alone
+//! proves nothing: a crafted manifest can list any name, so a file whose
+//! hash is not on record is never deleted.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use super::generate::contact_sheet_file_name;
-use super::manifest::{Manifest, MANIFEST_FILE};
+use super::manifest::{Manifest, MANIFEST_FILE, SALIENCY_DIR};
 
 /// Why a set folder may not be written.
 #[derive(Debug, thiserror::Error)]
@@ -118,6 +119,10 @@ pub fn check_destination(out: &Path, force: bool) -> Result<(), StagingError> {
         .images
         .iter()
         .map(|i| (i.file.clone(), Some(i.sha256.clone())))
+        .chain(manifest.images.iter().filter_map(|i| {
+            let map = i.saliency_map.as_ref()?;
+            Some((map.file.clone(), Some(map.sha256.clone())))
+        }))
         .collect();
     for layout in &manifest.layouts {
         let sheet = layout.contact_sheet.as_ref();
@@ -129,13 +134,33 @@ pub fn check_destination(out: &Path, force: bool) -> Result<(), StagingError> {
             known.insert(preview.file.clone(), Some(preview.sha256.clone()));
         }
     }
+    // The saliency maps' folder holds nothing but maps the manifest lists.
+    let saliency_dir = out.join(SALIENCY_DIR);
+    if entries.contains(&saliency_dir)
+        && std::fs::symlink_metadata(&saliency_dir).is_ok_and(|m| m.is_dir())
+    {
+        entries.retain(|e| *e != saliency_dir);
+        let mut maps: Vec<PathBuf> = std::fs::read_dir(&saliency_dir)
+            .map_err(io(&saliency_dir))?
+            .map(|e| e.map(|e| e.path()))
+            .collect::<Result<_, _>>()
+            .map_err(io(&saliency_dir))?;
+        maps.sort();
+        entries.extend(maps);
+    }
     for entry in entries {
-        let name = entry.file_name().and_then(|n| n.to_str()).unwrap_or("");
+        let in_saliency_dir = entry.parent() == Some(saliency_dir.as_path());
+        let plain = entry.file_name().and_then(|n| n.to_str()).unwrap_or("");
+        let name = if in_saliency_dir {
+            format!("{SALIENCY_DIR}/{plain}")
+        } else {
+            plain.to_string()
+        };
         let is_file = std::fs::symlink_metadata(&entry).is_ok_and(|m| m.is_file());
         if name == MANIFEST_FILE && is_file {
             continue;
         }
-        let Some(recorded) = known.get(name).filter(|_| is_file) else {
+        let Some(recorded) = known.get(&name).filter(|_| is_file) else {
             return Err(StagingError::ForeignFile {
                 path: out.to_path_buf(),
                 unknown: entry,
@@ -217,6 +242,10 @@ mod tests {
                 sha256: crate::provenance::sha256_hex(recorded),
                 target: Region::from_polygon(vec![[1.0, 1.0], [5.0, 1.0], [5.0, 5.0]]),
                 clipped: None,
+                saliency_map: None,
+                target_saliency_mean: None,
+                target_saliency_peak: None,
+                target_saliency_rank: None,
             }],
             ..crate::stimuli::manifest::empty_manifest()
         };

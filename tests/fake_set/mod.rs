@@ -77,6 +77,10 @@ impl FakeSet {
                     file,
                     target: target.clone(),
                     clipped: None,
+                    saliency_map: None,
+                    target_saliency_mean: None,
+                    target_saliency_peak: None,
+                    target_saliency_rank: None,
                 });
             }
         }
