@@ -25,7 +25,7 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 
 use crate::condition::Condition;
-use crate::experiment::session::format::{CsvLines, SessionFile, SessionFileName};
+use crate::experiment::session::format::{CsvLines, SessionFile, SessionFileName, SessionMode};
 
 /// The columns every trial file must have.
 pub const REQUIRED_COLUMNS: [&str; 5] = ["subject", "layout", "condition", "rt_s", "hit"];
@@ -350,6 +350,16 @@ pub struct Trials {
     /// Declined sessions in the folders read, left out (their sidecar says
     /// `declined`; they hold no trials).
     pub declined_sessions: usize,
+    /// Per file: its session sidecar's record (mode, participant values),
+    /// `None` for a file without one (another tool's CSV).
+    pub records: Vec<Option<super::sample::SessionRecord>>,
+    /// Per subject: where its sessions ran (`None` without a sidecar). A
+    /// subject is keyed by its id and mode, so lab `06` and online `06`
+    /// from two folders are two subjects (named `06 (lab)` and `06
+    /// (online)`), and `06` and `006` are two subjects in any case.
+    pub subject_mode: Vec<Option<SessionMode>>,
+    /// The folders the files were read from, in order of first appearance.
+    pub folders: Vec<PathBuf>,
 }
 
 /// A session CSV's last line without a newline (a crash while the row was
@@ -427,7 +437,13 @@ impl Trials {
         let mut trial_labels = Interner::new();
         let (files, declined) = csv_files(paths)?;
         trials.declined_sessions = declined;
+        let mut modes = super::sample::FolderModes::default();
         for file in files {
+            let folder = file.parent().map(Path::to_path_buf).unwrap_or_default();
+            if !trials.folders.contains(&folder) {
+                trials.folders.push(folder);
+            }
+            trials.records.push(modes.record_of(&file));
             let mut interners = Interners {
                 subjects: &mut subjects,
                 layouts: &mut layouts,
@@ -436,8 +452,38 @@ impl Trials {
             };
             trials.read_file(&file, &mut interners, options)?;
         }
+        trials.name_subjects();
         trials.check_duplicates()?;
         Ok(trials)
+    }
+
+    /// Splits the interned `id \0 mode` keys into ids and modes, naming a
+    /// subject by its id alone unless another mode has the same id.
+    fn name_subjects(&mut self) {
+        let split: Vec<(String, Option<SessionMode>)> = self
+            .subject_ids
+            .iter()
+            .map(|key| match key.rsplit_once('\0') {
+                Some((id, mode)) => (
+                    id.to_string(),
+                    SessionMode::ALL.into_iter().find(|m| m.name() == mode),
+                ),
+                None => (key.clone(), None),
+            })
+            .collect();
+        let mut per_id: HashMap<&str, usize> = HashMap::new();
+        for (id, _) in &split {
+            *per_id.entry(id).or_default() += 1;
+        }
+        self.subject_ids = split
+            .iter()
+            .map(|(id, mode)| match (per_id[id.as_str()], mode) {
+                (1, _) => id.clone(),
+                (_, Some(m)) => format!("{id} ({m})"),
+                (_, None) => format!("{id} (no sidecar)"),
+            })
+            .collect();
+        self.subject_mode = split.into_iter().map(|(_, m)| m).collect();
     }
 
     /// The number of trials.
@@ -576,6 +622,12 @@ impl Trials {
 
         let file_index = self.files.len() as u32;
         self.files.push(path.to_path_buf());
+        // The subject's key carries its file's mode (see `subject_mode`).
+        let mode_suffix: Vec<u8> = match self.records.last().and_then(|r| r.as_ref()?.mode) {
+            Some(m) => format!("\0{m}").into_bytes(),
+            None => Vec::new(),
+        };
+        let mut key: Vec<u8> = Vec::new();
         let mut record = csv::ByteRecord::new();
         while reader.read_byte_record(&mut record).map_err(csv_error)? {
             let line = record.position().map_or(0, csv::Position::line);
@@ -666,8 +718,11 @@ impl Trials {
                         )
                     })?,
             };
+            key.clear();
+            key.extend_from_slice(subject);
+            key.extend_from_slice(mode_suffix);
             self.subject
-                .push(interners.subjects.intern(subject, &mut self.subject_ids));
+                .push(interners.subjects.intern(&key, &mut self.subject_ids));
             self.layout
                 .push(interners.layouts.intern(layout, &mut self.layout_ids));
             self.session.push(session.map_or(NONE, |v| {

@@ -28,6 +28,7 @@ pub mod lmm;
 pub mod model;
 pub mod plot;
 pub mod report;
+pub mod sample;
 pub mod table;
 
 use std::path::{Path, PathBuf};

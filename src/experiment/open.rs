@@ -34,7 +34,9 @@ use std::path::PathBuf;
 use super::definition::{Experiment, StimulusSet};
 use super::participant::ParticipantInfo;
 use super::schedule::SubjectId;
-use super::session::{RunSetup, Session, SessionError, SessionLock, SessionPaths, Sidecar};
+use super::session::{
+    RunSetup, Session, SessionError, SessionLock, SessionMode, SessionPaths, Sidecar,
+};
 use super::subjects::{Holder, HolderKind, Ledger, SubjectsError};
 use super::trial::{Geometry, ScreenTooSmall, SessionStatus};
 
@@ -259,9 +261,16 @@ impl<'a> RunRequest<'a> {
                 .and_then(|mut ledger| ledger.claim(&self.subject, &self.holder))
                 .map_err(OpenError::from)?;
         }
+        let mode = match self.holder.kind {
+            _ if self.pilot => SessionMode::Pilot,
+            HolderKind::Lab => SessionMode::Lab,
+            HolderKind::Online => SessionMode::Online,
+            HolderKind::Pilot => SessionMode::Pilot,
+        };
         let setup = |participant| RunSetup {
             data_dir: self.data_dir.clone(),
             pilot: self.pilot,
+            mode,
             geometry,
             display: display.facts.clone(),
             participant,

@@ -323,6 +323,10 @@ pub struct Sidecar {
     pub software: String,
     /// Whether the subject was a simulated observer.
     pub pilot: bool,
+    /// Where the session ran: `lab`, `online` or `pilot` (absent in
+    /// sidecars older versions wrote: see [`Sidecar::recorded_mode`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mode: Option<SessionMode>,
     /// Subject id.
     pub subject: SubjectId,
     /// Session number.
@@ -367,6 +371,39 @@ pub struct Sidecar {
     pub preview_image: Option<PreviewImageRecord>,
 }
 
+/// Where a session ran.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SessionMode {
+    /// In the lab (`texsearch run`).
+    Lab,
+    /// Online, in a participant's browser (`texsearch serve`).
+    Online,
+    /// A simulated observer (`texsearch pilot`).
+    Pilot,
+}
+
+impl SessionMode {
+    /// Every mode, in report order.
+    pub const ALL: [SessionMode; 3] = [SessionMode::Lab, SessionMode::Online, SessionMode::Pilot];
+
+    /// `lab`, `online` or `pilot`.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            SessionMode::Lab => "lab",
+            SessionMode::Online => "online",
+            SessionMode::Pilot => "pilot",
+        }
+    }
+}
+
+impl std::fmt::Display for SessionMode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 /// The `[preview] image` file as the sidecar records it.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct PreviewImageRecord {
@@ -392,6 +429,15 @@ impl Sidecar {
             status: SessionStatus::Declined,
             ..self.clone()
         }
+    }
+
+    /// The mode the sidecar records, or for a sidecar written before the
+    /// field existed what can be told from it alone: `pilot` for a
+    /// simulated observer's, else unknown (the analysis then asks the data
+    /// folder's ledger).
+    #[must_use]
+    pub fn recorded_mode(&self) -> Option<SessionMode> {
+        self.mode.or(self.pilot.then_some(SessionMode::Pilot))
     }
 
     /// Reads a sidecar.

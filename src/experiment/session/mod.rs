@@ -60,7 +60,7 @@ use std::path::{Path, PathBuf};
 
 pub use format::{
     cursor_members, ConsentRecord, ExperimentRecord, PreviewImageRecord, RunRecord, ScheduleEntry,
-    SessionPaths, Sidecar, StimulusSetRecord, COLUMNS, CURSOR_COLUMNS,
+    SessionMode, SessionPaths, Sidecar, StimulusSetRecord, COLUMNS, CURSOR_COLUMNS,
 };
 pub use lock::SessionLock;
 pub use repair::{repair_cursor_file, repair_garbage_line, repair_torn_line};
@@ -90,6 +90,8 @@ pub struct RunSetup {
     pub data_dir: PathBuf,
     /// Mark the session as produced by a simulated observer.
     pub pilot: bool,
+    /// Where the session runs (recorded in the sidecar).
+    pub mode: SessionMode,
     /// The display geometry.
     pub geometry: Geometry,
     /// Free-form display facts for the sidecar.
@@ -108,6 +110,7 @@ impl RunSetup {
         RunSetup {
             data_dir,
             pilot: false,
+            mode: SessionMode::Lab,
             geometry,
             display: serde_json::Value::Null,
             participant: ParticipantInfo::new(),
@@ -263,6 +266,7 @@ impl Session {
         let sidecar = Sidecar {
             software: software_version(),
             pilot: setup.pilot,
+            mode: Some(setup.mode),
             subject: subject.clone(),
             session,
             experiment: ExperimentRecord {
