@@ -185,17 +185,17 @@ struct AnalyzeArgs {
     /// --log-rt); 1 to 10
     #[arg(long, value_name = "K", value_parser = TRIM_SD_RANGE.parser())]
     trim_sd: Option<f64>,
-    /// Drop every trial of subjects whose hit rate over their main trials
-    /// (misses included) is below A; 0 to 1
+    /// Drop every trial of subjects whose hit rate over their main trials (misses included) is below A; 0 to 1
     #[arg(long, value_name = "A", value_parser = HIT_RATE_RANGE.parser())]
     min_accuracy: Option<f64>,
-    /// Analyse ln(rt_s) (the per-condition table stays in seconds, with
-    /// geometric means beside it)
+    /// Analyse ln(rt_s) (the per-condition table stays in seconds, with geometric means beside it)
     #[arg(long)]
     log_rt: bool,
     /// Add the condition × layout interaction (needs replicated cells)
     #[arg(long)]
     interaction: bool,
+    #[arg(long, value_name = "FACTOR", value_parser = ["mode"], help = "Add where the sessions ran (lab, online, pilot) to the mixed model")]
+    by: Option<String>,
     /// Also fit a model: lmm (linear mixed model, subjects and layouts
     /// crossed random effects; see docs/analysis.md)
     #[arg(long, value_name = "anova|lmm", default_value = "anova")]
@@ -344,7 +344,7 @@ fn execute(command: Command, report: commands::Report<'_>) -> anyhow::Result<()>
         Command::Analyze(a) => {
             let plan = request!(a => analyze::AnalyzeRequest { data, out, ss_type, include_misses,
                 max_rt, min_rt, trim_sd, min_accuracy, log_rt, interaction, model, random, ml,
-                columns, rt_unit, condition_map, ci })
+                columns, rt_unit, condition_map, ci, by })
             .plan()?;
             print!("{}", analysis::report::terminal(&analyze::analyze(&plan)?));
             println!("\nwrote {}", plan.out.display());

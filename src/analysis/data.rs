@@ -720,7 +720,7 @@ impl Trials {
             };
             key.clear();
             key.extend_from_slice(subject);
-            key.extend_from_slice(mode_suffix);
+            key.extend_from_slice(&mode_suffix);
             self.subject
                 .push(interners.subjects.intern(&key, &mut self.subject_ids));
             self.layout

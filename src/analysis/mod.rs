@@ -34,6 +34,7 @@ pub mod table;
 use std::path::{Path, PathBuf};
 
 use crate::condition::Condition;
+use crate::experiment::session::format::SessionMode;
 use anova::{AnovaTable, ModelError, SsType};
 use data::{ReadError, Trials};
 use emmeans::{Comparison, MarginalMean};
@@ -121,6 +122,10 @@ pub struct Options {
     pub read: data::ReadOptions,
     /// The interval the condition plot draws (`--ci`).
     pub ci: figures::CiKind,
+    /// Add where the sessions ran as a factor (`--by mode`): the mixed
+    /// model becomes `rt ~ condition * mode + …`, fitted whatever
+    /// `model` says.
+    pub by_mode: bool,
 }
 
 /// The model `analyze` fits: the ANOVA always, the mixed model on request.
@@ -168,6 +173,7 @@ impl Default for Options {
             reml: true,
             read: data::ReadOptions::default(),
             ci: figures::CiKind::Between,
+            by_mode: false,
         }
     }
 }
@@ -199,6 +205,45 @@ pub struct Excluded {
     pub min_accuracy: usize,
     /// Those subjects, with their accuracy.
     pub min_accuracy_subjects: Vec<SubjectAccuracy>,
+    /// The same counts per condition (the conditions read, in
+    /// [`Condition::ALL`] order), with the trials read and analysed: a
+    /// per-subject trim, for one, removes more from slow conditions.
+    pub by_condition: Vec<ConditionExclusions>,
+}
+
+/// The exclusions of one condition's main trials.
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize)]
+pub struct ConditionExclusions {
+    /// The condition.
+    pub condition: String,
+    /// Main (non-practice) trials read.
+    pub trials: usize,
+    /// Excluded with their subject by `--min-accuracy`.
+    pub min_accuracy: usize,
+    /// Misses.
+    pub misses: usize,
+    /// Implausible times.
+    pub implausible: usize,
+    /// Over `--max-rt`.
+    pub max_rt: usize,
+    /// Under `--min-rt`.
+    pub min_rt: usize,
+    /// Beyond `--trim-sd`.
+    pub trim_sd: usize,
+    /// Analysed.
+    pub analysed: usize,
+}
+
+impl ConditionExclusions {
+    /// The share of the condition's trials excluded (0 to 1).
+    #[must_use]
+    pub fn excluded_share(&self) -> f64 {
+        if self.trials == 0 {
+            0.0
+        } else {
+            1.0 - self.analysed as f64 / self.trials as f64
+        }
+    }
 }
 
 /// "a", "a and b", "a, b and c".
@@ -287,7 +332,7 @@ pub enum AnalysisError {
     OptionRange(#[from] crate::range::OutOfRange),
     /// A factor has a single level among the analysed trials, so it has no
     /// effect to test.
-    #[error("{files}: only one {factor} ({level}) among the {n} analysed trials; the ANOVA needs at least two")]
+    #[error("{files}: only one {factor} ({level}) among the {n} analysed trials; the {} needs at least two", if *factor == "mode" { "--by mode model" } else { "ANOVA" })]
     SingleLevel {
         /// The data files.
         files: String,
@@ -324,6 +369,19 @@ pub enum AnalysisError {
     /// A cursor file (or its sidecar) could not be used for the figures.
     #[error(transparent)]
     Cursor(#[from] cursor::CursorError),
+    /// The online registry of a data folder could not be read.
+    #[error(transparent)]
+    Registry(#[from] sample::RegistryError),
+    /// `--by mode` met subjects whose mode is not known.
+    #[error("{files}: --by mode needs each subject's mode, from its session sidecar; {n} analysed subject{} ({first}, …) ha{} none", plural(*.n), if *.n == 1 { "s" } else { "ve" })]
+    ModeUnknown {
+        /// The data files.
+        files: String,
+        /// Subjects without a mode.
+        n: usize,
+        /// The first of them.
+        first: String,
+    },
     /// The mixed model could not be fitted.
     #[error("{files}: {error}")]
     Lmm {
@@ -337,6 +395,9 @@ pub enum AnalysisError {
 /// The result of an analysis: what `report.json` holds.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Analysis {
+    /// Who was analysed, per mode, with their participant values (the
+    /// report's opening paragraph).
+    pub participants: sample::Participants,
     /// The data files read.
     pub files: Vec<PathBuf>,
     /// The settings used.
@@ -452,17 +513,42 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
             .map(|&i| (trials.condition[i], trials.hit[i], trials.misclicks_of(i))),
     );
 
+    let mut by_condition: Vec<ConditionExclusions> = Condition::ALL
+        .iter()
+        .map(|c| ConditionExclusions {
+            condition: c.name().to_string(),
+            ..ConditionExclusions::default()
+        })
+        .collect();
+    let slot = |c: Condition| {
+        Condition::ALL
+            .iter()
+            .position(|&d| d == c)
+            .expect("a condition")
+    };
+    for i in 0..trials.len() {
+        let row = &mut by_condition[slot(trials.condition[i])];
+        row.trials += 1;
+        if dropped[trials.subject[i] as usize] {
+            row.min_accuracy += 1;
+        }
+    }
     let mut kept = Vec::with_capacity(main.len());
     for &i in &main {
         let rt = trials.rt_s[i];
+        let row = &mut by_condition[slot(trials.condition[i])];
         if (!trials.hit[i] && !options.include_misses) || rt.is_nan() {
             excluded.misses += 1;
+            row.misses += 1;
         } else if rt > MAX_PLAUSIBLE_RT_S {
             excluded.implausible += 1;
+            row.implausible += 1;
         } else if options.max_rt_s.is_some_and(|max| rt > max) {
             excluded.max_rt += 1;
+            row.max_rt += 1;
         } else if options.min_rt_s.is_some_and(|min| rt < min) {
             excluded.min_rt += 1;
+            row.min_rt += 1;
         } else {
             kept.push(i);
         }
@@ -498,6 +584,9 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
         let subject: Vec<u32> = kept.iter().map(|&i| trials.subject[i]).collect();
         let trim = exclusions::trim_sd(&subject, &y, n_subjects, k);
         excluded.trim_sd = trim.beyond.iter().filter(|&&b| b).count();
+        for (&i, _) in kept.iter().zip(&trim.beyond).filter(|(_, &b)| b) {
+            by_condition[slot(trials.condition[i])].trim_sd += 1;
+        }
         excluded.trim_sd_untrimmed_subjects = trim
             .untrimmed
             .iter()
@@ -555,6 +644,12 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
         return Err(single("condition", present[0].name().to_string()));
     }
 
+    for &i in &kept {
+        by_condition[slot(trials.condition[i])].analysed += 1;
+    }
+    by_condition.retain(|r| r.trials > 0);
+    excluded.by_condition = by_condition;
+    let participants = participants(trials, &kept, &excluded)?;
     let (n_sessions, sessions) = pooled_sessions(trials, &kept);
     let first = trials.rt_s[kept[0]];
     if kept.iter().all(|&i| trials.rt_s[i] == first) {
@@ -564,6 +659,11 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
             value: first,
         });
     }
+    let (mode, modes) = if options.by_mode {
+        mode_levels(trials, &kept, &subject_levels, files)?
+    } else {
+        (Vec::new(), Vec::new())
+    };
     let ds = Dataset {
         subject,
         layout,
@@ -572,6 +672,8 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
         n_subjects: subject_levels.len(),
         n_layouts: layout_levels.len(),
         n_conditions: present.len(),
+        n_modes: if modes.len() > 1 { modes.len() } else { 0 },
+        mode,
     };
 
     let conditions = table::condition_table(
@@ -602,19 +704,22 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
     if options.log_rt {
         emm.back_transform();
     }
-    let lmm = match options.model {
-        ModelKind::Anova => None,
-        ModelKind::Lmm => Some(
-            lmm::analyse(&ds, &present, options.random, options.reml).map_err(|error| {
-                AnalysisError::Lmm {
-                    files: files(),
-                    error,
-                }
-            })?,
-        ),
+    let lmm = if options.model == ModelKind::Lmm || options.by_mode {
+        let mut report = lmm::analyse(&ds, &present, &modes, options.random, options.reml)
+            .map_err(|error| AnalysisError::Lmm {
+                files: files(),
+                error,
+            })?;
+        if options.log_rt {
+            report.back_transform();
+        }
+        Some(report)
+    } else {
+        None
     };
 
     Ok(Analysis {
+        participants,
         files: trials.files.clone(),
         options: options.clone(),
         response: if options.log_rt { "ln_rt_s" } else { "rt_s" },
@@ -636,6 +741,150 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
         lmm,
         figures: figures::FigureData::new(trials, &kept, options),
     })
+}
+
+/// Per kept trial the mode level of its subject, and the level names, in
+/// [`SessionMode::ALL`] order.
+fn mode_levels(
+    trials: &Trials,
+    kept: &[usize],
+    subject_levels: &[u32],
+    files: impl Fn() -> String,
+) -> Result<(Vec<u32>, Vec<String>), AnalysisError> {
+    let unknown: Vec<&String> = subject_levels
+        .iter()
+        .filter(|&&s| trials.subject_mode[s as usize].is_none())
+        .map(|&s| &trials.subject_ids[s as usize])
+        .collect();
+    if let Some(first) = unknown.first() {
+        return Err(AnalysisError::ModeUnknown {
+            files: files(),
+            n: unknown.len(),
+            first: (*first).clone(),
+        });
+    }
+    let present: Vec<SessionMode> = SessionMode::ALL
+        .into_iter()
+        .filter(|m| {
+            subject_levels
+                .iter()
+                .any(|&s| trials.subject_mode[s as usize] == Some(*m))
+        })
+        .collect();
+    if present.len() < 2 {
+        return Err(AnalysisError::SingleLevel {
+            files: files(),
+            factor: "mode",
+            level: present[0].to_string(),
+            n: kept.len(),
+        });
+    }
+    let level = kept
+        .iter()
+        .map(|&i| {
+            let m = trials.subject_mode[trials.subject[i] as usize].expect("checked");
+            present.iter().position(|&p| p == m).expect("present") as u32
+        })
+        .collect();
+    Ok((level, present.iter().map(|m| m.to_string()).collect()))
+}
+
+/// The participants paragraph's numbers: the analysed subjects (per mode,
+/// with the values their sidecars record), the declined sessions, the
+/// online participants screened out in the folders read, and the subjects
+/// read but not analysed.
+fn participants(
+    trials: &Trials,
+    kept: &[usize],
+    excluded: &Excluded,
+) -> Result<sample::Participants, sample::RegistryError> {
+    let n = trials.subject_ids.len();
+    let mut analysed = vec![false; n];
+    let mut record: Vec<Option<&sample::SessionRecord>> = vec![None; n];
+    let mut modes: Vec<sample::ModeCount> = SessionMode::ALL
+        .iter()
+        .map(|m| m.name())
+        .chain(["unknown"])
+        .map(|mode| sample::ModeCount {
+            mode: mode.to_string(),
+            subjects: 0,
+            sessions: 0,
+            trials: 0,
+        })
+        .collect();
+    let mode_slot = |s: usize| {
+        trials.subject_mode[s].map_or(SessionMode::ALL.len(), |m| {
+            SessionMode::ALL
+                .iter()
+                .position(|&k| k == m)
+                .expect("a mode")
+        })
+    };
+    let mut sessions: Vec<(u32, u64)> = Vec::new();
+    for &i in kept {
+        let s = trials.subject[i] as usize;
+        if !std::mem::replace(&mut analysed[s], true) {
+            modes[mode_slot(s)].subjects += 1;
+        }
+        modes[mode_slot(s)].trials += 1;
+        let file = trials.source[i].file;
+        sessions.push((
+            trials.subject[i],
+            trials
+                .session_of(i)
+                .map_or_else(|| (1 << 32) | u64::from(file), u64::from),
+        ));
+        if let Some(r) = &trials.records[file as usize] {
+            if record[s].is_none_or(|old| old.participant.is_empty()) {
+                record[s] = Some(r);
+            }
+        }
+    }
+    sessions.sort_unstable();
+    sessions.dedup();
+    for &(s, _) in &sessions {
+        modes[mode_slot(s as usize)].sessions += 1;
+    }
+    let subjects: Vec<Option<&sample::SessionRecord>> =
+        (0..n).filter(|&s| analysed[s]).map(|s| record[s]).collect();
+    let (numbers, choices) = sample::summarise_fields(&subjects);
+    let mut excluded_subjects: Vec<sample::ExcludedSubject> = excluded
+        .min_accuracy_subjects
+        .iter()
+        .map(|a| sample::ExcludedSubject {
+            subject: a.subject.clone(),
+            reason: format!("hit rate {} of {} below --min-accuracy", a.hits, a.trials),
+        })
+        .collect();
+    for s in 0..n {
+        let id = &trials.subject_ids[s];
+        if !analysed[s] && !excluded_subjects.iter().any(|e| &e.subject == id) {
+            excluded_subjects.push(sample::ExcludedSubject {
+                subject: id.clone(),
+                reason: "no trial left after the trial exclusions".into(),
+            });
+        }
+    }
+    let mut screened_out = Vec::new();
+    for folder in &trials.folders {
+        for (subject, reason) in sample::screened_out(folder)? {
+            screened_out.push(sample::ExcludedSubject { subject, reason });
+        }
+    }
+    let mut p = sample::Participants {
+        n_analysed: subjects.len(),
+        declined: trials.declined_sessions,
+        screened_out,
+        excluded: excluded_subjects,
+        without_sidecar: modes[SessionMode::ALL.len()].subjects,
+        modes,
+        numbers,
+        choices,
+        text: String::new(),
+    };
+    p.modes.retain(|m| m.subjects > 0);
+    p.text = sample::paragraph(&p);
+    Ok(p)
 }
 
 /// Refuses a search-time limit, `--trim-sd` or `--min-accuracy` outside

@@ -85,6 +85,11 @@ pub struct Dataset {
     pub n_layouts: usize,
     /// Number of condition levels.
     pub n_conditions: usize,
+    /// Per trial: the mode level of its subject (lab, online, …), when the
+    /// mixed model has mode as a factor (`--by mode`); empty otherwise.
+    pub mode: Vec<u32>,
+    /// Number of mode levels (0 without the factor).
+    pub n_modes: usize,
 }
 
 impl Dataset {

@@ -280,6 +280,7 @@ pub fn markdown(a: &Analysis) -> String {
     let mut s = String::new();
     let u = unit(a);
     let _ = writeln!(s, "# Search-time analysis\n");
+    let _ = writeln!(s, "## Participants\n\n{}\n", a.participants.text);
     let excluded = excluded_phrase(a);
     let _ = writeln!(
         s,
@@ -621,7 +622,7 @@ fn lmm_markdown(s: &mut String, m: &super::lmm::LmmReport, log_rt: bool) {
     {
         let _ = writeln!(
             s,
-            "Kenward–Roger: F({}, {:.1}) = {:.2}, {}.",
+            "Kenward–Roger (scaled F, adjusted covariance): F({}, {:.1}) = {:.2}, {}.",
             t.num_df,
             df,
             f,

@@ -89,13 +89,16 @@ impl FolderModes {
     pub fn record_of(&mut self, csv: &Path) -> Option<SessionRecord> {
         let (_, sidecar) = super::cursor::session_files(csv)?;
         let s: RecordedSidecar = super::cursor::read_sidecar(&sidecar).ok()?;
-        let mode = s.mode.or(s.pilot.then_some(SessionMode::Pilot)).or_else(|| {
-            let folder = self
-                .folders
-                .entry(csv.parent()?.to_path_buf())
-                .or_insert_with_key(|dir| read_folder(dir));
-            Some(folder.mode_of(&s.subject))
-        });
+        let mode = s
+            .mode
+            .or(s.pilot.then_some(SessionMode::Pilot))
+            .or_else(|| {
+                let folder = self
+                    .folders
+                    .entry(csv.parent()?.to_path_buf())
+                    .or_insert_with_key(|dir| read_folder(dir));
+                Some(folder.mode_of(&s.subject))
+            });
         Some(SessionRecord {
             mode,
             participant: s.participant,
@@ -137,6 +140,8 @@ fn read_folder(dir: &Path) -> Folder {
                 .collect()
         });
     let enrolled = read_registry(dir)
+        .ok()
+        .flatten()
         .map(|rows| rows.into_iter().map(|r| r.subject).collect())
         .unwrap_or_default();
     Folder { ledger, enrolled }
@@ -176,8 +181,8 @@ fn read_registry(dir: &Path) -> Result<Option<Vec<RegistryRow>>, RegistryError> 
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap_or("").split('\t').collect();
     let col = |name: &str| header.iter().position(|h| *h == name);
-    let c_subject = col("subject")
-        .ok_or_else(|| error(1, "expected a header with a subject column".into()))?;
+    let c_subject =
+        col("subject").ok_or_else(|| error(1, "expected a header with a subject column".into()))?;
     // Registries of older versions have no record column and no
     // screen-outs.
     let (c_record, c_reason) = (col("record"), col("reason"));
@@ -271,7 +276,8 @@ impl NumberSummary {
 #[must_use]
 pub fn describe_number(name: &str, s: &NumberSummary, units: Option<&str>) -> String {
     let units = units.map_or(String::new(), |u| format!(" {u}s"));
-    let sd = s.sd.map_or("SD undefined".to_string(), |sd| format!("SD = {sd:.1}"));
+    let sd =
+        s.sd.map_or("SD undefined".to_string(), |sd| format!("SD = {sd:.1}"));
     format!(
         "{name} M = {:.1}, {sd}, range {}–{}{units} (n = {})",
         s.mean,
@@ -468,7 +474,11 @@ pub fn paragraph(p: &Participants) -> String {
         others.push(format!(
             "{} {} screened out ({})",
             p.screened_out.len(),
-            if p.screened_out.len() == 1 { "was" } else { "were" },
+            if p.screened_out.len() == 1 {
+                "was"
+            } else {
+                "were"
+            },
             reasons.join("; ")
         ));
     }
@@ -522,7 +532,9 @@ pub fn paragraph(p: &Participants) -> String {
 
 fn capitalise(s: &str) -> String {
     let mut c = s.chars();
-    c.next().map_or(String::new(), |f| f.to_uppercase().collect::<String>() + c.as_str())
+    c.next().map_or(String::new(), |f| {
+        f.to_uppercase().collect::<String>() + c.as_str()
+    })
 }
 
 #[cfg(test)]

@@ -52,6 +52,9 @@ pub struct AnalyzeRequest {
     pub condition_map: Option<ConditionMap>,
     /// The condition plot's intervals.
     pub ci: CiKind,
+    /// A factor added to the mixed model (`--by mode`: where the sessions
+    /// ran).
+    pub by: Option<String>,
 }
 
 impl Default for AnalyzeRequest {
@@ -76,6 +79,7 @@ impl Default for AnalyzeRequest {
             rt_unit: options.read.rt_unit,
             condition_map: None,
             ci: options.ci,
+            by: options.by_mode.then(|| "mode".to_string()),
         }
     }
 }
@@ -125,6 +129,7 @@ impl AnalyzeRequest {
             model: self.model,
             random: self.random,
             reml: !self.ml,
+            by_mode: self.by.as_deref() == Some("mode"),
             read: ReadOptions {
                 columns: self.columns,
                 rt_unit: self.rt_unit,

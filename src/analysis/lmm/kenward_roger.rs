@@ -88,7 +88,7 @@ fn parameter_patterns(d: &Design) -> Vec<Vec<(usize, usize)>> {
 fn dense_cross_products(
     ds: &Dataset,
     d: &Design,
-    with_condition: bool,
+    terms: super::pls::Terms,
 ) -> (DMatrix<f64>, DMatrix<f64>) {
     let (q, p, k) = (d.q(), d.p, d.k);
     let mut zz = DMatrix::<f64>::zeros(q, q);
@@ -97,7 +97,8 @@ fn dense_cross_products(
     let mut idx: Vec<(usize, f64)> = Vec::new();
     for i in 0..ds.len() {
         let c = ds.condition[i] as usize;
-        super::pls::x_row(c, d.n_conditions, with_condition, &mut x);
+        let m = ds.mode.get(i).map_or(0, |&m| m as usize);
+        super::pls::x_row(c, m, d.n_conditions, d.n_modes, terms, &mut x);
         super::pls::z_row(d.structure, c, d.n_conditions, &mut z);
         idx.clear();
         let g = ds.subject[i] as usize;
@@ -127,7 +128,7 @@ fn dense_cross_products(
 pub fn adjust(
     ds: &Dataset,
     d: &Design,
-    with_condition: bool,
+    terms: super::pls::Terms,
     theta: &[f64],
     sigma: f64,
     phi: &DMatrix<f64>,
@@ -136,7 +137,7 @@ pub fn adjust(
     if q > MAX_RANDOM_EFFECTS {
         return None;
     }
-    let (zz, zx) = dense_cross_products(ds, d, with_condition);
+    let (zz, zx) = dense_cross_products(ds, d, terms);
     let xx = DMatrix::from_row_slice(p, p, &d.xx);
     let (ls, tl) = lambda(d.structure, k, theta);
     let mut lam = DMatrix::<f64>::zeros(q, q);

@@ -45,8 +45,8 @@ use super::model::Dataset;
 use crate::condition::Condition;
 pub use convergence::GRADIENT_TOLERANCE;
 use derivatives::{base_step, hessian, richardson_vec};
-pub use pls::Structure;
 use pls::{Design, Eval};
+pub use pls::{Structure, Terms};
 
 /// A variance parameter below this (relative to σ) makes the fit singular,
 /// as lme4's `isSingular(tol = 1e-4)`.
@@ -109,7 +109,7 @@ fn lower_bounds(d: &Design) -> Vec<f64> {
 }
 
 /// Fits `ds` with the given random `structure`, by REML when `reml`, with
-/// condition as fixed effect when `with_condition`.
+/// the fixed `terms`.
 ///
 /// # Errors
 /// [`LmmError`] when the deviance cannot be evaluated.
@@ -117,9 +117,9 @@ pub fn fit(
     ds: &Dataset,
     structure: Structure,
     reml: bool,
-    with_condition: bool,
+    terms: Terms,
 ) -> Result<Fitted, LmmError> {
-    fit_design(Design::new(ds, structure, with_condition), reml)
+    fit_design(Design::new(ds, structure, terms), reml)
 }
 
 /// Fits a design (see [`fit`]).
@@ -541,8 +541,77 @@ pub struct Pairwise {
     pub df: f64,
     /// t statistic.
     pub t: f64,
+    /// Unadjusted two-sided p.
+    pub p: f64,
     /// Holm-adjusted two-sided p over all pairs.
     pub p_holm: f64,
+    /// Lower end of the 95% CI (t on the Satterthwaite df, not adjusted
+    /// for multiplicity), in the response's units.
+    pub lower_cl: f64,
+    /// Upper end of the 95% CI.
+    pub upper_cl: f64,
+    /// With `--log-rt`: the ratio of the two geometric means,
+    /// exp(estimate).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ratio: Option<f64>,
+    /// With `--log-rt`: the CI back-transformed, [exp(lower), exp(upper)].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ratio_ci95: Option<[f64; 2]>,
+}
+
+/// The F test of one fixed term (lmerTest's `anova(type = 3)`,
+/// Satterthwaite df).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct TermTest {
+    /// `mode` or `condition:mode`.
+    pub term: String,
+    /// F.
+    pub f: f64,
+    /// Numerator df.
+    pub num_df: usize,
+    /// Satterthwaite denominator df.
+    pub den_df: f64,
+    /// p.
+    pub p: f64,
+}
+
+/// A mode's marginal mean, averaged over conditions with equal weights.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct ModeEmmean {
+    /// `lab`, `online` or `pilot`.
+    pub mode: String,
+    /// The marginal mean.
+    pub emmean: f64,
+    /// Its SE.
+    pub se: f64,
+    /// Satterthwaite df.
+    pub df: f64,
+    /// Lower end of the 95% CI.
+    pub lower_cl: f64,
+    /// Upper end of the 95% CI.
+    pub upper_cl: f64,
+}
+
+/// Nakagawa & Schielzeth's (2013) R² of the mixed model, with Johnson's
+/// (2014) extension to random slopes: the fixed effects' variance
+/// σ²_f = var(Xβ̂) over the analysed trials (n − 1), the random effects'
+/// σ²_r = the mean over trials of zᵀΣz for the subject block plus the
+/// layout variance, and the residual σ²_e. Marginal R² = σ²_f / (σ²_f +
+/// σ²_r + σ²_e): the share of the variance the fixed effects explain;
+/// conditional R² = (σ²_f + σ²_r) / (σ²_f + σ²_r + σ²_e): fixed and random
+/// together.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct RSquared {
+    /// Marginal R².
+    pub marginal: f64,
+    /// Conditional R².
+    pub conditional: f64,
+    /// σ²_f.
+    pub var_fixed: f64,
+    /// σ²_r.
+    pub var_random: f64,
+    /// σ²_e.
+    pub var_residual: f64,
 }
 
 /// The planned linear trend over the emphasis order.
@@ -600,6 +669,14 @@ pub struct LmmReport {
     pub bic: f64,
     /// F test of condition.
     pub condition_test: ConditionTest,
+    /// With `--by mode`: the F tests of mode and condition:mode.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub mode_tests: Vec<TermTest>,
+    /// With `--by mode`: each mode's marginal mean.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub mode_emmeans: Vec<ModeEmmean>,
+    /// Nakagawa–Schielzeth R².
+    pub r_squared: RSquared,
     /// Likelihood-ratio test of condition.
     pub lrt: Lrt,
     /// Estimated marginal means.
@@ -617,6 +694,161 @@ fn fixed_names(nc: usize) -> Vec<String> {
     std::iter::once("(Intercept)".to_string())
         .chain((1..nc).map(|j| format!("condition{j}")))
         .collect()
+}
+
+/// R's names of the columns of `terms`: `condition1` …, `mode1` …,
+/// `condition1:mode1` … (condition fastest).
+fn term_names(nc: usize, nm: usize, terms: Terms) -> Vec<String> {
+    let mut names = vec!["(Intercept)".to_string()];
+    if terms.condition {
+        names.extend((1..nc).map(|j| format!("condition{j}")));
+    }
+    if terms.mode {
+        names.extend((1..nm).map(|j| format!("mode{j}")));
+    }
+    if terms.interaction {
+        for m in 1..nm {
+            names.extend((1..nc).map(|c| format!("condition{c}:mode{m}")));
+        }
+    }
+    names
+}
+
+/// lmerTest's type III hypothesis rows for `condition * mode` in
+/// `contr.sum` coding: its contrasts in treatment coding (each level
+/// against the first; for the interaction the products of both) mapped
+/// onto the sum-coded coefficients. Returns the rows of condition, mode
+/// and condition:mode.
+fn type3_hypotheses(nc: usize, nm: usize, p: usize) -> [DMatrix<f64>; 3] {
+    let coded = |k: usize, n: usize| {
+        let mut v = Vec::new();
+        contr_sum_row(k, n, &mut v);
+        v
+    };
+    let diff = |k: usize, n: usize| -> Vec<f64> {
+        coded(k, n)
+            .iter()
+            .zip(coded(0, n))
+            .map(|(a, b)| a - b)
+            .collect()
+    };
+    let [oc, om, oi] = Terms::BY_MODE.offsets(nc, nm);
+    let mut cond = DMatrix::zeros(nc - 1, p);
+    for k in 1..nc {
+        for (j, v) in diff(k, nc).into_iter().enumerate() {
+            cond[(k - 1, oc + j)] = v;
+        }
+    }
+    let mut mode = DMatrix::zeros(nm - 1, p);
+    for m in 1..nm {
+        for (j, v) in diff(m, nm).into_iter().enumerate() {
+            mode[(m - 1, om + j)] = v;
+        }
+    }
+    let mut inter = DMatrix::zeros((nc - 1) * (nm - 1), p);
+    for m in 1..nm {
+        let dm = diff(m, nm);
+        for k in 1..nc {
+            let dc = diff(k, nc);
+            let r = (m - 1) * (nc - 1) + (k - 1);
+            for (b, vb) in dm.iter().enumerate() {
+                for (a, va) in dc.iter().enumerate() {
+                    inter[(r, oi + b * (nc - 1) + a)] = va * vb;
+                }
+            }
+        }
+    }
+    [cond, mode, inter]
+}
+
+/// The `contr.sum` row of level `k` of `n`.
+fn contr_sum_row(k: usize, n: usize, out: &mut Vec<f64>) {
+    let mut x = Vec::new();
+    pls::x_row(k, 0, n, 0, Terms::CONDITION, &mut x);
+    out.extend_from_slice(&x[1..]);
+}
+
+/// The mean fixed-effect row over `rows`.
+fn mean_row(rows: impl Iterator<Item = Vec<f64>>) -> Vec<f64> {
+    let mut sum: Vec<f64> = Vec::new();
+    let mut n = 0.0;
+    for r in rows {
+        if sum.is_empty() {
+            sum = vec![0.0; r.len()];
+        }
+        for (s, v) in sum.iter_mut().zip(&r) {
+            *s += v;
+        }
+        n += 1.0;
+    }
+    sum.iter().map(|s| s / n).collect()
+}
+
+/// Nakagawa–Schielzeth R² of the fit (see [`RSquared`]).
+fn r_squared(ds: &Dataset, f: &Fitted, variance: &[VarianceRow]) -> RSquared {
+    let d = &f.design;
+    let beta = &f.eval.beta;
+    let mut x = Vec::new();
+    let fitted: Vec<f64> = (0..ds.len())
+        .map(|i| {
+            let m = ds.mode.get(i).map_or(0, |&m| m as usize);
+            pls::x_row(
+                ds.condition[i] as usize,
+                m,
+                d.n_conditions,
+                d.n_modes,
+                d.terms,
+                &mut x,
+            );
+            x.iter().zip(beta).map(|(a, b)| a * b).sum()
+        })
+        .collect();
+    let n = fitted.len() as f64;
+    let mean = fitted.iter().sum::<f64>() / n;
+    let var_fixed = fitted.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / (n - 1.0);
+    let sd = |group: &str| -> f64 {
+        variance
+            .iter()
+            .filter(|v| v.group == group)
+            .map(|v| v.sd * v.sd)
+            .sum()
+    };
+    let subject_block = match d.structure {
+        Structure::Intercepts | Structure::SubjectCondition => {
+            sd("subject") + sd("subject:condition")
+        }
+        Structure::Slopes => {
+            // mean over trials of zᵀΣz, Σ = σ² ΛΛᵀ.
+            let k = d.k;
+            let (ls, _) = pls::lambda(d.structure, k, &f.theta);
+            let s2 = f.sigma * f.sigma;
+            let mut z = Vec::new();
+            let mut total = 0.0;
+            for i in 0..ds.len() {
+                pls::z_row(
+                    d.structure,
+                    ds.condition[i] as usize,
+                    d.n_conditions,
+                    &mut z,
+                );
+                for r in 0..k {
+                    let u: f64 = (0..k).map(|a| z[a] * ls[a * k + r]).sum();
+                    total += s2 * u * u;
+                }
+            }
+            total / n
+        }
+    };
+    let var_random = subject_block + sd("layout");
+    let var_residual = f.sigma * f.sigma;
+    let total = var_fixed + var_random + var_residual;
+    RSquared {
+        marginal: var_fixed / total,
+        conditional: (var_fixed + var_random) / total,
+        var_fixed,
+        var_random,
+        var_residual,
+    }
 }
 
 fn variance_rows(f: &Fitted) -> (Vec<VarianceRow>, Vec<CorrelationRow>) {
@@ -668,23 +900,32 @@ fn variance_rows(f: &Fitted) -> (Vec<VarianceRow>, Vec<CorrelationRow>) {
 }
 
 /// Fits the model and computes every table of the report. `conditions`
-/// names the condition levels of `ds` in order.
+/// names the condition levels of `ds` in order; `modes` the mode levels
+/// when `ds` has mode as a factor (`--by mode`: `rt ~ condition * mode`),
+/// else is empty.
 ///
 /// # Errors
 /// [`LmmError`] when a model cannot be fitted.
 pub fn analyse(
     ds: &Dataset,
     conditions: &[Condition],
+    modes: &[String],
     structure: Structure,
     reml: bool,
 ) -> Result<LmmReport, LmmError> {
-    let fitted = fit(ds, structure, reml, true)?;
+    let nm = if modes.len() > 1 { modes.len() } else { 0 };
+    let (terms, null_terms) = if nm > 1 {
+        (Terms::BY_MODE, Terms::MODE)
+    } else {
+        (Terms::CONDITION, Terms::INTERCEPT)
+    };
+    let fitted = fit(ds, structure, reml, terms)?;
     let d = &fitted.design;
     let nc = ds.n_conditions;
     let p = d.p;
     let sat = fitted.satterthwaite();
     let beta = &fitted.eval.beta;
-    let names = fixed_names(nc);
+    let names = term_names(nc, nm, terms);
     let fixed: Vec<FixedRow> = (0..p)
         .map(|j| {
             let mut l = vec![0.0; p];
@@ -703,11 +944,27 @@ pub fn analyse(
         .collect();
     let (variance, correlations) = variance_rows(&fitted);
 
-    let h = condition_hypothesis(&d.xx, p);
+    let mut mode_tests = Vec::new();
+    let h = if nm > 1 {
+        let [hc, hm, hi] = type3_hypotheses(nc, nm, p);
+        for (term, l) in [("mode", hm), ("condition:mode", hi)] {
+            let (f, num_df, den_df) = sat.f_test(&l, beta);
+            mode_tests.push(TermTest {
+                term: term.into(),
+                f,
+                num_df,
+                den_df,
+                p: f_upper_tail(f, num_df as f64, den_df),
+            });
+        }
+        hc
+    } else {
+        condition_hypothesis(&d.xx, p)
+    };
     let (f, num_df, ddf) = sat.f_test(&h, beta);
     let mut notes = Vec::new();
     let kr = if reml {
-        let adj = kenward_roger::adjust(ds, d, true, &fitted.theta, fitted.sigma, &sat.vcov_beta);
+        let adj = kenward_roger::adjust(ds, d, terms, &fitted.theta, fitted.sigma, &sat.vcov_beta);
         if adj.is_none() {
             notes.push(format!(
                 "Kenward–Roger not computed: {} random effects (limit {})",
@@ -732,17 +989,18 @@ pub fn analyse(
 
     let (ml1, ml0) = if reml {
         (
-            fit(ds, structure, false, true)?,
-            fit(ds, structure, false, false)?,
+            fit(ds, structure, false, terms)?,
+            fit(ds, structure, false, null_terms)?,
         )
     } else {
-        (fitted.clone(), fit(ds, structure, false, false)?)
+        (fitted.clone(), fit(ds, structure, false, null_terms)?)
     };
+    let lrt_df = terms.p(nc, nm) - null_terms.p(nc, nm);
     let chisq = (ml0.deviance - ml1.deviance).max(0.0);
     let lrt = Lrt {
         chisq,
-        df: nc - 1,
-        p: chisq_upper_tail(chisq, (nc - 1) as f64),
+        df: lrt_df,
+        p: chisq_upper_tail(chisq, lrt_df as f64),
         fits_converged: ml1.converged && ml0.converged,
     };
     for (fit, which) in [(&ml1, "with"), (&ml0, "without")] {
@@ -754,11 +1012,28 @@ pub fn analyse(
         }
     }
 
-    let mut x = Vec::new();
+    // Each condition's row averaged over the modes with equal weights, and
+    // each mode's over the conditions (emmeans' defaults).
+    let x = |c: usize, m: usize| {
+        let mut x = Vec::new();
+        pls::x_row(c, m, nc, nm, terms, &mut x);
+        x
+    };
     let rows: Vec<Vec<f64>> = (0..nc)
-        .map(|c| {
-            pls::x_row(c, nc, true, &mut x);
-            x.clone()
+        .map(|c| mean_row((0..nm.max(1)).map(|m| x(c, m))))
+        .collect();
+    let mode_emmeans: Vec<ModeEmmean> = (0..nm)
+        .map(|m| {
+            let k = sat.contrast(&mean_row((0..nc).map(|c| x(c, m))), beta);
+            let q = t_975(k.df);
+            ModeEmmean {
+                mode: modes[m].clone(),
+                emmean: k.estimate,
+                se: k.se,
+                df: k.df,
+                lower_cl: k.estimate - q * k.se,
+                upper_cl: k.estimate + q * k.se,
+            }
         })
         .collect();
     let emmeans: Vec<Emmean> = (0..nc)
@@ -782,6 +1057,7 @@ pub fn analyse(
             let l: Vec<f64> = rows[i].iter().zip(&rows[j]).map(|(a, b)| a - b).collect();
             let k = sat.contrast(&l, beta);
             let t = k.estimate / k.se;
+            let q = t_975(k.df);
             raw_p.push(t_two_sided(t, k.df));
             pairwise.push(Pairwise {
                 contrast: format!("{} - {}", conditions[i], conditions[j]),
@@ -789,7 +1065,12 @@ pub fn analyse(
                 se: k.se,
                 df: k.df,
                 t,
+                p: t_two_sided(t, k.df),
                 p_holm: f64::NAN,
+                lower_cl: k.estimate - q * k.se,
+                upper_cl: k.estimate + q * k.se,
+                ratio: None,
+                ratio_ci95: None,
             });
         }
     }
@@ -836,10 +1117,19 @@ pub fn analyse(
                 .into(),
         );
     }
+    let r_squared = r_squared(ds, &fitted, &variance);
     let npar = (p + fitted.theta.len() + 1) as f64;
     let n = d.n as f64;
     Ok(LmmReport {
-        formula: format!("rt ~ condition + {}", structure.formula()),
+        formula: format!(
+            "rt ~ {} + {}",
+            if nm > 1 {
+                "condition * mode"
+            } else {
+                "condition"
+            },
+            structure.formula()
+        ),
         method: if reml { "REML" } else { "ML" },
         converged: fitted.converged,
         singular: fitted.singular,
@@ -851,12 +1141,26 @@ pub fn analyse(
         aic: fitted.deviance + 2.0 * npar,
         bic: fitted.deviance + n.ln() * npar,
         condition_test,
+        mode_tests,
+        mode_emmeans,
+        r_squared,
         lrt,
         emmeans,
         pairwise,
         trend,
         notes,
     })
+}
+
+impl LmmReport {
+    /// With `--log-rt`: each pairwise difference as the ratio of two
+    /// geometric means, with its back-transformed CI.
+    pub fn back_transform(&mut self) {
+        for c in &mut self.pairwise {
+            c.ratio = Some(c.estimate.exp());
+            c.ratio_ci95 = Some([c.lower_cl.exp(), c.upper_cl.exp()]);
+        }
+    }
 }
 
 /// Linear-trend weights per condition level: centred ranks along

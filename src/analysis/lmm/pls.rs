@@ -58,6 +58,10 @@ pub struct Design {
     pub n_layouts: usize,
     /// Conditions (levels of the factor).
     pub n_conditions: usize,
+    /// Modes (levels of the factor; 0 without it).
+    pub n_modes: usize,
+    /// The fixed terms.
+    pub terms: Terms,
     /// The subject block's structure.
     pub structure: Structure,
     /// Per subject, `k × k` row-major: Z_gᵀZ_g.
@@ -96,13 +100,94 @@ fn centre_and_scale(y: &[f64]) -> (f64, f64) {
     (mean, if sd > 0.0 && sd.is_finite() { sd } else { 1.0 })
 }
 
-/// The fixed-effect row of condition level `c`: intercept and, when
-/// `with_condition`, the sum-to-zero (`contr.sum`) coded columns.
-pub fn x_row(c: usize, n_conditions: usize, with_condition: bool, out: &mut Vec<f64>) {
+/// The fixed terms of a model: the intercept always, then condition,
+/// mode and condition:mode where asked for, each in sum-to-zero
+/// (`contr.sum`) coding, in R's column order for `condition * mode`
+/// (the interaction's columns with condition varying fastest).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Terms {
+    /// Condition's columns.
+    pub condition: bool,
+    /// Mode's columns.
+    pub mode: bool,
+    /// The condition:mode columns.
+    pub interaction: bool,
+}
+
+impl Terms {
+    /// `rt ~ condition`.
+    pub const CONDITION: Terms = Terms {
+        condition: true,
+        mode: false,
+        interaction: false,
+    };
+    /// `rt ~ 1`.
+    pub const INTERCEPT: Terms = Terms {
+        condition: false,
+        mode: false,
+        interaction: false,
+    };
+    /// `rt ~ condition * mode`.
+    pub const BY_MODE: Terms = Terms {
+        condition: true,
+        mode: true,
+        interaction: true,
+    };
+    /// `rt ~ mode`.
+    pub const MODE: Terms = Terms {
+        condition: false,
+        mode: true,
+        interaction: false,
+    };
+
+    /// The number of fixed-effect columns.
+    #[must_use]
+    pub fn p(self, n_conditions: usize, n_modes: usize) -> usize {
+        let (c, m) = (n_conditions - 1, n_modes.saturating_sub(1));
+        1 + usize::from(self.condition) * c
+            + usize::from(self.mode) * m
+            + usize::from(self.interaction) * c * m
+    }
+
+    /// The first column of condition, mode and condition:mode.
+    #[must_use]
+    pub fn offsets(self, n_conditions: usize, n_modes: usize) -> [usize; 3] {
+        let (c, m) = (n_conditions - 1, n_modes.saturating_sub(1));
+        let cond = 1;
+        let mode = cond + usize::from(self.condition) * c;
+        let inter = mode + usize::from(self.mode) * m;
+        [cond, mode, inter]
+    }
+}
+
+/// The fixed-effect row of condition level `c` and mode level `m` (of
+/// `n_modes`; 0 when there is no mode factor) for `terms`.
+pub fn x_row(
+    c: usize,
+    m: usize,
+    n_conditions: usize,
+    n_modes: usize,
+    terms: Terms,
+    out: &mut Vec<f64>,
+) {
     out.clear();
     out.push(1.0);
-    if with_condition {
+    if terms.condition {
         contr_sum(c, n_conditions, out);
+    }
+    let mut mode_cols = Vec::new();
+    if n_modes > 1 {
+        contr_sum(m, n_modes, &mut mode_cols);
+    }
+    if terms.mode {
+        out.extend_from_slice(&mode_cols);
+    }
+    if terms.interaction {
+        let mut cond_cols = Vec::new();
+        contr_sum(c, n_conditions, &mut cond_cols);
+        for b in &mode_cols {
+            out.extend(cond_cols.iter().map(|a| a * b));
+        }
     }
 }
 
@@ -285,12 +370,12 @@ pub fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
 
 impl Design {
     /// Accumulates the cross-products of `ds` for `structure`; the fixed
-    /// part is the intercept plus, when `with_condition`, condition in
-    /// `contr.sum` coding.
+    /// part is `terms` in `contr.sum` coding.
     #[must_use]
-    pub fn new(ds: &Dataset, structure: Structure, with_condition: bool) -> Design {
+    pub fn new(ds: &Dataset, structure: Structure, terms: Terms) -> Design {
         let nc = ds.n_conditions;
-        let p = if with_condition { nc } else { 1 };
+        let nm = ds.n_modes;
+        let p = terms.p(nc, nm);
         let k = structure.block_size(nc);
         let (s, nl) = (ds.n_subjects, ds.n_layouts);
         let (y_centre, y_scale) = centre_and_scale(&ds.y);
@@ -301,6 +386,8 @@ impl Design {
             n_subjects: s,
             n_layouts: nl,
             n_conditions: nc,
+            n_modes: nm,
+            terms,
             structure,
             zz: vec![0.0; s * k * k],
             zl: vec![0.0; s * k * nl],
@@ -315,11 +402,14 @@ impl Design {
             y_centre,
             y_scale,
         };
-        // Rows of X and Z depend only on the condition: built once each.
-        let rows: Vec<(Vec<f64>, Vec<f64>)> = (0..nc)
-            .map(|c| {
+        // Rows of X and Z depend only on the condition and mode: built
+        // once each.
+        let nm1 = nm.max(1);
+        let rows: Vec<(Vec<f64>, Vec<f64>)> = (0..nc * nm1)
+            .map(|cm| {
+                let (c, m) = (cm / nm1, cm % nm1);
                 let (mut x, mut z) = (Vec::new(), Vec::new());
-                x_row(c, nc, with_condition, &mut x);
+                x_row(c, m, nc, nm, terms, &mut x);
                 z_row(structure, c, nc, &mut z);
                 (x, z)
             })
@@ -331,7 +421,8 @@ impl Design {
                 ds.condition[i] as usize,
                 (ds.y[i] - y_centre) / y_scale,
             );
-            let (x, z) = &rows[c];
+            let m = ds.mode.get(i).map_or(0, |&m| m as usize);
+            let (x, z) = &rows[c * nm1 + m];
             for (a, &za) in z.iter().enumerate() {
                 if za == 0.0 {
                     continue;
