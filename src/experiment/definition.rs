@@ -23,6 +23,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+pub use super::texts::TextSettings;
 use crate::stimuli::manifest::{ManifestError, MANIFEST_FILE};
 use crate::stimuli::set::SetError;
 pub use crate::stimuli::set::StimulusSet;
@@ -84,6 +85,9 @@ pub struct Definition {
     /// Running the experiment in a web browser (`texsearch serve`).
     #[serde(default)]
     pub online: OnlineSettings,
+    /// The words of the pages around the trials (English when absent).
+    #[serde(default, skip_serializing_if = "TextSettings::is_default")]
+    pub texts: TextSettings,
 }
 
 /// `[consent]`: a consent page the participant agrees to (A) or declines
@@ -878,6 +882,8 @@ impl Experiment {
             }
         }
         self.check_practice_and_breaks()?;
+        super::texts::check_texts(&d.texts, d.preview.text.as_deref())
+            .map_err(|(key, message)| invalid(key, message))?;
         super::participant::check_fields(&d.participant.fields)
             .map_err(|(key, message)| invalid(key, message))
     }

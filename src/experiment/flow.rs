@@ -34,6 +34,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::definition::{Definition, PreviewShow};
+use super::texts::{fill, FeedbackWords};
 
 /// Cursor displacement from the start point (stimulus pixels) that counts
 /// as the start of a movement: more than sensor jitter, less than any
@@ -57,6 +58,8 @@ pub struct FlowPlan {
     pub preview_image: Option<String>,
     /// Feedback after practice trials.
     pub feedback: bool,
+    /// Its words (`[texts]`).
+    pub feedback_words: FeedbackWords,
     /// A break after every this many main trials (0: none).
     pub break_every_trials: usize,
     /// A break can be ended this long after its onset, nanoseconds.
@@ -79,6 +82,7 @@ impl FlowPlan {
                 .as_ref()
                 .map(|p| p.to_string_lossy().into_owned()),
             feedback: d.practice.feedback,
+            feedback_words: FeedbackWords::new(&d.texts),
             break_every_trials: d.breaks.every_trials,
             break_min_ns: (d.breaks.min_s * 1e9).round() as u64,
         }
@@ -96,20 +100,27 @@ pub fn paragraphs(text: &str) -> Vec<String> {
         .collect()
 }
 
-/// The text of the feedback screen after a practice trial.
+/// The text of the feedback screen after a practice trial, in `words`
+/// (the experiment's `[texts]`; `{rt_s}` is the search time, seconds to
+/// one decimal).
 #[must_use]
-pub fn feedback_text(rt_s: Option<f64>, hit: bool, last_practice: bool) -> String {
+pub fn feedback_text(
+    rt_s: Option<f64>,
+    hit: bool,
+    last_practice: bool,
+    words: &FeedbackWords,
+) -> String {
     let how = match (hit, rt_s) {
-        (true, Some(rt)) => format!("Found in {rt:.1} s."),
-        (false, Some(_)) => "That click missed the target.".to_string(),
-        (_, None) => "Time is up: the target was not found.".to_string(),
+        (true, Some(rt)) => fill(&words.hit, &[("rt_s", &format!("{rt:.1}"))]),
+        (false, Some(_)) => words.miss.clone(),
+        (_, None) => words.timeout.clone(),
     };
     let next = if last_practice {
-        "That was the last practice picture; the experiment starts now."
+        &words.last
     } else {
-        "Next: another practice picture."
+        &words.next
     };
-    format!("{how}\n\n{next}\n\nClick or press space to go on.")
+    format!("{how}\n\n{next}\n\n{}", words.go_on)
 }
 
 /// Which screen a cursor sample was taken on.
@@ -238,6 +249,15 @@ mod tests {
     #[test]
     fn paragraphs_split_at_blank_lines() {
         assert_eq!(paragraphs("a\nb\r\n\r\nc\n\n\n"), vec!["a b", "c"]);
-        assert!(feedback_text(Some(2.14), true, false).starts_with("Found in 2.1 s."));
+        let english = FeedbackWords::default();
+        assert_eq!(
+            feedback_text(Some(2.14), true, false, &english),
+            "Found in 2.1 s.\n\nNext: another practice picture.\n\nClick or press space to go on."
+        );
+        let german = FeedbackWords {
+            hit: "Gefunden in {rt_s} s.".into(),
+            ..english
+        };
+        assert!(feedback_text(Some(2.14), true, true, &german).starts_with("Gefunden in 2.1 s."));
     }
 }

@@ -11,7 +11,9 @@
 //!   feedback, breaks) and the cursor-path measures.
 //! - [`participant`]: the participant fields and their validation.
 //! - [`texts`]: the words of every page around the trials, for the lab
-//!   and the browser.
+//!   and the browser (the experiment's `[texts]` table, English by default).
+//! - [`markdown`]: the consent text's headings, paragraphs, lists and
+//!   emphasis.
 //! - [`open`]: opening a run — start, resume or already over — for every
 //!   driver, and the one place its display geometry is built.
 //! - [`session`]: a session's CSV, JSON sidecar, event log and cursor
@@ -57,6 +59,7 @@
 pub mod bids;
 pub mod definition;
 pub mod flow;
+pub mod markdown;
 pub mod open;
 pub mod participant;
 pub mod schedule;

@@ -1311,7 +1311,8 @@ impl TrialMachine {
         if practice && self.flow.feedback {
             let last_practice = self.trials.get(self.next).is_none_or(|t| !t.practice);
             self.state = State::Feedback { onset_ns: None };
-            let text = super::flow::feedback_text(rt_s, hit, last_practice);
+            let text =
+                super::flow::feedback_text(rt_s, hit, last_practice, &self.flow.feedback_words);
             self.show(Screen::Feedback { trial, text }, out);
             return;
         }
