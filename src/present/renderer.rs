@@ -15,7 +15,7 @@ use super::images::StimulusImage;
 use super::screens::{self, Look, TextScreen};
 use super::text::{TextBlock, Typesetter};
 use super::PresentError;
-use crate::experiment::texts::{ScreenTexts, CONSENT_KEYS_TEXT};
+use crate::experiment::texts::ScreenTexts;
 use crate::experiment::trial::{Rect, Screen};
 
 /// What `quad.wgsl` does with a rectangle (its `mode`).
@@ -310,14 +310,18 @@ impl Renderer {
 
     /// Typesets `text` (if not done yet) at `placement`: `None` centred,
     /// `Some(y)` with its top at `y`, centred horizontally.
-    fn text_at(&mut self, text: &str, top_px: Option<f64>) {
-        let key = format!("{top_px:?}|{text}");
+    fn text_at(&mut self, text: &str, top_px: Option<f64>, markdown: bool) {
+        let key = format!("{top_px:?}|{markdown}|{text}");
         if self.dynamic.contains_key(&key) {
             return;
         }
         let size_px = screens::text_size_px(self.height_px);
         let max_width_px = screens::text_max_width_px(self.width_px, size_px);
-        let block = self.typesetter.set(text, size_px, max_width_px);
+        let block = if markdown {
+            self.typesetter.set_markdown(text, size_px, max_width_px)
+        } else {
+            self.typesetter.set(text, size_px, max_width_px)
+        };
         let mut rect = screens::text_rect(
             self.width_px,
             self.height_px,
@@ -348,8 +352,8 @@ impl Renderer {
         )
     }
 
-    /// The consent text from paragraph `first` on that fits above the key
-    /// line, as one string.
+    /// The consent text (Markdown) from part `first` on that fits above
+    /// the key line, as one string.
     fn consent_text(&self, first: usize) -> String {
         let size_px = screens::text_size_px(self.height_px);
         let max_width_px = screens::text_max_width_px(self.width_px, size_px);
@@ -363,7 +367,7 @@ impl Renderer {
             };
             let height = f64::from(
                 self.typesetter
-                    .set(&candidate, size_px, max_width_px)
+                    .set_markdown(&candidate, size_px, max_width_px)
                     .height_px,
             );
             if height > room && !text.is_empty() {
@@ -377,22 +381,42 @@ impl Renderer {
     /// Makes ready what `screen` needs that is not prepared at creation
     /// (its texts). Call before drawing a newly shown screen.
     pub fn prepare(&mut self, screen: &Screen) {
-        for (text, top) in self.screen_texts(screen) {
-            self.text_at(&text, top);
+        for (text, top, markdown) in self.screen_texts(screen) {
+            self.text_at(&text, top, markdown);
         }
     }
 
-    /// The dynamic texts of a screen and where they go.
-    fn screen_texts(&self, screen: &Screen) -> Vec<(String, Option<f64>)> {
+    /// The texts drawn on `screen` that are typeset when it is shown
+    /// (consent, feedback, break, participant fields, preview), as given
+    /// to the typesetter: what the window draws in words (for tests).
+    #[must_use]
+    pub fn drawn_texts(&self, screen: &Screen) -> Vec<String> {
+        let fixed = match screen {
+            Screen::Instructions => Some(self.words.instructions.clone()),
+            Screen::Pause => Some(self.words.pause.clone()),
+            Screen::End => Some(self.words.end(None)),
+            _ => None,
+        };
+        fixed
+            .into_iter()
+            .chain(self.screen_texts(screen).into_iter().map(|(t, ..)| t))
+            .collect()
+    }
+
+    /// The dynamic texts of a screen, where they go and whether they are
+    /// Markdown.
+    fn screen_texts(&self, screen: &Screen) -> Vec<(String, Option<f64>, bool)> {
         let h = f64::from(self.height_px);
         match screen {
             Screen::Consent { paragraph } => vec![
-                (self.consent_text(*paragraph), Some(h * 0.05)),
-                (CONSENT_KEYS_TEXT.to_string(), Some(h * 0.88)),
+                (self.consent_text(*paragraph), Some(h * 0.05), true),
+                (self.words.consent_keys.clone(), Some(h * 0.88), false),
             ],
-            Screen::Feedback { text, .. } => vec![(text.clone(), None)],
-            Screen::Break { .. } => vec![(self.words.break_text.clone(), None)],
-            Screen::ParticipantFields => vec![(self.words.participant_fields.clone(), None)],
+            Screen::Feedback { text, .. } => vec![(text.clone(), None, false)],
+            Screen::Break { .. } => vec![(self.words.break_text.clone(), None, false)],
+            Screen::ParticipantFields => {
+                vec![(self.words.participant_fields.clone(), None, false)]
+            }
             Screen::Preview { layout, image, .. } => {
                 let below = self
                     .stimuli
@@ -404,7 +428,7 @@ impl Renderer {
                         let r = self.preview_rect(d);
                         r.y_px + r.height_px + screens::text_size_px(self.height_px) as f64
                     });
-                vec![(self.words.preview.clone(), Some(below))]
+                vec![(self.words.preview.clone(), Some(below), false)]
             }
             _ => Vec::new(),
         }
@@ -460,8 +484,8 @@ impl Renderer {
             | Screen::Feedback { .. }
             | Screen::Break { .. } => Vec::new(),
         };
-        for (text, top) in self.screen_texts(screen) {
-            let key = format!("{top:?}|{text}");
+        for (text, top, markdown) in self.screen_texts(screen) {
+            let key = format!("{top:?}|{markdown}|{text}");
             drawables.push(&self.dynamic.get(&key).ok_or_else(|| missing("a text"))?.0);
         }
         let bg = f64::from(self.look.background_grey) / 255.0;

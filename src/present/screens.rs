@@ -5,10 +5,10 @@
 //!
 //! - Instructions, pause, end, feedback, break: a block of text (ink on the
 //!   background grey), centred on the screen.
-//! - Consent: the consent text from the scrolled-to paragraph on, top
-//!   aligned, as many paragraphs as fit, with
-//!   [`CONSENT_KEYS_TEXT`](crate::experiment::texts::CONSENT_KEYS_TEXT) at
-//!   the bottom.
+//! - Consent: the consent text (Markdown: headings larger and bold, list
+//!   bullets, emphasis) from the scrolled-to part on, top aligned, as many
+//!   parts as fit, with the keys' line (`[texts] consent_keys_lab`) at the
+//!   bottom.
 //! - Preview: the stimulus set's target preview, or the experiment's own
 //!   preview image,
 //!   centred above the middle ([`preview_rect`]: native size, scaled down
