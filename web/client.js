@@ -213,7 +213,7 @@
         // completion link.
         stop(r.json.message, "screened-out");
         if (r.json.link) {
-          showLink(r.json.link);
+          showLink(r.json.link, r.json.link_label);
           setTimeout(() => location.assign(r.json.link), 3000);
         }
         return null;
@@ -234,7 +234,7 @@
   function renderForm(view) {
     textEl.replaceChildren();
     const h = document.createElement("h1");
-    h.textContent = view.title || "About you";
+    h.textContent = view.title;
     textEl.appendChild(h);
     if (view.message) {
       const m = document.createElement("p");
@@ -247,7 +247,7 @@
     for (const f of view.fields || []) {
       const row = document.createElement("p");
       const label = document.createElement("label");
-      label.textContent = (f.description || f.name) + (f.required ? "" : " (optional)") + " ";
+      label.textContent = (f.description || f.name) + (f.required ? "" : " " + view.optional) + " ";
       let input;
       if (f.kind === "choice") {
         input = document.createElement("select");
@@ -282,7 +282,7 @@
     const go = document.createElement("button");
     go.type = "button";
     go.id = "fields-submit";
-    go.textContent = "Continue";
+    go.textContent = view.submit;
     go.addEventListener("click", (e) => {
       const values = {};
       for (const [name, input] of Object.entries(inputs)) values[name] = input.value;
@@ -295,10 +295,12 @@
     textEl.appendChild(go);
   }
 
-  function showLink(url) {
+  // The link to the study's outcome address; its label is the end page's
+  // (the study's language), or the link itself where no page gave one.
+  function showLink(url, label) {
     const a = document.createElement("a");
     a.href = url;
-    a.textContent = "Continue";
+    a.textContent = label || url;
     a.rel = "noreferrer";
     textEl.appendChild(a);
   }
@@ -397,10 +399,14 @@
         textEl.appendChild(c);
       }
     }
-    for (const p of view.paragraphs || []) {
-      const el = document.createElement("p");
-      el.textContent = p;
-      textEl.appendChild(el);
+    if (view.blocks && view.blocks.length > 0) {
+      renderBlocks(view.blocks);
+    } else {
+      for (const p of view.paragraphs || []) {
+        const el = document.createElement("p");
+        el.textContent = p;
+        textEl.appendChild(el);
+      }
     }
     if (view.buttons && view.buttons.length > 0) {
       const row = document.createElement("p");
@@ -415,7 +421,45 @@
       }
       textEl.appendChild(row);
     }
-    if (view.link) showLink(view.link);
+    if (view.link) showLink(view.link, view.link_label);
+  }
+
+  // Markdown blocks (the consent text, parsed by the server): a heading,
+  // paragraph or list item each, built from text nodes only, so no text
+  // of the study's is ever read as HTML.
+  function renderBlocks(blocks) {
+    let list = null;
+    for (const b of blocks) {
+      let el;
+      if (b.kind === "item") {
+        const ordered = b.marker !== "\u2022";
+        if (!list || (list.tagName === "OL") !== ordered) {
+          list = document.createElement(ordered ? "ol" : "ul");
+          if (ordered) list.start = parseInt(b.marker, 10) || 1;
+          textEl.appendChild(list);
+        }
+        el = document.createElement("li");
+        list.appendChild(el);
+      } else {
+        list = null;
+        el = document.createElement(b.kind === "heading" ? "h" + Math.min(Math.max(b.level + 1, 2), 6) : "p");
+        textEl.appendChild(el);
+      }
+      for (const span of b.spans || []) {
+        let node = document.createTextNode(span.text);
+        if (span.emphasis) {
+          const em = document.createElement("em");
+          em.appendChild(node);
+          node = em;
+        }
+        if (span.strong) {
+          const strong = document.createElement("strong");
+          strong.appendChild(node);
+          node = strong;
+        }
+        el.appendChild(node);
+      }
+    }
   }
 
   function grey(v) {

@@ -118,6 +118,13 @@ pub enum View {
         title: Option<String>,
         /// Paragraphs.
         paragraphs: Vec<String>,
+        /// The text as Markdown blocks (the consent text, whose
+        /// `paragraphs` are then its parts as plain text): when present,
+        /// the client shows these instead of the paragraphs, building a
+        /// heading, paragraph or list item of each, with its emphasis,
+        /// from text nodes.
+        #[serde(default, skip_serializing_if = "Vec::is_empty")]
+        blocks: Vec<crate::experiment::markdown::Block>,
         /// Buttons under the text, each sending a key (consent: agree,
         /// decline, scroll; the pause: go on, stop).
         #[serde(default, skip_serializing_if = "Vec::is_empty")]
@@ -154,11 +161,18 @@ pub enum View {
         /// ask).
         #[serde(default, skip_serializing_if = "Option::is_none")]
         message: Option<String>,
+        /// Shown after an optional field's name.
+        optional: String,
+        /// The submit button's label.
+        submit: String,
     },
     /// The end of the session.
     End {
         /// Paragraphs.
         paragraphs: Vec<String>,
+        /// The label of the link to the study's outcome address, when the
+        /// study names one.
+        link_label: String,
     },
 }
 

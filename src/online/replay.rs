@@ -46,6 +46,7 @@ use crate::experiment::definition::{
     Experiment, OnlineOutcome, OnlineSettings, ParticipantField, StimulusSet,
 };
 use crate::experiment::flow::paragraphs;
+use crate::experiment::markdown;
 use crate::experiment::participant::{form_message, parse_form};
 use crate::experiment::session::SessionError;
 use crate::experiment::texts::{Medium, ScreenTexts};
@@ -477,9 +478,12 @@ fn button(label: &str, key: Key) -> Button {
 /// The generic view of one of the machine's screens.
 #[must_use]
 pub fn view_of(screen: &Screen, pages: &Pages, finished: Option<SessionStatus>) -> View {
-    let text = |title: Option<&str>, paragraphs: Vec<String>| View::Text {
-        title: title.map(str::to_string),
+    let words = &pages.texts;
+    let labels = &words.buttons;
+    let text = |title: &str, paragraphs: Vec<String>| View::Text {
+        title: Some(title.to_string()),
         paragraphs,
+        blocks: Vec::new(),
         buttons: Vec::new(),
     };
     match screen {
@@ -487,25 +491,47 @@ pub fn view_of(screen: &Screen, pages: &Pages, finished: Option<SessionStatus>) 
             let last = pages.consent.len().saturating_sub(1);
             let mut buttons = Vec::new();
             if *paragraph > 0 {
-                buttons.push(button("Back (Up)", Key::ScrollUp));
+                buttons.push(button(&labels.back, Key::ScrollUp));
             }
             if *paragraph < last {
-                buttons.push(button("More (Down)", Key::ScrollDown));
+                buttons.push(button(&labels.more, Key::ScrollDown));
             }
-            buttons.push(button("I agree and take part (A)", Key::Agree));
-            buttons.push(button("I do not agree (D)", Key::Decline));
+            buttons.push(button(&labels.agree, Key::Agree));
+            buttons.push(button(&labels.decline, Key::Decline));
+            let parts: Vec<Vec<markdown::Block>> = pages
+                .consent
+                .get(*paragraph..)
+                .unwrap_or(&[])
+                .iter()
+                .map(|part| markdown::parse(part))
+                .collect();
             View::Text {
-                title: Some("Consent".into()),
-                paragraphs: pages.consent.get(*paragraph..).unwrap_or(&[]).to_vec(),
+                title: Some(words.consent_title.clone()),
+                paragraphs: parts
+                    .iter()
+                    .map(|blocks| {
+                        let lines: Vec<String> =
+                            blocks.iter().map(markdown::Block::plain_text).collect();
+                        lines.join("\n")
+                    })
+                    .collect(),
+                blocks: parts.into_iter().flatten().collect(),
                 buttons,
             }
         }
         Screen::ParticipantFields => View::Form {
-            title: pages.texts.participant_fields.clone(),
+            title: words.participant_fields.clone(),
             fields: pages.fields.clone(),
             message: None,
+            optional: words.field_optional.clone(),
+            submit: labels.submit.clone(),
         },
-        Screen::Instructions => text(None, pages.instructions.clone()),
+        Screen::Instructions => View::Text {
+            title: None,
+            paragraphs: pages.instructions.clone(),
+            blocks: Vec::new(),
+            buttons: Vec::new(),
+        },
         Screen::Preview { layout, image, .. } => View::Image {
             image: match (image, layout) {
                 (Some(_), _) => pages.preview_image().unwrap_or_default().to_string(),
@@ -519,18 +545,20 @@ pub fn view_of(screen: &Screen, pages: &Pages, finished: Option<SessionStatus>) 
             trial: *trial,
             image: image.clone(),
         },
-        Screen::Feedback { text: t, .. } => text(Some("Practice"), paragraphs(t)),
-        Screen::Break { .. } => text(Some("Break"), pages.break_text.clone()),
+        Screen::Feedback { text: t, .. } => text(&words.feedback_title, paragraphs(t)),
+        Screen::Break { .. } => text(&words.break_title, pages.break_text.clone()),
         Screen::Pause => View::Text {
-            title: Some("Paused".into()),
+            title: Some(words.pause_title.clone()),
             paragraphs: pages.pause.clone(),
+            blocks: Vec::new(),
             buttons: vec![
-                button("Go on (space)", Key::Continue),
-                button("Stop the study (Q)", Key::Quit),
+                button(&labels.go_on, Key::Continue),
+                button(&labels.stop, Key::Quit),
             ],
         },
         Screen::End => View::End {
-            paragraphs: paragraphs(&pages.texts.end(finished)),
+            paragraphs: paragraphs(&words.end(finished)),
+            link_label: labels.link.clone(),
         },
     }
 }
