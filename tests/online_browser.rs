@@ -755,3 +755,228 @@ async fn declining_in_the_browser_leaves_only_the_status_and_never_shows_the_com
         "{raw}"
     );
 }
+
+/// Where a test keeps its screenshots: `TEXSEARCH_SHOTS_DIR`, or the
+/// study's folder.
+fn shots_dir(study: &Study) -> std::path::PathBuf {
+    let shots = std::env::var_os("TEXSEARCH_SHOTS_DIR")
+        .map_or_else(|| study.dir.path().join("shots"), std::path::PathBuf::from);
+    std::fs::create_dir_all(&shots).unwrap();
+    shots
+}
+
+/// The words of the page's text panel as the participant reads them.
+async fn page_text(browser: &Browser) -> String {
+    browser
+        .js("return document.getElementById('text').innerText;")
+        .await
+        .as_str()
+        .unwrap()
+        .to_string()
+}
+
+/// Clicks Start on the page shown and waits for `state` (the page's
+/// `data-state`: `refused`, `error`, `screened-out`).
+async fn start_and_expect(browser: &Browser, state: &str) {
+    browser
+        .wait_until(
+            "document.body.dataset.state === 'start'",
+            "the start page",
+            Duration::from_secs(15),
+        )
+        .await;
+    browser.click_element("#start-button").await;
+    browser
+        .wait_until(
+            &format!("document.body.dataset.state === {state:?}"),
+            state,
+            Duration::from_secs(20),
+        )
+        .await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_pause_refusals_errors_and_the_small_screen_page_read_at_seven_to_one_or_more() {
+    let _one = BROWSER_LOCK.lock().await;
+    let study = Study::new(2, "[online]\nopen_enrolment = true\n");
+    let server = Server::start(&study, 0, 2);
+    let shots = shots_dir(&study);
+    let browser = Browser::launch().await;
+    let url = server.url(&format!("/s/{}", server.invitations[0].1));
+    // The pause: leaving fullscreen mid-trial.
+    browser.open_and_start(&url).await;
+    browser.answer_until("stimulus-1").await;
+    browser.js("document.exitFullscreen(); return null;").await;
+    browser.wait_screen("pause").await;
+    browser
+        .wait_until(
+            "window.texsearch.framesOfScreen > 2",
+            "frames of the pause",
+            Duration::from_secs(15),
+        )
+        .await;
+    check_legible(&browser, "pause", &shots).await;
+    // A second tab of the same participant.
+    let second = browser.client.new_window(true).await.unwrap();
+    browser
+        .client
+        .switch_to_window(second.handle)
+        .await
+        .unwrap();
+    browser.client.goto(&url).await.unwrap();
+    start_and_expect(&browser, "refused").await;
+    check_legible(&browser, "refused", &shots).await;
+    // A link the server does not know.
+    browser
+        .client
+        .goto(&server.url("/s/no-such-token-0123456789"))
+        .await
+        .unwrap();
+    start_and_expect(&browser, "error").await;
+    check_legible(&browser, "error", &shots).await;
+    // The open enrolment link of a recruitment id enrolled already, from a
+    // browser that forgot its link.
+    let join = server.url("/join?PROLIFIC_PID=5f0c0ffee");
+    browser.client.goto(&join).await.unwrap();
+    browser
+        .wait_until(
+            "document.body.dataset.state === 'start'",
+            "the first enrolment",
+            Duration::from_secs(15),
+        )
+        .await;
+    browser.js("localStorage.clear(); return null;").await;
+    browser.client.goto(&join).await.unwrap();
+    browser
+        .wait_until(
+            "document.body.dataset.state === 'error'",
+            "the refusal of a second enrolment",
+            Duration::from_secs(15),
+        )
+        .await;
+    let text = browser.js("return document.body.innerText;").await;
+    assert!(
+        text.as_str().unwrap().contains("enrolled already"),
+        "{text}"
+    );
+    check_legible(&browser, "enrolled-already", &shots).await;
+    browser.close().await;
+    // A screen smaller than the stimulus (320 × 240).
+    let small = Browser::launch_on_screen(300, 200).await;
+    small
+        .client
+        .goto(&server.url(&format!("/s/{}", server.invitations[1].1)))
+        .await
+        .unwrap();
+    start_and_expect(&small, "screened-out").await;
+    check_legible(&small, "small-screen", &shots).await;
+    small.close().await;
+}
+
+/// The German words of [`a_study_in_german_shows_its_own_words_and_renders_its_consent_markdown`].
+const GERMAN: &str = "[consent]\ntext_file = \"einwilligung.md\"\n\n\
+    [practice]\ncount = 1\n\n[breaks]\nevery_trials = 1\n\n\
+    [texts]\n\
+    break = \"Kurze Pause. Weiter mit Klick oder Leertaste.\"\n\
+    break_title = \"Pause\"\n\
+    feedback_hit = \"Gefunden in {rt_s} s.\"\n\
+    feedback_next = \"Weiter: noch ein Übungsbild.\"\n\
+    feedback_last = \"Das war das letzte Übungsbild; jetzt beginnt das Experiment.\"\n\
+    feedback_go_on = \"Weiter mit Klick oder Leertaste.\"\n\
+    feedback_title = \"Übung\"\n\
+    pause_online = \"Die Studie ist angehalten.\"\n\
+    pause_title = \"Angehalten\"\n\
+    button_go_on = \"Weiter (Leertaste)\"\n\
+    button_stop = \"Studie beenden (Q)\"\n\
+    end_online = \"Die Studie ist beendet. Vielen Dank!\"\n\
+    consent_title = \"Einwilligung\"\n\
+    button_agree = \"Ich stimme zu (A)\"\n\
+    button_decline = \"Ich stimme nicht zu (D)\"\n\
+    button_more = \"Mehr (Pfeil runter)\"\n";
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_study_in_german_shows_its_own_words_and_renders_its_consent_markdown() {
+    let _one = BROWSER_LOCK.lock().await;
+    let study = Study::new(3, GERMAN);
+    std::fs::write(
+        study.dir.path().join("einwilligung.md"),
+        "# Teilnahme an der Studie\n\nSie können **jederzeit** und *ohne Angabe von Gründen* aufhören.\n\n\
+         - Ihre Daten bleiben anonym.\n- Die Studie dauert etwa zehn Minuten.\n",
+    )
+    .unwrap();
+    let server = Server::start(&study, 0, 1);
+    let shots = shots_dir(&study);
+    let browser = Browser::launch().await;
+    browser
+        .open_and_start(&server.url(&format!("/s/{}", server.invitations[0].1)))
+        .await;
+    browser.wait_screen("consent-0").await;
+    let page = browser
+        .js("const t = document.getElementById('text'); return {
+                h1: t.querySelector('h1').textContent,
+                h2: [...t.querySelectorAll('h2')].map(e => e.textContent),
+                items: [...t.querySelectorAll('ul > li')].map(e => e.textContent),
+                strong: [...t.querySelectorAll('strong')].map(e => e.textContent),
+                em: [...t.querySelectorAll('em')].map(e => e.textContent),
+                buttons: [...t.querySelectorAll('button')].map(e => e.textContent) };")
+        .await;
+    assert_eq!(page["h1"], "Einwilligung", "{page}");
+    assert_eq!(page["h2"], serde_json::json!(["Teilnahme an der Studie"]));
+    assert_eq!(
+        page["items"],
+        serde_json::json!([
+            "Ihre Daten bleiben anonym.",
+            "Die Studie dauert etwa zehn Minuten."
+        ])
+    );
+    assert_eq!(page["strong"], serde_json::json!(["jederzeit"]));
+    assert_eq!(page["em"], serde_json::json!(["ohne Angabe von Gründen"]));
+    assert_eq!(
+        page["buttons"],
+        serde_json::json!([
+            "Mehr (Pfeil runter)",
+            "Ich stimme zu (A)",
+            "Ich stimme nicht zu (D)"
+        ])
+    );
+    let consent = page_text(&browser).await;
+    assert!(
+        !consent.contains('#') && !consent.contains('*'),
+        "{consent}"
+    );
+    check_legible(&browser, "de-consent", &shots).await;
+    browser.click_element("button[data-key='agree']").await;
+    browser.answer_until("feedback-1").await;
+    let feedback = page_text(&browser).await;
+    assert!(
+        feedback.starts_with("Übung\n") && feedback.contains("Gefunden in "),
+        "{feedback}"
+    );
+    assert!(
+        feedback.contains("jetzt beginnt das Experiment"),
+        "{feedback}"
+    );
+    browser.answer_until("break-2").await;
+    let pause_break = page_text(&browser).await;
+    assert!(
+        pause_break.starts_with("Pause\n") && pause_break.contains("Kurze Pause."),
+        "{pause_break}"
+    );
+    browser.answer_until("calibration-3").await;
+    browser.js("document.exitFullscreen(); return null;").await;
+    browser.wait_screen("pause").await;
+    let pause = page_text(&browser).await;
+    for words in [
+        "Angehalten",
+        "Die Studie ist angehalten.",
+        "Weiter (Leertaste)",
+        "Studie beenden (Q)",
+    ] {
+        assert!(pause.contains(words), "{words:?} on {pause}");
+    }
+    browser.answer_until("end").await;
+    browser.wait_screen("end").await;
+    let end = page_text(&browser).await;
+    assert!(end.contains("Vielen Dank!"), "{end}");
+    browser.close().await;
+}

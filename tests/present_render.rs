@@ -260,3 +260,71 @@ fn text_screens_show_their_text_as_set() {
     assert_ne!(shots[0], shots[1]);
     assert_ne!(shots[1], shots[2]);
 }
+
+/// Rows, from the top, of the first line of ink on `shot` (pixels darker
+/// than 64 on the mid-grey background).
+fn first_line_rows(shot: &image::RgbaImage) -> u32 {
+    let inked = |y: u32| (0..SCREEN_W).any(|x| grey_at(shot, x, y) < 64);
+    let top = (0..SCREEN_H).find(|&y| inked(y)).expect("some ink");
+    (top..SCREEN_H).take_while(|&y| inked(y)).count() as u32
+}
+
+#[test]
+fn a_german_texts_table_and_a_markdown_consent_are_what_the_window_draws() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("einwilligung.md"),
+        "# Einwilligung\n\nSie können *jederzeit* aufhören.\n\n- eins\n- zwei\n",
+    )
+    .unwrap();
+    let toml = "name = \"de\"\nstimulus_set = \"set\"\nseed = 1\n\
+        [consent]\ntext_file = \"einwilligung.md\"\n\
+        [breaks]\nevery_trials = 1\nmin_s = 5\n\
+        [texts]\nbreak = \"Kurze Pause (mindestens {min_s} s).\"\n\
+        pause_lab = \"Angehalten.\"\nend_lab = \"Ende. Danke!\"\n\
+        consent_keys_lab = \"A: ja   D: nein\"\n";
+    let experiment = Experiment::from_toml_str(toml, &dir.path().join("de.toml")).unwrap();
+    let gpu = gpu();
+    let make = |words: ScreenTexts| {
+        Renderer::new(
+            &gpu,
+            wgpu::TextureFormat::Rgba8Unorm,
+            look(128, 8.0),
+            words,
+            &[],
+            SCREEN_W,
+            SCREEN_H,
+            native_rect(10, 10),
+            (f64::from(SCREEN_W) / 2.0, f64::from(SCREEN_H) / 2.0),
+        )
+    };
+    let words = ScreenTexts::new(&experiment, Medium::Lab);
+    let mut r = make(words.clone());
+    let consent = Screen::Consent { paragraph: 0 };
+    let pause_break = Screen::Break { after_trial: 1 };
+    for screen in [&consent, &pause_break] {
+        r.prepare(screen);
+    }
+    assert_eq!(
+        r.drawn_texts(&pause_break),
+        ["Kurze Pause (mindestens 5 s)."]
+    );
+    assert_eq!(r.drawn_texts(&Screen::Pause), ["Angehalten."]);
+    assert_eq!(r.drawn_texts(&Screen::End), ["Ende. Danke!"]);
+    let drawn = r.drawn_texts(&consent);
+    assert_eq!(drawn[1], "A: ja   D: nein");
+    assert!(drawn[0].starts_with("# Einwilligung\n\n"), "{drawn:?}");
+    // The heading is set larger than the same words as a paragraph.
+    let heading = r.render_to_image(&consent).unwrap();
+    let mut plain = make(ScreenTexts {
+        consent: vec!["Einwilligung".into()],
+        ..words
+    });
+    plain.prepare(&consent);
+    let plain = plain.render_to_image(&consent).unwrap();
+    let (h, p) = (first_line_rows(&heading), first_line_rows(&plain));
+    assert!(
+        h as f64 >= 1.35 * p as f64,
+        "heading line {h} px tall, paragraph line {p} px"
+    );
+}

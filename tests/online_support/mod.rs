@@ -277,6 +277,20 @@ pub struct Browser {
 
 impl Browser {
     pub async fn launch() -> Browser {
+        Browser::launch_with(&[format!("--window-size={},{}", WINDOW_PX.0, WINDOW_PX.1)]).await
+    }
+
+    /// A browser whose screen and window are `width × height` CSS pixels
+    /// (so its fullscreen is that size too).
+    pub async fn launch_on_screen(width: u32, height: u32) -> Browser {
+        Browser::launch_with(&[
+            format!("--window-size={width},{height}"),
+            format!("--screen-info={{{width}x{height}}}"),
+        ])
+        .await
+    }
+
+    async fn launch_with(size_args: &[String]) -> Browser {
         let port = free_port();
         use std::os::unix::process::CommandExt;
         // Its own process group, so that Drop can end chromedriver and every
@@ -289,7 +303,7 @@ impl Browser {
             .spawn()
             .expect("chromedriver on PATH (scripts/setup.d/chromium.sh installs Debian's chromium-driver)");
         let profile = tempfile::tempdir().unwrap();
-        let args = vec![
+        let mut args = vec![
             "--headless=new".to_string(),
             "--no-sandbox".into(),
             "--disable-gpu".into(),
@@ -301,9 +315,9 @@ impl Browser {
             "--disable-dev-shm-usage".into(),
             "--force-device-scale-factor=1".into(),
             "--force-color-profile=srgb".into(),
-            format!("--window-size={},{}", WINDOW_PX.0, WINDOW_PX.1),
             format!("--user-data-dir={}", profile.path().display()),
         ];
+        args.extend_from_slice(size_args);
         let mut caps = serde_json::Map::new();
         caps.insert(
             "goog:chromeOptions".into(),
@@ -396,6 +410,17 @@ impl Browser {
                 button: MOUSE_BUTTON_LEFT,
             });
         self.client.perform_actions(mouse).await.unwrap();
+        self.client.release_actions().await.unwrap();
+    }
+
+    /// A real (trusted) key press and release: `value` a character, or a
+    /// WebDriver key code such as `'\u{E00C}'` (Escape).
+    pub async fn key(&self, value: char) {
+        use fantoccini::actions::{KeyAction, KeyActions};
+        let keys = KeyActions::new("keyboard".into())
+            .then(KeyAction::Down { value })
+            .then(KeyAction::Up { value });
+        self.client.perform_actions(keys).await.unwrap();
         self.client.release_actions().await.unwrap();
     }
 
