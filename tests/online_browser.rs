@@ -946,6 +946,7 @@ async fn a_study_in_german_shows_its_own_words_and_renders_its_consent_markdown(
     );
     check_legible(&browser, "de-consent", &shots).await;
     browser.click_element("button[data-key='agree']").await;
+    browser.wait_screen("instructions").await;
     browser.answer_until("feedback-1").await;
     let feedback = page_text(&browser).await;
     assert!(

@@ -75,7 +75,7 @@ const SCRIPT: &[(&str, &[Input])] = &[
     (
         "pause",
         &[
-            Input::Centre,
+            Input::Corner,
             Input::Key("x", 'x'),
             Input::Key("space", ' '),
         ],
@@ -203,20 +203,28 @@ async fn run_in_the_browser(study: &Study) -> (Vec<Value>, Vec<String>) {
     browser
         .open_and_start(&server.url(&format!("/s/{token}")))
         .await;
+    // The canvas may be smaller than the window (headless Chromium's
+    // fullscreen keeps some of the screen): the same inputs are at the
+    // same places of the canvas.
+    let (w, h) = browser.canvas().await;
+    let centre = (f64::from(w) / 2.0, f64::from(h) / 2.0);
     for (screen, inputs) in SCRIPT {
         browser.wait_screen(screen).await;
         for input in *inputs {
             match *input {
                 Input::Key(_, value) => browser.key(value).await,
-                Input::Centre => browser.click_at(CENTRE.0, CENTRE.1).await,
-                Input::OffCentre => browser.click_at(CENTRE.0 + 100.0, CENTRE.1).await,
+                Input::Centre => browser.click_at(centre.0, centre.1).await,
+                Input::OffCentre => browser.click_at(centre.0 + 100.0, centre.1).await,
                 Input::Corner => browser.click_at(20.0, 20.0).await,
                 Input::Target => {
                     let image = browser
                         .js("return window.texsearch.screen.view.image;")
                         .await;
-                    let (x, y) = target_on_screen(image.as_str().unwrap());
-                    browser.click_at(x, y).await;
+                    let b = Study::target_of(image.as_str().unwrap()).bbox;
+                    let (rx, ry, _, _) = browser.layout().await;
+                    browser
+                        .click_at(rx + (b.x0 + b.x1) / 2.0, ry + (b.y0 + b.y1) / 2.0)
+                        .await;
                 }
                 Input::Wait(ms) => tokio::time::sleep(Duration::from_millis(ms)).await,
                 Input::Pause => {

@@ -63,6 +63,8 @@
       document.getElementById(el).hidden = el !== id;
     }
     pageEl.classList.toggle("hidden", id === null);
+    // A new page starts at its top, whatever the last one was scrolled to.
+    pageEl.scrollTop = 0;
   }
 
   function notice(message) {
@@ -756,7 +758,9 @@
       state.drawnKey = null;
       if (state.run && state.runSize && !state.finished && state.screen && !document.hidden && width > 0 && height > 0) {
         const kind = state.screen.view.kind;
-        if ((width !== state.runSize.w || height !== state.runSize.h) && (kind === "calibration" || kind === "stimulus")) {
+        // Leaving fullscreen resizes the canvas too, and pauses by itself
+        // (onFullscreenChange): one Escape, as in the lab.
+        if ((width !== state.runSize.w || height !== state.runSize.h) && (kind === "calibration" || kind === "stimulus") && !outsideFullscreen()) {
           // The trial's geometry no longer holds: pause it.
           push({ k: "k", t: performance.now(), key: "escape" });
           flush();

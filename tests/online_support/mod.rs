@@ -416,7 +416,7 @@ impl Browser {
     /// A real (trusted) key press and release: `value` a character, or a
     /// WebDriver key code such as `'\u{E00C}'` (Escape).
     pub async fn key(&self, value: char) {
-        use fantoccini::actions::{KeyAction, KeyActions};
+        use fantoccini::actions::{InputSource, KeyAction, KeyActions};
         let keys = KeyActions::new("keyboard".into())
             .then(KeyAction::Down { value })
             .then(KeyAction::Up { value });
