@@ -437,7 +437,10 @@ fn model_lmm_adds_the_mixed_model_to_report_json_and_md() {
     }
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(md.contains("## Linear mixed model"), "{md}");
-    assert!(md.contains("Kenward–Roger: F(4, "), "{md}");
+    assert!(
+        md.contains("Kenward–Roger (scaled F, adjusted covariance): F(4, "),
+        "{md}"
+    );
     let ml = texsearch(
         dir.path(),
         &[

@@ -16,6 +16,10 @@
 //! Needs `scripts/setup.d/present.sh` and `scripts/setup.d/chromium.sh`;
 //! never skipped.
 
+// Both drivers' support modules build their sets with the one fake-set
+// builder, so it is compiled into this test twice.
+#![allow(clippy::duplicate_mod)]
+
 mod online_support;
 mod present_support;
 

@@ -414,6 +414,13 @@ impl Interner {
 }
 
 impl Trials {
+    /// Where subject `s`'s sessions ran: `None` without a sidecar, and for
+    /// trials not read from files (a simulation's).
+    #[must_use]
+    pub fn mode_of(&self, s: usize) -> Option<SessionMode> {
+        self.subject_mode.get(s).copied().flatten()
+    }
+
     /// Reads every trial from `paths`: CSV files, or folders whose `.csv`
     /// files (not recursing) are read in name order.
     ///

@@ -753,7 +753,7 @@ fn mode_levels(
 ) -> Result<(Vec<u32>, Vec<String>), AnalysisError> {
     let unknown: Vec<&String> = subject_levels
         .iter()
-        .filter(|&&s| trials.subject_mode[s as usize].is_none())
+        .filter(|&&s| trials.mode_of(s as usize).is_none())
         .map(|&s| &trials.subject_ids[s as usize])
         .collect();
     if let Some(first) = unknown.first() {
@@ -768,7 +768,7 @@ fn mode_levels(
         .filter(|m| {
             subject_levels
                 .iter()
-                .any(|&s| trials.subject_mode[s as usize] == Some(*m))
+                .any(|&s| trials.mode_of(s as usize) == Some(*m))
         })
         .collect();
     if present.len() < 2 {
@@ -782,7 +782,7 @@ fn mode_levels(
     let level = kept
         .iter()
         .map(|&i| {
-            let m = trials.subject_mode[trials.subject[i] as usize].expect("checked");
+            let m = trials.mode_of(trials.subject[i] as usize).expect("checked");
             present.iter().position(|&p| p == m).expect("present") as u32
         })
         .collect();
@@ -813,7 +813,7 @@ fn participants(
         })
         .collect();
     let mode_slot = |s: usize| {
-        trials.subject_mode[s].map_or(SessionMode::ALL.len(), |m| {
+        trials.mode_of(s).map_or(SessionMode::ALL.len(), |m| {
             SessionMode::ALL
                 .iter()
                 .position(|&k| k == m)
@@ -834,7 +834,7 @@ fn participants(
                 .session_of(i)
                 .map_or_else(|| (1 << 32) | u64::from(file), u64::from),
         ));
-        if let Some(r) = &trials.records[file as usize] {
+        if let Some(Some(r)) = trials.records.get(file as usize) {
             if record[s].is_none_or(|old| old.participant.is_empty()) {
                 record[s] = Some(r);
             }
@@ -856,9 +856,13 @@ fn participants(
             reason: format!("hit rate {} of {} below --min-accuracy", a.hits, a.trials),
         })
         .collect();
-    for s in 0..n {
-        let id = &trials.subject_ids[s];
-        if !analysed[s] && !excluded_subjects.iter().any(|e| &e.subject == id) {
+    for (id, _) in trials
+        .subject_ids
+        .iter()
+        .zip(&analysed)
+        .filter(|(_, &a)| !a)
+    {
+        if !excluded_subjects.iter().any(|e| &e.subject == id) {
             excluded_subjects.push(sample::ExcludedSubject {
                 subject: id.clone(),
                 reason: "no trial left after the trial exclusions".into(),

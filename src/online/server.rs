@@ -197,7 +197,7 @@ enum RunFiles {
     Open(Box<Replay>),
     /// What a late batch of the ended run is answered.
     Ended {
-        screen: ScreenMessage,
+        screen: Box<ScreenMessage>,
         next_seq: u64,
         /// The link for how the session ended (never the completion link
         /// for a declined or aborted one).
@@ -951,7 +951,7 @@ fn events_blocking(
             live.tab = Some((request.tab.clone(), Instant::now()));
             return Ok(Json(EventsResponse {
                 acked,
-                screen: screen.clone(),
+                screen: (**screen).clone(),
                 finished: true,
                 outcome_url: outcome_url.clone(),
             })
@@ -979,7 +979,7 @@ fn events_blocking(
             if end_screen_drawn(replay, &request.events) {
                 // Its onset is logged: nothing more is written in this run.
                 run.files = RunFiles::Ended {
-                    screen: replay.screen().clone(),
+                    screen: Box::new(replay.screen().clone()),
                     next_seq: acked,
                     outcome_url: response.outcome_url.clone(),
                 };
