@@ -10,7 +10,7 @@
 #                                     layout's texture work (pinned to one core)
 #                                     and of the whole default set (2 cores)
 #
-# The seeded figures (docs/figures/power-*.txt, pilot-thesis.txt) are what
+# The seeded figures (docs/figures/power-*.txt, pilot-thesis.txt, size.txt) are what
 # the program prints; tests/docs_figures.rs reruns them and checks that the
 # docs quote these files. Figures measured on this machine (speed.txt,
 # timing-present.txt) start with the machine, the load and the date.
@@ -84,6 +84,22 @@ seeded power-thesis power --subjects 10,21,40 --runs 1000
 seeded power-saliency power --subjects 10,21,40 --runs 1000 --observer saliency
 seeded power-lmm power --model lmm --subjects 21 --runs 1000
 seeded pilot-thesis pilot
+
+# The size of each test the power table can use, at 2,000 null experiments
+# per number of subjects (seeded, but too long for the tests to rerun: the
+# file starts with a comment, not a command).
+{
+  echo "# size of each test under the default observer: texsearch power, 2000 runs per number of subjects"
+  for model in "anova" "lmm --random intercepts" "lmm --random subject-condition"; do
+    # shellcheck disable=SC2086 # the model's words are separate arguments
+    echo "\$ texsearch power --subjects 10,21 --runs 2000 --model $model"
+    # shellcheck disable=SC2086
+    (cd "$work" && "$TEXSEARCH" power --subjects 10,21 --runs 2000 --model $model 2>/dev/null) \
+      | grep -v -e ' in [0-9.]* s$' -e '^wrote ' -e '^$'
+  done
+} >"$work/figures.partial"
+mv "$work/figures.partial" "$figures/size.txt"
+echo "wrote docs/figures/size.txt"
 
 {
   machine

@@ -45,8 +45,8 @@ enum Command {
     /// Run simulated subjects through the experiment (pilot data folder),
     /// then analyse them: the per-condition table and the ANOVA.
     Pilot(PilotArgs),
-    /// Monte-Carlo power of the condition effect per number of subjects,
-    /// under a simulated observer; writes power.csv/json/png/svg.
+    /// Monte-Carlo power and size of the condition test per number of
+    /// subjects, under a simulated observer; writes power.csv/json/png/svg.
     Power(PowerArgs),
     /// Serve the experiment to web browsers: online sessions recorded like
     /// lab sessions (docs/online.md).
@@ -84,12 +84,10 @@ struct ObserverArgs {
     /// Simulation seed [default: the experiment's seed]
     #[arg(long)]
     seed: Option<u64>,
-    /// Observer model: thesis (Su 2005 Table 5.1 means) or saliency (search
-    /// time falls with the target's texture contrast in the manifest)
+    /// Observer model: thesis (Su 2005 Table 5.1 means) or saliency (docs/pilot.md)
     #[arg(long, default_value = "thesis")]
     observer: ObserverKind,
-    /// Set an observer parameter, e.g. --param trial_sd_log=0.4 (repeatable;
-    /// see docs/pilot.md)
+    /// Set an observer parameter, e.g. --param trial_sd_log=0.4 (repeatable)
     #[arg(long = "param", value_name = "NAME=VALUE")]
     params: Vec<String>,
     /// Analyse ln(rt_s) in the ANOVA
@@ -122,10 +120,12 @@ struct PowerArgs {
     /// Output folder [default: analysis/<experiment>/power-<observer>-seed-<S>/]
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
-    /// The test whose power is estimated: anova (the three-way ANOVA's F)
-    /// or lmm (the mixed model's Satterthwaite F of condition)
+    /// The test whose power and size are estimated: anova (ANOVA F) or lmm
     #[arg(long, value_name = "anova|lmm", default_value = "anova")]
     model: analysis::ModelKind,
+    /// The mixed model's random part, as for analyze
+    #[arg(long, value_name = "STRUCTURE", default_value = "intercepts")]
+    random: analysis::lmm::Structure,
 }
 
 #[derive(Args)]
@@ -374,8 +374,8 @@ fn execute(command: Command, report: commands::Report<'_>) -> anyhow::Result<()>
         }
         Command::Power(a) => {
             let observer = observer(a.observer);
-            let plan = request!(a => simulate::PowerRequest { subjects, runs, alpha, out, model;
-                observer })
+            let plan = request!(a => simulate::PowerRequest { subjects, runs, alpha, out,
+                model, random; observer })
             .plan(report)?;
             print!("{}", simulate::power(&plan, report)?);
         }

@@ -385,12 +385,15 @@ fn the_harness_reads_blocks_markers_and_wildcards() {
 }
 
 /// One row of a power table as `texsearch power` prints it:
-/// `subjects power mc_se significant/runs median_p`.
+/// `subjects power mc_se significant/runs median_p size size_mc_se
+/// significant/runs`.
 #[derive(Debug, PartialEq)]
 struct PowerRow {
     subjects: u32,
     power: f64,
     mc_se: f64,
+    size: f64,
+    size_mc_se: f64,
 }
 
 fn power_rows(printed: &str) -> Vec<PowerRow> {
@@ -398,13 +401,15 @@ fn power_rows(printed: &str) -> Vec<PowerRow> {
         .lines()
         .filter_map(|line| {
             let f: Vec<&str> = line.split_whitespace().collect();
-            if f.len() != 5 || !f[3].contains('/') {
+            if f.len() != 8 || !f[3].contains('/') || !f[7].contains('/') {
                 return None;
             }
             Some(PowerRow {
                 subjects: f[0].parse().ok()?,
                 power: f[1].parse().ok()?,
                 mc_se: f[2].parse().ok()?,
+                size: f[5].parse().ok()?,
+                size_mc_se: f[6].parse().ok()?,
             })
         })
         .collect()
@@ -471,17 +476,18 @@ fn the_power_figures_hold_to_their_monte_carlo_error() {
             "{name}: the subjects of the table"
         );
         for (q, n) in quoted.iter().zip(&now) {
-            let tolerance = 3.0 * q.mc_se.max(0.001);
-            assert!(
-                (q.power - n.power).abs() <= tolerance,
-                "{name}: {} subjects: the figures file says power {} (MC SE {}), \
-                 `texsearch {}` now gives {}: rerun scripts/doc-figures.sh and update the docs",
-                q.subjects,
-                q.power,
-                q.mc_se,
-                args.join(" "),
-                n.power
-            );
+            for (what, figure, se, now) in [
+                ("power", q.power, q.mc_se, n.power),
+                ("size", q.size, q.size_mc_se, n.size),
+            ] {
+                assert!(
+                    (figure - now).abs() <= 3.0 * se.max(0.001),
+                    "{name}: {} subjects: the figures file says {what} {figure} (MC SE {se}), \
+                     `texsearch {}` now gives {now}: rerun scripts/doc-figures.sh and update the docs",
+                    q.subjects,
+                    args.join(" "),
+                );
+            }
         }
     }
 }
@@ -557,13 +563,15 @@ fn the_screens_documented_for_screen_onset_are_the_ones_logged() {
 
 #[test]
 fn power_rows_read_the_printed_table() {
-    let printed = "subjects    power     MC SE  significant  median p\n      10    0.309     0.015     309/1000    0.1543\n\n3000 simulated experiments in 2.2 s\n";
+    let printed = "subjects    power     MC SE  significant  median p    size     MC SE  significant\n      10    0.309     0.015     309/1000    0.1543   0.061     0.008      61/1000\n\n3000 simulated experiments in 2.2 s\n";
     assert_eq!(
         power_rows(printed),
         [PowerRow {
             subjects: 10,
             power: 0.309,
-            mc_se: 0.015
+            mc_se: 0.015,
+            size: 0.061,
+            size_mc_se: 0.008,
         }]
     );
 }

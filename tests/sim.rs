@@ -15,7 +15,7 @@ use texsearch::experiment::session::Sidecar;
 use texsearch::sim::memory::{schedules, simulate};
 use texsearch::sim::observer::{Observer, ObserverKind, ObserverParams};
 use texsearch::sim::pilot::{run_pilot, PilotOptions, PILOT_FILE};
-use texsearch::sim::power::{power, PowerOptions};
+use texsearch::sim::power::{null_params, power, PowerOptions};
 use texsearch::sim::{subject_ids, SimError};
 use texsearch::stimuli::manifest::{Manifest, MANIFEST_FILE};
 
@@ -464,6 +464,90 @@ fn mixed_model_power_rises_with_subjects_and_holds_its_level() {
 }
 
 #[test]
+fn the_size_is_the_rejection_rate_with_every_condition_mean_equal() {
+    let lab = lab(10);
+    let (experiment, stimuli) = (lab.experiment(), lab.stimuli());
+    // ln(rt_s) = constant + subject + layout + normal trial noise, nothing
+    // cut off: the ANOVA's own model with no subject × condition term, so
+    // its F test is exact and its size is α.
+    let mut params = ObserverParams::new(ObserverKind::Thesis);
+    params
+        .apply(&["subject_condition_sd_log=0".into(), "min_rt_s=0".into()])
+        .unwrap();
+    let options = PowerOptions {
+        params,
+        sizes: vec![10],
+        runs: 1000,
+        seed: 11,
+        alpha: 0.05,
+        analysis: texsearch::analysis::Options {
+            log_rt: true,
+            ..Default::default()
+        },
+    };
+    let result = power(&experiment, &stimuli, &options, &|| ()).unwrap();
+    let row = &result.rows[0];
+    let se = (0.05_f64 * 0.95 / 1000.0).sqrt();
+    assert!((row.size - 0.05).abs() < 3.5 * se, "{row:?}");
+    assert!(row.power > 0.5, "the effect is there: {row:?}");
+    assert_eq!(row.size, row.null_significant as f64 / 1000.0);
+    let binomial = (row.size * (1.0 - row.size) / 1000.0).sqrt();
+    assert!((row.size_mc_se - binomial).abs() < 1e-12);
+    // The size is the power of the null observer, run for run.
+    let null = null_params(&options.params);
+    // Su (2005)'s five means, 2.34, 2.36, 2.76, 2.28 and 2.12 s, averaged.
+    assert!(null
+        .thesis_means_s
+        .iter()
+        .all(|m| (m - 2.372).abs() < 1e-12));
+    assert_eq!(result.null_params, null);
+    let under_null = PowerOptions {
+        params: null,
+        ..options.clone()
+    };
+    let rerun = power(&experiment, &stimuli, &under_null, &|| ()).unwrap();
+    assert_eq!(rerun.rows[0].significant, row.null_significant);
+    assert_eq!(rerun.rows[0].power, rerun.rows[0].size);
+    // The saliency observer's null has no slope: every image the same mean.
+    let saliency = null_params(&ObserverParams::new(ObserverKind::Saliency));
+    assert_eq!(saliency.saliency_slope_per_log_power, 0.0);
+}
+
+#[test]
+fn with_subject_condition_variance_only_the_subject_condition_model_keeps_its_size() {
+    let lab = lab(10);
+    let (experiment, stimuli) = (lab.experiment(), lab.stimuli());
+    let params = ObserverParams::new(ObserverKind::Thesis);
+    assert_eq!(params.subject_condition_sd_log, 0.10);
+    let size = |random| {
+        let options = PowerOptions {
+            params: params.clone(),
+            sizes: vec![10],
+            runs: 400,
+            seed: 5,
+            alpha: 0.05,
+            analysis: texsearch::analysis::Options {
+                model: texsearch::analysis::ModelKind::Lmm,
+                random,
+                ..Default::default()
+            },
+        };
+        let result = power(&experiment, &stimuli, &options, &|| ()).unwrap();
+        assert!(result.test.contains(random.formula()), "{}", result.test);
+        result.rows[0].clone()
+    };
+    use texsearch::analysis::lmm::Structure;
+    let intercepts = size(Structure::Intercepts);
+    let subject_condition = size(Structure::SubjectCondition);
+    // The same null experiments (same seed) analysed by both models.
+    assert!(
+        subject_condition.null_significant < intercepts.null_significant,
+        "{intercepts:?} {subject_condition:?}"
+    );
+    assert!(subject_condition.size <= 0.05 + 2.0 * subject_condition.size_mc_se);
+}
+
+#[test]
 fn the_pilot_and_power_commands_print_and_write_their_reports() {
     let lab = lab(10);
     let bin = env!("CARGO_BIN_EXE_texsearch");
@@ -516,11 +600,74 @@ fn the_pilot_and_power_commands_print_and_write_their_reports() {
         String::from_utf8_lossy(&out.stderr)
     );
     assert!(stdout.contains("saliency observer"), "{stdout}");
+    assert!(stdout.contains(": ANOVA F;"), "{stdout}");
+    let header = stdout.lines().find(|l| l.contains("subjects")).unwrap();
+    assert_eq!(
+        header.split_whitespace().collect::<Vec<_>>(),
+        [
+            "subjects",
+            "power",
+            "MC",
+            "SE",
+            "significant",
+            "median",
+            "p",
+            "size",
+            "MC",
+            "SE",
+            "significant"
+        ],
+        "{stdout}"
+    );
     for name in ["power.csv", "power.json", "power.png", "power.svg"] {
         assert!(power_dir.join(name).is_file(), "{name}");
     }
     let csv = std::fs::read_to_string(power_dir.join("power.csv")).unwrap();
     assert_eq!(csv.lines().count(), 3, "{csv}");
+    assert_eq!(
+        csv.lines().next().unwrap(),
+        "subjects,runs,significant,power,mc_se,median_p,null_significant,size,size_mc_se"
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(power_dir.join("power.json")).unwrap())
+            .unwrap();
+    assert_eq!(json["null_params"]["saliency_slope_per_log_power"], 0.0);
+    assert_eq!(
+        json["options"]["params"]["saliency_slope_per_log_power"],
+        0.1
+    );
+    assert!(json["rows"][1]["size"].is_number(), "{json}");
+
+    // `--random` as `analyze` takes it, named in the table's title.
+    let out = Command::new(bin)
+        .args(["power", lab.experiment_path.to_str().unwrap()])
+        .args(["--subjects", "4", "--runs", "3", "--model", "lmm"])
+        .args(["--random", "subject-condition", "--out"])
+        .arg(lab.dir.path().join("power-lmm"))
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout.contains(
+            ": LMM Satterthwaite F, REML (1 | subject) + (1 | subject:condition) + (1 | layout);"
+        ),
+        "{stdout}"
+    );
+    let out = Command::new(bin)
+        .args(["power", lab.experiment_path.to_str().unwrap()])
+        .args(["--model", "lmm", "--random", "crossed"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("expected intercepts, slopes or subject-condition"),
+        "{stderr}"
+    );
 
     let out = Command::new(bin)
         .args([

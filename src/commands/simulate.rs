@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use super::{ensure_stimuli, CommandError, Event, Report};
+use crate::analysis::lmm::Structure;
 use crate::analysis::{self, ModelKind};
 use crate::experiment::definition::{Experiment, StimulusSet};
 use crate::sim::observer::{ObserverKind, ObserverParams};
@@ -116,8 +117,10 @@ pub struct PowerRequest {
     pub alpha: f64,
     /// The output folder; [`power::default_out_dir`] when absent.
     pub out: Option<PathBuf>,
-    /// The test whose power is estimated.
+    /// The test whose power and size are estimated.
     pub model: ModelKind,
+    /// The mixed model's random part (`--random`, as `analyze` takes it).
+    pub random: Structure,
 }
 
 impl Default for PowerRequest {
@@ -135,6 +138,7 @@ impl Default for PowerRequest {
             alpha: power::ALPHA,
             out: None,
             model: ModelKind::Anova,
+            random: Structure::Intercepts,
         }
     }
 }
@@ -185,6 +189,7 @@ impl PowerRequest {
             alpha: self.alpha,
             analysis: analysis::Options {
                 model: self.model,
+                random: self.random,
                 ..analysis::options_for(&experiment.definition.name, self.observer.log_rt)
             },
         };
@@ -210,7 +215,8 @@ pub struct Powered {
 }
 
 /// Runs the planned power analysis and writes its files; one
-/// [`Event::SimulatedExperiment`] per simulated experiment.
+/// [`Event::SimulatedExperiment`] per simulated experiment (with its null
+/// twin).
 ///
 /// # Errors
 /// Out-of-range sizes, runs or α, a failing simulation or analysis, or the
@@ -236,7 +242,7 @@ impl std::fmt::Display for Powered {
         write!(f, "{}", power::terminal(&self.result))?;
         writeln!(
             f,
-            "\n{} simulated experiments in {:.1} s\nwrote {}",
+            "\n{} simulated experiments and as many under the null in {:.1} s\nwrote {}",
             self.total,
             self.elapsed_s,
             self.out.display()
@@ -261,6 +267,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let request = PowerRequest::default();
         assert_eq!(request.subjects.0, [10, 21, 40]);
+        assert_eq!(request.random, analysis::Options::default().random);
         assert_eq!(request.runs, power::DEFAULT_RUNS);
         let params = ObserverParams::new(ObserverKind::Thesis);
         let ours = experiment(dir.path(), "texture-search");
@@ -279,6 +286,7 @@ mod tests {
                 ..request.observer
             },
             model: ModelKind::Lmm,
+            random: Structure::SubjectCondition,
             ..PowerRequest::default()
         };
         let (options, out) = request.resolve(&theirs, params);
@@ -286,6 +294,7 @@ mod tests {
         assert_eq!(out, Path::new("analysis/other/power-thesis-seed-3"));
         assert!(!options.analysis.published && options.analysis.log_rt);
         assert_eq!(options.analysis.model, ModelKind::Lmm);
+        assert_eq!(options.analysis.random, Structure::SubjectCondition);
     }
 
     #[test]

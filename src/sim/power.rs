@@ -1,4 +1,4 @@
-//! `texsearch power`: Monte-Carlo power of the condition effect.
+//! `texsearch power`: Monte-Carlo power and size of the condition test.
 //!
 //! For each number of subjects N, `runs` experiments are simulated in memory
 //! ([`super::memory`]) with the chosen observer, each analysed exactly as
@@ -8,6 +8,17 @@
 //! is simulation run `N · 2³² + r` of the seed: every experiment has its own
 //! layout effects and subjects, and the result does not depend on the
 //! order in which the parallel workers finish.
+//!
+//! Beside each power stands the test's *size*: the same experiments run
+//! again under the null observer ([`null_params`]: the same parameters with
+//! every condition mean equal) and analysed by the same test, and the
+//! fraction rejected at α. A test whose size is above α rejects too often
+//! when there is nothing to find, and its power is flattered by as much;
+//! under the default observer (subject × condition SD 0.10) the ANOVA and
+//! the mixed model with random intercepts are such tests
+//! (docs/pilot.md, "Size"). The null experiment `r` uses the same
+//! simulation run as experiment `r`, so it has the same subjects, layout
+//! effects and trial noise, and differs only in the condition means.
 
 use std::path::{Path, PathBuf};
 
@@ -16,12 +27,13 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use super::memory::{schedules, simulate};
-use super::observer::{Observer, ObserverParams};
+use super::observer::{Observer, ObserverKind, ObserverParams};
 use super::{random, subject_ids, SimError};
 use crate::analysis::model::Term;
 use crate::analysis::plot::{draw_legend, frame_style, plot_error, render_png, render_svg};
-use crate::analysis::{self, AnalysisError};
-use crate::experiment::definition::{Experiment, StimulusSet};
+use crate::analysis::{self, AnalysisError, ModelKind};
+use crate::experiment::definition::{Experiment, StimulusSet, TrialSettings};
+use crate::experiment::schedule::Schedule;
 use crate::provenance::software_version;
 
 pub use crate::analysis::ALPHA;
@@ -43,12 +55,12 @@ pub struct PowerOptions {
     pub analysis: analysis::Options,
 }
 
-/// The power at one number of subjects.
+/// The power and size at one number of subjects.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct PowerRow {
     /// Number of subjects.
     pub subjects: usize,
-    /// Simulated experiments.
+    /// Simulated experiments (and as many null experiments).
     pub runs: usize,
     /// Experiments with p < α for condition.
     pub significant: usize,
@@ -58,6 +70,12 @@ pub struct PowerRow {
     pub mc_se: f64,
     /// Median p value of the condition effect.
     pub median_p: f64,
+    /// Null experiments (every condition mean equal) with p < α.
+    pub null_significant: usize,
+    /// `null_significant / runs`: the test's type I error rate at α.
+    pub size: f64,
+    /// Monte-Carlo standard error of `size`, √(size(1 − size)/runs).
+    pub size_mc_se: f64,
 }
 
 /// A finished power analysis: what `power.json` holds.
@@ -71,6 +89,10 @@ pub struct PowerResult {
     pub derivation: &'static str,
     /// The settings.
     pub options: PowerOptions,
+    /// The observer the sizes are simulated with ([`null_params`]).
+    pub null_params: ObserverParams,
+    /// The test, as the table's title names it ([`test_name`]).
+    pub test: String,
     /// One row per size, in the order asked.
     pub rows: Vec<PowerRow>,
 }
@@ -116,9 +138,80 @@ impl std::str::FromStr for SubjectCounts {
     }
 }
 
-/// Simulates and analyses `options.runs` experiments for every size in
-/// `options.sizes`, in parallel; `progress` is called once per finished
-/// experiment (from any thread).
+/// The null hypothesis of `params`: the same observer with every condition
+/// mean equal. The thesis model's five means become their average (the
+/// experiment's expected search time stays as it was); the saliency model's
+/// slope becomes 0, so every image's mean is `saliency_base_s`. Everything
+/// else (subject, subject × condition, layout and trial variability,
+/// misclicks) is kept: the size is that of the same test on the same kind
+/// of data.
+#[must_use]
+pub fn null_params(params: &ObserverParams) -> ObserverParams {
+    let mut null = params.clone();
+    match params.kind {
+        ObserverKind::Thesis => {
+            let means = &params.thesis_means_s;
+            null.thesis_means_s = [means.iter().sum::<f64>() / means.len() as f64; 5];
+        }
+        ObserverKind::Saliency => null.saliency_slope_per_log_power = 0.0,
+    }
+    null
+}
+
+/// The test whose power and size are estimated, in words: the ANOVA's F of
+/// condition, or the mixed model's Satterthwaite F with its random part.
+#[must_use]
+pub fn test_name(analysis: &analysis::Options) -> String {
+    match analysis.model {
+        ModelKind::Anova => "ANOVA F".to_string(),
+        ModelKind::Lmm => format!(
+            "LMM Satterthwaite F, {} {}",
+            if analysis.reml { "REML" } else { "ML" },
+            analysis.random.formula()
+        ),
+    }
+}
+
+/// A proportion of `runs` and its Monte-Carlo standard error.
+fn proportion(count: usize, runs: usize) -> (f64, f64) {
+    let p = count as f64 / runs as f64;
+    (p, (p * (1.0 - p) / runs as f64).sqrt())
+}
+
+/// The condition test's p value of one simulated experiment.
+fn condition_p(
+    params: &ObserverParams,
+    stimuli: &StimulusSet,
+    settings: &TrialSettings,
+    schedules: &[Schedule],
+    seed: u64,
+    run: u64,
+    analysis: &analysis::Options,
+) -> Result<f64, SimError> {
+    let observer = Observer::new(
+        params.clone(),
+        &stimuli.layouts,
+        &stimuli.manifest,
+        seed,
+        run,
+    )?;
+    let trials = simulate(&observer, settings, schedules);
+    let result = analysis::analyze(&trials, analysis)?;
+    // With the mixed model, its Satterthwaite F test of condition.
+    match &result.lmm {
+        Some(m) => Ok(m.condition_test.p_satterthwaite),
+        None => result
+            .anova
+            .term(Term::Condition)
+            .map(|t| t.p)
+            .ok_or_else(|| SimError::Invalid("the analysis has no condition term".into())),
+    }
+}
+
+/// Simulates and analyses `options.runs` experiments, and as many under
+/// [`null_params`], for every size in `options.sizes`, in parallel;
+/// `progress` is called once per finished pair of experiments (from any
+/// thread).
 ///
 /// # Errors
 /// [`SimError::Invalid`] for no sizes, a size below 2 or above
@@ -170,47 +263,43 @@ pub fn power(
     let max = *options.sizes.iter().max().expect("non-empty");
     let all = schedules(experiment, &stimuli.layouts, &subject_ids(max))?;
     let settings = &experiment.definition.trial;
+    let null = null_params(&options.params);
     let tasks: Vec<(usize, usize)> = (0..options.sizes.len())
         .flat_map(|k| (0..options.runs).map(move |r| (k, r)))
         .collect();
     let p_values = tasks
         .par_iter()
-        .map(|&(k, r)| -> Result<f64, SimError> {
+        .map(|&(k, r)| -> Result<(f64, f64), SimError> {
             let n = options.sizes[k];
             let run = ((n as u64) << 32) | r as u64;
-            let observer = Observer::new(
-                options.params.clone(),
-                &stimuli.layouts,
-                &stimuli.manifest,
-                options.seed,
-                run,
-            )?;
-            let trials = simulate(&observer, settings, &all[..n]);
-            let result = analysis::analyze(&trials, &options.analysis)?;
-            // With the mixed model, its Satterthwaite F test of condition.
-            let p = match &result.lmm {
-                Some(m) => m.condition_test.p_satterthwaite,
-                None => result
-                    .anova
-                    .term(Term::Condition)
-                    .map(|t| t.p)
-                    .ok_or_else(|| {
-                        SimError::Invalid("the analysis has no condition term".into())
-                    })?,
+            let p = |params: &ObserverParams| {
+                condition_p(
+                    params,
+                    stimuli,
+                    settings,
+                    &all[..n],
+                    options.seed,
+                    run,
+                    &options.analysis,
+                )
             };
+            let pair = (p(&options.params)?, p(&null)?);
             progress();
-            Ok(p)
+            Ok(pair)
         })
-        .collect::<Result<Vec<f64>, SimError>>()?;
+        .collect::<Result<Vec<(f64, f64)>, SimError>>()?;
     let rows = options
         .sizes
         .iter()
         .enumerate()
         .map(|(k, &subjects)| {
-            let mut ps: Vec<f64> = p_values[k * options.runs..(k + 1) * options.runs].to_vec();
+            let pairs = &p_values[k * options.runs..(k + 1) * options.runs];
+            let mut ps: Vec<f64> = pairs.iter().map(|pair| pair.0).collect();
             let significant = ps.iter().filter(|&&p| p < options.alpha).count();
+            let null_significant = pairs.iter().filter(|pair| pair.1 < options.alpha).count();
             let runs = options.runs;
-            let power = significant as f64 / runs as f64;
+            let (power, mc_se) = proportion(significant, runs);
+            let (size, size_mc_se) = proportion(null_significant, runs);
             ps.sort_by(f64::total_cmp);
             let median_p = if runs % 2 == 1 {
                 ps[runs / 2]
@@ -222,8 +311,11 @@ pub fn power(
                 runs,
                 significant,
                 power,
-                mc_se: (power * (1.0 - power) / runs as f64).sqrt(),
+                mc_se,
                 median_p,
+                null_significant,
+                size,
+                size_mc_se,
             }
         })
         .collect();
@@ -232,30 +324,37 @@ pub fn power(
         experiment: experiment.path.clone(),
         derivation: random::DERIVATION,
         options: options.clone(),
+        null_params: null,
+        test: test_name(&options.analysis),
         rows,
     })
 }
 
-/// The table as the terminal shows it.
+/// The table as the terminal shows it: the power and, beside it, the
+/// size of the same test.
 #[must_use]
 pub fn terminal(result: &PowerResult) -> String {
     let o = &result.options;
     let mut s = format!(
-        "Power of the condition effect (p < {}), {} observer, {} simulated experiments per size, seed {}\n\n",
-        o.alpha, o.params.kind, o.runs, o.seed
+        "Power and size of the condition test (p < {}): {}; {} observer, {} simulated experiments per number of subjects, seed {}\n\
+         size: the same test on as many experiments with every condition mean equal\n\n",
+        o.alpha, result.test, o.params.kind, o.runs, o.seed
     );
     s += &format!(
-        "{:>8}  {:>7}  {:>8}  {:>11}  {:>8}\n",
-        "subjects", "power", "MC SE", "significant", "median p"
+        "{:>8}  {:>7}  {:>8}  {:>11}  {:>8}  {:>6}  {:>8}  {:>11}\n",
+        "subjects", "power", "MC SE", "significant", "median p", "size", "MC SE", "significant"
     );
     for r in &result.rows {
         s += &format!(
-            "{:>8}  {:>7.3}  {:>8.3}  {:>11}  {:>8.4}\n",
+            "{:>8}  {:>7.3}  {:>8.3}  {:>11}  {:>8.4}  {:>6.3}  {:>8.3}  {:>11}\n",
             r.subjects,
             r.power,
             r.mc_se,
             format!("{}/{}", r.significant, r.runs),
-            r.median_p
+            r.median_p,
+            r.size,
+            r.size_mc_se,
+            format!("{}/{}", r.null_significant, r.runs),
         );
     }
     s
@@ -264,11 +363,21 @@ pub fn terminal(result: &PowerResult) -> String {
 /// The table as CSV.
 #[must_use]
 pub fn csv(result: &PowerResult) -> String {
-    let mut s = String::from("subjects,runs,significant,power,mc_se,median_p\n");
+    let mut s = String::from(
+        "subjects,runs,significant,power,mc_se,median_p,null_significant,size,size_mc_se\n",
+    );
     for r in &result.rows {
         s += &format!(
-            "{},{},{},{},{},{}\n",
-            r.subjects, r.runs, r.significant, r.power, r.mc_se, r.median_p
+            "{},{},{},{},{},{},{},{},{}\n",
+            r.subjects,
+            r.runs,
+            r.significant,
+            r.power,
+            r.mc_se,
+            r.median_p,
+            r.null_significant,
+            r.size,
+            r.size_mc_se
         );
     }
     s
@@ -304,7 +413,10 @@ fn draw<DB: DrawingBackend>(
         .label_style(frame.label)
         .axis_desc_style(frame.axis_desc)
         .x_desc("Subjects")
-        .y_desc(format!("Power (p < {})", result.options.alpha))
+        .y_desc(format!(
+            "Rejection rate (p < {}): power, size",
+            result.options.alpha
+        ))
         .draw()
         .map_err(plot_error)?;
     let grey = RGBColor(150, 150, 150).stroke_width(px(1.0).max(1));
@@ -316,21 +428,32 @@ fn draw<DB: DrawingBackend>(
         .map_err(plot_error)?
         .label("power 0.8")
         .legend(move |(x, y)| PathElement::new(vec![(x - 10, y), (x + 10, y)], grey));
+    let alpha = result.options.alpha;
+    let red = RGBColor(200, 60, 40);
+    let thin_red = red.stroke_width(px(1.0).max(1));
+    chart
+        .draw_series(std::iter::once(PathElement::new(
+            vec![(lo - pad, alpha), (hi + pad, alpha)],
+            thin_red,
+        )))
+        .map_err(plot_error)?
+        .label(format!("α = {alpha}"))
+        .legend(move |(x, y)| PathElement::new(vec![(x - 10, y), (x + 10, y)], thin_red));
     let ink = BLACK.stroke_width(px(2.0).max(1));
+    let red_ink = red.stroke_width(px(2.0).max(1));
     let cap = pad * 0.25;
     for r in rows {
         let x = r.subjects as f64;
-        let (l, h) = (
-            (r.power - 1.96 * r.mc_se).max(0.0),
-            (r.power + 1.96 * r.mc_se).min(1.0),
-        );
-        chart
-            .draw_series([
-                PathElement::new(vec![(x, l), (x, h)], ink),
-                PathElement::new(vec![(x - cap, l), (x + cap, l)], ink),
-                PathElement::new(vec![(x - cap, h), (x + cap, h)], ink),
-            ])
-            .map_err(plot_error)?;
+        for (p, se, style) in [(r.power, r.mc_se, ink), (r.size, r.size_mc_se, red_ink)] {
+            let (l, h) = ((p - 1.96 * se).max(0.0), (p + 1.96 * se).min(1.0));
+            chart
+                .draw_series([
+                    PathElement::new(vec![(x, l), (x, h)], style),
+                    PathElement::new(vec![(x - cap, l), (x + cap, l)], style),
+                    PathElement::new(vec![(x - cap, h), (x + cap, h)], style),
+                ])
+                .map_err(plot_error)?;
+        }
     }
     let mut points: Vec<(f64, f64)> = rows.iter().map(|r| (r.subjects as f64, r.power)).collect();
     points.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -349,6 +472,17 @@ fn draw<DB: DrawingBackend>(
             result.options.params.kind, result.options.runs
         ))
         .legend(move |(x, y)| Circle::new((x, y), px(5.5), BLACK.filled()));
+    let half = px(4.5) as i32;
+    chart
+        .draw_series(rows.iter().map(|r| {
+            EmptyElement::at((r.subjects as f64, r.size))
+                + Rectangle::new([(-half, -half), (half, half)], red.filled())
+        }))
+        .map_err(plot_error)?
+        .label("size (every condition mean equal) ± 95% MC interval")
+        .legend(move |(x, y)| {
+            Rectangle::new([(x - half, y - half), (x + half, y + half)], red.filled())
+        });
     draw_legend(&mut chart, SeriesLabelPosition::LowerRight, scale)?;
     root.present().map_err(plot_error)?;
     Ok(())
