@@ -342,8 +342,9 @@ pub struct Trials {
     /// column), or [`NONE`] where the file has no such column; may be
     /// empty, as `session`.
     pub misclicks: Vec<u32>,
-    /// Rows skipped because they have neither layout nor condition: the
-    /// rows other tools write for instructions, fixation and the like.
+    /// Rows skipped because they have neither layout nor condition, or an
+    /// empty `trial` cell: the rows other tools write for instructions,
+    /// fixation, practice loops and the like.
     pub non_trial_rows: usize,
     /// Torn last lines of session CSVs, left out.
     pub torn_lines: Vec<TornLine>,
@@ -595,6 +596,13 @@ impl Trials {
             // (instructions, fixation) into the same file; a row with
             // neither layout nor condition is one of those, not a trial.
             if field(c_layout).is_empty() && field(c_condition).is_empty() {
+                self.non_trial_rows += 1;
+                continue;
+            }
+            // A loop's counter mapped to `trial` (PsychoPy's `trials.thisN`)
+            // is empty on the rows of every other loop (practice) and
+            // routine: those are not main trials either.
+            if c_trial.is_some_and(|k| field(k).is_empty()) {
                 self.non_trial_rows += 1;
                 continue;
             }

@@ -346,8 +346,9 @@ pub struct Analysis {
     pub n_trials: usize,
     /// Trials analysed.
     pub n_analysed: usize,
-    /// Rows skipped as not trials (neither layout nor condition: other
-    /// tools' instruction or fixation rows).
+    /// Rows skipped as not trials (neither layout nor condition, or an
+    /// empty `trial` cell: other tools' instruction, fixation or practice
+    /// rows).
     pub non_trial_rows: usize,
     /// Torn last lines of session CSVs (a crash mid-write), left out.
     #[serde(skip_serializing_if = "Vec::is_empty")]

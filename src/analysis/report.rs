@@ -296,14 +296,8 @@ pub fn markdown(a: &Analysis) -> String {
         let _ = writeln!(s, "{note}\n");
     }
 
-    if a.non_trial_rows > 0 {
-        let _ = writeln!(
-            s,
-            "{} row{} without layout and condition (another tool's instruction or fixation screens) {} skipped as not trials.\n",
-            a.non_trial_rows,
-            if a.non_trial_rows == 1 { "" } else { "s" },
-            if a.non_trial_rows == 1 { "was" } else { "were" }
-        );
+    if let Some(note) = non_trial_note(a) {
+        let _ = writeln!(s, "{note}\n");
     }
     if !a.torn_lines.is_empty() {
         let torn: Vec<String> = a
@@ -863,11 +857,26 @@ fn declined_note(a: &Analysis) -> Option<String> {
     })
 }
 
+/// How many rows were skipped as not trials, if any.
+fn non_trial_note(a: &Analysis) -> Option<String> {
+    (a.non_trial_rows > 0).then(|| {
+        format!(
+            "{} row{} without layout and condition or without a trial number (another tool's instruction, fixation or practice screens) {} skipped as not trials.",
+            a.non_trial_rows,
+            if a.non_trial_rows == 1 { "" } else { "s" },
+            if a.non_trial_rows == 1 { "was" } else { "were" }
+        )
+    })
+}
+
 /// The tables as aligned plain text, for the terminal.
 #[must_use]
 pub fn terminal(a: &Analysis) -> String {
     let mut s = String::new();
     if let Some(note) = declined_note(a) {
+        let _ = writeln!(s, "{note}");
+    }
+    if let Some(note) = non_trial_note(a) {
         let _ = writeln!(s, "{note}");
     }
     let _ = write!(
