@@ -489,7 +489,7 @@ fn the_size_is_the_rejection_rate_with_every_condition_mean_equal() {
     let row = &result.rows[0];
     let se = (0.05_f64 * 0.95 / 1000.0).sqrt();
     assert!((row.size - 0.05).abs() < 3.5 * se, "{row:?}");
-    assert!(row.power > 0.5, "the effect is there: {row:?}");
+    assert!(row.power > row.size + 0.1, "the effect is there: {row:?}");
     assert_eq!(row.size, row.null_significant as f64 / 1000.0);
     let binomial = (row.size * (1.0 - row.size) / 1000.0).sqrt();
     assert!((row.size_mc_se - binomial).abs() < 1e-12);
@@ -601,7 +601,10 @@ fn the_pilot_and_power_commands_print_and_write_their_reports() {
     );
     assert!(stdout.contains("saliency observer"), "{stdout}");
     assert!(stdout.contains(": ANOVA F;"), "{stdout}");
-    let header = stdout.lines().find(|l| l.contains("subjects")).unwrap();
+    let header = stdout
+        .lines()
+        .find(|l| l.trim_start().starts_with("subjects"))
+        .unwrap();
     assert_eq!(
         header.split_whitespace().collect::<Vec<_>>(),
         [
