@@ -63,7 +63,13 @@ fn psychopy_practice_loop_rows_are_counted_and_left_out_by_the_main_loops_counte
     args.extend(["--column", "trial=trials.thisN"]);
     let (printed, psychopy) = analyze(dir.path(), "psychopy", &args);
 
-    for key in ["n_trials", "n_analysed", "n_subjects", "n_layouts", "excluded"] {
+    for key in [
+        "n_trials",
+        "n_analysed",
+        "n_subjects",
+        "n_layouts",
+        "excluded",
+    ] {
         assert_eq!(psychopy[key], native[key], "{key}");
     }
     for (x, y) in psychopy["conditions"]
