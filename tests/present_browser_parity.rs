@@ -239,12 +239,23 @@ async fn run_in_the_browser(study: &Study) -> (Vec<Value>, Vec<String>) {
         }
     }
     browser.wait_screen("end").await;
-    browser.wait_acked().await;
+    // The page ends once the server has the end screen's first frame (its
+    // onset, the log's last entry, as in the lab).
+    browser
+        .wait_until(
+            "document.body.dataset.state === 'ended'",
+            "the end",
+            Duration::from_secs(15),
+        )
+        .await;
     let log = study
         .data_dir()
         .join(format!("sub-{subject}_ses-1_events.jsonl"));
     let deadline = Instant::now() + Duration::from_secs(10);
-    while !events(&log).iter().any(|e| e["event"] == "run_end") {
+    while !events(&log)
+        .iter()
+        .any(|e| e["event"] == "screen_onset" && e["screen"] == "end")
+    {
         assert!(Instant::now() < deadline, "the online session never ended");
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
