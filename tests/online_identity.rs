@@ -181,7 +181,8 @@ async fn a_server_killed_mid_enrolment_leaves_a_registry_that_opens_and_loses_no
             let mut tokens = Vec::new();
             let mut i = 0;
             while !stop.load(std::sync::atomic::Ordering::Relaxed) {
-                let body = json!({"params": {"PROLIFIC_PID": format!("pid-{c}-{i}")}}).to_string();
+                let pid = format!("pid-{c}-{i}");
+                let body = json!({"params": {"PROLIFIC_PID": &pid}}).to_string();
                 // A request the kill cuts off fails (the helper panics in
                 // its own task): this client is done.
                 let request = tokio::spawn({
@@ -193,7 +194,7 @@ async fn a_server_killed_mid_enrolment_leaves_a_registry_that_opens_and_loses_no
                 };
                 if status == 200 {
                     let r: Value = serde_json::from_str(&text).unwrap();
-                    tokens.push(r["token"].as_str().unwrap().to_string());
+                    tokens.push((r["token"].as_str().unwrap().to_string(), pid));
                 }
                 i += 1;
                 if status == 429 {
@@ -243,15 +244,21 @@ async fn a_server_killed_mid_enrolment_leaves_a_registry_that_opens_and_loses_no
     assert!(leftovers.is_empty(), "{leftovers:?}");
     // Every link handed out before the kill still opens its own subject.
     let mut subjects = BTreeSet::new();
-    for token in &tokens {
+    for (token, _) in &tokens {
         let (status, r) = open(&server, token, (800, 600)).await;
         assert_eq!(status, 200, "{r}");
         assert!(subjects.insert(r["subject"].as_str().unwrap().to_string()));
     }
     let (status, r) = enrol(&server, Some("after-the-kill")).await;
     assert_eq!(status, 200, "{r}");
-    assert!(!text.contains("pid-0-0"), "recruitment ids only hashed");
-    assert!(text.contains(&hash_param("pid-0-0")));
+    // Recruitment ids only hashed: every enrolled one, and never as given.
+    for (_, pid) in &tokens {
+        assert!(!text.contains(pid.as_str()), "{pid} in {text}");
+        assert!(
+            text.contains(&hash_param(pid)),
+            "{pid} not hashed in {text}"
+        );
+    }
 }
 
 #[tokio::test]
