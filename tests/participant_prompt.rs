@@ -14,7 +14,7 @@ mod present_support;
 
 use std::io::{Read, Write};
 use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use present_support::*;
 
@@ -70,14 +70,7 @@ fn the_terminal_prompt_refuses_bad_values_asks_again_and_stores_the_good_ones() 
     press_until(&mut display, "q", &log, &mut child, seen, |e| {
         e["event"] == "run_end"
     });
-    let start = Instant::now();
-    while child.try_wait().unwrap().is_none() {
-        assert!(
-            start.elapsed() < Duration::from_secs(15),
-            "texsearch did not exit"
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    wait_exit(&mut child);
     drop(keyboard);
     let status = child.wait().unwrap();
     let mut terminal = String::new();

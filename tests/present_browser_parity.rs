@@ -27,7 +27,7 @@ use std::process::{Child, Stdio};
 use std::time::{Duration, Instant};
 
 use online_support::{Browser, Server, Study, BROWSER_LOCK};
-use present_support::{events, wait_event, Display};
+use present_support::{events, wait_event, wait_exit, Display};
 use serde_json::Value;
 
 /// The experiment: one practice trial with feedback, two main trials with
@@ -189,14 +189,7 @@ fn run_in_the_lab(study: &Study) -> (Vec<Value>, Vec<String>) {
     }
     wait_event(&log, &mut child, seen, |e| e["event"] == "run_end");
     display.click(10.0, 10.0);
-    let start = Instant::now();
-    while child.try_wait().unwrap().is_none() {
-        assert!(
-            start.elapsed() < Duration::from_secs(15),
-            "texsearch did not exit"
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    wait_exit(&mut child);
     (events(&log), trials(&study.csv("01")))
 }
 

@@ -11,7 +11,7 @@
 mod present_support;
 
 use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use present_support::*;
 
@@ -54,14 +54,7 @@ fn a_frozen_stimulus_drops_frames_and_the_summary_warns() {
     display.click(240.0 + x, 180.0 + y);
     let (_, _) = wait_event(&log, &mut child, seen, |e| e["event"] == "run_end");
     display.key("space");
-    let start = Instant::now();
-    while child.try_wait().unwrap().is_none() {
-        assert!(
-            start.elapsed() < Duration::from_secs(15),
-            "texsearch did not exit"
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    wait_exit(&mut child);
     let out = child.wait_with_output().unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(

@@ -14,7 +14,7 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::Mutex;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use present_support::*;
 
@@ -55,14 +55,7 @@ fn start(display: &Display, lab: &Lab, subject: &str, extra: &[&str]) -> Child {
 }
 
 fn finish(mut child: Child) -> (bool, String, String) {
-    let start = Instant::now();
-    while child.try_wait().unwrap().is_none() {
-        assert!(
-            start.elapsed() < Duration::from_secs(15),
-            "texsearch did not exit"
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    wait_exit(&mut child);
     let out = child.wait_with_output().unwrap();
     (
         out.status.success(),

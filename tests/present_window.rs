@@ -36,14 +36,7 @@ fn start(display: &Display, lab: &Lab, subject: &str, extra: &[&str]) -> Child {
 }
 
 fn finish(mut child: Child) -> std::process::Output {
-    let start = Instant::now();
-    while child.try_wait().unwrap().is_none() {
-        assert!(
-            start.elapsed() < Duration::from_secs(15),
-            "texsearch did not exit"
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    wait_exit(&mut child);
     child.wait_with_output().unwrap()
 }
 

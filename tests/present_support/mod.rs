@@ -259,6 +259,13 @@ pub fn wait_for(timeout: Duration, what: &str, mut ready: impl FnMut() -> bool) 
     }
 }
 
+/// Waits for `child` (a `texsearch` process) to exit; panics after 15 s.
+pub fn wait_exit(child: &mut std::process::Child) {
+    wait_for(Duration::from_secs(15), "texsearch to exit", || {
+        child.try_wait().unwrap().is_some()
+    });
+}
+
 /// The event log's lines as JSON values (a torn last line is skipped).
 pub fn events(path: &Path) -> Vec<serde_json::Value> {
     std::fs::read_to_string(path)
