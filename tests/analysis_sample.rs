@@ -139,3 +139,125 @@ fn the_report_opens_with_the_participants_paragraph() {
         assert!(first.contains(words), "{words:?} not in {first}");
     }
 }
+
+#[test]
+fn report_md_says_how_the_modes_differ_and_lmm_pairwise_csv_holds_r_s_contrasts() {
+    let out = tempfile::tempdir().unwrap();
+    let (_, md) = analyze(out.path());
+    // R: mode F(1, 10.98) = 6.037, p = .0319; condition:mode F(4, 211.86) = 1.053, p = .381.
+    for words in [
+        "Mode: F(1, 11.0) = 6.04, p = .032 (Satterthwaite df).",
+        "Condition × mode: F(4, 211.9) = 1.05, p = .381 (Satterthwaite df).",
+        "The modes differ in overall search time (p = .032), but the effect of condition did not differ between them (p = .381).",
+        "| Mode | EMM (s) | SE | df | 95% CI (s) |",
+        "Marginal R² = ",
+    ] {
+        assert!(md.contains(words), "{words:?} not in {md}");
+    }
+    let r = expected();
+    let csv = std::fs::read_to_string(out.path().join("lmm_pairwise.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let row: Vec<&str> = lines
+        .find(|l| l.starts_with("Original - Blurry,"))
+        .unwrap_or_else(|| panic!("no Original - Blurry row in {csv}"))
+        .split(',')
+        .collect();
+    let col = |name: &str| -> f64 {
+        let i = header.iter().position(|h| *h == name).unwrap();
+        row[i].parse().unwrap()
+    };
+    for (ours, key) in [
+        ("estimate", "estimate"),
+        ("df", "df"),
+        ("ci95_low", "lower_cl"),
+        ("ci95_high", "upper_cl"),
+        ("p", "p"),
+    ] {
+        let want: f64 = r[&format!("pairwise.Original-Blurry.{key}")]
+            .parse()
+            .unwrap();
+        let got = col(ours);
+        assert!(
+            ((got - want) / want).abs() < 1e-6,
+            "{ours}: {got} against R's {want}"
+        );
+    }
+}
+
+/// Copies `from` to `to` with every `"subject": "<old>"` and CSV subject
+/// cell rewritten, and the sidecar's mode set.
+fn copy_session(from: &Path, to: &Path, old: &str, new: &str, mode: &str) {
+    let csv = std::fs::read_to_string(from.with_extension("csv")).unwrap();
+    let csv: String = csv
+        .lines()
+        .enumerate()
+        .map(|(i, l)| {
+            if i == 0 {
+                format!("{l}\n")
+            } else {
+                format!("{new}{}\n", l.strip_prefix(old).unwrap())
+            }
+        })
+        .collect();
+    std::fs::write(to.with_extension("csv"), csv).unwrap();
+    let mut json: Value =
+        serde_json::from_str(&std::fs::read_to_string(from.with_extension("json")).unwrap())
+            .unwrap();
+    json["subject"] = Value::String(new.to_string());
+    json["mode"] = Value::String(mode.to_string());
+    std::fs::write(to.with_extension("json"), json.to_string()).unwrap();
+}
+
+#[test]
+fn one_subject_id_in_the_lab_and_online_is_two_subjects() {
+    let dir = tempfile::tempdir().unwrap();
+    let lab = dir.path().join("lab");
+    let online = dir.path().join("online");
+    std::fs::create_dir_all(&lab).unwrap();
+    std::fs::create_dir_all(&online).unwrap();
+    let sample = Path::new(SAMPLE);
+    for (s, old) in [("01", "01"), ("02", "02"), ("03", "03")] {
+        copy_session(
+            &sample.join(format!("lab/sub-{s}_ses-1.json")),
+            &lab.join(format!("sub-{s}_ses-1.json")),
+            old,
+            s,
+            "lab",
+        );
+    }
+    // Online sessions with the same ids as the lab's, from other people's data.
+    for (s, from) in [("01", "001"), ("02", "002"), ("03", "003")] {
+        copy_session(
+            &sample.join(format!("online/sub-{from}_ses-1.json")),
+            &online.join(format!("sub-{s}_ses-1.json")),
+            from,
+            s,
+            "online",
+        );
+    }
+    let out = dir.path().join("out");
+    let output = Command::new(env!("CARGO_BIN_EXE_texsearch"))
+        .arg("analyze")
+        .arg(&lab)
+        .arg(&online)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let json: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(json["n_subjects"], 6, "{}", json["participants"]);
+    let subject = named(&json["anova"]["terms"], "term", "subject");
+    assert_eq!(subject["df"], 5, "{subject}");
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        md.contains("6 participants were analysed (3 lab, 3 online)"),
+        "{md}"
+    );
+}

@@ -28,6 +28,10 @@ pub const OUTPUT_FILES: [&str; 10] = [
     "distribution.svg",
 ];
 
+/// The mixed model's contrasts, written beside [`OUTPUT_FILES`] when
+/// `--model lmm` fitted one.
+pub const LMM_PAIRWISE_FILE: &str = "lmm_pairwise.csv";
+
 /// A p value in APA style: `p = .035`, `p < .001`.
 #[must_use]
 pub fn apa_p(p: f64) -> String {
@@ -213,6 +217,42 @@ fn excluded_phrase(a: &Analysis) -> String {
 
 /// With `--trim-sd`: how the trim was made, and the subjects it could
 /// not trim.
+/// Exclusions broken down by condition, when any trial was excluded: a
+/// per-subject trim or a time limit removes more from slow conditions, and
+/// a reader must see where the removed trials came from.
+fn exclusions_markdown(s: &mut String, a: &Analysis) {
+    let rows = &a.excluded.by_condition;
+    if rows.iter().all(|r| r.analysed == r.trials) {
+        return;
+    }
+    let _ = writeln!(
+        s,
+        "Exclusions by condition (each trial counted under the first reason that applies, in the order of the columns):\n"
+    );
+    let _ = writeln!(
+        s,
+        "| Condition | Trials | Subject accuracy | Misses | Implausible | Over max RT | Under min RT | Trimmed | Analysed | Excluded |"
+    );
+    let _ = writeln!(s, "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    for r in rows {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.1}% |",
+            r.condition,
+            r.trials,
+            r.min_accuracy,
+            r.misses,
+            r.implausible,
+            r.max_rt,
+            r.min_rt,
+            r.trim_sd,
+            r.analysed,
+            100.0 * r.excluded_share()
+        );
+    }
+    s.push('\n');
+}
+
 fn trim_note(a: &Analysis) -> Option<String> {
     let k = a.options.trim_sd?;
     let mut note = format!(
@@ -296,6 +336,7 @@ pub fn markdown(a: &Analysis) -> String {
     if let Some(note) = trim_note(a) {
         let _ = writeln!(s, "{note}\n");
     }
+    exclusions_markdown(&mut s, a);
 
     if let Some(note) = non_trial_note(a) {
         let _ = writeln!(s, "{note}\n");
@@ -313,7 +354,7 @@ pub fn markdown(a: &Analysis) -> String {
         );
     }
     if let Some(note) = declined_note(a) {
-        let _ = writeln!(s, "{note}\n");
+        let _ = writeln!(s, "{note}.\n");
     }
     let _ = writeln!(s, "## Search time by condition\n");
     let published = a.conditions.iter().any(|r| r.published_mean_s.is_some());
@@ -635,6 +676,17 @@ fn lmm_markdown(s: &mut String, m: &super::lmm::LmmReport, log_rt: bool) {
             " (provisional: an ML fit did not converge)"
         }
     );
+    mode_markdown(s, m, u);
+    let r2 = &m.r_squared;
+    let _ = writeln!(
+        s,
+        "Marginal R² = {}, conditional R² = {} (Nakagawa & Schielzeth 2013): the share of the variance explained by the fixed effects, and by the fixed and random effects together (σ²_fixed {:.4}, σ²_random {:.4}, σ²_residual {:.4}).\n",
+        no_leading_zero(r2.marginal, 3),
+        no_leading_zero(r2.conditional, 3),
+        r2.var_fixed,
+        r2.var_random,
+        r2.var_residual
+    );
     let back = if log_rt {
         " Geometric mean (s) | 95% CI (s) |"
     } else {
@@ -671,32 +723,43 @@ fn lmm_markdown(s: &mut String, m: &super::lmm::LmmReport, log_rt: bool) {
         }
         s.push('\n');
     }
-    let ratio = if log_rt { " Ratio |" } else { "" };
+    let ratio = if log_rt {
+        " Ratio | 95% CI (ratio) |"
+    } else {
+        ""
+    };
     let _ = writeln!(
         s,
-        "\n| Contrast | Estimate ({u}) | SE | df | t | p (Holm) |{ratio}"
+        "\n| Contrast | Estimate ({u}) | SE | df | 95% CI ({u}) | t | p | p (Holm) |{ratio}"
     );
     let _ = writeln!(
         s,
-        "|---|---:|---:|---:|---:|---:|{}",
-        if log_rt { "---:|" } else { "" }
+        "|---|---:|---:|---:|---:|---:|---:|---:|{}",
+        if log_rt { "---:|---:|" } else { "" }
     );
     for c in &m.pairwise {
         let _ = write!(
             s,
-            "| {} | {:.4} | {:.4} | {} | {:.2} | {} |",
+            "| {} | {:.4} | {:.4} | {} | [{:.4}, {:.4}] | {:.2} | {} | {} |",
             c.contrast,
             c.estimate,
             c.se,
             df_cell(c.df),
+            c.lower_cl,
+            c.upper_cl,
             c.t,
+            p_cell(c.p),
             p_cell(c.p_holm)
         );
         if log_rt {
-            let _ = write!(s, " {:.3} |", c.estimate.exp());
+            let _ = write!(s, " {} | {} |", opt(c.ratio, 3), interval(c.ratio_ci95));
         }
         s.push('\n');
     }
+    let _ = writeln!(
+        s,
+        "\nContrast CIs use t on the Satterthwaite df, not adjusted for multiplicity; `lmm_pairwise.csv` holds them at full precision."
+    );
     let tr = &m.trend;
     // Σw·μ of a line with slope b is b·Σw², so the per-step change of the
     // least-squares line is the estimate over Σw².
@@ -722,6 +785,104 @@ fn lmm_markdown(s: &mut String, m: &super::lmm::LmmReport, log_rt: bool) {
         tr.t,
         apa_p(tr.p)
     );
+}
+
+/// With `--by mode`: the F tests of mode and condition:mode, each mode's
+/// marginal mean, and one sentence saying whether the modes differ.
+fn mode_markdown(s: &mut String, m: &super::lmm::LmmReport, u: &str) {
+    if m.mode_tests.is_empty() {
+        return;
+    }
+    for t in &m.mode_tests {
+        let _ = writeln!(
+            s,
+            "{}: F({}, {:.1}) = {:.2}, {} (Satterthwaite df).",
+            if t.term == "mode" {
+                "Mode"
+            } else {
+                "Condition × mode"
+            },
+            t.num_df,
+            t.den_df,
+            t.f,
+            apa_p(t.p)
+        );
+    }
+    let _ = writeln!(s, "\n| Mode | EMM ({u}) | SE | df | 95% CI ({u}) |");
+    let _ = writeln!(s, "|---|---:|---:|---:|---:|");
+    for e in &m.mode_emmeans {
+        let _ = writeln!(
+            s,
+            "| {} | {:.4} | {:.4} | {} | [{:.4}, {:.4}] |",
+            e.mode,
+            e.emmean,
+            e.se,
+            df_cell(e.df),
+            e.lower_cl,
+            e.upper_cl
+        );
+    }
+    let _ = writeln!(s, "\n{}\n", modes_sentence(&m.mode_tests));
+}
+
+/// Whether the modes differ, as a methods section says it: the main
+/// effect of mode and its interaction with condition at α = .05.
+fn modes_sentence(tests: &[super::lmm::TermTest]) -> String {
+    let find = |term: &str| tests.iter().find(|t| t.term == term);
+    let (Some(main), Some(inter)) = (find("mode"), find("condition:mode")) else {
+        return String::new();
+    };
+    match (main.p < ALPHA, inter.p < ALPHA) {
+        (false, false) => format!(
+            "The modes did not differ: neither the main effect of mode ({}) nor its interaction with condition ({}) was significant.",
+            apa_p(main.p),
+            apa_p(inter.p)
+        ),
+        (true, false) => format!(
+            "The modes differ in overall search time ({}), but the effect of condition did not differ between them ({}).",
+            apa_p(main.p),
+            apa_p(inter.p)
+        ),
+        (false, true) => format!(
+            "The modes differ in the effect of condition (condition × mode, {}), though not in overall search time ({}).",
+            apa_p(inter.p),
+            apa_p(main.p)
+        ),
+        (true, true) => format!(
+            "The modes differ, both in overall search time ({}) and in the effect of condition (condition × mode, {}).",
+            apa_p(main.p),
+            apa_p(inter.p)
+        ),
+    }
+}
+
+/// `lmm_pairwise.csv` (with `--model lmm`): the mixed model's pairwise
+/// contrasts at full precision, Satterthwaite df, unadjusted and Holm p,
+/// 95% CIs; with `--log-rt` the ratio of geometric means and its CI.
+#[must_use]
+pub fn lmm_pairwise_csv(m: &super::lmm::LmmReport) -> String {
+    let mut s = String::from(
+        "contrast,estimate,se,df,t,p,p_holm,ci95_low,ci95_high,ratio,ratio_ci95_low,ratio_ci95_high\n",
+    );
+    for c in &m.pairwise {
+        let _ = writeln!(
+            s,
+            "{},{},{},{},{},{},{},{},{},{},{},{}",
+            c.contrast,
+            c.estimate,
+            c.se,
+            c.df,
+            c.t,
+            c.p,
+            c.p_holm,
+            c.lower_cl,
+            c.upper_cl,
+            cell(c.ratio),
+            cell(c.ratio_ci95.map(|r| r[0])),
+            cell(c.ratio_ci95.map(|r| r[1]))
+        );
+    }
+    s
 }
 
 /// A CSV cell: the value at full precision, or empty.
@@ -1014,6 +1175,7 @@ pub fn write_all(a: &Analysis, out_dir: &Path) -> Result<Vec<PathBuf>, AnalysisE
     let figures = super::figures::render(a)?;
     let (distribution, extra) = figures.files.split_at(2);
     let within = &a.figures.within_ci;
+    let lmm_csv = a.lmm.as_ref().map(lmm_pairwise_csv);
     let contents: [Vec<u8>; 8] = [
         (markdown(a) + &figures.markdown).into_bytes(),
         json(a).into_bytes(),
@@ -1029,6 +1191,7 @@ pub fn write_all(a: &Analysis, out_dir: &Path) -> Result<Vec<PathBuf>, AnalysisE
         .zip(contents.iter().chain(distribution.iter().map(|(_, b)| b)))
         .map(|(name, bytes)| (*name, bytes.as_slice()))
         .chain(extra.iter().map(|(n, b)| (n.as_str(), b.as_slice())))
+        .chain(lmm_csv.iter().map(|b| (LMM_PAIRWISE_FILE, b.as_bytes())))
         .collect();
     Ok(crate::atomic::write_files(out_dir, &files)?)
 }
