@@ -220,11 +220,8 @@ struct AnalyzeArgs {
     /// The file's condition labels, e.g. "orig=Original,blur=Blurry"
     #[arg(long, value_name = "LABEL=CONDITION,...")]
     condition_map: Option<analysis::data::ConditionMap>,
-    /// The condition plot's 95% intervals: between (the mean over the
-    /// pooled trials, as the table) or within (Cousineau–Morey
-    /// within-subject intervals)
-    #[arg(long, value_name = "between|within", default_value = "between")]
-    ci: analysis::figures::CiKind,
+    #[command(flatten)]
+    figures: commands::analyze::FigureArgs,
 }
 
 #[derive(Subcommand)]
@@ -344,7 +341,7 @@ fn execute(command: Command, report: commands::Report<'_>) -> anyhow::Result<()>
         Command::Analyze(a) => {
             let plan = request!(a => analyze::AnalyzeRequest { data, out, ss_type, include_misses,
                 max_rt, min_rt, trim_sd, min_accuracy, log_rt, interaction, model, random, ml,
-                columns, rt_unit, condition_map, ci, by })
+                columns, rt_unit, condition_map, figures, by })
             .plan()?;
             print!("{}", analysis::report::terminal(&analyze::analyze(&plan)?));
             println!("\nwrote {}", plan.out.display());

@@ -17,7 +17,11 @@
 //!   and a filled one at its end, where the click was. The image is the
 //!   one the sessions' stimulus-set manifest lists, checked against the
 //!   sidecar's manifest SHA-256 and the manifest's image SHA-256
-//!   ([`crate::stimuli::set::verify_file`]) before anything is drawn on it.
+//!   ([`crate::stimuli::set::verify_file`]) before anything is drawn on it;
+//!   the set is found by [`super::layout_figures::find_stimulus_set`] (the
+//!   sidecars' folder, or `--stimuli DIR` for data that were moved).
+//! - **Per-layout figures**, `layout-<id>_dwell.png` and
+//!   `layout-<id>_scanpaths.png`: [`super::layout_figures`].
 //! - **Dwell heat maps**, `heatmap-<condition>.png`: [`dwell_map`], the
 //!   time the cursor spent at each place, pooled over subjects and layouts,
 //!   Gaussian-smoothed with [`HEATMAP_SIGMA_PX`] and scaled to a maximum of
@@ -37,6 +41,7 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use super::figures::{condition_colour, CursorTrial};
+use super::layout_figures::{find_stimulus_set, FoundSet, RecordedSet};
 use super::plot::{plot_error, register_font, FONT};
 use super::{Analysis, AnalysisError};
 use crate::condition::Condition;
@@ -44,8 +49,7 @@ use crate::experiment::flow::CursorScreen;
 use crate::experiment::session::format::{
     read_cursor_rows, CursorFormatError, SessionFile, SessionFileName,
 };
-use crate::experiment::session::{SessionPaths, StimulusSetRecord};
-use crate::stimuli::manifest::{Manifest, MANIFEST_FILE};
+use crate::experiment::session::SessionPaths;
 use crate::texture::Plane;
 
 /// The most points drawn per path; longer paths are decimated.
@@ -105,6 +109,17 @@ pub enum CursorError {
         line: usize,
         /// What was expected.
         message: String,
+    },
+    /// The stimulus set named with `--stimuli` is not the one the sessions
+    /// used: its manifest has another SHA-256.
+    #[error("{}: this stimulus set is not the one the sessions used: its manifest.json has SHA-256 {found}, the sessions' sidecars record {recorded}", dir.display())]
+    StimuliMismatch {
+        /// The folder given.
+        dir: PathBuf,
+        /// SHA-256 of its `manifest.json`.
+        found: String,
+        /// The SHA-256 the sidecars recorded.
+        recorded: String,
     },
 }
 
@@ -175,18 +190,38 @@ pub fn decimate<T: Copy>(points: &[T], max: usize) -> Vec<T> {
     out
 }
 
-/// The dwell map of `paths` on a `width_px` × `height_px` stimulus: each
-/// path is its samples and the time it ended (the click), s. Each sample
-/// weighs the time until the next one (the last one until the end), is
-/// binned into cells of `cell_px` pixels, and the sum is smoothed with
-/// [`smooth`] (σ = `sigma_px` stimulus pixels) and scaled so its maximum is
-/// 1 (all zeros when no time was spent on the image). Positions beside the
-/// image are left out.
+/// The dwell map of `paths` on a `width_px` × `height_px` stimulus:
+/// [`dwell_density`] scaled so its maximum is 1 (all zeros when no time
+/// was spent on the image).
 ///
 /// # Panics
 /// If `cell_px` is 0.
 #[must_use]
 pub fn dwell_map(
+    paths: &[(&[Sample], f64)],
+    width_px: usize,
+    height_px: usize,
+    cell_px: usize,
+    sigma_px: f64,
+) -> Plane {
+    let mut map = dwell_density(paths, width_px, height_px, cell_px, sigma_px);
+    let max = map.data().iter().copied().fold(0.0f32, f32::max);
+    let scale = if max > 0.0 { 1.0 / max } else { 0.0 };
+    map.data_mut().iter_mut().for_each(|v| *v *= scale);
+    map
+}
+
+/// The time the cursor spent at each place of a `width_px` × `height_px`
+/// stimulus, s per cell: each path is its samples and the time it ended
+/// (the click), s. Each sample weighs the time until the next one (the
+/// last one until the end), is binned into cells of `cell_px` pixels, and
+/// the sum is smoothed with [`smooth`] (σ = `sigma_px` stimulus pixels).
+/// Positions beside the image are left out.
+///
+/// # Panics
+/// If `cell_px` is 0.
+#[must_use]
+pub fn dwell_density(
     paths: &[(&[Sample], f64)],
     width_px: usize,
     height_px: usize,
@@ -214,9 +249,7 @@ pub fn dwell_map(
         }
     }
     let map = smooth(&grid, w, h, sigma_px / cell_px as f64);
-    let max = map.iter().copied().fold(0.0f64, f64::max);
-    let scale = if max > 0.0 { 1.0 / max } else { 0.0 };
-    Plane::new(w, h, map.iter().map(|v| (v * scale) as f32).collect())
+    Plane::new(w, h, map.iter().map(|&v| v as f32).collect())
 }
 
 /// Convolves the `w` × `h` grid (row-major) with a Gaussian of
@@ -288,7 +321,7 @@ pub fn viridis(v: f32) -> [u8; 3] {
 const STRIP_PX: u32 = 56;
 
 /// A file-name-safe form of a layout id.
-fn file_stem(id: &str) -> String {
+pub(crate) fn file_stem(id: &str) -> String {
     id.chars()
         .map(|c| {
             if c.is_ascii_alphanumeric() || c == '-' || c == '_' || c == '.' {
@@ -309,7 +342,8 @@ fn canvas(gray: &[u8], width: u32, height: u32) -> Vec<u8> {
     rgb
 }
 
-fn encode_png(rgb: &[u8], width: u32, height: u32) -> Result<Vec<u8>, AnalysisError> {
+/// `rgb` (`width` × `height`, 8-bit RGB) as PNG bytes.
+pub(crate) fn encode_png(rgb: &[u8], width: u32, height: u32) -> Result<Vec<u8>, AnalysisError> {
     let mut out = Vec::new();
     image::ImageEncoder::write_image(
         image::codecs::png::PngEncoder::new(&mut out),
@@ -453,9 +487,11 @@ pub struct CursorFigures {
 }
 
 /// One analysed trial with its cursor path.
-struct PathTrial<'a> {
-    trial: &'a CursorTrial,
-    samples: &'a [Sample],
+pub(crate) struct PathTrial<'a> {
+    /// The trial.
+    pub trial: &'a CursorTrial,
+    /// Its stimulus-screen cursor positions.
+    pub samples: &'a [Sample],
 }
 
 /// Reads the cursor files of `a`'s sessions and draws the scan-path and
@@ -539,7 +575,18 @@ pub fn render(a: &Analysis) -> Result<CursorFigures, AnalysisError> {
             torn.join(", ")
         );
     }
-    scanpaths(&trials, &sidecars, size, &mut out)?;
+    let recorded: Vec<RecordedSet> = sidecars.into_iter().map(|s| s.stimulus_set).collect();
+    let options = &a.options.layout_figures;
+    let set = find_stimulus_set(&recorded, options.stimuli_dir.as_deref())?;
+    scanpaths(&trials, &set, size, &mut out)?;
+    super::layout_figures::render(
+        &trials,
+        &set,
+        size,
+        options,
+        &mut out.files,
+        &mut out.markdown,
+    )?;
     heatmaps(&trials, size, &mut out)?;
     Ok(out)
 }
@@ -547,7 +594,7 @@ pub fn render(a: &Analysis) -> Result<CursorFigures, AnalysisError> {
 /// The part of a session's sidecar the figures need.
 #[derive(serde::Deserialize)]
 struct SessionStimuli {
-    stimulus_set: StimulusSetRecord,
+    stimulus_set: RecordedSet,
 }
 
 /// The largest sidecar read, bytes (it holds the experiment file and the
@@ -569,42 +616,13 @@ pub(crate) fn read_sidecar<T: serde::de::DeserializeOwned>(path: &Path) -> Resul
     serde_json::from_slice(&bytes).map_err(|e| e.to_string())
 }
 
-/// The stimulus set the sessions share, checked: its manifest must be the
-/// one every sidecar names. `Err` holds the reason for the report.
-fn shared_manifest(sidecars: &[SessionStimuli]) -> Result<(PathBuf, Manifest), String> {
-    let set = &sidecars[0].stimulus_set;
-    if let Some(other) = sidecars
-        .iter()
-        .find(|s| s.stimulus_set.manifest_sha256 != set.manifest_sha256)
-    {
-        return Err(format!(
-            "the sessions used different stimulus sets ({} and {})",
-            set.dir.display(),
-            other.stimulus_set.dir.display()
-        ));
-    }
-    let path = set.dir.join(MANIFEST_FILE);
-    let bytes = std::fs::read(&path)
-        .map_err(|e| format!("the stimulus set's manifest {}: {e}", path.display()))?;
-    let found = crate::provenance::sha256_hex(&bytes);
-    if found != set.manifest_sha256 {
-        return Err(format!(
-            "the stimulus set's manifest {} has changed since the sessions ran (SHA-256 {found}, the sidecars say {})",
-            path.display(),
-            set.manifest_sha256
-        ));
-    }
-    let manifest = Manifest::parse(&path, &bytes).map_err(|e| e.to_string())?;
-    Ok((set.dir.clone(), manifest))
-}
-
 fn scanpaths(
     trials: &[PathTrial<'_>],
-    sidecars: &[SessionStimuli],
+    set: &FoundSet,
     (width, height): (u32, u32),
     out: &mut CursorFigures,
 ) -> Result<(), AnalysisError> {
-    let (dir, manifest) = match shared_manifest(sidecars) {
+    let (dir, manifest) = match set {
         Ok(m) => m,
         Err(reason) => {
             let _ = writeln!(out.markdown, "- No scan paths: {reason}.");
@@ -623,7 +641,7 @@ fn scanpaths(
             skipped.push(format!("{layout} (not in the manifest)"));
             continue;
         };
-        let image = crate::stimuli::set::verify_file(&dir, &entry.file, &entry.sha256)
+        let image = crate::stimuli::set::verify_file(dir, &entry.file, &entry.sha256)
             .map_err(|e| e.to_string())
             .and_then(|bytes| {
                 crate::imageio::decode_grey8_png(&dir.join(&entry.file), &bytes)

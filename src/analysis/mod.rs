@@ -24,6 +24,7 @@ pub mod data;
 pub mod emmeans;
 pub mod exclusions;
 pub mod figures;
+pub mod layout_figures;
 pub mod lmm;
 pub mod model;
 pub mod plot;
@@ -126,6 +127,9 @@ pub struct Options {
     /// model becomes `rt ~ condition * mode + …`, fitted whatever
     /// `model` says.
     pub by_mode: bool,
+    /// Where the per-layout figures find the stimulus set (`--stimuli`)
+    /// and how many layouts they draw (`--layout-figures`).
+    pub layout_figures: layout_figures::LayoutFigureOptions,
 }
 
 /// The model `analyze` fits: the ANOVA always, the mixed model on request.
@@ -174,6 +178,7 @@ impl Default for Options {
             read: data::ReadOptions::default(),
             ci: figures::CiKind::Between,
             by_mode: false,
+            layout_figures: layout_figures::LayoutFigureOptions::default(),
         }
     }
 }

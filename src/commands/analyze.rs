@@ -7,6 +7,9 @@ use super::CommandError;
 use crate::analysis::anova::SsType;
 use crate::analysis::data::{ColumnMapping, ConditionMap, ReadOptions, RtUnit, Trials};
 use crate::analysis::figures::CiKind;
+use crate::analysis::layout_figures::{
+    LayoutFigureOptions, DEFAULT_LAYOUT_FIGURES, MAX_LAYOUT_FIGURES,
+};
 use crate::analysis::lmm::Structure;
 use crate::analysis::{self, Analysis, ModelKind, Options};
 use crate::experiment::definition::{Experiment, DEFAULT_EXPERIMENT};
@@ -50,8 +53,8 @@ pub struct AnalyzeRequest {
     pub rt_unit: RtUnit,
     /// Other tools' condition labels.
     pub condition_map: Option<ConditionMap>,
-    /// The condition plot's intervals.
-    pub ci: CiKind,
+    /// The figures' options.
+    pub figures: FigureArgs,
     /// A factor added to the mixed model (`--by mode`: where the sessions
     /// ran).
     pub by: Option<String>,
@@ -78,10 +81,35 @@ impl Default for AnalyzeRequest {
             columns: options.read.columns,
             rt_unit: options.read.rt_unit,
             condition_map: None,
-            ci: options.ci,
+            figures: FigureArgs {
+                ci: options.ci,
+                stimuli: options.layout_figures.stimuli_dir,
+                layout_figures: options.layout_figures.max_layouts,
+            },
             by: options.by_mode.then(|| "mode".to_string()),
         }
     }
+}
+
+/// What `texsearch analyze` is asked about its figures (the command
+/// line's flags, flattened into `analyze`'s).
+#[derive(Debug, Clone, PartialEq, clap::Args)]
+pub struct FigureArgs {
+    /// The condition plot's 95% intervals: between (the mean over the
+    /// pooled trials, as the table) or within (Cousineau–Morey
+    /// within-subject intervals)
+    #[arg(long, value_name = "between|within", default_value = "between")]
+    pub ci: CiKind,
+    /// The stimulus set the sessions used, for data moved from where their
+    /// sidecars say it was; used only if its manifest.json has the SHA-256
+    /// the sidecars recorded
+    #[arg(long, value_name = "DIR")]
+    pub stimuli: Option<PathBuf>,
+    /// Draw the per-layout dwell and scan-path figures of at most N layouts
+    /// (the first by id); 0 for none
+    #[arg(long, value_name = "N", default_value_t = DEFAULT_LAYOUT_FIGURES,
+          value_parser = clap::value_parser!(u32).range(0..=i64::from(MAX_LAYOUT_FIGURES)))]
+    pub layout_figures: u32,
 }
 
 /// A resolved `analyze`.
@@ -135,7 +163,11 @@ impl AnalyzeRequest {
                 rt_unit: self.rt_unit,
                 conditions: self.condition_map.unwrap_or_default(),
             },
-            ci: self.ci,
+            ci: self.figures.ci,
+            layout_figures: LayoutFigureOptions {
+                stimuli_dir: self.figures.stimuli,
+                max_layouts: self.figures.layout_figures,
+            },
         };
         Ok(AnalyzePlan { data, out, options })
     }

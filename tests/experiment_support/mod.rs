@@ -30,7 +30,7 @@ pub fn target(i: usize) -> Region {
 #[path = "../fake_set/mod.rs"]
 mod fake_set;
 #[allow(unused_imports)]
-pub use fake_set::sha256;
+pub use fake_set::{sha256, FakeSet};
 
 /// Writes a stimulus set of `layouts` layouts (ids `L01`, `L02`, ...) with
 /// tiny uniformly grey PNGs (a grey of its own per image) and a manifest
