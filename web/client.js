@@ -17,6 +17,10 @@
   const pageEl = document.getElementById("page");
   const textEl = document.getElementById("text");
   const noticeEl = document.getElementById("notice");
+  // The page's own words, in the study's language: the server writes them
+  // into the page ([texts] of the experiment; src/experiment/texts.rs,
+  // ClientWords). Every other word comes with the screens.
+  const T = JSON.parse(document.getElementById("texts").textContent);
   const FLUSH_MS = 200;
   const MAX_BATCH = 1500;
 
@@ -70,6 +74,24 @@
   function notice(message) {
     noticeEl.textContent = message || "";
     noticeEl.hidden = !message;
+  }
+
+  // `template` with each {name} of `values` filled in.
+  function fill(template, values) {
+    return template.replace(/\{([a-z_]+)\}/g, (all, name) => (name in values ? String(values[name]) : all));
+  }
+
+  // What the page says when the server refused a request: the study's
+  // words for the refusal's code (the server's own message is for
+  // people reading the protocol, in English).
+  function refusal(json) {
+    const words = {
+      other_tab: T.other_tab,
+      duplicate: T.enrolled_already,
+      unknown_token: T.unknown_link,
+      budget: T.over_budget,
+    };
+    return words[json.error] || T.error;
   }
 
   function stop(message, s) {
@@ -167,9 +189,16 @@
     }
     const params = {};
     for (const [k, v] of new URLSearchParams(location.search)) params[k] = v;
-    const r = await post("/api/enrol", { params });
+    let r = await post("/api/enrol", { params });
+    // Many enrolments at once: wait a moment and try again.
+    for (let attempt = 0; r.status === 429 && attempt < 20; attempt++) {
+      await new Promise((resolve) => setTimeout(resolve, 1000));
+      r = await post("/api/enrol", { params });
+    }
     if (r.status !== 200) {
-      throw new Error(r.json.message || "enrolment failed");
+      const refused = new Error(refusal(r.json));
+      refused.words = true;
+      throw refused;
     }
     localStorage.setItem(key, r.json.token);
     history.replaceState(null, "", "/s/" + r.json.token);
@@ -200,22 +229,22 @@
         const body = { token: state.token, tab: state.tab, client: clientInfo() };
         r = await post("/api/open", body);
       } catch (e) {
-        notice("No connection to the study server; trying again…");
+        notice(T.connection_retrying);
         await new Promise((resolve) => setTimeout(resolve, Math.min(250 * 2 ** attempt, 3000)));
         continue;
       }
       notice("");
       if (r.status === 200) return r.json;
       if (r.json.error === "other_tab") {
-        stop(r.json.message, "refused");
+        stop(refusal(r.json), "refused");
         return null;
       }
       if (r.json.error === "too_small") {
         // Screened out: their own link when the study names one, never the
         // completion link.
-        stop(r.json.message, "screened-out");
+        stop(fill(T.screened_out, r.json.too_small || {}), "screened-out");
         if (r.json.link) {
-          showLink(r.json.link, r.json.link_label);
+          showLink(r.json.link, T.button_link);
           setTimeout(() => location.assign(r.json.link), 3000);
         }
         return null;
@@ -224,7 +253,7 @@
         await new Promise((resolve) => setTimeout(resolve, 1000));
         continue;
       }
-      stop(r.json.message || "The study could not be opened.", "error");
+      stop(refusal(r.json), "error");
       return null;
     }
   }
@@ -297,12 +326,11 @@
     textEl.appendChild(go);
   }
 
-  // The link to the study's outcome address; its label is the end page's
-  // (the study's language), or the link itself where no page gave one.
+  // The link to the study's outcome address, labelled in the study's words.
   function showLink(url, label) {
     const a = document.createElement("a");
     a.href = url;
-    a.textContent = label || url;
+    a.textContent = label || T.button_link;
     a.rel = "noreferrer";
     textEl.appendChild(a);
   }
@@ -683,7 +711,7 @@
     state.inFlight = false;
     if (run !== state.run) return;
     if (r === null || r.status === 429 || r.status >= 500) {
-      notice(r === null ? "Connection lost; your answers are kept and will be sent…" : "");
+      notice(r === null ? T.connection_lost : "");
       setTimeout(flush, state.retryMs);
       state.retryMs = Math.min(state.retryMs * 2, 3000);
       return;
@@ -710,9 +738,9 @@
       // in a new run at its first unfinished trial.
       await reopen();
     } else if (error === "other_tab") {
-      stop(r.json.message, "refused");
+      stop(refusal(r.json), "refused");
     } else {
-      stop(r.json.message || "The study stopped because of an error.", "error");
+      stop(refusal(r.json), "error");
     }
   }
 
@@ -816,7 +844,7 @@
     try {
       await preload(open.images || []);
     } catch (e) {
-      stop("The pictures could not be loaded (" + e.message + "). Please reload the page.", "error");
+      stop(fill(T.images_failed, { reason: e.message }), "error");
       return;
     }
     begin(open);
@@ -836,11 +864,13 @@
     try {
       state.token = await findToken();
     } catch (e) {
-      stop(e.message, "error");
+      // A refusal in the study's words; anything else (no connection,
+      // storage refused) is an error.
+      stop(e.words ? e.message : T.error, "error");
       return;
     }
     if (!state.token) {
-      stop("This page needs a study link.", "error");
+      stop(T.no_link, "error");
       return;
     }
     state.tab = sessionStorage.getItem("texsearch-tab") || randomId();

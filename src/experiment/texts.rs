@@ -12,7 +12,11 @@
 //! the experimenter quits with Q and resumes with `texsearch run --resume`,
 //! online the page left fullscreen and the participant closes the tab.
 //! Feedback after practice trials is worded by the trial machine (it knows
-//! the trial) from [`FeedbackWords`].
+//! the trial) from [`FeedbackWords`]. The browser page's own words — its
+//! start and loading pages, connection notices and refusals, shown before
+//! or without a screen from the server — are [`ClientWords`], written into
+//! the page when it is served; the online form's notices are
+//! [`FormWords`].
 //!
 //! ```
 //! use texsearch::experiment::texts::{ScreenTexts, Medium};
@@ -67,6 +71,15 @@ const LAB_END_TEXT: &str = "The session is over. Thank you!\n\nPress any key to 
 const DECLINE_TEXT: &str =
     "You did not agree to take part, so the study ends here and nothing was recorded.\n\n\
      Thank you for your time; you may close this page.";
+
+/// The online start page's text.
+const START_TEXT: &str = "This study runs in fullscreen. Please use a computer with a mouse, \
+    close other tabs and keep this window open until the end.";
+
+/// The online page of a screen too small for the stimuli at native size.
+const SCREENED_OUT_TEXT: &str = "The screen is {screen_width_px}×{screen_height_px} px, \
+    smaller than the {stimulus_width_px}×{stimulus_height_px} px pictures of this study. \
+    Use a larger screen, or a fullscreen window.";
 
 /// Longest text of one `[texts]` key, characters.
 pub const MAX_TEXT_CHARS: usize = 2_000;
@@ -167,6 +180,54 @@ pub struct TextSettings {
     /// The link to the study's completion, decline or screen-out address.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub button_link: Option<String>,
+    /// The online page's title and the start page's heading.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub page_title: Option<String>,
+    /// The online start page, above its button.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub start: Option<String>,
+    /// The online start page's button.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub button_start: Option<String>,
+    /// The online page while the pictures load.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub loading: Option<String>,
+    /// The online notice while the server cannot be reached to open the session.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub connection_retrying: Option<String>,
+    /// The online notice while answers cannot be sent.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub connection_lost: Option<String>,
+    /// The online page of a screen too small for the stimuli.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub screened_out: Option<String>,
+    /// The online page of a second tab or window of the same participant.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub other_tab: Option<String>,
+    /// The online page of a recruitment id that enrolled already.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub enrolled_already: Option<String>,
+    /// The online page of a link the study does not know.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub unknown_link: Option<String>,
+    /// The online page opened without a study link.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub no_link: Option<String>,
+    /// The online page when the pictures could not be loaded.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub images_failed: Option<String>,
+    /// The online page when the study stopped because of an error.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+    /// The online page when the participant's records reached the study's limit.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub over_budget: Option<String>,
+    /// The online form's notice of a required field left empty.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub field_missing: Option<String>,
+    /// The online form's notice of a value that does not fit its field.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub field_invalid: Option<String>,
 }
 
 /// One key of `[texts]`.
@@ -183,8 +244,11 @@ pub struct TextKey {
     pub placeholders: &'static [&'static str],
 }
 
+/// How many keys `[texts]` has.
+pub const TEXT_KEY_COUNT: usize = 46;
+
 /// Every key of `[texts]`, in the order of [`TextSettings::values`].
-pub const TEXT_KEYS: [TextKey; 30] = [
+pub const TEXT_KEYS: [TextKey; TEXT_KEY_COUNT] = [
     TextKey {
         name: "break",
         key: "texts.break",
@@ -365,6 +429,102 @@ pub const TEXT_KEYS: [TextKey; 30] = [
         default: "Continue",
         placeholders: &[],
     },
+    TextKey {
+        name: "page_title",
+        key: "texts.page_title",
+        default: "Visual search study",
+        placeholders: &[],
+    },
+    TextKey {
+        name: "start",
+        key: "texts.start",
+        default: START_TEXT,
+        placeholders: &[],
+    },
+    TextKey {
+        name: "button_start",
+        key: "texts.button_start",
+        default: "Start",
+        placeholders: &[],
+    },
+    TextKey {
+        name: "loading",
+        key: "texts.loading",
+        default: "Loading the pictures…",
+        placeholders: &[],
+    },
+    TextKey {
+        name: "connection_retrying",
+        key: "texts.connection_retrying",
+        default: "No connection to the study server; trying again…",
+        placeholders: &[],
+    },
+    TextKey {
+        name: "connection_lost",
+        key: "texts.connection_lost",
+        default: "Connection lost; your answers are kept and will be sent…",
+        placeholders: &[],
+    },
+    TextKey {
+        name: "screened_out",
+        key: "texts.screened_out",
+        default: SCREENED_OUT_TEXT,
+        placeholders: &["screen_width_px", "screen_height_px", "stimulus_width_px", "stimulus_height_px"],
+    },
+    TextKey {
+        name: "other_tab",
+        key: "texts.other_tab",
+        default: "This study is open in another tab or window; go on there (or close it, wait ten seconds and reload).",
+        placeholders: &[],
+    },
+    TextKey {
+        name: "enrolled_already",
+        key: "texts.enrolled_already",
+        default: "You are enrolled already; continue with the link of your first enrolment (the same browser keeps it).",
+        placeholders: &[],
+    },
+    TextKey {
+        name: "unknown_link",
+        key: "texts.unknown_link",
+        default: "This link is not valid for this study.",
+        placeholders: &[],
+    },
+    TextKey {
+        name: "no_link",
+        key: "texts.no_link",
+        default: "This page needs a study link.",
+        placeholders: &[],
+    },
+    TextKey {
+        name: "images_failed",
+        key: "texts.images_failed",
+        default: "The pictures could not be loaded ({reason}). Please reload the page.",
+        placeholders: &["reason"],
+    },
+    TextKey {
+        name: "error",
+        key: "texts.error",
+        default: "The study stopped because of an error.",
+        placeholders: &[],
+    },
+    TextKey {
+        name: "over_budget",
+        key: "texts.over_budget",
+        default: "This study records a limited amount of each participant's answers, and yours are there; nothing more can be recorded.",
+        placeholders: &[],
+    },
+    TextKey {
+        name: "field_missing",
+        key: "texts.field_missing",
+        default: "{field}: please give a value",
+        placeholders: &["field"],
+    },
+    TextKey {
+        name: "field_invalid",
+        key: "texts.field_invalid",
+        default: "{field}: {reason}",
+        placeholders: &["field", "reason"],
+    },
 ];
 
 impl TextSettings {
@@ -376,7 +536,7 @@ impl TextSettings {
 
     /// The value of every key, in the order of [`TEXT_KEYS`].
     #[must_use]
-    pub fn values(&self) -> [Option<&str>; 30] {
+    pub fn values(&self) -> [Option<&str>; TEXT_KEY_COUNT] {
         [
             self.r#break.as_deref(),
             self.break_title.as_deref(),
@@ -408,6 +568,22 @@ impl TextSettings {
             self.button_stop.as_deref(),
             self.button_submit.as_deref(),
             self.button_link.as_deref(),
+            self.page_title.as_deref(),
+            self.start.as_deref(),
+            self.button_start.as_deref(),
+            self.loading.as_deref(),
+            self.connection_retrying.as_deref(),
+            self.connection_lost.as_deref(),
+            self.screened_out.as_deref(),
+            self.other_tab.as_deref(),
+            self.enrolled_already.as_deref(),
+            self.unknown_link.as_deref(),
+            self.no_link.as_deref(),
+            self.images_failed.as_deref(),
+            self.error.as_deref(),
+            self.over_budget.as_deref(),
+            self.field_missing.as_deref(),
+            self.field_invalid.as_deref(),
         ]
     }
 }
@@ -571,6 +747,93 @@ pub struct ButtonLabels {
     pub link: String,
 }
 
+/// The words the browser page holds of its own: those it shows before
+/// the server is asked (start, loading), while the server cannot be
+/// reached, and when a request is refused. They come with the page
+/// itself (the server writes them into it), so that none of them waits for
+/// an answer.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ClientWords {
+    /// The page's title and the start page's heading.
+    pub page_title: String,
+    /// The start page's paragraphs.
+    pub start: Vec<String>,
+    /// The start page's button.
+    pub button_start: String,
+    /// The page while the pictures load.
+    pub loading: String,
+    /// The notice while the server cannot be reached to open the session.
+    pub connection_retrying: String,
+    /// The notice while answers cannot be sent.
+    pub connection_lost: String,
+    /// A screen too small for the stimuli; the page fills in
+    /// `{screen_width_px}`, `{screen_height_px}`, `{stimulus_width_px}` and
+    /// `{stimulus_height_px}` from the refusal.
+    pub screened_out: String,
+    /// The label of the link to the study's screen-out address.
+    pub button_link: String,
+    /// A second tab or window of the same participant.
+    pub other_tab: String,
+    /// A recruitment id that enrolled already.
+    pub enrolled_already: String,
+    /// A link the study does not know.
+    pub unknown_link: String,
+    /// The page opened without a study link.
+    pub no_link: String,
+    /// The pictures could not be loaded; the page fills in `{reason}`.
+    pub images_failed: String,
+    /// Any other refusal.
+    pub error: String,
+    /// The participant's records reached the study's limit.
+    pub over_budget: String,
+}
+
+impl ClientWords {
+    /// The words `[texts]` gives, English where it gives none.
+    #[must_use]
+    pub fn new(texts: &TextSettings) -> ClientWords {
+        let t = |name| text_of(texts, name).to_string();
+        ClientWords {
+            page_title: t("page_title"),
+            start: super::flow::paragraphs(text_of(texts, "start")),
+            button_start: t("button_start"),
+            loading: t("loading"),
+            connection_retrying: t("connection_retrying"),
+            connection_lost: t("connection_lost"),
+            screened_out: t("screened_out"),
+            button_link: t("button_link"),
+            other_tab: t("other_tab"),
+            enrolled_already: t("enrolled_already"),
+            unknown_link: t("unknown_link"),
+            no_link: t("no_link"),
+            images_failed: t("images_failed"),
+            error: t("error"),
+            over_budget: t("over_budget"),
+        }
+    }
+}
+
+/// The online form's notices of a value it refused.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FormWords {
+    /// A required field left empty; `{field}` is its name.
+    pub missing: String,
+    /// A value that does not fit; `{field}` is its name, `{reason}` what
+    /// was expected.
+    pub invalid: String,
+}
+
+impl FormWords {
+    /// The words `[texts]` gives, English where it gives none.
+    #[must_use]
+    pub fn new(texts: &TextSettings) -> FormWords {
+        FormWords {
+            missing: text_of(texts, "field_missing").to_string(),
+            invalid: text_of(texts, "field_invalid").to_string(),
+        }
+    }
+}
+
 /// Every page's words for one experiment and medium.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ScreenTexts {
@@ -601,6 +864,8 @@ pub struct ScreenTexts {
     pub participant_fields: String,
     /// Shown after an optional field's name (online form).
     pub field_optional: String,
+    /// The online form's notices of a refused value.
+    pub form: FormWords,
     /// The online buttons.
     pub buttons: ButtonLabels,
     /// Where they are shown (the end page's words depend on it).
@@ -656,6 +921,7 @@ impl ScreenTexts {
             pause_title: t("pause_title"),
             participant_fields: t(if lab { "fields_lab" } else { "fields_title" }),
             field_optional: t("field_optional"),
+            form: FormWords::new(texts),
             buttons: ButtonLabels {
                 agree: t("button_agree"),
                 decline: t("button_decline"),
@@ -772,6 +1038,57 @@ mod tests {
                 assert!(key.placeholders.contains(&p), "{}: {p}", key.name);
             }
         }
+    }
+
+    #[test]
+    fn every_key_has_a_row_in_the_experiment_docs() {
+        let docs =
+            std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/experiment.md"))
+                .unwrap();
+        let section = &docs[docs.find("#### The words on the screens").unwrap()..];
+        let section = &section[..section.find("\n#### ").unwrap()];
+        let rows: Vec<&str> = section.lines().filter(|l| l.starts_with("| `")).collect();
+        for key in TEXT_KEYS {
+            let cell = format!("`{}`", key.name);
+            assert!(
+                rows.iter()
+                    .any(|r| r.split(" | ").next().unwrap().contains(&cell)),
+                "{} has no row in docs/experiment.md",
+                key.name
+            );
+        }
+    }
+
+    #[test]
+    fn the_page_s_own_words_follow_the_table_and_keep_english_defaults() {
+        let english = ClientWords::new(&TextSettings::default());
+        assert_eq!(english.button_start, "Start");
+        assert_eq!(english.start.len(), 1);
+        assert!(english.screened_out.contains("{screen_width_px}"));
+        let german = TextSettings {
+            start: Some("Die Studie läuft im Vollbild.\n\nBitte mit Maus.".into()),
+            connection_lost: Some("Verbindung unterbrochen.".into()),
+            field_missing: Some("{field}: bitte angeben".into()),
+            ..TextSettings::default()
+        };
+        assert_eq!(check_texts(&german, None), Ok(()));
+        let words = ClientWords::new(&german);
+        assert_eq!(
+            words.start,
+            ["Die Studie läuft im Vollbild.", "Bitte mit Maus."]
+        );
+        assert_eq!(words.connection_lost, "Verbindung unterbrochen.");
+        assert_eq!(words.loading, english.loading);
+        let form = FormWords::new(&german);
+        assert_eq!(
+            fill(&form.missing, &[("field", "age")]),
+            "age: bitte angeben"
+        );
+        let bad = TextSettings {
+            screened_out: Some("{width}".into()),
+            ..TextSettings::default()
+        };
+        assert_eq!(check_texts(&bad, None).unwrap_err().0, "texts.screened_out");
     }
 
     #[test]

@@ -10,6 +10,7 @@ use axum::Json;
 use super::protocol::{ErrorBody, InvalidRequest};
 use crate::experiment::definition::ParticipantField;
 use crate::experiment::open::OpenError;
+use crate::experiment::trial::ScreenTooSmall;
 
 /// A refused request.
 #[derive(Debug, thiserror::Error)]
@@ -48,7 +49,7 @@ pub enum ApiError {
     },
     /// 422 `too_small`: the screen cannot show the stimuli.
     #[error("{0}. Use a larger screen, or a fullscreen window.")]
-    TooSmall(String),
+    TooSmall(ScreenTooSmall),
     /// 422 `participant_fields`: ask for these fields, then open again.
     #[error("{message}")]
     ParticipantFields {
@@ -116,7 +117,7 @@ impl From<InvalidRequest> for ApiError {
 impl From<OpenError> for ApiError {
     fn from(e: OpenError) -> ApiError {
         match e {
-            OpenError::Screen(e) => ApiError::TooSmall(e.to_string()),
+            OpenError::Screen(e) => ApiError::TooSmall(e),
             OpenError::Session(e) => ApiError::server("opening the session", &e),
             // The data folder gave this participant's id to someone else
             // too: the experimenter must look (the log says who).
@@ -149,6 +150,7 @@ impl IntoResponse for ApiError {
             next_seq,
             fields,
             link: None,
+            too_small: None,
         };
         (status, Json(body)).into_response()
     }
@@ -189,7 +191,16 @@ mod tests {
                 409,
                 "gap",
             ),
-            (ApiError::TooSmall("x".into()), 422, "too_small"),
+            (
+                ApiError::TooSmall(ScreenTooSmall {
+                    screen_width_px: 300,
+                    screen_height_px: 200,
+                    stimulus_width_px: 320,
+                    stimulus_height_px: 240,
+                }),
+                422,
+                "too_small",
+            ),
             (ApiError::Unauthorised, 401, "unauthorised"),
             (ApiError::OverBudget("x".into()), 413, "budget"),
         ];

@@ -19,7 +19,7 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-use crate::experiment::trial::{Key, Rect, ScreenInput};
+use crate::experiment::trial::{Key, Rect, ScreenInput, ScreenTooSmall};
 
 /// Largest request body accepted, bytes.
 pub const MAX_BODY_BYTES: usize = 256 * 1024;
@@ -355,6 +355,34 @@ pub struct ErrorBody {
     /// `screen_out_url`), when it names one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub link: Option<String>,
+    /// For `too_small`: the screen's size and the stimulus's, which the
+    /// page's own words (`[texts] screened_out`) name.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub too_small: Option<TooSmall>,
+}
+
+/// The sizes of a screen too small for the stimuli at native size.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct TooSmall {
+    /// The page's canvas width.
+    pub screen_width_px: u32,
+    /// The page's canvas height.
+    pub screen_height_px: u32,
+    /// The stimulus width.
+    pub stimulus_width_px: u32,
+    /// The stimulus height.
+    pub stimulus_height_px: u32,
+}
+
+impl From<&ScreenTooSmall> for TooSmall {
+    fn from(e: &ScreenTooSmall) -> TooSmall {
+        TooSmall {
+            screen_width_px: e.screen_width_px,
+            screen_height_px: e.screen_height_px,
+            stimulus_width_px: e.stimulus_width_px,
+            stimulus_height_px: e.stimulus_height_px,
+        }
+    }
 }
 
 /// Why a request was refused before anything was applied.

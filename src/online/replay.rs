@@ -47,9 +47,9 @@ use crate::experiment::definition::{
 };
 use crate::experiment::flow::paragraphs;
 use crate::experiment::markdown;
-use crate::experiment::participant::{form_message, parse_form};
+use crate::experiment::participant::{form_message, parse_form, InfoError};
 use crate::experiment::session::SessionError;
-use crate::experiment::texts::{Medium, ScreenTexts};
+use crate::experiment::texts::{fill, FormWords, Medium, ScreenTexts};
 use crate::experiment::trial::{Action, Event, Key, Screen, SessionStatus};
 use crate::experiment::Session;
 
@@ -131,6 +131,17 @@ struct Shown {
     message: ScreenMessage,
     /// The client had to show it by itself on the next frame.
     anticipated: bool,
+}
+
+/// What the form says of the values it refused, in the study's words.
+fn form_notice(words: &FormWords, e: &InfoError) -> String {
+    match e {
+        InfoError::Missing(name) => fill(&words.missing, &[("field", name)]),
+        InfoError::Invalid { name, message } => {
+            fill(&words.invalid, &[("field", name), ("reason", message)])
+        }
+        other => form_message(other),
+    }
 }
 
 /// A run of an online session being replayed.
@@ -319,7 +330,7 @@ impl Replay {
                 self.take(actions?, false);
             }
             Err(e) => {
-                self.form_error = Some(form_message(&e));
+                self.form_error = Some(form_notice(&self.pages.texts.form, &e));
                 self.take(vec![Action::Show(Screen::ParticipantFields)], false);
             }
         }

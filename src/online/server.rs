@@ -48,7 +48,8 @@ use crate::experiment::participant::ParticipantInfo;
 use crate::experiment::session::format::{SessionFile, SessionFileName, SessionPaths};
 use crate::experiment::session::Sidecar;
 use crate::experiment::subjects::{FileLock, Holder};
-use crate::experiment::trial::Screen;
+use crate::experiment::texts::ClientWords;
+use crate::experiment::trial::{Screen, ScreenTooSmall};
 use crate::provenance::sha256_hex;
 use crate::stimuli::set::verify_file;
 
@@ -250,6 +251,8 @@ pub struct App {
     /// [`PREVIEW_IMAGE_ROUTE`], when it names one.
     preview_png: Option<Vec<u8>>,
     pages: Pages,
+    /// The client page, in the study's words ([`client_page`]).
+    page_html: String,
     registry: Mutex<Registry>,
     live: Mutex<HashMap<String, Arc<Mutex<Live>>>>,
     admin_sha256: String,
@@ -285,6 +288,7 @@ impl App {
         let images = servable_images(&experiment, &stimuli)?;
         let preview_png = servable_preview(&experiment)?;
         let pages = Pages::new(&experiment, &stimuli);
+        let page_html = client_page(&ClientWords::new(&experiment.definition.texts));
         let o = &experiment.definition.online;
         let mut registry = Registry::open(&data_dir, &o.id_params)?;
         let mut invitations = Vec::new();
@@ -304,6 +308,7 @@ impl App {
             images,
             preview_png,
             pages,
+            page_html,
             registry: Mutex::new(registry),
             live: Mutex::new(HashMap::new()),
             admin_sha256,
@@ -576,16 +581,58 @@ async fn home() -> Response {
     )
 }
 
-async fn page(UrlPath(token): UrlPath<String>) -> Result<Response, ApiError> {
+/// Text escaped for HTML, in an element or a quoted attribute.
+fn escape_html(text: &str) -> String {
+    text.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+        .replace('\'', "&#39;")
+}
+
+/// The client page ([`PAGE_HTML`]) in the study's words: the start and
+/// loading pages' words written into their elements, and every word the
+/// script shows of its own in a JSON data block (`#texts`, which a
+/// `script-src 'self'` policy lets the script read and never runs). In
+/// that block `<`, `>` and `&` are written as JSON escapes, so no text can
+/// close it.
+#[must_use]
+pub fn client_page(words: &ClientWords) -> String {
+    let start: String = words
+        .start
+        .iter()
+        .map(|p| format!("<p>{}</p>", escape_html(p)))
+        .collect();
+    let json = serde_json::to_string(words)
+        .expect("strings serialise")
+        .replace('<', "\\u003c")
+        .replace('>', "\\u003e")
+        .replace('&', "\\u0026");
+    PAGE_HTML
+        .replace("{{page_title}}", &escape_html(&words.page_title))
+        .replace("{{start}}", &start)
+        .replace("{{button_start}}", &escape_html(&words.button_start))
+        .replace("{{loading}}", &escape_html(&words.loading))
+        .replace("{{texts}}", &json)
+}
+
+fn html(body: String) -> Response {
+    ([(header::CONTENT_TYPE, "text/html; charset=utf-8")], body).into_response()
+}
+
+async fn page(
+    State(app): State<Arc<App>>,
+    UrlPath(token): UrlPath<String>,
+) -> Result<Response, ApiError> {
     check_id("token", &token).map_err(|_| ApiError::NotFound("no such page"))?;
-    Ok(asset("text/html; charset=utf-8", PAGE_HTML))
+    Ok(html(app.page_html.clone()))
 }
 
 async fn join(State(app): State<Arc<App>>) -> Result<Response, ApiError> {
     if !app.experiment.definition.online.open_enrolment {
         return Err(ApiError::Closed);
     }
-    Ok(asset("text/html; charset=utf-8", PAGE_HTML))
+    Ok(html(app.page_html.clone()))
 }
 
 /// A PNG the page may keep for a day.
@@ -737,18 +784,19 @@ async fn open(State(app): State<Arc<App>>, body: Bytes) -> Result<Response, ApiE
         .expect("no panics under the lock")
         .insert(Arc::as_ptr(&live) as usize, live);
     match answer {
-        Err(e @ ApiError::TooSmall(_)) => Ok(screened_out(&app, &e)),
+        Err(ApiError::TooSmall(small)) => Ok(screened_out(&app, small)),
         other => other,
     }
 }
 
 /// The refusal of a screen too small for the stimuli, with the
 /// experiment's `screen_out_url` for the page to send the participant to
-/// (never the completion link).
-fn screened_out(app: &App, e: &ApiError) -> Response {
+/// (never the completion link), and the sizes the page's words name.
+fn screened_out(app: &App, small: ScreenTooSmall) -> Response {
+    let too_small = Some((&small).into());
     let body = super::protocol::ErrorBody {
         error: "too_small".into(),
-        message: e.to_string(),
+        message: ApiError::TooSmall(small).to_string(),
         next_seq: None,
         fields: Vec::new(),
         link: app
@@ -757,6 +805,7 @@ fn screened_out(app: &App, e: &ApiError) -> Response {
             .online
             .outcome_url(OnlineOutcome::ScreenedOut)
             .map(str::to_string),
+        too_small,
     };
     (axum::http::StatusCode::UNPROCESSABLE_ENTITY, Json(body)).into_response()
 }
@@ -1242,4 +1291,42 @@ async fn admin_zip(State(app): State<Arc<App>>, headers: HeaderMap) -> Result<Re
         bytes,
     )
         .into_response())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::experiment::texts::TextSettings;
+
+    #[test]
+    fn the_default_page_says_what_the_page_said_in_english() {
+        let page = client_page(&ClientWords::new(&TextSettings::default()));
+        assert!(!page.contains("{{"), "a placeholder left: {page}");
+        assert!(page.contains("<title>Visual search study</title>"));
+        assert!(page.contains(
+            "<p>This study runs in fullscreen. Please use a computer with a mouse, \
+             close other tabs and keep this window open until the end.</p>"
+        ));
+        assert!(page.contains(">Start</button>"));
+        assert!(page.contains("<p>Loading the pictures…</p>"));
+    }
+
+    #[test]
+    fn a_study_s_words_cannot_close_the_data_block_or_add_markup() {
+        let texts = TextSettings {
+            page_title: Some("<b>Studie</b> & \"Suche\"".into()),
+            loading: Some("</script><script>alert(1)</script>".into()),
+            ..TextSettings::default()
+        };
+        let words = ClientWords::new(&texts);
+        let page = client_page(&words);
+        assert!(page.contains("<title>&lt;b&gt;Studie&lt;/b&gt; &amp; &quot;Suche&quot;</title>"));
+        assert_eq!(page.matches("</script>").count(), 2, "{page}");
+        assert!(!page.contains("<b>") && !page.contains("alert(1)</"));
+        let open = "<script id=\"texts\" type=\"application/json\">";
+        let block = &page[page.find(open).unwrap() + open.len()..];
+        let block = &block[..block.find("</script>").unwrap()];
+        let read: ClientWords = serde_json::from_str(block).unwrap();
+        assert_eq!(read, words);
+    }
 }
