@@ -4,8 +4,10 @@
 //! feedback, a break), read by `texsearch analyze` and exported to BIDS
 //! through the official validator; a screenshot of a stimulus against its
 //! PNG; a reload and a server killed with SIGKILL mid-session; leaving
-//! fullscreen pausing; a second tab refused; and no Chromium left behind
-//! by a failing test.
+//! fullscreen pausing; a second tab refused; every page legible from its
+//! screenshot; a study in German, its screens and the page's own words
+//! (start, loading, connection notices, refusals, small screen); and no
+//! Chromium left behind by a failing test.
 
 mod online_support;
 
@@ -980,4 +982,227 @@ async fn a_study_in_german_shows_its_own_words_and_renders_its_consent_markdown(
     let end = page_text(&browser).await;
     assert!(end.contains("Vielen Dank!"), "{end}");
     browser.close().await;
+}
+
+/// The page's own words of [`a_study_in_german_shows_its_own_words_on_the_start_loading_notice_and_refusal_pages`].
+const GERMAN_PAGE: &str = "[participant]\n\
+    fields = [{ name = \"alter\", kind = \"integer\", min = 18, max = 99, required = true, description = \"Alter in Jahren\" }]\n\n\
+    [online]\nscreen_out_url = \"https://app.prolific.com/submissions/complete?cc=C3KLEIN\"\n\n\
+    [texts]\n\
+    page_title = \"Studie zur visuellen Suche\"\n\
+    start = \"Diese Studie läuft im Vollbild.\\n\\nBitte benutzen Sie eine Maus.\"\n\
+    button_start = \"Beginnen\"\n\
+    loading = \"Die Bilder werden geladen…\"\n\
+    connection_retrying = \"Keine Verbindung zum Server; neuer Versuch…\"\n\
+    connection_lost = \"Verbindung unterbrochen; Ihre Antworten bleiben erhalten.\"\n\
+    screened_out = \"Der Bildschirm ({screen_width_px}×{screen_height_px}) ist kleiner als die Bilder ({stimulus_width_px}×{stimulus_height_px}).\"\n\
+    button_link = \"Weiter zu Prolific\"\n\
+    unknown_link = \"Dieser Link gehört zu keiner Teilnahme.\"\n\
+    field_invalid = \"{field}: bitte eine ganze Zahl von 18 bis 99.\"\n\
+    fields_title = \"Über Sie\"\n\
+    button_submit = \"Weiter\"\n";
+
+/// The text of the element `css` as the participant reads it.
+async fn text_of(browser: &Browser, css: &str) -> String {
+    browser
+        .client
+        .execute(
+            "const e = document.querySelector(arguments[0]); return e ? e.innerText : '';",
+            vec![css.into()],
+        )
+        .await
+        .unwrap()
+        .as_str()
+        .unwrap()
+        .to_string()
+}
+
+/// Swaps the page's `fetch` for one that handles the requests whose path
+/// starts with one of `paths` as `how` says: `fail` (as without a
+/// network), `hold` (answered when [`RELEASE`] runs) or `pass`.
+async fn network(browser: &Browser, paths: &[&str], how: &str) {
+    browser
+        .client
+        .execute(
+            "const [paths, how] = arguments;
+             window.__fetch = window.__fetch || window.fetch;
+             window.__held = window.__held || [];
+             window.fetch = (url, options) => {
+               const u = new URL(String(url), location.href).pathname;
+               if (!paths.some((p) => u.startsWith(p)) || how === 'pass') return window.__fetch(url, options);
+               if (how === 'fail') return Promise.reject(new TypeError('Failed to fetch'));
+               return new Promise((resolve) => window.__held.push(() => resolve(window.__fetch(url, options))));
+             };
+             return null;",
+            vec![serde_json::json!(paths), how.into()],
+        )
+        .await
+        .unwrap();
+}
+
+/// Lets every held request go on, and the page fetch as before.
+const RELEASE: &str = "window.fetch = window.__fetch; window.__held.forEach((go) => go()); window.__held = []; return null;";
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_study_in_german_shows_its_own_words_on_the_start_loading_notice_and_refusal_pages() {
+    let _one = BROWSER_LOCK.lock().await;
+    let study = Study::new(2, GERMAN_PAGE);
+    let server = Server::start(&study, 0, 2);
+    let shots = shots_dir(&study);
+    let browser = Browser::launch().await;
+    let url = server.url(&format!("/s/{}", server.invitations[0].1));
+    // The start page, in German before the server is asked anything.
+    browser.client.goto(&url).await.unwrap();
+    browser
+        .wait_until(
+            "document.body.dataset.state === 'start'",
+            "the start page",
+            Duration::from_secs(15),
+        )
+        .await;
+    assert_eq!(
+        browser.js("return document.title;").await,
+        "Studie zur visuellen Suche"
+    );
+    let start = text_of(&browser, "#start").await;
+    let lines: Vec<&str> = start.lines().filter(|l| !l.trim().is_empty()).collect();
+    assert_eq!(
+        lines,
+        [
+            "Studie zur visuellen Suche",
+            "Diese Studie läuft im Vollbild.",
+            "Bitte benutzen Sie eine Maus.",
+            "Beginnen"
+        ],
+        "{start}"
+    );
+    check_legible(&browser, "de-start", &shots).await;
+    // No connection while the session opens: the notice says so.
+    network(&browser, &["/api/open"], "fail").await;
+    browser.click_element("#start-button").await;
+    browser
+        .wait_until(
+            "!document.getElementById('notice').hidden",
+            "the notice of no connection",
+            Duration::from_secs(15),
+        )
+        .await;
+    assert_eq!(
+        text_of(&browser, "#notice").await,
+        "Keine Verbindung zum Server; neuer Versuch…"
+    );
+    check_legible(&browser, "de-retrying", &shots).await;
+    // The connection back, the pictures slow: the loading page.
+    network(&browser, &["/stimuli/", "/preview-image"], "hold").await;
+    browser
+        .wait_until(
+            "document.body.dataset.state === 'loading' && window.__held.length > 0",
+            "the loading page",
+            Duration::from_secs(20),
+        )
+        .await;
+    assert_eq!(text_of(&browser, "#notice").await, "", "the notice went");
+    assert_eq!(
+        text_of(&browser, "#loading").await.trim(),
+        "Die Bilder werden geladen…"
+    );
+    check_legible(&browser, "de-loading", &shots).await;
+    browser.js(RELEASE).await;
+    // The form refuses a value in German.
+    browser.fill_fields(&[("alter", "12")]).await;
+    browser
+        .wait_until(
+            "!!document.getElementById('fields-error')",
+            "the refusal of alter 12",
+            Duration::from_secs(15),
+        )
+        .await;
+    assert_eq!(
+        text_of(&browser, "#fields-error").await,
+        "alter: bitte eine ganze Zahl von 18 bis 99."
+    );
+    assert!(text_of(&browser, "#text").await.starts_with("Über Sie\n"));
+    // Answers that cannot be sent: the notice says so, and goes when they are.
+    network(&browser, &["/api/events"], "fail").await;
+    browser.fill_fields(&[("alter", "30")]).await;
+    browser
+        .wait_until(
+            "!document.getElementById('notice').hidden",
+            "the notice of a lost connection",
+            Duration::from_secs(15),
+        )
+        .await;
+    assert_eq!(
+        text_of(&browser, "#notice").await,
+        "Verbindung unterbrochen; Ihre Antworten bleiben erhalten."
+    );
+    check_legible(&browser, "de-connection-lost", &shots).await;
+    browser.js(RELEASE).await;
+    browser.wait_screen("instructions").await;
+    browser
+        .wait_until(
+            "document.getElementById('notice').hidden",
+            "the notice to go",
+            Duration::from_secs(15),
+        )
+        .await;
+    // A link the study does not know.
+    browser
+        .client
+        .goto(&server.url("/s/no-such-token-0123456789"))
+        .await
+        .unwrap();
+    start_and_expect(&browser, "error").await;
+    assert_eq!(
+        page_text(&browser).await.trim(),
+        "Dieser Link gehört zu keiner Teilnahme."
+    );
+    check_legible(&browser, "de-unknown-link", &shots).await;
+    browser.close().await;
+    // A screen smaller than the stimulus (320 × 240): the page names both
+    // sizes and links to the study's screen-out address. The page goes
+    // there after 3 s; the test keeps it, to read it.
+    let small = Browser::launch_on_screen(300, 200).await;
+    small
+        .client
+        .goto(&server.url(&format!("/s/{}", server.invitations[1].1)))
+        .await
+        .unwrap();
+    small
+        .wait_until(
+            "document.body.dataset.state === 'start'",
+            "the start page",
+            Duration::from_secs(15),
+        )
+        .await;
+    small
+        .js("const later = window.setTimeout;
+             window.setTimeout = (f, ms, ...rest) => ms === 3000 ? 0 : later(f, ms, ...rest);
+             return null;")
+        .await;
+    start_and_expect(&small, "screened-out").await;
+    let (w, h) = small.canvas().await;
+    let text = page_text(&small).await;
+    let lines: Vec<&str> = text.lines().filter(|l| !l.trim().is_empty()).collect();
+    assert_eq!(
+        lines,
+        [
+            format!(
+                "Der Bildschirm ({w}×{h}) ist kleiner als die Bilder ({}×{}).",
+                online_support::WIDTH_PX,
+                online_support::HEIGHT_PX
+            )
+            .as_str(),
+            "Weiter zu Prolific"
+        ],
+        "{text}"
+    );
+    assert_eq!(
+        small
+            .js("return document.querySelector('#text a').getAttribute('href');")
+            .await,
+        "https://app.prolific.com/submissions/complete?cc=C3KLEIN"
+    );
+    check_legible(&small, "de-small-screen", &shots).await;
+    small.close().await;
 }
