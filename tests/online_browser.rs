@@ -989,6 +989,7 @@ const GERMAN_PAGE: &str = "[participant]\n\
     fields = [{ name = \"alter\", kind = \"integer\", min = 18, max = 99, required = true, description = \"Alter in Jahren\" }]\n\n\
     [online]\nscreen_out_url = \"https://app.prolific.com/submissions/complete?cc=C3KLEIN\"\n\n\
     [texts]\n\
+    language = \"de\"\n\
     page_title = \"Studie zur visuellen Suche\"\n\
     start = \"Diese Studie läuft im Vollbild.\\n\\nBitte benutzen Sie eine Maus.\"\n\
     button_start = \"Beginnen\"\n\
@@ -1063,6 +1064,10 @@ async fn a_study_in_german_shows_its_own_words_on_the_start_loading_notice_and_r
     assert_eq!(
         browser.js("return document.title;").await,
         "Studie zur visuellen Suche"
+    );
+    assert_eq!(
+        browser.js("return document.documentElement.lang;").await,
+        "de"
     );
     let start = text_of(&browser, "#start").await;
     let lines: Vec<&str> = start.lines().filter(|l| !l.trim().is_empty()).collect();

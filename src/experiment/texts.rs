@@ -228,6 +228,11 @@ pub struct TextSettings {
     /// The online form's notice of a value that does not fit its field.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub field_invalid: Option<String>,
+    /// The language of these texts, as a BCP 47 tag (`de`, `pt-BR`): the
+    /// online page's `lang`, so that the browser reads, hyphenates and
+    /// offers to translate it as what it is.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub language: Option<String>,
 }
 
 /// One key of `[texts]`.
@@ -245,7 +250,7 @@ pub struct TextKey {
 }
 
 /// How many keys `[texts]` has.
-pub const TEXT_KEY_COUNT: usize = 46;
+pub const TEXT_KEY_COUNT: usize = 47;
 
 /// Every key of `[texts]`, in the order of [`TextSettings::values`].
 pub const TEXT_KEYS: [TextKey; TEXT_KEY_COUNT] = [
@@ -525,6 +530,12 @@ pub const TEXT_KEYS: [TextKey; TEXT_KEY_COUNT] = [
         default: "{field}: {reason}",
         placeholders: &["field", "reason"],
     },
+    TextKey {
+        name: "language",
+        key: "texts.language",
+        default: "en",
+        placeholders: &[],
+    },
 ];
 
 impl TextSettings {
@@ -584,6 +595,7 @@ impl TextSettings {
             self.over_budget.as_deref(),
             self.field_missing.as_deref(),
             self.field_invalid.as_deref(),
+            self.language.as_deref(),
         ]
     }
 }
@@ -654,6 +666,14 @@ pub fn check_texts(
             ));
         }
     }
+    if let Some(tag) = &texts.language {
+        if !is_language_tag(tag) {
+            return Err((
+                "texts.language",
+                format!("{tag:?}: expected a language tag such as \"de\" or \"pt-BR\""),
+            ));
+        }
+    }
     if texts.preview.is_some() && preview_text.is_some() {
         return Err((
             "texts.preview",
@@ -661,6 +681,17 @@ pub fn check_texts(
         ));
     }
     Ok(())
+}
+
+/// Whether `tag` has the shape of a BCP 47 language tag: a primary
+/// language of 2–8 letters, then subtags of 1–8 letters or digits, joined
+/// by `-`.
+fn is_language_tag(tag: &str) -> bool {
+    let mut parts = tag.split('-');
+    let primary = parts.next().unwrap_or("");
+    (2..=8).contains(&primary.len())
+        && primary.chars().all(|c| c.is_ascii_alphabetic())
+        && parts.all(|p| (1..=8).contains(&p.len()) && p.chars().all(|c| c.is_ascii_alphanumeric()))
 }
 
 /// The text of `key` (a name of [`TEXT_KEYS`]): the experiment's, or the
@@ -754,6 +785,8 @@ pub struct ButtonLabels {
 /// an answer.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct ClientWords {
+    /// The page's language (`<html lang>`).
+    pub language: String,
     /// The page's title and the start page's heading.
     pub page_title: String,
     /// The start page's paragraphs.
@@ -794,6 +827,7 @@ impl ClientWords {
     pub fn new(texts: &TextSettings) -> ClientWords {
         let t = |name| text_of(texts, name).to_string();
         ClientWords {
+            language: t("language"),
             page_title: t("page_title"),
             start: super::flow::paragraphs(text_of(texts, "start")),
             button_start: t("button_start"),
@@ -1089,6 +1123,22 @@ mod tests {
             ..TextSettings::default()
         };
         assert_eq!(check_texts(&bad, None).unwrap_err().0, "texts.screened_out");
+        for (tag, good) in [
+            ("de", true),
+            ("pt-BR", true),
+            ("zh-Hant-TW", true),
+            ("", false),
+            ("d", false),
+            ("de_DE", false),
+            ("de\" onload=\"x", false),
+            ("de-", false),
+        ] {
+            let texts = TextSettings {
+                language: Some(tag.into()),
+                ..TextSettings::default()
+            };
+            assert_eq!(check_texts(&texts, None).is_ok(), good, "{tag:?}");
+        }
     }
 
     #[test]

@@ -609,6 +609,7 @@ pub fn client_page(words: &ClientWords) -> String {
         .replace('>', "\\u003e")
         .replace('&', "\\u0026");
     PAGE_HTML
+        .replace("{{language}}", &escape_html(&words.language))
         .replace("{{page_title}}", &escape_html(&words.page_title))
         .replace("{{start}}", &start)
         .replace("{{button_start}}", &escape_html(&words.button_start))
@@ -1302,6 +1303,7 @@ mod tests {
     fn the_default_page_says_what_the_page_said_in_english() {
         let page = client_page(&ClientWords::new(&TextSettings::default()));
         assert!(!page.contains("{{"), "a placeholder left: {page}");
+        assert!(page.contains("<html lang=\"en\">"));
         assert!(page.contains("<title>Visual search study</title>"));
         assert!(page.contains(
             "<p>This study runs in fullscreen. Please use a computer with a mouse, \
