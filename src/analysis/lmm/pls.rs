@@ -65,17 +65,17 @@ pub struct Design {
     /// The subject block's structure.
     pub structure: Structure,
     /// Per subject, `k × k` row-major: Z_gᵀZ_g.
-    zz: Vec<f64>,
+    pub(super) zz: Vec<f64>,
     /// Per subject, `k × layouts`: Z_gᵀZ_layout (counts).
-    zl: Vec<f64>,
+    pub(super) zl: Vec<f64>,
     /// Per subject, `k × p`: Z_gᵀX.
-    zx: Vec<f64>,
+    pub(super) zx: Vec<f64>,
     /// Per subject, `k`: Z_gᵀy.
     zy: Vec<f64>,
     /// Trials per layout.
-    layout_n: Vec<f64>,
+    pub(super) layout_n: Vec<f64>,
     /// `layouts × p`: Z_layoutᵀX.
-    lx: Vec<f64>,
+    pub(super) lx: Vec<f64>,
     /// Z_layoutᵀy.
     ly: Vec<f64>,
     /// `p × p`: XᵀX.
@@ -86,6 +86,38 @@ pub struct Design {
     y_centre: f64,
     /// The response's SD (1 when it is 0), divided out before accumulating.
     y_scale: f64,
+    /// Subjects grouped by their Z_gᵀZ_g, when that makes an evaluation
+    /// cheaper (see [`Groups`]).
+    groups: Option<Groups>,
+}
+
+/// Subjects with the same Z_gᵀZ_g (the same trials per condition) have
+/// the same `k × k` block B_g = ΛᵀZ_gᵀZ_gΛ + I at every θ, so their
+/// Schur updates onto the remainder, Σ_g S U_gᵀ Λ B_g⁻¹ Λᵀ U_g S with
+/// U_g = [Z_gᵀZ_layout | Z_gᵀX | Z_gᵀy] (`k × m`) and S the layout
+/// scaling, sum to Σ_groups Σ_{a ≤ b} M_ab H_ab, M = Λ B⁻¹ Λᵀ, where
+/// H_ab = Σ_g (u_gaᵀu_gb + u_gbᵀu_ga) (u_gaᵀu_ga for a = b, u_ga the
+/// a-th row of U_g) is summed once from the data. An evaluation then costs
+/// O(groups · k² · m²) instead of O(subjects · k · m²): in a design where
+/// every subject sees the same number of trials per condition there is
+/// one group.
+#[derive(Debug, Clone)]
+struct Groups {
+    /// Per group, `k × k` row-major: the shared Z_gᵀZ_g.
+    zz: Vec<f64>,
+    /// Per group: its subjects.
+    count: Vec<f64>,
+    /// Per group, per pair a ≤ b (a outer), the packed lower triangle of
+    /// H_ab (order m = layouts + p + 1, row i holding columns 0..=i).
+    gram: Vec<f64>,
+}
+
+/// The most memory the grouped Gram matrices may take.
+const GROUPED_MEMORY_BYTES: usize = 256 << 20;
+
+/// Packed lower-triangle length of order `m`.
+fn packed_len(m: usize) -> usize {
+    m * (m + 1) / 2
 }
 
 /// The mean and SD of `y` (SD 1 when it is zero or not finite), by two
@@ -344,12 +376,65 @@ pub struct Eval {
 }
 
 /// Lower Cholesky factor of the symmetric `n × n` row-major `a` (lower
-/// triangle read) in place; `false` if it is not positive definite.
+/// triangle read) in place; `false` if it is not positive definite. The
+/// strict upper triangle is scratch: it may be overwritten.
+///
+/// Orders above [`CHOLESKY_BLOCK`] are factored by blocks of columns: each
+/// diagonal block by the unblocked method, the panel below it by
+/// triangular solves and the trailing lower triangle by one matrix product
+/// per block row, which holds most of the work.
 pub fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
-    for j in 0..n {
+    assert!(a.len() >= n * n, "a holds an n × n matrix");
+    let mut j0 = 0;
+    while j0 < n {
+        let j1 = (j0 + CHOLESKY_BLOCK).min(n);
+        if !cholesky_panel(a, n, j0, j1) {
+            return false;
+        }
+        let mut r0 = j1;
+        while r0 < n {
+            let r1 = (r0 + CHOLESKY_BLOCK).min(n);
+            // a[r0..r1, j1..r1] −= a[r0..r1, j0..j1] · a[j1..r1, j0..j1]ᵀ.
+            let base = a.as_mut_ptr();
+            // SAFETY: the three operands lie inside `a` (rows < n, columns
+            // < n); the product reads columns j0..j1 and writes columns
+            // j1..r1, so what is read is never written.
+            unsafe {
+                matrixmultiply::dgemm(
+                    r1 - r0,
+                    j1 - j0,
+                    r1 - j1,
+                    -1.0,
+                    base.add(r0 * n + j0),
+                    n as isize,
+                    1,
+                    base.add(j1 * n + j0),
+                    1,
+                    n as isize,
+                    1.0,
+                    base.add(r0 * n + j1),
+                    n as isize,
+                    1,
+                );
+            }
+            r0 = r1;
+        }
+        j0 = j1;
+    }
+    true
+}
+
+/// Columns of the blocked Cholesky factorisation's panels.
+const CHOLESKY_BLOCK: usize = 64;
+
+/// Factors columns `j0..j1` of `a` (order `n`), whose earlier columns are
+/// factored and already subtracted: the diagonal block, then every row
+/// below it.
+fn cholesky_panel(a: &mut [f64], n: usize, j0: usize, j1: usize) -> bool {
+    for j in j0..j1 {
         let mut d = a[j * n + j];
-        for k in 0..j {
-            d -= a[j * n + k] * a[j * n + k];
+        for t in j0..j {
+            d -= a[j * n + t] * a[j * n + t];
         }
         if d.is_nan() || d <= 0.0 || !d.is_finite() {
             return false;
@@ -358,14 +443,40 @@ pub fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
         a[j * n + j] = d;
         for i in j + 1..n {
             let mut s = a[i * n + j];
-            let (ri, rj) = (&a[i * n..i * n + j], &a[j * n..j * n + j]);
-            for k in 0..j {
-                s -= ri[k] * rj[k];
+            let (ri, rj) = (&a[i * n + j0..i * n + j], &a[j * n + j0..j * n + j]);
+            for (x, y) in ri.iter().zip(rj) {
+                s -= x * y;
             }
             a[i * n + j] = s / d;
         }
     }
     true
+}
+
+/// `aᵀ b` (`m × m`, row-major, into `out`) for `a` and `b` of `rows × m`,
+/// row-major.
+fn crossprod(a: &[f64], b: &[f64], rows: usize, m: usize, out: &mut [f64]) {
+    assert!(a.len() >= rows * m && b.len() >= rows * m && out.len() >= m * m);
+    // SAFETY: the lengths were checked above; `out` does not alias `a` or
+    // `b` (it is borrowed mutably).
+    unsafe {
+        matrixmultiply::dgemm(
+            m,
+            rows,
+            m,
+            1.0,
+            a.as_ptr(),
+            1,
+            m as isize,
+            b.as_ptr(),
+            m as isize,
+            1,
+            0.0,
+            out.as_mut_ptr(),
+            m as isize,
+            1,
+        );
+    }
 }
 
 impl Design {
@@ -401,6 +512,7 @@ impl Design {
             yy: 0.0,
             y_centre,
             y_scale,
+            groups: None,
         };
         // Rows of X and Z depend only on the condition and mode: built
         // once each.
@@ -448,68 +560,119 @@ impl Design {
             d.ly[l] += y;
             d.yy += y * y;
         }
+        d.groups = d.group_subjects();
         d
     }
 
-    /// Number of θ parameters.
-    #[must_use]
-    pub fn n_theta(&self) -> usize {
-        self.structure.n_theta(self.n_conditions)
+    /// Order of the dense remainder: layouts, X and y.
+    fn m(&self) -> usize {
+        self.n_layouts + self.p + 1
     }
 
-    /// Total random effects q.
-    #[must_use]
-    pub fn q(&self) -> usize {
-        self.n_subjects * self.k + self.n_layouts
+    /// Row `a` of U_g = [Z_gᵀZ_layout | Z_gᵀX | Z_gᵀy] into `out` (length m).
+    fn u_row(&self, g: usize, a: usize, out: &mut [f64]) {
+        let (nl, p, k) = (self.n_layouts, self.p, self.k);
+        let r = g * k + a;
+        out[..nl].copy_from_slice(&self.zl[r * nl..(r + 1) * nl]);
+        out[nl..nl + p].copy_from_slice(&self.zx[r * p..(r + 1) * p]);
+        out[nl + p] = self.zy[r];
     }
 
-    /// Solves the PLS system at θ. `None` when the system is not positive
-    /// definite (which a valid θ never gives unless X is rank-deficient).
-    #[must_use]
-    pub fn evaluate(&self, theta: &[f64]) -> Option<Eval> {
+    /// [`Groups`] of the subjects, or `None` when grouping would not make
+    /// an evaluation at least twice as cheap or would take more than
+    /// [`GROUPED_MEMORY_BYTES`].
+    fn group_subjects(&self) -> Option<Groups> {
+        let (k, m, s) = (self.k, self.m(), self.n_subjects);
+        let mut index = std::collections::HashMap::new();
+        let mut members: Vec<Vec<usize>> = Vec::new();
+        for g in 0..s {
+            let key: Vec<u64> = self.zz[g * k * k..(g + 1) * k * k]
+                .iter()
+                .map(|v| v.to_bits())
+                .collect();
+            let j = *index.entry(key).or_insert_with(|| {
+                members.push(Vec::new());
+                members.len() - 1
+            });
+            members[j].push(g);
+        }
+        let pairs = k * (k + 1) / 2;
+        let cells = members.len() * pairs * packed_len(m);
+        if 2 * members.len() * pairs > s * k
+            || cells.saturating_mul(std::mem::size_of::<f64>()) > GROUPED_MEMORY_BYTES
+        {
+            return None;
+        }
+        let mut gram = Vec::with_capacity(cells);
+        let mut zz = Vec::with_capacity(members.len() * k * k);
+        let mut count = Vec::with_capacity(members.len());
+        for group in &members {
+            let g0 = group[0];
+            zz.extend_from_slice(&self.zz[g0 * k * k..(g0 + 1) * k * k]);
+            count.push(group.len() as f64);
+            // u[a]: the a-th rows of the group's U_g, one subject a row.
+            let rows = group.len();
+            let u: Vec<Vec<f64>> = (0..k)
+                .map(|a| {
+                    let mut ua = vec![0.0; rows * m];
+                    for (i, &g) in group.iter().enumerate() {
+                        self.u_row(g, a, &mut ua[i * m..(i + 1) * m]);
+                    }
+                    ua
+                })
+                .collect();
+            let mut full = vec![0.0; m * m];
+            for a in 0..k {
+                for b in a..k {
+                    crossprod(&u[a], &u[b], rows, m, &mut full);
+                    for i in 0..m {
+                        for j in 0..=i {
+                            gram.push(if a == b {
+                                full[i * m + j]
+                            } else {
+                                full[i * m + j] + full[j * m + i]
+                            });
+                        }
+                    }
+                }
+            }
+        }
+        Some(Groups { zz, count, gram })
+    }
+
+    /// B_g = ΛᵀZ_gᵀZ_gΛ + I into `bg` (`k × k`), factored in place (lower
+    /// Cholesky); `false` if it is not positive definite.
+    fn subject_block(zz: &[f64], ls: &[f64], k: usize, bg: &mut [f64], tmp: &mut [f64]) -> bool {
+        for a in 0..k {
+            for b in 0..k {
+                tmp[a * k + b] = (0..k).map(|r| zz[a * k + r] * ls[r * k + b]).sum();
+            }
+        }
+        for a in 0..k {
+            for b in 0..k {
+                bg[a * k + b] = (0..k).map(|r| ls[r * k + a] * tmp[r * k + b]).sum::<f64>()
+                    + if a == b { 1.0 } else { 0.0 };
+            }
+        }
+        cholesky_in_place(bg, k)
+    }
+
+    /// Eliminates the subject blocks one subject at a time: subtracts their
+    /// Schur updates from `big` (lower triangle, order m) and adds their
+    /// log-determinants to `ld_l2`; `false` if a block is singular.
+    fn eliminate_subjects(&self, ls: &[f64], tl: f64, big: &mut [f64], ld_l2: &mut f64) -> bool {
         let (k, p, nl) = (self.k, self.p, self.n_layouts);
-        let m = nl + p + 1;
-        let (ls, tl) = lambda(self.structure, k, theta);
-        // The dense remainder [layouts | X | y], lower triangle.
-        let mut big = vec![0.0; m * m];
-        for l in 0..nl {
-            big[l * m + l] = tl * tl * self.layout_n[l] + 1.0;
-            for b in 0..p {
-                big[(nl + b) * m + l] = tl * self.lx[l * p + b];
-            }
-            big[(m - 1) * m + l] = tl * self.ly[l];
-        }
-        for a in 0..p {
-            for b in 0..=a {
-                big[(nl + a) * m + nl + b] = self.xx[a * p + b];
-            }
-            big[(m - 1) * m + nl + a] = self.xy[a];
-        }
-        big[m * m - 1] = self.yy;
-
-        let mut ld_l2 = 0.0;
+        let m = self.m();
         let mut bg = vec![0.0; k * k];
         let mut tmp = vec![0.0; k * k];
         let mut c = vec![0.0; k * m];
         for g in 0..self.n_subjects {
             let zz = &self.zz[g * k * k..(g + 1) * k * k];
-            // B = Λᵀ ZᵀZ Λ + I.
-            for a in 0..k {
-                for b in 0..k {
-                    tmp[a * k + b] = (0..k).map(|r| zz[a * k + r] * ls[r * k + b]).sum();
-                }
+            if !Self::subject_block(zz, ls, k, &mut bg, &mut tmp) {
+                return false;
             }
             for a in 0..k {
-                for b in 0..k {
-                    bg[a * k + b] = (0..k).map(|r| ls[r * k + a] * tmp[r * k + b]).sum::<f64>()
-                        + if a == b { 1.0 } else { 0.0 };
-                }
-            }
-            if !cholesky_in_place(&mut bg, k) {
-                return None;
-            }
-            for a in 0..k {
-                ld_l2 += 2.0 * bg[a * k + a].ln();
+                *ld_l2 += 2.0 * bg[a * k + a].ln();
             }
             // C = Λᵀ [θ_l Z_gᵀZ_L | Z_gᵀX | Z_gᵀy], then D = R⁻¹C.
             c.fill(0.0);
@@ -559,6 +722,108 @@ impl Design {
                     }
                 }
             }
+        }
+        true
+    }
+
+    /// Eliminates the subject blocks group by group (see [`Groups`]).
+    fn eliminate_groups(
+        &self,
+        groups: &Groups,
+        ls: &[f64],
+        tl: f64,
+        big: &mut [f64],
+        ld_l2: &mut f64,
+    ) -> bool {
+        let (k, nl) = (self.k, self.n_layouts);
+        let m = self.m();
+        let len = packed_len(m);
+        let pairs = k * (k + 1) / 2;
+        let mut acc = vec![0.0; len];
+        let (mut bg, mut tmp, mut v) = (vec![0.0; k * k], vec![0.0; k * k], vec![0.0; k * k]);
+        for (j, &count) in groups.count.iter().enumerate() {
+            let zz = &groups.zz[j * k * k..(j + 1) * k * k];
+            if !Self::subject_block(zz, ls, k, &mut bg, &mut tmp) {
+                return false;
+            }
+            *ld_l2 += count * (0..k).map(|a| 2.0 * bg[a * k + a].ln()).sum::<f64>();
+            // V = R⁻¹Λᵀ (forward substitution per column), M = VᵀV = ΛB⁻¹Λᵀ.
+            for c in 0..k {
+                for a in 0..k {
+                    let s: f64 = (0..a).map(|r| bg[a * k + r] * v[r * k + c]).sum();
+                    v[a * k + c] = (ls[c * k + a] - s) / bg[a * k + a];
+                }
+            }
+            let mut pair = 0;
+            for a in 0..k {
+                for b in a..k {
+                    let coef: f64 = (0..k).map(|r| v[r * k + a] * v[r * k + b]).sum();
+                    if coef != 0.0 {
+                        let h =
+                            &groups.gram[(j * pairs + pair) * len..(j * pairs + pair + 1) * len];
+                        for (o, &x) in acc.iter_mut().zip(h) {
+                            *o += coef * x;
+                        }
+                    }
+                    pair += 1;
+                }
+            }
+        }
+        let scale = |i: usize| if i < nl { tl } else { 1.0 };
+        for i in 0..m {
+            let si = scale(i);
+            let row = &mut big[i * m..i * m + i + 1];
+            let packed = &acc[i * (i + 1) / 2..i * (i + 1) / 2 + i + 1];
+            for (j, (o, &x)) in row.iter_mut().zip(packed).enumerate() {
+                *o -= si * scale(j) * x;
+            }
+        }
+        true
+    }
+
+    /// Number of θ parameters.
+    #[must_use]
+    pub fn n_theta(&self) -> usize {
+        self.structure.n_theta(self.n_conditions)
+    }
+
+    /// Total random effects q.
+    #[must_use]
+    pub fn q(&self) -> usize {
+        self.n_subjects * self.k + self.n_layouts
+    }
+
+    /// Solves the PLS system at θ. `None` when the system is not positive
+    /// definite (which a valid θ never gives unless X is rank-deficient).
+    #[must_use]
+    pub fn evaluate(&self, theta: &[f64]) -> Option<Eval> {
+        let (k, p, nl) = (self.k, self.p, self.n_layouts);
+        let m = nl + p + 1;
+        let (ls, tl) = lambda(self.structure, k, theta);
+        // The dense remainder [layouts | X | y], lower triangle.
+        let mut big = vec![0.0; m * m];
+        for l in 0..nl {
+            big[l * m + l] = tl * tl * self.layout_n[l] + 1.0;
+            for b in 0..p {
+                big[(nl + b) * m + l] = tl * self.lx[l * p + b];
+            }
+            big[(m - 1) * m + l] = tl * self.ly[l];
+        }
+        for a in 0..p {
+            for b in 0..=a {
+                big[(nl + a) * m + nl + b] = self.xx[a * p + b];
+            }
+            big[(m - 1) * m + nl + a] = self.xy[a];
+        }
+        big[m * m - 1] = self.yy;
+
+        let mut ld_l2 = 0.0;
+        let eliminated = match &self.groups {
+            Some(groups) => self.eliminate_groups(groups, &ls, tl, &mut big, &mut ld_l2),
+            None => self.eliminate_subjects(&ls, tl, &mut big, &mut ld_l2),
+        };
+        if !eliminated {
+            return None;
         }
         if !cholesky_in_place(&mut big, m) {
             return None;
@@ -662,4 +927,158 @@ fn inverse_from_lower(l: &[f64], n: usize) -> Vec<f64> {
         }
     }
     out
+}
+
+/// A crossed test design: every subject sees every layout once, condition
+/// `(subject + layout) % conditions`; the subjects listed in `short` miss
+/// their first layout (so they form other groups); pseudo-random times.
+#[cfg(test)]
+pub(super) fn crossed_dataset(
+    subjects: usize,
+    layouts: usize,
+    conditions: usize,
+    short: &[usize],
+) -> Dataset {
+    let mut ds = Dataset {
+        n_subjects: subjects,
+        n_layouts: layouts,
+        n_conditions: conditions,
+        ..Dataset::default()
+    };
+    let mut state = 12_345u64;
+    for s in 0..subjects {
+        for l in 0..layouts {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            if l == 0 && short.contains(&s) {
+                continue;
+            }
+            let noise = (state >> 11) as f64 / (1u64 << 53) as f64;
+            let c = (s + l) % conditions;
+            ds.subject.push(s as u32);
+            ds.layout.push(l as u32);
+            ds.condition.push(c as u32);
+            ds.y.push(2.0 + 0.1 * c as f64 + 0.05 * (s % 3) as f64 + 0.02 * (l % 4) as f64 + noise);
+        }
+    }
+    ds
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn theta_for(structure: Structure, n_conditions: usize) -> Vec<f64> {
+        let n = structure.n_theta(n_conditions);
+        (0..n)
+            .map(|i| {
+                if structure.is_diagonal(i, n_conditions) {
+                    0.4 + 0.1 * i as f64
+                } else {
+                    0.05 * i as f64 - 0.3
+                }
+            })
+            .collect()
+    }
+
+    fn close(a: f64, b: f64, tol: f64) -> bool {
+        (a - b).abs() <= tol * a.abs().max(b.abs()).max(1.0)
+    }
+
+    #[test]
+    fn grouped_elimination_equals_subject_by_subject() {
+        let ds = crossed_dataset(30, 10, 5, &[3, 7, 8]);
+        for structure in [
+            Structure::Intercepts,
+            Structure::SubjectCondition,
+            Structure::Slopes,
+        ] {
+            let grouped = Design::new(&ds, structure, Terms::CONDITION);
+            let groups = grouped.groups.as_ref().expect("few distinct Z_gᵀZ_g");
+            assert!(
+                groups.count.len() < 30,
+                "{structure:?}: subjects were grouped"
+            );
+            let mut direct = grouped.clone();
+            direct.groups = None;
+            let theta = theta_for(structure, 5);
+            let (a, b) = (
+                grouped.evaluate(&theta).unwrap(),
+                direct.evaluate(&theta).unwrap(),
+            );
+            assert!(close(a.ld_l2, b.ld_l2, 1e-12), "{structure:?} {a:?} {b:?}");
+            assert!(close(a.ld_rx2, b.ld_rx2, 1e-12), "{structure:?}");
+            assert!(close(a.pwrss, b.pwrss, 1e-10), "{structure:?}");
+            for (x, y) in a
+                .beta
+                .iter()
+                .zip(&b.beta)
+                .chain(a.rx_inv.iter().zip(&b.rx_inv))
+            {
+                assert!(close(*x, *y, 1e-10), "{structure:?}: {x} vs {y}");
+            }
+        }
+    }
+
+    #[test]
+    fn subjects_all_different_are_not_grouped() {
+        // Each subject misses a different number of layouts: 12 groups of
+        // one, no cheaper than eliminating subject by subject.
+        let mut ds = crossed_dataset(12, 20, 5, &[]);
+        let keep: Vec<bool> = (0..ds.len())
+            .map(|i| (ds.layout[i] as usize) >= ds.subject[i] as usize)
+            .collect();
+        let pick = |v: &[u32]| -> Vec<u32> {
+            v.iter()
+                .zip(&keep)
+                .filter(|(_, k)| **k)
+                .map(|(x, _)| *x)
+                .collect()
+        };
+        ds.subject = pick(&ds.subject);
+        ds.layout = pick(&ds.layout);
+        ds.condition = pick(&ds.condition);
+        ds.y =
+            ds.y.iter()
+                .zip(&keep)
+                .filter(|(_, k)| **k)
+                .map(|(y, _)| *y)
+                .collect();
+        let d = Design::new(&ds, Structure::Intercepts, Terms::CONDITION);
+        assert!(d.groups.is_none());
+        assert!(d.evaluate(&[0.5, 0.5]).is_some());
+    }
+
+    #[test]
+    fn blocked_cholesky_reproduces_the_matrix() {
+        // Order 150 (three panels of 64 and a remainder): A = BᵀB + n I.
+        let n = 150;
+        let b: Vec<f64> = (0..n * n)
+            .map(|i| ((i * 7919) % 1000) as f64 / 1000.0 - 0.5)
+            .collect();
+        let mut a = vec![0.0; n * n];
+        for i in 0..n {
+            for j in 0..n {
+                a[i * n + j] = (0..n).map(|r| b[r * n + i] * b[r * n + j]).sum::<f64>()
+                    + if i == j { n as f64 } else { 0.0 };
+            }
+        }
+        let mut l = a.clone();
+        assert!(cholesky_in_place(&mut l, n));
+        for i in 0..n {
+            for j in 0..=i {
+                let v: f64 = (0..=j).map(|r| l[i * n + r] * l[j * n + r]).sum();
+                assert!(
+                    close(v, a[i * n + j], 1e-12),
+                    "({i}, {j}): {v} vs {}",
+                    a[i * n + j]
+                );
+            }
+        }
+        // Not positive definite: the last pivot fails.
+        let mut bad = a.clone();
+        bad[n * n - 1] = -1.0;
+        assert!(!cholesky_in_place(&mut bad, n));
+    }
 }
