@@ -121,25 +121,48 @@ fn dense_cross_products(
     (zz, zx)
 }
 
-/// Φ_A and its parts for the REML fit at θ with residual SD σ; `phi` is
-/// vcov(β̂). `None` when q exceeds [`MAX_RANDOM_EFFECTS`] or a matrix is
-/// singular.
-#[must_use]
-pub fn adjust(
+/// The smallest Λ_s (or θ_layout) singular value for which the moments
+/// are computed through Λ⁻¹ ([`moments_by_blocks`]); below it the
+/// rounding error of I − K, amplified by Λ⁻¹ twice, would no longer be
+/// negligible, and the dense products are used instead.
+const MIN_SINGULAR_VALUE: f64 = 1e-3;
+
+/// The smallest singular value of a small square matrix.
+fn smallest_singular_value(m: &DMatrix<f64>) -> f64 {
+    SymmetricEigen::new(m.transpose() * m)
+        .eigenvalues
+        .iter()
+        .fold(f64::INFINITY, |a, &v| a.min(v.max(0.0).sqrt()))
+}
+
+/// What the adjustment needs of V⁻¹ (with M = σ²V⁻¹): A1 = ZᵀMZ/σ²,
+/// the sums of A2 = ZᵀM²Z/σ⁴ over each parameter pattern, B1 = ZᵀMX/σ²,
+/// B2 = ZᵀM²X/σ⁴, C2 = XᵀM²X/σ⁴, C3 = XᵀM³X/σ⁶ and tr(V⁻²)·… as
+/// tr M²/σ⁴.
+struct Moments {
+    a1: DMatrix<f64>,
+    a2_sums: Vec<f64>,
+    b1: DMatrix<f64>,
+    b2: DMatrix<f64>,
+    c2: DMatrix<f64>,
+    c3: DMatrix<f64>,
+    tr_v2: f64,
+}
+
+/// [`Moments`] from dense q × q products of ZᵀZ: valid at every θ, its
+/// cost grows as q³.
+fn moments_dense(
     ds: &Dataset,
     d: &Design,
     terms: super::pls::Terms,
-    theta: &[f64],
+    patterns: &[Vec<(usize, usize)>],
+    ls: &[f64],
+    tl: f64,
     sigma: f64,
-    phi: &DMatrix<f64>,
-) -> Option<Adjusted> {
+) -> Option<Moments> {
     let (q, p, k) = (d.q(), d.p, d.k);
-    if q > MAX_RANDOM_EFFECTS {
-        return None;
-    }
     let (zz, zx) = dense_cross_products(ds, d, terms);
     let xx = DMatrix::from_row_slice(p, p, &d.xx);
-    let (ls, tl) = lambda(d.structure, k, theta);
     let mut lam = DMatrix::<f64>::zeros(q, q);
     for g in 0..d.n_subjects {
         for a in 0..k {
@@ -170,8 +193,199 @@ pub fn adjust(
     let c2 = (&xmx - &hth) / (s2 * s2);
     let c3 = (&xmx - &hth - hx.transpose() * &kmat * &hx) / (s2 * s2 * s2);
     let tr_v2 = (d.n as f64 - q as f64 + kmat.norm_squared()) / (s2 * s2);
+    let a2_sums = patterns
+        .iter()
+        .map(|pat| pat.iter().map(|&(r, c)| a2[(c, r)]).sum())
+        .collect();
+    Some(Moments {
+        a1,
+        a2_sums,
+        b1,
+        b2,
+        c2,
+        c3,
+        tr_v2,
+    })
+}
 
+/// [`Moments`] through the block structure of P = ΛᵀZᵀZΛ + I (a
+/// block-diagonal subject part, a diagonal layout part) and Λ⁻¹, for an
+/// invertible Λ. K = P⁻¹ is formed by eliminating the subjects onto the
+/// layouts (O(subjects² · k² · layouts)), and with W = ZΛ, Ã = WᵀW,
+/// ÃK = KÃ = I − K:
+///
+/// ```text
+/// ZᵀMZ = Λ⁻ᵀ(I − K)Λ⁻¹,   ZᵀM²Z = Λ⁻ᵀ(K − K²)Λ⁻¹,
+/// ZᵀMX = Λ⁻ᵀ K WᵀX,       ZᵀM²X = Λ⁻ᵀ K² WᵀX,
+/// ```
+///
+/// so beyond K only O(q² · (k + p)) work remains (ZᵀM²Z is needed only
+/// inside the diagonal blocks).
+fn moments_by_blocks(
+    d: &Design,
+    patterns: &[Vec<(usize, usize)>],
+    lam_s: &DMatrix<f64>,
+    tl: f64,
+    sigma: f64,
+) -> Option<Moments> {
+    let (q, p, k, s, nl) = (d.q(), d.p, d.k, d.n_subjects, d.n_layouts);
+    let sk = s * k;
+    let li_s = lam_s.clone().try_inverse()?;
+    let li_l = 1.0 / tl;
+    // P's subject blocks D_g (inverted), its subject × layout part B and
+    // F = D⁻¹B.
+    let mut d_inv = Vec::with_capacity(s);
+    let mut b = DMatrix::<f64>::zeros(sk, nl);
+    let mut f = DMatrix::<f64>::zeros(sk, nl);
+    for g in 0..s {
+        let zz_g = DMatrix::from_row_slice(k, k, &d.zz[g * k * k..(g + 1) * k * k]);
+        let dg = lam_s.transpose() * zz_g * lam_s + DMatrix::<f64>::identity(k, k);
+        let dg_inv = dg.cholesky()?.inverse();
+        let zl_g = DMatrix::from_row_slice(k, nl, &d.zl[g * k * nl..(g + 1) * k * nl]);
+        let bg = lam_s.transpose() * zl_g * tl;
+        f.view_mut((g * k, 0), (k, nl)).copy_from(&(&dg_inv * &bg));
+        b.view_mut((g * k, 0), (k, nl)).copy_from(&bg);
+        d_inv.push(dg_inv);
+    }
+    let mut sc = -(b.transpose() * &f);
+    for l in 0..nl {
+        sc[(l, l)] += tl * tl * d.layout_n[l] + 1.0;
+    }
+    drop(b);
+    let sc_inv = sc.cholesky()?.inverse();
+    let fs = &f * &sc_inv;
+    let mut kmat = DMatrix::<f64>::zeros(q, q);
+    kmat.view_mut((0, 0), (sk, sk))
+        .gemm(1.0, &fs, &f.transpose(), 0.0);
+    drop(f);
+    for (g, dg_inv) in d_inv.iter().enumerate() {
+        let mut blk = kmat.view_mut((g * k, g * k), (k, k));
+        blk += dg_inv;
+    }
+    kmat.view_mut((0, sk), (sk, nl)).copy_from(&(-&fs));
+    kmat.view_mut((sk, 0), (nl, sk))
+        .copy_from(&(-fs.transpose()));
+    kmat.view_mut((sk, sk), (nl, nl)).copy_from(&sc_inv);
+    drop(fs);
+
+    // Λ⁻ᵀ Y for Y with q rows.
+    let left = |y: &DMatrix<f64>| -> DMatrix<f64> {
+        let mut out = DMatrix::<f64>::zeros(q, y.ncols());
+        let li_t = li_s.transpose();
+        for g in 0..s {
+            out.view_mut((g * k, 0), (k, y.ncols()))
+                .copy_from(&(&li_t * y.view((g * k, 0), (k, y.ncols()))));
+        }
+        for l in 0..nl {
+            for c in 0..y.ncols() {
+                out[(sk + l, c)] = li_l * y[(sk + l, c)];
+            }
+        }
+        out
+    };
+    let s2 = sigma * sigma;
+    let mut imk = -&kmat;
+    for i in 0..q {
+        imk[(i, i)] += 1.0;
+    }
+    // Λ⁻ᵀ(I − K)Λ⁻¹ = Λ⁻ᵀ (Λ⁻ᵀ(I − K))ᵀ, as I − K is symmetric.
+    let half = left(&imk).transpose();
+    drop(imk);
+    let a1 = left(&half) / s2;
+    drop(half);
+
+    let mut fx = DMatrix::<f64>::zeros(q, p); // WᵀX = ΛᵀZᵀX
+    for g in 0..s {
+        let zx_g = DMatrix::from_row_slice(k, p, &d.zx[g * k * p..(g + 1) * k * p]);
+        fx.view_mut((g * k, 0), (k, p))
+            .copy_from(&(lam_s.transpose() * zx_g));
+    }
+    for l in 0..nl {
+        for c in 0..p {
+            fx[(sk + l, c)] = tl * d.lx[l * p + c];
+        }
+    }
+    let hx = &kmat * &fx;
+    let khx = &kmat * &hx;
+    let b1 = left(&hx) / s2;
+    let b2 = left(&khx) / (s2 * s2);
+    let xx = DMatrix::from_row_slice(p, p, &d.xx);
+    let xmx = &xx - fx.transpose() * &hx;
+    let hth = hx.transpose() * &hx;
+    let c2 = (&xmx - &hth) / (s2 * s2);
+    let c3 = (&xmx - &hth - hx.transpose() * &khx) / (s2 * s2 * s2);
+    let tr_v2 = (d.n as f64 - q as f64 + kmat.norm_squared()) / (s2 * s2);
+
+    // The diagonal blocks of Λ⁻ᵀ(K − K²)Λ⁻¹/σ⁴ (K symmetric: (K²)_uv is
+    // the dot product of columns u and v).
+    let block_a2 = |r0: usize, size: usize, li: &DMatrix<f64>| -> DMatrix<f64> {
+        let x = DMatrix::from_fn(size, size, |a, c| {
+            kmat[(r0 + a, r0 + c)] - kmat.column(r0 + a).dot(&kmat.column(r0 + c))
+        });
+        li.transpose() * x * li / (s2 * s2)
+    };
+    let subject_a2: Vec<DMatrix<f64>> = (0..s).map(|g| block_a2(g * k, k, &li_s)).collect();
+    let layout_li = DMatrix::from_element(1, 1, li_l);
+    let layout_a2: Vec<f64> = (0..nl)
+        .map(|l| block_a2(sk + l, 1, &layout_li)[(0, 0)])
+        .collect();
+    let a2_at = |c: usize, r: usize| -> f64 {
+        if c < sk {
+            debug_assert_eq!(c / k, r / k, "a pattern stays inside a subject block");
+            subject_a2[c / k][(c % k, r % k)]
+        } else {
+            debug_assert_eq!(c, r, "a layout pattern is diagonal");
+            layout_a2[c - sk]
+        }
+    };
+    let a2_sums = patterns
+        .iter()
+        .map(|pat| pat.iter().map(|&(r, c)| a2_at(c, r)).sum())
+        .collect();
+    Some(Moments {
+        a1,
+        a2_sums,
+        b1,
+        b2,
+        c2,
+        c3,
+        tr_v2,
+    })
+}
+
+/// Φ_A and its parts for the REML fit at θ with residual SD σ; `phi` is
+/// vcov(β̂). `None` when q exceeds [`MAX_RANDOM_EFFECTS`] or a matrix is
+/// singular.
+#[must_use]
+pub fn adjust(
+    ds: &Dataset,
+    d: &Design,
+    terms: super::pls::Terms,
+    theta: &[f64],
+    sigma: f64,
+    phi: &DMatrix<f64>,
+) -> Option<Adjusted> {
+    let (q, p, k) = (d.q(), d.p, d.k);
+    if q > MAX_RANDOM_EFFECTS {
+        return None;
+    }
     let patterns = parameter_patterns(d);
+    let (ls, tl) = lambda(d.structure, k, theta);
+    let lam_s = DMatrix::from_row_slice(k, k, &ls);
+    let mom = if smallest_singular_value(&lam_s).min(tl.abs()) >= MIN_SINGULAR_VALUE {
+        moments_by_blocks(d, &patterns, &lam_s, tl, sigma)?
+    } else {
+        moments_dense(ds, d, terms, &patterns, &ls, tl, sigma)?
+    };
+    let Moments {
+        a1,
+        a2_sums,
+        b1,
+        b2,
+        c2,
+        c3,
+        tr_v2,
+    } = mom;
     let nr = patterns.len();
     let ng = nr + 1; // with the residual variance
     let rows_sum = |m: &DMatrix<f64>, pat: &[(usize, usize)], other: &DMatrix<f64>| {
@@ -231,8 +445,8 @@ pub fn adjust(
                 }
                 s
             }
-            (true, false) => patterns[i].iter().map(|&(r, c)| a2[(c, r)]).sum(),
-            (false, true) => patterns[j].iter().map(|&(r, c)| a2[(c, r)]).sum(),
+            (true, false) => a2_sums[i],
+            (false, true) => a2_sums[j],
             (false, false) => tr_v2,
         }
     };
@@ -349,5 +563,62 @@ impl Adjusted {
             num_df: q,
             den_df,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::analysis::lmm::pls::{crossed_dataset, Terms};
+
+    #[test]
+    fn moments_by_blocks_equal_the_dense_products() {
+        let ds = crossed_dataset(14, 9, 5, &[2, 5]);
+        for structure in [
+            Structure::Intercepts,
+            Structure::SubjectCondition,
+            Structure::Slopes,
+        ] {
+            let d = Design::new(&ds, structure, Terms::CONDITION);
+            let theta: Vec<f64> = (0..d.n_theta())
+                .map(|i| {
+                    if structure.is_diagonal(i, 5) {
+                        0.3 + 0.07 * i as f64
+                    } else {
+                        0.1 - 0.02 * i as f64
+                    }
+                })
+                .collect();
+            let (ls, tl) = lambda(structure, d.k, &theta);
+            let lam_s = DMatrix::from_row_slice(d.k, d.k, &ls);
+            let patterns = parameter_patterns(&d);
+            let sigma = 0.7;
+            let fast = moments_by_blocks(&d, &patterns, &lam_s, tl, sigma).unwrap();
+            let dense =
+                moments_dense(&ds, &d, Terms::CONDITION, &patterns, &ls, tl, sigma).unwrap();
+            let same = |a: &DMatrix<f64>, b: &DMatrix<f64>, what: &str| {
+                let scale = b.amax().max(1e-300);
+                assert!(
+                    (a - b).amax() <= 1e-9 * scale,
+                    "{structure:?} {what}: {}",
+                    (a - b).amax() / scale
+                );
+            };
+            same(&fast.a1, &dense.a1, "A1");
+            same(&fast.b1, &dense.b1, "B1");
+            same(&fast.b2, &dense.b2, "B2");
+            same(&fast.c2, &dense.c2, "C2");
+            same(&fast.c3, &dense.c3, "C3");
+            assert!(
+                (fast.tr_v2 / dense.tr_v2 - 1.0).abs() < 1e-9,
+                "{structure:?}"
+            );
+            for (x, y) in fast.a2_sums.iter().zip(&dense.a2_sums) {
+                assert!(
+                    (x - y).abs() <= 1e-9 * y.abs().max(1.0),
+                    "{structure:?}: {x} vs {y}"
+                );
+            }
+        }
     }
 }
