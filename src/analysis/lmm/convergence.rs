@@ -30,8 +30,11 @@ const MAX_NEWTON_STEPS: usize = 8;
 const MAX_HALVINGS: usize = 30;
 
 /// A Newton step smaller than this (relative to the coordinate) ends the
-/// steps: x is the minimum to the gradient's precision.
-const STEP_TOLERANCE: f64 = 1e-12;
+/// steps: x is the minimum to far below what any reported number shows.
+/// (On a million trials the numerical gradient's own rounding makes the
+/// steps wander at about 1e-12; a tolerance there would spend every one of
+/// [`MAX_NEWTON_STEPS`] on that noise.)
+const STEP_TOLERANCE: f64 = 1e-10;
 
 /// The relative rounding error of a deviance evaluation (a sum of a few
 /// thousand terms, each exact to 1e-16).
