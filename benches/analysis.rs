@@ -1,14 +1,17 @@
-//! Speed of `texsearch analyze` on the size the issue sets as its target:
-//! 1,000,000 trials (2,000 subjects × 500 layouts), main-effects model.
+//! Speed of `texsearch analyze` on its target size: 1,000,000 trials
+//! (2,000 subjects × 500 layouts), the main-effects ANOVA and the mixed
+//! model.
 //!
-//! The data are generated once into `target/analysis-bench-1m.csv` (kept,
-//! so the whole command can also be timed with `/usr/bin/time -v`).
+//! The data are generated once into `target/tmp/analysis-bench-1m.csv`
+//! (kept, so the whole command can also be timed with `/usr/bin/time -v`,
+//! and R's `lmer` run on the same file: `benches/lmer_1m.R`).
 
 use std::hint::black_box;
 use std::io::Write;
 use std::path::PathBuf;
+use std::time::Duration;
 
-use criterion::{criterion_group, criterion_main, Criterion};
+use criterion::{criterion_group, criterion_main, Criterion, SamplingMode};
 use texsearch::analysis::data::Source;
 use texsearch::analysis::lmm::Structure;
 use texsearch::analysis::{analyze, data::Trials, ModelKind, Options};
@@ -152,10 +155,11 @@ fn lmm_options(random: Structure) -> Options {
     }
 }
 
-/// The issue's targets: the whole mixed-model report (REML fit,
-/// Satterthwaite, Kenward–Roger, two ML fits for the LRT, emmeans) on the
-/// thesis's 21 subjects × 20 layouts in ≤ 20 ms, and on 1,000,000 trials
-/// (1,000 subjects × 100 layouts, each seen 10 times) in ≤ 10 s.
+/// The targets of the whole mixed-model report (REML fit, Satterthwaite,
+/// Kenward–Roger, two ML fits for the LRT, emmeans): the thesis's 21
+/// subjects × 20 layouts in ≤ 20 ms; 1,000,000 trials of 1,000 subjects ×
+/// 100 layouts (each seen 10 times) in ≤ 10 s, and of 2,000 subjects × 500
+/// layouts in ≤ 20 s and ≤ 1 GB.
 fn mixed_model(c: &mut Criterion) {
     let mut group = c.benchmark_group("lmm");
     let small = simulated_trials(21, 20, 1, 7);
@@ -164,10 +168,22 @@ fn mixed_model(c: &mut Criterion) {
             b.iter(|| black_box(analyze(&small, &lmm_options(random)).unwrap()))
         });
     }
+    // Ten runs of one iteration each: these take seconds per iteration.
     group.sample_size(10);
+    group.sampling_mode(SamplingMode::Flat);
+    group.warm_up_time(Duration::from_millis(1));
+    group.measurement_time(Duration::from_secs(1));
     let big = simulated_trials(1000, 100, 10, 11);
     group.bench_function("analyze_1m_1000x100_intercepts", |b| {
         b.iter(|| black_box(analyze(&big, &lmm_options(Structure::Intercepts)).unwrap()))
+    });
+    // The file of `million_trials`: every subject sees every layout once,
+    // about 3% misses, so 970,030 hits enter the model (`benches/lmer_1m.R`
+    // fits the same with R's lmer). Target ≤ 20 s.
+    let path = bench_csv();
+    let trials = Trials::read(std::slice::from_ref(&path)).unwrap();
+    group.bench_function("analyze_1m_2000x500_intercepts", |b| {
+        b.iter(|| black_box(analyze(&trials, &lmm_options(Structure::Intercepts)).unwrap()))
     });
     group.finish();
 }
