@@ -217,24 +217,18 @@ fn one_subject_id_in_the_lab_and_online_is_two_subjects() {
     std::fs::create_dir_all(&lab).unwrap();
     std::fs::create_dir_all(&online).unwrap();
     let sample = Path::new(SAMPLE);
-    for (s, old) in [("01", "01"), ("02", "02"), ("03", "03")] {
-        copy_session(
-            &sample.join(format!("lab/sub-{s}_ses-1.json")),
-            &lab.join(format!("sub-{s}_ses-1.json")),
-            old,
-            s,
-            "lab",
-        );
-    }
-    // Online sessions with the same ids as the lab's, from other people's data.
-    for (s, from) in [("01", "001"), ("02", "002"), ("03", "003")] {
-        copy_session(
-            &sample.join(format!("online/sub-{from}_ses-1.json")),
-            &online.join(format!("sub-{s}_ses-1.json")),
-            from,
-            s,
-            "online",
-        );
+    // The online sessions take the lab's ids, from other people's data.
+    for (folder, mode, from) in [(&lab, "lab", "{s}"), (&online, "online", "0{s}")] {
+        for s in ["01", "02", "03"] {
+            let old = from.replace("{s}", s);
+            copy_session(
+                &sample.join(format!("{mode}/sub-{old}_ses-1.json")),
+                &folder.join(format!("sub-{s}_ses-1.json")),
+                &old,
+                s,
+                mode,
+            );
+        }
     }
     let out = dir.path().join("out");
     let output = Command::new(env!("CARGO_BIN_EXE_texsearch"))
