@@ -122,40 +122,158 @@ impl SaliencyMaps {
 
 /// The saliency maps of a grey `image` (any range of values; grey levels
 /// 0–255 for a stimulus). See the module documentation for the model.
+///
+/// The parts of the model that depend only on the image's size (the
+/// blurs' plans, the Gabor carriers and their blurred copies) are built
+/// once per size and kept for the next image of that size
+/// ([`SaliencyModel`]); the maps are the same as a fresh model's.
 #[must_use]
 pub fn saliency_map(image: &Plane) -> SaliencyMaps {
-    let pyramid = gaussian_pyramid(&centred(image), PYRAMID_SCALES);
-    let map_size = pyramid[MAP_SCALE].size();
-    let intensity = conspicuity(&pyramid, map_size);
-    let mut orientation = Plane::filled(map_size.0, map_size.1, 0.0);
-    // Only the scales the centre–surround differences use are filtered.
-    let first = CENTRE_SCALES[0];
-    let blurs: Vec<GaussianBlur> = pyramid[first..]
-        .iter()
-        .map(|level| GaussianBlur::new(level.width(), level.height(), GABOR_SIGMA_PX))
-        .collect();
-    let local_means: Vec<Plane> = pyramid[first..]
-        .iter()
-        .zip(&blurs)
-        .map(|(level, blur)| blur.apply(level))
-        .collect();
-    for theta_deg in ORIENTATIONS_DEG {
-        let mut oriented: Vec<Plane> = vec![Plane::filled(1, 1, 0.0); first];
-        for ((level, blur), mean) in pyramid[first..].iter().zip(&blurs).zip(&local_means) {
-            oriented.push(gabor_energy(level, blur, mean, theta_deg));
-        }
-        add_into(
-            &mut orientation,
-            &normalize(&conspicuity(&oriented, map_size)),
-        );
+    SaliencyModel::cached(image.size()).maps(image)
+}
+
+/// How many image sizes [`saliency_map`] keeps a model for (a stimulus
+/// set has one size; its practice images at most another).
+const CACHED_MODELS: usize = 4;
+
+/// The saliency model planned for one image size: what
+/// [`SaliencyModel::maps`] needs that does not depend on the pixels.
+pub struct SaliencyModel {
+    size: (usize, usize),
+    /// Per pyramid level but the last: its low-pass before halving.
+    pyramid_blurs: Vec<GaussianBlur>,
+    /// Per level from `CENTRE_SCALES[0]` on: the Gabor envelope and, per
+    /// orientation, the carrier.
+    gabor: Vec<(GaussianBlur, Vec<Carrier>)>,
+}
+
+impl std::fmt::Debug for SaliencyModel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SaliencyModel")
+            .field("size", &self.size)
+            .finish_non_exhaustive()
     }
-    let mut saliency = normalize(&intensity);
-    add_into(&mut saliency, &normalize(&orientation));
-    saliency.data_mut().iter_mut().for_each(|v| *v *= 0.5);
-    SaliencyMaps {
-        intensity,
-        orientation,
-        saliency,
+}
+
+/// A Gabor carrier `φ(x) = exp(−i k·x)` at one level and orientation, as
+/// its real and imaginary parts and their blurs under the envelope.
+struct Carrier {
+    cos: Plane,
+    sin: Plane,
+    blurred_cos: Plane,
+    blurred_sin: Plane,
+}
+
+impl Carrier {
+    fn new((w, h): (usize, usize), blur: &GaussianBlur, theta_deg: f64) -> Carrier {
+        let k = std::f64::consts::TAU / GABOR_WAVELENGTH_PX;
+        // Screen y runs down: a bar at θ runs along (cos θ, −sin θ); the
+        // carrier's wave vector is perpendicular to it.
+        let theta = theta_deg.to_radians();
+        let (kx, ky) = (k * theta.sin(), k * theta.cos());
+        let phase = |x: usize, y: usize| kx * x as f64 + ky * y as f64;
+        let cos = Plane::from_fn(w, h, |x, y| phase(x, y).cos() as f32);
+        let sin = Plane::from_fn(w, h, |x, y| phase(x, y).sin() as f32);
+        Carrier {
+            blurred_cos: blur.apply(&cos),
+            blurred_sin: blur.apply(&sin),
+            cos,
+            sin,
+        }
+    }
+}
+
+impl SaliencyModel {
+    /// The model for images of `width × height`.
+    #[must_use]
+    pub fn new(width: usize, height: usize) -> SaliencyModel {
+        let mut sizes = vec![(width, height)];
+        while sizes.len() < PYRAMID_SCALES {
+            sizes.push(halved(*sizes.last().expect("one size")));
+        }
+        let pyramid_blurs = sizes[..PYRAMID_SCALES - 1]
+            .iter()
+            .map(|&(w, h)| GaussianBlur::new(w, h, PYRAMID_SIGMA_PX))
+            .collect();
+        let gabor = sizes[CENTRE_SCALES[0]..]
+            .iter()
+            .map(|&(w, h)| {
+                let blur = GaussianBlur::new(w, h, GABOR_SIGMA_PX);
+                let carriers = ORIENTATIONS_DEG
+                    .iter()
+                    .map(|&theta| Carrier::new((w, h), &blur, theta))
+                    .collect();
+                (blur, carriers)
+            })
+            .collect();
+        SaliencyModel {
+            size: (width, height),
+            pyramid_blurs,
+            gabor,
+        }
+    }
+
+    /// The model for `size`, from the process's small cache of models.
+    fn cached(size: (usize, usize)) -> std::sync::Arc<SaliencyModel> {
+        use std::sync::{Arc, Mutex, OnceLock};
+        static MODELS: OnceLock<Mutex<Vec<Arc<SaliencyModel>>>> = OnceLock::new();
+        let models = MODELS.get_or_init(|| Mutex::new(Vec::new()));
+        let lookup = |list: &Vec<Arc<SaliencyModel>>| list.iter().find(|m| m.size == size).cloned();
+        if let Some(m) = lookup(&models.lock().unwrap_or_else(|e| e.into_inner())) {
+            return m;
+        }
+        // Planned outside the lock: another thread may plan the same size
+        // meanwhile, and either model gives the same maps.
+        let model = Arc::new(SaliencyModel::new(size.0, size.1));
+        let mut list = models.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(m) = lookup(&list) {
+            return m;
+        }
+        if list.len() == CACHED_MODELS {
+            list.remove(0);
+        }
+        list.push(Arc::clone(&model));
+        model
+    }
+
+    /// The saliency maps of `image`.
+    ///
+    /// # Panics
+    /// If `image` is not of the model's size.
+    #[must_use]
+    pub fn maps(&self, image: &Plane) -> SaliencyMaps {
+        assert_eq!(image.size(), self.size, "an image of another size");
+        let pyramid = pyramid_with(&centred(image), &self.pyramid_blurs);
+        let map_size = pyramid[MAP_SCALE].size();
+        let intensity = conspicuity(&pyramid, map_size);
+        let mut orientation = Plane::filled(map_size.0, map_size.1, 0.0);
+        // Only the scales the centre–surround differences use are filtered.
+        let first = CENTRE_SCALES[0];
+        let local_means: Vec<Plane> = pyramid[first..]
+            .iter()
+            .zip(&self.gabor)
+            .map(|(level, (blur, _))| blur.apply(level))
+            .collect();
+        for t in 0..ORIENTATIONS_DEG.len() {
+            let mut oriented: Vec<Plane> = vec![Plane::filled(1, 1, 0.0); first];
+            for ((level, (blur, carriers)), mean) in
+                pyramid[first..].iter().zip(&self.gabor).zip(&local_means)
+            {
+                oriented.push(carrier_energy(level, blur, mean, &carriers[t]));
+            }
+            add_into(
+                &mut orientation,
+                &normalize(&conspicuity(&oriented, map_size)),
+            );
+        }
+        let mut saliency = normalize(&intensity);
+        add_into(&mut saliency, &normalize(&orientation));
+        saliency.data_mut().iter_mut().for_each(|v| *v *= 0.5);
+        SaliencyMaps {
+            intensity,
+            orientation,
+            saliency,
+        }
     }
 }
 
@@ -207,11 +325,22 @@ fn halved((w, h): (usize, usize)) -> (usize, usize) {
 #[must_use]
 pub fn gaussian_pyramid(image: &Plane, scales: usize) -> Vec<Plane> {
     assert!(scales > 0, "a pyramid has at least one level");
+    let mut blurs = Vec::with_capacity(scales - 1);
+    let mut size = image.size();
+    while blurs.len() + 1 < scales {
+        blurs.push(GaussianBlur::new(size.0, size.1, PYRAMID_SIGMA_PX));
+        size = halved(size);
+    }
+    pyramid_with(image, &blurs)
+}
+
+/// The pyramid of `image` with one planned low-pass per level but the last.
+fn pyramid_with(image: &Plane, blurs: &[GaussianBlur]) -> Vec<Plane> {
     let mut levels = vec![image.clone()];
-    while levels.len() < scales {
+    for blur in blurs {
         let last = levels.last().expect("at least one level");
-        let blurred = GaussianBlur::new(last.width(), last.height(), PYRAMID_SIGMA_PX).apply(last);
-        levels.push(downsample_area(&blurred, halved(last.size())));
+        let next = downsample_area(&blur.apply(last), halved(last.size()));
+        levels.push(next);
     }
     levels
 }
@@ -266,15 +395,17 @@ pub fn gabor_energy(
     local_mean: &Plane,
     theta_deg: f64,
 ) -> Plane {
+    carrier_energy(
+        level,
+        blur,
+        local_mean,
+        &Carrier::new(level.size(), blur, theta_deg),
+    )
+}
+
+/// [`gabor_energy`] with the carrier and its blurs given.
+fn carrier_energy(level: &Plane, blur: &GaussianBlur, local_mean: &Plane, c: &Carrier) -> Plane {
     let (w, h) = level.size();
-    let k = std::f64::consts::TAU / GABOR_WAVELENGTH_PX;
-    // Screen y runs down: a bar at θ runs along (cos θ, −sin θ); the
-    // carrier's wave vector is perpendicular to it.
-    let theta = theta_deg.to_radians();
-    let (kx, ky) = (k * theta.sin(), k * theta.cos());
-    let phase = |x: usize, y: usize| kx * x as f64 + ky * y as f64;
-    let cos = Plane::from_fn(w, h, |x, y| phase(x, y).cos() as f32);
-    let sin = Plane::from_fn(w, h, |x, y| phase(x, y).sin() as f32);
     let times = |a: &Plane, b: &Plane| {
         Plane::new(
             w,
@@ -282,15 +413,13 @@ pub fn gabor_energy(
             a.data().iter().zip(b.data()).map(|(a, b)| a * b).collect(),
         )
     };
-    let re = blur.apply_owned(times(level, &cos));
-    let im = blur.apply_owned(times(level, &sin));
-    let carrier_re = blur.apply_owned(cos);
-    let carrier_im = blur.apply_owned(sin);
+    let re = blur.apply_owned(times(level, &c.cos));
+    let im = blur.apply_owned(times(level, &c.sin));
     let data = (0..w * h)
         .map(|i| {
             let m = local_mean.data()[i];
-            let zr = re.data()[i] - carrier_re.data()[i] * m;
-            let zi = im.data()[i] - carrier_im.data()[i] * m;
+            let zr = re.data()[i] - c.blurred_cos.data()[i] * m;
+            let zi = im.data()[i] - c.blurred_sin.data()[i] * m;
             zr.hypot(zi)
         })
         .collect();
@@ -439,6 +568,16 @@ pub fn rank_by_mean(target: f64, others: &[f64]) -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_kept_model_gives_a_fresh_model_s_maps_at_every_size() {
+        let image =
+            |w: usize, h: usize| Plane::from_fn(w, h, |x, y| ((x * 7 + y * 13) % 31) as f32 * 8.0);
+        for (w, h) in [(200, 150), (97, 61), (200, 150), (64, 200)] {
+            let fresh = SaliencyModel::new(w, h).maps(&image(w, h));
+            assert_eq!(saliency_map(&image(w, h)), fresh, "{w}×{h}");
+        }
+    }
 
     #[test]
     fn pyramid_levels_halve_rounding_up_and_keep_a_constant() {
