@@ -196,6 +196,12 @@ struct AnalyzeArgs {
     interaction: bool,
     #[arg(long, value_name = "FACTOR", value_parser = ["mode"], help = "Add where the sessions ran (lab, online, pilot) to the mixed model")]
     by: Option<String>,
+    #[arg(
+        long,
+        value_name = "VALUE",
+        help = "Add the target's per-trial stimulus value to the mixed model: target-saliency, target-peak-saliency or texture-contrast (from the stimulus set's manifest)"
+    )]
+    covariate: Option<analysis::covariate::Covariate>,
     /// Also fit a model: lmm (linear mixed model, subjects and layouts
     /// crossed random effects; see docs/analysis.md)
     #[arg(long, value_name = "anova|lmm", default_value = "anova")]
@@ -341,7 +347,7 @@ fn execute(command: Command, report: commands::Report<'_>) -> anyhow::Result<()>
         Command::Analyze(a) => {
             let plan = request!(a => analyze::AnalyzeRequest { data, out, ss_type, include_misses,
                 max_rt, min_rt, trim_sd, min_accuracy, log_rt, interaction, model, random, ml,
-                columns, rt_unit, condition_map, figures, by })
+                columns, rt_unit, condition_map, figures, by, covariate })
             .plan()?;
             print!("{}", analysis::report::terminal(&analyze::analyze(&plan)?));
             println!("\nwrote {}", plan.out.display());

@@ -19,6 +19,7 @@
 //! ```
 
 pub mod anova;
+pub mod covariate;
 pub mod cursor;
 pub mod data;
 pub mod emmeans;
@@ -130,6 +131,12 @@ pub struct Options {
     /// Where the per-layout figures find the stimulus set (`--stimuli`)
     /// and how many layouts they draw (`--layout-figures`).
     pub layout_figures: layout_figures::LayoutFigureOptions,
+    /// A stimulus value per trial added to the mixed model
+    /// (`--covariate`): `rt ~ condition + covariate + …`, fitted whatever
+    /// `model` says; read from the sessions' stimulus set (found as the
+    /// per-layout figures find it).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub covariate: Option<covariate::Covariate>,
 }
 
 /// The model `analyze` fits: the ANOVA always, the mixed model on request.
@@ -179,6 +186,7 @@ impl Default for Options {
             ci: figures::CiKind::Between,
             by_mode: false,
             layout_figures: layout_figures::LayoutFigureOptions::default(),
+            covariate: None,
         }
     }
 }
@@ -387,6 +395,13 @@ pub enum AnalysisError {
         /// The first of them.
         first: String,
     },
+    /// The covariate's values could not be read.
+    #[error(transparent)]
+    Covariate(#[from] covariate::CovariateError),
+    /// `--covariate` with `--by mode`, which the mixed model does not
+    /// combine.
+    #[error("--covariate cannot be combined with --by mode: fit them as two analyses")]
+    CovariateByMode,
     /// The mixed model could not be fitted.
     #[error("{files}: {error}")]
     Lmm {
@@ -489,6 +504,9 @@ fn dense_levels(codes: impl Iterator<Item = u32>, n_codes: usize) -> (Vec<u32>, 
 pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisError> {
     let files = || describe_files(&trials.files);
     check_ranges(options)?;
+    if options.covariate.is_some() && options.by_mode {
+        return Err(AnalysisError::CovariateByMode);
+    }
     let mut excluded = Excluded::default();
 
     // Accuracy is judged on every main trial, misses included, before any
@@ -670,7 +688,17 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
     } else {
         (Vec::new(), Vec::new())
     };
+    let covariate = match options.covariate {
+        Some(c) => covariate::values(
+            trials,
+            &kept,
+            c,
+            options.layout_figures.stimuli_dir.as_deref(),
+        )?,
+        None => Vec::new(),
+    };
     let ds = Dataset {
+        covariate,
         subject,
         layout,
         condition,
@@ -710,12 +738,19 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
     if options.log_rt {
         emm.back_transform();
     }
-    let lmm = if options.model == ModelKind::Lmm || options.by_mode {
-        let mut report = lmm::analyse(&ds, &present, &modes, options.random, options.reml)
-            .map_err(|error| AnalysisError::Lmm {
-                files: files(),
-                error,
-            })?;
+    let lmm = if options.model == ModelKind::Lmm || options.by_mode || options.covariate.is_some() {
+        let mut report = lmm::analyse(
+            &ds,
+            &present,
+            &modes,
+            options.random,
+            options.reml,
+            options.covariate.map(covariate::Covariate::column),
+        )
+        .map_err(|error| AnalysisError::Lmm {
+            files: files(),
+            error,
+        })?;
         if options.log_rt {
             report.back_transform();
         }

@@ -90,6 +90,10 @@ pub struct Dataset {
     pub mode: Vec<u32>,
     /// Number of mode levels (0 without the factor).
     pub n_modes: usize,
+    /// Per trial: the mixed model's numeric covariate (`--covariate`, a
+    /// stimulus value from the set's manifest), raw; empty without one.
+    /// The ANOVA does not use it.
+    pub covariate: Vec<f64>,
 }
 
 impl Dataset {

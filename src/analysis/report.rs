@@ -644,9 +644,15 @@ fn lmm_markdown(s: &mut String, m: &super::lmm::LmmReport, log_rt: bool) {
         m.loglik, m.aic, m.bic
     );
     let t = &m.condition_test;
+    if let Some(c) = &m.covariate {
+        covariate_markdown(s, c, u);
+    }
     let _ = writeln!(
         s,
-        "Condition: F({}, {:.1}) = {:.2}, {} (Satterthwaite df, lmerTest's basis).",
+        "Condition{}: F({}, {:.1}) = {:.2}, {} (Satterthwaite df, lmerTest's basis).",
+        m.covariate
+            .as_ref()
+            .map_or(String::new(), |c| format!(", adjusted for {}", c.name)),
         t.num_df,
         t.den_df_satterthwaite,
         t.f,
@@ -687,6 +693,13 @@ fn lmm_markdown(s: &mut String, m: &super::lmm::LmmReport, log_rt: bool) {
         r2.var_random,
         r2.var_residual
     );
+    if let Some(c) = &m.covariate {
+        let _ = writeln!(
+            s,
+            "Marginal means at {} = {:.4}, its mean over the analysed trials (as emmeans takes them).\n",
+            c.name, c.mean
+        );
+    }
     let back = if log_rt {
         " Geometric mean (s) | 95% CI (s) |"
     } else {
@@ -784,6 +797,25 @@ fn lmm_markdown(s: &mut String, m: &super::lmm::LmmReport, log_rt: bool) {
         tr.df,
         tr.t,
         apa_p(tr.p)
+    );
+}
+
+/// With `--covariate`: its effect per unit and its F test.
+fn covariate_markdown(s: &mut String, c: &super::lmm::CovariateReport, u: &str) {
+    let f = &c.fixed;
+    let _ = writeln!(
+        s,
+        "Covariate {}: {:.4} {u} per unit (SE {:.4}), t({:.1}) = {:.2}, {}; type III F({}, {:.1}) = {:.2}, {} (Satterthwaite df).",
+        c.name,
+        f.estimate,
+        f.se,
+        f.df,
+        f.t,
+        apa_p(f.p),
+        c.test.num_df,
+        c.test.den_df,
+        c.test.f,
+        apa_p(c.test.p)
     );
 }
 
@@ -1145,6 +1177,18 @@ pub fn terminal(a: &Analysis) -> String {
             m.lrt.chisq,
             p_cell(m.lrt.p)
         );
+        if let Some(c) = &m.covariate {
+            let _ = writeln!(
+                s,
+                "{}: {:.4} per unit, SE {:.4}, F(1, {:.1}) = {:.3}, p {} (Satterthwaite)",
+                c.name,
+                c.fixed.estimate,
+                c.fixed.se,
+                c.test.den_df,
+                c.test.f,
+                p_cell(c.test.p)
+            );
+        }
     }
     let _ = writeln!(s, "\nPairwise (marginal means, Holm)");
     for c in &a.pairwise {

@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 
 use super::CommandError;
 use crate::analysis::anova::SsType;
+use crate::analysis::covariate::Covariate;
 use crate::analysis::data::{ColumnMapping, ConditionMap, ReadOptions, RtUnit, Trials};
 use crate::analysis::figures::CiKind;
 use crate::analysis::layout_figures::{
@@ -58,6 +59,9 @@ pub struct AnalyzeRequest {
     /// A factor added to the mixed model (`--by mode`: where the sessions
     /// ran).
     pub by: Option<String>,
+    /// A stimulus value per trial added to the mixed model
+    /// (`--covariate`).
+    pub covariate: Option<Covariate>,
 }
 
 impl Default for AnalyzeRequest {
@@ -87,6 +91,7 @@ impl Default for AnalyzeRequest {
                 layout_figures: options.layout_figures.max_layouts,
             },
             by: options.by_mode.then(|| "mode".to_string()),
+            covariate: options.covariate,
         }
     }
 }
@@ -168,6 +173,7 @@ impl AnalyzeRequest {
                 stimuli_dir: self.figures.stimuli,
                 max_layouts: self.figures.layout_figures,
             },
+            covariate: self.covariate,
         };
         Ok(AnalyzePlan { data, out, options })
     }

@@ -98,7 +98,8 @@ fn dense_cross_products(
     for i in 0..ds.len() {
         let c = ds.condition[i] as usize;
         let m = ds.mode.get(i).map_or(0, |&m| m as usize);
-        super::pls::x_row(c, m, d.n_conditions, d.n_modes, terms, &mut x);
+        let covariate = ds.covariate.get(i).copied().unwrap_or(0.0);
+        super::pls::x_row(c, m, d.n_conditions, d.n_modes, terms, covariate, &mut x);
         super::pls::z_row(d.structure, c, d.n_conditions, &mut z);
         idx.clear();
         let g = ds.subject[i] as usize;

@@ -23,6 +23,14 @@
 //! lmerTest also uses for type III when the model has a single term). For
 //! a multi-df test the Satterthwaite ddf depends on that basis.
 //!
+//! With a stimulus covariate ([`super::covariate`], `--covariate`) the
+//! model is `rt ~ condition + covariate + (random part)`, the covariate's
+//! raw value per trial as its last column (not centred: the intercept is
+//! the response at covariate 0). Condition and the covariate are then
+//! tested as lmerTest's `anova(type = 3)` does (condition's rows: each
+//! level against the first, mapped onto the sum-coded coefficients), and
+//! the marginal means are taken at the covariate's mean, as emmeans does.
+//!
 //! The fit itself is [`pls`] (the deviance) minimised by [`optimize`] and
 //! finished and judged by [`convergence`].
 
@@ -563,7 +571,7 @@ pub struct Pairwise {
 /// Satterthwaite df).
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct TermTest {
-    /// `mode` or `condition:mode`.
+    /// `mode`, `condition:mode` or the covariate's name.
     pub term: String,
     /// F.
     pub f: f64,
@@ -573,6 +581,21 @@ pub struct TermTest {
     pub den_df: f64,
     /// p.
     pub p: f64,
+}
+
+/// A stimulus covariate's part of the model (`--covariate`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct CovariateReport {
+    /// Its column and coefficient name, e.g. `target_saliency`.
+    pub name: String,
+    /// Its mean over the analysed trials: the value at which the marginal
+    /// means of condition are taken (emmeans' default).
+    pub mean: f64,
+    /// Its fixed effect: the change in the response per unit of the
+    /// covariate, with Satterthwaite df (also among the fixed effects).
+    pub fixed: FixedRow,
+    /// Its type III F test (Satterthwaite df; F = t²).
+    pub test: TermTest,
 }
 
 /// A mode's marginal mean, averaged over conditions with equal weights.
@@ -669,6 +692,10 @@ pub struct LmmReport {
     pub bic: f64,
     /// F test of condition.
     pub condition_test: ConditionTest,
+    /// With `--covariate`: its fixed effect and F test (the condition test
+    /// and marginal means are then adjusted for it).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub covariate: Option<CovariateReport>,
     /// With `--by mode`: the F tests of mode and condition:mode.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub mode_tests: Vec<TermTest>,
@@ -697,8 +724,9 @@ fn fixed_names(nc: usize) -> Vec<String> {
 }
 
 /// R's names of the columns of `terms`: `condition1` …, `mode1` …,
-/// `condition1:mode1` … (condition fastest).
-fn term_names(nc: usize, nm: usize, terms: Terms) -> Vec<String> {
+/// `condition1:mode1` … (condition fastest), then `covariate` (the
+/// covariate's column name) when `terms` has it.
+fn term_names(nc: usize, nm: usize, terms: Terms, covariate: &str) -> Vec<String> {
     let mut names = vec!["(Intercept)".to_string()];
     if terms.condition {
         names.extend((1..nc).map(|j| format!("condition{j}")));
@@ -711,7 +739,28 @@ fn term_names(nc: usize, nm: usize, terms: Terms) -> Vec<String> {
             names.extend((1..nc).map(|c| format!("condition{c}:mode{m}")));
         }
     }
+    if terms.covariate {
+        names.push(covariate.to_string());
+    }
     names
+}
+
+/// lmerTest's type III hypothesis rows of condition in `condition +
+/// covariate` (`contr.sum` coding, `p` columns): each level against the
+/// first (its treatment contrasts) mapped onto the sum-coded coefficients,
+/// the covariate's column zero.
+fn condition_type3_rows(nc: usize, p: usize) -> DMatrix<f64> {
+    let mut first = Vec::new();
+    contr_sum_row(0, nc, &mut first);
+    let mut h = DMatrix::zeros(nc - 1, p);
+    for k in 1..nc {
+        let mut row = Vec::new();
+        contr_sum_row(k, nc, &mut row);
+        for (j, (a, b)) in row.iter().zip(&first).enumerate() {
+            h[(k - 1, 1 + j)] = a - b;
+        }
+    }
+    h
 }
 
 /// lmerTest's type III hypothesis rows for `condition * mode` in
@@ -764,7 +813,7 @@ fn type3_hypotheses(nc: usize, nm: usize, p: usize) -> [DMatrix<f64>; 3] {
 /// The `contr.sum` row of level `k` of `n`.
 fn contr_sum_row(k: usize, n: usize, out: &mut Vec<f64>) {
     let mut x = Vec::new();
-    pls::x_row(k, 0, n, 0, Terms::CONDITION, &mut x);
+    pls::x_row(k, 0, n, 0, Terms::CONDITION, 0.0, &mut x);
     out.extend_from_slice(&x[1..]);
 }
 
@@ -798,6 +847,7 @@ fn r_squared(ds: &Dataset, f: &Fitted, variance: &[VarianceRow]) -> RSquared {
                 d.n_conditions,
                 d.n_modes,
                 d.terms,
+                ds.covariate.get(i).copied().unwrap_or(0.0),
                 &mut x,
             );
             x.iter().zip(beta).map(|(a, b)| a * b).sum()
@@ -902,7 +952,9 @@ fn variance_rows(f: &Fitted) -> (Vec<VarianceRow>, Vec<CorrelationRow>) {
 /// Fits the model and computes every table of the report. `conditions`
 /// names the condition levels of `ds` in order; `modes` the mode levels
 /// when `ds` has mode as a factor (`--by mode`: `rt ~ condition * mode`),
-/// else is empty.
+/// else is empty; `covariate` the column name of `ds.covariate` when the
+/// model has it (`rt ~ condition + covariate`, the covariate raw; not
+/// with modes).
 ///
 /// # Errors
 /// [`LmmError`] when a model cannot be fitted.
@@ -912,6 +964,7 @@ pub fn analyse(
     modes: &[String],
     structure: Structure,
     reml: bool,
+    covariate: Option<&str>,
 ) -> Result<LmmReport, LmmError> {
     let nm = if modes.len() > 1 { modes.len() } else { 0 };
     let (terms, null_terms) = if nm > 1 {
@@ -919,13 +972,23 @@ pub fn analyse(
     } else {
         (Terms::CONDITION, Terms::INTERCEPT)
     };
+    let (terms, null_terms) = (
+        terms.with_covariate(covariate.is_some()),
+        null_terms.with_covariate(covariate.is_some()),
+    );
+    // emmeans' reference grid holds a covariate at its mean.
+    let covariate_mean = if covariate.is_some() {
+        ds.covariate.iter().sum::<f64>() / ds.covariate.len() as f64
+    } else {
+        0.0
+    };
     let fitted = fit(ds, structure, reml, terms)?;
     let d = &fitted.design;
     let nc = ds.n_conditions;
     let p = d.p;
     let sat = fitted.satterthwaite();
     let beta = &fitted.eval.beta;
-    let names = term_names(nc, nm, terms);
+    let names = term_names(nc, nm, terms, covariate.unwrap_or(""));
     let fixed: Vec<FixedRow> = (0..p)
         .map(|j| {
             let mut l = vec![0.0; p];
@@ -958,9 +1021,28 @@ pub fn analyse(
             });
         }
         hc
+    } else if terms.covariate {
+        condition_type3_rows(nc, p)
     } else {
         condition_hypothesis(&d.xx, p)
     };
+    let covariate_report = covariate.map(|name| {
+        let mut l = DMatrix::zeros(1, p);
+        l[(0, p - 1)] = 1.0;
+        let (f, num_df, den_df) = sat.f_test(&l, beta);
+        CovariateReport {
+            name: name.to_string(),
+            mean: covariate_mean,
+            fixed: fixed[p - 1].clone(),
+            test: TermTest {
+                term: name.to_string(),
+                f,
+                num_df,
+                den_df,
+                p: f_upper_tail(f, num_df as f64, den_df),
+            },
+        }
+    });
     let (f, num_df, ddf) = sat.f_test(&h, beta);
     let mut notes = Vec::new();
     let kr = if reml {
@@ -1016,7 +1098,7 @@ pub fn analyse(
     // each mode's over the conditions (emmeans' defaults).
     let x = |c: usize, m: usize| {
         let mut x = Vec::new();
-        pls::x_row(c, m, nc, nm, terms, &mut x);
+        pls::x_row(c, m, nc, nm, terms, covariate_mean, &mut x);
         x
     };
     let rows: Vec<Vec<f64>> = (0..nc)
@@ -1122,12 +1204,13 @@ pub fn analyse(
     let n = d.n as f64;
     Ok(LmmReport {
         formula: format!(
-            "rt ~ {} + {}",
+            "rt ~ {}{} + {}",
             if nm > 1 {
                 "condition * mode"
             } else {
                 "condition"
             },
+            covariate.map_or(String::new(), |c| format!(" + {c}")),
             structure.formula()
         ),
         method: if reml { "REML" } else { "ML" },
@@ -1141,6 +1224,7 @@ pub fn analyse(
         aic: fitted.deviance + 2.0 * npar,
         bic: fitted.deviance + n.ln() * npar,
         condition_test,
+        covariate: covariate_report,
         mode_tests,
         mode_emmeans,
         r_squared,

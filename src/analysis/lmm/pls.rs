@@ -1,6 +1,7 @@
 //! The penalised least-squares (PLS) core of lme4's profiled deviance
 //! (Bates, Mächler, Bolker & Walker 2015, JSS 67(1), §3), specialised to
-//! this experiment's designs: categorical fixed effects, one block of
+//! this experiment's designs: categorical fixed effects (and at most one
+//! numeric covariate), one block of
 //! random effects per subject (an intercept, possibly condition slopes or
 //! subject × condition intercepts) and crossed layout intercepts.
 //!
@@ -103,7 +104,9 @@ fn centre_and_scale(y: &[f64]) -> (f64, f64) {
 /// The fixed terms of a model: the intercept always, then condition,
 /// mode and condition:mode where asked for, each in sum-to-zero
 /// (`contr.sum`) coding, in R's column order for `condition * mode`
-/// (the interaction's columns with condition varying fastest).
+/// (the interaction's columns with condition varying fastest), and last
+/// a numeric covariate (its raw value per trial, one column) where asked
+/// for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Terms {
     /// Condition's columns.
@@ -112,6 +115,8 @@ pub struct Terms {
     pub mode: bool,
     /// The condition:mode columns.
     pub interaction: bool,
+    /// The covariate's column (the last).
+    pub covariate: bool,
 }
 
 impl Terms {
@@ -120,25 +125,35 @@ impl Terms {
         condition: true,
         mode: false,
         interaction: false,
+        covariate: false,
     };
     /// `rt ~ 1`.
     pub const INTERCEPT: Terms = Terms {
         condition: false,
         mode: false,
         interaction: false,
+        covariate: false,
     };
     /// `rt ~ condition * mode`.
     pub const BY_MODE: Terms = Terms {
         condition: true,
         mode: true,
         interaction: true,
+        covariate: false,
     };
     /// `rt ~ mode`.
     pub const MODE: Terms = Terms {
         condition: false,
         mode: true,
         interaction: false,
+        covariate: false,
     };
+
+    /// These terms and a covariate (`rt ~ … + covariate`).
+    #[must_use]
+    pub fn with_covariate(self, covariate: bool) -> Terms {
+        Terms { covariate, ..self }
+    }
 
     /// The number of fixed-effect columns.
     #[must_use]
@@ -147,6 +162,7 @@ impl Terms {
         1 + usize::from(self.condition) * c
             + usize::from(self.mode) * m
             + usize::from(self.interaction) * c * m
+            + usize::from(self.covariate)
     }
 
     /// The first column of condition, mode and condition:mode.
@@ -161,13 +177,16 @@ impl Terms {
 }
 
 /// The fixed-effect row of condition level `c` and mode level `m` (of
-/// `n_modes`; 0 when there is no mode factor) for `terms`.
+/// `n_modes`; 0 when there is no mode factor) for `terms`, with
+/// `covariate` as the covariate's column when `terms` has one (ignored
+/// otherwise).
 pub fn x_row(
     c: usize,
     m: usize,
     n_conditions: usize,
     n_modes: usize,
     terms: Terms,
+    covariate: f64,
     out: &mut Vec<f64>,
 ) {
     out.clear();
@@ -188,6 +207,9 @@ pub fn x_row(
         for b in &mode_cols {
             out.extend(cond_cols.iter().map(|a| a * b));
         }
+    }
+    if terms.covariate {
+        out.push(covariate);
     }
 }
 
@@ -402,18 +424,19 @@ impl Design {
             y_centre,
             y_scale,
         };
-        // Rows of X and Z depend only on the condition and mode: built
-        // once each.
+        // Rows of X and Z depend only on the condition and mode (and the
+        // covariate, the last column, set per trial): built once each.
         let nm1 = nm.max(1);
         let rows: Vec<(Vec<f64>, Vec<f64>)> = (0..nc * nm1)
             .map(|cm| {
                 let (c, m) = (cm / nm1, cm % nm1);
                 let (mut x, mut z) = (Vec::new(), Vec::new());
-                x_row(c, m, nc, nm, terms, &mut x);
+                x_row(c, m, nc, nm, terms, 0.0, &mut x);
                 z_row(structure, c, nc, &mut z);
                 (x, z)
             })
             .collect();
+        let mut x_trial = Vec::new();
         for i in 0..ds.len() {
             let (g, l, c, y) = (
                 ds.subject[i] as usize,
@@ -423,6 +446,13 @@ impl Design {
             );
             let m = ds.mode.get(i).map_or(0, |&m| m as usize);
             let (x, z) = &rows[c * nm1 + m];
+            let x = if terms.covariate {
+                x_trial.clone_from(x);
+                *x_trial.last_mut().expect("the covariate's column") = ds.covariate[i];
+                &x_trial
+            } else {
+                x
+            };
             for (a, &za) in z.iter().enumerate() {
                 if za == 0.0 {
                     continue;
