@@ -325,6 +325,15 @@ fn a_set_without_saliency_is_refused_naming_its_manifest_and_the_field() {
             "{err}"
         );
     }
+    let by_mode = Options {
+        by_mode: true,
+        ..options(Covariate::TextureContrast, Structure::Intercepts, false)
+    };
+    let err = analyze(&trials, &by_mode).unwrap_err().to_string();
+    assert!(
+        err.contains("--covariate cannot be combined with --by mode"),
+        "{err}"
+    );
     // A file without a sidecar: its set is unknown.
     let csv = lab.dir.path().join("trials.csv");
     std::fs::write(&csv, "subject,layout,condition,rt_s,hit\nS1,L01,Original,1.0,1\nS2,L02,Sharp,1.5,1\nS1,L02,Blurry,1.2,1\nS2,L01,Sharper,1.1,1\n").unwrap();

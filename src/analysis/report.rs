@@ -672,7 +672,10 @@ fn lmm_markdown(s: &mut String, m: &super::lmm::LmmReport, log_rt: bool) {
     }
     let _ = writeln!(
         s,
-        "Likelihood-ratio test against the model without condition (ML fits): χ²({}) = {:.2}, {}{}.\n",
+        "Likelihood-ratio test against the model without condition{} (ML fits): χ²({}) = {:.2}, {}{}.\n",
+        m.covariate
+            .as_ref()
+            .map_or(String::new(), |c| format!(" (both with {})", c.name)),
         m.lrt.df,
         m.lrt.chisq,
         apa_p(m.lrt.p),
