@@ -45,6 +45,12 @@ fn expected(name: &str) -> BTreeMap<String, String> {
 /// recording a stimulus set whose manifest holds `stimuli.csv`'s values:
 /// `(tempdir, data folder, set folder)`.
 fn sessions_on_a_set() -> (tempfile::TempDir, PathBuf, PathBuf) {
+    sessions_on_a_set_with(|_| {})
+}
+
+/// [`sessions_on_a_set`] with the manifest changed by `edit` before its
+/// hash is recorded.
+fn sessions_on_a_set_with(edit: impl Fn(&mut Manifest)) -> (tempfile::TempDir, PathBuf, PathBuf) {
     let dir = tempfile::tempdir().unwrap();
     let set = dir.path().join("set");
     let mut manifest = support::write_stimulus_set(&set, 20);
@@ -63,6 +69,7 @@ fn sessions_on_a_set() -> (tempfile::TempDir, PathBuf, PathBuf) {
         image.target_saliency_mean = Some(value(3));
         image.target_saliency_peak = Some(value(4));
     }
+    edit(&mut manifest);
     let bytes = serde_json::to_vec_pretty(&manifest).unwrap();
     std::fs::write(set.join("manifest.json"), &bytes).unwrap();
     let sidecar = serde_json::json!({
@@ -522,4 +529,36 @@ fn the_command_line_adds_a_generated_sets_saliency_to_the_mixed_model() {
     );
     assert!(err.contains("generate --saliency"), "{err}");
     assert!(!d.join("out2").exists());
+}
+
+#[test]
+fn a_covariate_constant_or_fixed_by_condition_is_refused() {
+    let texture = Covariate::TextureContrast;
+    for (edit, words) in [
+        (
+            (|_: Condition| 0.5) as fn(Condition) -> f64,
+            "every analysed trial has texture_contrast = 0.5",
+        ),
+        (
+            |c: Condition| Condition::ALL.iter().position(|&d| d == c).unwrap() as f64,
+            "texture_contrast takes one value per condition among the analysed trials (Original 0, Blurry 1, Blurrier 2, Sharp 3, Sharper 4)",
+        ),
+    ] {
+        let (_dir, data, set) = sessions_on_a_set_with(|m| {
+            for l in &mut m.layouts {
+                for (c, v) in l.texture_contrast.iter_mut() {
+                    *v = edit(*c);
+                }
+            }
+        });
+        let trials = Trials::read(&[data]).unwrap();
+        let err = analyze(&trials, &options(texture, Structure::Intercepts, false))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains(words), "{err}");
+        assert!(
+            err.contains(&set.join("manifest.json").display().to_string()),
+            "{err}"
+        );
+    }
 }

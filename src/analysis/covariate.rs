@@ -172,6 +172,19 @@ pub enum CovariateError {
         /// The one value.
         value: f64,
     },
+    /// The value is the same for every trial of each condition, so the
+    /// model cannot tell the covariate's effect from condition's.
+    #[error("{manifest}: --covariate {covariate}: {field} takes one value per condition among the analysed trials ({values}), so its effect cannot be told apart from condition's")]
+    ConfoundedWithCondition {
+        /// The manifest read.
+        manifest: PathBuf,
+        /// The covariate.
+        covariate: Covariate,
+        /// Its field.
+        field: &'static str,
+        /// Each condition's value, `Original 0.5, …`.
+        values: String,
+    },
     /// A sidecar or the manifest could not be read.
     #[error(transparent)]
     Read(#[from] CursorError),
@@ -250,12 +263,57 @@ pub fn values(
             });
         }
     }
+    if let Some(values) = one_value_per_condition(kept.iter().map(|&i| trials.condition[i]), &out) {
+        return Err(CovariateError::ConfoundedWithCondition {
+            manifest: manifest_path,
+            covariate,
+            field: covariate.manifest_field(),
+            values,
+        });
+    }
     Ok(out)
+}
+
+/// `Some("Original 0.5, Sharp 0.7")` when every trial of each condition
+/// has the same value (the covariate is then a recoding of condition).
+fn one_value_per_condition(
+    conditions: impl Iterator<Item = Condition>,
+    values: &[f64],
+) -> Option<String> {
+    let mut seen: Vec<(Condition, f64)> = Vec::new();
+    for (c, &v) in conditions.zip(values) {
+        match seen.iter().find(|(d, _)| *d == c) {
+            Some(&(_, w)) if w != v => return None,
+            Some(_) => {}
+            None => seen.push((c, v)),
+        }
+    }
+    seen.sort_by_key(|&(c, _)| Condition::ALL.iter().position(|&d| d == c));
+    Some(
+        seen.iter()
+            .map(|(c, v)| format!("{c} {v}"))
+            .collect::<Vec<_>>()
+            .join(", "),
+    )
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_value_per_condition_is_found_and_any_variation_within_one_clears_it() {
+        use Condition::{Original, Sharp};
+        let c = [Sharp, Original, Sharp, Original];
+        assert_eq!(
+            one_value_per_condition(c.into_iter(), &[0.7, 0.5, 0.7, 0.5]).as_deref(),
+            Some("Original 0.5, Sharp 0.7")
+        );
+        assert_eq!(
+            one_value_per_condition(c.into_iter(), &[0.7, 0.5, 0.7, 0.6]),
+            None
+        );
+    }
 
     #[test]
     fn names_parse_back_and_others_are_refused() {
