@@ -196,11 +196,8 @@ struct AnalyzeArgs {
     interaction: bool,
     #[arg(long, value_name = "FACTOR", value_parser = ["mode"], help = "Add where the sessions ran (lab, online, pilot) to the mixed model")]
     by: Option<String>,
-    #[arg(
-        long,
-        value_name = "VALUE",
-        help = "Add the target's per-trial stimulus value to the mixed model: target-saliency, target-peak-saliency or texture-contrast (from the stimulus set's manifest)"
-    )]
+    /// Add the target's stimulus value per trial to the mixed model: target-saliency, target-peak-saliency or texture-contrast (docs/analysis.md)
+    #[arg(long, value_name = "VALUE")]
     covariate: Option<analysis::covariate::Covariate>,
     /// Also fit a model: lmm (linear mixed model, subjects and layouts
     /// crossed random effects; see docs/analysis.md)
