@@ -6,8 +6,10 @@
 //! [`analyze`] (select trials, then [`table`], [`anova`], [`emmeans`]) →
 //! [`report`] (Markdown, JSON, CSV and the [`plot`]). Everything is computed
 //! and validated before anything is written, so bad input never leaves
-//! partial output behind. This module reads only data files: it knows
-//! nothing of stimuli, windows or the experiment runner.
+//! partial output behind. This module reads data files and, for the
+//! per-layout figures and `--covariate`, the manifest and images of the
+//! stimulus set the sessions name (matched by the manifest's hash); it knows
+//! nothing of windows or the experiment runner.
 //!
 //! ```no_run
 //! use texsearch::analysis::{analyze, data::Trials, Options};
