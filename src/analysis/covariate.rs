@@ -4,7 +4,7 @@
 //! fixed part as `rt ~ condition + covariate + (random part)`.
 //!
 //! The values are read from the set the sessions used, found as the
-//! per-layout figures find it ([`super::layout_figures::find_stimulus_set`]:
+//! per-layout figures find it (`layout_figures::find_stimulus_set`:
 //! the folder the sidecars recorded, or `--stimuli DIR`, accepted only with
 //! the manifest SHA-256 the sidecars recorded). What lives here is the
 //! choice of value and its lookup; the model is [`super::lmm`].

@@ -18,7 +18,7 @@
 //!   one the sessions' stimulus-set manifest lists, checked against the
 //!   sidecar's manifest SHA-256 and the manifest's image SHA-256
 //!   ([`crate::stimuli::set::verify_file`]) before anything is drawn on it;
-//!   the set is found by [`super::layout_figures::find_stimulus_set`] (the
+//!   the set is found by `layout_figures::find_stimulus_set` (the
 //!   sidecars' folder, or `--stimuli DIR` for data that were moved).
 //! - **Per-layout figures**, `layout-<id>_dwell.png` and
 //!   `layout-<id>_scanpaths.png`: [`super::layout_figures`].

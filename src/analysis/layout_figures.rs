@@ -20,7 +20,7 @@
 //! Panels run from Sharper to Blurrier, like every figure of the report;
 //! each is captioned with the condition, the layout and its number of
 //! trials. The images are read from the sessions' stimulus set, found by
-//! [`find_stimulus_set`] (the sidecars' folder, or `--stimuli DIR`) and
+//! `find_stimulus_set` (the sidecars' folder, or `--stimuli DIR`) and
 //! accepted only when its `manifest.json` has the SHA-256 the sidecars
 //! recorded; each image must then have the SHA-256 the manifest lists.
 //! Without the set the figures are skipped and the report says why.

@@ -590,7 +590,7 @@ fn escape_html(text: &str) -> String {
         .replace('\'', "&#39;")
 }
 
-/// The client page ([`PAGE_HTML`]) in the study's words: the start and
+/// The client page (`PAGE_HTML`) in the study's words: the start and
 /// loading pages' words written into their elements, and every word the
 /// script shows of its own in a JSON data block (`#texts`, which a
 /// `script-src 'self'` policy lets the script read and never runs). In

@@ -401,7 +401,7 @@ pub struct Eval {
 /// triangle read) in place; `false` if it is not positive definite. The
 /// strict upper triangle is scratch: it may be overwritten.
 ///
-/// Orders above [`CHOLESKY_BLOCK`] are factored by blocks of columns: each
+/// Orders above `CHOLESKY_BLOCK` are factored by blocks of columns: each
 /// diagonal block by the unblocked method, the panel below it by
 /// triangular solves and the trailing lower triangle by one matrix product
 /// per block row, which holds most of the work.
