@@ -1128,9 +1128,10 @@ async fn a_study_in_german_shows_its_own_words_on_the_start_loading_notice_and_r
     );
     assert!(text_of(&browser, "#text").await.starts_with("Über Sie\n"));
     // Answers that cannot be sent: the notice says so, and goes when they
-    // are. The page's frame events fail first, so the notice is up (and
-    // the page laid out with it) before the answer is given.
+    // are. The answer is given as the connection drops: the notice,
+    // appearing mid-click, must not move the form under the pointer.
     network(&browser, &["/api/events"], "fail").await;
+    browser.fill_fields(&[("alter", "30")]).await;
     browser
         .wait_until(
             "!document.getElementById('notice').hidden",
@@ -1138,7 +1139,6 @@ async fn a_study_in_german_shows_its_own_words_on_the_start_loading_notice_and_r
             Duration::from_secs(15),
         )
         .await;
-    browser.fill_fields(&[("alter", "30")]).await;
     assert_eq!(
         text_of(&browser, "#notice").await,
         "Verbindung unterbrochen; Ihre Antworten bleiben erhalten."
