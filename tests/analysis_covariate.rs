@@ -12,7 +12,7 @@
 mod support;
 
 mod lmm_support;
-use lmm_support::compare;
+use lmm_support::{compare, read_expected};
 
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
@@ -34,14 +34,7 @@ fn fixture(name: &str) -> PathBuf {
 }
 
 fn expected(name: &str) -> BTreeMap<String, String> {
-    let text = std::fs::read_to_string(fixture(name)).unwrap();
-    text.lines()
-        .skip(1)
-        .map(|l| {
-            let (k, v) = l.rsplit_once(',').unwrap();
-            (k.to_string(), v.to_string())
-        })
-        .collect()
+    read_expected(&fixture(name))
 }
 
 /// A session folder of the fixture's trial files, each with a sidecar

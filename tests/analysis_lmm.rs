@@ -4,7 +4,7 @@
 //! (Kenward–Roger df to 1e-4).
 
 mod lmm_support;
-use lmm_support::{compare, compare_numbers, numbers};
+use lmm_support::{compare, compare_numbers, numbers, read_expected};
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -19,14 +19,7 @@ fn fixture(name: &str) -> PathBuf {
 }
 
 fn expected(name: &str) -> BTreeMap<String, String> {
-    let text = std::fs::read_to_string(fixture(name)).unwrap();
-    text.lines()
-        .skip(1)
-        .map(|l| {
-            let (k, v) = l.rsplit_once(',').unwrap();
-            (k.to_string(), v.to_string())
-        })
-        .collect()
+    read_expected(&fixture(name))
 }
 
 fn fit(data: &str, structure: Structure, reml: bool, log_rt: bool) -> LmmReport {

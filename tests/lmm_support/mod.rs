@@ -3,8 +3,22 @@
 //! lme4/lmerTest/pbkrtest/emmeans.
 
 use std::collections::BTreeMap;
+use std::path::Path;
 
 use texsearch::analysis::lmm::LmmReport;
+
+/// R's numbers in an `expected-*.csv` of a fixture folder (`key,value`
+/// lines after a header; keys may hold commas, values never do).
+pub fn read_expected(path: &Path) -> BTreeMap<String, String> {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    text.lines()
+        .skip(1)
+        .map(|l| {
+            let (k, v) = l.rsplit_once(',').unwrap();
+            (k.to_string(), v.to_string())
+        })
+        .collect()
+}
 
 /// Every number of the report, keyed as R's fixture files key them.
 pub fn numbers(report: &LmmReport) -> BTreeMap<String, f64> {

@@ -150,6 +150,14 @@ struct Moments {
     tr_v2: f64,
 }
 
+/// Per parameter pattern, the sum of `a2(c, r)` over its `(r, c)` cells.
+fn pattern_sums(patterns: &[Vec<(usize, usize)>], a2: impl Fn(usize, usize) -> f64) -> Vec<f64> {
+    patterns
+        .iter()
+        .map(|pat| pat.iter().map(|&(r, c)| a2(c, r)).sum())
+        .collect()
+}
+
 /// [`Moments`] from dense q × q products of ZᵀZ: valid at every θ, its
 /// cost grows as q³.
 fn moments_dense(
@@ -194,10 +202,7 @@ fn moments_dense(
     let c2 = (&xmx - &hth) / (s2 * s2);
     let c3 = (&xmx - &hth - hx.transpose() * &kmat * &hx) / (s2 * s2 * s2);
     let tr_v2 = (d.n as f64 - q as f64 + kmat.norm_squared()) / (s2 * s2);
-    let a2_sums = patterns
-        .iter()
-        .map(|pat| pat.iter().map(|&(r, c)| a2[(c, r)]).sum())
-        .collect();
+    let a2_sums = pattern_sums(patterns, |c, r| a2[(c, r)]);
     Some(Moments {
         a1,
         a2_sums,
@@ -339,10 +344,7 @@ fn moments_by_blocks(
             layout_a2[c - sk]
         }
     };
-    let a2_sums = patterns
-        .iter()
-        .map(|pat| pat.iter().map(|&(r, c)| a2_at(c, r)).sum())
-        .collect();
+    let a2_sums = pattern_sums(patterns, a2_at);
     Some(Moments {
         a1,
         a2_sums,
