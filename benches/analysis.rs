@@ -135,7 +135,7 @@ fn simulated_trials(subjects: usize, layouts: usize, repeats: usize, seed: u64) 
             .exp();
             t.subject.push(s as u32);
             t.layout.push(l as u32);
-            t.condition.push(Condition::ALL[c]);
+            t.condition.push(Condition::THESIS[c]);
             t.rt_s.push(rt);
             t.hit.push(true);
             t.source.push(Source {

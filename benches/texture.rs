@@ -12,11 +12,11 @@ use texsearch::texture::{
 /// A ks map per modified condition: the example's patch as target, the rest
 /// of the image as "rest" (no distractors in the example).
 fn ks_maps(mask: &Plane) -> Vec<Plane> {
-    Condition::ALL
+    Condition::THESIS
         .into_iter()
-        .filter(|&c| c != Condition::Original)
+        .filter(|&c| c != Condition::ORIGINAL)
         .map(|c| {
-            let s = c.region_scales();
+            let s = c.thesis_region_scales().expect("a thesis condition");
             let mut ks = mask.clone();
             ks.data_mut()
                 .iter_mut()

@@ -30,8 +30,8 @@ enum Command {
     /// Increase or decrease the texture variation of an image, or of a masked
     /// region of it (Su 2005, chapters 3 and 4).
     Emphasize(EmphasizeArgs),
-    /// Generate a stimulus set: every layout in the five conditions, a
-    /// manifest.json and a contact sheet per layout.
+    /// Generate a stimulus set: every layout in each condition (the thesis's
+    /// five by default), a manifest.json and a contact sheet per layout.
     Generate(GenerateArgs),
     /// Per-condition search-time table and three-way ANOVA (subject, layout,
     /// condition) of trial data; writes report.md, report.json, CSV tables
@@ -42,14 +42,11 @@ enum Command {
     /// Export session data in another format.
     #[command(subcommand)]
     Export(Export),
-    /// Run simulated subjects through the experiment (pilot data folder),
-    /// then analyse them: the per-condition table and the ANOVA.
+    /// Run simulated subjects through the experiment, then analyse them.
     Pilot(PilotArgs),
-    /// Monte-Carlo power and size of the condition test per number of
-    /// subjects, under a simulated observer; writes power.csv/json/png/svg.
+    /// Monte-Carlo power and size of the condition test per number of subjects.
     Power(PowerArgs),
-    /// Serve the experiment to web browsers: online sessions recorded like
-    /// lab sessions (docs/online.md).
+    /// Serve the experiment to web browsers (docs/online.md).
     Serve(ServeArgs),
 }
 
@@ -68,8 +65,7 @@ struct ServeArgs {
     /// Invite N participants: make their links, print them, then serve.
     #[arg(long, value_name = "N", default_value_t = 0)]
     invite: usize,
-    /// The address participants use (e.g. https://study.example.org), for
-    /// the printed links [default: http://LISTEN].
+    /// The address participants use, for the printed links [default: http://LISTEN].
     #[arg(long, value_name = "URL")]
     public_url: Option<String>,
     #[command(flatten)]
@@ -271,6 +267,9 @@ struct GenerateArgs {
     /// Also write saliency maps and the target's saliency (docs/stimuli.md).
     #[arg(long)]
     saliency: bool,
+    /// Conditions file (TOML): conditions added to the thesis's five or replacing them (docs/stimuli.md).
+    #[arg(long, value_name = "FILE")]
+    conditions: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -334,7 +333,8 @@ fn execute(command: Command, report: commands::Report<'_>) -> anyhow::Result<()>
         }
         Command::Generate(a) => {
             let request = request!(a => generate::GenerateRequest {
-                layouts, out, jobs, force, seed, allow_flat, max_megapixels, max_clipped_fraction, saliency });
+                layouts, out, jobs, force, seed, allow_flat, max_megapixels, max_clipped_fraction, saliency,
+                conditions });
             let generated = generate::generate(&request.plan()?, report)?;
             print!("{generated}");
             if let Some(warning) = generated.warning {

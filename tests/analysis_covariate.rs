@@ -419,7 +419,7 @@ fn a_covariate_constant_or_fixed_by_condition_is_refused() {
             "every analysed trial has texture_contrast = 0.5",
         ),
         (
-            |c: Condition| Condition::ALL.iter().position(|&d| d == c).unwrap() as f64,
+            |c: Condition| Condition::THESIS.iter().position(|&d| d == c).unwrap() as f64,
             "texture_contrast takes one value per condition among the analysed trials (Original 0, Blurry 1, Blurrier 2, Sharp 3, Sharper 4)",
         ),
     ] {

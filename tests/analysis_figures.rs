@@ -121,14 +121,14 @@ fn the_report_and_the_plot_name_the_interval_drawn() {
 fn an_absurd_search_time_does_not_break_the_distribution_axis() {
     let mut v: Vec<f64> = (1..=60).map(|k| 1.0 + f64::from(k) * 0.05).collect();
     v.push(1e200);
-    let rt = vec![(Condition::Original, v.clone()), (Condition::Sharp, v)];
+    let rt = vec![(Condition::ORIGINAL, v.clone()), (Condition::SHARP, v)];
     let png = distribution_png(&rt).unwrap();
     let img = image::load_from_memory(&png).unwrap().to_rgb8();
     // The Original line rises across the plot, not in one column
     // at its left edge: its pixels span most of the width.
     let xs: Vec<u32> = img
         .enumerate_pixels()
-        .filter(|(_, _, p)| p.0 == colour_of(Condition::Original))
+        .filter(|(_, _, p)| p.0 == colour_of(Condition::ORIGINAL))
         .map(|(x, _, _)| x)
         .collect();
     let span = xs.iter().max().unwrap() - xs.iter().min().unwrap();
@@ -141,7 +141,7 @@ fn an_absurd_search_time_does_not_break_the_distribution_axis() {
     let mut text = String::from("subject,layout,condition,rt_s,hit\n");
     for s in 1..=4 {
         for l in 0..5 {
-            let c = Condition::ALL[(l + s) % 5];
+            let c = Condition::THESIS[(l + s) % 5];
             let rt = if s == 1 && l == 0 {
                 3000.0
             } else {
@@ -206,7 +206,7 @@ fn pilot_sessions_get_scan_paths_and_heat_maps() {
                 .is_file());
         }
     }
-    for c in Condition::ALL {
+    for c in Condition::THESIS {
         let img = rgb(&p.analysis_dir.join(format!("heatmap-{c}.png")));
         let first = *img.get_pixel(0, 0);
         assert!(
@@ -231,7 +231,7 @@ fn rewrite_cursor_files(
         let col = |name: &str| header.iter().position(|h| h == name).unwrap();
         let mut bytes = gz("trial\tscreen\tt_s\tx_px\ty_px\n");
         for row in &rows {
-            let condition = Condition::ALL
+            let condition = Condition::THESIS
                 .into_iter()
                 .find(|c| c.name() == row[col("condition")])
                 .unwrap();
@@ -306,7 +306,7 @@ fn a_known_cursor_path_is_drawn_where_it_went_and_dwell_peaks_where_it_stayed() 
         }
     }
 
-    let other = Condition::ALL
+    let other = Condition::THESIS
         .into_iter()
         .find(|c| *c != l01_condition["01"] && *c != l01_condition["02"])
         .unwrap();
@@ -366,11 +366,11 @@ fn corrupt_missing_and_torn_cursor_files() {
 
 /// The panels' order: Sharper to Blurrier, as every figure of the report.
 const PANEL_ORDER: [Condition; 5] = [
-    Condition::Sharper,
-    Condition::Sharp,
-    Condition::Original,
-    Condition::Blurry,
-    Condition::Blurrier,
+    Condition::SHARPER,
+    Condition::SHARP,
+    Condition::ORIGINAL,
+    Condition::BLURRY,
+    Condition::BLURRIER,
 ];
 
 /// A grey pattern of its own per condition: a sinusoid of another
@@ -610,7 +610,10 @@ fn each_panel_shows_its_conditions_image_in_condition_order() {
         let img = rgb(&out.join(format!("layout-L{:02}_scanpaths.png", layout + 1)));
         for (k, condition) in PANEL_ORDER.iter().enumerate() {
             let r = panel_correlation(&img, layout, k as u32);
-            let shown = Condition::ALL.iter().position(|c| c == condition).unwrap();
+            let shown = Condition::THESIS
+                .iter()
+                .position(|c| c == condition)
+                .unwrap();
             for (c, &rho) in r.iter().enumerate() {
                 if c == shown {
                     assert!(rho > 0.9, "panel {k} vs its image: r = {rho}");
@@ -710,7 +713,7 @@ fn a_pause_is_the_hottest_place_and_a_circle_growing_with_its_duration() {
         .position(|c| *c != long.1 && *c != short.1)
         .unwrap();
     let r = panel_correlation(&dwell, 0, empty as u32);
-    let shown = Condition::ALL
+    let shown = Condition::THESIS
         .iter()
         .position(|c| *c == PANEL_ORDER[empty])
         .unwrap();

@@ -21,7 +21,7 @@ fn machine(flow: FlowPlan) -> TrialMachine {
             trial: i + 1,
             practice: false,
             layout: format!("L{:02}", i + 1),
-            condition: Condition::Original,
+            condition: Condition::ORIGINAL,
             image: format!("L{:02}_Original.png", i + 1),
             target: target(i),
         })

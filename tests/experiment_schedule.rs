@@ -16,7 +16,15 @@ fn subject(n: u64) -> SubjectId {
 }
 
 fn schedule(seed: u64, s: u64, session: u32, l: usize, a: Assignment) -> Schedule {
-    Schedule::build(seed, &subject(s), session, &layouts(l), a).unwrap()
+    Schedule::build(
+        seed,
+        &subject(s),
+        session,
+        &layouts(l),
+        &Condition::THESIS,
+        a,
+    )
+    .unwrap()
 }
 
 /// Count of (layout, condition) over the subjects `first..first + n`.
@@ -31,7 +39,8 @@ fn cells(first: u64, n: u64, l: usize) -> BTreeMap<(String, Condition), u32> {
 }
 
 fn per_subject_condition_counts(s: u64, l: usize) -> BTreeMap<Condition, usize> {
-    let mut counts: BTreeMap<Condition, usize> = Condition::ALL.iter().map(|&c| (c, 0)).collect();
+    let mut counts: BTreeMap<Condition, usize> =
+        Condition::THESIS.iter().map(|&c| (c, 0)).collect();
     for t in schedule(7, s, 1, l, Assignment::LatinSquare).trials {
         *counts.get_mut(&t.condition).unwrap() += 1;
     }
@@ -192,7 +201,14 @@ fn no_layout_is_repeated_within_a_session() {
     }
     let twice = vec!["A".to_string(), "B".into(), "A".into()];
     assert_eq!(
-        Schedule::build(1, &subject(1), 1, &twice, Assignment::Random),
+        Schedule::build(
+            1,
+            &subject(1),
+            1,
+            &twice,
+            &Condition::THESIS,
+            Assignment::Random
+        ),
         Err(ScheduleError::LayoutRepeated("A".into()))
     );
 }
@@ -226,8 +242,23 @@ fn random_assignment_draws_every_condition_about_equally() {
 fn latin_square_needs_numbered_subjects() {
     let id: SubjectId = "anna".parse().unwrap();
     assert!(matches!(
-        Schedule::build(1, &id, 1, &layouts(5), Assignment::LatinSquare),
+        Schedule::build(
+            1,
+            &id,
+            1,
+            &layouts(5),
+            &Condition::THESIS,
+            Assignment::LatinSquare
+        ),
         Err(ScheduleError::SubjectNotNumbered(_))
     ));
-    assert!(Schedule::build(1, &id, 1, &layouts(5), Assignment::Random).is_ok());
+    assert!(Schedule::build(
+        1,
+        &id,
+        1,
+        &layouts(5),
+        &Condition::THESIS,
+        Assignment::Random
+    )
+    .is_ok());
 }

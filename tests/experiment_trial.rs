@@ -17,8 +17,8 @@ fn trials(n: usize) -> Vec<PlannedTrial> {
             trial: i + 1,
             practice: false,
             layout: format!("L{:02}", i + 1),
-            condition: Condition::ALL[i % 5],
-            image: format!("L{:02}_{}.png", i + 1, Condition::ALL[i % 5]),
+            condition: Condition::THESIS[i % 5],
+            image: format!("L{:02}_{}.png", i + 1, Condition::THESIS[i % 5]),
             target: target(i),
         })
         .collect()
@@ -173,7 +173,7 @@ fn a_hit_records_rt_from_onset_and_the_click_in_stimulus_pixels() {
     assert_eq!(r.misclicks, 0);
     assert_eq!(
         (r.layout.as_str(), r.condition),
-        ("L01", Condition::Original)
+        ("L01", Condition::ORIGINAL)
     );
     assert_eq!(shows(&a), vec![Screen::Calibration { trial: 2 }]);
 }

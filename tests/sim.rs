@@ -23,11 +23,12 @@ use texsearch::stimuli::manifest::{Manifest, MANIFEST_FILE};
 /// Sharper stands out most, Blurrier least; layout `i` shifts all by 0.1·i.
 fn contrast(i: usize, condition: Condition) -> f64 {
     let c = match condition {
-        Condition::Sharper => 2.0,
-        Condition::Sharp => 1.0,
-        Condition::Original => 0.0,
-        Condition::Blurry => -1.0,
-        Condition::Blurrier => -2.0,
+        Condition::SHARPER => 2.0,
+        Condition::SHARP => 1.0,
+        Condition::ORIGINAL => 0.0,
+        Condition::BLURRY => -1.0,
+        Condition::BLURRIER => -2.0,
+        other => panic!("no contrast for {other}"),
     };
     c + 0.1 * i as f64
 }
@@ -43,7 +44,7 @@ fn lab_with(layouts: usize, extra_toml: &str) -> Lab {
     let path = lab.dir.path().join("set").join(MANIFEST_FILE);
     let mut manifest = Manifest::read(&path).unwrap();
     for (i, layout) in manifest.layouts.iter_mut().enumerate() {
-        layout.texture_contrast = Condition::ALL
+        layout.texture_contrast = Condition::THESIS
             .into_iter()
             .map(|c| (c, contrast(i, c)))
             .collect();
@@ -158,7 +159,13 @@ fn pilot_sessions_record_exactly_the_in_memory_simulation() {
         0,
     )
     .unwrap();
-    let sched = schedules(&experiment, &stimuli.layouts, &subject_ids(6)).unwrap();
+    let sched = schedules(
+        &experiment,
+        &stimuli.layouts,
+        &Condition::THESIS,
+        &subject_ids(6),
+    )
+    .unwrap();
     let trials = simulate(&observer, &experiment.definition.trial, &sched);
     let mut recorded = Vec::new();
     for file in csv_files(&pilot.data_dir) {
@@ -188,7 +195,13 @@ fn timeouts_and_first_click_misses_end_trials_as_the_machine_and_the_memory_mode
         0,
     )
     .unwrap();
-    let sched = schedules(&experiment, &stimuli.layouts, &subject_ids(10)).unwrap();
+    let sched = schedules(
+        &experiment,
+        &stimuli.layouts,
+        &Condition::THESIS,
+        &subject_ids(10),
+    )
+    .unwrap();
     let trials = simulate(&observer, &experiment.definition.trial, &sched);
     let mut outcomes = std::collections::BTreeMap::<String, usize>::new();
     let mut i = 0;
@@ -313,13 +326,19 @@ fn condition_means(
     reps: u64,
 ) -> Vec<(f64, f64)> {
     let (experiment, stimuli) = (lab.experiment(), lab.stimuli());
-    let sched = schedules(&experiment, &stimuli.layouts, &subject_ids(subjects)).unwrap();
+    let sched = schedules(
+        &experiment,
+        &stimuli.layouts,
+        &Condition::THESIS,
+        &subject_ids(subjects),
+    )
+    .unwrap();
     let mut per_rep = vec![Vec::new(); 5];
     for rep in 0..reps {
         let observer =
             Observer::new(params.clone(), &stimuli.layouts, &stimuli.manifest, 17, rep).unwrap();
         let t = simulate(&observer, &experiment.definition.trial, &sched);
-        for (k, c) in Condition::ALL.into_iter().enumerate() {
+        for (k, c) in Condition::THESIS.into_iter().enumerate() {
             let rts: Vec<f64> = (0..t.len())
                 .filter(|&i| t.condition[i] == c && t.hit[i])
                 .map(|i| t.rt_s[i])
@@ -344,12 +363,12 @@ fn the_thesis_observer_recovers_table_5_1_within_monte_carlo_error() {
     let params = ObserverParams::new(ObserverKind::Thesis);
     let means = condition_means(&params, &lab, 21, 300);
     for (k, &(mean, se)) in means.iter().enumerate() {
-        let want = Condition::ALL[k].su2005_mean_search_time_s();
+        let want = Condition::THESIS[k].su2005_mean_search_time_s().unwrap();
         assert!(se < 0.03, "{se}");
         assert!(
             (mean - want).abs() < 4.0 * se,
             "{}: {mean:.3} ± {se:.3}, Table 5.1 {want}",
-            Condition::ALL[k]
+            Condition::THESIS[k]
         );
     }
     // And the order of Table 5.1: Sharper < Sharp < Original, Blurrier slowest.
@@ -363,7 +382,7 @@ fn the_saliency_observer_searches_faster_for_targets_of_higher_contrast() {
     let means = condition_means(&params, &lab, 20, 200);
     // Expected mean of condition c: base · exp(−slope · contrast) averaged
     // over the layouts (every layout shows every condition equally often).
-    for (k, c) in Condition::ALL.into_iter().enumerate() {
+    for (k, c) in Condition::THESIS.into_iter().enumerate() {
         let want = (0..20)
             .map(|i| {
                 params.saliency_base_s
@@ -378,13 +397,13 @@ fn the_saliency_observer_searches_faster_for_targets_of_higher_contrast() {
         );
     }
     let order = [
-        Condition::Sharper,
-        Condition::Sharp,
-        Condition::Original,
-        Condition::Blurry,
-        Condition::Blurrier,
+        Condition::SHARPER,
+        Condition::SHARP,
+        Condition::ORIGINAL,
+        Condition::BLURRY,
+        Condition::BLURRIER,
     ];
-    let m = |c: Condition| means[Condition::ALL.iter().position(|k| *k == c).unwrap()].0;
+    let m = |c: Condition| means[Condition::THESIS.iter().position(|k| *k == c).unwrap()].0;
     assert!(order.windows(2).all(|w| m(w[0]) < m(w[1])));
 }
 

@@ -30,7 +30,7 @@ fn texture_contrast_rises_strictly_from_blurrier_to_sharper_on_every_builtin_lay
     let (_, manifest) = default_set();
     assert_eq!(manifest.layouts.len(), 22);
     for layout in &manifest.layouts {
-        let c: Vec<f64> = Condition::EMPHASIS_ORDER
+        let c: Vec<f64> = Condition::THESIS_EMPHASIS_ORDER
             .iter()
             .map(|c| layout.texture_contrast[c])
             .collect();
@@ -53,7 +53,7 @@ fn the_default_set_holds_five_grey_images_per_layout_with_their_hashes() {
     assert_eq!(manifest.seed, DEFAULT_SEED);
     assert_eq!(manifest.images.len(), 110);
     for layout in &manifest.layouts {
-        for c in Condition::ALL {
+        for c in Condition::THESIS {
             let entry = manifest.image(&layout.id, c).expect("every condition");
             assert_eq!(entry.file, format!("{}_{c}.png", layout.id));
             let bytes = std::fs::read(set.join(&entry.file)).unwrap();

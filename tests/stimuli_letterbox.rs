@@ -147,7 +147,7 @@ fn the_bars_are_the_canvas_grey_in_every_condition() {
     let (_, manifest) = letterbox_set();
     for c in &CROPS {
         let area = layout(manifest, c.id).photo_area.unwrap();
-        for condition in Condition::ALL {
+        for condition in Condition::THESIS {
             let img = image_of(c.id, condition);
             let mut off = 0;
             let mut bar_px = 0;
@@ -221,8 +221,8 @@ fn the_photographs_edge_changes_no_more_than_its_interior() {
     let (_, manifest) = letterbox_set();
     for c in &CROPS {
         let l = layout(manifest, c.id);
-        let original = image_of(c.id, Condition::Original);
-        for condition in [Condition::Sharp, Condition::Sharper] {
+        let original = image_of(c.id, Condition::ORIGINAL);
+        for condition in [Condition::SHARP, Condition::SHARPER] {
             // The conditions that change the rest of the image (ks −1, −2
             // there); Blurry and Blurrier leave it alone.
             let modified = image_of(c.id, condition);
@@ -236,7 +236,7 @@ fn the_photographs_edge_changes_no_more_than_its_interior() {
                 c.id
             );
         }
-        for condition in [Condition::Blurry, Condition::Blurrier] {
+        for condition in [Condition::BLURRY, Condition::BLURRIER] {
             // Far from the regions these change nothing but rounding.
             let modified = image_of(c.id, condition);
             let a = l.photo_area.unwrap();
@@ -278,7 +278,7 @@ fn clipped_pixels_are_counted_per_part_of_every_image() {
         let total = (WIDTH_PX * HEIGHT_PX) as f64;
         assert!((k.image.fraction - k.image.pixels as f64 / total).abs() <= 5e-10);
         assert!((0.0..=1.0).contains(&k.target.fraction));
-        if image.condition == Condition::Original {
+        if image.condition == Condition::ORIGINAL {
             assert_eq!(k.image.pixels, 0, "{}", image.file);
         }
     }

@@ -109,7 +109,7 @@ fn every_photograph_is_fitted_like_pillows_lanczos() {
 fn target_contrast_rises_from_blurrier_to_sharper_on_every_photograph() {
     let (_, manifest) = photo_set();
     for layout in &manifest.layouts {
-        let c: Vec<f64> = Condition::EMPHASIS_ORDER
+        let c: Vec<f64> = Condition::THESIS_EMPHASIS_ORDER
             .iter()
             .map(|c| layout.texture_contrast[c])
             .collect();

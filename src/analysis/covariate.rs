@@ -288,7 +288,7 @@ fn one_value_per_condition(
             None => seen.push((c, v)),
         }
     }
-    seen.sort_by_key(|&(c, _)| Condition::ALL.iter().position(|&d| d == c));
+    seen.sort_by_key(|&(c, _)| Condition::THESIS.iter().position(|&d| d == c));
     Some(
         seen.iter()
             .map(|(c, v)| format!("{c} {v}"))
@@ -303,8 +303,8 @@ mod tests {
 
     #[test]
     fn a_value_per_condition_is_found_and_any_variation_within_one_clears_it() {
-        use Condition::{Original, Sharp};
-        let c = [Sharp, Original, Sharp, Original];
+        let (sharp, original) = (Condition::SHARP, Condition::ORIGINAL);
+        let c = [sharp, original, sharp, original];
         assert_eq!(
             one_value_per_condition(c.into_iter(), &[0.7, 0.5, 0.7, 0.5]).as_deref(),
             Some("Original 0.5, Sharp 0.7")

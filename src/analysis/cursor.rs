@@ -423,7 +423,7 @@ fn draw_strip<DB: DrawingBackend>(
         .map_err(plot_error)?;
     if key {
         let mut x = 8;
-        for c in Condition::EMPHASIS_ORDER.iter().rev() {
+        for c in Condition::THESIS_EMPHASIS_ORDER.iter().rev() {
             let colour = condition_colour(*c);
             root.draw(&PathElement::new(
                 vec![(x, y + 33), (x + 22, y + 33)],
@@ -637,7 +637,7 @@ fn scanpaths(
     let mut drawn = 0;
     let mut skipped = Vec::new();
     for (layout, paths) in by_layout.into_iter().take(MAX_SCANPATH_FIGURES) {
-        let Some(entry) = manifest.image(layout, Condition::Original) else {
+        let Some(entry) = manifest.image(layout, Condition::ORIGINAL) else {
             skipped.push(format!("{layout} (not in the manifest)"));
             continue;
         };
@@ -711,7 +711,7 @@ fn heatmaps(
     out: &mut CursorFigures,
 ) -> Result<(), AnalysisError> {
     let mut drawn = Vec::new();
-    for c in Condition::EMPHASIS_ORDER.iter().rev() {
+    for c in Condition::THESIS_EMPHASIS_ORDER.iter().rev() {
         let paths: Vec<(&[Sample], f64)> = trials
             .iter()
             .filter(|t| t.trial.condition == *c)

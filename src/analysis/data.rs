@@ -770,7 +770,11 @@ impl Trials {
             let id = match self.trial_of(i) {
                 Some(t) => u64::from(t),
                 // Above every trial label, so the two kinds never meet.
-                None => (1 << 63) | (u64::from(self.layout[i]) << 8) | self.condition[i] as u64,
+                None => {
+                    (1 << 63)
+                        | (u64::from(self.layout[i]) << 16)
+                        | u64::from(self.condition[i].interned_index())
+                }
             };
             (self.subject[i], session, id, i as u32)
         };
@@ -837,7 +841,8 @@ fn column_name(options: &ReadOptions, ours: &str) -> String {
 /// What a condition cell may hold: our names, and the labels of
 /// `--condition-map`.
 fn condition_expected(map: &ConditionMap) -> String {
-    let names = "one of Original, Blurry, Blurrier, Sharp, Sharper";
+    let names = "a condition name (the thesis's Original, Blurry, Blurrier, Sharp, Sharper, \
+                 or a set's own: letters, digits, '-' and '_', starting with a letter)";
     if map.0.is_empty() {
         names.to_string()
     } else {
@@ -977,7 +982,7 @@ mod tests {
         assert_eq!(t.len(), 3);
         assert_eq!(t.subject_ids, ["S1", "S2"]);
         assert_eq!(t.layout, [0, 1, 0]);
-        assert_eq!(t.condition[1], Condition::Blurry);
+        assert_eq!(t.condition[1], Condition::BLURRY);
         assert!(t.rt_s[1].is_nan() && !t.hit[1]);
         assert_eq!(t.rt_s[2], 1.25);
         assert_eq!(
@@ -1213,10 +1218,11 @@ mod tests {
         assert_eq!("ms".parse::<RtUnit>().unwrap(), RtUnit::Ms);
         assert!("sec".parse::<RtUnit>().is_err());
         let map: ConditionMap = "orig=Original, b=Blurrier".parse().unwrap();
-        assert_eq!(map.get(b"b"), Some(Condition::Blurrier));
+        assert_eq!(map.get(b"b"), Some(Condition::BLURRIER));
         assert_eq!(map.get(b"Blurrier"), None);
         assert!("orig=Original,orig=Sharp".parse::<ConditionMap>().is_err());
-        assert!("orig=Sharpest".parse::<ConditionMap>().is_err());
+        assert!("orig=Sharp est".parse::<ConditionMap>().is_err());
+        assert!("orig=sharp".parse::<ConditionMap>().is_err());
         assert!("".parse::<ConditionMap>().is_err());
     }
 
@@ -1254,7 +1260,7 @@ mod tests {
         assert_eq!(t.len(), 2);
         assert_eq!(t.non_trial_rows, 1);
         assert_eq!(t.rt_s[0], 2.256);
-        assert_eq!(t.condition, [Condition::Sharper, Condition::Original]);
+        assert_eq!(t.condition, [Condition::SHARPER, Condition::ORIGINAL]);
         assert!(!t.hit[1] && t.rt_s[1].is_nan());
     }
 }

@@ -201,7 +201,7 @@ pub struct FigureData {
     /// unless `ci` is `within`.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub within_ci: Vec<WithinCi>,
-    /// The analysed search times by condition, s, in [`Condition::ALL`]
+    /// The analysed search times by condition, s, in [`Condition::THESIS`]
     /// order (conditions without trials left out).
     #[serde(skip)]
     pub rt_s: Vec<(Condition, Vec<f64>)>,
@@ -222,7 +222,7 @@ impl FigureData {
     #[must_use]
     pub fn new(trials: &Trials, kept: &[usize], options: &Options) -> FigureData {
         let mut rt_s: Vec<(Condition, Vec<f64>)> = Vec::new();
-        for c in Condition::ALL {
+        for c in Condition::THESIS {
             let v: Vec<f64> = kept
                 .iter()
                 .filter(|&&i| trials.condition[i] == c)
@@ -319,17 +319,30 @@ fn within_intervals(
 #[must_use]
 pub fn condition_colour(c: Condition) -> RGBColor {
     match c {
-        Condition::Sharper => RGBColor(213, 94, 0),
-        Condition::Sharp => RGBColor(230, 159, 0),
-        Condition::Original => RGBColor(0, 158, 115),
-        Condition::Blurry => RGBColor(86, 180, 233),
-        Condition::Blurrier => RGBColor(0, 114, 178),
+        Condition::SHARPER => RGBColor(213, 94, 0),
+        Condition::SHARP => RGBColor(230, 159, 0),
+        Condition::ORIGINAL => RGBColor(0, 158, 115),
+        Condition::BLURRY => RGBColor(86, 180, 233),
+        Condition::BLURRIER => RGBColor(0, 114, 178),
+        other => {
+            // The rest of Okabe & Ito's palette, then darker tones.
+            const OTHERS: [RGBColor; 7] = [
+                RGBColor(204, 121, 167),
+                RGBColor(240, 228, 66),
+                RGBColor(0, 0, 0),
+                RGBColor(148, 52, 110),
+                RGBColor(120, 110, 20),
+                RGBColor(0, 80, 60),
+                RGBColor(130, 60, 0),
+            ];
+            OTHERS[usize::from(other.interned_index()) % OTHERS.len()]
+        }
     }
 }
 
 /// The conditions of `rt_s` in the figures' order: Sharper to Blurrier.
 fn figure_order(rt_s: &[(Condition, Vec<f64>)]) -> Vec<&(Condition, Vec<f64>)> {
-    Condition::EMPHASIS_ORDER
+    Condition::THESIS_EMPHASIS_ORDER
         .iter()
         .rev()
         .filter_map(|c| rt_s.iter().find(|(x, _)| x == c))

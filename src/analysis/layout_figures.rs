@@ -352,7 +352,7 @@ fn load_panels(
     grid: &PanelGrid,
 ) -> Result<Vec<Panel>, String> {
     let mut out = Vec::new();
-    for condition in Condition::EMPHASIS_ORDER.iter().rev().copied() {
+    for condition in Condition::THESIS_EMPHASIS_ORDER.iter().rev().copied() {
         let entry = manifest
             .image(layout, condition)
             .ok_or_else(|| format!("no {condition} image in the manifest"))?;
@@ -688,7 +688,11 @@ pub(crate) fn render(
         by_layout.entry(&t.trial.layout).or_default().push(t);
     }
     let n_layouts = by_layout.len();
-    let order: Vec<Condition> = Condition::EMPHASIS_ORDER.iter().rev().copied().collect();
+    let order: Vec<Condition> = Condition::THESIS_EMPHASIS_ORDER
+        .iter()
+        .rev()
+        .copied()
+        .collect();
     let grid = PanelGrid::new(size.0, size.1, order.len() as u32);
     let mut drawn = 0usize;
     let mut skipped = Vec::new();

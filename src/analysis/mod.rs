@@ -221,7 +221,7 @@ pub struct Excluded {
     /// Those subjects, with their accuracy.
     pub min_accuracy_subjects: Vec<SubjectAccuracy>,
     /// The same counts per condition (the conditions read, in
-    /// [`Condition::ALL`] order), with the trials read and analysed: a
+    /// [`Condition::THESIS`] order), with the trials read and analysed: a
     /// per-subject trim, for one, removes more from slow conditions.
     pub by_condition: Vec<ConditionExclusions>,
 }
@@ -539,7 +539,7 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
             .map(|&i| (trials.condition[i], trials.hit[i], trials.misclicks_of(i))),
     );
 
-    let mut by_condition: Vec<ConditionExclusions> = Condition::ALL
+    let mut by_condition: Vec<ConditionExclusions> = Condition::THESIS
         .iter()
         .map(|c| ConditionExclusions {
             condition: c.name().to_string(),
@@ -547,7 +547,7 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
         })
         .collect();
     let slot = |c: Condition| {
-        Condition::ALL
+        Condition::THESIS
             .iter()
             .position(|&d| d == c)
             .expect("a condition")
@@ -635,7 +635,7 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
         kept.iter().map(|&i| trials.layout[i]),
         trials.layout_ids.len(),
     );
-    let present: Vec<Condition> = Condition::ALL
+    let present: Vec<Condition> = Condition::THESIS
         .into_iter()
         .filter(|c| kept.iter().any(|&i| trials.condition[i] == *c))
         .collect();

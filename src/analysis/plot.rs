@@ -101,7 +101,7 @@ fn draw<DB: DrawingBackend>(
     let px = |v: f64| (v * scale).round() as u32;
     // Along the x axis from the most emphasised target to the most hidden:
     // the emphasis order reversed.
-    let rows: Vec<&ConditionRow> = Condition::EMPHASIS_ORDER
+    let rows: Vec<&ConditionRow> = Condition::THESIS_EMPHASIS_ORDER
         .iter()
         .rev()
         .filter_map(|c| rows.iter().find(|r| r.condition == *c))

@@ -6,6 +6,8 @@
 //! trial, over the main trials before the search-time exclusions).
 
 use super::emmeans::t_975;
+use std::collections::BTreeMap;
+
 use crate::condition::Condition;
 
 /// One row of the per-condition table.
@@ -59,15 +61,12 @@ pub fn condition_table(
     with_published: bool,
     geometric: bool,
 ) -> Vec<ConditionRow> {
-    let mut by_condition: [Vec<f64>; 5] = Default::default();
+    let mut by_condition: BTreeMap<Condition, Vec<f64>> = BTreeMap::new();
     for (c, v) in trials {
-        by_condition[c as usize].push(v);
+        by_condition.entry(c).or_default().push(v);
     }
     let mut rows = Vec::new();
-    for (values, condition) in by_condition.iter().zip(Condition::ALL) {
-        if values.is_empty() {
-            continue;
-        }
+    for (&condition, values) in &by_condition {
         let n = values.len();
         let (mean_s, sd_s, ci95_s) = describe(values);
         let se_s = sd_s.map(|sd| sd / (n as f64).sqrt());
@@ -85,7 +84,9 @@ pub fn condition_table(
             sd_s,
             se_s,
             ci95_s,
-            published_mean_s: with_published.then(|| condition.su2005_mean_search_time_s()),
+            published_mean_s: with_published
+                .then(|| condition.su2005_mean_search_time_s())
+                .flatten(),
             geometric_mean_s,
             geometric_ci95_s,
         });
@@ -169,39 +170,38 @@ pub const ACCURACY_BASIS: &str = "main (non-practice) trials, misses included, b
 pub fn accuracy_table(
     trials: impl Iterator<Item = (Condition, bool, Option<u32>)>,
 ) -> AccuracyTable {
-    let mut n = [0usize; 5];
-    let mut hits = [0usize; 5];
-    let mut misclicks = [0u64; 5];
+    // Per condition: trials, hits, misclicks.
+    let mut tally: BTreeMap<Condition, (usize, usize, u64)> = BTreeMap::new();
     let mut without = 0usize;
     for (c, hit, m) in trials {
-        n[c as usize] += 1;
-        hits[c as usize] += usize::from(hit);
+        let t = tally.entry(c).or_default();
+        t.0 += 1;
+        t.1 += usize::from(hit);
         match m {
-            Some(m) => misclicks[c as usize] += u64::from(m),
+            Some(m) => t.2 += u64::from(m),
             None => without += 1,
         }
     }
     let per_trial = |m: u64, n: usize| (without == 0).then_some(m as f64 / n as f64);
-    let conditions = Condition::ALL
-        .into_iter()
-        .enumerate()
-        .filter(|&(k, _)| n[k] > 0)
-        .map(|(k, condition)| AccuracyRow {
+    let conditions = tally
+        .iter()
+        .map(|(&condition, &(n, hits, misclicks))| AccuracyRow {
             condition,
-            trials: n[k],
-            hits: hits[k],
-            hit_rate: hits[k] as f64 / n[k] as f64,
-            misclicks_per_trial: per_trial(misclicks[k], n[k]),
+            trials: n,
+            hits,
+            hit_rate: hits as f64 / n as f64,
+            misclicks_per_trial: per_trial(misclicks, n),
         })
         .collect();
-    let (total, total_hits) = (n.iter().sum::<usize>(), hits.iter().sum::<usize>());
+    let total = tally.values().map(|t| t.0).sum::<usize>();
+    let total_hits = tally.values().map(|t| t.1).sum::<usize>();
     AccuracyTable {
         basis: ACCURACY_BASIS,
         conditions,
         trials: total,
         hits: total_hits,
         hit_rate: total_hits as f64 / total as f64,
-        misclicks_per_trial: per_trial(misclicks.iter().sum(), total),
+        misclicks_per_trial: per_trial(tally.values().map(|t| t.2).sum(), total),
         trials_without_misclicks: without,
     }
 }
@@ -213,18 +213,18 @@ mod tests {
     #[test]
     fn rows_are_sorted_by_mean_with_sample_sd() {
         let data = [
-            (Condition::Blurrier, 3.0),
-            (Condition::Blurrier, 5.0),
-            (Condition::Sharper, 1.0),
-            (Condition::Sharper, 2.0),
-            (Condition::Sharper, 3.0),
-            (Condition::Original, 2.5),
+            (Condition::BLURRIER, 3.0),
+            (Condition::BLURRIER, 5.0),
+            (Condition::SHARPER, 1.0),
+            (Condition::SHARPER, 2.0),
+            (Condition::SHARPER, 3.0),
+            (Condition::ORIGINAL, 2.5),
         ];
         let rows = condition_table(data.iter().copied(), true, false);
         let order: Vec<Condition> = rows.iter().map(|r| r.condition).collect();
         assert_eq!(
             order,
-            [Condition::Sharper, Condition::Original, Condition::Blurrier]
+            [Condition::SHARPER, Condition::ORIGINAL, Condition::BLURRIER]
         );
         assert_eq!(rows[0].n, 3);
         assert_eq!(rows[0].sd_s, Some(1.0));
@@ -244,22 +244,22 @@ mod tests {
     #[test]
     fn accuracy_counts_misses_and_omits_unrecorded_misclicks() {
         let data = [
-            (Condition::Sharp, true, Some(2)),
-            (Condition::Sharp, false, Some(0)),
-            (Condition::Original, true, Some(1)),
+            (Condition::SHARP, true, Some(2)),
+            (Condition::SHARP, false, Some(0)),
+            (Condition::ORIGINAL, true, Some(1)),
         ];
         let t = accuracy_table(data.iter().copied());
         let first = &t.conditions[0];
         assert_eq!(
             (first.condition, first.trials, first.hits),
-            (Condition::Original, 1, 1)
+            (Condition::ORIGINAL, 1, 1)
         );
         assert_eq!(t.conditions[1].hit_rate, 0.5);
         assert_eq!(t.conditions[1].misclicks_per_trial, Some(1.0));
         assert_eq!(t.misclicks_per_trial, Some(1.0));
         let mixed = [
-            (Condition::Sharp, true, Some(2)),
-            (Condition::Sharp, true, None),
+            (Condition::SHARP, true, Some(2)),
+            (Condition::SHARP, true, None),
         ];
         let t = accuracy_table(mixed.iter().copied());
         assert_eq!(t.conditions[0].misclicks_per_trial, None);

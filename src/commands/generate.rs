@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use super::{CommandError, Event, Report};
+use crate::condition::ConditionSet;
 use crate::imageio::{self, ReadLimits, MEGAPIXELS_RANGE};
 use crate::stimuli::generate::{
     self, GenerateOptions, LayoutSource, CLIPPED_FRACTION_RANGE, CLIPPED_WARNING_FRACTION,
@@ -34,6 +35,8 @@ pub struct GenerateRequest {
     pub max_clipped_fraction: Option<f64>,
     /// Compute saliency maps and the target's saliency per image.
     pub saliency: bool,
+    /// The conditions file; the thesis's five conditions when absent.
+    pub conditions: Option<PathBuf>,
 }
 
 impl Default for GenerateRequest {
@@ -48,6 +51,7 @@ impl Default for GenerateRequest {
             max_megapixels: imageio::DEFAULT_MAX_MEGAPIXELS,
             max_clipped_fraction: None,
             saliency: false,
+            conditions: None,
         }
     }
 }
@@ -66,7 +70,8 @@ impl GenerateRequest {
     ///
     /// # Errors
     /// [`CommandError::Range`] for `--max-megapixels` or
-    /// `--max-clipped-fraction` outside its range.
+    /// `--max-clipped-fraction` outside its range;
+    /// [`CommandError::Conditions`] for a conditions file that cannot be used.
     pub fn plan(self) -> Result<GeneratePlan, CommandError> {
         let megapixels = MEGAPIXELS_RANGE.check("--max-megapixels", self.max_megapixels)?;
         if let Some(f) = self.max_clipped_fraction {
@@ -85,6 +90,10 @@ impl GenerateRequest {
             read_limits: ReadLimits::from_megapixels(megapixels),
             max_clipped_fraction: self.max_clipped_fraction,
             saliency: self.saliency,
+            conditions: match &self.conditions {
+                Some(path) => ConditionSet::load(path)?,
+                None => ConditionSet::thesis(),
+            },
         };
         Ok(GeneratePlan { source, options })
     }

@@ -75,6 +75,9 @@ pub enum CommandError {
     /// used; the message names the argument.
     #[error("{0}")]
     Usage(String),
+    /// A conditions file that cannot be used.
+    #[error(transparent)]
+    Conditions(#[from] crate::condition::ConditionsFileError),
     /// The experiment file or its stimulus set.
     #[error(transparent)]
     Definition(#[from] DefinitionError),

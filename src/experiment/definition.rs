@@ -159,7 +159,7 @@ impl Default for PracticeSettings {
         PracticeSettings {
             layouts: Vec::new(),
             count: 0,
-            conditions: vec![crate::condition::Condition::Original],
+            conditions: vec![crate::condition::Condition::ORIGINAL],
             feedback: true,
         }
     }

@@ -12,11 +12,12 @@
 //!
 //! - **latin-square** (default): the experiment seed shuffles the layouts
 //!   once into positions `p = 0..L`; subject number `s` sees layout `p` in
-//!   condition `(p + s) mod 5` of [`Condition::ALL`]. Any 5 consecutive subject
-//!   numbers therefore see every layout in every condition exactly once, for
-//!   any L. When L is a multiple of 5 every subject sees each condition L/5
-//!   times; otherwise each condition ⌊L/5⌋ or ⌈L/5⌉ times (and some not at
-//!   all when L < 5).
+//!   condition `(p + s) mod K` of the set's K conditions, in the set's
+//!   order (the thesis's five: [`Condition::THESIS`]). Any K consecutive
+//!   subject numbers therefore see every layout in every condition exactly
+//!   once, for any L. When L is a multiple of K every subject sees each
+//!   condition L/K times; otherwise each condition ⌊L/K⌋ or ⌈L/K⌉ times
+//!   (and some not at all when L < K).
 //! - **random**: as in Su (2005) §5.1.2, each layout's condition is drawn
 //!   uniformly for each subject and session; nothing is balanced.
 //!
@@ -28,7 +29,8 @@
 //! use texsearch::experiment::schedule::{Schedule, SubjectId};
 //! let layouts: Vec<String> = (1..=10).map(|i| format!("L{i}")).collect();
 //! let subject: SubjectId = "7".parse()?;
-//! let schedule = Schedule::build(42, &subject, 1, &layouts, Assignment::LatinSquare)?;
+//! let conditions = texsearch::condition::Condition::THESIS;
+//! let schedule = Schedule::build(42, &subject, 1, &layouts, &conditions, Assignment::LatinSquare)?;
 //! assert_eq!(schedule.trials.len(), 10);
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
@@ -161,6 +163,9 @@ pub enum ScheduleError {
     /// The same layout twice.
     #[error("layout {0:?} is listed twice")]
     LayoutRepeated(String),
+    /// No conditions to assign.
+    #[error("no conditions to assign")]
+    NoConditions,
 }
 
 const SUBJECT_DOMAIN: &[u8] = b"texsearch/schedule/v1";
@@ -168,24 +173,29 @@ const SQUARE_DOMAIN: &[u8] = b"texsearch/latin-square/v1";
 
 impl Schedule {
     /// The schedule of `subject`'s session `session` over `layouts` (in
-    /// experiment order).
+    /// experiment order) and `conditions` (in the set's order).
     pub fn build(
         seed: u64,
         subject: &SubjectId,
         session: u32,
         layouts: &[String],
+        conditions: &[Condition],
         assignment: Assignment,
     ) -> Result<Schedule, ScheduleError> {
         if layouts.is_empty() {
             return Err(ScheduleError::NoLayouts);
         }
+        if conditions.is_empty() {
+            return Err(ScheduleError::NoConditions);
+        }
+        let k = conditions.len() as u64;
         let mut seen = std::collections::BTreeSet::new();
         if let Some(twice) = layouts.iter().find(|l| !seen.insert(l.as_str())) {
             return Err(ScheduleError::LayoutRepeated(twice.clone()));
         }
         let subject_seed = subject_seed(seed, subject, session);
         let mut rng = ChaCha20Rng::from_seed(subject_seed);
-        let conditions: Vec<Condition> = match assignment {
+        let assigned: Vec<Condition> = match assignment {
             Assignment::LatinSquare => {
                 let s = subject
                     .number()
@@ -193,12 +203,12 @@ impl Schedule {
                 let positions = square_positions(seed, layouts.len());
                 positions
                     .iter()
-                    .map(|&p| Condition::ALL[((p as u64 + s % 5) % 5) as usize])
+                    .map(|&p| conditions[((p as u64 + s % k) % k) as usize])
                     .collect()
             }
             Assignment::Random => layouts
                 .iter()
-                .map(|_| Condition::ALL[uniform_below(&mut rng, 5) as usize])
+                .map(|_| conditions[uniform_below(&mut rng, k) as usize])
                 .collect(),
         };
         let mut order: Vec<usize> = (0..layouts.len()).collect();
@@ -209,7 +219,7 @@ impl Schedule {
             .map(|(i, &j)| ScheduledTrial {
                 trial: i + 1,
                 layout: layouts[j].clone(),
-                condition: conditions[j],
+                condition: assigned[j],
             })
             .collect();
         Ok(Schedule {
@@ -219,7 +229,7 @@ impl Schedule {
             assignment,
             rng: RngRecord {
                 algorithm: "ChaCha20 (rand_chacha 0.10, 32-byte seed, stream 0)".into(),
-                derivation: "seed = SHA-256(\"texsearch/schedule/v1\" || experiment seed as u64 LE || subject id UTF-8 || 0x00 || session as u32 LE); conditions (random: one uniform draw in 0..5 per layout in experiment order, by rejection sampling on next_u64) then Fisher-Yates shuffle of the layout order, i from L-1 down to 1, j uniform in 0..=i; latin-square positions: Fisher-Yates of 0..L with seed SHA-256(\"texsearch/latin-square/v1\" || experiment seed as u64 LE), condition index (position + subject number mod 5) mod 5".into(),
+                derivation: format!("seed = SHA-256(\"texsearch/schedule/v1\" || experiment seed as u64 LE || subject id UTF-8 || 0x00 || session as u32 LE); conditions (random: one uniform draw in 0..{k} per layout in experiment order, by rejection sampling on next_u64) then Fisher-Yates shuffle of the layout order, i from L-1 down to 1, j uniform in 0..=i; latin-square positions: Fisher-Yates of 0..L with seed SHA-256(\"texsearch/latin-square/v1\" || experiment seed as u64 LE), condition index (position + subject number mod {k}) mod {k}"),
                 subject_seed_hex: crate::provenance::hex(&subject_seed),
             },
             trials,

@@ -43,6 +43,7 @@ pub fn outcome(draw: &TrialDraw, settings: &TrialSettings) -> (bool, f64) {
 pub fn schedules(
     experiment: &Experiment,
     layouts: &[String],
+    conditions: &[Condition],
     subjects: &[String],
 ) -> Result<Vec<Schedule>, SimError> {
     let d = &experiment.definition;
@@ -50,7 +51,14 @@ pub fn schedules(
         .iter()
         .map(|id| {
             let id: SubjectId = id.parse()?;
-            Ok(Schedule::build(d.seed, &id, 1, layouts, d.assignment)?)
+            Ok(Schedule::build(
+                d.seed,
+                &id,
+                1,
+                layouts,
+                conditions,
+                d.assignment,
+            )?)
         })
         .collect()
 }

@@ -98,7 +98,7 @@ impl FromStr for ObserverKind {
 pub struct ObserverParams {
     /// Which model gives the mean search times.
     pub kind: ObserverKind,
-    /// Thesis model: mean search time per condition, in [`Condition::ALL`] order.
+    /// Thesis model: mean search time per condition, in [`Condition::THESIS`] order.
     pub thesis_means_s: [f64; 5],
     /// Saliency model: mean search time of a target with zero texture contrast.
     pub saliency_base_s: f64,
@@ -135,7 +135,7 @@ impl ObserverParams {
     pub fn new(kind: ObserverKind) -> ObserverParams {
         ObserverParams {
             kind,
-            thesis_means_s: Condition::ALL.map(Condition::su2005_mean_search_time_s),
+            thesis_means_s: [2.34, 2.36, 2.76, 2.28, 2.12],
             saliency_base_s: 2.34,
             saliency_slope_per_log_power: 0.25,
             subject_sd_log: 0.20,
@@ -210,7 +210,16 @@ impl ObserverParams {
                     Self::NAMES.join(", ")
                 ),
             })?;
-            let i = Condition::ALL.iter().position(|k| *k == c).expect("in ALL");
+            let i = Condition::THESIS
+                .iter()
+                .position(|k| *k == c)
+                .ok_or_else(|| SimError::Parameter {
+                    name: name.to_string(),
+                    message: format!(
+                        "not a thesis condition; known parameters: {}",
+                        Self::NAMES.join(", ")
+                    ),
+                })?;
             self.thesis_means_s[i] = positive(value)?;
             return Ok(());
         }
@@ -303,7 +312,7 @@ pub struct SimSubject {
     /// The subject effect on log search time.
     pub effect_log: f64,
     /// The subject × condition effects on log search time, in
-    /// [`Condition::ALL`] order.
+    /// [`Condition::THESIS`] order.
     pub condition_effect_log: [f64; 5],
     stream: Stream,
 }
@@ -331,7 +340,7 @@ impl Observer {
             .collect();
         let mut mean_s = HashMap::new();
         for layout in layouts {
-            for (i, c) in Condition::ALL.into_iter().enumerate() {
+            for (i, c) in Condition::THESIS.into_iter().enumerate() {
                 let m = match params.kind {
                     ObserverKind::Thesis => params.thesis_means_s[i],
                     ObserverKind::Saliency => {
@@ -412,7 +421,7 @@ impl Observer {
             + p.layout_sd_log.powi(2)
             + p.trial_sd_log.powi(2))
             / 2.0;
-        let w = subject.condition_effect_log[Condition::ALL
+        let w = subject.condition_effect_log[Condition::THESIS
             .iter()
             .position(|c| *c == condition)
             .expect("one of ALL")];
@@ -451,6 +460,7 @@ mod tests {
             layouts: vec![],
             images: vec![],
             layouts_file: None,
+            conditions: None,
         }
     }
 
@@ -516,7 +526,7 @@ mod tests {
         let obs = Observer::new(p, &["L01".into()], &manifest(), 3, 0).unwrap();
         let mut s = obs.subject("01");
         let rts: Vec<f64> = (0..20_000)
-            .map(|_| obs.trial(&mut s, "L01", Condition::Original).search_time_s)
+            .map(|_| obs.trial(&mut s, "L01", Condition::ORIGINAL).search_time_s)
             .collect();
         let n = rts.len() as f64;
         let mean = rts.iter().sum::<f64>() / n;

@@ -261,7 +261,8 @@ pub fn power(
         0,
     )?;
     let max = *options.sizes.iter().max().expect("non-empty");
-    let all = schedules(experiment, &stimuli.layouts, &subject_ids(max))?;
+    let conditions = stimuli.manifest.condition_set().conditions();
+    let all = schedules(experiment, &stimuli.layouts, &conditions, &subject_ids(max))?;
     let settings = &experiment.definition.trial;
     let null = null_params(&options.params);
     let tasks: Vec<(usize, usize)> = (0..options.sizes.len())

@@ -26,7 +26,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use rayon::prelude::*;
 
 use crate::atomic::{self, AtomicError, StagedDir};
-use crate::condition::{Condition, RegionScales};
+use crate::condition::{Condition, ConditionSet, Method, RegionScales};
 use crate::imageio::{encode_gray_png, ReadLimits};
 use crate::provenance::{sha256_hex, software_version};
 use crate::texture::{
@@ -111,6 +111,8 @@ pub struct GenerateOptions {
     /// as `saliency/{image}` and record the target's mean and peak
     /// saliency and its rank among the layout's regions in the manifest.
     pub saliency: bool,
+    /// The set's conditions (the thesis's five by default).
+    pub conditions: ConditionSet,
 }
 
 impl GenerateOptions {
@@ -126,6 +128,7 @@ impl GenerateOptions {
             read_limits: ReadLimits::default(),
             max_clipped_fraction: None,
             saliency: false,
+            conditions: ConditionSet::thesis(),
         }
     }
 }
@@ -377,8 +380,9 @@ pub fn generate(
         height_px: height as u32,
         seed,
         layouts: Vec::with_capacity(results.len()),
-        images: Vec::with_capacity(results.len() * Condition::ALL.len()),
+        images: Vec::with_capacity(results.len() * options.conditions.len()),
         layouts_file,
+        conditions: options.conditions.records(),
     };
     for (layout, images) in results {
         manifest.layouts.push(layout);
@@ -478,23 +482,29 @@ fn generate_layout(
         ClippedPixels,
         Option<ImageSaliency>,
     );
-    let made: Vec<Made> = Condition::ALL
-        .into_par_iter()
-        .map(|condition| {
-            let output = if condition == Condition::Original {
-                image.clone()
-            } else {
-                let ks = ks_map(
-                    w,
-                    h,
-                    &target_mask,
-                    &distractor_masks,
-                    condition.region_scales(),
-                );
-                let synthesized = analysis
-                    .synthesize(&frame.input(&ks))
-                    .map_err(texture_err)?;
-                frame.composite(image, synthesized)
+    let made: Vec<Made> = options
+        .conditions
+        .specs()
+        .par_iter()
+        .map(|spec| {
+            let condition = spec.condition;
+            let output = match spec.method {
+                Method::Original => image.clone(),
+                Method::Texture(scales) => {
+                    let ks = ks_map(w, h, &target_mask, &distractor_masks, scales);
+                    let synthesized = analysis
+                        .synthesize(&frame.input(&ks))
+                        .map_err(texture_err)?;
+                    frame.composite(image, synthesized)
+                }
+                Method::GaussianBlur { .. } | Method::UnsharpMask { .. } => {
+                    return Err(GenerateError::Flat {
+                        layout: layout.id.clone(),
+                        message: format!(
+                            "condition {condition}: traditional filters are not built yet"
+                        ),
+                    })
+                }
             };
             let quantized = quantize_u8(&output);
             let clipped = parts.count(&output, quantized.clipped);
@@ -524,9 +534,11 @@ fn generate_layout(
         })
         .collect();
     if !options.allow_flat {
-        check_not_flat(&pixels, &contrast).map_err(|message| GenerateError::Flat {
-            layout: layout.id.clone(),
-            message,
+        check_not_flat(&pixels, &contrast, &options.conditions).map_err(|message| {
+            GenerateError::Flat {
+                layout: layout.id.clone(),
+                message,
+            }
         })?;
     }
     if let Some(limit) = options.max_clipped_fraction {
@@ -575,7 +587,15 @@ fn generate_layout(
         .collect();
     let mut files = encoded;
     let views: Vec<(Condition, &[u8])> = pixels.iter().map(|(c, p)| (*c, p.as_slice())).collect();
-    let (sw, sh, sheet) = contact_sheet(&views, w, h, &layout.target.region, &distractor_regions);
+    let order = options.conditions.display_order();
+    let (sw, sh, sheet) = contact_sheet(
+        &views,
+        &order,
+        w,
+        h,
+        &layout.target.region,
+        &distractor_regions,
+    );
     let sheet_file = contact_sheet_file_name(&layout.id);
     let sheet_bytes = encode_gray_png(sw, sh, &sheet).map_err(|m| write_err(&sheet_file, m))?;
     let sheet_entry = FileEntry {
@@ -717,39 +737,59 @@ fn nine_decimals(v: f64) -> f64 {
 }
 
 /// Why a layout's conditions would make a useless experiment, if they
-/// would: a modified condition whose 8-bit image is the Original's, or a
-/// target contrast that does not rise strictly along
-/// [`Condition::EMPHASIS_ORDER`].
+/// would: a modified condition whose 8-bit image is the photograph's
+/// (the set's `original` condition), or, over the thesis's conditions the
+/// set has (two or more), a target contrast that does not rise strictly
+/// along [`Condition::THESIS_EMPHASIS_ORDER`].
 fn check_not_flat(
     pixels: &[(Condition, Vec<u8>)],
     contrast: &BTreeMap<Condition, f64>,
+    conditions: &ConditionSet,
 ) -> Result<(), String> {
+    let original_condition = conditions
+        .specs()
+        .iter()
+        .find(|s| s.method == Method::Original)
+        .map(|s| s.condition);
     let original = pixels
         .iter()
-        .find(|(c, _)| *c == Condition::Original)
+        .find(|(c, _)| Some(*c) == original_condition)
         .map(|(_, p)| p.as_slice());
     for (condition, p) in pixels {
-        if *condition != Condition::Original && Some(p.as_slice()) == original {
+        if Some(*condition) != original_condition && Some(p.as_slice()) == original {
             return Err(format!(
                 "the {condition} image is identical to the Original (the pipeline changed nothing)"
             ));
         }
     }
-    let values: Vec<f64> = Condition::EMPHASIS_ORDER
+    let thesis: Vec<Condition> = Condition::THESIS_EMPHASIS_ORDER
+        .into_iter()
+        .filter(|&c| {
+            conditions
+                .get(c)
+                .is_some_and(|s| Some(s.method) == thesis_method(c))
+        })
+        .collect();
+    if thesis.len() < 2 {
+        return Ok(());
+    }
+    let values: Vec<f64> = thesis
         .iter()
         .map(|c| contrast.get(c).copied().unwrap_or(f64::NAN))
         .collect();
     if !values.windows(2).all(|pair| pair[1] > pair[0]) {
-        let listed: Vec<String> = Condition::EMPHASIS_ORDER
+        let listed: Vec<String> = thesis
             .iter()
             .zip(&values)
             .map(|(c, v)| format!("{c} {v:.3}"))
             .collect();
         return Err(format!(
-            "the target's texture contrast does not rise strictly from Blurrier to Sharper: {}; \
+            "the target's texture contrast does not rise strictly from {} to {}: {}; \
              to make it rise, try a larger target region (the contrast compares the target with \
              a ring around it), or other clamp, sigma_low_px or sigma_high_px values for this \
              layout (its pipeline = {{ ... }} in the layouts file)",
+            thesis[0],
+            thesis[thesis.len() - 1],
             listed.join(", ")
         ));
     }
@@ -792,11 +832,21 @@ pub fn target_preview(
     (pw, ph, out)
 }
 
+/// The thesis's method for one of its conditions (`None` for others).
+fn thesis_method(c: Condition) -> Option<Method> {
+    let scales = c.thesis_region_scales()?;
+    Some(if c == Condition::ORIGINAL {
+        Method::Original
+    } else {
+        Method::Texture(scales)
+    })
+}
+
 /// Narrowest layout column of [`contrast_table`], characters.
 const ID_COLUMN: usize = 12;
 
 /// The table `texsearch generate` prints: per layout, the target's texture
-/// contrast in each condition, in [`Condition::EMPHASIS_ORDER`]; then the
+/// contrast in each condition, in the set's display order ([`ConditionSet::display_order`]); then the
 /// share of the target's pixels clipped in each condition, with the most
 /// clipped share of the distractors and of the whole image. Columns stay
 /// aligned whatever the length of the layout ids.
@@ -809,15 +859,16 @@ pub fn contrast_table(manifest: &Manifest) -> String {
         .map(|l| l.id.chars().count())
         .max()
         .map_or(ID_COLUMN, |longest| (longest + 2).max(ID_COLUMN));
+    let order = manifest.condition_set().display_order();
     let mut out = String::from("target texture contrast (nepers, target minus ring):\n");
     let _ = write!(out, "{:<id_width$}", "layout");
-    for c in Condition::EMPHASIS_ORDER {
+    for &c in &order {
         let _ = write!(out, "{:>10}", c.name());
     }
     out.push('\n');
     for layout in &manifest.layouts {
         let _ = write!(out, "{:<id_width$}", layout.id);
-        for c in Condition::EMPHASIS_ORDER {
+        for &c in &order {
             let v = layout.texture_contrast.get(&c);
             let _ = write!(
                 out,
@@ -829,7 +880,7 @@ pub fn contrast_table(manifest: &Manifest) -> String {
     }
     out.push_str("\nclipped pixels (% of the target's pixels; distractors and image: the most over conditions):\n");
     let _ = write!(out, "{:<id_width$}", "layout");
-    for c in Condition::EMPHASIS_ORDER {
+    for &c in &order {
         let _ = write!(out, "{:>10}", c.name());
     }
     let _ = writeln!(out, "{:>13}{:>8}", "distractors", "image");
@@ -853,7 +904,7 @@ pub fn contrast_table(manifest: &Manifest) -> String {
                 .reduce(f64::max)
         };
         let _ = write!(out, "{:<id_width$}", layout.id);
-        for c in Condition::EMPHASIS_ORDER {
+        for &c in &order {
             let _ = write!(
                 out,
                 "{:>10}",
@@ -872,7 +923,7 @@ pub fn contrast_table(manifest: &Manifest) -> String {
 
 /// The table `texsearch generate --saliency` prints after the others: per
 /// layout, the target's rank by mean saliency among its annotated regions
-/// in each condition ([`Condition::EMPHASIS_ORDER`]) and how many regions
+/// in each condition (the set's display order) and how many regions
 /// it has; `None` when the set has no saliency.
 #[must_use]
 pub fn saliency_table(manifest: &Manifest) -> Option<String> {
@@ -889,17 +940,18 @@ pub fn saliency_table(manifest: &Manifest) -> Option<String> {
         .iter()
         .map(|l| l.id.chars().count() + 2)
         .fold(ID_COLUMN, usize::max);
+    let order = manifest.condition_set().display_order();
     let mut out = String::from(
         "\ntarget saliency rank (by mean, 1 = most salient of the layout's regions):\n",
     );
     let _ = write!(out, "{:<id_width$}", "layout");
-    for c in Condition::EMPHASIS_ORDER {
+    for &c in &order {
         let _ = write!(out, "{:>10}", c.name());
     }
     let _ = writeln!(out, "{:>9}", "regions");
     for layout in &manifest.layouts {
         let _ = write!(out, "{:<id_width$}", layout.id);
-        for c in Condition::EMPHASIS_ORDER {
+        for &c in &order {
             let rank = manifest
                 .image(&layout.id, c)
                 .and_then(|i| i.target_saliency_rank);
@@ -1053,7 +1105,7 @@ impl ClippingParts {
 /// The condition whose target is clipped most, and that fraction.
 fn most_clipped_target(clipped: &BTreeMap<Condition, ClippedPixels>) -> (Condition, f64) {
     clipped.iter().map(|(&c, k)| (c, k.target.fraction)).fold(
-        (Condition::Original, 0.0),
+        (Condition::ORIGINAL, 0.0),
         |best, next| {
             if next.1 > best.1 {
                 next
@@ -1113,31 +1165,34 @@ mod tests {
     #[test]
     fn flat_layouts_are_named_with_their_numbers() {
         let px = |v: u8| vec![v; 4];
-        let rising: BTreeMap<Condition, f64> = Condition::EMPHASIS_ORDER
+        let rising: BTreeMap<Condition, f64> = Condition::THESIS_EMPHASIS_ORDER
             .iter()
             .enumerate()
             .map(|(i, &c)| (c, i as f64 * 0.1))
             .collect();
-        let distinct: Vec<(Condition, Vec<u8>)> = Condition::ALL
+        let distinct: Vec<(Condition, Vec<u8>)> = Condition::THESIS
             .iter()
             .enumerate()
             .map(|(i, &c)| (c, px(i as u8)))
             .collect();
-        assert_eq!(check_not_flat(&distinct, &rising), Ok(()));
+        assert_eq!(
+            check_not_flat(&distinct, &rising, &ConditionSet::thesis()),
+            Ok(())
+        );
         let mut same = distinct.clone();
         same[1].1 = px(0); // Blurry = Original
-        let err = check_not_flat(&same, &rising).unwrap_err();
+        let err = check_not_flat(&same, &rising, &ConditionSet::thesis()).unwrap_err();
         assert!(err.contains("Blurry") && err.contains("identical"), "{err}");
         let mut dip = rising.clone();
-        dip.insert(Condition::Sharp, -0.5);
-        let err = check_not_flat(&distinct, &dip).unwrap_err();
+        dip.insert(Condition::SHARP, -0.5);
+        let err = check_not_flat(&distinct, &dip, &ConditionSet::thesis()).unwrap_err();
         assert!(
             err.contains("Sharp -0.500") && err.contains("Original 0.200"),
             "{err}"
         );
         let mut tie = rising;
-        tie.insert(Condition::Blurry, 0.0);
-        assert!(check_not_flat(&distinct, &tie).is_err());
+        tie.insert(Condition::BLURRY, 0.0);
+        assert!(check_not_flat(&distinct, &tie, &ConditionSet::thesis()).is_err());
     }
 
     #[test]
@@ -1145,8 +1200,8 @@ mod tests {
         let (w, h) = (64, 32);
         let target = rasterize_polygon(&rectangle_polygon(4.0, 4.0, 10.0, 10.0), w, h);
         let d = rasterize_polygon(&rectangle_polygon(40.0, 4.0, 10.0, 10.0), w, h);
-        for c in Condition::ALL {
-            let s = c.region_scales();
+        for c in Condition::THESIS {
+            let s = c.thesis_region_scales().unwrap();
             let ks = ks_map(w, h, &target, std::slice::from_ref(&d), s);
             assert_eq!(ks.get(8, 8), s.target, "{c}");
             assert_eq!(ks.get(44, 8), s.distractors, "{c}");

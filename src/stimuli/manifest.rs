@@ -19,7 +19,8 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::condition::Condition;
+use crate::condition::spec::ConditionsRecord;
+use crate::condition::{Condition, ConditionSet};
 
 /// File name of the manifest inside a stimulus-set folder.
 pub const MANIFEST_FILE: &str = "manifest.json";
@@ -44,6 +45,10 @@ pub struct Manifest {
     /// scenes and in sets written before it was recorded).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub layouts_file: Option<SourceFile>,
+    /// The set's conditions, when they are not the thesis's five
+    /// ([`ConditionSet::records`]); read with [`Manifest::condition_set`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub conditions: Option<ConditionsRecord>,
 }
 
 /// An input file of the set, traced by its content.
@@ -304,12 +309,23 @@ impl Manifest {
             .find(|i| i.layout == layout && i.condition == condition)
     }
 
+    /// The set's conditions: the thesis's five unless the manifest names
+    /// others. Checked when the manifest is read, so this cannot fail for
+    /// a manifest from [`Manifest::read`] or [`Manifest::parse`].
+    #[must_use]
+    pub fn condition_set(&self) -> ConditionSet {
+        ConditionSet::from_records(self.conditions.as_ref())
+            .unwrap_or_else(|_| ConditionSet::thesis())
+    }
+
     /// The layout ids in the order the manifest lists them.
     pub fn layout_ids(&self) -> impl Iterator<Item = &str> {
         self.layouts.iter().map(|l| l.id.as_str())
     }
 
     fn check(&self) -> Result<(), String> {
+        let set = ConditionSet::from_records(self.conditions.as_ref())
+            .map_err(|m| format!("conditions: {m}"))?;
         let mut seen = std::collections::BTreeSet::new();
         for layout in &self.layouts {
             if !seen.insert(layout.id.as_str()) {
@@ -330,6 +346,18 @@ impl Manifest {
             check_file_name(&image.file)?;
             if let Some(map) = &image.saliency_map {
                 check_saliency_map_name(&map.file)?;
+            }
+            if set.get(image.condition).is_none() {
+                return Err(format!(
+                    "image {:?} is of condition {}, which the set's conditions ({}) do not include",
+                    image.file,
+                    image.condition,
+                    set.conditions()
+                        .iter()
+                        .map(|c| c.name())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ));
             }
             if !pairs.insert((image.layout.as_str(), image.condition)) {
                 return Err(format!(
@@ -465,6 +493,7 @@ pub(crate) fn empty_manifest() -> Manifest {
         layouts: vec![],
         images: vec![],
         layouts_file: None,
+        conditions: None,
     }
 }
 
@@ -502,7 +531,7 @@ mod tests {
         let manifest = Manifest {
             images: vec![ImageEntry {
                 layout: "ghost".into(),
-                condition: Condition::Original,
+                condition: Condition::ORIGINAL,
                 file: "ghost_Original.png".into(),
                 sha256: String::new(),
                 target: square(),

@@ -161,7 +161,7 @@ impl StimulusSet {
             )));
         }
         for layout in &layouts {
-            for condition in Condition::ALL {
+            for condition in Condition::THESIS {
                 if manifest.image(layout, condition).is_none() {
                     return Err(incomplete(format!(
                         "stimulus set {} has no image of layout {layout:?} in condition {condition}",

@@ -3,7 +3,7 @@
 //! distractors in dashes, so a person can check a set at a glance.
 //!
 //! The panels run from the most de-emphasised target to the most
-//! emphasised, [`Condition::EMPHASIS_ORDER`]: Blurrier, Blurry, Original,
+//! emphasised, [`Condition::THESIS_EMPHASIS_ORDER`]: Blurrier, Blurry, Original,
 //! Sharp, Sharper.
 
 use crate::condition::Condition;
@@ -19,25 +19,27 @@ const PAPER: u8 = 32;
 /// A grey image: `(width, height, row-major pixels)`.
 pub type Sheet = (usize, usize, Vec<u8>);
 
-/// Draws the contact sheet of one layout. `images` gives each condition's
-/// 8-bit pixels, all `width × height`; regions are in those pixels.
+/// Draws the contact sheet of one layout, a panel per condition in
+/// `order`. `images` gives each condition's 8-bit pixels, all `width ×
+/// height`; regions are in those pixels.
 ///
 /// # Panics
-/// If a condition of [`Condition::EMPHASIS_ORDER`] is missing from `images` or an image
-/// has the wrong size.
+/// If a condition of `order` is missing from `images` or an image has the
+/// wrong size.
 #[must_use]
 pub fn contact_sheet(
     images: &[(Condition, &[u8])],
+    order: &[Condition],
     width: usize,
     height: usize,
     target: &Region,
     distractors: &[Region],
 ) -> Sheet {
     let (pw, ph) = (width / 2, height / 2);
-    let sheet_w = GAP_PX + Condition::EMPHASIS_ORDER.len() * (pw + GAP_PX);
+    let sheet_w = GAP_PX + order.len() * (pw + GAP_PX);
     let sheet_h = LABEL_PX + ph + GAP_PX;
     let mut out = vec![PAPER; sheet_w * sheet_h];
-    for (k, condition) in Condition::EMPHASIS_ORDER.iter().enumerate() {
+    for (k, condition) in order.iter().enumerate() {
         let pixels = images
             .iter()
             .find(|(c, _)| c == condition)
@@ -178,7 +180,7 @@ mod tests {
     #[test]
     fn a_sheet_shows_every_condition_with_the_target_outlined() {
         let (w, h) = (64, 48);
-        let planes: Vec<(Condition, Vec<u8>)> = Condition::ALL
+        let planes: Vec<(Condition, Vec<u8>)> = Condition::THESIS
             .iter()
             .enumerate()
             .map(|(k, &c)| (c, vec![40 + 30 * k as u8; w * h]))
@@ -187,14 +189,21 @@ mod tests {
             planes.iter().map(|(c, p)| (*c, p.as_slice())).collect();
         let target =
             Region::from_polygon(vec![[20.0, 20.0], [40.0, 20.0], [40.0, 36.0], [20.0, 36.0]]);
-        let (sw, sh, px) = contact_sheet(&images, w, h, &target, &[]);
+        let (sw, sh, px) = contact_sheet(
+            &images,
+            &Condition::THESIS_EMPHASIS_ORDER,
+            w,
+            h,
+            &target,
+            &[],
+        );
         assert_eq!(
             (sw, sh),
             (GAP_PX + 5 * (32 + GAP_PX), LABEL_PX + 24 + GAP_PX)
         );
         // Each panel shows its condition's grey, in sheet order.
-        for (k, c) in Condition::EMPHASIS_ORDER.iter().enumerate() {
-            let grey = 40 + 30 * Condition::ALL.iter().position(|x| x == c).unwrap() as u8;
+        for (k, c) in Condition::THESIS_EMPHASIS_ORDER.iter().enumerate() {
+            let grey = 40 + 30 * Condition::THESIS.iter().position(|x| x == c).unwrap() as u8;
             let (x, y) = (GAP_PX + k * (32 + GAP_PX) + 2, LABEL_PX + 2);
             assert_eq!(px[y * sw + x], grey, "{c}");
             // The target's top edge (y = 10 at half size) is white.

@@ -237,7 +237,7 @@ mod tests {
         let manifest = Manifest {
             images: vec![ImageEntry {
                 layout: "L1".into(),
-                condition: crate::condition::Condition::Original,
+                condition: crate::condition::Condition::ORIGINAL,
                 file: file.into(),
                 sha256: crate::provenance::sha256_hex(recorded),
                 target: Region::from_polygon(vec![[1.0, 1.0], [5.0, 1.0], [5.0, 5.0]]),

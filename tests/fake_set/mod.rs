@@ -24,7 +24,7 @@ pub struct FakeSet {
     /// The target of layout `i` (0-based), in stimulus pixels.
     pub target: fn(usize) -> Region,
     /// The grey level of layout `i`, condition `k` (index in
-    /// [`Condition::ALL`]) at `(x, y)`.
+    /// [`Condition::THESIS`]) at `(x, y)`.
     pub grey: fn(usize, usize, u32, u32) -> u8,
     /// Target previews with this margin, pixels; `None`: no previews.
     pub preview_margin_px: Option<u32>,
@@ -42,6 +42,7 @@ impl FakeSet {
             layouts: vec![],
             images: vec![],
             layouts_file: None,
+            conditions: None,
         };
         for i in 0..layouts {
             let id = format!("L{:02}", i + 1);
@@ -67,7 +68,7 @@ impl FakeSet {
                 practice: false,
                 contact_sheet: None,
             });
-            for (k, condition) in Condition::ALL.into_iter().enumerate() {
+            for (k, condition) in Condition::THESIS.into_iter().enumerate() {
                 let file = format!("{id}_{condition}.png");
                 self.image(i, k).save(dir.join(&file)).unwrap();
                 manifest.images.push(ImageEntry {
@@ -102,9 +103,9 @@ impl FakeSet {
     /// Writes layout `i`'s `{id}_target.png`: its target's box plus
     /// `margin_px` cut out of the Original, grey 128 outside the box.
     fn write_preview(&self, dir: &Path, id: &str, i: usize, margin_px: u32) -> FileEntry {
-        let original = Condition::ALL
+        let original = Condition::THESIS
             .iter()
-            .position(|&c| c == Condition::Original)
+            .position(|&c| c == Condition::ORIGINAL)
             .unwrap();
         let b = (self.target)(i).bbox;
         let (x0, y0) = (b.x0 as u32 - margin_px, b.y0 as u32 - margin_px);

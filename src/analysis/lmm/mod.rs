@@ -12,11 +12,11 @@
 //! - the likelihood-ratio test against the model without condition (two ML
 //!   fits, R's `anova(m0, m1)`);
 //! - estimated marginal means, Holm-corrected pairwise contrasts and the
-//!   planned linear trend over [`Condition::EMPHASIS_ORDER`], each with
+//!   planned linear trend over [`Condition::THESIS_EMPHASIS_ORDER`], each with
 //!   Satterthwaite df (emmeans with `lmer.df = "satterthwaite"`).
 //!
 //! Condition is coded with sum-to-zero contrasts (R's `contr.sum`) over the
-//! levels present, in [`Condition::ALL`] order; the coefficients are named
+//! levels present, in [`Condition::THESIS`] order; the coefficients are named
 //! `condition1` … as R names them. The condition F test uses lmerTest's
 //! hypothesis basis for a model with one fixed term: the condition rows of
 //! the unit upper-triangular factor of XᵀX (its "type I" contrasts, which
@@ -641,7 +641,7 @@ pub struct RSquared {
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Trend {
     /// The weight of each condition present, in
-    /// [`Condition::EMPHASIS_ORDER`] (see [`trend_weights`]).
+    /// [`Condition::THESIS_EMPHASIS_ORDER`] (see [`trend_weights`]).
     pub weights: Vec<TrendWeight>,
     /// Σ w_c · emmean_c.
     pub estimate: f64,
@@ -1248,14 +1248,14 @@ impl LmmReport {
 }
 
 /// Linear-trend weights per condition level: centred ranks along
-/// [`Condition::EMPHASIS_ORDER`] among the conditions present (−2 … 2 for
+/// [`Condition::THESIS_EMPHASIS_ORDER`] among the conditions present (−2 … 2 for
 /// all five, emmeans' `poly` linear contrast).
 #[must_use]
 pub fn trend_weights(conditions: &[Condition]) -> Vec<f64> {
     let ranks: Vec<f64> = conditions
         .iter()
         .map(|c| {
-            Condition::EMPHASIS_ORDER
+            Condition::THESIS_EMPHASIS_ORDER
                 .iter()
                 .filter(|o| conditions.contains(o))
                 .position(|o| o == c)
@@ -1272,7 +1272,10 @@ mod tests {
 
     #[test]
     fn trend_weights_follow_the_emphasis_order() {
-        assert_eq!(trend_weights(&Condition::ALL), [0.0, -1.0, -2.0, 1.0, 2.0]);
+        assert_eq!(
+            trend_weights(&Condition::THESIS),
+            [0.0, -1.0, -2.0, 1.0, 2.0]
+        );
     }
 
     #[test]

@@ -734,7 +734,15 @@ fn plan(
     session: u32,
 ) -> Result<(Schedule, Vec<PlannedTrial>, Vec<ScheduleEntry>), SessionError> {
     let d = &experiment.definition;
-    let schedule = Schedule::build(d.seed, subject, session, &stimuli.layouts, d.assignment)?;
+    let conditions = stimuli.manifest.condition_set().conditions();
+    let schedule = Schedule::build(
+        d.seed,
+        subject,
+        session,
+        &stimuli.layouts,
+        &conditions,
+        d.assignment,
+    )?;
     let practice_layouts = experiment
         .split_layouts(&stimuli.manifest)
         .map_err(|e| SessionError::Practice(e.to_string()))?
