@@ -288,7 +288,7 @@ fn one_value_per_condition(
             None => seen.push((c, v)),
         }
     }
-    seen.sort_by_key(|&(c, _)| Condition::THESIS.iter().position(|&d| d == c));
+    seen.sort_by_key(|&(c, _)| c);
     Some(
         seen.iter()
             .map(|(c, v)| format!("{c} {v}"))

@@ -10,10 +10,12 @@
 //! stimulus screen's positions are drawn.
 //!
 //! - **Scan paths**, `scanpath-<layout>.png`: every analysed trial's cursor
-//!   path on that layout over the layout's *Original* image (the same
-//!   background for every condition, so the paths of different conditions
-//!   are drawn on one picture; the target sits in the same place in all
-//!   five), one colour per condition, an open circle at the path's start
+//!   path on that layout over the layout's *Original* image (or, for a set
+//!   without that name, its first condition made by the `original`
+//!   method, else its first condition: the same background for every
+//!   condition, so the paths of different conditions are drawn on one
+//!   picture; the target sits in the same place in all of them), one
+//!   colour per condition, an open circle at the path's start
 //!   and a filled one at its end, where the click was. The image is the
 //!   one the sessions' stimulus-set manifest lists, checked against the
 //!   sidecar's manifest SHA-256 and the manifest's image SHA-256
@@ -40,16 +42,18 @@ use std::path::{Path, PathBuf};
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
-use super::figures::{condition_colour, CursorTrial};
+use super::figures::CursorTrial;
 use super::layout_figures::{find_stimulus_set, FoundSet, RecordedSet};
+use super::order::ConditionOrder;
 use super::plot::{plot_error, register_font, FONT};
 use super::{Analysis, AnalysisError};
-use crate::condition::Condition;
+use crate::condition::{Condition, Method};
 use crate::experiment::flow::CursorScreen;
 use crate::experiment::session::format::{
     read_cursor_rows, CursorFormatError, SessionFile, SessionFileName,
 };
 use crate::experiment::session::SessionPaths;
+use crate::stimuli::manifest::Manifest;
 use crate::texture::Plane;
 
 /// The most points drawn per path; longer paths are decimated.
@@ -333,9 +337,9 @@ pub(crate) fn file_stem(id: &str) -> String {
         .collect()
 }
 
-/// A grey image as an RGB canvas with a white strip of [`STRIP_PX`] below.
-fn canvas(gray: &[u8], width: u32, height: u32) -> Vec<u8> {
-    let mut rgb = vec![255u8; (width * (height + STRIP_PX) * 3) as usize];
+/// A grey image as an RGB canvas with a white strip of `strip_px` below.
+fn canvas(gray: &[u8], width: u32, height: u32, strip_px: u32) -> Vec<u8> {
+    let mut rgb = vec![255u8; (width * (height + strip_px) * 3) as usize];
     for (k, &g) in gray.iter().enumerate() {
         rgb[3 * k..3 * k + 3].fill(g);
     }
@@ -376,11 +380,14 @@ pub fn scanpath_png(
     width: u32,
     height: u32,
     paths: &[DrawnPath],
+    order: &ConditionOrder,
     caption: &str,
 ) -> Result<Vec<u8>, AnalysisError> {
     register_font();
-    let mut rgb = canvas(background, width, height);
-    let total_h = height + STRIP_PX;
+    let key = ColourKey::new(order, width);
+    let strip_px = STRIP_PX + KEY_ROW_PX * (key.rows - 1);
+    let mut rgb = canvas(background, width, height, strip_px);
+    let total_h = height + strip_px;
     {
         let root = BitMapBackend::with_buffer(&mut rgb, (width, total_h)).into_drawing_area();
         let clamp = |(x, y): (f64, f64)| {
@@ -390,7 +397,7 @@ pub fn scanpath_png(
             )
         };
         for p in paths {
-            let colour = condition_colour(p.condition);
+            let colour = order.colour(p.condition);
             let pts: Vec<(i32, i32)> = p.points.iter().copied().map(clamp).collect();
             root.draw(&PathElement::new(pts.clone(), colour.stroke_width(2)))
                 .map_err(plot_error)?;
@@ -401,10 +408,51 @@ pub fn scanpath_png(
                     .map_err(plot_error)?;
             }
         }
-        draw_strip(&root, height, caption, true)?;
+        draw_strip(&root, height, caption, Some(&key))?;
         root.present().map_err(plot_error)?;
     }
     encode_png(&rgb, width, total_h)
+}
+
+/// The colour key of a scan-path figure: the conditions in the figures'
+/// order with their colours, [`KEY_ENTRY_PX`] (or more for a long name)
+/// apart, on as many rows as a figure `width` pixels wide needs.
+struct ColourKey {
+    /// Each entry: condition, colour, position in the strip (x, row).
+    entries: Vec<(Condition, RGBColor, i32, u32)>,
+    /// Rows used (at least one).
+    rows: u32,
+}
+
+/// The width of a key entry, pixels (a long name takes more).
+const KEY_ENTRY_PX: i32 = 130;
+/// The height of each key row after the first, pixels.
+const KEY_ROW_PX: u32 = 24;
+
+impl ColourKey {
+    fn new(order: &ConditionOrder, width: u32) -> ColourKey {
+        let right = i32::try_from(width).unwrap_or(i32::MAX);
+        let (mut x, mut row) = (8, 0);
+        let mut entries = Vec::new();
+        let conditions = order.figure_order();
+        // The thesis's five always stay on one row, as they always were.
+        let wrap = conditions.len() > 5;
+        for c in conditions {
+            // 28 px of line and gap, about 9 px per character of the name.
+            let drawn = 28 + 9 * c.name().len() as i32;
+            let w = KEY_ENTRY_PX.max(drawn + 12);
+            if wrap && x > 8 && x + drawn > right {
+                x = 8;
+                row += 1;
+            }
+            entries.push((c, order.colour(c), x, row));
+            x += w;
+        }
+        ColourKey {
+            entries,
+            rows: row + 1,
+        }
+    }
 }
 
 /// The caption strip below a figure of `height` pixels: the caption, and
@@ -413,7 +461,7 @@ fn draw_strip<DB: DrawingBackend>(
     root: &DrawingArea<DB, plotters::coord::Shift>,
     height: u32,
     caption: &str,
-    key: bool,
+    key: Option<&ColourKey>,
 ) -> Result<(), AnalysisError> {
     let y = height as i32 + 6;
     let style = TextStyle::from((FONT, 16).into_font())
@@ -421,19 +469,15 @@ fn draw_strip<DB: DrawingBackend>(
         .pos(Pos::new(HPos::Left, VPos::Top));
     root.draw(&Text::new(caption.to_string(), (8, y), style.clone()))
         .map_err(plot_error)?;
-    if key {
-        let mut x = 8;
-        for c in Condition::THESIS_EMPHASIS_ORDER.iter().rev() {
-            let colour = condition_colour(*c);
-            root.draw(&PathElement::new(
-                vec![(x, y + 33), (x + 22, y + 33)],
-                colour.stroke_width(4),
-            ))
+    for &(c, colour, x, row) in key.map_or(&[][..], |k| &k.entries[..]) {
+        let y = y + (KEY_ROW_PX * row) as i32;
+        root.draw(&PathElement::new(
+            vec![(x, y + 33), (x + 22, y + 33)],
+            colour.stroke_width(4),
+        ))
+        .map_err(plot_error)?;
+        root.draw(&Text::new(c.name(), (x + 28, y + 25), style.clone()))
             .map_err(plot_error)?;
-            root.draw(&Text::new(c.name(), (x + 28, y + 25), style.clone()))
-                .map_err(plot_error)?;
-            x += 130;
-        }
     }
     Ok(())
 }
@@ -459,7 +503,7 @@ pub fn heatmap_png(map: &Plane, cell_px: usize, caption: &str) -> Result<Vec<u8>
     }
     {
         let root = BitMapBackend::with_buffer(&mut rgb, (w, h + STRIP_PX)).into_drawing_area();
-        draw_strip(&root, h, caption, false)?;
+        draw_strip(&root, h, caption, None)?;
         root.present().map_err(plot_error)?;
     }
     encode_png(&rgb, w, h + STRIP_PX)
@@ -578,16 +622,18 @@ pub fn render(a: &Analysis) -> Result<CursorFigures, AnalysisError> {
     let recorded: Vec<RecordedSet> = sidecars.into_iter().map(|s| s.stimulus_set).collect();
     let options = &a.options.layout_figures;
     let set = find_stimulus_set(&recorded, options.stimuli_dir.as_deref())?;
-    scanpaths(&trials, &set, size, &mut out)?;
+    let order = &a.figures.order;
+    scanpaths(&trials, &set, size, order, &mut out)?;
     super::layout_figures::render(
         &trials,
         &set,
         size,
+        order,
         options,
         &mut out.files,
         &mut out.markdown,
     )?;
-    heatmaps(&trials, size, &mut out)?;
+    heatmaps(&trials, size, order, &mut out)?;
     Ok(out)
 }
 
@@ -616,10 +662,26 @@ pub(crate) fn read_sidecar<T: serde::de::DeserializeOwned>(path: &Path) -> Resul
     serde_json::from_slice(&bytes).map_err(|e| e.to_string())
 }
 
+/// The condition whose image the scan paths are drawn over: Original, or
+/// for a set without it the first made by the `original` method, else
+/// the set's first.
+fn background_condition(manifest: &Manifest) -> Condition {
+    let set = manifest.condition_set();
+    if set.get(Condition::ORIGINAL).is_some() {
+        return Condition::ORIGINAL;
+    }
+    set.specs()
+        .iter()
+        .find(|s| matches!(s.method, Method::Original))
+        .or_else(|| set.specs().first())
+        .map_or(Condition::ORIGINAL, |s| s.condition)
+}
+
 fn scanpaths(
     trials: &[PathTrial<'_>],
     set: &FoundSet,
     (width, height): (u32, u32),
+    order: &ConditionOrder,
     out: &mut CursorFigures,
 ) -> Result<(), AnalysisError> {
     let (dir, manifest) = match set {
@@ -629,6 +691,7 @@ fn scanpaths(
             return Ok(());
         }
     };
+    let background = background_condition(manifest);
     let mut by_layout: BTreeMap<&str, Vec<&PathTrial<'_>>> = BTreeMap::new();
     for t in trials {
         by_layout.entry(&t.trial.layout).or_default().push(t);
@@ -637,7 +700,7 @@ fn scanpaths(
     let mut drawn = 0;
     let mut skipped = Vec::new();
     for (layout, paths) in by_layout.into_iter().take(MAX_SCANPATH_FIGURES) {
-        let Some(entry) = manifest.image(layout, Condition::ORIGINAL) else {
+        let Some(entry) = manifest.image(layout, background) else {
             skipped.push(format!("{layout} (not in the manifest)"));
             continue;
         };
@@ -678,18 +741,18 @@ fn scanpaths(
             })
             .collect();
         let caption = format!(
-            "Layout {layout}: {} cursor paths of {} subjects over the Original; ○ start, ● click",
+            "Layout {layout}: {} cursor paths of {} subjects over the {background}; ○ start, ● click",
             drawn_paths.len(),
             subjects.len()
         );
-        let png = scanpath_png(gray.as_raw(), width, height, &drawn_paths, &caption)?;
+        let png = scanpath_png(gray.as_raw(), width, height, &drawn_paths, order, &caption)?;
         out.files
             .push((format!("scanpath-{}.png", file_stem(layout)), png));
         drawn += 1;
     }
     let _ = write!(
         out.markdown,
-        "- `scanpath-<layout>.png` ({drawn} figure{}): every analysed cursor path on the layout, drawn over its Original image, one colour per condition, open circle at the start, filled circle at the click; at most {MAX_PATH_POINTS} points per path",
+        "- `scanpath-<layout>.png` ({drawn} figure{}): every analysed cursor path on the layout, drawn over its {background} image, one colour per condition, open circle at the start, filled circle at the click; at most {MAX_PATH_POINTS} points per path",
         if drawn == 1 { "" } else { "s" }
     );
     if n_layouts > MAX_SCANPATH_FIGURES {
@@ -708,13 +771,14 @@ fn scanpaths(
 fn heatmaps(
     trials: &[PathTrial<'_>],
     (width, height): (u32, u32),
+    order: &ConditionOrder,
     out: &mut CursorFigures,
 ) -> Result<(), AnalysisError> {
     let mut drawn = Vec::new();
-    for c in Condition::THESIS_EMPHASIS_ORDER.iter().rev() {
+    for c in order.figure_order() {
         let paths: Vec<(&[Sample], f64)> = trials
             .iter()
-            .filter(|t| t.trial.condition == *c)
+            .filter(|t| t.trial.condition == c)
             .map(|t| (t.samples, t.trial.rt_s))
             .collect();
         if paths.is_empty() {

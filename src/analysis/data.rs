@@ -157,9 +157,9 @@ impl std::str::FromStr for ConditionMap {
                 ))
             })?;
             let label = label.trim();
-            let condition = name.trim().parse::<Condition>().map_err(|_| {
+            let condition = name.trim().parse::<Condition>().map_err(|e| {
                 OptionError(format!(
-                    "{label}={}: expected one of Original, Blurry, Blurrier, Sharp, Sharper after '='",
+                    "{label}={}: expected a condition name after '=' (the thesis's Original, Blurry, Blurrier, Sharp, Sharper, or a set's own): {e}",
                     name.trim()
                 ))
             })?;

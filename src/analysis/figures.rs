@@ -26,6 +26,7 @@ use plotters::prelude::*;
 
 use super::data::Trials;
 use super::emmeans::t_975;
+use super::order::ConditionOrder;
 use super::plot::{draw_legend, plot_error, render_png, render_svg};
 use super::{cursor, Analysis, AnalysisError, Options};
 use crate::condition::Condition;
@@ -201,10 +202,13 @@ pub struct FigureData {
     /// unless `ci` is `within`.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub within_ci: Vec<WithinCi>,
-    /// The analysed search times by condition, s, in [`Condition::THESIS`]
+    /// The analysed search times by condition, s, in the analysis's level
     /// order (conditions without trials left out).
     #[serde(skip)]
     pub rt_s: Vec<(Condition, Vec<f64>)>,
+    /// The analysed conditions' order and colours.
+    #[serde(skip)]
+    pub order: ConditionOrder,
     /// The analysed trials from files with a `trial` column.
     #[serde(skip)]
     pub cursor_trials: Vec<CursorTrial>,
@@ -218,11 +222,16 @@ fn is_zero(n: &usize) -> bool {
 impl FigureData {
     /// Collects the figures' data from the analysed trials `kept` of
     /// `trials` (search times in seconds, whatever `--log-rt` says, as the
-    /// table and the condition plot).
+    /// table and the condition plot), the conditions in `order`.
     #[must_use]
-    pub fn new(trials: &Trials, kept: &[usize], options: &Options) -> FigureData {
+    pub fn new(
+        trials: &Trials,
+        kept: &[usize],
+        options: &Options,
+        order: ConditionOrder,
+    ) -> FigureData {
         let mut rt_s: Vec<(Condition, Vec<f64>)> = Vec::new();
-        for c in Condition::THESIS {
+        for &c in order.levels() {
             let v: Vec<f64> = kept
                 .iter()
                 .filter(|&&i| trials.condition[i] == c)
@@ -270,6 +279,7 @@ impl FigureData {
             within_ci_subjects,
             within_ci,
             rt_s,
+            order,
             cursor_trials,
         }
     }
@@ -312,39 +322,14 @@ fn within_intervals(
     (means.len(), rows)
 }
 
-/// The colour of each condition in every figure (Okabe & Ito's
-/// colour-blind-safe palette): warm for sharpened targets, blue for
-/// blurred ones, green for Original; none is grey, so every path stands
-/// out on a grey stimulus.
-#[must_use]
-pub fn condition_colour(c: Condition) -> RGBColor {
-    match c {
-        Condition::SHARPER => RGBColor(213, 94, 0),
-        Condition::SHARP => RGBColor(230, 159, 0),
-        Condition::ORIGINAL => RGBColor(0, 158, 115),
-        Condition::BLURRY => RGBColor(86, 180, 233),
-        Condition::BLURRIER => RGBColor(0, 114, 178),
-        other => {
-            // The rest of Okabe & Ito's palette, then darker tones.
-            const OTHERS: [RGBColor; 7] = [
-                RGBColor(204, 121, 167),
-                RGBColor(240, 228, 66),
-                RGBColor(0, 0, 0),
-                RGBColor(148, 52, 110),
-                RGBColor(120, 110, 20),
-                RGBColor(0, 80, 60),
-                RGBColor(130, 60, 0),
-            ];
-            OTHERS[usize::from(other.interned_index()) % OTHERS.len()]
-        }
-    }
-}
-
-/// The conditions of `rt_s` in the figures' order: Sharper to Blurrier.
-fn figure_order(rt_s: &[(Condition, Vec<f64>)]) -> Vec<&(Condition, Vec<f64>)> {
-    Condition::THESIS_EMPHASIS_ORDER
+/// The conditions of `rt_s` in the figures' order ([`ConditionOrder::figure_order`]).
+fn figure_order<'a>(
+    rt_s: &'a [(Condition, Vec<f64>)],
+    order: &ConditionOrder,
+) -> Vec<&'a (Condition, Vec<f64>)> {
+    order
+        .figure_order()
         .iter()
-        .rev()
         .filter_map(|c| rt_s.iter().find(|(x, _)| x == c))
         .collect()
 }
@@ -353,6 +338,7 @@ fn figure_order(rt_s: &[(Condition, Vec<f64>)]) -> Vec<&(Condition, Vec<f64>)> {
 fn draw_distribution<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     rt_s: &[(Condition, Vec<f64>)],
+    order: &ConditionOrder,
     scale: f64,
 ) -> Result<(), AnalysisError> {
     let px = |v: f64| (v * scale).round() as u32;
@@ -391,8 +377,8 @@ fn draw_distribution<DB: DrawingBackend>(
         .y_desc("Proportion of trials at or below")
         .draw()
         .map_err(plot_error)?;
-    for (c, v) in figure_order(rt_s) {
-        let colour = condition_colour(*c);
+    for (c, v) in figure_order(rt_s, order) {
+        let colour = order.colour(*c);
         let style = colour.stroke_width(px(2.0).max(1));
         // A step function: flat up to each value, then up to its level;
         // values beyond the axis end the line at the right edge at the
@@ -422,20 +408,26 @@ fn draw_distribution<DB: DrawingBackend>(
 }
 
 /// The search-time distribution figure as PNG bytes: one ECDF line per
-/// condition.
+/// condition, in `order`'s figure order and colours.
 ///
 /// # Errors
 /// [`AnalysisError::Plot`] if drawing or encoding fails.
-pub fn distribution_png(rt_s: &[(Condition, Vec<f64>)]) -> Result<Vec<u8>, AnalysisError> {
-    render_png(|root, scale| draw_distribution(root, rt_s, scale))
+pub fn distribution_png(
+    rt_s: &[(Condition, Vec<f64>)],
+    order: &ConditionOrder,
+) -> Result<Vec<u8>, AnalysisError> {
+    render_png(|root, scale| draw_distribution(root, rt_s, order, scale))
 }
 
 /// The search-time distribution figure as an SVG document.
 ///
 /// # Errors
 /// [`AnalysisError::Plot`] if drawing fails.
-pub fn distribution_svg(rt_s: &[(Condition, Vec<f64>)]) -> Result<String, AnalysisError> {
-    render_svg(|root, scale| draw_distribution(root, rt_s, scale))
+pub fn distribution_svg(
+    rt_s: &[(Condition, Vec<f64>)],
+    order: &ConditionOrder,
+) -> Result<String, AnalysisError> {
+    render_svg(|root, scale| draw_distribution(root, rt_s, order, scale))
 }
 
 /// The figure files beyond the fixed set of report files, and the
@@ -472,11 +464,11 @@ pub fn render(a: &Analysis) -> Result<Rendered, AnalysisError> {
     let mut files = vec![
         (
             "distribution.png".to_string(),
-            distribution_png(&a.figures.rt_s)?,
+            distribution_png(&a.figures.rt_s, &a.figures.order)?,
         ),
         (
             "distribution.svg".to_string(),
-            distribution_svg(&a.figures.rt_s)?.into_bytes(),
+            distribution_svg(&a.figures.rt_s, &a.figures.order)?.into_bytes(),
         ),
     ];
     let mut md = String::from("\n## Figures\n\n");

@@ -54,7 +54,7 @@ use super::cursor::{
     dwell_density, encode_png, file_stem, viridis, CursorError, PathTrial, Sample, HEATMAP_CELL_PX,
     HEATMAP_SIGMA_PX, MAX_PATH_POINTS,
 };
-use super::figures::condition_colour;
+use super::order::ConditionOrder;
 use super::plot::{plot_error, register_font, FONT};
 use super::AnalysisError;
 use crate::condition::Condition;
@@ -188,13 +188,20 @@ pub struct PanelGrid {
     pub panel_height_px: u32,
     /// Figure pixels per stimulus pixel.
     pub scale: f64,
-    /// Panels, left to right.
+    /// Panels, left to right, then row by row.
     pub panels: u32,
+    /// Panels per row: all of them up to [`MAX_PANELS_PER_ROW`], else
+    /// as few rows as that allows, filled evenly.
+    pub columns: u32,
 }
+
+/// The most panels side by side in one row of a per-layout figure.
+pub const MAX_PANELS_PER_ROW: u32 = 6;
 
 impl PanelGrid {
     /// The grid of `panels` panels of a `width_px` × `height_px` stimulus,
-    /// each scaled so its longer side is [`PANEL_SIDE_PX`].
+    /// each scaled so its longer side is [`PANEL_SIDE_PX`], in rows of at
+    /// most [`MAX_PANELS_PER_ROW`].
     #[must_use]
     pub fn new(width_px: u32, height_px: u32, panels: u32) -> PanelGrid {
         let scale = f64::from(PANEL_SIDE_PX) / f64::from(width_px.max(height_px).max(1));
@@ -204,15 +211,25 @@ impl PanelGrid {
             panel_height_px: side(height_px),
             scale,
             panels,
+            columns: panels
+                .div_ceil(panels.div_ceil(MAX_PANELS_PER_ROW).max(1))
+                .max(1),
         }
+    }
+
+    /// Rows of panels.
+    #[must_use]
+    pub fn rows(&self) -> u32 {
+        self.panels.div_ceil(self.columns).max(1)
     }
 
     /// The top-left corner of panel `k` (0-based), figure pixels.
     #[must_use]
     pub fn panel_origin(&self, k: u32) -> (u32, u32) {
+        let (column, row) = (k % self.columns, k / self.columns);
         (
-            PANEL_GAP_PX + k * (self.panel_width_px + PANEL_GAP_PX),
-            PANEL_GAP_PX,
+            PANEL_GAP_PX + column * (self.panel_width_px + PANEL_GAP_PX),
+            PANEL_GAP_PX + row * (self.panel_height_px + CAPTION_PX),
         )
     }
 
@@ -220,8 +237,8 @@ impl PanelGrid {
     #[must_use]
     pub fn figure_size(&self) -> (u32, u32) {
         (
-            PANEL_GAP_PX + self.panels * (self.panel_width_px + PANEL_GAP_PX),
-            PANEL_GAP_PX + self.panel_height_px + CAPTION_PX + LEGEND_PX,
+            PANEL_GAP_PX + self.columns * (self.panel_width_px + PANEL_GAP_PX),
+            PANEL_GAP_PX + self.rows() * (self.panel_height_px + CAPTION_PX) + LEGEND_PX,
         )
     }
 
@@ -338,6 +355,7 @@ const MAX_MANIFEST_BYTES: u64 = 64 << 20;
 /// to the panel.
 struct Panel {
     condition: Condition,
+    colour: RGBColor,
     grey: Vec<u8>,
     target: Region,
 }
@@ -350,9 +368,10 @@ fn load_panels(
     layout: &str,
     (width, height): (u32, u32),
     grid: &PanelGrid,
+    order: &ConditionOrder,
 ) -> Result<Vec<Panel>, String> {
     let mut out = Vec::new();
-    for condition in Condition::THESIS_EMPHASIS_ORDER.iter().rev().copied() {
+    for condition in order.figure_order() {
         let entry = manifest
             .image(layout, condition)
             .ok_or_else(|| format!("no {condition} image in the manifest"))?;
@@ -379,6 +398,7 @@ fn load_panels(
         );
         out.push(Panel {
             condition,
+            colour: order.colour(condition),
             grey: scaled
                 .data()
                 .iter()
@@ -496,7 +516,7 @@ fn decorate<DB: DrawingBackend>(
         draw_panel(root, k)?;
         let (ox, oy) = grid.panel_origin(k);
         let y = (oy + grid.panel_height_px + 4) as i32;
-        let colour = condition_colour(panel.condition);
+        let colour = panel.colour;
         root.draw(&Rectangle::new(
             [(ox as i32, y + 2), (ox as i32 + 12, y + 14)],
             colour.filled(),
@@ -574,7 +594,8 @@ fn dwell_png(
     blend_dwell(&mut rgb, grid, &maps);
     let counts: Vec<usize> = by_panel.iter().map(|p| p.trials.len()).collect();
     let legend = format!(
-        "Cursor dwell time per trial (smoothed, σ = {HEATMAP_SIGMA_PX} px), one scale for the five panels: clear = never, yellow = longest. White outline: the target."
+        "Cursor dwell time per trial (smoothed, σ = {HEATMAP_SIGMA_PX} px), one scale for the {} panels: clear = never, yellow = longest. White outline: the target.",
+        super::report::count_word(panels.len())
     );
     draw_figure(&mut rgb, grid, |root| {
         decorate(root, grid, layout, panels, &counts, &legend, |_, _| Ok(()))
@@ -597,7 +618,7 @@ fn scanpaths_png(
     draw_figure(&mut rgb, grid, |root| {
         decorate(root, grid, layout, panels, &counts, &legend, |root, k| {
             let panel = &panels[k as usize];
-            let colour = condition_colour(panel.condition);
+            let colour = panel.colour;
             let (ox, oy) = grid.panel_origin(k);
             let (x1, y1) = (
                 f64::from(ox + grid.panel_width_px - 1),
@@ -637,6 +658,24 @@ fn scanpaths_png(
     })
 }
 
+/// How the report names the figures' order: "Sharper to Blurrier" (the
+/// most emphasised target first) when an emphasis order is known, else
+/// "in the order A, B, C".
+fn figure_order_phrase(order: &ConditionOrder) -> String {
+    let figure_order = order.figure_order();
+    match (order.emphasis(), figure_order.first(), figure_order.last()) {
+        (Some(_), Some(first), Some(last)) => format!("{first} to {last}"),
+        _ => format!(
+            "in the order {}",
+            figure_order
+                .iter()
+                .map(|c| c.name())
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+    }
+}
+
 /// Runs `draw` on the figure's buffer and encodes it as a PNG.
 fn draw_figure(
     rgb: &mut [u8],
@@ -665,6 +704,7 @@ pub(crate) fn render(
     trials: &[PathTrial<'_>],
     set: &FoundSet,
     size: (u32, u32),
+    order: &ConditionOrder,
     options: &LayoutFigureOptions,
     files: &mut Vec<(String, Vec<u8>)>,
     markdown: &mut String,
@@ -688,23 +728,19 @@ pub(crate) fn render(
         by_layout.entry(&t.trial.layout).or_default().push(t);
     }
     let n_layouts = by_layout.len();
-    let order: Vec<Condition> = Condition::THESIS_EMPHASIS_ORDER
-        .iter()
-        .rev()
-        .copied()
-        .collect();
-    let grid = PanelGrid::new(size.0, size.1, order.len() as u32);
+    let figure_order = order.figure_order();
+    let grid = PanelGrid::new(size.0, size.1, figure_order.len() as u32);
     let mut drawn = 0usize;
     let mut skipped = Vec::new();
     for (layout, layout_trials) in by_layout.into_iter().take(options.max_layouts as usize) {
-        let panels = match load_panels(dir, manifest, layout, size, &grid) {
+        let panels = match load_panels(dir, manifest, layout, size, &grid, order) {
             Ok(p) => p,
             Err(reason) => {
                 skipped.push(format!("{layout} ({reason})"));
                 continue;
             }
         };
-        let by_panel: Vec<PanelTrials<'_>> = order
+        let by_panel: Vec<PanelTrials<'_>> = figure_order
             .iter()
             .map(|c| PanelTrials {
                 trials: layout_trials
@@ -727,9 +763,11 @@ pub(crate) fn render(
     }
     let _ = write!(
         markdown,
-        "- `layout-<id>_dwell.png` and `layout-<id>_scanpaths.png` ({drawn} layout{}, from the stimulus set in {}): per layout its five conditions side by side, Sharper to Blurrier, each over the image the subjects saw; the dwell time per trial as a translucent overlay on one scale per figure, and every trial's cursor path with its pauses (still within {PAUSE_RADIUS_PX} px for ≥ {} ms) as circles of area proportional to their duration, the click as a cross, the target outlined",
+        "- `layout-<id>_dwell.png` and `layout-<id>_scanpaths.png` ({drawn} layout{}, from the stimulus set in {}): per layout its {} conditions side by side, {}, each over the image the subjects saw; the dwell time per trial as a translucent overlay on one scale per figure, and every trial's cursor path with its pauses (still within {PAUSE_RADIUS_PX} px for ≥ {} ms) as circles of area proportional to their duration, the click as a cross, the target outlined",
         if drawn == 1 { "" } else { "s" },
         dir.display(),
+        super::report::count_word(figure_order.len()),
+        figure_order_phrase(order),
         (PAUSE_MIN_S * 1000.0).round()
     );
     if n_layouts > options.max_layouts as usize {

@@ -30,6 +30,7 @@ pub mod figures;
 pub mod layout_figures;
 pub mod lmm;
 pub mod model;
+pub mod order;
 pub mod plot;
 pub mod report;
 pub mod sample;
@@ -37,7 +38,7 @@ pub mod table;
 
 use std::path::{Path, PathBuf};
 
-use crate::condition::Condition;
+use crate::condition::{are_thesis_five, Condition, ConditionSet};
 use crate::experiment::session::format::SessionMode;
 use anova::{AnovaTable, ModelError, SsType};
 use data::{ReadError, Trials};
@@ -139,6 +140,12 @@ pub struct Options {
     /// per-layout figures find it).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub covariate: Option<covariate::Covariate>,
+    /// The stimulus set's conditions, when the caller knows them (a
+    /// pilot or power run on a set it generated); else the analysis takes
+    /// them from the set the sessions used, if it finds it (see
+    /// [`order`]).
+    #[serde(skip)]
+    pub conditions: Option<ConditionSet>,
 }
 
 /// The model `analyze` fits: the ANOVA always, the mixed model on request.
@@ -189,6 +196,7 @@ impl Default for Options {
             by_mode: false,
             layout_figures: layout_figures::LayoutFigureOptions::default(),
             covariate: None,
+            conditions: None,
         }
     }
 }
@@ -220,8 +228,8 @@ pub struct Excluded {
     pub min_accuracy: usize,
     /// Those subjects, with their accuracy.
     pub min_accuracy_subjects: Vec<SubjectAccuracy>,
-    /// The same counts per condition (the conditions read, in
-    /// [`Condition::THESIS`] order), with the trials read and analysed: a
+    /// The same counts per condition (the conditions read, in the
+    /// analysis's level order, [`order::ConditionOrder::levels`]), with the trials read and analysed: a
     /// per-subject trim, for one, removes more from slow conditions.
     pub by_condition: Vec<ConditionExclusions>,
 }
@@ -539,7 +547,18 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
             .map(|&i| (trials.condition[i], trials.hit[i], trials.misclicks_of(i))),
     );
 
-    let mut by_condition: Vec<ConditionExclusions> = Condition::THESIS
+    let read_conditions = distinct_conditions(&trials.condition);
+    let set = match &options.conditions {
+        Some(set) => Some(set.clone()),
+        None => sessions_condition_set(trials, options.layout_figures.stimuli_dir.as_deref()),
+    };
+    let read_order = order::ConditionOrder::new(&read_conditions, set.as_ref());
+    let mut accuracy = accuracy;
+    accuracy
+        .conditions
+        .sort_by_key(|r| read_order.levels().iter().position(|&c| c == r.condition));
+    let mut by_condition: Vec<ConditionExclusions> = read_order
+        .levels()
         .iter()
         .map(|c| ConditionExclusions {
             condition: c.name().to_string(),
@@ -547,10 +566,11 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
         })
         .collect();
     let slot = |c: Condition| {
-        Condition::THESIS
+        read_order
+            .levels()
             .iter()
             .position(|&d| d == c)
-            .expect("a condition")
+            .expect("a condition read")
     };
     for i in 0..trials.len() {
         let row = &mut by_condition[slot(trials.condition[i])];
@@ -635,10 +655,9 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
         kept.iter().map(|&i| trials.layout[i]),
         trials.layout_ids.len(),
     );
-    let present: Vec<Condition> = Condition::THESIS
-        .into_iter()
-        .filter(|c| kept.iter().any(|&i| trials.condition[i] == *c))
-        .collect();
+    let kept_conditions = distinct_conditions(kept.iter().map(|&i| &trials.condition[i]));
+    let condition_order = read_order.restricted_to(&kept_conditions);
+    let present: Vec<Condition> = condition_order.levels().to_vec();
     let condition: Vec<u32> = kept
         .iter()
         .map(|&i| {
@@ -714,7 +733,7 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
 
     let conditions = table::condition_table(
         kept.iter().map(|&i| (trials.condition[i], trials.rt_s[i])),
-        options.published,
+        options.published && are_thesis_five(&read_conditions),
         options.log_rt,
     );
     let layout_ids: Vec<String> = layout_levels
@@ -744,6 +763,7 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
         let mut report = lmm::analyse(
             &ds,
             &present,
+            condition_order.emphasis(),
             &modes,
             options.random,
             options.reml,
@@ -782,8 +802,46 @@ pub fn analyze(trials: &Trials, options: &Options) -> Result<Analysis, AnalysisE
         emmeans: emm.means,
         pairwise: emm.pairs,
         lmm,
-        figures: figures::FigureData::new(trials, &kept, options),
+        figures: figures::FigureData::new(trials, &kept, options, condition_order),
     })
+}
+
+/// The distinct conditions of `conditions`, in `Ord`.
+fn distinct_conditions<'a>(conditions: impl IntoIterator<Item = &'a Condition>) -> Vec<Condition> {
+    let mut seen: Vec<Condition> = Vec::new();
+    for &c in conditions {
+        if !seen.contains(&c) {
+            seen.push(c);
+        }
+    }
+    seen.sort_unstable();
+    seen
+}
+
+/// The conditions of the stimulus set the sessions of `trials` used, when
+/// every trial file is a session with a sidecar and the set is found and
+/// accepted as the per-layout figures find it (`stimuli_dir` for a moved
+/// set); `None` otherwise, and the analysis orders the conditions by name
+/// (the figures and `--covariate` say why a set was not found).
+fn sessions_condition_set(trials: &Trials, stimuli_dir: Option<&Path>) -> Option<ConditionSet> {
+    #[derive(serde::Deserialize)]
+    struct SessionStimuli {
+        stimulus_set: layout_figures::RecordedSet,
+    }
+    let recorded: Vec<layout_figures::RecordedSet> = trials
+        .files
+        .iter()
+        .map(|file| {
+            let (_, sidecar) = cursor::session_files(file)?;
+            cursor::read_sidecar::<SessionStimuli>(&sidecar)
+                .ok()
+                .map(|s| s.stimulus_set)
+        })
+        .collect::<Option<_>>()?;
+    let (_, manifest) = layout_figures::find_stimulus_set(&recorded, stimuli_dir)
+        .ok()?
+        .ok()?;
+    Some(manifest.condition_set())
 }
 
 /// Per kept trial the mode level of its subject, and the level names, in

@@ -21,9 +21,9 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 use plotters::style::FontStyle;
 
 use super::figures::WithinCi;
+use super::order::ConditionOrder;
 use super::table::ConditionRow;
 use super::AnalysisError;
-use crate::condition::Condition;
 
 /// The font every text in the figure uses.
 static FONT_BYTES: &[u8] = crate::assets::DEJAVU_SANS_TTF;
@@ -95,18 +95,22 @@ pub(crate) fn plot_error<E: std::fmt::Debug>(e: E) -> AnalysisError {
 fn draw<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     rows: &[ConditionRow],
+    order: &ConditionOrder,
     label: &str,
     scale: f64,
 ) -> Result<(), AnalysisError> {
     let px = |v: f64| (v * scale).round() as u32;
-    // Along the x axis from the most emphasised target to the most hidden:
-    // the emphasis order reversed.
-    let rows: Vec<&ConditionRow> = Condition::THESIS_EMPHASIS_ORDER
+    // Along the x axis from the most emphasised target to the most hidden
+    // (the emphasis order reversed) where that order is known.
+    let rows: Vec<&ConditionRow> = order
+        .figure_order()
         .iter()
-        .rev()
         .filter_map(|c| rows.iter().find(|r| r.condition == *c))
         .collect();
     let k = rows.len() as i32;
+    // More names than the thesis's five may not fit side by side: every
+    // other one is set a line lower.
+    let stagger = k > 5;
     let lo = |r: &ConditionRow| r.ci95_s.map_or(r.mean_s, |c| c[0]);
     let hi = |r: &ConditionRow| r.ci95_s.map_or(r.mean_s, |c| c[1]);
     let mut y_min = rows
@@ -133,7 +137,7 @@ fn draw<DB: DrawingBackend>(
     let mut chart = ChartBuilder::on(root)
         .margin(px(16.0))
         .margin_right(px(24.0))
-        .x_label_area_size(px(56.0))
+        .x_label_area_size(px(if stagger { 78.0 } else { 56.0 }))
         .y_label_area_size(px(72.0))
         .build_cartesian_2d(-0.5..(f64::from(k) - 0.5), y_min..y_max)
         .map_err(plot_error)?;
@@ -166,9 +170,10 @@ fn draw<DB: DrawingBackend>(
             BLACK.stroke_width(px(1.0).max(1)),
         ))
         .map_err(plot_error)?;
+        let lower = if stagger && i % 2 == 1 { px(21.0) } else { 0 };
         root.draw(&Text::new(
             r.condition.name(),
-            (x, y + tick + px(4.0) as i32),
+            (x, y + tick + (px(4.0) + lower) as i32),
             label_style.clone(),
         ))
         .map_err(plot_error)?;
@@ -249,23 +254,33 @@ fn with_interval(rows: &[ConditionRow], within: &[WithinCi]) -> (Vec<ConditionRo
     )
 }
 
-/// Renders the figure as PNG bytes; `within` holds the within-subject
-/// intervals to draw instead of the table's (empty for the table's).
+/// Renders the figure as PNG bytes, the conditions in `order`'s figure
+/// order; `within` holds the within-subject intervals to draw instead of
+/// the table's (empty for the table's).
 ///
 /// # Errors
 /// [`AnalysisError::Plot`] if drawing or encoding fails.
-pub fn png(rows: &[ConditionRow], within: &[WithinCi]) -> Result<Vec<u8>, AnalysisError> {
+pub fn png(
+    rows: &[ConditionRow],
+    order: &ConditionOrder,
+    within: &[WithinCi],
+) -> Result<Vec<u8>, AnalysisError> {
     let (rows, label) = with_interval(rows, within);
-    render_png(|root, scale| draw(root, &rows, label, scale))
+    render_png(|root, scale| draw(root, &rows, order, label, scale))
 }
 
-/// Renders the figure as an SVG document (`within` as in [`png`]).
+/// Renders the figure as an SVG document (`order` and `within` as in
+/// [`png`]).
 ///
 /// # Errors
 /// [`AnalysisError::Plot`] if drawing fails.
-pub fn svg(rows: &[ConditionRow], within: &[WithinCi]) -> Result<String, AnalysisError> {
+pub fn svg(
+    rows: &[ConditionRow],
+    order: &ConditionOrder,
+    within: &[WithinCi],
+) -> Result<String, AnalysisError> {
     let (rows, label) = with_interval(rows, within);
-    render_svg(|root, scale| draw(root, &rows, label, scale))
+    render_svg(|root, scale| draw(root, &rows, order, label, scale))
 }
 
 /// Draws a figure of [`PNG_SIZE_PX`] with `draw(root, scale)` on an RGB

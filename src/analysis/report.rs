@@ -588,6 +588,18 @@ pub fn markdown(a: &Analysis) -> String {
     s
 }
 
+/// A count in words up to twelve ("two", …, "twelve"), in digits beyond.
+#[must_use]
+pub fn count_word(n: usize) -> String {
+    const WORDS: [&str; 13] = [
+        "no", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten",
+        "eleven", "twelve",
+    ];
+    WORDS
+        .get(n)
+        .map_or_else(|| n.to_string(), |w| (*w).to_string())
+}
+
 /// A df for a table: one decimal.
 fn df_cell(df: f64) -> String {
     format!("{df:.1}")
@@ -776,7 +788,13 @@ fn lmm_markdown(s: &mut String, m: &super::lmm::LmmReport, log_rt: bool) {
         s,
         "\nContrast CIs use t on the Satterthwaite df, not adjusted for multiplicity; `lmm_pairwise.csv` holds them at full precision."
     );
-    let tr = &m.trend;
+    let Some(tr) = &m.trend else {
+        let _ = writeln!(
+            s,
+            "\nNo planned linear trend: the conditions have no known emphasis order (a conditions file's `emphasis_order` gives one)."
+        );
+        return;
+    };
     // Σw·μ of a line with slope b is b·Σw², so the per-step change of the
     // least-squares line is the estimate over Σw².
     let w2: f64 = tr.weights.iter().map(|w| w.weight * w.weight).sum();
@@ -1230,8 +1248,8 @@ pub fn write_all(a: &Analysis, out_dir: &Path) -> Result<Vec<PathBuf>, AnalysisE
         anova_csv(a).into_bytes(),
         pairwise_csv(a).into_bytes(),
         accuracy_csv(a).into_bytes(),
-        plot::png(&a.conditions, within)?,
-        plot::svg(&a.conditions, within)?.into_bytes(),
+        plot::png(&a.conditions, &a.figures.order, within)?,
+        plot::svg(&a.conditions, &a.figures.order, within)?.into_bytes(),
     ];
     let files: Vec<(&str, &[u8])> = OUTPUT_FILES
         .iter()

@@ -117,8 +117,9 @@ pub struct AccuracyRow {
 pub struct AccuracyTable {
     /// Which trials it counts, in words.
     pub basis: &'static str,
-    /// One row per condition with trials, in the order Original, Blurry,
-    /// Blurrier, Sharp, Sharper.
+    /// One row per condition with trials, in [`Condition`]'s `Ord`
+    /// (Original, Blurry, Blurrier, Sharp, Sharper for the thesis's five);
+    /// [`super::analyze`] puts them in its level order.
     pub conditions: Vec<AccuracyRow>,
     /// Main trials over all conditions.
     pub trials: usize,

@@ -105,7 +105,8 @@ pub struct FigureArgs {
     /// within-subject intervals)
     #[arg(long, value_name = "between|within", default_value = "between")]
     pub ci: CiKind,
-    /// The stimulus set the sessions used, for data moved from where their
+    /// The stimulus set the sessions used (its conditions' order, the
+    /// per-layout figures, --covariate), for data moved from where their
     /// sidecars say it was; used only if its manifest.json has the SHA-256
     /// the sidecars recorded
     #[arg(long, value_name = "DIR")]
@@ -174,6 +175,8 @@ impl AnalyzeRequest {
                 max_layouts: self.figures.layout_figures,
             },
             covariate: self.covariate,
+            // Taken from the sessions' stimulus set by the analysis.
+            conditions: None,
         };
         Ok(AnalyzePlan { data, out, options })
     }

@@ -12,11 +12,14 @@
 //! - the likelihood-ratio test against the model without condition (two ML
 //!   fits, R's `anova(m0, m1)`);
 //! - estimated marginal means, Holm-corrected pairwise contrasts and the
-//!   planned linear trend over [`Condition::THESIS_EMPHASIS_ORDER`], each with
+//!   planned linear trend over the conditions' emphasis order when one is
+//!   known (the set's, or the thesis's for its five), each with
 //!   Satterthwaite df (emmeans with `lmer.df = "satterthwaite"`).
 //!
 //! Condition is coded with sum-to-zero contrasts (R's `contr.sum`) over the
-//! levels present, in [`Condition::THESIS`] order; the coefficients are named
+//! levels present, in the analysis's level order (the stimulus set's, or
+//! [`Condition`]'s `Ord`: [`Condition::THESIS`] order for the thesis's
+//! five; see [`super::order`]); the coefficients are named
 //! `condition1` … as R names them. The condition F test uses lmerTest's
 //! hypothesis basis for a model with one fixed term: the condition rows of
 //! the unit upper-triangular factor of XᵀX (its "type I" contrasts, which
@@ -640,8 +643,8 @@ pub struct RSquared {
 /// The planned linear trend over the emphasis order.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Trend {
-    /// The weight of each condition present, in
-    /// [`Condition::THESIS_EMPHASIS_ORDER`] (see [`trend_weights`]).
+    /// The weight of each condition present, in the emphasis order (see
+    /// [`trend_weights`]).
     pub weights: Vec<TrendWeight>,
     /// Σ w_c · emmean_c.
     pub estimate: f64,
@@ -710,8 +713,10 @@ pub struct LmmReport {
     pub emmeans: Vec<Emmean>,
     /// Pairwise contrasts.
     pub pairwise: Vec<Pairwise>,
-    /// Linear trend over the emphasis order.
-    pub trend: Trend,
+    /// Linear trend over the emphasis order; `None` when the conditions
+    /// have no known emphasis order.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub trend: Option<Trend>,
     /// Warnings a reader must see (non-convergence, singularity, skipped
     /// Kenward–Roger).
     pub notes: Vec<String>,
@@ -961,6 +966,7 @@ fn variance_rows(f: &Fitted) -> (Vec<VarianceRow>, Vec<CorrelationRow>) {
 pub fn analyse(
     ds: &Dataset,
     conditions: &[Condition],
+    emphasis: Option<&[Condition]>,
     modes: &[String],
     structure: Structure,
     reml: bool,
@@ -1159,29 +1165,32 @@ pub fn analyse(
     for (c, p) in pairwise.iter_mut().zip(holm(&raw_p)) {
         c.p_holm = p;
     }
-    let weights = trend_weights(conditions);
-    let mut l = vec![0.0; p];
-    for (c, w) in weights.iter().enumerate() {
-        for (o, v) in l.iter_mut().zip(&rows[c]) {
-            *o += w * v;
-        }
-    }
-    let k = sat.contrast(&l, beta);
-    let t = k.estimate / k.se;
-    let mut in_order: Vec<TrendWeight> = conditions
-        .iter()
-        .zip(&weights)
-        .map(|(&condition, &weight)| TrendWeight { condition, weight })
-        .collect();
-    in_order.sort_by(|a, b| a.weight.total_cmp(&b.weight));
-    let trend = Trend {
-        weights: in_order,
-        estimate: k.estimate,
-        se: k.se,
-        df: k.df,
-        t,
-        p: t_two_sided(t, k.df),
-    };
+    let trend = emphasis
+        .and_then(|e| trend_weights(conditions, e))
+        .map(|weights| {
+            let mut l = vec![0.0; p];
+            for (c, w) in weights.iter().enumerate() {
+                for (o, v) in l.iter_mut().zip(&rows[c]) {
+                    *o += w * v;
+                }
+            }
+            let k = sat.contrast(&l, beta);
+            let t = k.estimate / k.se;
+            let mut in_order: Vec<TrendWeight> = conditions
+                .iter()
+                .zip(&weights)
+                .map(|(&condition, &weight)| TrendWeight { condition, weight })
+                .collect();
+            in_order.sort_by(|a, b| a.weight.total_cmp(&b.weight));
+            Trend {
+                weights: in_order,
+                estimate: k.estimate,
+                se: k.se,
+                df: k.df,
+                t,
+                p: t_two_sided(t, k.df),
+            }
+        });
 
     if !fitted.converged {
         notes.push(format!(
@@ -1247,23 +1256,19 @@ impl LmmReport {
     }
 }
 
-/// Linear-trend weights per condition level: centred ranks along
-/// [`Condition::THESIS_EMPHASIS_ORDER`] among the conditions present (−2 … 2 for
-/// all five, emmeans' `poly` linear contrast).
+/// Linear-trend weights per condition level of `conditions`: centred
+/// ranks along `emphasis` (the most hidden target first) among the
+/// conditions present (−2 … 2 for the thesis's five, emmeans' `poly`
+/// linear contrast); `None` when `emphasis` lacks one of them.
 #[must_use]
-pub fn trend_weights(conditions: &[Condition]) -> Vec<f64> {
+pub fn trend_weights(conditions: &[Condition], emphasis: &[Condition]) -> Option<Vec<f64>> {
+    let present: Vec<&Condition> = emphasis.iter().filter(|o| conditions.contains(o)).collect();
     let ranks: Vec<f64> = conditions
         .iter()
-        .map(|c| {
-            Condition::THESIS_EMPHASIS_ORDER
-                .iter()
-                .filter(|o| conditions.contains(o))
-                .position(|o| o == c)
-                .expect("present") as f64
-        })
-        .collect();
+        .map(|c| present.iter().position(|o| *o == c).map(|r| r as f64))
+        .collect::<Option<_>>()?;
     let mean = ranks.iter().sum::<f64>() / ranks.len() as f64;
-    ranks.iter().map(|r| r - mean).collect()
+    Some(ranks.iter().map(|r| r - mean).collect())
 }
 
 #[cfg(test)]
@@ -1273,9 +1278,28 @@ mod tests {
     #[test]
     fn trend_weights_follow_the_emphasis_order() {
         assert_eq!(
-            trend_weights(&Condition::THESIS),
+            trend_weights(&Condition::THESIS, &Condition::THESIS_EMPHASIS_ORDER).unwrap(),
             [0.0, -1.0, -2.0, 1.0, 2.0]
         );
+        let named = |n: &str| Condition::named(n).unwrap();
+        let (hidden, plain, extra) = (named("Hidden"), named("Plain"), named("Extra"));
+        // Seven levels: −3 … 3 along the emphasis order, whatever the
+        // level order.
+        let mut seven = Condition::THESIS.to_vec();
+        seven.extend([hidden, extra]);
+        let mut emphasis = vec![hidden];
+        emphasis.extend(Condition::THESIS_EMPHASIS_ORDER);
+        emphasis.push(extra);
+        assert_eq!(
+            trend_weights(&seven, &emphasis).unwrap(),
+            [0.0, -1.0, -2.0, 1.0, 2.0, -3.0, 3.0]
+        );
+        // Two: ∓½; a condition the order lacks: no trend.
+        assert_eq!(
+            trend_weights(&[plain, hidden], &[hidden, plain]).unwrap(),
+            [0.5, -0.5]
+        );
+        assert_eq!(trend_weights(&[plain, extra], &[hidden, plain]), None);
     }
 
     #[test]
