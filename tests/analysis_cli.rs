@@ -264,7 +264,7 @@ fn bad_values_are_rejected_naming_file_and_line() {
         &[],
         "trials.csv:7: column hit: expected 1 or 0 (or true or false), found \"2\"",
     );
-    assert_rejected(&spoil(8, "S1,1,L1,Sharpest,1.2,1"), &[], "trials.csv:8: column condition: expected one of Original, Blurry, Blurrier, Sharp, Sharper, found \"Sharpest\"");
+    assert_rejected(&spoil(8, "S1,1,L1,7sharp,1.2,1"), &[], "trials.csv:8: column condition: expected a condition name (the thesis's Original, Blurry, Blurrier, Sharp, Sharper, or a set's own: letters, digits, '-' and '_', starting with a letter), found \"7sharp\"");
     assert_rejected(
         &spoil(9, "S1,1,L1,Blurrier,1.2,1"),
         &[],
@@ -871,8 +871,9 @@ fn psychopy_and_jspsych_files_read_with_column_maps_give_the_native_analysis() {
     let md = std::fs::read_to_string(dir.path().join("jspsych/report.md")).unwrap();
     assert!(md.contains("24 rows without layout and condition"), "{md}");
 
-    // Without the map, the first unknown label is an error that names the
-    // mapped column and the labels the map would allow.
+    // Without the full map, the other labels are read as condition names
+    // of their own: five conditions, none of them the thesis's but
+    // Original, so no published means.
     let run = texsearch(
         dir.path(),
         &[
@@ -894,11 +895,16 @@ fn psychopy_and_jspsych_files_read_with_column_maps_give_the_native_analysis() {
             "x",
         ],
     );
-    let stderr = String::from_utf8(run.stderr).unwrap();
     assert!(
-        stderr.contains(":3: column cond (condition): expected one of Original, Blurry, Blurrier, Sharp, Sharper or a --condition-map label (orig), found \"sharp2\""),
-        "{stderr}"
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
     );
+    let md = std::fs::read_to_string(dir.path().join("x/report.md")).unwrap();
+    for name in ["| Original |", "| sharp2 |", "| blur1 |"] {
+        assert!(md.contains(name), "{name}: {md}");
+    }
+    assert!(!md.contains("Su (2005)"), "{md}");
     // A mapped column the file lacks is named as the file would name it.
     let run = texsearch(
         dir.path(),
@@ -921,7 +927,7 @@ fn psychopy_and_jspsych_files_read_with_column_maps_give_the_native_analysis() {
         ["--column", "rt=mouse.time"],
         ["--column", "rt_s"],
         ["--rt-unit", "us"],
-        ["--condition-map", "orig=Sharpest"],
+        ["--condition-map", "orig=7sharp"],
     ] {
         let run = texsearch(dir.path(), &["analyze", "native.csv", bad[0], bad[1]]);
         assert_eq!(run.status.code(), Some(2), "{bad:?}");

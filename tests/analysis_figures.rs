@@ -16,10 +16,11 @@ use std::process::Command;
 use std::sync::OnceLock;
 
 use support::{read_csv, sha256, Lab, HEIGHT_PX, WIDTH_PX};
-use texsearch::analysis::figures::{condition_colour, distribution_png, CiKind};
+use texsearch::analysis::figures::{distribution_png, CiKind};
 use texsearch::analysis::layout_figures::{
     pause_circle_radius_px, LayoutFigureOptions, PanelGrid, PAUSE_CIRCLE_PX_PER_SQRT_S,
 };
+use texsearch::analysis::order::{thesis_colour, ConditionOrder};
 use texsearch::analysis::{analyze, data::Trials, run, Options};
 use texsearch::condition::Condition;
 use texsearch::sim::observer::{ObserverKind, ObserverParams};
@@ -32,7 +33,7 @@ fn fixture(name: &str) -> PathBuf {
 }
 
 fn colour_of(c: Condition) -> [u8; 3] {
-    let plotters::style::RGBColor(r, g, b) = condition_colour(c);
+    let plotters::style::RGBColor(r, g, b) = thesis_colour(c).unwrap();
     [r, g, b]
 }
 
@@ -122,7 +123,8 @@ fn an_absurd_search_time_does_not_break_the_distribution_axis() {
     let mut v: Vec<f64> = (1..=60).map(|k| 1.0 + f64::from(k) * 0.05).collect();
     v.push(1e200);
     let rt = vec![(Condition::ORIGINAL, v.clone()), (Condition::SHARP, v)];
-    let png = distribution_png(&rt).unwrap();
+    let order = ConditionOrder::without_set(&[Condition::ORIGINAL, Condition::SHARP]);
+    let png = distribution_png(&rt, &order).unwrap();
     let img = image::load_from_memory(&png).unwrap().to_rgb8();
     // The Original line rises across the plot, not in one column
     // at its left edge: its pixels span most of the width.

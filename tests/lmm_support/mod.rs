@@ -2,6 +2,8 @@
 //! with R's numbers, shared by the tests that check `--model lmm` against
 //! lme4/lmerTest/pbkrtest/emmeans.
 
+#![allow(dead_code)]
+
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -91,15 +93,16 @@ pub fn numbers(report: &LmmReport) -> BTreeMap<String, f64> {
             got.insert(format!("pairwise.{}.{k}", c.contrast), v);
         }
     }
-    let tr = &report.trend;
-    for (k, v) in [
-        ("estimate", tr.estimate),
-        ("se", tr.se),
-        ("df", tr.df),
-        ("t", tr.t),
-        ("p", tr.p),
-    ] {
-        got.insert(format!("trend.{k}"), v);
+    if let Some(tr) = &report.trend {
+        for (k, v) in [
+            ("estimate", tr.estimate),
+            ("se", tr.se),
+            ("df", tr.df),
+            ("t", tr.t),
+            ("p", tr.p),
+        ] {
+            got.insert(format!("trend.{k}"), v);
+        }
     }
     if let Some(c) = &report.covariate {
         got.insert("covariate.mean".into(), c.mean);
