@@ -581,3 +581,67 @@ fn the_command_line_reports_two_conditions_without_a_trend_and_in_two_colours() 
     }
     assert_ne!(order.colour(c("Hidden")), order.colour(c("Plain")));
 }
+
+#[test]
+fn a_caller_may_give_the_set_when_the_trials_have_no_sidecars() {
+    let trials = Trials::read(&[fixture("seven.csv")]).unwrap();
+    let options = Options {
+        conditions: Some(seven_set()),
+        ..lmm_options(Structure::Intercepts)
+    };
+    let a = analyze(&trials, &options).unwrap();
+    let levels: Vec<Condition> = a.emmeans.iter().map(|m| m.condition).collect();
+    assert_eq!(names(&levels), SEVEN);
+    let want = expected("seven-intercepts");
+    check_anova(&a, &want.anova);
+    compare_numbers(&numbers(a.lmm.as_ref().unwrap()), &want.lmm);
+}
+
+#[test]
+fn twelve_conditions_are_analysed_and_drawn_in_twelve_colours() {
+    // A 12 x 12 latin square, condition k slower by 0.1 s per step, with
+    // a deterministic spread.
+    let names12: Vec<String> = (1..=12).map(|k| format!("Level{k:02}")).collect();
+    let mut csv = String::from("subject,layout,condition,rt_s,hit\n");
+    for s in 0..12u32 {
+        for l in 0..12u32 {
+            let k = ((s + l) % 12) as usize;
+            let rt = 1.5 + 0.1 * k as f64 + 0.05 * f64::from((s * 7 + l * 3) % 11);
+            csv += &format!("S{s:02},L{l:02},{},{rt:.4},1\n", names12[k]);
+        }
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("twelve.csv");
+    std::fs::write(&data, csv).unwrap();
+    let out = dir.path().join("out");
+    let a = texsearch::analysis::run(
+        std::slice::from_ref(&data),
+        &lmm_options(Structure::Intercepts),
+        &out,
+    )
+    .unwrap();
+    assert_eq!(a.conditions.len(), 12);
+    assert_eq!(a.pairwise.len(), 66);
+    let condition = a
+        .anova
+        .terms
+        .iter()
+        .find(|t| t.term.name() == "condition")
+        .unwrap();
+    assert_eq!(condition.df, 11);
+    assert!(condition.p < 1e-10, "{}", condition.p);
+    assert!(a.lmm.unwrap().trend.is_none());
+    let order = a.figures.order;
+    let colours: Vec<[u8; 3]> = names12
+        .iter()
+        .map(|n| {
+            let plotters::style::RGBColor(r, g, b) = order.colour(c(n));
+            [r, g, b]
+        })
+        .collect();
+    for (i, x) in colours.iter().enumerate() {
+        assert!(!colours[i + 1..].contains(x), "{colours:?}");
+    }
+    let counts = pixel_counts(&rgb(&out.join("distribution.png")), &colours);
+    assert!(counts.iter().all(|&n| n >= 20), "{counts:?}");
+}
