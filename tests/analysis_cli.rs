@@ -871,9 +871,9 @@ fn psychopy_and_jspsych_files_read_with_column_maps_give_the_native_analysis() {
     let md = std::fs::read_to_string(dir.path().join("jspsych/report.md")).unwrap();
     assert!(md.contains("24 rows without layout and condition"), "{md}");
 
-    // Without the full map, the other labels are read as condition names
-    // of their own: five conditions, none of them the thesis's but
-    // Original, so no published means.
+    // With a map that lists some labels only, the first label it forgot
+    // is an error that names the mapped column and what the map allows
+    // (a forgotten label is not read as a condition of its own).
     let run = texsearch(
         dir.path(),
         &[
@@ -895,16 +895,11 @@ fn psychopy_and_jspsych_files_read_with_column_maps_give_the_native_analysis() {
             "x",
         ],
     );
+    let stderr = String::from_utf8(run.stderr).unwrap();
     assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
+        stderr.contains(":3: column cond (condition): expected a --condition-map label (orig) or one of its conditions (Original); with a map, every other label must be mapped too, found \"sharp2\""),
+        "{stderr}"
     );
-    let md = std::fs::read_to_string(dir.path().join("x/report.md")).unwrap();
-    for name in ["| Original |", "| sharp2 |", "| blur1 |"] {
-        assert!(md.contains(name), "{name}: {md}");
-    }
-    assert!(!md.contains("Su (2005)"), "{md}");
     // A mapped column the file lacks is named as the file would name it.
     let run = texsearch(
         dir.path(),

@@ -137,6 +137,14 @@ impl std::str::FromStr for RtUnit {
 pub struct ConditionMap(pub Vec<(String, Condition)>);
 
 impl ConditionMap {
+    /// Whether a label the map does not list may stand for itself: always
+    /// without a map; with one, only when it is one of the map's
+    /// conditions, so that a label the map forgot (`sharp2` when the map
+    /// lists `sharp1`) is refused rather than read as a condition of its own.
+    fn admits_unmapped(&self, condition: Condition) -> bool {
+        self.0.is_empty() || self.0.iter().any(|(_, c)| *c == condition)
+    }
+
     fn get(&self, label: &[u8]) -> Option<Condition> {
         self.0
             .iter()
@@ -682,6 +690,7 @@ impl Trials {
                     std::str::from_utf8(condition)
                         .ok()
                         .and_then(|s| s.parse::<Condition>().ok())
+                        .filter(|c| options.conditions.admits_unmapped(*c))
                 })
                 .ok_or_else(|| ReadError::InvalidValue {
                     path: path.to_path_buf(),
@@ -847,7 +856,13 @@ fn condition_expected(map: &ConditionMap) -> String {
         names.to_string()
     } else {
         let labels: Vec<&str> = map.0.iter().map(|(l, _)| l.as_str()).collect();
-        format!("{names} or a --condition-map label ({})", labels.join(", "))
+        let mut targets: Vec<&str> = map.0.iter().map(|(_, c)| c.name()).collect();
+        targets.dedup();
+        format!(
+            "a --condition-map label ({}) or one of its conditions ({}); with a map, every other label must be mapped too",
+            labels.join(", "),
+            targets.join(", ")
+        )
     }
 }
 
