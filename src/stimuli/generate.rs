@@ -26,7 +26,8 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use rayon::prelude::*;
 
 use crate::atomic::{self, AtomicError, StagedDir};
-use crate::condition::{Condition, ConditionSet, Method, RegionScales};
+use crate::condition::spec::{MAX_AMOUNT, MAX_SIGMA_PX};
+use crate::condition::{Condition, ConditionSet, ConditionSpec, Method, RegionScales, Strength};
 use crate::imageio::{encode_gray_png, ReadLimits};
 use crate::provenance::{sha256_hex, software_version};
 use crate::texture::{
@@ -40,14 +41,18 @@ use super::layouts::{
     DEFAULT_FEATHER_PX,
 };
 use super::manifest::{
-    ClippedCount, ClippedPixels, FileEntry, ImageEntry, LayoutEntry, Manifest, PhotoArea,
-    MANIFEST_FILE, SALIENCY_DIR,
+    ClippedCount, ClippedPixels, FileEntry, ImageEntry, LayoutEntry, Manifest, MatchedParameter,
+    MatchedStrength, PhotoArea, MANIFEST_FILE, SALIENCY_DIR,
 };
 use super::region::{feather, SoftMask};
 use super::saliency::{rank_by_mean, region_saliency, saliency_map};
 use super::scene::{self, DEFAULT_LAYOUT_COUNT, DEFAULT_SEED, PRACTICE_LAYOUT_COUNT};
 use super::sheet::contact_sheet;
 use super::staging::{check_destination, StagingError};
+use super::traditional::{
+    blend, gaussian_blurred, match_strength, region_weights, unsharp_masked, Unmatched,
+    MATCH_TOLERANCE_NEPERS,
+};
 
 /// Where the default set goes when no `--out` is given.
 pub const DEFAULT_SET_DIR: &str = "stimuli/sets/default";
@@ -193,6 +198,16 @@ pub enum GenerateError {
         fraction: f64,
         /// The limit given.
         limit: f64,
+    },
+    /// No strength in range gives a matched condition its wanted contrast.
+    #[error("layout {layout:?}, condition {condition}: {message}")]
+    Unmatched {
+        /// The layout.
+        layout: String,
+        /// The matched condition.
+        condition: Condition,
+        /// Wanted, reachable, found.
+        message: String,
     },
     /// The texture pipeline refused a layout.
     #[error("layout {layout:?}: {source}")]
@@ -473,21 +488,13 @@ fn generate_layout(
         .collect();
     let probe = ContrastProbe::new(&layout.target.region.polygon);
     let parts = ClippingParts::new(layout);
-    // The conditions are independent; made in parallel they also keep both
-    // workers busy while the last layouts of a set finish.
-    type Made = (
-        Condition,
-        Vec<u8>,
-        f64,
-        ClippedPixels,
-        Option<ImageSaliency>,
-    );
-    let made: Vec<Made> = options
-        .conditions
-        .specs()
-        .par_iter()
-        .map(|spec| {
+    let weights_of = |regions| region_weights(w, h, &target_mask, &distractor_masks, regions);
+    // One condition's image, with the measured contrasts of the conditions
+    // already made (a matched condition needs the one it matches).
+    let make =
+        |spec: &ConditionSpec, made: &BTreeMap<Condition, f64>| -> Result<Made, GenerateError> {
             let condition = spec.condition;
+            let mut matched = None;
             let output = match spec.method {
                 Method::Original => image.clone(),
                 Method::Texture(scales) => {
@@ -497,40 +504,97 @@ fn generate_layout(
                         .map_err(texture_err)?;
                     frame.composite(image, synthesized)
                 }
-                Method::GaussianBlur { .. } | Method::UnsharpMask { .. } => {
-                    return Err(GenerateError::Flat {
-                        layout: layout.id.clone(),
-                        message: format!(
-                            "condition {condition}: traditional filters are not built yet"
-                        ),
-                    })
+                Method::GaussianBlur { sigma_px, apply_to } => {
+                    let filter = Filter::Blur;
+                    let weights = weights_of(apply_to);
+                    let value;
+                    (value, matched) = resolve_strength(
+                        sigma_px,
+                        MatchedParameter::SigmaPx,
+                        made,
+                        |s| filter.apply(image, &frame, &weights, s),
+                        |shown| probe.measure(shown, params.sigma_low_px, params.power_floor_rel),
+                    )
+                    .map_err(|e| e.at(&layout.id, condition))?;
+                    filter.apply(image, &frame, &weights, value)
+                }
+                Method::UnsharpMask {
+                    radius_px,
+                    amount,
+                    threshold,
+                    apply_to,
+                } => {
+                    let filter = Filter::Unsharp {
+                        blurred: frame.filtered(image, |p| gaussian_blurred(p, radius_px)),
+                        threshold,
+                    };
+                    let weights = weights_of(apply_to);
+                    let value;
+                    (value, matched) = resolve_strength(
+                        amount,
+                        MatchedParameter::Amount,
+                        made,
+                        |s| filter.apply(image, &frame, &weights, s),
+                        |shown| probe.measure(shown, params.sigma_low_px, params.power_floor_rel),
+                    )
+                    .map_err(|e| e.at(&layout.id, condition))?;
+                    filter.apply(image, &frame, &weights, value)
                 }
             };
             let quantized = quantize_u8(&output);
             let clipped = parts.count(&output, quantized.clipped);
-            let shown = Plane::new(
-                w,
-                h,
-                quantized.pixels.iter().map(|&v| f32::from(v)).collect(),
-            );
+            let shown = shown_plane(w, h, &quantized.pixels);
             let c = probe
                 .measure(&shown, params.sigma_low_px, params.power_floor_rel)
                 .map_err(texture_err)?;
             let salience = options.saliency.then(|| ImageSaliency::of(&shown, layout));
-            Ok((condition, quantized.pixels, c, clipped, salience))
-        })
-        .collect::<Result<_, GenerateError>>()?;
-    let contrast: BTreeMap<Condition, f64> = made.iter().map(|&(c, _, v, ..)| (c, v)).collect();
+            if let Some(m) = &mut matched {
+                m.achieved_contrast = c;
+            }
+            Ok(Made {
+                condition,
+                pixels: quantized.pixels,
+                contrast: c,
+                clipped,
+                salience,
+                matched,
+            })
+        };
+    // The conditions are independent but for matched strengths, made after
+    // the conditions they match; made in parallel they also keep both
+    // workers busy while the last layouts of a set finish.
+    let specs = options.conditions.specs();
+    let mut made: Vec<Option<Made>> = (0..specs.len()).map(|_| None).collect();
+    let mut contrasts = BTreeMap::new();
+    for matched_stage in [false, true] {
+        let stage: Vec<(usize, Made)> = specs
+            .par_iter()
+            .enumerate()
+            .filter(|(_, spec)| spec.method.is_matched() == matched_stage)
+            .map(|(k, spec)| Ok((k, make(spec, &contrasts)?)))
+            .collect::<Result<_, GenerateError>>()?;
+        for (k, m) in stage {
+            contrasts.insert(m.condition, m.contrast);
+            made[k] = Some(m);
+        }
+    }
+    let made: Vec<Made> = made.into_iter().flatten().collect();
+    let matched: BTreeMap<Condition, MatchedStrength> = made
+        .iter()
+        .filter_map(|m| Some((m.condition, m.matched?)))
+        .collect();
+    let contrast: BTreeMap<Condition, f64> =
+        made.iter().map(|m| (m.condition, m.contrast)).collect();
     let clipped: BTreeMap<Condition, ClippedPixels> =
-        made.iter().map(|&(c, _, _, k, _)| (c, k)).collect();
+        made.iter().map(|m| (m.condition, m.clipped)).collect();
     let mut salience: BTreeMap<Condition, ImageSaliency> = BTreeMap::new();
     let pixels: Vec<(Condition, Vec<u8>)> = made
         .into_iter()
-        .map(|(c, p, _, _, sal)| {
-            if let Some(sal) = sal {
-                salience.insert(c, sal);
+        .map(|m| {
+            if let Some(sal) = m.salience {
+                salience.insert(m.condition, sal);
             }
-            (c, p)
+            (m.condition, m.pixels)
         })
         .collect();
     if !options.allow_flat {
@@ -582,6 +646,7 @@ fn generate_layout(
                 target_saliency_mean: sal.map(|s| nine_decimals(s.target_mean)),
                 target_saliency_peak: sal.map(|s| nine_decimals(s.target_peak)),
                 target_saliency_rank: sal.map(|s| s.target_rank),
+                matched: matched.get(condition).copied(),
             }
         })
         .collect();
@@ -647,6 +712,132 @@ fn generate_layout(
         contact_sheet: Some(sheet_entry),
     };
     Ok((entry, images))
+}
+
+/// One condition's image of a layout, made and measured.
+struct Made {
+    condition: Condition,
+    pixels: Vec<u8>,
+    contrast: f64,
+    clipped: ClippedPixels,
+    salience: Option<ImageSaliency>,
+    matched: Option<MatchedStrength>,
+}
+
+/// An 8-bit image as the plane the contrast and saliency are measured on.
+fn shown_plane(w: usize, h: usize, pixels: &[u8]) -> Plane {
+    Plane::new(w, h, pixels.iter().map(|&v| f32::from(v)).collect())
+}
+
+/// A traditional filter of a condition, ready to apply at any strength.
+enum Filter {
+    /// A Gaussian blur; the strength is σ, pixels.
+    Blur,
+    /// An unsharp mask with its blur made; the strength is the amount.
+    Unsharp {
+        /// `G_r ∗ image` inside the photograph's frame.
+        blurred: Plane,
+        /// Grey levels.
+        threshold: f64,
+    },
+}
+
+impl Filter {
+    /// The stimulus with the filter at `strength` blended in through
+    /// `weights`; the canvas around a photograph stays as it is.
+    fn apply(&self, image: &Plane, frame: &AnalysisFrame, weights: &Plane, strength: f64) -> Plane {
+        let filtered = match self {
+            Filter::Blur => frame.filtered(image, |p| gaussian_blurred(p, strength)),
+            Filter::Unsharp { blurred, threshold } => {
+                unsharp_masked(image, blurred, strength, *threshold)
+            }
+        };
+        blend(image, &filtered, weights)
+    }
+}
+
+/// Why a matched strength could not be found (the layout and condition
+/// are added by [`StrengthError::at`]).
+enum StrengthError {
+    Texture(TextureError),
+    Unmatched(String),
+}
+
+impl StrengthError {
+    fn at(self, layout: &str, condition: Condition) -> GenerateError {
+        match self {
+            StrengthError::Texture(source) => GenerateError::Texture {
+                layout: layout.to_string(),
+                source,
+            },
+            StrengthError::Unmatched(message) => GenerateError::Unmatched {
+                layout: layout.to_string(),
+                condition,
+                message,
+            },
+        }
+    }
+}
+
+/// The strength to apply: the given value, or the one whose 8-bit image
+/// (`image_at(strength)`, quantised) has the wanted target contrast
+/// (`measure`), found by [`match_strength`] over `(0, max]` to
+/// [`MATCH_TOLERANCE_NEPERS`]; with the record of a found one (its
+/// achieved contrast filled in by the caller's final measure).
+fn resolve_strength(
+    strength: Strength,
+    parameter: MatchedParameter,
+    made: &BTreeMap<Condition, f64>,
+    image_at: impl Fn(f64) -> Plane,
+    measure: impl Fn(&Plane) -> Result<f64, TextureError>,
+) -> Result<(f64, Option<MatchedStrength>), StrengthError> {
+    let (wanted, whose) = match strength {
+        Strength::Value(v) => return Ok((v, None)),
+        Strength::MatchContrastOf(c) => {
+            let wanted = made.get(&c).copied().ok_or_else(|| {
+                StrengthError::Unmatched(format!("condition {c} to match was not made"))
+            })?;
+            (wanted, format!("{c}'s"))
+        }
+        Strength::TargetContrast(v) => (v, "the set's".to_string()),
+    };
+    let max = match parameter {
+        MatchedParameter::SigmaPx => MAX_SIGMA_PX,
+        MatchedParameter::Amount => MAX_AMOUNT,
+    };
+    let name = parameter.name();
+    let contrast_at = |s: f64| {
+        let out = image_at(s);
+        let shown = shown_plane(out.width(), out.height(), &quantize_u8(&out).pixels);
+        measure(&shown)
+    };
+    let found = match_strength(max, wanted, MATCH_TOLERANCE_NEPERS, contrast_at)
+        .map_err(StrengthError::Texture)?;
+    match found {
+        Ok(m) => Ok((
+            m.value,
+            Some(MatchedStrength {
+                parameter,
+                value: m.value,
+                wanted_contrast: wanted,
+                achieved_contrast: m.contrast,
+            }),
+        )),
+        Err(Unmatched::OutOfReach { at_zero, at_max }) => Err(StrengthError::Unmatched(format!(
+            "the wanted target contrast {wanted:.3} ({whose}) is out of reach: {name} in \
+             (0, {max}] gives {lo:.3} to {hi:.3} (within {MATCH_TOLERANCE_NEPERS})",
+            lo = at_zero.min(at_max),
+            hi = at_zero.max(at_max),
+        ))),
+        Err(Unmatched::NotConverged {
+            best_value,
+            best_contrast,
+        }) => Err(StrengthError::Unmatched(format!(
+            "no {name} in (0, {max}] gives the wanted target contrast {wanted:.3} ({whose}) \
+             within {MATCH_TOLERANCE_NEPERS}: the closest, {name} = {best_value:.4}, gives \
+             {best_contrast:.3} (the contrast does not change smoothly with {name} here)"
+        ))),
+    }
 }
 
 /// One image's saliency ([`super::saliency`]): its map at the stimulus
@@ -1012,6 +1203,21 @@ impl AnalysisFrame {
                     a.x_px,
                     a.y_px,
                 );
+                out
+            }
+        }
+    }
+
+    /// `filter` applied to the photograph alone (a filter reflecting at
+    /// the plane's borders then reflects at the photograph's edges), the
+    /// canvas around it left as it is in `image`.
+    fn filtered(&self, image: &Plane, filter: impl Fn(&Plane) -> Plane) -> Plane {
+        match self {
+            AnalysisFrame::Whole => filter(image),
+            AnalysisFrame::Photo(a) => {
+                let photo = image.crop(a.x_px, a.y_px, a.width_px, a.height_px);
+                let mut out = image.clone();
+                out.paste(&filter(&photo), a.x_px, a.y_px);
                 out
             }
         }

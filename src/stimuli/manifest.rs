@@ -211,6 +211,48 @@ pub struct ImageEntry {
     /// share the better rank), when the set was generated with saliency.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub target_saliency_rank: Option<usize>,
+    /// For a condition whose strength was matched to a texture contrast
+    /// ([`crate::stimuli::traditional::match_strength`]): the parameter
+    /// found for this image and the contrast it gave.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub matched: Option<MatchedStrength>,
+}
+
+/// The strength found for one image of a matched condition.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MatchedStrength {
+    /// Which parameter was searched: `sigma_px` (Gaussian blur) or
+    /// `amount` (unsharp mask).
+    pub parameter: MatchedParameter,
+    /// The value found.
+    pub value: f64,
+    /// The target texture contrast wanted, nepers: the matched condition's
+    /// measured contrast in this layout, or the value the set gives.
+    pub wanted_contrast: f64,
+    /// The target texture contrast of the image made with `value`, nepers.
+    pub achieved_contrast: f64,
+}
+
+/// The parameter a matched condition's strength is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MatchedParameter {
+    /// A Gaussian blur's σ, pixels.
+    SigmaPx,
+    /// An unsharp mask's amount (1 = 100%).
+    Amount,
+}
+
+impl MatchedParameter {
+    /// The parameter's name as the conditions file spells it.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            MatchedParameter::SigmaPx => "sigma_px",
+            MatchedParameter::Amount => "amount",
+        }
+    }
 }
 
 /// A region of a stimulus: a simple polygon and its bounding box, in pixels.
@@ -540,6 +582,7 @@ mod tests {
                 target_saliency_mean: None,
                 target_saliency_peak: None,
                 target_saliency_rank: None,
+                matched: None,
             }],
             ..empty_manifest()
         };

@@ -15,3 +15,4 @@ pub mod scene;
 pub mod set;
 pub mod sheet;
 pub mod staging;
+pub mod traditional;

@@ -246,6 +246,7 @@ mod tests {
                 target_saliency_mean: None,
                 target_saliency_peak: None,
                 target_saliency_rank: None,
+                matched: None,
             }],
             ..crate::stimuli::manifest::empty_manifest()
         };

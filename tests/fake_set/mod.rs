@@ -82,6 +82,7 @@ impl FakeSet {
                     target_saliency_mean: None,
                     target_saliency_peak: None,
                     target_saliency_rank: None,
+                    matched: None,
                 });
             }
         }
