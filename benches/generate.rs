@@ -4,7 +4,9 @@
 //! peak memory with `/usr/bin/time -v texsearch generate --out /tmp/set
 //! --force`), and one user layout from a 4000×3000 JPEG against the same
 //! layout from a 1024×768 PNG (the decoding and fitting of a camera-sized
-//! photograph; target ≤ 0.3 s more).
+//! photograph; target ≤ 0.3 s more; the 1024×768 one is also the
+//! per-layout time of the thesis's five conditions, which must not grow),
+//! and that layout with two matched conditions added.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use texsearch::stimuli::builtin::builtin_layout;
@@ -100,5 +102,35 @@ fn camera_photo(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, scenes, whole_set, camera_photo);
+/// One layout (the 1024×768 PNG above) in the thesis's five conditions and
+/// with two matched conditions added (a Gaussian blur matched to Blurry,
+/// an unsharp mask matched to Sharp): the cost of the strength searches.
+fn matched_conditions(c: &mut Criterion) {
+    let dir = tempfile::tempdir().unwrap();
+    let [_, small] = photo_sources(dir.path());
+    let conditions = dir.path().join("conditions.toml");
+    std::fs::write(
+        &conditions,
+        "[[condition]]\nname = \"GaussBlurry\"\nmethod = \"gaussian-blur\"\n\
+         match_contrast_of = \"Blurry\"\n\
+         [[condition]]\nname = \"UsmSharp\"\nmethod = \"unsharp-mask\"\nradius_px = 2.0\n\
+         match_contrast_of = \"Sharp\"\n",
+    )
+    .unwrap();
+    let set = texsearch::condition::ConditionSet::load(&conditions).unwrap();
+    let mut group = c.benchmark_group("one user layout");
+    group.sample_size(10);
+    group.bench_function("five thesis conditions and two matched", |b| {
+        b.iter(|| {
+            let mut options = GenerateOptions::new(dir.path().join("set"));
+            options.jobs = 1;
+            options.force = true;
+            options.conditions = set.clone();
+            generate(&LayoutSource::File(small.clone()), &options, &|_| {}).unwrap()
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, scenes, whole_set, camera_photo, matched_conditions);
 criterion_main!(benches);

@@ -167,6 +167,7 @@ impl std::fmt::Display for Generated {
             self.elapsed_s
         )?;
         f.write_str(&generate::contrast_table(&self.manifest))?;
+        f.write_str(&generate::matched_table(&self.manifest).unwrap_or_default())?;
         f.write_str(&generate::saliency_table(&self.manifest).unwrap_or_default())
     }
 }

@@ -1054,7 +1054,7 @@ pub fn contrast_table(manifest: &Manifest) -> String {
     let mut out = String::from("target texture contrast (nepers, target minus ring):\n");
     let _ = write!(out, "{:<id_width$}", "layout");
     for &c in &order {
-        let _ = write!(out, "{:>10}", c.name());
+        let _ = write!(out, "{:>width$}", c.name(), width = column_width(c));
     }
     out.push('\n');
     for layout in &manifest.layouts {
@@ -1063,8 +1063,9 @@ pub fn contrast_table(manifest: &Manifest) -> String {
             let v = layout.texture_contrast.get(&c);
             let _ = write!(
                 out,
-                "{:>10}",
-                v.map_or("-".to_string(), |v| format!("{v:.3}"))
+                "{:>width$}",
+                v.map_or("-".to_string(), |v| format!("{v:.3}")),
+                width = column_width(c)
             );
         }
         out.push('\n');
@@ -1072,7 +1073,7 @@ pub fn contrast_table(manifest: &Manifest) -> String {
     out.push_str("\nclipped pixels (% of the target's pixels; distractors and image: the most over conditions):\n");
     let _ = write!(out, "{:<id_width$}", "layout");
     for &c in &order {
-        let _ = write!(out, "{:>10}", c.name());
+        let _ = write!(out, "{:>width$}", c.name(), width = column_width(c));
     }
     let _ = writeln!(out, "{:>13}{:>8}", "distractors", "image");
     let percent = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{:.2}", v * 100.0));
@@ -1098,8 +1099,9 @@ pub fn contrast_table(manifest: &Manifest) -> String {
         for &c in &order {
             let _ = write!(
                 out,
-                "{:>10}",
-                percent(clipped(c).map(|k| k.target.fraction))
+                "{:>width$}",
+                percent(clipped(c).map(|k| k.target.fraction)),
+                width = column_width(c)
             );
         }
         let _ = writeln!(
@@ -1110,6 +1112,70 @@ pub fn contrast_table(manifest: &Manifest) -> String {
         );
     }
     out
+}
+
+/// Width of a condition's column in the tables: 10 characters, or the
+/// name and two spaces for a longer name.
+fn column_width(c: Condition) -> usize {
+    (c.name().len() + 2).max(10)
+}
+
+/// The table `texsearch generate` prints after the contrast table when the
+/// set has matched conditions: per layout and matched condition, the
+/// parameter found and the contrast wanted and reached; `None` otherwise.
+#[must_use]
+pub fn matched_table(manifest: &Manifest) -> Option<String> {
+    use std::fmt::Write;
+    let matched: Vec<Condition> = manifest
+        .condition_set()
+        .display_order()
+        .into_iter()
+        .filter(|&c| {
+            manifest
+                .images
+                .iter()
+                .any(|i| i.condition == c && i.matched.is_some())
+        })
+        .collect();
+    if matched.is_empty() {
+        return None;
+    }
+    let id_width = manifest
+        .layouts
+        .iter()
+        .map(|l| l.id.chars().count() + 2)
+        .fold(ID_COLUMN, usize::max);
+    let name_width = matched
+        .iter()
+        .map(|c| c.name().len() + 2)
+        .fold(ID_COLUMN, usize::max);
+    let mut out = format!(
+        "\nmatched strength (the parameter found; target contrast wanted and reached, nepers, \
+         within {MATCH_TOLERANCE_NEPERS}):\n"
+    );
+    let _ = writeln!(
+        out,
+        "{:<id_width$}{:<name_width$}{:>10}{:>10}{:>10}{:>10}",
+        "layout", "condition", "parameter", "value", "wanted", "reached"
+    );
+    for layout in &manifest.layouts {
+        for &c in &matched {
+            let Some(m) = manifest.image(&layout.id, c).and_then(|i| i.matched) else {
+                continue;
+            };
+            let _ = writeln!(
+                out,
+                "{:<id_width$}{:<name_width$}{:>10}{:>10.4}{:>10.3}{:>10.3}",
+                layout.id,
+                c.name(),
+                m.parameter.name(),
+                m.value,
+                m.wanted_contrast,
+                m.achieved_contrast
+            );
+        }
+    }
+    Some(out)
 }
 
 /// The table `texsearch generate --saliency` prints after the others: per
@@ -1137,7 +1203,7 @@ pub fn saliency_table(manifest: &Manifest) -> Option<String> {
     );
     let _ = write!(out, "{:<id_width$}", "layout");
     for &c in &order {
-        let _ = write!(out, "{:>10}", c.name());
+        let _ = write!(out, "{:>width$}", c.name(), width = column_width(c));
     }
     let _ = writeln!(out, "{:>9}", "regions");
     for layout in &manifest.layouts {
@@ -1146,7 +1212,12 @@ pub fn saliency_table(manifest: &Manifest) -> Option<String> {
             let rank = manifest
                 .image(&layout.id, c)
                 .and_then(|i| i.target_saliency_rank);
-            let _ = write!(out, "{:>10}", rank.map_or("-".into(), |r| r.to_string()));
+            let _ = write!(
+                out,
+                "{:>width$}",
+                rank.map_or("-".into(), |r| r.to_string()),
+                width = column_width(c)
+            );
         }
         let _ = writeln!(out, "{:>9}", layout.distractors.len() + 1);
     }
