@@ -447,7 +447,9 @@ fn power_rises_with_the_number_of_subjects_and_repeats_from_the_seed() {
     assert_ne!(result.rows, other.rows);
     // With no condition effect the test holds its level.
     let mut null = options.clone();
-    null.params.thesis_means_s = [2.3; 5];
+    for c in Condition::THESIS {
+        null.params.means_s.set(c, 2.3);
+    }
     null.sizes = vec![10];
     null.runs = 400;
     let level = power(&experiment, &stimuli, &null, &|| ()).unwrap().rows[0].power;
@@ -474,7 +476,9 @@ fn mixed_model_power_rises_with_subjects_and_holds_its_level() {
     let margin = 2.0 * (r[0].mc_se.powi(2) + r[1].mc_se.powi(2)).sqrt();
     assert!(r[1].power > r[0].power + margin, "{r:?}");
     let mut null = options.clone();
-    null.params.thesis_means_s = [2.3; 5];
+    for c in Condition::THESIS {
+        null.params.means_s.set(c, 2.3);
+    }
     null.sizes = vec![10];
     null.runs = 300;
     let level = power(&experiment, &stimuli, &null, &|| ()).unwrap().rows[0].power;
@@ -513,12 +517,9 @@ fn the_size_is_the_rejection_rate_with_every_condition_mean_equal() {
     let binomial = (row.size * (1.0 - row.size) / 1000.0).sqrt();
     assert!((row.size_mc_se - binomial).abs() < 1e-12);
     // The size is the power of the null observer, run for run.
-    let null = null_params(&options.params);
+    let null = null_params(&options.params, &stimuli).unwrap();
     // Su (2005)'s five means, 2.34, 2.36, 2.76, 2.28 and 2.12 s, averaged.
-    assert!(null
-        .thesis_means_s
-        .iter()
-        .all(|m| (m - 2.372).abs() < 1e-12));
+    assert!(null.means_s.iter().all(|(_, m)| (m - 2.372).abs() < 1e-12));
     assert_eq!(result.null_params, null);
     let under_null = PowerOptions {
         params: null,
@@ -528,7 +529,7 @@ fn the_size_is_the_rejection_rate_with_every_condition_mean_equal() {
     assert_eq!(rerun.rows[0].significant, row.null_significant);
     assert_eq!(rerun.rows[0].power, rerun.rows[0].size);
     // The saliency observer's null has no slope: every image the same mean.
-    let saliency = null_params(&ObserverParams::new(ObserverKind::Saliency));
+    let saliency = null_params(&ObserverParams::new(ObserverKind::Saliency), &stimuli).unwrap();
     assert_eq!(saliency.saliency_slope_per_log_power, 0.0);
 }
 

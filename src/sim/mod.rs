@@ -83,6 +83,15 @@ pub enum SimError {
         /// Condition.
         condition: Condition,
     },
+    /// The thesis model has no mean for a condition: none set, and no
+    /// condition with one to interpolate between.
+    #[error("the thesis observer has no mean search time for condition {condition} (layout {layout:?}): give it one with --param mean_{condition}_s=SECONDS, or add to the set a condition with a mean and a texture contrast to interpolate from")]
+    NoMean {
+        /// The condition.
+        condition: Condition,
+        /// The layout where it was needed.
+        layout: String,
+    },
     /// A bad number of subjects or runs.
     #[error("{0}")]
     Invalid(String),

@@ -20,8 +20,14 @@
 //! layouts and trials, and the log-normal makes the times right-skewed as real
 //! search times are. Two models give `mean_s`:
 //!
-//! - [`ObserverKind::Thesis`]: the condition means of Su (2005) Table 5.1
-//!   ([`Condition::su2005_mean_search_time_s`]), whatever the images look like.
+//! - [`ObserverKind::Thesis`]: a mean per condition, whatever the images
+//!   look like: the means of Su (2005) Table 5.1
+//!   ([`Condition::su2005_mean_search_time_s`]) for the thesis's five unless
+//!   set (`mean_<Condition>_s`), any other condition's if set; a condition
+//!   without one gets, per layout, the mean interpolated piecewise-linearly
+//!   in the target's texture contrast (manifest `texture_contrast`) through
+//!   the set's conditions that have one, clamped at the ends
+//!   ([`interpolated_mean_s`]).
 //! - [`ObserverKind::Saliency`]: `base_s · exp(−slope_per_log_power ·
 //!   texture_contrast)`, with the target's texture contrast of that layout in
 //!   that condition read from the stimulus manifest, so the generated images
@@ -32,11 +38,12 @@
 //! per-subject draws ([`SimSubject`], one [`TrialDraw`] per trial). Turning a
 //! draw into clicks on a screen is [`super::drive`]'s job.
 
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 use std::fmt;
 use std::str::FromStr;
 
-use serde::Serialize;
+use serde::ser::SerializeMap;
+use serde::{Serialize, Serializer};
 
 use super::random::Stream;
 use super::SimError;
@@ -98,8 +105,9 @@ impl FromStr for ObserverKind {
 pub struct ObserverParams {
     /// Which model gives the mean search times.
     pub kind: ObserverKind,
-    /// Thesis model: mean search time per condition, in [`Condition::THESIS`] order.
-    pub thesis_means_s: [f64; 5],
+    /// Thesis model: the conditions' explicit mean search times.
+    #[serde(flatten)]
+    pub means_s: ConditionMeans,
     /// Saliency model: mean search time of a target with zero texture contrast.
     pub saliency_base_s: f64,
     /// Saliency model: how fast search time falls with texture contrast
@@ -135,7 +143,7 @@ impl ObserverParams {
     pub fn new(kind: ObserverKind) -> ObserverParams {
         ObserverParams {
             kind,
-            thesis_means_s: [2.34, 2.36, 2.76, 2.28, 2.12],
+            means_s: ConditionMeans::su2005(),
             saliency_base_s: 2.34,
             saliency_slope_per_log_power: 0.25,
             subject_sd_log: 0.20,
@@ -151,13 +159,10 @@ impl ObserverParams {
         }
     }
 
-    /// The names [`ObserverParams::set`] accepts.
-    pub const NAMES: [&'static str; 17] = [
-        "mean_Original_s",
-        "mean_Blurry_s",
-        "mean_Blurrier_s",
-        "mean_Sharp_s",
-        "mean_Sharper_s",
+    /// The names [`ObserverParams::set`] accepts; `mean_<Condition>_s`
+    /// stands for the mean of any condition (e.g. `mean_Blurry_s`).
+    pub const NAMES: [&'static str; 13] = [
+        "mean_<Condition>_s",
         "saliency_base_s",
         "saliency_slope_per_log_power",
         "subject_sd_log",
@@ -203,24 +208,11 @@ impl ObserverParams {
             .strip_prefix("mean_")
             .and_then(|r| r.strip_suffix("_s"))
         {
-            let c: Condition = c.parse().map_err(|_| SimError::Parameter {
+            let c: Condition = c.parse().map_err(|e| SimError::Parameter {
                 name: name.to_string(),
-                message: format!(
-                    "unknown condition; known parameters: {}",
-                    Self::NAMES.join(", ")
-                ),
+                message: format!("{e}; known parameters: {}", Self::NAMES.join(", ")),
             })?;
-            let i = Condition::THESIS
-                .iter()
-                .position(|k| *k == c)
-                .ok_or_else(|| SimError::Parameter {
-                    name: name.to_string(),
-                    message: format!(
-                        "not a thesis condition; known parameters: {}",
-                        Self::NAMES.join(", ")
-                    ),
-                })?;
-            self.thesis_means_s[i] = positive(value)?;
+            self.means_s.set(c, positive(value)?);
             return Ok(());
         }
         let slot = match name {
@@ -280,6 +272,107 @@ impl ObserverParams {
     }
 }
 
+/// The thesis model's explicit mean search times, by condition: always the
+/// thesis's five (Su 2005 Table 5.1 unless set), and any other condition
+/// given one.
+///
+/// Written as `thesis_means_s` (the five, in [`Condition::THESIS`] order)
+/// and, only when there are others, `means_s` (by name).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConditionMeans(BTreeMap<Condition, f64>);
+
+impl ConditionMeans {
+    /// The thesis's five at their means in Su (2005) Table 5.1.
+    #[must_use]
+    pub fn su2005() -> ConditionMeans {
+        ConditionMeans(
+            Condition::THESIS
+                .into_iter()
+                .map(|c| {
+                    (
+                        c,
+                        c.su2005_mean_search_time_s().expect("a thesis condition"),
+                    )
+                })
+                .collect(),
+        )
+    }
+
+    /// The explicit mean of `condition`, if it has one.
+    #[must_use]
+    pub fn get(&self, condition: Condition) -> Option<f64> {
+        self.0.get(&condition).copied()
+    }
+
+    /// Gives `condition` the mean `mean_s`.
+    pub fn set(&mut self, condition: Condition, mean_s: f64) {
+        self.0.insert(condition, mean_s);
+    }
+
+    /// Every explicit mean, the thesis's five first.
+    pub fn iter(&self) -> impl Iterator<Item = (Condition, f64)> + '_ {
+        self.0.iter().map(|(c, m)| (*c, *m))
+    }
+}
+
+impl Serialize for ConditionMeans {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        let thesis: Vec<f64> = Condition::THESIS
+            .iter()
+            .map(|c| self.0.get(c).copied().unwrap_or(f64::NAN))
+            .collect();
+        let others: BTreeMap<&str, f64> = self
+            .0
+            .iter()
+            .filter(|(c, _)| !c.is_thesis())
+            .map(|(c, m)| (c.name(), *m))
+            .collect();
+        let mut map = serializer.serialize_map(None)?;
+        map.serialize_entry("thesis_means_s", &thesis)?;
+        if !others.is_empty() {
+            map.serialize_entry("means_s", &others)?;
+        }
+        map.end()
+    }
+}
+
+/// The thesis model's mean search time of a condition without an explicit
+/// mean, in a layout where its target has texture contrast `contrast`:
+/// piecewise-linear through `points` (texture contrast, mean search time)
+/// of the conditions with explicit means, clamped to the end points'
+/// means outside their range. Points at the same contrast are averaged.
+/// `None` when there are no points.
+#[must_use]
+pub fn interpolated_mean_s(contrast: f64, points: &[(f64, f64)]) -> Option<f64> {
+    let mut sorted: Vec<(f64, f64)> = points.to_vec();
+    sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut knots: Vec<(f64, f64, usize)> = Vec::new();
+    for (x, y) in sorted {
+        match knots.last_mut() {
+            Some((kx, ky, n)) if *kx == x => {
+                *ky += y;
+                *n += 1;
+            }
+            _ => knots.push((x, y, 1)),
+        }
+    }
+    let knots: Vec<(f64, f64)> = knots
+        .into_iter()
+        .map(|(x, y, n)| (x, y / n as f64))
+        .collect();
+    let (first, last) = (knots.first()?, knots.last()?);
+    if contrast <= first.0 {
+        return Some(first.1);
+    }
+    if contrast >= last.0 {
+        return Some(last.1);
+    }
+    knots.windows(2).find_map(|w| {
+        let ((x0, y0), (x1, y1)) = (w[0], w[1]);
+        (contrast <= x1).then(|| y0 + (y1 - y0) * (contrast - x0) / (x1 - x0))
+    })
+}
+
 /// A simulated experiment's fixed draws: the parameters, each layout's
 /// effect and (saliency model) each image's texture contrast.
 #[derive(Debug, Clone)]
@@ -289,6 +382,8 @@ pub struct Observer {
     run: u64,
     layout_effect: HashMap<String, f64>,
     mean_s: HashMap<(String, Condition), f64>,
+    /// The stimulus set's conditions, in set order.
+    conditions: Vec<Condition>,
 }
 
 /// One trial's draws: everything but where the clicks land.
@@ -311,21 +406,26 @@ pub struct SimSubject {
     pub id: String,
     /// The subject effect on log search time.
     pub effect_log: f64,
-    /// The subject × condition effects on log search time, in
-    /// [`Condition::THESIS`] order.
-    pub condition_effect_log: [f64; 5],
+    /// The subject × condition effects on log search time: the thesis's
+    /// five (drawn first, in [`Condition::THESIS`] order, whether or not the
+    /// set has them) and the set's other conditions (drawn after, in set
+    /// order).
+    pub condition_effect_log: BTreeMap<Condition, f64>,
     stream: Stream,
 }
 
 impl Observer {
     /// Draws the layout effects of run `run` of a simulated experiment with
     /// `seed` over `layouts` (in experiment order) and fixes each image's
-    /// mean search time. The saliency model reads every layout's
-    /// `texture_contrast` from `manifest`.
+    /// mean search time, for every condition of `manifest`'s set. The
+    /// saliency model, and the thesis model for a condition without an
+    /// explicit mean, read the layouts' `texture_contrast` from `manifest`.
     ///
     /// # Errors
-    /// [`SimError::MissingContrast`] when the saliency model meets a layout
-    /// or condition without a texture contrast in the manifest.
+    /// [`SimError::MissingContrast`] when a model needs a texture contrast
+    /// the manifest does not give; [`SimError::NoMean`] when a condition has
+    /// no explicit mean and no condition with one has a contrast to
+    /// interpolate between.
     pub fn new(
         params: ObserverParams,
         layouts: &[String],
@@ -338,25 +438,39 @@ impl Observer {
             .iter()
             .map(|l| (l.clone(), params.layout_sd_log * stream.normal()))
             .collect();
+        let conditions = manifest.condition_set().conditions();
         let mut mean_s = HashMap::new();
         for layout in layouts {
-            for (i, c) in Condition::THESIS.into_iter().enumerate() {
+            let entry = manifest.layouts.iter().find(|e| &e.id == layout);
+            let contrast = |c: Condition| {
+                entry
+                    .and_then(|e| e.texture_contrast.get(&c))
+                    .copied()
+                    .filter(|v| v.is_finite())
+            };
+            let missing = |c: Condition| SimError::MissingContrast {
+                layout: layout.clone(),
+                condition: c,
+            };
+            for &c in &conditions {
                 let m = match params.kind {
-                    ObserverKind::Thesis => params.thesis_means_s[i],
-                    ObserverKind::Saliency => {
-                        let contrast = manifest
-                            .layouts
-                            .iter()
-                            .find(|e| &e.id == layout)
-                            .and_then(|e| e.texture_contrast.get(&c))
-                            .copied()
-                            .filter(|v| v.is_finite())
-                            .ok_or_else(|| SimError::MissingContrast {
-                                layout: layout.clone(),
+                    ObserverKind::Thesis => match params.means_s.get(c) {
+                        Some(m) => m,
+                        None => {
+                            let x = contrast(c).ok_or_else(|| missing(c))?;
+                            let points: Vec<(f64, f64)> = conditions
+                                .iter()
+                                .filter_map(|&k| Some((contrast(k)?, params.means_s.get(k)?)))
+                                .collect();
+                            interpolated_mean_s(x, &points).ok_or_else(|| SimError::NoMean {
                                 condition: c,
-                            })?;
-                        params.saliency_base_s
-                            * (-params.saliency_slope_per_log_power * contrast).exp()
+                                layout: layout.clone(),
+                            })?
+                        }
+                    },
+                    ObserverKind::Saliency => {
+                        let x = contrast(c).ok_or_else(|| missing(c))?;
+                        params.saliency_base_s * (-params.saliency_slope_per_log_power * x).exp()
                     }
                 };
                 mean_s.insert((layout.clone(), c), m);
@@ -368,7 +482,14 @@ impl Observer {
             run,
             layout_effect,
             mean_s,
+            conditions,
         })
+    }
+
+    /// The stimulus set's conditions the observer knows, in set order.
+    #[must_use]
+    pub fn conditions(&self) -> &[Condition] {
+        &self.conditions
     }
 
     /// The parameters.
@@ -391,7 +512,13 @@ impl Observer {
         let effect_log = self.params.subject_sd_log * stream.normal();
         let mut own = Stream::new(SUBJECT_CONDITION_DOMAIN, self.seed, self.run, id);
         let sd = self.params.subject_condition_sd_log;
-        let condition_effect_log = [(); 5].map(|()| sd * own.normal());
+        let mut condition_effect_log: BTreeMap<Condition, f64> = Condition::THESIS
+            .into_iter()
+            .map(|c| (c, sd * own.normal()))
+            .collect();
+        for &c in self.conditions.iter().filter(|c| !c.is_thesis()) {
+            condition_effect_log.insert(c, sd * own.normal());
+        }
         SimSubject {
             id: id.to_string(),
             effect_log,
@@ -409,7 +536,8 @@ impl Observer {
     /// Draws `subject`'s next trial: `layout` in `condition`.
     ///
     /// # Panics
-    /// When `layout` was not among the observer's layouts.
+    /// When `layout` was not among the observer's layouts, or `condition`
+    /// not among its set's conditions.
     pub fn trial(&self, subject: &mut SimSubject, layout: &str, condition: Condition) -> TrialDraw {
         let p = &self.params;
         let mean = self
@@ -421,10 +549,11 @@ impl Observer {
             + p.layout_sd_log.powi(2)
             + p.trial_sd_log.powi(2))
             / 2.0;
-        let w = subject.condition_effect_log[Condition::THESIS
-            .iter()
-            .position(|c| *c == condition)
-            .expect("one of ALL")];
+        let w = subject
+            .condition_effect_log
+            .get(&condition)
+            .copied()
+            .unwrap_or_else(|| panic!("condition {condition} is not in the observer's set"));
         let s = &mut subject.stream;
         let e = p.trial_sd_log * s.normal();
         let search_time_s =
@@ -469,20 +598,30 @@ mod tests {
         let mut p = ObserverParams::new(ObserverKind::Thesis);
         p.apply(&["mean_Blurrier_s=3.5".into(), "trial_sd_log = 0.3".into()])
             .unwrap();
-        assert_eq!(p.thesis_means_s[2], 3.5);
+        assert_eq!(p.means_s.get(Condition::BLURRIER), Some(3.5));
+        p.apply(&["mean_Blurriest_s=4".into()]).unwrap();
+        assert_eq!(
+            p.means_s.get(Condition::named("Blurriest").unwrap()),
+            Some(4.0)
+        );
         assert_eq!(p.trial_sd_log, 0.3);
         for bad in [
             "speed=1",
             "misclick_p=1",
-            "mean_Fuzzy_s=2",
+            "mean_Fuzzy!_s=2",
+            "mean_blurry_s=2",
+            "mean_Fuzzy_s=0",
             "min_rt_s=-1",
             "trial_sd_log",
         ] {
             assert!(p.apply(&[bad.into()]).is_err(), "{bad}");
         }
         for name in ObserverParams::NAMES {
-            p.set(name, 0.5).unwrap();
+            let name = name.replace("<Condition>", "Sharp");
+            p.set(&name, 0.5).unwrap();
         }
+        let err = p.set("nope", 1.0).unwrap_err().to_string();
+        assert!(err.contains("mean_<Condition>_s"), "{err}");
     }
 
     #[test]
@@ -498,7 +637,11 @@ mod tests {
         p.set("subject_condition_sd_log", 0.3).unwrap();
         let obs = Observer::new(p.clone(), &["L01".into()], &manifest(), 3, 0).unwrap();
         let w: Vec<f64> = (0..4000)
-            .flat_map(|i| obs.subject(&format!("{i}")).condition_effect_log)
+            .flat_map(|i| {
+                obs.subject(&format!("{i}"))
+                    .condition_effect_log
+                    .into_values()
+            })
             .collect();
         let n = w.len() as f64;
         let mean = w.iter().sum::<f64>() / n;
@@ -507,7 +650,11 @@ mod tests {
         assert!((sd - 0.3).abs() < 0.01 && mean.abs() < 0.01, "{sd} {mean}");
         p.set("subject_condition_sd_log", 0.0).unwrap();
         let obs = Observer::new(p, &["L01".into()], &manifest(), 3, 0).unwrap();
-        assert_eq!(obs.subject("7").condition_effect_log, [0.0; 5]);
+        assert!(obs
+            .subject("7")
+            .condition_effect_log
+            .values()
+            .all(|w| *w == 0.0));
         // The subject effect's stream does not depend on it.
         let other = Observer::new(
             ObserverParams::new(ObserverKind::Thesis),
@@ -518,6 +665,17 @@ mod tests {
         )
         .unwrap();
         assert_eq!(obs.subject("7").effect_log, other.subject("7").effect_log);
+    }
+
+    #[test]
+    fn interpolation_is_piecewise_linear_and_clamped() {
+        let points = [(1.0, 3.0), (-1.0, 2.0), (3.0, 1.0), (3.0, 2.0)];
+        assert_eq!(interpolated_mean_s(0.0, &points), Some(2.5));
+        assert_eq!(interpolated_mean_s(2.0, &points), Some(2.25));
+        assert_eq!(interpolated_mean_s(-5.0, &points), Some(2.0));
+        assert_eq!(interpolated_mean_s(9.0, &points), Some(1.5));
+        assert_eq!(interpolated_mean_s(1.0, &points), Some(3.0));
+        assert_eq!(interpolated_mean_s(1.0, &[]), None);
     }
 
     #[test]

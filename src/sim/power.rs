@@ -32,6 +32,7 @@ use super::{random, subject_ids, SimError};
 use crate::analysis::model::Term;
 use crate::analysis::plot::{draw_legend, frame_style, plot_error, render_png, render_svg};
 use crate::analysis::{self, AnalysisError, ModelKind};
+use crate::condition::Condition;
 use crate::experiment::definition::{Experiment, StimulusSet, TrialSettings};
 use crate::experiment::schedule::Schedule;
 use crate::provenance::software_version;
@@ -138,24 +139,50 @@ impl std::str::FromStr for SubjectCounts {
     }
 }
 
-/// The null hypothesis of `params`: the same observer with every condition
-/// mean equal. The thesis model's five means become their average (the
-/// experiment's expected search time stays as it was); the saliency model's
-/// slope becomes 0, so every image's mean is `saliency_base_s`. Everything
-/// else (subject, subject × condition, layout and trial variability,
-/// misclicks) is kept: the size is that of the same test on the same kind
-/// of data.
-#[must_use]
-pub fn null_params(params: &ObserverParams) -> ObserverParams {
+/// The null hypothesis of `params` on `stimuli`: the same observer with
+/// every condition mean equal. The thesis model's means of the set's
+/// conditions become their average (a condition whose mean is interpolated
+/// counts with its mean over the layouts), given to every condition of the
+/// set, so the experiment's expected search time stays as it was; the
+/// saliency model's slope becomes 0, so every image's mean is
+/// `saliency_base_s`. Everything else (subject, subject × condition, layout
+/// and trial variability, misclicks) is kept: the size is that of the same
+/// test on the same kind of data.
+///
+/// # Errors
+/// What [`Observer::new`] refuses for `params` on `stimuli`.
+pub fn null_params(
+    params: &ObserverParams,
+    stimuli: &StimulusSet,
+) -> Result<ObserverParams, SimError> {
     let mut null = params.clone();
     match params.kind {
         ObserverKind::Thesis => {
-            let means = &params.thesis_means_s;
-            null.thesis_means_s = [means.iter().sum::<f64>() / means.len() as f64; 5];
+            let observer =
+                Observer::new(params.clone(), &stimuli.layouts, &stimuli.manifest, 0, 0)?;
+            let conditions = observer.conditions().to_vec();
+            let means: Vec<f64> = conditions
+                .iter()
+                .map(|&c| match params.means_s.get(c) {
+                    Some(m) => m,
+                    None => {
+                        let per_layout: Vec<f64> = stimuli
+                            .layouts
+                            .iter()
+                            .filter_map(|l| observer.mean_s(l, c))
+                            .collect();
+                        per_layout.iter().sum::<f64>() / per_layout.len().max(1) as f64
+                    }
+                })
+                .collect();
+            let average = means.iter().sum::<f64>() / means.len() as f64;
+            for c in Condition::THESIS.into_iter().chain(conditions) {
+                null.means_s.set(c, average);
+            }
         }
         ObserverKind::Saliency => null.saliency_slope_per_log_power = 0.0,
     }
-    null
+    Ok(null)
 }
 
 /// The test whose power and size are estimated, in words: the ANOVA's F of
@@ -264,7 +291,7 @@ pub fn power(
     let conditions = stimuli.manifest.condition_set().conditions();
     let all = schedules(experiment, &stimuli.layouts, &conditions, &subject_ids(max))?;
     let settings = &experiment.definition.trial;
-    let null = null_params(&options.params);
+    let null = null_params(&options.params, stimuli)?;
     let tasks: Vec<(usize, usize)> = (0..options.sizes.len())
         .flat_map(|k| (0..options.runs).map(move |r| (k, r)))
         .collect();
