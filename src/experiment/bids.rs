@@ -42,7 +42,8 @@ use super::session::format::{
 use super::session::{SessionError, SessionPaths, Sidecar, COLUMNS};
 use super::trial::SessionStatus;
 use crate::atomic::{AtomicError, StagedDir};
-use crate::provenance::software_version;
+use crate::condition::{Condition, ConditionSet, ConditionSpec, Method, Regions, Strength};
+use crate::provenance::{sha256_hex, software_version};
 
 /// What to export.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -178,6 +179,7 @@ fn write_dataset(
 ) -> Result<ExportSummary, BidsError> {
     let with_sessions = sessions.iter().any(|s| s.sidecar.session != 1);
     let stimulus_dirs = copy_stimuli(sessions, out)?;
+    let sets = condition_sets(sessions)?;
     let mut subjects = BTreeSet::new();
     let mut trials = 0;
     for s in sessions {
@@ -197,7 +199,7 @@ fn write_dataset(
         let tsv = beh_tsv(s, stim_dir, options.include_practice);
         trials += s.rows.len();
         write(&dir.join(format!("{stem}.tsv")), tsv.as_bytes())?;
-        let mut beh = beh_sidecar(&s.sidecar);
+        let mut beh = beh_sidecar(&s.sidecar, &sets[&s.sidecar.stimulus_set.manifest_sha256]);
         if options.include_practice {
             beh["practice"] = json!({"Description": "Whether the trial was a practice trial", "Levels": {"1": "practice", "0": "main trial"}});
         }
@@ -238,16 +240,7 @@ fn write_dataset(
     write_json(&out.join("dataset_description.json"), &description)?;
     write(
         &out.join("README"),
-        format!(
-            "Visual-search experiment ({name}) run with {}, after Su (2005), \
-             Perceptual Picture Emphasis Using Texture Power Maps.\n\n\
-             Each subject searched a series of layouts, each shown in one of five \
-             conditions (Original, Blurry, Blurrier, Sharp, Sharper), and clicked the \
-             target. One row per trial in sub-*/beh/*_beh.tsv; the images shown are \
-             under stimuli/. Column meanings are in the JSON sidecars.\n",
-            software_version()
-        )
-        .as_bytes(),
+        readme(&name, &sets.values().collect::<Vec<_>>()).as_bytes(),
     )?;
     let (tsv, described) = participants(sessions);
     write(&out.join("participants.tsv"), tsv.as_bytes())?;
@@ -259,6 +252,46 @@ fn write_dataset(
         trials,
         declined: 0,
     })
+}
+
+/// The dataset's README: the experiment, and its conditions (each one's
+/// method in words unless they are the thesis's five).
+fn readme(name: &str, sets: &[&ConditionSet]) -> String {
+    let thesis = sets.iter().all(|s| s.is_thesis());
+    let conditions = if thesis {
+        "five conditions (Original, Blurry, Blurrier, Sharp, Sharper)".to_string()
+    } else {
+        let mut seen: Vec<Condition> = Vec::new();
+        for c in sets.iter().flat_map(|s| s.conditions()) {
+            if !seen.contains(&c) {
+                seen.push(c);
+            }
+        }
+        let names: Vec<&str> = seen.iter().map(|c| c.name()).collect();
+        format!("one of {} conditions ({})", seen.len(), names.join(", "))
+    };
+    let mut text = format!(
+        "Visual-search experiment ({name}) run with {}, after Su (2005), \
+         Perceptual Picture Emphasis Using Texture Power Maps.\n\n\
+         Each subject searched a series of layouts, each shown in {}{conditions}, and clicked the \
+         target. One row per trial in sub-*/beh/*_beh.tsv; the images shown are \
+         under stimuli/. Column meanings are in the JSON sidecars.\n",
+        software_version(),
+        if thesis { "one of " } else { "" },
+    );
+    if !thesis {
+        text.push_str("\nConditions (how each image was made from the photograph):\n");
+        let mut listed = BTreeSet::new();
+        for set in sets {
+            for (condition, level) in condition_levels(set) {
+                if listed.insert(condition.clone()) {
+                    let level = level.as_str().unwrap_or_default().to_string();
+                    text.push_str(&format!("- {condition}: {level}\n"));
+                }
+            }
+        }
+    }
+    text
 }
 
 /// Every session sidecar in `data_dir` (sorted by file name) with its CSV
@@ -421,6 +454,126 @@ fn bids_safe_name(name: &str) -> String {
         .collect()
 }
 
+/// The thesis's own words for its five conditions (Su 2005 §5.1.1).
+fn thesis_level(condition: Condition) -> Option<&'static str> {
+    match condition {
+        Condition::ORIGINAL => Some("The unmodified photograph"),
+        Condition::BLURRY => {
+            Some("Target texture-blurred (ks = -1), distractors texture-sharpened (ks = +1)")
+        }
+        Condition::BLURRIER => {
+            Some("Target texture-blurred (ks = -2), distractors texture-sharpened (ks = +2)")
+        }
+        Condition::SHARP => {
+            Some("Target texture-sharpened (ks = +1), the rest texture-blurred (ks = -1)")
+        }
+        Condition::SHARPER => {
+            Some("Target texture-sharpened (ks = +2), the rest texture-blurred (ks = -2)")
+        }
+        _ => None,
+    }
+}
+
+/// What a condition's method does to the photograph, in words.
+fn method_description(spec: &ConditionSpec) -> String {
+    let regions = |r: Regions| match r {
+        Regions::Target => "inside the target",
+        Regions::Distractors => "inside the distractors",
+        Regions::OutsideTarget => "everywhere but the target",
+    };
+    let strength = |s: Strength, unit: &str| match s {
+        Strength::Value(v) => format!("{v}{unit}"),
+        Strength::MatchContrastOf(c) => {
+            format!("found per layout to give the target the texture contrast of {c}")
+        }
+        Strength::TargetContrast(v) => {
+            format!("found per layout to give the target a texture contrast of {v}")
+        }
+    };
+    match spec.method {
+        Method::Original => "The unmodified photograph".to_string(),
+        Method::Texture(ks) => format!(
+            "Texture power map emphasis (Su 2005): ks = {} in the target, {} in the distractors, {} elsewhere",
+            ks.target, ks.distractors, ks.rest
+        ),
+        Method::GaussianBlur { sigma_px, apply_to } => format!(
+            "Gaussian blur {}, sigma {}",
+            regions(apply_to),
+            strength(sigma_px, " px")
+        ),
+        Method::UnsharpMask {
+            radius_px,
+            amount,
+            threshold,
+            apply_to,
+        } => format!(
+            "Unsharp mask {}, radius {radius_px} px, amount {}, threshold {threshold} grey levels",
+            regions(apply_to),
+            strength(amount, "")
+        ),
+    }
+}
+
+/// The `trial_type` levels of a set: the thesis's words for the thesis's
+/// five with their thesis methods, the method in words for any other.
+fn condition_levels(set: &ConditionSet) -> Map<String, Value> {
+    set.specs()
+        .iter()
+        .map(|spec| {
+            let thesis = spec
+                .condition
+                .thesis_region_scales()
+                .filter(|ks| match spec.method {
+                    Method::Texture(m) => m == *ks,
+                    Method::Original => spec.condition == Condition::ORIGINAL,
+                    _ => false,
+                })
+                .and(thesis_level(spec.condition));
+            let text = thesis.map_or_else(|| method_description(spec), str::to_string);
+            (spec.condition.name().to_string(), json!(text))
+        })
+        .collect()
+}
+
+/// The condition set of each stimulus set the sessions used, by manifest
+/// SHA-256, read from the set's `manifest.json` (checked against the
+/// SHA-256 the session recorded).
+fn condition_sets(sessions: &[SessionData]) -> Result<BTreeMap<String, ConditionSet>, BidsError> {
+    let mut sets = BTreeMap::new();
+    for s in sessions {
+        let record = &s.sidecar.stimulus_set;
+        if sets.contains_key(&record.manifest_sha256) {
+            continue;
+        }
+        let path = record.dir.join(crate::stimuli::manifest::MANIFEST_FILE);
+        let bytes = std::fs::read(&path).map_err(|e| BidsError::Stimulus {
+            path: path.clone(),
+            message: format!(
+                "cannot read it ({e}); the export describes the set's conditions from it"
+            ),
+        })?;
+        let found = sha256_hex(&bytes);
+        if found != record.manifest_sha256 {
+            return Err(BidsError::Stimulus {
+                path,
+                message: format!(
+                    "SHA-256 is {found}, but the session {} recorded {}: the stimulus set changed since it was shown",
+                    s.csv.display(),
+                    record.manifest_sha256
+                ),
+            });
+        }
+        let manifest = crate::stimuli::manifest::Manifest::parse(&path, &bytes).map_err(|e| {
+            BidsError::Stimulus {
+                path: path.clone(),
+                message: e.to_string(),
+            }
+        })?;
+        sets.insert(record.manifest_sha256.clone(), manifest.condition_set());
+    }
+    Ok(sets)
+}
+
 /// The beh.tsv columns: (BIDS column, session CSV column).
 const BEH_COLUMNS: [(&str, &str); 18] = [
     ("trial", "trial"),
@@ -485,7 +638,7 @@ fn beh_tsv(s: &SessionData, stim_dir: &str, include_practice: bool) -> String {
     tsv
 }
 
-fn beh_sidecar(sidecar: &Sidecar) -> Value {
+fn beh_sidecar(sidecar: &Sidecar, set: &ConditionSet) -> Value {
     let d = &sidecar.experiment.definition;
     let seconds = |description: &str| json!({"Description": description, "Units": "s"});
     let pixels = |description: &str| json!({"Description": description, "Units": "pixel"});
@@ -541,13 +694,7 @@ fn beh_sidecar(sidecar: &Sidecar) -> Value {
         json!({
             "LongName": "Condition",
             "Description": "Condition in which the layout was shown (Su 2005 section 5.1.1)",
-            "Levels": {
-                "Original": "The unmodified photograph",
-                "Blurry": "Target texture-blurred (ks = -1), distractors texture-sharpened (ks = +1)",
-                "Blurrier": "Target texture-blurred (ks = -2), distractors texture-sharpened (ks = +2)",
-                "Sharp": "Target texture-sharpened (ks = +1), the rest texture-blurred (ks = -1)",
-                "Sharper": "Target texture-sharpened (ks = +2), the rest texture-blurred (ks = -2)",
-            },
+            "Levels": condition_levels(set),
         }),
     );
     v.insert(

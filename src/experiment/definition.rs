@@ -148,10 +148,16 @@ pub struct PracticeSettings {
     /// Or: this many layouts drawn (with the experiment seed) from the set's
     /// layouts that the main trials do not use.
     pub count: usize,
-    /// The practice trials' conditions, used in turn.
+    /// The practice trials' conditions, used in turn; each must be one of
+    /// the stimulus set's. When the file gives none: `[Original]`, or the
+    /// set's first condition if it has no `Original`
+    /// ([`Experiment::practice_conditions`]).
     pub conditions: Vec<crate::condition::Condition>,
     /// After each practice trial, say how it went ("Found in 2.1 s").
     pub feedback: bool,
+    /// Whether the file gave `conditions` (else they are the default).
+    #[serde(skip)]
+    pub(crate) conditions_given: bool,
 }
 
 impl Default for PracticeSettings {
@@ -161,6 +167,7 @@ impl Default for PracticeSettings {
             count: 0,
             conditions: vec![crate::condition::Condition::ORIGINAL],
             feedback: true,
+            conditions_given: false,
         }
     }
 }
@@ -734,6 +741,11 @@ impl Experiment {
                 message: e.message().trim_end().to_string(),
             }
         })?;
+        let mut definition = definition;
+        definition.practice.conditions_given = toml::from_str::<toml::Table>(text)
+            .ok()
+            .and_then(|t| t.get("practice")?.get("conditions").cloned())
+            .is_some();
         let mut experiment = Experiment {
             path: path.to_path_buf(),
             sha256: crate::provenance::sha256_hex(text.as_bytes()),
@@ -1034,6 +1046,7 @@ impl Experiment {
                 message,
             },
         })?;
+        self.practice_conditions(&set.manifest.condition_set())?;
         // The main trials leave out the layouts drawn for practice.
         set.layouts = self.split_layouts(&set.manifest)?.0;
         if set.layouts.is_empty() {
@@ -1063,6 +1076,44 @@ pub const MAX_PRACTICE_TRIALS: usize = 50;
 pub const MAX_CONSENT_BYTES: u64 = 256 * 1024;
 
 impl Experiment {
+    /// The practice trials' conditions on a stimulus set with the
+    /// conditions `set`, used in turn: `[practice] conditions` as the file
+    /// gives them, each checked to be one of the set's; when the file gives
+    /// none, `Original`, or the set's first condition if it has no
+    /// `Original`.
+    ///
+    /// # Errors
+    /// [`DefinitionError::Invalid`] (key `practice.conditions`) naming a
+    /// condition the set does not have, and the set's conditions.
+    pub fn practice_conditions(
+        &self,
+        set: &crate::condition::ConditionSet,
+    ) -> Result<Vec<crate::condition::Condition>, DefinitionError> {
+        let p = &self.definition.practice;
+        let conditions = set.conditions();
+        if !p.conditions_given {
+            let original = crate::condition::Condition::ORIGINAL;
+            let first = if conditions.contains(&original) {
+                original
+            } else {
+                conditions.first().copied().unwrap_or(original)
+            };
+            return Ok(vec![first]);
+        }
+        if let Some(missing) = p.conditions.iter().find(|c| !conditions.contains(c)) {
+            let names: Vec<&str> = conditions.iter().map(|c| c.name()).collect();
+            return Err(DefinitionError::Invalid {
+                path: self.path.clone(),
+                key: "practice.conditions",
+                message: format!(
+                    "the stimulus set has no condition {missing}; its conditions are {}",
+                    names.join(", ")
+                ),
+            });
+        }
+        Ok(p.conditions.clone())
+    }
+
     /// The main-trial layouts and the practice layouts of this experiment
     /// in the set `manifest` describes.
     ///

@@ -747,8 +747,11 @@ fn plan(
         .split_layouts(&stimuli.manifest)
         .map_err(|e| SessionError::Practice(e.to_string()))?
         .1;
+    let practice_conditions = experiment
+        .practice_conditions(&stimuli.manifest.condition_set())
+        .map_err(|e| SessionError::Practice(e.to_string()))?;
     let practice = practice_layouts.iter().enumerate().map(|(i, layout)| {
-        let condition = d.practice.conditions[i % d.practice.conditions.len()];
+        let condition = practice_conditions[i % practice_conditions.len()];
         (true, layout.clone(), condition)
     });
     let main = schedule
