@@ -23,7 +23,7 @@ pub struct StimulusImage {
     pub pixels: Vec<u8>,
 }
 
-/// Reads every image of `layouts` (all five conditions; the main and the
+/// Reads every image of `layouts` (every condition of the set; the main and the
 /// practice layouts), checking each against the manifest.
 pub fn load_images(
     stimuli: &StimulusSet,
