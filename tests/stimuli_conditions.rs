@@ -8,9 +8,11 @@
 //! chelsea.jpg) at 512×384, letterboxed, so the canvas bars are checked
 //! too; each set is generated once per test binary.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-use std::sync::OnceLock;
+mod conditions_support;
+
+use std::path::Path;
+
+use conditions_support::*;
 
 use texsearch::condition::{Condition, Regions};
 use texsearch::stimuli::manifest::{Manifest, MatchedParameter};
@@ -21,136 +23,12 @@ use texsearch::texture::Plane;
 
 const CANVAS: u8 = 128;
 
-fn texsearch(args: &[&str], cwd: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_texsearch"))
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .expect("texsearch runs")
-}
-
-fn fixtures() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures")
-}
-
-/// Crops of chelsea.jpg `(id, x, y, w, h, target (cx, cy, r), distractor)`
-/// in crop pixels, each region away from the crop's edges.
-type Crop = (
-    &'static str,
-    u32,
-    u32,
-    u32,
-    u32,
-    (u32, u32, u32),
-    (u32, u32, u32),
-);
-const CROPS: [Crop; 2] = [
-    ("wide", 1, 24, 448, 252, (316, 110, 24), (171, 89, 22)),
-    ("square", 120, 0, 300, 300, (215, 134, 24), (52, 113, 22)),
-];
-
-/// A folder with the crops, their layouts file (`layouts.toml`, the first
-/// `layouts` crops) and `conditions.toml`.
-fn photo_folder(layouts: usize, conditions: &str) -> tempfile::TempDir {
-    let dir = tempfile::tempdir().unwrap();
-    let photo = image::open(fixtures().join("photos/chelsea.jpg"))
-        .unwrap()
-        .to_rgb8();
-    let mut toml = "width_px = 512\nheight_px = 384\n".to_string();
-    for &(id, x, y, w, h, t, d) in &CROPS[..layouts] {
-        image::imageops::crop_imm(&photo, x, y, w, h)
-            .to_image()
-            .save(dir.path().join(format!("{id}.png")))
-            .unwrap();
-        let e = |(cx, cy, r): (u32, u32, u32)| {
-            format!("{{ ellipse = {{ cx = {cx}, cy = {cy}, rx = {r}, ry = {r} }} }}")
-        };
-        toml += &format!(
-            "\n[[layout]]\nid = \"{id}\"\nphoto = \"{id}.png\"\ntarget = {}\ndistractors = [{}]\n",
-            e(t),
-            e(d)
-        );
-    }
-    std::fs::write(dir.path().join("layouts.toml"), toml).unwrap();
-    std::fs::write(dir.path().join("conditions.toml"), conditions).unwrap();
-    dir
-}
-
-/// Generates the set of `dir` into `dir/set` from the command line.
-fn generate_in(dir: &Path) -> Output {
-    texsearch(
-        &[
-            "generate",
-            "layouts.toml",
-            "--conditions",
-            "conditions.toml",
-            "--out",
-            "set",
-            "--jobs",
-            "2",
-        ],
-        dir,
-    )
-}
-
 fn manifest_of(dir: &Path) -> Manifest {
     serde_json::from_str(&std::fs::read_to_string(dir.join("set/manifest.json")).unwrap()).unwrap()
 }
 
 fn grey(path: &Path) -> image::GrayImage {
     image::open(path).unwrap().into_luma8()
-}
-
-const TWO: &str = r#"
-thesis = false
-[[condition]]
-name = "Plain"
-method = "original"
-[[condition]]
-name = "Blurred_surround-2"
-method = "gaussian-blur"
-sigma_px = 3.0
-apply_to = "outside-target"
-"#;
-
-const SEVEN: &str = r#"
-emphasis_order = ["Blurrier", "GaussBlurry", "Blurry", "Original", "Sharp", "UsmSharp", "Sharper"]
-[[condition]]
-name = "GaussBlurry"
-method = "gaussian-blur"
-match_contrast_of = "Blurry"
-[[condition]]
-name = "UsmSharp"
-method = "unsharp-mask"
-radius_px = 2.0
-threshold = 1
-match_contrast_of = "Sharp"
-"#;
-
-fn two_set() -> &'static (tempfile::TempDir, Output) {
-    static SET: OnceLock<(tempfile::TempDir, Output)> = OnceLock::new();
-    SET.get_or_init(|| {
-        let dir = photo_folder(2, TWO);
-        let out = generate_in(dir.path());
-        (dir, out)
-    })
-}
-
-fn seven_set() -> &'static (tempfile::TempDir, Output) {
-    static SET: OnceLock<(tempfile::TempDir, Output)> = OnceLock::new();
-    SET.get_or_init(|| {
-        let dir = photo_folder(2, SEVEN);
-        let out = generate_in(dir.path());
-        (dir, out)
-    })
-}
-
-fn assert_ok(out: &Output) {
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
 }
 
 #[derive(serde::Deserialize)]
