@@ -17,7 +17,6 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::condition::Condition;
 use crate::provenance::sha256_hex;
 
 use super::manifest::{FileEntry, ImageEntry, Manifest, ManifestError, MANIFEST_FILE};
@@ -160,8 +159,9 @@ impl StimulusSet {
                 dir.display()
             )));
         }
+        let conditions = manifest.condition_set().conditions();
         for layout in &layouts {
-            for condition in Condition::THESIS {
+            for &condition in &conditions {
                 if manifest.image(layout, condition).is_none() {
                     return Err(incomplete(format!(
                         "stimulus set {} has no image of layout {layout:?} in condition {condition}",
