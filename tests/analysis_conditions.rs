@@ -383,6 +383,7 @@ fn write_set(dir: &Path, layouts: &[String]) -> Vec<u8> {
                 target_saliency_mean: None,
                 target_saliency_peak: None,
                 target_saliency_rank: None,
+                matched: None,
             });
         }
     }
