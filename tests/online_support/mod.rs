@@ -154,10 +154,21 @@ impl Server {
 
     /// [`Server::start`] with more options of `texsearch serve`.
     pub fn start_with(study: &Study, port: u16, invite: usize, options: &[&str]) -> Server {
+        Server::start_experiment(&study.experiment, port, invite, options)
+    }
+
+    /// Serves the experiment file `experiment` (any stimulus set) on `port`
+    /// (0: any free port), inviting `invite`, with more `options`.
+    pub fn start_experiment(
+        experiment: &Path,
+        port: u16,
+        invite: usize,
+        options: &[&str],
+    ) -> Server {
         let mut child = Command::new(env!("CARGO_BIN_EXE_texsearch"))
             .arg("serve")
             .args(options)
-            .arg(&study.experiment)
+            .arg(experiment)
             .arg("--listen")
             .arg(format!("127.0.0.1:{port}"))
             .arg("--invite")
@@ -509,6 +520,12 @@ impl Browser {
     /// is over), the calibration dot (the centre) or the stimulus (the
     /// target's centre). Returns the screen id answered.
     pub async fn answer(&self) -> String {
+        self.answer_with(&Study::target_of).await
+    }
+
+    /// [`Browser::answer`] on any stimulus set: `target_of` gives the target
+    /// of the image file a stimulus screen shows.
+    pub async fn answer_with(&self, target_of: &dyn Fn(&str) -> Region) -> String {
         let screen = self.screen().await;
         let (w, h) = self.canvas().await;
         let centre = (f64::from(w) / 2.0, f64::from(h) / 2.0);
@@ -536,7 +553,7 @@ impl Browser {
             self.click_at(centre.0, centre.1).await;
         } else if screen.starts_with("stimulus-") {
             let image = self.js("return window.texsearch.screen.view.image;").await;
-            let target = Study::target_of(image.as_str().unwrap());
+            let target = target_of(image.as_str().unwrap());
             let (rx, ry, _, _) = self.layout().await;
             let b = &target.bbox;
             self.click_at(rx + (b.x0 + b.x1) / 2.0, ry + (b.y0 + b.y1) / 2.0)
