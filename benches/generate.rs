@@ -117,7 +117,8 @@ fn matched_conditions(c: &mut Criterion) {
          match_contrast_of = \"Sharp\"\n",
     )
     .unwrap();
-    let set = texsearch::condition::ConditionSet::load(&conditions).unwrap();
+    let text = std::fs::read_to_string(&conditions).unwrap();
+    let set = texsearch::condition::ConditionSet::parse(&text, &conditions).unwrap();
     let mut group = c.benchmark_group("one user layout");
     group.sample_size(10);
     group.bench_function("five thesis conditions and two matched", |b| {

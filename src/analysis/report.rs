@@ -1113,9 +1113,18 @@ pub fn terminal(a: &Analysis) -> String {
     }
     s.push_str("\n\n");
     let published = a.conditions.iter().any(|r| r.published_mean_s.is_some());
+    // Columns as wide as the longest condition name (the thesis's fit the
+    // narrowest).
+    let longest = a
+        .conditions
+        .iter()
+        .map(|r| r.condition.name().chars().count())
+        .max()
+        .unwrap_or(0);
+    let (w, pw) = (longest.max(10), longest.max(9));
     let _ = writeln!(
         s,
-        "{:<10} {:>8} {:>9} {:>8} {:>8} {:>19}{}",
+        "{:<w$} {:>8} {:>9} {:>8} {:>8} {:>19}{}",
         "condition",
         "n",
         "mean (s)",
@@ -1130,7 +1139,7 @@ pub fn terminal(a: &Analysis) -> String {
             .map_or("–".to_string(), |c| format!("[{:.3}, {:.3}]", c[0], c[1]));
         let _ = write!(
             s,
-            "{:<10} {:>8} {:>9.3} {:>8} {:>8} {:>19}",
+            "{:<w$} {:>8} {:>9.3} {:>8} {:>8} {:>19}",
             r.condition.name(),
             r.n,
             r.mean_s,
@@ -1215,7 +1224,7 @@ pub fn terminal(a: &Analysis) -> String {
     for c in &a.pairwise {
         let _ = writeln!(
             s,
-            "{:>9} - {:<9} {:>8.3} {} t({}) = {:>6.2}  p(Holm) {}",
+            "{:>pw$} - {:<pw$} {:>8.3} {} t({}) = {:>6.2}  p(Holm) {}",
             c.a.name(),
             c.b.name(),
             c.estimate,

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use super::{CommandError, Event, Report};
-use crate::condition::ConditionSet;
+use crate::condition::{ConditionSet, ConditionsFileError};
 use crate::imageio::{self, ReadLimits, MEGAPIXELS_RANGE};
 use crate::stimuli::generate::{
     self, GenerateOptions, LayoutSource, CLIPPED_FRACTION_RANGE, CLIPPED_WARNING_FRACTION,
@@ -91,12 +91,26 @@ impl GenerateRequest {
             max_clipped_fraction: self.max_clipped_fraction,
             saliency: self.saliency,
             conditions: match &self.conditions {
-                Some(path) => ConditionSet::load(path)?,
+                Some(path) => load_conditions(path)?,
                 None => ConditionSet::thesis(),
             },
         };
         Ok(GeneratePlan { source, options })
     }
+}
+
+/// Reads and checks a conditions file (at most
+/// [`crate::condition::spec::MAX_FILE_BYTES`]).
+fn load_conditions(path: &std::path::Path) -> Result<ConditionSet, ConditionsFileError> {
+    let text =
+        crate::bounded::read_text(path, crate::condition::spec::MAX_FILE_BYTES).map_err(|e| {
+            ConditionsFileError {
+                file: path.to_path_buf(),
+                line: None,
+                message: format!("cannot read the conditions file: {e}"),
+            }
+        })?;
+    ConditionSet::parse(&text, path)
 }
 
 /// What `generate` made: printed by [`std::fmt::Display`], with a warning

@@ -327,18 +327,6 @@ impl ConditionSet {
         self.emphasis_order().unwrap_or_else(|| self.conditions())
     }
 
-    /// Reads and checks a conditions file (at most [`MAX_FILE_BYTES`]).
-    pub fn load(path: &Path) -> Result<ConditionSet, ConditionsFileError> {
-        let err = |line, message: String| ConditionsFileError {
-            file: path.to_path_buf(),
-            line,
-            message,
-        };
-        let text = crate::bounded::read_text(path, MAX_FILE_BYTES)
-            .map_err(|e| err(None, format!("cannot read the conditions file: {e}")))?;
-        ConditionSet::parse(&text, path)
-    }
-
     /// Parses and checks a conditions file's text; `path` names it in errors.
     pub fn parse(text: &str, path: &Path) -> Result<ConditionSet, ConditionsFileError> {
         let err = |line, message: String| ConditionsFileError {
