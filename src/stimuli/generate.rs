@@ -27,7 +27,9 @@ use rayon::prelude::*;
 
 use crate::atomic::{self, AtomicError, StagedDir};
 use crate::condition::spec::{MAX_AMOUNT, MAX_SIGMA_PX};
-use crate::condition::{Condition, ConditionSet, ConditionSpec, Method, RegionScales, Strength};
+use crate::condition::{
+    Condition, ConditionSet, ConditionSpec, Method, RegionScales, Regions, Strength,
+};
 use crate::imageio::{encode_gray_png, ReadLimits};
 use crate::provenance::{sha256_hex, software_version};
 use crate::texture::{
@@ -489,6 +491,23 @@ fn generate_layout(
     let probe = ContrastProbe::new(&layout.target.region.polygon);
     let parts = ClippingParts::new(layout);
     let weights_of = |regions| region_weights(w, h, &target_mask, &distractor_masks, regions);
+    // A traditional filter's image at its strength, given or found.
+    let filtered = |filter: &Filter,
+                    strength: Strength,
+                    parameter: MatchedParameter,
+                    apply_to: Regions,
+                    made: &BTreeMap<Condition, f64>|
+     -> Result<(Plane, Option<MatchedStrength>), StrengthError> {
+        let weights = weights_of(apply_to);
+        let (value, matched) = resolve_strength(
+            strength,
+            parameter,
+            made,
+            |s| filter.apply(image, &frame, &weights, s),
+            |shown| probe.measure(shown, params.sigma_low_px, params.power_floor_rel),
+        )?;
+        Ok((filter.apply(image, &frame, &weights, value), matched))
+    };
     // One condition's image, with the measured contrasts of the conditions
     // already made (a matched condition needs the one it matches).
     let make =
@@ -505,18 +524,16 @@ fn generate_layout(
                     frame.composite(image, synthesized)
                 }
                 Method::GaussianBlur { sigma_px, apply_to } => {
-                    let filter = Filter::Blur;
-                    let weights = weights_of(apply_to);
-                    let value;
-                    (value, matched) = resolve_strength(
+                    let out;
+                    (out, matched) = filtered(
+                        &Filter::Blur,
                         sigma_px,
                         MatchedParameter::SigmaPx,
+                        apply_to,
                         made,
-                        |s| filter.apply(image, &frame, &weights, s),
-                        |shown| probe.measure(shown, params.sigma_low_px, params.power_floor_rel),
                     )
                     .map_err(|e| e.at(&layout.id, condition))?;
-                    filter.apply(image, &frame, &weights, value)
+                    out
                 }
                 Method::UnsharpMask {
                     radius_px,
@@ -528,17 +545,11 @@ fn generate_layout(
                         blurred: frame.filtered(image, |p| gaussian_blurred(p, radius_px)),
                         threshold,
                     };
-                    let weights = weights_of(apply_to);
-                    let value;
-                    (value, matched) = resolve_strength(
-                        amount,
-                        MatchedParameter::Amount,
-                        made,
-                        |s| filter.apply(image, &frame, &weights, s),
-                        |shown| probe.measure(shown, params.sigma_low_px, params.power_floor_rel),
-                    )
-                    .map_err(|e| e.at(&layout.id, condition))?;
-                    filter.apply(image, &frame, &weights, value)
+                    let out;
+                    (out, matched) =
+                        filtered(&filter, amount, MatchedParameter::Amount, apply_to, made)
+                            .map_err(|e| e.at(&layout.id, condition))?;
+                    out
                 }
             };
             let quantized = quantize_u8(&output);
