@@ -1,10 +1,14 @@
-//! Generating a stimulus set: every layout in the five conditions, with
-//! its manifest and contact sheets.
+//! Generating a stimulus set: every layout in each of the set's conditions
+//! (the thesis's five unless a conditions file names others,
+//! [`ConditionSet`]), with its manifest and contact sheets.
 //!
-//! Per layout, one [`PowerMapAnalysis`] of the image serves the four
-//! modified conditions: each condition is a ks map (the table in docs/design.md,
-//! [`Condition::region_scales`]) built from the feathered target and
-//! distractor masks, synthesised and quantised to 8 bits. The target's
+//! Per layout, one [`PowerMapAnalysis`] of the image serves every texture
+//! condition: each is a ks map (for the five, the table in docs/design.md,
+//! [`Condition::thesis_region_scales`]) built from the feathered target and
+//! distractor masks, synthesised and quantised to 8 bits; a Gaussian blur
+//! or unsharp mask is blended in through the same masks
+//! ([`super::traditional`]), its strength given or matched to a target
+//! contrast. The target's
 //! texture contrast ([`super::contrast`]) is measured on every condition's
 //! final 8-bit image. Layouts run in parallel on a pool of `jobs` threads,
 //! each holding one layout's analysis at a time, which bounds the memory.
