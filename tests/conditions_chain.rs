@@ -1,7 +1,7 @@
 //! Sets of 2, 5 and 7 conditions through the whole chain: `generate
 //! --conditions`, an experiment on the set, `pilot` (simulated subjects
 //! through the real sessions, counterbalanced by the latin square),
-//! `analyze`, `export bids` (checked by the BIDS validator), and a
+//! `analyze`, `export bids` (checked by the BIDS validator), `power`, and a
 //! subject's session in the real lab window on a virtual display (Xvfb,
 //! clicks injected with xdotool), the screen compared with the condition's
 //! image pixel for pixel.
@@ -321,4 +321,53 @@ fn five_conditions_in_the_lab_window() {
 #[test]
 fn seven_conditions_in_the_lab_window() {
     window_session(seven_set(), "04");
+}
+
+#[test]
+fn power_on_seven_conditions_makes_every_condition_mean_equal_under_the_null() {
+    let (dir, _) = experiment_on(seven_set());
+    let out = texsearch(
+        &[
+            "power",
+            "exp.toml",
+            "--subjects",
+            "14,28",
+            "--runs",
+            "8",
+            "--out",
+            "power-7",
+        ],
+        dir,
+    );
+    assert_ok(&out);
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("power-7/power.json")).unwrap()).unwrap();
+    let null = &json["null_params"];
+    let mut means: Vec<f64> = null["thesis_means_s"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    means.extend(
+        null["means_s"]
+            .as_object()
+            .unwrap()
+            .values()
+            .map(|v| v.as_f64().unwrap()),
+    );
+    // The five and GaussBlurry and UsmSharp, all at the set's average.
+    assert_eq!(means.len(), 7, "{null}");
+    assert!(
+        means.iter().all(|m| (m - means[0]).abs() < 1e-12),
+        "{means:?}"
+    );
+    assert!((2.12..=2.76).contains(&means[0]), "{means:?}");
+    let rows = json["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 2);
+    for row in rows {
+        let p = row["power"].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&p), "{row}");
+        assert_eq!(row["runs"], 8);
+    }
 }
