@@ -9,6 +9,7 @@
 //! Needs `scripts/setup.d/present.sh` and `scripts/setup.d/bids-validator.sh`;
 //! never skipped.
 
+mod bids_support;
 mod conditions_support;
 mod present_support;
 
@@ -175,27 +176,8 @@ fn events_json(bids: &Path) -> serde_json::Value {
 
 /// Runs the official BIDS validator on `dir`; fails on any error.
 fn validate(dir: &Path) {
-    let bin = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tools/bids-validator/node_modules/.bin/bids-validator");
-    assert!(
-        bin.exists(),
-        "the BIDS validator is not installed at {}: run scripts/setup.d/bids-validator.sh",
-        bin.display()
-    );
-    let output = std::process::Command::new(&bin)
-        .arg(dir)
-        .arg("--json")
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&output.stdout);
-    let report: serde_json::Value = serde_json::from_str(stdout.trim())
-        .unwrap_or_else(|e| panic!("validator output is not JSON ({e}): {stdout}"));
-    let errors = report["issues"]["errors"].as_array().unwrap();
-    assert!(
-        errors.is_empty(),
-        "{}",
-        serde_json::to_string_pretty(errors).unwrap()
-    );
+    let (errors, _) = bids_support::validate(dir);
+    assert!(errors.is_empty(), "{errors:#?}");
 }
 
 /// One subject's session in the lab window: every stimulus screen equals

@@ -1,11 +1,13 @@
 //! `texsearch export bids`: the dataset's layout and contents, and the
 //! official BIDS validator's verdict on it.
 
+mod bids_support;
 mod experiment_support;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
+use bids_support::validate;
 use experiment_support::{Lab, Subject};
 use texsearch::experiment::bids::{export_bids, BidsError};
 use texsearch::experiment::session::{RunSetup, Session};
@@ -53,54 +55,6 @@ fn read_tsv(path: &Path) -> Vec<Vec<String>> {
         .lines()
         .map(|l| l.split('\t').map(String::from).collect())
         .collect()
-}
-
-fn validator() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tools/bids-validator/node_modules/.bin/bids-validator")
-}
-
-/// Runs the official validator; returns (errors, warnings) as (code, reason).
-fn validate(dir: &Path) -> (Vec<String>, Vec<String>) {
-    let bin = validator();
-    assert!(
-        bin.exists(),
-        "the BIDS validator is not installed at {}: run scripts/setup.d/bids-validator.sh (the README's test command runs every scripts/setup.d/*.sh before cargo test)",
-        bin.display()
-    );
-    let output = Command::new(&bin).arg(dir).arg("--json").output().unwrap();
-    let stdout = String::from_utf8_lossy(&output.stdout);
-    let report: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap_or_else(|e| {
-        panic!(
-            "validator output is not JSON ({e}): {stdout}\n{}",
-            String::from_utf8_lossy(&output.stderr)
-        )
-    });
-    let list = |kind: &str| -> Vec<String> {
-        report["issues"][kind]
-            .as_array()
-            .unwrap_or_else(|| panic!("no issues.{kind} in {report}"))
-            .iter()
-            .map(|i| {
-                let files: Vec<String> = i["files"]
-                    .as_array()
-                    .map(|fs| {
-                        fs.iter()
-                            .map(|f| {
-                                format!(
-                                    "{} {}",
-                                    f["file"]["relativePath"].as_str().unwrap_or(""),
-                                    f["evidence"].as_str().unwrap_or("")
-                                )
-                            })
-                            .collect()
-                    })
-                    .unwrap_or_default();
-                format!("{} {}: {}", i["key"], i["reason"], files.join("; "))
-            })
-            .collect()
-    };
-    (list("errors"), list("warnings"))
 }
 
 #[test]
